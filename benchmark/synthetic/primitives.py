@@ -1,0 +1,259 @@
+"""Body primitives (capsules and ellipsoids) and batched ray intersection with them.
+
+One set of primitives describes an animal (and its props: a ball, a treadmill rim, an obstacle)
+at every frame. The renderer shoots one ray per pixel through them; the visibility test shoots
+one ray per keypoint, so images and ``visible`` flags come from the same geometry.
+
+Ray ``o + t d`` (``|d| = 1``) against
+
+- a capsule (segment ``a -> b``, radius ``r``): the infinite cylinder quadric
+  ``A t^2 + 2 B t + C = 0`` with ``A = |ba|^2 - (ba.d)^2``, ``B = |ba|^2 (d.oa) - (ba.oa)(ba.d)``,
+  ``C = |ba|^2 |oa|^2 - (ba.oa)^2 - r^2 |ba|^2`` (``oa = o - a``, ``ba = b - a``), accepted when the hit's
+  axial coordinate lies inside the segment, else the end-cap sphere on that side;
+- an ellipsoid (center ``c``, rotation ``R`` whose columns are its axes, semi-axes ``s``): the unit sphere
+  in local coordinates ``M (x - c)``, ``M = diag(1/s) R^T``, i.e. ``A = d^T Q d`` (``Q = M^T M``),
+  ``B = d^T M^T M (o - c)``, ``C = |M (o - c)|^2 - 1``.
+
+Every ray of one view starts at the camera center, so all terms without ``d`` are per-primitive
+constants and the per-ray terms are dot products: the work per (ray, primitive) pair is a few
+matrix products and a dozen element-wise operations. Everything is float64 (the mouse cameras sit
+1.1 m from 5 mm legs, where float32 loses the quadric's cancellations).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from jaxtyping import Bool, Float, Int
+
+__all__ = [
+    "Capsules",
+    "Ellipsoids",
+    "Scene",
+    "Hits",
+    "intersect",
+    "capsule_t",
+    "ellipsoid_t",
+    "bounding_spheres",
+    "surface_normals",
+    "frame_rotation",
+    "take_frames",
+]
+
+MISS = np.inf
+
+
+class Capsules(NamedTuple):
+    """Capsules over time. ``pattern`` stripes run along the axis: ``1 + amp cos(2 pi freq s)``, s in [0, 1]."""
+
+    a: Float[np.ndarray, "time caps 3"]
+    b: Float[np.ndarray, "time caps 3"]
+    radius: Float[np.ndarray, " caps"]
+    albedo: Float[np.ndarray, "caps 3"]
+    stripe_amp: Float[np.ndarray, " caps"]
+    stripe_freq: Float[np.ndarray, " caps"]
+
+
+class Ellipsoids(NamedTuple):
+    """Ellipsoids over time; ``rotation[..., :, i]`` is local axis i in world coordinates.
+
+    Texture in local unit coordinates q: stripes ``1 + amp cos(pi freq q_x)`` (kind 0) or spots
+    ``1 + amp sign(cos(freq q_x) cos(freq q_y) cos(freq q_z))`` (kind 1); a rotating rotation (the fly's
+    ball) moves the texture with the surface.
+    """
+
+    center: Float[np.ndarray, "time ells 3"]
+    rotation: Float[np.ndarray, "time ells 3 3"]
+    axes: Float[np.ndarray, "ells 3"]
+    albedo: Float[np.ndarray, "ells 3"]
+    pattern_kind: Int[np.ndarray, " ells"]
+    pattern_amp: Float[np.ndarray, " ells"]
+    pattern_freq: Float[np.ndarray, " ells"]
+
+
+class Scene(NamedTuple):
+    """Everything that occludes, plus the keypoints.
+
+    Attributes:
+        capsules, ellipsoids: the primitives; global primitive index = capsules first, then ellipsoids.
+        keypoints: ``(T, K, 3)`` true 3D keypoints.
+        keypoint_radius: ``(K,)`` how far in front of a keypoint an occluder must be to hide it (the
+            joint's own radius), in world units.
+        keypoint_owner: ``(K, S)`` True where primitive s is part of the keypoint's own joint (the limb
+            segments meeting there): never counted as occluding it.
+    """
+
+    capsules: Capsules
+    ellipsoids: Ellipsoids
+    keypoints: Float[np.ndarray, "time keypoints 3"]
+    keypoint_radius: Float[np.ndarray, " keypoints"]
+    keypoint_owner: Bool[np.ndarray, "keypoints prims"]
+
+    @property
+    def n_primitives(self) -> int:
+        return self.capsules.radius.shape[0] + self.ellipsoids.axes.shape[0]
+
+
+class Hits(NamedTuple):
+    """First intersection of each ray: distance ``t`` (inf = miss) and primitive index (-1 = miss)."""
+
+    t: Float[np.ndarray, "time rays"]
+    index: Int[np.ndarray, "time rays"]
+
+
+def frame_rotation(forward: Float[np.ndarray, "*B 3"], up: Float[np.ndarray, "*B 3"]) -> Float[np.ndarray, "*B 3 3"]:
+    """Rotation whose columns are ``x = forward``, ``z = up`` made orthogonal to x, ``y = z x x``."""
+    x = forward / np.linalg.norm(forward, axis=-1, keepdims=True)
+    z = up - np.sum(up * x, axis=-1, keepdims=True) * x
+    z = z / np.linalg.norm(z, axis=-1, keepdims=True)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], axis=-1)
+
+
+def take_frames(scene: Scene, frames: slice | np.ndarray) -> Scene:
+    """The scene restricted to some frames (time-varying fields only)."""
+    caps, ells = scene.capsules, scene.ellipsoids
+    return scene._replace(
+        capsules=caps._replace(a=caps.a[frames], b=caps.b[frames]),
+        ellipsoids=ells._replace(center=ells.center[frames], rotation=ells.rotation[frames]),
+        keypoints=scene.keypoints[frames],
+    )
+
+
+def _dot(d: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``d (..., P, 3) . v (..., 3) -> (..., P)``."""
+    return np.einsum("...pi,...i->...p", d, v)
+
+
+def capsule_t(
+    d: Float[np.ndarray, "*N P 3"],
+    origin: Float[np.ndarray, "3"],
+    a: Float[np.ndarray, "*N 3"],
+    b: Float[np.ndarray, "*N 3"],
+    radius: Float[np.ndarray, "*N"],
+) -> Float[np.ndarray, "*N P"]:
+    """Distance to the first hit of rays ``origin + t d`` with capsules (inf = miss); leading dims broadcast."""
+    ba, oa = b - a, origin - a
+    baba = np.sum(ba * ba, axis=-1)[..., None]
+    baoa = np.sum(ba * oa, axis=-1)[..., None]
+    oaoa = np.sum(oa * oa, axis=-1)[..., None]
+    r2 = (radius**2)[..., None]
+    c_cyl = baba * oaoa - baoa * baoa - r2 * baba
+    c_cap_a = oaoa - r2
+    c_cap_b = oaoa - 2.0 * baoa + baba - r2  # |o - b|^2 - r^2
+    bard = _dot(d, ba)
+    rdoa = _dot(d, oa)
+    a_q = np.maximum(baba - bard * bard, 1e-300)
+    b_q = baba * rdoa - baoa * bard
+    h = b_q * b_q - a_q * c_cyl
+    hit_cyl = h >= 0.0
+    t = (-b_q - np.sqrt(np.where(hit_cyl, h, 0.0))) / a_q
+    y = baoa + t * bard
+    body = hit_cyl & (y > 0.0) & (y < baba)
+    side_a = y <= 0.0
+    b_cap = np.where(side_a, rdoa, rdoa - bard)
+    c_cap = np.where(side_a, c_cap_a, c_cap_b)
+    h_cap = b_cap * b_cap - c_cap
+    t_cap = -b_cap - np.sqrt(np.maximum(h_cap, 0.0))
+    cap = hit_cyl & ~body & (h_cap > 0.0)
+    t = np.where(body, t, np.where(cap, t_cap, MISS))
+    return np.where(t > 0.0, t, MISS)
+
+
+def ellipsoid_t(
+    d: Float[np.ndarray, "*N P 3"],
+    origin: Float[np.ndarray, "3"],
+    center: Float[np.ndarray, "*N 3"],
+    rotation: Float[np.ndarray, "*N 3 3"],
+    axes: Float[np.ndarray, "*N 3"],
+) -> Float[np.ndarray, "*N P"]:
+    """Distance to the first hit of rays with ellipsoids (inf = miss); leading dims broadcast."""
+    m = np.swapaxes(rotation, -1, -2) / axes[..., :, None]  # diag(1/s) R^T
+    local_o = np.einsum("...ij,...j->...i", m, origin - center)
+    w = np.einsum("...ji,...j->...i", m, local_o)  # M^T M (o - c)
+    c_q = (np.sum(local_o * local_o, axis=-1) - 1.0)[..., None]
+    md = np.einsum("...ij,...pj->...pi", m, d)  # M d
+    a_q = np.sum(md * md, axis=-1)
+    b_q = _dot(d, w)
+    h = b_q * b_q - a_q * c_q
+    t = (-b_q - np.sqrt(np.maximum(h, 0.0))) / a_q
+    return np.where((h > 0.0) & (t > 0.0), t, MISS)
+
+
+def intersect(
+    directions: Float[np.ndarray, "F R 3"],
+    origin: Float[np.ndarray, "3"],
+    scene: Scene,
+    exclude: Bool[np.ndarray, "R S"] | None = None,
+) -> Hits:
+    """First hit of every ray with every primitive of its frame (dense: every ray against every primitive).
+
+    Args:
+        directions: unit ray directions; F is 1 (same rays every frame) or the scene's frame count.
+        origin: the rays' common origin (the camera center), world coordinates.
+        scene: primitives with F frames.
+        exclude: primitives that ray r ignores (a keypoint's own limb in the visibility test).
+
+    Returns:
+        Distances along the rays and the primitive hit (capsules first, then ellipsoids).
+    """
+    caps, ells = scene.capsules, scene.ellipsoids
+    d = directions[:, None]  # (F, 1, R, 3) against primitives (F, S)
+    t = np.concatenate(
+        [
+            capsule_t(d, origin, caps.a, caps.b, np.broadcast_to(caps.radius, caps.a.shape[:-1])),
+            ellipsoid_t(d, origin, ells.center, ells.rotation, np.broadcast_to(ells.axes, ells.center.shape)),
+        ],
+        axis=1,
+    )  # (F, S, R)
+    t = np.swapaxes(t, 1, 2)
+    if exclude is not None:
+        t = np.where(exclude[None], MISS, t)
+    index = np.argmin(t, axis=-1)
+    t_min = np.take_along_axis(t, index[..., None], axis=-1)[..., 0]
+    return Hits(t_min, np.where(np.isfinite(t_min), index, -1))
+
+
+def bounding_spheres(scene: Scene) -> tuple[Float[np.ndarray, "F S 3"], Float[np.ndarray, "F S"]]:
+    """Center and radius of a sphere enclosing each primitive (capsules first, then ellipsoids)."""
+    caps, ells = scene.capsules, scene.ellipsoids
+    cap_c = 0.5 * (caps.a + caps.b)
+    cap_r = 0.5 * np.linalg.norm(caps.b - caps.a, axis=-1) + caps.radius
+    ell_r = np.broadcast_to(ells.axes.max(axis=-1), ells.center.shape[:-1])
+    return np.concatenate([cap_c, ells.center], axis=1), np.concatenate([cap_r, ell_r], axis=1)
+
+
+def surface_normals(
+    directions: Float[np.ndarray, "F R 3"], origin: Float[np.ndarray, "3"], scene: Scene, hits: Hits
+) -> tuple[Float[np.ndarray, "F R 3"], Float[np.ndarray, "F R"]]:
+    """Unit outward normals at the hits and the texture factor there (1 where no texture; misses arbitrary)."""
+    n_frames, n_rays = hits.t.shape
+    n_caps = scene.capsules.radius.shape[0]
+    t = np.where(np.isfinite(hits.t), hits.t, 0.0)
+    points = origin + t[..., None] * np.broadcast_to(directions, (n_frames, n_rays, 3))
+    frame_idx = np.broadcast_to(np.arange(n_frames)[:, None], hits.index.shape)
+    normals = np.zeros((n_frames, n_rays, 3))
+    texture = np.ones((n_frames, n_rays))
+    is_cap = (hits.index >= 0) & (hits.index < n_caps)
+    if is_cap.any():
+        f, c, p = frame_idx[is_cap], hits.index[is_cap], points[is_cap]
+        caps = scene.capsules
+        a, ba = caps.a[f, c], caps.b[f, c] - caps.a[f, c]
+        s = np.clip(np.sum((p - a) * ba, axis=-1) / np.sum(ba * ba, axis=-1), 0.0, 1.0)
+        normals[is_cap] = (p - a - s[:, None] * ba) / caps.radius[c][:, None]
+        texture[is_cap] = 1.0 + caps.stripe_amp[c] * np.cos(2 * np.pi * caps.stripe_freq[c] * s)
+    is_ell = hits.index >= n_caps
+    if is_ell.any():
+        f, e, p = frame_idx[is_ell], hits.index[is_ell] - n_caps, points[is_ell]
+        ells = scene.ellipsoids
+        rot = ells.rotation[f, e]  # (N, 3, 3)
+        local = np.einsum("nji,nj->ni", rot, p - ells.center[f, e]) / ells.axes[e]  # q = M (p - c)
+        grad = np.einsum("nij,nj->ni", rot, local / ells.axes[e])  # R diag(1/s) q = M^T q
+        normals[is_ell] = grad
+        amp, freq = ells.pattern_amp[e], ells.pattern_freq[e]
+        stripes = np.cos(np.pi * freq * local[:, 0])
+        spots = np.sign(np.cos(freq * local[:, 0]) * np.cos(freq * local[:, 1]) * np.cos(freq * local[:, 2]))
+        texture[is_ell] = 1.0 + amp * np.where(ells.pattern_kind[e] == 1, spots, stripes)
+    norm = np.linalg.norm(normals, axis=-1, keepdims=True)
+    return normals / np.where(norm > 0, norm, 1.0), texture

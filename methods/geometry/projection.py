@@ -1,0 +1,153 @@
+"""Projection, distortion and undistortion, written once over the Python array API.
+
+The same functions run on numpy, torch (differentiable, for the 3D loss) and JAX (for the nonlinear
+EKS): the namespace is taken from the input arrays (`array_api_compat`). Model (paper Appendix
+"Nonlinear EKS", identical to OpenCV's `projectPoints`):
+
+    [X, Y, Z] = R(rvec) @ P + t                         world -> camera
+    x, y = X / Z, Y / Z                                 perspective divide
+    r2 = x^2 + y^2,  d_r = 1 + k1 r2 + k2 r2^2 + k3 r2^3
+    x_d = x d_r + 2 p1 x y + p2 (r2 + 2 x^2)
+    y_d = y d_r + p1 (r2 + 2 y^2) + 2 p2 x y
+    [u, v, 1] = K @ [x_d, y_d, 1]
+
+Shapes: points ``(*B, 3)`` project to ``(*B, V, 2)``; the views axis sits just before the coordinates.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import array_api_compat
+import numpy as np
+from jaxtyping import Float
+
+from methods.geometry.camera import RigArrays
+
+__all__ = ["rodrigues", "project_points", "distort_normalized", "undistort_points", "pixels_to_normalized"]
+
+Array = Any
+
+
+def _xp(*arrays: Array):
+    return array_api_compat.array_namespace(*arrays)
+
+
+def rodrigues(rvec: Float[Array, "*views 3"]) -> Float[Array, "*views 3 3"]:
+    """Rotation matrices from Rodrigues vectors, ``R = I + A [r]x + B [r]x^2``.
+
+    ``A = sin(theta) / theta`` and ``B = (1 - cos(theta)) / theta^2`` with ``theta = |r|``; both switch to
+    their Taylor series near zero so values and gradients stay finite at ``r = 0``.
+    """
+    xp = _xp(rvec)
+    theta2 = xp.sum(rvec * rvec, axis=-1)
+    small = theta2 < 1e-12
+    safe2 = xp.where(small, xp.ones_like(theta2), theta2)
+    theta = xp.sqrt(safe2)
+    a = xp.where(small, 1.0 - theta2 / 6.0, xp.sin(theta) / theta)
+    b = xp.where(small, 0.5 - theta2 / 24.0, (1.0 - xp.cos(theta)) / safe2)
+    rx, ry, rz = rvec[..., 0], rvec[..., 1], rvec[..., 2]
+    zero = xp.zeros_like(rx)
+    skew = xp.stack(
+        [
+            xp.stack([zero, -rz, ry], axis=-1),
+            xp.stack([rz, zero, -rx], axis=-1),
+            xp.stack([-ry, rx, zero], axis=-1),
+        ],
+        axis=-2,
+    )
+    skew2 = xp.matmul(skew, skew)
+    eye = xp.eye(3, dtype=rvec.dtype, **_device_kw(rvec))
+    return eye + a[..., None, None] * skew + b[..., None, None] * skew2
+
+
+def _device_kw(array: Array) -> dict:
+    if array_api_compat.is_torch_array(array):
+        return {"device": array.device}
+    return {}
+
+
+def world_to_camera(points3d: Float[Array, "*B 3"], cams: RigArrays) -> Float[Array, "*B views 3"]:
+    """Camera-frame coordinates ``R_v P + t_v`` of every point in every view."""
+    xp = _xp(points3d, cams.rvec)
+    rot = rodrigues(cams.rvec)  # (V, 3, 3)
+    return xp.sum(rot * points3d[..., None, None, :], axis=-1) + cams.tvec
+
+
+def distort_normalized(xy: Float[Array, "*B views 2"], dist: Float[Array, "views 5"]) -> Float[Array, "*B views 2"]:
+    """Apply radial (k1, k2, k3) and tangential (p1, p2) distortion to normalized coordinates."""
+    xp = _xp(xy, dist)
+    x, y = xy[..., 0], xy[..., 1]
+    k1, k2, p1, p2, k3 = (dist[..., i] for i in range(5))
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return xp.stack([xd, yd], axis=-1)
+
+
+def _apply_intrinsics(xy: Array, K: Array) -> Array:
+    xp = _xp(xy, K)
+    u = K[..., 0, 0] * xy[..., 0] + K[..., 0, 1] * xy[..., 1] + K[..., 0, 2]
+    v = K[..., 1, 1] * xy[..., 1] + K[..., 1, 2]
+    return xp.stack([u, v], axis=-1)
+
+
+def project_points(points3d: Float[Array, "*B 3"], cams: RigArrays) -> Float[Array, "*B views 2"]:
+    """Project world points into every view, in distorted pixel coordinates.
+
+    Points behind a camera (Z <= 0) still get the perspective formula's value; callers that care
+    check the depth with `world_to_camera`.
+    """
+    cam = world_to_camera(points3d, cams)
+    xy = cam[..., :2] / cam[..., 2:3]
+    return _apply_intrinsics(distort_normalized(xy, cams.dist), cams.K)
+
+
+def pixels_to_normalized(uv: Float[Array, "*B views 2"], K: Float[Array, "views 3 3"]) -> Float[Array, "*B views 2"]:
+    """Remove the intrinsics: distorted pixels -> distorted normalized coordinates."""
+    xp = _xp(uv, K)
+    yd = (uv[..., 1] - K[..., 1, 2]) / K[..., 1, 1]
+    xd = (uv[..., 0] - K[..., 0, 2] - K[..., 0, 1] * yd) / K[..., 0, 0]
+    return xp.stack([xd, yd], axis=-1)
+
+
+def undistort_points(
+    uv: Float[Array, "*B views 2"],
+    cams: RigArrays,
+    fixed_point_iterations: int = 5,
+    newton_iterations: int = 5,
+) -> Float[Array, "*B views 2"]:
+    """Invert the camera's distortion: pixels -> undistorted normalized coordinates.
+
+    OpenCV's fixed-point iteration ``x <- (x_d - tangential(x)) / d_r(x)`` gives a starting point;
+    Newton steps on ``distort(x) = x_d`` (with the analytic 2x2 Jacobian) then converge to machine
+    precision, also for strong distortion where the fixed point alone is slow. NaN stays NaN.
+    """
+    xp = _xp(uv, cams.K)
+    target = pixels_to_normalized(uv, cams.K)
+    xd, yd = target[..., 0], target[..., 1]
+    k1, k2, p1, p2, k3 = (cams.dist[..., i] for i in range(5))
+    x, y = xd, yd
+    concrete = isinstance(x, np.ndarray)  # numpy: stop once converged (traced JAX / torch autograd: fixed count)
+    for _ in range(fixed_point_iterations):
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dx = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+        dy = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+        x, y = (xd - dx) / radial, (yd - dy) / radial
+    for _ in range(newton_iterations):
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+        fx = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+        fy = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+        jxx = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x
+        jxy = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
+        jyy = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
+        det = jxx * jyy - jxy * jxy
+        step_x, step_y = (jyy * fx - jxy * fy) / det, (jxx * fy - jxy * fx) / det
+        x, y = x - step_x, y - step_y
+        if concrete and not np.nanmax(np.abs(step_x) + np.abs(step_y), initial=0.0) > 1e-15:
+            break
+    return xp.stack([x, y], axis=-1)

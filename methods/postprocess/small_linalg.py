@@ -1,0 +1,79 @@
+"""Unrolled linear algebra for the small (d x d, d <= 2V) matrices of the sequential Kalman steps.
+
+Inside a ``lax.scan`` step, LAPACK calls on 3 x 3 matrices are dominated by call overhead on the
+CPU. Written as explicit scalar arithmetic over the (static) matrix size, the whole step fuses into
+a few XLA loops, which is several times faster. Matrices are ``(..., d, d)`` arrays; the batch
+dimensions (keypoints under ``vmap``) ride along elementwise.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+__all__ = ["cholesky", "tri_inv_lower", "solve_lower", "solve_upper_t", "logdet_chol"]
+
+
+def _entries(a: Array) -> list[list[Array]]:
+    d = a.shape[-1]
+    return [[a[..., i, j] for j in range(d)] for i in range(d)]
+
+
+def _stack(rows: list[list[Array]]) -> Array:
+    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def cholesky(a: Float[Array, "... d d"]) -> Float[Array, "... d d"]:
+    """Lower Cholesky factor ``L L^T = a`` of a symmetric positive definite matrix."""
+    d = a.shape[-1]
+    A = _entries(a)
+    zero = jnp.zeros_like(A[0][0])
+    L = [[zero] * d for _ in range(d)]
+    for j in range(d):
+        diag = A[j][j] - sum((L[j][k] * L[j][k] for k in range(j)), zero)
+        L[j][j] = jnp.sqrt(diag)
+        inv = 1.0 / L[j][j]
+        for i in range(j + 1, d):
+            L[i][j] = (A[i][j] - sum((L[i][k] * L[j][k] for k in range(j)), zero)) * inv
+    return _stack(L)
+
+
+def tri_inv_lower(chol: Float[Array, "... d d"]) -> Float[Array, "... d d"]:
+    """Inverse of a lower-triangular matrix (lower-triangular), by forward substitution."""
+    d = chol.shape[-1]
+    L = _entries(chol)
+    zero = jnp.zeros_like(L[0][0])
+    X = [[zero] * d for _ in range(d)]
+    for i in range(d):
+        inv = 1.0 / L[i][i]
+        X[i][i] = inv
+        for j in range(i):
+            X[i][j] = -sum((L[i][k] * X[k][j] for k in range(j, i)), zero) * inv
+    return _stack(X)
+
+
+def solve_lower(chol: Float[Array, "... d d"], b: Float[Array, "... d"]) -> Float[Array, "... d"]:
+    """``L^{-1} b`` for lower-triangular ``L``."""
+    d = chol.shape[-1]
+    L = _entries(chol)
+    zero = jnp.zeros_like(L[0][0])
+    x: list[Array] = []
+    for i in range(d):
+        x.append((b[..., i] - sum((L[i][k] * x[k] for k in range(i)), zero)) / L[i][i])
+    return jnp.stack(x, axis=-1)
+
+
+def solve_upper_t(chol: Float[Array, "... d d"], b: Float[Array, "... d"]) -> Float[Array, "... d"]:
+    """``L^{-T} b`` for lower-triangular ``L``."""
+    d = chol.shape[-1]
+    L = _entries(chol)
+    zero = jnp.zeros_like(L[0][0])
+    x: list[Array] = [zero] * d
+    for i in reversed(range(d)):
+        x[i] = (b[..., i] - sum((L[k][i] * x[k] for k in range(i + 1, d)), zero)) / L[i][i]
+    return jnp.stack(x, axis=-1)
+
+
+def logdet_chol(chol: Float[Array, "... d d"]) -> Float[Array, "..."]:
+    """``log det(L L^T)`` from the Cholesky factor."""
+    return 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)), axis=-1)
