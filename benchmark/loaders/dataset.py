@@ -292,6 +292,11 @@ def load_dataset(cfg: Any) -> MultiViewDataset:
                 root, f"synthetic dataset not generated yet; run `bench data make dataset={name}`",
                 DatasetFileNotFoundError,
             )
+        if (root / "README.md").is_file() and not any(root.glob("CollectedData_*.csv")):
+            raise file_error(
+                root, f"has no labeled data yet; {root / 'README.md'} says where the {name} data is published "
+                "and how to lay it out", DatasetFileNotFoundError,
+            )
         from benchmark.loaders.lightning_pose import load_lightning_pose
 
         return load_lightning_pose(

@@ -29,17 +29,17 @@ from jaxtyping import Float
 
 from benchmark.loaders.errors import DatasetError, DatasetFileNotFoundError, file_error
 from benchmark.loaders.fsutil import atomic_save_npz, atomic_write_text
-from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
+from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
 
 __all__ = [
     "labels_csv", "bboxes_csv", "ground_truth_npz", "image_path", "video_path",
     "discover_views", "frame_key", "session_of", "check_tables_agree",
     "read_bboxes", "write_bboxes", "read_ground_truth", "discover_videos", "image_hw",
-    "write_labels",
+    "write_labels", "require_file",
 ]
 
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv")
-_SEP = "_-."
+_SEP = r"_.\-"  # separators around a view name (inside a regex character class)
 
 
 def labels_csv(root: Path, view: str, new: bool = False) -> Path:
@@ -271,7 +271,8 @@ def write_labels(
     """Write the label files of a Lightning Pose multiview layout under ``root``.
 
     Everything is checked first (the same rules the reader applies), then each file is written
-    atomically, so a failed call writes nothing. Images, videos and calibration are written by
+    atomically: a call that fails a check writes nothing, and no file is ever half-written
+    (whole-folder atomicity is the caller's: write into a temporary folder, then move it). Images, videos and calibration are written by
     the caller (``cv2.imwrite``, ``methods.geometry.write_calibration``).
 
     Args:

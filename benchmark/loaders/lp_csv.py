@@ -204,7 +204,7 @@ def _to_float(path: Path, cells: np.ndarray, rows0: int, cols: np.ndarray, heade
                 j = cols[c]
                 raise file_error(
                     path,
-                    f"non-numeric value {text!r} in row {rows0 + r + 1} (keypoint {header[1][j]!r}, "
+                    f"non-numeric value {str(text)!r} in row {rows0 + r + 1} (keypoint {header[1][j]!r}, "
                     f"column {header[2][j]!r})",
                     LabelCSVError,
                 ) from None
@@ -258,7 +258,7 @@ def read_lp_csv(path: str | Path) -> LabelTable:
                 r, c = np.argwhere(bad)[0]
                 raise file_error(
                     path,
-                    f"visible value {cells[r, cols[c]]!r} in row {r + 4} (keypoint {keypoints[c]!r}) "
+                    f"visible value {str(cells[r, cols[c]])!r} in row {r + 4} (keypoint {keypoints[c]!r}) "
                     "is not one of True/False/1/0/empty",
                     LabelCSVError,
                 )

@@ -61,6 +61,30 @@ def rodrigues(rvec: Float[Array, "*views 3"]) -> Float[Array, "*views 3 3"]:
     return eye + a[..., None, None] * skew + b[..., None, None] * skew2
 
 
+def iterate(body, state: tuple, steps: int, converged=None) -> tuple:
+    """Apply ``state = body(state)`` `steps` times.
+
+    JAX arrays run as `lax.fori_loop` (static trip count, so reverse-mode differentiable): unrolled,
+    XLA's CPU fusion recomputes each step's inputs inside the next and the cost grows exponentially
+    with the step count (10 undistortion steps on 180k points took 5 s). Concrete numpy arrays stop
+    early once ``converged(old, new)`` holds; torch runs the plain loop (autograd records every step).
+    """
+    if steps <= 0:
+        return state
+    if array_api_compat.is_jax_array(state[0]):
+        import jax
+
+        return jax.lax.fori_loop(0, steps, lambda _, s: body(s), state)
+    concrete = isinstance(state[0], np.ndarray)
+    for _ in range(steps):
+        new = body(state)
+        done = concrete and converged is not None and converged(state, new)
+        state = new
+        if done:
+            break
+    return state
+
+
 def _device_kw(array: Array) -> dict:
     if array_api_compat.is_torch_array(array):
         return {"device": array.device}
@@ -128,15 +152,17 @@ def undistort_points(
     target = pixels_to_normalized(uv, cams.K)
     xd, yd = target[..., 0], target[..., 1]
     k1, k2, p1, p2, k3 = (cams.dist[..., i] for i in range(5))
-    x, y = xd, yd
-    concrete = isinstance(x, np.ndarray)  # numpy: stop once converged (traced JAX / torch autograd: fixed count)
-    for _ in range(fixed_point_iterations):
+
+    def fixed_point(state):
+        x, y = state
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
         dx = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
         dy = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-        x, y = (xd - dx) / radial, (yd - dy) / radial
-    for _ in range(newton_iterations):
+        return (xd - dx) / radial, (yd - dy) / radial
+
+    def newton(state):
+        x, y = state
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
         dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
@@ -146,8 +172,11 @@ def undistort_points(
         jxy = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
         jyy = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
         det = jxx * jyy - jxy * jxy
-        step_x, step_y = (jyy * fx - jxy * fy) / det, (jxx * fy - jxy * fx) / det
-        x, y = x - step_x, y - step_y
-        if concrete and not np.nanmax(np.abs(step_x) + np.abs(step_y), initial=0.0) > 1e-15:
-            break
+        return x - (jyy * fx - jxy * fy) / det, y - (jxx * fy - jxy * fx) / det
+
+    def converged(old, new):
+        return not np.nanmax(np.abs(new[0] - old[0]) + np.abs(new[1] - old[1]), initial=0.0) > 1e-15
+
+    x, y = iterate(fixed_point, (xd, yd), fixed_point_iterations)
+    x, y = iterate(newton, (x, y), newton_iterations, converged)
     return xp.stack([x, y], axis=-1)

@@ -17,7 +17,7 @@ import numpy as np
 from jaxtyping import Float
 
 from methods.geometry.camera import RigArrays
-from methods.geometry.projection import project_points, rodrigues, undistort_points
+from methods.geometry.projection import iterate, project_points, rodrigues, undistort_points
 
 __all__ = ["triangulate_dlt", "triangulate_pairwise", "reprojection_error", "nanmedian"]
 
@@ -166,20 +166,20 @@ def triangulate_pairwise(
     n0, n1, n2, last = m[6], m[7], m[8], m[9]
     start = tuple(-c for c in _symmetric_apply(inverse, n0, n1, n2))
     schur = last + n0 * start[0] + n1 * start[1] + n2 * start[2]
-    point = start
-    for _ in range(refine_steps):
+
+    def refine(point):
         step = _symmetric_apply(inverse, *point)
         denominator = 1.0 - (n0 * step[0] + n1 * step[1] + n2 * step[2])
         exact = denominator == 0  # noiseless to the last bit: X0 is already the DLT point
         scale = xp.where(exact, xp.zeros_like(schur), schur / xp.where(exact, xp.ones_like(schur), denominator))
-        new = tuple(s0 + scale * d for s0, d in zip(start, step))
-        if isinstance(start[0], np.ndarray):  # concrete numpy: stop once converged (traced code: fixed count)
-            change = max(np.nanmax(np.abs(a - b), initial=0.0) for a, b in zip(new, point))
-            point = new
-            if not change > 1e-13 * max(np.nanmax(np.abs(c), initial=1.0) for c in start):
-                break
-        else:
-            point = new
+        return tuple(s0 + scale * d for s0, d in zip(start, step))
+
+    size = max(float(np.nanmax(np.abs(np.asarray(c)), initial=1.0)) for c in start) if isinstance(n0, np.ndarray) else 1
+
+    def converged(old, new):
+        return not max(np.nanmax(np.abs(a - b), initial=0.0) for a, b in zip(new, old)) > 1e-13 * size
+
+    point = iterate(refine, start, refine_steps, converged)
     points = xp.stack(point, axis=-1)  # (*B, P, 3)
     pair_valid = xp.take(valid, first, axis=-1) & xp.take(valid, second, axis=-1)
     points = xp.where(pair_valid[..., None], points, xp.full_like(points, float("nan")))

@@ -36,6 +36,7 @@ from methods.postprocess.types import FilterPosterior, LGSSMParams, Observations
 __all__ = ["kalman_filter", "kalman_nll", "kalman_smoother", "rts_smoother", "observation_terms"]
 
 LOG_2PI = 1.8378770664093453
+UNROLL = 1
 
 
 class ObsTerms(NamedTuple):
@@ -110,7 +111,7 @@ def _filter_scan(params: LGSSMParams, obs: Observations, s: Array, keep: bool):
         return (nll + nll_t, next_mean, next_cov), out
 
     init = (jnp.zeros((), params.m0.dtype), params.m0, params.P0)
-    (nll, _, _), outs = lax.scan(step, init, tuple(terms))
+    (nll, _, _), outs = lax.scan(step, init, tuple(terms), unroll=UNROLL)
     return nll, outs
 
 

@@ -37,11 +37,13 @@ from methods.postprocess.types import EnsembleStats, LGSSMParams, Observations, 
 
 __all__ = [
     "fit_linear_model",
-    "linear_eks",
+    "eks_linear",
     "stack_views",
     "unstack_views",
     "padded_length",
-    "fit_and_smooth",
+    "fit_smoothing_params",
+    "smooth_keypoints",
+    "observations",
     "predictive_fill",
 ]
 
@@ -143,40 +145,55 @@ def predictive_fill(var: Float[np.ndarray, "keypoints time obs"]) -> Float[np.nd
     return np.where(finite, var, worst)
 
 
-@partial(jax.jit, static_argnames=("config", "fit"))
-def fit_and_smooth(
-    params: LGSSMParams,
-    obs: Observations,
-    log_s: Float[Array, " keypoints"],
-    config: AdamConfig = AdamConfig(),
-    fit: bool = True,
+@partial(jax.jit, static_argnames=("config",))
+def fit_smoothing_params(
+    params: LGSSMParams, obs: Observations, log_s0: Float[Array, " keypoints"], config: AdamConfig = AdamConfig()
 ):
-    """Choose s per keypoint (``fit``) or use ``exp(log_s)``, then smooth; vmapped over keypoints.
+    """Adam on log s per keypoint (vmapped); returns ``(log_s (K,), n_iter (K,))``.
 
     Args:
         params: `LGSSMParams` stacked over keypoints (leading axis K).
         obs: `Observations` ``(K, T, 2V)``.
-        log_s: ``(K,)`` starting (``fit``) or fixed log s.
+        log_s0: ``(K,)`` starting points.
         config: `AdamConfig`.
-        fit: optimize s with Adam when True.
-
-    Returns:
-        ``(log_s, nll, n_iter, means (K,T,2V), pred_var_latent (K,T,2V), latent (K,T,d), latent_var (K,T,d))``.
     """
 
     def one(p, o, ls):
-        if fit:
-            res = fit_log_s(lambda v: kalman_nll(p, o, jnp.exp(v)), ls, config)
-            ls, n_iter = res.log_s, res.n_iter
-        else:
-            n_iter = jnp.zeros((), jnp.int32)
+        res = fit_log_s(lambda v: kalman_nll(p, o, jnp.exp(v)), ls, config)
+        return res.log_s, res.n_iter
+
+    return jax.vmap(one)(params, obs, log_s0)
+
+
+@jax.jit
+def smooth_keypoints(params: LGSSMParams, obs: Observations, log_s: Float[Array, " keypoints"]):
+    """RTS-smooth every keypoint at ``s = exp(log_s)`` (vmapped).
+
+    Returns:
+        ``(nll (K,), means (K,T,2V), latent part of the predictive variance (K,T,2V),
+        latent means (K,T,d), latent variances (K,T,d))``.
+    """
+
+    def one(p, o, ls):
         post = kalman_smoother(p, o, jnp.exp(ls))
         mean = post.smoothed_means @ p.W.T + p.mu
         var = jnp.einsum("ni,tij,nj->tn", p.W, post.smoothed_covs, p.W)
         latent_var = jnp.diagonal(post.smoothed_covs, axis1=-2, axis2=-1)
-        return ls, post.nll, n_iter, mean, var, post.smoothed_means, latent_var
+        return post.nll, mean, var, post.smoothed_means, latent_var
 
     return jax.vmap(one)(params, obs, log_s)
+
+
+def observations(x: np.ndarray, r: np.ndarray, n_frames: int) -> Observations:
+    """`Observations` ``(K, n_frames, 2V)`` from stacked medians/variances, padded with unobserved frames."""
+    T = x.shape[1]
+    pad = ((0, 0), (0, n_frames - T), (0, 0))
+    mask = np.isfinite(x) & np.isfinite(r)
+    return Observations(
+        y=jnp.asarray(np.pad(np.where(mask, x, 0.0), pad)),
+        r=jnp.asarray(np.pad(np.where(mask, r, 1.0), pad, constant_values=1.0)),
+        mask=jnp.asarray(np.pad(mask, pad)),
+    )
 
 
 def _stack_params(per_kp: list[LGSSMParams]) -> LGSSMParams:
@@ -192,7 +209,7 @@ def _smooth_param_array(smooth_param, n_keypoints: int) -> np.ndarray | None:
     return s
 
 
-def linear_eks(
+def eks_linear(
     preds: Float[np.ndarray, "members time views keypoints 2"],
     likelihood: Float[np.ndarray, "members time views keypoints"] | None = None,
     *,
@@ -203,6 +220,7 @@ def linear_eks(
     max_doublings: int = 20,
     pca_quantile: float = 0.5,
     adam: AdamConfig = AdamConfig(),
+    s_fit_frames: int | None = 10000,
     stats: EnsembleStats | None = None,
 ) -> PostprocessResult:
     """Run the linear mvEKS on an ensemble.
@@ -217,6 +235,7 @@ def linear_eks(
         max_doublings: cap on doublings per entry.
         pca_quantile: see `fit_linear_model`.
         adam: `AdamConfig` of the automatic smoothing.
+        s_fit_frames: s is fitted on the first this-many frames (None: all); smoothing uses all.
         stats: precomputed `ensemble_stats` (else computed from ``preds``).
 
     Returns:
@@ -242,18 +261,16 @@ def linear_eks(
         used_var, n_doublings = infl.var, infl.n_doublings
     r = stack_views(used_var)
 
-    T_pad = padded_length(T)
-    pad = ((0, 0), (0, T_pad - T), (0, 0))
-    mask = np.isfinite(x) & np.isfinite(r)
-    obs = Observations(
-        y=jnp.asarray(np.pad(np.where(mask, x, 0.0), pad)),
-        r=jnp.asarray(np.pad(np.where(mask, r, 1.0), pad, constant_values=1.0)),
-        mask=jnp.asarray(np.pad(mask, pad)),
-    )
     fixed = _smooth_param_array(smooth_param, K)
-    log_s = jnp.asarray(np.log(fixed if fixed is not None else s0))
-    out = fit_and_smooth(params, obs, log_s, config=adam, fit=fixed is None)
-    log_s, nll, _, mean, lat_var, latent, latent_var = (np.asarray(o) for o in out)
+    if fixed is None:
+        n_fit = T if s_fit_frames is None else min(T, int(s_fit_frames))
+        obs_fit = observations(x[:, :n_fit], r[:, :n_fit], padded_length(n_fit))
+        log_s, _ = fit_smoothing_params(params, obs_fit, jnp.asarray(np.log(s0)), config=adam)
+    else:
+        log_s = jnp.asarray(np.log(fixed))
+    out = smooth_keypoints(params, observations(x, r, padded_length(T)), log_s)
+    nll, mean, lat_var, latent, latent_var = (np.asarray(o) for o in out)
+    log_s = np.asarray(log_s)
     mean, lat_var = mean[:, :T], lat_var[:, :T]
     pred_var = lat_var + predictive_fill(r)
     observed = np.all(np.isfinite(stats.median), axis=-1)  # (T,V,K)

@@ -1,0 +1,172 @@
+"""Fly-Anipose-like preset: a head-fixed fly walking on an air-supported ball, six cameras around it.
+
+Units are millimetres; body frame x forward, y left, z up, thorax at the origin (the fly is glued, so
+the body stays put while the legs move and the ball turns under them). 30 keypoints: five joints
+(A body-coxa, B coxa-femur, C femur-tibia, D tibia-tarsus, E tarsus tip) on each of six legs
+(L/R, 1 front, 2 middle, 3 hind). Left and right legs share shape and color.
+
+Behaviour, all smooth: walking bouts with a tripod gait (L1, R2, L3 against R1, L2, R3) whose step
+frequency drifts between 6 and 12 Hz, front-leg grooming bouts with fast rubbing, occasional fast leg
+flicks (raised-cosine bumps of ~40 ms), small head and abdomen movements. The ball's textured surface
+rotates with the stance legs; it and the body are what hide the legs from the cameras.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmark.synthetic.motion import activity_gate, fast_events, gait_phase, smooth_noise
+from benchmark.synthetic.presets import SynthConfig
+from benchmark.synthetic.primitives import Scene
+from benchmark.synthetic.render import Backdrop
+from benchmark.synthetic.rigs import distortion_vector, make_camera, ring_positions
+from benchmark.synthetic.skeleton import SceneBuilder, rot_x, rot_y, rot_z, surface_point, two_link_ik, unit
+
+VERSION = 1
+LEGS = ("L1", "L2", "L3", "R1", "R2", "R3")
+KEYPOINTS = [f"{leg}{joint}" for leg in LEGS for joint in "ABCDE"]
+VIEWS = ["Cam-A", "Cam-B", "Cam-C", "Cam-D", "Cam-E", "Cam-F"]
+LIGHTING = {"ambient": 0.35, "diffuse": 0.75, "gain_drift": 0.12}
+
+THORAX = (np.array([0.25, 0.0, 0.05]), (0.6, 0.45, 0.45))
+HEAD = (np.array([0.95, 0.0, 0.12]), (0.3, 0.42, 0.38))
+ABDOMEN = (np.array([-0.8, 0.0, -0.1]), (0.75, 0.42, 0.38))
+BALL_RADIUS = 4.0
+BALL_CENTER = np.array([0.05, 0.0, -0.62 - BALL_RADIUS])
+# per leg number: coxa root direction on the thorax (local, y for the left side), foot rest (x, y)
+COXA_DIR = {1: (0.55, 0.35, -0.75), 2: (0.05, 0.45, -0.85), 3: (-0.4, 0.4, -0.8)}
+FOOT_REST = {1: (1.35, 0.75), 2: (0.25, 1.25), 3: (-0.95, 1.0)}
+SEGMENTS = {1: (0.4, 0.7, 0.65, 0.55), 2: (0.3, 0.75, 0.7, 0.55), 3: (0.3, 0.8, 0.75, 0.6)}
+RADII = (0.085, 0.075, 0.06, 0.045)
+JOINT_RADII = (0.09, 0.08, 0.07, 0.06, 0.05)
+LEG_COLOR = (0.55, 0.42, 0.3)
+BODY_COLOR = (0.42, 0.36, 0.3)
+
+RIG_DEFAULTS = {
+    "distance": 12.0,
+    "extent": 4.6,
+    "target": [0.2, 0.0, -0.35],
+    "elevation_deg": [28.0, 6.0, -4.0],
+    "azimuth_offset_deg": -150.0,
+    "jitter_deg": 10.0,
+    "roll_deg": 5.0,
+}
+MOTION_DEFAULTS = {"freq_hz": [6.0, 12.0], "stride": 0.7, "lift": 0.35, "flick_rate_hz": 0.4, "flick_amp": 0.35}
+
+
+def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
+    """Cameras on a ring around the fly at alternating elevations, with mild per-camera distortion."""
+    p = {**RIG_DEFAULTS, **cfg.rig}
+    n = cfg.n_views
+    azimuth = p["azimuth_offset_deg"] + 360.0 * np.arange(n) / n + rng.uniform(-1, 1, n) * p["jitter_deg"]
+    elevation = np.resize(np.asarray(p["elevation_deg"], dtype=float), n) + rng.uniform(-1, 1, n) * p["jitter_deg"] / 2
+    target = np.asarray(p["target"], dtype=float)
+    positions = ring_positions(target, p["distance"], azimuth, elevation)
+    base = distortion_vector(cfg.distortion)
+    jitter = float(cfg.distortion.get("jitter", 0.2))
+    cameras = []
+    for name, pos in zip(cfg.views, positions):
+        dist = base * (1 + jitter * rng.standard_normal(5))
+        aim = target + rng.normal(0, 0.1, 3)
+        roll = np.deg2rad(p["roll_deg"]) * rng.uniform(-1, 1)
+        cameras.append(make_camera(name, pos, aim, (0, 0, 1), cfg.frame_size[::-1], p["extent"], dist, roll))
+    return cameras
+
+
+def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
+    """A dim enclosure around the rig."""
+    brightness = float(cfg.background.get("brightness", 0.25))
+    contrast = float(cfg.background.get("contrast", 0.25))
+    return Backdrop(
+        lo=np.array([-40.0, -40.0, -30.0]),
+        hi=np.array([40.0, 40.0, 40.0]),
+        base=brightness * np.array([0.95, 1.0, 1.05]),
+        wave_k=rng.normal(0, 0.35, (6, 3)),
+        wave_phase=rng.uniform(0, 2 * np.pi, 6),
+        wave_amp=contrast * rng.dirichlet(np.ones(6)),
+        tile_amp=0.06,
+        tile_size=7.0,
+    )
+
+
+def _ball_z(xy: np.ndarray, foot_radius: float) -> np.ndarray:
+    dx, dy = xy[..., 0] - BALL_CENTER[0], xy[..., 1] - BALL_CENTER[1]
+    return BALL_CENTER[2] + np.sqrt(np.maximum(BALL_RADIUS**2 - dx**2 - dy**2, 0.0)) + foot_radius
+
+
+def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Scene:
+    """Primitives and keypoints of one session of ``n_frames`` frames."""
+    m = {**MOTION_DEFAULTS, **cfg.motion}
+    fps, T = cfg.fps, n_frames
+    walk = activity_gate(rng, T, mean_bout=1.0 * fps, p_active=0.65, ramp=0.08 * fps)
+    groom = activity_gate(rng, T, mean_bout=0.8 * fps, p_active=0.35, ramp=0.06 * fps) * (1 - walk)
+    speed = walk * (0.6 + 0.4 / (1 + np.exp(-smooth_noise(rng, T, 1, 0.4 * fps)[:, 0])))
+    phase = gait_phase(rng, T, fps, tuple(m["freq_hz"]), speed=np.maximum(speed, 0.05))
+    turn = 0.25 * smooth_noise(rng, T, 1, 0.5 * fps)[:, 0]
+    rub = 2 * np.pi * np.cumsum(np.full(T, 7.0)) / fps + rng.uniform(0, 2 * np.pi)
+
+    b = SceneBuilder(T)
+    eye3 = np.broadcast_to(np.eye(3), (T, 3, 3))
+    thorax = b.ellipsoid(THORAX[0], eye3, THORAX[1], BODY_COLOR)
+    head_rot = rot_z(0.08 * smooth_noise(rng, T, 1, 0.3 * fps)[:, 0]) @ rot_y(0.06 * smooth_noise(rng, T, 1, 0.3 * fps)[:, 0])
+    neck = np.array([0.75, 0.0, 0.1])
+    head_c = neck + np.einsum("tij,j->ti", head_rot, HEAD[0] - neck)
+    b.ellipsoid(head_c, head_rot, HEAD[1], (0.5, 0.33, 0.28))
+    for side in (1.0, -1.0):
+        eye_c = neck + np.einsum("tij,j->ti", head_rot, np.array([1.0, 0.3 * side, 0.18]) - neck)
+        b.ellipsoid(eye_c, head_rot, (0.2, 0.14, 0.25), (0.62, 0.2, 0.15), kind=1, amp=0.15, freq=25.0)
+    abd_pitch = 0.25 + 0.08 * smooth_noise(rng, T, 1, 0.6 * fps)[:, 0]
+    abd_rot = rot_y(abd_pitch)
+    hinge = np.array([-0.2, 0.0, 0.0])
+    abd_c = hinge + np.einsum("tij,j->ti", abd_rot, ABDOMEN[0] - hinge)
+    b.ellipsoid(abd_c, abd_rot, ABDOMEN[1], BODY_COLOR, kind=0, amp=0.3, freq=3.0)
+    for side in (1.0, -1.0):
+        wing_rot = abd_rot @ rot_z(-0.3 * side) @ rot_x(0.12 * side)
+        wing_c = hinge + np.einsum("tij,j->ti", abd_rot, np.array([-0.55, 0.22 * side, 0.36]) - hinge)
+        b.ellipsoid(wing_c, wing_rot, (0.85, 0.32, 0.03), (0.72, 0.72, 0.78), kind=0, amp=0.1, freq=4.0)
+    ball_angle = -np.cumsum(m["stride"] * speed * 2 * (m["freq_hz"][0] + m["freq_hz"][1]) / 2 / fps) / BALL_RADIUS
+    ball_rot = rot_y(ball_angle) @ rot_z(np.cumsum(turn) / fps)
+    b.ellipsoid(BALL_CENTER, ball_rot, (BALL_RADIUS,) * 3, (0.66, 0.6, 0.48), kind=1, amp=0.22, freq=6.0)
+
+    flick_rate = m["flick_rate_hz"] / fps
+    for leg in LEGS:
+        side = 1.0 if leg[0] == "L" else -1.0
+        num = int(leg[1])
+        group = 0.0 if leg in ("L1", "R2", "L3") else np.pi
+        cx, cy, cz = COXA_DIR[num]
+        root = surface_point(np.broadcast_to(THORAX[0], (T, 3)), eye3, THORAX[1], (cx, cy * side, cz))
+        phi = phase + group
+        rest = np.array([FOOT_REST[num][0], FOOT_REST[num][1] * side])
+        stride = m["stride"] * speed
+        foot_xy = np.stack([rest[0] + 0.5 * stride * np.cos(phi), rest[1] + 0.15 * turn * np.cos(phi) * side], axis=-1)
+        foot_xy += 0.08 * smooth_noise(rng, T, 2, 0.3 * fps)
+        lift = m["lift"] * speed * np.maximum(0.0, -np.sin(phi)) ** 2
+        foot = np.concatenate([foot_xy, (_ball_z(foot_xy, RADII[3]) + lift)[:, None]], axis=-1)
+        if num == 1:
+            groom_pos = np.stack(
+                [
+                    1.45 + 0.1 * np.sin(rub),
+                    0.12 * side + 0.1 * np.sin(rub + 1.0) * side,
+                    0.05 + 0.12 * np.cos(rub),
+                ],
+                axis=-1,
+            )
+            foot = (1 - groom[:, None]) * foot + groom[:, None] * groom_pos
+        foot = foot + m["flick_amp"] * fast_events(rng, T, flick_rate, 0.04 * fps, 3)
+        l_cox, l_fem, l_tib, l_tar = SEGMENTS[num]
+        horiz = foot - root
+        horiz[:, 2] = 0.0
+        coxa = root + l_cox * unit(0.6 * unit(horiz) + np.array([0.0, 0.0, -0.8]))
+        back = coxa - foot
+        back[:, 2] = 0.0
+        tarsus_top = foot + l_tar * unit(0.75 * unit(back) + np.array([0.0, 0.0, 0.65]))
+        knee = two_link_ik(coxa, tarsus_top, l_fem, l_tib, np.broadcast_to([0.0, 0.5 * side, 1.0], (T, 3)))
+        tarsus_top = knee + l_tib * unit(tarsus_top - knee)  # where the tibia really ends when out of reach
+        foot = tarsus_top + l_tar * unit(foot - tarsus_top)
+        joints = [root, coxa, knee, tarsus_top, foot]
+        segs = b.chain(joints, RADII, LEG_COLOR, stripe_amp=0.08, stripe_freq=2.0)
+        owners = [segs[:1], segs[:2], segs[1:3], segs[2:4], segs[3:]]
+        for letter, pos, radius, own in zip("ABCDE", joints, JOINT_RADII, owners):
+            b.keypoint(f"{leg}{letter}", pos, radius, own)
+    del thorax
+    return b.build(cfg.keypoints)

@@ -1,0 +1,197 @@
+"""Synthetic dataset configs: parsing, validation, and the registry of versioned animal presets.
+
+A dataset config (``benchmark/conf/dataset/synth-*.yaml``) names a preset and its version under
+``synthetic:``; everything else (image size, counts of cameras, keypoints, frames and videos, distortion,
+noise, lighting) is a config value, so a new variant is a new yaml file. A preset's version changes when
+its code would produce different data for the same config and seed (STYLE 9): old versions stay
+registered or fail loudly, never silently change.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import zlib
+from collections.abc import Mapping
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SynthConfig", "PRESETS", "preset_module", "parse_config", "rng_for"]
+
+# (preset, version) -> module in benchmark.synthetic.animals; imported lazily.
+PRESETS: dict[tuple[str, int], str] = {
+    ("mouse", 1): "benchmark.synthetic.animals.mouse",
+    ("fly", 1): "benchmark.synthetic.animals.fly",
+    ("chickadee", 1): "benchmark.synthetic.animals.chickadee",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthConfig:
+    """Everything the renderer reads from a dataset config (see the synth-*.yaml files for meanings)."""
+
+    name: str
+    version: int
+    preset: str
+    preset_version: int
+    views: tuple[str, ...]
+    keypoints: tuple[str, ...] | None
+    fps: float
+    image_size: tuple[int, int]  # (H, W) of labeled images (the crops for a cropped preset)
+    frame_size: tuple[int, int]  # (H, W) of full camera frames (videos); = image_size unless cropped
+    calibrated: bool
+    cropped: bool
+    n_labeled_sessions: int
+    n_test_sessions: int
+    n_labeled: int
+    n_test: int
+    session_frames: int
+    n_videos: int
+    video_frames: int
+    supersample: int
+    distortion: dict
+    noise_std: float
+    lighting: dict
+    background: dict
+    crop: dict
+    rig: dict
+    motion: dict
+
+    @property
+    def n_views(self) -> int:
+        return len(self.views)
+
+
+def _plain(value: Any) -> Any:
+    try:
+        from omegaconf import DictConfig, ListConfig, OmegaConf
+
+        if isinstance(value, (DictConfig, ListConfig)):
+            return OmegaConf.to_container(value, resolve=True)
+    except ImportError:  # pragma: no cover - omegaconf is a dependency
+        pass
+    return value
+
+
+def _get(cfg: Any, key: str, default: Any = KeyError) -> Any:
+    if isinstance(cfg, Mapping):
+        if key in cfg:
+            return _plain(cfg[key])
+    elif hasattr(cfg, key):
+        return _plain(getattr(cfg, key))
+    if default is KeyError:
+        raise ValueError(f"synthetic dataset config lacks the key {key!r}")
+    return default
+
+
+def _positive_int(section: Mapping, key: str, default: int, name: str, minimum: int = 1) -> int:
+    value = section.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"dataset {name!r}: synthetic.{key} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _size(value: Any, key: str, name: str) -> tuple[int, int]:
+    if value is None or len(value) != 2 or any(int(v) < 8 for v in value):
+        raise ValueError(f"dataset {name!r}: {key} must be [height, width] with both >= 8, got {value!r}")
+    return int(value[0]), int(value[1])
+
+
+def parse_config(cfg: Any) -> SynthConfig:
+    """Read and check a synthetic dataset config (a mapping, DictConfig or object with attributes).
+
+    Raises:
+        ValueError: naming the dataset and the bad key (unknown preset or version, view count that does not
+            match ``n_cameras``, sizes, counts).
+    """
+    name = str(_get(cfg, "name"))
+    synth = _get(cfg, "synthetic", None)
+    if not isinstance(synth, Mapping):
+        raise ValueError(f"dataset {name!r}: no 'synthetic:' section, so it is not a synthetic dataset config")
+    preset = str(synth.get("preset", ""))
+    preset_version = _positive_int(synth, "preset_version", 1, name)
+    if (preset, preset_version) not in PRESETS:
+        known = sorted(f"{p} v{v}" for p, v in PRESETS)
+        raise ValueError(f"dataset {name!r}: unknown synthetic preset {preset!r} version {preset_version}; known: {known}")
+    views = tuple(str(v) for v in (_get(cfg, "views") or ()))
+    n_cameras = _positive_int(synth, "n_cameras", len(views), name)
+    if len(views) != n_cameras or len(set(views)) != len(views):
+        raise ValueError(
+            f"dataset {name!r}: views {list(views)} must be {n_cameras} distinct names (synthetic.n_cameras)"
+        )
+    keypoints = _get(cfg, "keypoints", None)
+    image_size = _size(_get(cfg, "image_size"), "image_size", name)
+    cropped = bool(synth.get("crop"))
+    frame_size = _size(synth["frame_size"], "synthetic.frame_size", name) if cropped else image_size
+    noise = float(synth.get("noise_std", 0.02))
+    if not 0.0 <= noise < 0.5:
+        raise ValueError(f"dataset {name!r}: synthetic.noise_std must be in [0, 0.5), got {noise}")
+    fps = float(_get(cfg, "fps"))
+    if fps <= 0:
+        raise ValueError(f"dataset {name!r}: fps must be positive, got {fps}")
+    parsed = SynthConfig(
+        name=name,
+        version=int(_get(cfg, "version", 1)),
+        preset=preset,
+        preset_version=preset_version,
+        views=views,
+        keypoints=None if keypoints is None else tuple(str(k) for k in keypoints),
+        fps=fps,
+        image_size=image_size,
+        frame_size=frame_size,
+        calibrated=bool(_get(cfg, "calibrated", True)),
+        cropped=cropped,
+        n_labeled_sessions=_positive_int(synth, "n_labeled_sessions", 4, name),
+        n_test_sessions=_positive_int(synth, "n_test_sessions", 1, name),
+        n_labeled=_positive_int(synth, "n_labeled", 100, name),
+        n_test=_positive_int(synth, "n_test", 20, name, minimum=0),
+        session_frames=_positive_int(synth, "session_frames", 1000, name, minimum=2),
+        n_videos=_positive_int(synth, "n_videos", 1, name, minimum=0),
+        video_frames=_positive_int(synth, "video_frames", 300, name, minimum=2),
+        supersample=_positive_int(synth, "supersample", 2, name),
+        distortion=dict(synth.get("distortion") or {}),
+        noise_std=noise,
+        lighting=dict(synth.get("lighting") or {}),
+        background=dict(synth.get("background") or {}),
+        crop=dict(synth.get("crop") or {}),
+        rig=dict(synth.get("rig") or {}),
+        motion=dict(synth.get("motion") or {}),
+    )
+    module = preset_module(parsed)
+    if parsed.keypoints is not None:
+        unknown = [k for k in parsed.keypoints if k not in module.KEYPOINTS]
+        if unknown or len(set(parsed.keypoints)) != len(parsed.keypoints):
+            raise ValueError(
+                f"dataset {name!r}: keypoints {unknown or list(parsed.keypoints)} are not distinct keypoints of "
+                f"preset {preset!r} (it has {module.KEYPOINTS})"
+            )
+    per_session = parsed.n_labeled / parsed.n_labeled_sessions
+    if per_session > parsed.session_frames // 2:
+        raise ValueError(
+            f"dataset {name!r}: {parsed.n_labeled} labeled frames over {parsed.n_labeled_sessions} sessions need "
+            f"synthetic.session_frames >= {int(2 * per_session)} (got {parsed.session_frames})"
+        )
+    return parsed
+
+
+def preset_module(cfg: SynthConfig) -> ModuleType:
+    """The animal module of a config's preset and version."""
+    return importlib.import_module(PRESETS[(cfg.preset, cfg.preset_version)])
+
+
+def keypoint_names(cfg: SynthConfig) -> list[str]:
+    """The config's keypoints in order (all of the preset's when the config lists none)."""
+    return list(cfg.keypoints) if cfg.keypoints is not None else list(preset_module(cfg).KEYPOINTS)
+
+
+def rng_for(seed: int, cfg: SynthConfig, *keys: str | int) -> np.random.Generator:
+    """An independent random stream for one part of a dataset (the rig, a session, a video's noise).
+
+    Seeded by (seed, preset, preset version, keys) only, so e.g. the rig does not change when the number of
+    sessions does, and every part is reproducible on any machine (crc32 of names, not Python's ``hash``).
+    """
+    words = [int(seed) & 0xFFFFFFFF, zlib.crc32(cfg.preset.encode()), cfg.preset_version]
+    words += [zlib.crc32(str(k).encode()) for k in keys]
+    return np.random.default_rng(np.random.SeedSequence(words))

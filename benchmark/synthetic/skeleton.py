@@ -1,0 +1,167 @@
+"""Helpers to build an animal out of primitives: a scene builder, two-link inverse kinematics, surface points.
+
+An animal module computes joint trajectories ``(T, 3)`` and hands them to `SceneBuilder`, which keeps
+capsules, ellipsoids and keypoints (with the primitives each keypoint belongs to) and packs them into a
+`Scene` with the keypoints in the requested order.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from jaxtyping import Float
+
+from benchmark.synthetic.primitives import Capsules, Ellipsoids, Scene
+
+__all__ = ["SceneBuilder", "two_link_ik", "surface_point", "rot_x", "rot_y", "rot_z", "unit"]
+
+
+def unit(v: Float[np.ndarray, "*B 3"]) -> Float[np.ndarray, "*B 3"]:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _rot(angle: np.ndarray, i: int, j: int) -> np.ndarray:
+    angle = np.asarray(angle, dtype=np.float64)
+    c, s = np.cos(angle), np.sin(angle)
+    out = np.zeros(angle.shape + (3, 3))
+    out[..., :, :] = np.eye(3)
+    out[..., i, i], out[..., j, j] = c, c
+    out[..., i, j], out[..., j, i] = -s, s
+    return out
+
+
+def rot_x(angle: np.ndarray) -> Float[np.ndarray, "*B 3 3"]:
+    """Rotation by ``angle`` (rad) about x (roll)."""
+    return _rot(angle, 1, 2)
+
+
+def rot_y(angle: np.ndarray) -> Float[np.ndarray, "*B 3 3"]:
+    """Rotation about y; positive angles turn +x towards -z (nose down for x forward, z up)."""
+    return _rot(angle, 2, 0)
+
+
+def rot_z(angle: np.ndarray) -> Float[np.ndarray, "*B 3 3"]:
+    """Rotation about z (yaw), +x towards +y."""
+    return _rot(angle, 0, 1)
+
+
+def two_link_ik(
+    root: Float[np.ndarray, "T 3"],
+    tip: Float[np.ndarray, "T 3"],
+    len1: float,
+    len2: float,
+    bend: Float[np.ndarray, "T 3"],
+) -> Float[np.ndarray, "T 3"]:
+    """Middle joint of a two-segment limb from its root to its tip (law of cosines).
+
+    The middle joint lies in the plane of ``tip - root`` and ``bend``, on the ``bend`` side. A tip out of
+    reach is pulled in along the root-tip line to 0.99 of the limb's length, so the limb never breaks.
+
+    Returns:
+        The middle joint ``(T, 3)``; ``|mid - root| = len1`` and ``|tip' - mid| = len2``.
+    """
+    axis = tip - root
+    dist = np.linalg.norm(axis, axis=-1, keepdims=True)
+    u = axis / np.maximum(dist, 1e-12)
+    dist = np.clip(dist, abs(len1 - len2) * 1.01 + 1e-9, (len1 + len2) * 0.99)
+    w = bend - np.sum(bend * u, axis=-1, keepdims=True) * u
+    w = unit(w)
+    cos_a = np.clip((len1**2 + dist**2 - len2**2) / (2 * len1 * dist), -1.0, 1.0)
+    sin_a = np.sqrt(1.0 - cos_a**2)
+    return root + len1 * (cos_a * u + sin_a * w)
+
+
+def reach(root: np.ndarray, tip: np.ndarray, length: float) -> np.ndarray:
+    """``tip`` pulled towards ``root`` so that it lies within ``length`` of it."""
+    axis = tip - root
+    dist = np.linalg.norm(axis, axis=-1, keepdims=True)
+    return root + axis * np.minimum(1.0, length / np.maximum(dist, 1e-12))
+
+
+def surface_point(
+    center: Float[np.ndarray, "T 3"],
+    rotation: Float[np.ndarray, "T 3 3"],
+    axes: Sequence[float],
+    direction_local: Sequence[float],
+    lift: float = 0.0,
+) -> Float[np.ndarray, "T 3"]:
+    """Point on an ellipsoid's surface along a local direction, raised by ``lift`` along that direction."""
+    axes = np.asarray(axes, dtype=np.float64)
+    d = unit(np.asarray(direction_local, dtype=np.float64))
+    scale = 1.0 / np.sqrt(np.sum((d / axes) ** 2))
+    local = d * (scale + lift)
+    return center + np.einsum("tij,j->ti", rotation, local)
+
+
+class SceneBuilder:
+    """Collects primitives and keypoints over T frames, then packs them into a `Scene`."""
+
+    def __init__(self, n_frames: int):
+        self.n_frames = n_frames
+        self._caps: list[tuple] = []
+        self._ells: list[tuple] = []
+        self._kps: dict[str, tuple] = {}
+
+    def _time(self, x: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+        return np.broadcast_to(np.asarray(x, dtype=np.float64), (self.n_frames, *shape)).copy()
+
+    def capsule(self, a, b, radius: float, albedo, stripe_amp: float = 0.0, stripe_freq: float = 0.0) -> tuple:
+        """Add a capsule from ``a`` to ``b`` (``(T, 3)`` or ``(3,)``); returns its handle."""
+        self._caps.append((self._time(a, (3,)), self._time(b, (3,)), radius, albedo, stripe_amp, stripe_freq))
+        return ("cap", len(self._caps) - 1)
+
+    def chain(self, points: Sequence[np.ndarray], radii: Sequence[float], albedo, **texture) -> list[tuple]:
+        """Capsules joining consecutive points."""
+        return [self.capsule(p, q, r, albedo, **texture) for p, q, r in zip(points[:-1], points[1:], radii)]
+
+    def ellipsoid(self, center, rotation, axes, albedo, kind: int = 0, amp: float = 0.0, freq: float = 0.0) -> tuple:
+        """Add an ellipsoid (rotation columns = its axes in the world); returns its handle."""
+        self._ells.append((self._time(center, (3,)), self._time(rotation, (3, 3)), axes, albedo, kind, amp, freq))
+        return ("ell", len(self._ells) - 1)
+
+    def keypoint(self, name: str, position, radius: float, owners: Sequence[tuple] = ()) -> None:
+        """Add a keypoint; ``owners`` are the handles of the primitives that never occlude it."""
+        if name in self._kps:
+            raise ValueError(f"keypoint {name!r} added twice")
+        self._kps[name] = (self._time(position, (3,)), radius, tuple(owners))
+
+    @property
+    def keypoint_names(self) -> list[str]:
+        return list(self._kps)
+
+    def build(self, keypoint_names: Sequence[str] | None = None) -> Scene:
+        """The scene, with the keypoints ``keypoint_names`` (default: all, in the order added)."""
+        names = list(self._kps) if keypoint_names is None else list(keypoint_names)
+        unknown = [n for n in names if n not in self._kps]
+        if unknown:
+            raise KeyError(f"unknown keypoints {unknown}; this animal has {list(self._kps)}")
+        n_caps = len(self._caps)
+        caps = Capsules(
+            a=np.stack([c[0] for c in self._caps], axis=1),
+            b=np.stack([c[1] for c in self._caps], axis=1),
+            radius=np.array([c[2] for c in self._caps], dtype=np.float64),
+            albedo=np.array([c[3] for c in self._caps], dtype=np.float64),
+            stripe_amp=np.array([c[4] for c in self._caps], dtype=np.float64),
+            stripe_freq=np.array([c[5] for c in self._caps], dtype=np.float64),
+        )
+        ells = Ellipsoids(
+            center=np.stack([e[0] for e in self._ells], axis=1),
+            rotation=np.stack([e[1] for e in self._ells], axis=1),
+            axes=np.array([e[2] for e in self._ells], dtype=np.float64),
+            albedo=np.array([e[3] for e in self._ells], dtype=np.float64),
+            pattern_kind=np.array([e[4] for e in self._ells], dtype=np.int64),
+            pattern_amp=np.array([e[5] for e in self._ells], dtype=np.float64),
+            pattern_freq=np.array([e[6] for e in self._ells], dtype=np.float64),
+        )
+        owner = np.zeros((len(names), n_caps + len(self._ells)), dtype=bool)
+        for k, name in enumerate(names):
+            for kind, i in self._kps[name][2]:
+                owner[k, i if kind == "cap" else n_caps + i] = True
+        return Scene(
+            capsules=caps,
+            ellipsoids=ells,
+            keypoints=np.stack([self._kps[n][0] for n in names], axis=1),
+            keypoint_radius=np.array([self._kps[n][1] for n in names], dtype=np.float64),
+            keypoint_owner=owner,
+        )
