@@ -55,8 +55,7 @@ class ViewRenderer:
         self.origin = camera.center
         directions = camera_rays(camera, grid_uv(height, width, supersample))
         self.rays = tile_rays(self.origin, directions[None], TILE)
-        flat = self.rays.directions.reshape(1, -1, 3)
-        self.background = backdrop_color(backdrop, self.origin, flat)
+        self.background = backdrop_color(backdrop, self.origin, self.rays.flat())
         self.lookup = UndistortLookup.build(camera, density=4) if with_lookup else None
 
     def full(self, scene: Scene, lighting: Lighting) -> Float[np.ndarray, "F H W 3"]:
@@ -77,8 +76,7 @@ class ViewRenderer:
         xy, inside = self.lookup(full)
         directions = normalized_to_world(self.camera, xy)
         rays = tile_rays(self.origin, directions, TILE)
-        flat = rays.directions.reshape(rays.directions.shape[0], -1, 3)
-        background = backdrop_color(self.backdrop, self.origin, flat)
+        background = backdrop_color(self.backdrop, self.origin, rays.flat())
         images = render_tiles(scene, rays, lighting, background, self.supersample)
         mask = inside.reshape(inside.shape[0], crop_hw[0], self.supersample, crop_hw[1], self.supersample)
         return images * mask.mean(axis=(2, 4))[..., None]

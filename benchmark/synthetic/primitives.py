@@ -36,7 +36,7 @@ __all__ = [
     "capsule_t",
     "ellipsoid_t",
     "bounding_spheres",
-    "surface_normals",
+    "surface_shading",
     "frame_rotation",
     "take_frames",
 ]
@@ -122,18 +122,22 @@ def take_frames(scene: Scene, frames: slice | np.ndarray) -> Scene:
 
 
 def _dot(d: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``d (..., P, 3) . v (..., 3) -> (..., P)``."""
-    return np.einsum("...pi,...i->...p", d, v)
+    """``d (3, ..., P)`` (components first, contiguous) dotted with ``v (..., 3)`` -> ``(..., P)``."""
+    return d[0] * v[..., 0, None] + d[1] * v[..., 1, None] + d[2] * v[..., 2, None]
 
 
 def capsule_t(
-    d: Float[np.ndarray, "*N P 3"],
+    d: Float[np.ndarray, "3 *N P"],
     origin: Float[np.ndarray, "3"],
     a: Float[np.ndarray, "*N 3"],
     b: Float[np.ndarray, "*N 3"],
     radius: Float[np.ndarray, "*N"],
 ) -> Float[np.ndarray, "*N P"]:
-    """Distance to the first hit of rays ``origin + t d`` with capsules (inf = miss); leading dims broadcast."""
+    """Distance to the first hit of rays ``origin + t d`` with capsules (inf = miss); leading dims broadcast.
+
+    ``d`` holds the ray directions' components first (``d[0]`` all x), which keeps the per-ray products
+    contiguous.
+    """
     ba, oa = b - a, origin - a
     baba = np.sum(ba * ba, axis=-1)[..., None]
     baoa = np.sum(ba * oa, axis=-1)[..., None]
@@ -148,33 +152,37 @@ def capsule_t(
     b_q = baba * rdoa - baoa * bard
     h = b_q * b_q - a_q * c_cyl
     hit_cyl = h >= 0.0
-    t = (-b_q - np.sqrt(np.where(hit_cyl, h, 0.0))) / a_q
+    t = (-b_q - np.sqrt(np.maximum(h, 0.0))) / a_q
     y = baoa + t * bard
     body = hit_cyl & (y > 0.0) & (y < baba)
     side_a = y <= 0.0
     b_cap = np.where(side_a, rdoa, rdoa - bard)
-    c_cap = np.where(side_a, c_cap_a, c_cap_b)
-    h_cap = b_cap * b_cap - c_cap
+    h_cap = b_cap * b_cap - np.where(side_a, c_cap_a, c_cap_b)
     t_cap = -b_cap - np.sqrt(np.maximum(h_cap, 0.0))
-    cap = hit_cyl & ~body & (h_cap > 0.0)
-    t = np.where(body, t, np.where(cap, t_cap, MISS))
+    t = np.where(body, t, np.where(hit_cyl & (h_cap > 0.0), t_cap, MISS))
     return np.where(t > 0.0, t, MISS)
 
 
 def ellipsoid_t(
-    d: Float[np.ndarray, "*N P 3"],
+    d: Float[np.ndarray, "3 *N P"],
     origin: Float[np.ndarray, "3"],
     center: Float[np.ndarray, "*N 3"],
     rotation: Float[np.ndarray, "*N 3 3"],
     axes: Float[np.ndarray, "*N 3"],
 ) -> Float[np.ndarray, "*N P"]:
-    """Distance to the first hit of rays with ellipsoids (inf = miss); leading dims broadcast."""
+    """Distance to the first hit of rays with ellipsoids (inf = miss); leading dims broadcast, ``d`` as in
+    `capsule_t`."""
     m = np.swapaxes(rotation, -1, -2) / axes[..., :, None]  # diag(1/s) R^T
+    q = np.matmul(np.swapaxes(m, -1, -2), m)  # Q = M^T M
     local_o = np.einsum("...ij,...j->...i", m, origin - center)
     w = np.einsum("...ji,...j->...i", m, local_o)  # M^T M (o - c)
     c_q = (np.sum(local_o * local_o, axis=-1) - 1.0)[..., None]
-    md = np.einsum("...ij,...pj->...pi", m, d)  # M d
-    a_q = np.sum(md * md, axis=-1)
+    dx, dy, dz = d[0], d[1], d[2]
+    a_q = (
+        dx * (q[..., 0, 0, None] * dx + 2.0 * (q[..., 0, 1, None] * dy + q[..., 0, 2, None] * dz))
+        + dy * (q[..., 1, 1, None] * dy + 2.0 * q[..., 1, 2, None] * dz)
+        + q[..., 2, 2, None] * dz * dz
+    )
     b_q = _dot(d, w)
     h = b_q * b_q - a_q * c_q
     t = (-b_q - np.sqrt(np.maximum(h, 0.0))) / a_q
@@ -199,7 +207,7 @@ def intersect(
         Distances along the rays and the primitive hit (capsules first, then ellipsoids).
     """
     caps, ells = scene.capsules, scene.ellipsoids
-    d = directions[:, None]  # (F, 1, R, 3) against primitives (F, S)
+    d = np.moveaxis(directions, -1, 0)[:, :, None, :]  # (3, F, 1, R) against primitives (F, S)
     t = np.concatenate(
         [
             capsule_t(d, origin, caps.a, caps.b, np.broadcast_to(caps.radius, caps.a.shape[:-1])),
@@ -224,33 +232,29 @@ def bounding_spheres(scene: Scene) -> tuple[Float[np.ndarray, "F S 3"], Float[np
     return np.concatenate([cap_c, ells.center], axis=1), np.concatenate([cap_r, ell_r], axis=1)
 
 
-def surface_normals(
-    directions: Float[np.ndarray, "F R 3"], origin: Float[np.ndarray, "3"], scene: Scene, hits: Hits
-) -> tuple[Float[np.ndarray, "F R 3"], Float[np.ndarray, "F R"]]:
-    """Unit outward normals at the hits and the texture factor there (1 where no texture; misses arbitrary)."""
-    n_frames, n_rays = hits.t.shape
+def surface_shading(
+    points: Float[np.ndarray, "N 3"], frame: Int[np.ndarray, " N"], prim: Int[np.ndarray, " N"], scene: Scene
+) -> tuple[Float[np.ndarray, "N 3"], Float[np.ndarray, " N"]]:
+    """Unit outward normals and texture factors at surface points ``points`` of primitives ``prim`` in frames
+    ``frame``."""
     n_caps = scene.capsules.radius.shape[0]
-    t = np.where(np.isfinite(hits.t), hits.t, 0.0)
-    points = origin + t[..., None] * np.broadcast_to(directions, (n_frames, n_rays, 3))
-    frame_idx = np.broadcast_to(np.arange(n_frames)[:, None], hits.index.shape)
-    normals = np.zeros((n_frames, n_rays, 3))
-    texture = np.ones((n_frames, n_rays))
-    is_cap = (hits.index >= 0) & (hits.index < n_caps)
+    normals = np.zeros_like(points)
+    texture = np.ones(points.shape[0])
+    is_cap = prim < n_caps
     if is_cap.any():
-        f, c, p = frame_idx[is_cap], hits.index[is_cap], points[is_cap]
+        f, c, p = frame[is_cap], prim[is_cap], points[is_cap]
         caps = scene.capsules
         a, ba = caps.a[f, c], caps.b[f, c] - caps.a[f, c]
         s = np.clip(np.sum((p - a) * ba, axis=-1) / np.sum(ba * ba, axis=-1), 0.0, 1.0)
-        normals[is_cap] = (p - a - s[:, None] * ba) / caps.radius[c][:, None]
+        normals[is_cap] = p - a - s[:, None] * ba
         texture[is_cap] = 1.0 + caps.stripe_amp[c] * np.cos(2 * np.pi * caps.stripe_freq[c] * s)
-    is_ell = hits.index >= n_caps
+    is_ell = ~is_cap
     if is_ell.any():
-        f, e, p = frame_idx[is_ell], hits.index[is_ell] - n_caps, points[is_ell]
+        f, e, p = frame[is_ell], prim[is_ell] - n_caps, points[is_ell]
         ells = scene.ellipsoids
         rot = ells.rotation[f, e]  # (N, 3, 3)
         local = np.einsum("nji,nj->ni", rot, p - ells.center[f, e]) / ells.axes[e]  # q = M (p - c)
-        grad = np.einsum("nij,nj->ni", rot, local / ells.axes[e])  # R diag(1/s) q = M^T q
-        normals[is_ell] = grad
+        normals[is_ell] = np.einsum("nij,nj->ni", rot, local / ells.axes[e])  # M^T q
         amp, freq = ells.pattern_amp[e], ells.pattern_freq[e]
         stripes = np.cos(np.pi * freq * local[:, 0])
         spots = np.sign(np.cos(freq * local[:, 0]) * np.cos(freq * local[:, 1]) * np.cos(freq * local[:, 2]))

@@ -89,7 +89,8 @@ class TiledRays(NamedTuple):
 
     Attributes:
         origin: camera center (3,).
-        directions: ``(F, n_tiles, tile * tile, 3)``; F = 1 when every frame shares the rays.
+        directions: ``(3, F, n_tiles, tile * tile)``, components first (contiguous per component for the
+            intersection arithmetic); F = 1 when every frame shares the rays.
         axis: ``(F, n_tiles, 3)`` unit cone axis per tile.
         half_angle: ``(F, n_tiles)`` angle (rad) from the axis that contains every ray of the tile.
         shape: the (supersampled) grid ``(Hs, Ws)`` before padding to whole tiles.
@@ -97,11 +98,16 @@ class TiledRays(NamedTuple):
     """
 
     origin: Float[np.ndarray, "3"]
-    directions: Float[np.ndarray, "F tiles P 3"]
+    directions: Float[np.ndarray, "3 F tiles P"]
     axis: Float[np.ndarray, "F tiles 3"]
     half_angle: Float[np.ndarray, "F tiles"]
     shape: tuple[int, int]
     tile: int
+
+    def flat(self) -> Float[np.ndarray, "F R 3"]:
+        """Directions as ``(F, n_tiles * P, 3)`` in tile order (the order of `Hits` from rasterizing)."""
+        d = self.directions
+        return np.moveaxis(d, 0, -1).reshape(d.shape[1], -1, 3)
 
 
 def tile_rays(origin: np.ndarray, directions: Float[np.ndarray, "F Hs Ws 3"], tile: int = 8) -> TiledRays:
@@ -116,7 +122,8 @@ def tile_rays(origin: np.ndarray, directions: Float[np.ndarray, "F Hs Ws 3"], ti
     axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
     cos = np.clip(np.einsum("ftpi,fti->ftp", tiles, axis), -1.0, 1.0)
     half = np.arccos(cos.min(axis=-1)) + 1e-9
-    return TiledRays(np.asarray(origin, dtype=np.float64), tiles, axis, half, (hs, ws), tile)
+    soa = np.ascontiguousarray(np.moveaxis(tiles, -1, 0))
+    return TiledRays(np.asarray(origin, dtype=np.float64), soa, axis, half, (hs, ws), tile)
 
 
 def untile(values: np.ndarray, rays: TiledRays) -> np.ndarray:

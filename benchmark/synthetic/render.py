@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 from jaxtyping import Float
 
-from benchmark.synthetic.primitives import Hits, Scene, bounding_spheres, capsule_t, ellipsoid_t, surface_normals
+from benchmark.synthetic.primitives import Hits, Scene, capsule_t, ellipsoid_t, surface_shading
 from benchmark.synthetic.rays import TiledRays, untile
 
 __all__ = ["Backdrop", "Lighting", "rasterize", "shade", "render_tiles", "downsample", "backdrop_color"]
@@ -64,34 +64,54 @@ def backdrop_color(backdrop: Backdrop, origin: np.ndarray, d: Float[np.ndarray, 
     return np.clip(value, 0.0, None)[..., None] * backdrop.base
 
 
+def _cull(scene: Scene, rays: TiledRays, n_sub: int = 3) -> np.ndarray:
+    """``(F, n_tiles, S)`` True where primitive s may be hit by a ray of the tile (conservative).
+
+    A primitive is bounded by spheres (an ellipsoid by one of its largest semi-axis; a capsule by ``n_sub``
+    spheres along its axis, tighter for long thin limbs); a sphere seen under angular radius
+    ``asin(R / dist)`` can only meet a tile's rays when its center is within that plus the tile's
+    half-angle of the tile's axis.
+    """
+    caps, ells = scene.capsules, scene.ellipsoids
+    frac = (np.arange(n_sub) + 0.5) / n_sub
+    ba = caps.b - caps.a
+    cap_c = caps.a[:, :, None, :] + frac[None, None, :, None] * ba[:, :, None, :]  # (F, C, n_sub, 3)
+    cap_r = 0.5 / n_sub * np.linalg.norm(ba, axis=-1)[..., None] + caps.radius[None, :, None]
+    n_frames, n_caps = caps.a.shape[:2]
+    centers = np.concatenate([cap_c.reshape(n_frames, -1, 3), ells.center], axis=1)
+    ell_r = np.broadcast_to(ells.axes.max(axis=-1), ells.center.shape[:-1])
+    radii = np.concatenate([np.broadcast_to(cap_r, cap_c.shape[:-1]).reshape(n_frames, -1), ell_r], axis=1)
+    to_c = centers - rays.origin
+    dist = np.linalg.norm(to_c, axis=-1)
+    angular = np.where(dist <= radii, np.pi, np.arcsin(np.clip(radii / np.maximum(dist, 1e-12), 0.0, 1.0)))
+    cos = np.einsum("fti,fsi->fts", rays.axis, to_c / dist[..., None])
+    overlap = np.arccos(np.clip(cos, -1.0, 1.0)) <= rays.half_angle[..., None] + angular[:, None, :]
+    n_tiles = rays.axis.shape[1]
+    overlap = np.broadcast_to(overlap, (n_frames, n_tiles, overlap.shape[-1]))
+    cap_overlap = overlap[..., : n_caps * n_sub].reshape(n_frames, n_tiles, n_caps, n_sub).any(axis=-1)
+    return np.concatenate([cap_overlap, overlap[..., n_caps * n_sub :]], axis=-1)
+
+
 def rasterize(scene: Scene, rays: TiledRays) -> Hits:
     """Nearest primitive along every ray of every frame: ``Hits`` of shape ``(F, n_tiles * P)``."""
     n_frames = scene.keypoints.shape[0]
-    n_tiles, n_per = rays.directions.shape[1:3]
+    n_tiles, n_per = rays.directions.shape[2:4]
     n_caps = scene.capsules.radius.shape[0]
-    centers, radii = bounding_spheres(scene)  # (F, S, 3), (F, S)
-    to_c = centers - rays.origin
-    dist = np.linalg.norm(to_c, axis=-1)
-    angular = np.arcsin(np.clip(radii / np.maximum(dist, 1e-12), 0.0, 1.0))
-    angular = np.where(dist <= radii, np.pi, angular)
-    cos = np.einsum("fti,fsi->fts", rays.axis, to_c / dist[..., None])
-    theta = np.arccos(np.clip(cos, -1.0, 1.0))
-    overlap = theta <= rays.half_angle[..., None] + angular[:, None, :]  # (F, tiles, S)
-    overlap = np.broadcast_to(overlap, (n_frames, n_tiles, overlap.shape[-1]))
-    f_idx, tile_idx, s_idx = np.nonzero(overlap)  # sorted by (frame, tile, primitive)
+    f_idx, tile_idx, s_idx = np.nonzero(_cull(scene, rays))  # sorted by (frame, tile, primitive)
     depth = np.full((n_frames, n_tiles, n_per), np.inf)
     index = np.full((n_frames, n_tiles, n_per), -1)
     if f_idx.size:
-        ray_f = f_idx if rays.directions.shape[0] > 1 else np.zeros_like(f_idx)
-        d = rays.directions[ray_f, tile_idx]  # (pairs, P, 3)
+        ray_f = f_idx if rays.directions.shape[1] > 1 else np.zeros_like(f_idx)
         t = np.empty((f_idx.size, n_per))
         cap = s_idx < n_caps
         if cap.any():
             caps, fc, sc = scene.capsules, f_idx[cap], s_idx[cap]
-            t[cap] = capsule_t(d[cap], rays.origin, caps.a[fc, sc], caps.b[fc, sc], caps.radius[sc])
+            d = rays.directions[:, ray_f[cap], tile_idx[cap]]  # (3, pairs, P)
+            t[cap] = capsule_t(d, rays.origin, caps.a[fc, sc], caps.b[fc, sc], caps.radius[sc])
         if (~cap).any():
             ells, fe, se = scene.ellipsoids, f_idx[~cap], s_idx[~cap] - n_caps
-            t[~cap] = ellipsoid_t(d[~cap], rays.origin, ells.center[fe, se], ells.rotation[fe, se], ells.axes[se])
+            d = rays.directions[:, ray_f[~cap], tile_idx[~cap]]
+            t[~cap] = ellipsoid_t(d, rays.origin, ells.center[fe, se], ells.rotation[fe, se], ells.axes[se])
         key = f_idx * n_tiles + tile_idx
         starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
         t_min = np.minimum.reduceat(t, starts, axis=0)
@@ -107,15 +127,19 @@ def shade(
     scene: Scene, rays: TiledRays, hits: Hits, lighting: Lighting, background: Float[np.ndarray, "F R 3"]
 ) -> Float[np.ndarray, "F R 3"]:
     """Lambertian color of every ray: the primitive hit, or the backdrop where none is."""
-    directions = rays.directions.reshape(rays.directions.shape[0], -1, 3)
-    normals, texture = surface_normals(directions, rays.origin, scene, hits)
-    albedo_table = np.concatenate([scene.capsules.albedo, scene.ellipsoids.albedo], axis=0)
-    albedo = albedo_table[np.maximum(hits.index, 0)]
-    lambert = np.maximum(np.einsum("fri,fi->fr", normals, lighting.direction), 0.0)
-    value = texture * (lighting.ambient + lighting.diffuse * lambert)
-    color = albedo * value[..., None]
-    hit = (hits.index >= 0)[..., None]
-    return lighting.gain[:, None, None] * np.where(hit, color, background)
+    n_frames = hits.index.shape[0]
+    color = np.broadcast_to(background, (n_frames,) + background.shape[1:]).copy()
+    frame, ray = np.nonzero(hits.index >= 0)
+    if frame.size:
+        directions = rays.flat()
+        d = directions[frame if directions.shape[0] > 1 else 0, ray]
+        prim = hits.index[frame, ray]
+        points = rays.origin + hits.t[frame, ray, None] * d
+        normals, texture = surface_shading(points, frame, prim, scene)
+        albedo = np.concatenate([scene.capsules.albedo, scene.ellipsoids.albedo], axis=0)[prim]
+        lambert = np.maximum(np.sum(normals * lighting.direction[frame], axis=-1), 0.0)
+        color[frame, ray] = albedo * (texture * (lighting.ambient + lighting.diffuse * lambert))[:, None]
+    return color * lighting.gain[:, None, None]
 
 
 def downsample(grid: Float[np.ndarray, "F Hs Ws C"], supersample: int) -> Float[np.ndarray, "F H W C"]:
@@ -145,6 +169,6 @@ def render_tiles(
     """
     hits = rasterize(scene, rays)
     color = shade(scene, rays, hits, lighting, background)
-    n_tiles, n_per = rays.directions.shape[1:3]
+    n_tiles, n_per = rays.directions.shape[2:4]
     grid = untile(color.reshape(color.shape[0], n_tiles, n_per, 3), rays)
     return downsample(grid, supersample)

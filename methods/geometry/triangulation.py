@@ -97,6 +97,29 @@ def _symmetric_apply(inv, x0, x1, x2):
     return (i00 * x0 + i01 * x1 + i02 * x2, i01 * x0 + i11 * x1 + i12 * x2, i02 * x0 + i12 * x1 + i22 * x2)
 
 
+def _solve_pair(xp, m: list, refine_steps: int) -> Array:
+    """Homogeneous DLT point of one camera pair from the 10 entries of ``M = A^T A`` (see `triangulate_pairwise`)."""
+    inverse = _symmetric_inverse(*m[:6])
+    n0, n1, n2, last = m[6], m[7], m[8], m[9]
+    start = tuple(-c for c in _symmetric_apply(inverse, n0, n1, n2))
+    schur = last + n0 * start[0] + n1 * start[1] + n2 * start[2]
+
+    def refine(point):
+        step = _symmetric_apply(inverse, *point)
+        denominator = 1.0 - (n0 * step[0] + n1 * step[1] + n2 * step[2])
+        exact = denominator == 0  # noiseless to the last bit: X0 is already the DLT point
+        scale = xp.where(exact, xp.zeros_like(schur), schur / xp.where(exact, xp.ones_like(schur), denominator))
+        return tuple(s0 + scale * d for s0, d in zip(start, step))
+
+    concrete = isinstance(n0, np.ndarray)
+    size = max(float(np.nanmax(np.abs(c), initial=1.0)) for c in start) if concrete else 1.0
+
+    def converged(old, new):
+        return not max(np.nanmax(np.abs(a - b), initial=0.0) for a, b in zip(new, old)) > 1e-13 * size
+
+    return xp.stack(iterate(refine, start, refine_steps, converged), axis=-1)
+
+
 def nanmedian(x: Array, axis: int = -1) -> Array:
     """Median ignoring NaN (mean of the two middle values for even counts, like `np.nanmedian`).
 
@@ -151,38 +174,19 @@ def triangulate_pairwise(
     xy = uv if normalized else undistort_points(uv, cams)
     rows = _dlt_rows(xy, valid, cams)
     # A pair's normal equations are the sum of its two views' (rows^T rows): form the 10 distinct entries
-    # per view once, components first so every later operation runs on contiguous arrays.
+    # per view once. Pairs are then solved one at a time on (*B)-sized arrays, which stay in cache.
     r0, r1 = rows[..., 0, :], rows[..., 1, :]  # (*B, V, 4)
     entries = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2), (0, 3), (1, 3), (2, 3), (3, 3)]
-    per_view = xp.stack([r0[..., i] * r0[..., j] + r1[..., i] * r1[..., j] for i, j in entries], axis=0)
-    pairs = list(itertools.combinations(range(n_views), 2))
-    first = xp.asarray([i for i, _ in pairs])
-    second = xp.asarray([j for _, j in pairs])
-    if array_api_compat.is_torch_array(rows):
-        first, second = first.to(rows.device), second.to(rows.device)
-    per_pair = xp.take(per_view, first, axis=-1) + xp.take(per_view, second, axis=-1)  # (10, *B, P)
-    m = [per_pair[k, ...] for k in range(10)]
-    inverse = _symmetric_inverse(*m[:6])
-    n0, n1, n2, last = m[6], m[7], m[8], m[9]
-    start = tuple(-c for c in _symmetric_apply(inverse, n0, n1, n2))
-    schur = last + n0 * start[0] + n1 * start[1] + n2 * start[2]
-
-    def refine(point):
-        step = _symmetric_apply(inverse, *point)
-        denominator = 1.0 - (n0 * step[0] + n1 * step[1] + n2 * step[2])
-        exact = denominator == 0  # noiseless to the last bit: X0 is already the DLT point
-        scale = xp.where(exact, xp.zeros_like(schur), schur / xp.where(exact, xp.ones_like(schur), denominator))
-        return tuple(s0 + scale * d for s0, d in zip(start, step))
-
-    size = max(float(np.nanmax(np.abs(np.asarray(c)), initial=1.0)) for c in start) if isinstance(n0, np.ndarray) else 1
-
-    def converged(old, new):
-        return not max(np.nanmax(np.abs(a - b), initial=0.0) for a, b in zip(new, old)) > 1e-13 * size
-
-    point = iterate(refine, start, refine_steps, converged)
-    points = xp.stack(point, axis=-1)  # (*B, P, 3)
-    pair_valid = xp.take(valid, first, axis=-1) & xp.take(valid, second, axis=-1)
-    points = xp.where(pair_valid[..., None], points, xp.full_like(points, float("nan")))
+    per_view = [[r0[..., v, i] * r0[..., v, j] + r1[..., v, i] * r1[..., v, j] for i, j in entries]
+                for v in range(n_views)]
+    nan = float("nan")
+    points = []
+    for i, j in itertools.combinations(range(n_views), 2):
+        m = [a + b for a, b in zip(per_view[i], per_view[j])]
+        point = _solve_pair(xp, m, refine_steps)
+        pair_valid = (valid[..., i] & valid[..., j])[..., None]
+        points.append(xp.where(pair_valid, point, xp.full_like(point, nan)))
+    points = xp.stack(points, axis=-2)  # (*B, P, 3)
     if not reduce:
         return points
     return nanmedian(points, axis=-2)

@@ -1,0 +1,294 @@
+"""Backbones through timm: any timm model name, at the views' input size, with weights from the
+timm hub (online), from a local file (offline labs), or random init.
+
+A backbone maps images ``(N, 3, H, W)`` (already normalized) to a feature grid ``(N, C, h, w)`` at a
+fixed stride. ViT-family models (timm ``VisionTransformer``: DINO, MAE, DeiT, ...) additionally expose
+their token pipeline (:meth:`Backbone.embed`, :meth:`Backbone.encode`) so the multi-view transformer can
+run every view's patch tokens as one sequence (``methods.networks.mvt``).
+
+Weights, in order of precedence:
+    * ``weights=<path>``: a safetensors file or a torch state dict (optionally wrapped in ``state_dict``
+      or ``model``), loaded through timm's own pretrained-loading path, so position embeddings are
+      resampled to the input size and classifier weights are dropped exactly as for hub weights;
+    * ``pretrained=True``: the timm hub (Hugging Face); weights already in the local hub cache load
+      offline. Without network and without a cached copy this fails at once with
+      :class:`BackboneWeightsError`, naming both ways out;
+    * ``pretrained=False``: random init (the CPU and smoke profiles).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import socket
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import torch
+from jaxtyping import Float
+from torch import nn
+
+__all__ = ["BackboneSpec", "Backbone", "BackboneWeightsError", "build_backbone", "hub_reachable"]
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+HUB_HOST = ("huggingface.co", 443)
+
+
+class BackboneWeightsError(RuntimeError):
+    """Pretrained weights were asked for but cannot be obtained (offline, no local file)."""
+
+
+@dataclass
+class BackboneSpec:
+    """What to build.
+
+    Attributes:
+        name: timm model name, e.g. ``vit_small_patch16_224.dino`` or ``resnet50``.
+        pretrained: load pretrained weights (hub or ``weights``).
+        weights: path of a local checkpoint (safetensors or torch state dict); implies pretrained.
+        kwargs: extra ``timm.create_model`` arguments (e.g. ``embed_dim``, ``depth``, ``num_heads``,
+            ``patch_size`` for a small ViT); applied to ViT-family models only when ``vit_only_kwargs``.
+        vit_only_kwargs: drop ``kwargs`` for non-ViT models (profiles shrink ViTs, not ResNets).
+    """
+
+    name: str = "vit_small_patch16_224.dino"
+    pretrained: bool = True
+    weights: str | None = None
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    vit_only_kwargs: bool = True
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> BackboneSpec:
+        cfg = dict(cfg)
+        unknown = set(cfg) - {"name", "pretrained", "weights", "kwargs", "vit_only_kwargs"}
+        if unknown:
+            raise ValueError(f"backbone config: unknown keys {sorted(unknown)}")
+        return cls(
+            name=str(cfg.get("name", cls.name)),
+            pretrained=bool(cfg.get("pretrained", True)),
+            weights=None if cfg.get("weights") in (None, "") else str(cfg["weights"]),
+            kwargs=dict(cfg.get("kwargs") or {}),
+            vit_only_kwargs=bool(cfg.get("vit_only_kwargs", True)),
+        )
+
+
+def hub_reachable(timeout: float = 2.0) -> bool:
+    """Whether the timm hub answers a TCP connection within ``timeout`` seconds.
+
+    ``HF_HUB_OFFLINE=1`` (the Hugging Face switch) answers False without trying. The probe runs in
+    a thread so a hanging DNS lookup cannot stall the caller past ``timeout``.
+    """
+    if os.environ.get("HF_HUB_OFFLINE", "").lower() in ("1", "true", "yes"):
+        return False
+    result: list[bool] = []
+
+    def probe() -> None:
+        try:
+            with socket.create_connection(HUB_HOST, timeout=timeout):
+                result.append(True)
+        except OSError:
+            result.append(False)
+
+    thread = threading.Thread(target=probe, daemon=True)
+    thread.start()
+    thread.join(timeout + 0.5)
+    return bool(result and result[0])
+
+
+def _cached_on_disk(name: str) -> bool:
+    """Whether the hub weights of ``name`` are already in the local Hugging Face cache."""
+    import timm
+
+    try:
+        hub_id = timm.models.get_pretrained_cfg(name).hf_hub_id
+        from huggingface_hub import try_to_load_from_cache
+    except Exception:  # noqa: BLE001 - no pretrained cfg or no hub client: not cached
+        return False
+    if not hub_id:
+        return False
+    for filename in ("model.safetensors", "pytorch_model.bin", "open_clip_pytorch_model.bin"):
+        if isinstance(try_to_load_from_cache(hub_id, filename), str):
+            return True
+    return False
+
+
+@contextlib.contextmanager
+def _hub_offline():
+    old = os.environ.get("HF_HUB_OFFLINE")
+    os.environ["HF_HUB_OFFLINE"] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("HF_HUB_OFFLINE", None)
+        else:
+            os.environ["HF_HUB_OFFLINE"] = old
+
+
+def _offline_error(name: str) -> BackboneWeightsError:
+    return BackboneWeightsError(
+        f"backbone {name!r}: pretrained=true but the timm hub cannot be reached and no cached copy exists. "
+        f"Either give a local checkpoint with `backbone.weights=<path to .safetensors or torch state dict>`, "
+        f"or train from random init with `backbone.pretrained=false`."
+    )
+
+
+def _create(name: str, pretrained: bool, overlay: dict | None, kwargs: dict) -> nn.Module:
+    import timm
+
+    try:
+        return timm.create_model(name, pretrained=pretrained, pretrained_cfg_overlay=overlay, num_classes=0, **kwargs)
+    except TypeError as error:  # e.g. img_size for a CNN
+        if "img_size" in kwargs and "img_size" in str(error):
+            kwargs = {k: v for k, v in kwargs.items() if k != "img_size"}
+            return timm.create_model(
+                name, pretrained=pretrained, pretrained_cfg_overlay=overlay, num_classes=0, **kwargs
+            )
+        raise
+
+
+def _is_vit(model: nn.Module) -> bool:
+    from timm.models.vision_transformer import VisionTransformer
+
+    return isinstance(model, VisionTransformer)
+
+
+def _create_timm(spec: BackboneSpec, image_size: tuple[int, int]) -> nn.Module:
+    """``timm.create_model`` with the weights policy of the module docstring."""
+    import timm
+
+    if not timm.is_model(spec.name.split(".")[0]):
+        import difflib
+
+        close = difflib.get_close_matches(spec.name.split(".")[0], timm.list_models(), n=3)
+        raise ValueError(f"backbone {spec.name!r} is not a timm model; closest timm names: {close}")
+    kwargs = dict(spec.kwargs)
+    if spec.vit_only_kwargs and not _registered_as_vit(spec.name):
+        kwargs = {}
+    kwargs["img_size"] = tuple(int(s) for s in image_size)
+    if spec.weights is not None:
+        path = Path(spec.weights).expanduser()
+        if not path.is_file():
+            raise FileNotFoundError(f"backbone {spec.name!r}: weights file {path} does not exist")
+        return _create(spec.name, True, {"file": str(path)}, kwargs)
+    if not spec.pretrained:
+        return _create(spec.name, False, None, kwargs)
+    if _cached_on_disk(spec.name):
+        with _hub_offline():
+            return _create(spec.name, True, None, kwargs)
+    if not hub_reachable():
+        raise _offline_error(spec.name)
+    try:
+        return _create(spec.name, True, None, kwargs)
+    except (OSError, ConnectionError) as error:  # the hub went away mid-download
+        raise _offline_error(spec.name) from error
+
+
+def _registered_as_vit(name: str) -> bool:
+    """Whether timm builds ``name`` with its ``VisionTransformer`` class (without building it)."""
+    import timm
+
+    entry = timm.models.model_entrypoint(name.split(".")[0])
+    return entry.__module__ == "timm.models.vision_transformer"
+
+
+class Backbone(nn.Module):
+    """A timm model as a feature extractor ``(N, 3, H, W) -> (N, C, H / stride, W / stride)``.
+
+    Attributes:
+        model: the timm model (classifier removed).
+        is_vit: True for timm ``VisionTransformer`` models (token pipeline available).
+        channels: C of the feature grid.
+        stride: input pixels per feature cell.
+        patch_size: ViT patch size (None for other models).
+        mean, std: the normalization of the pretrained weights (ImageNet for random init).
+    """
+
+    def __init__(self, spec: BackboneSpec, image_size: tuple[int, int]) -> None:
+        super().__init__()
+        self.spec = spec
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.model = _create_timm(spec, self.image_size)
+        self.is_vit = _is_vit(self.model)
+        cfg = getattr(self.model, "pretrained_cfg", None) or {}
+        mean, std = cfg.get("mean", IMAGENET_MEAN), cfg.get("std", IMAGENET_STD)
+        self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1), persistent=False)
+        self.patch_size = None
+        if self.is_vit:
+            self.patch_size = int(self.model.patch_embed.patch_size[0])
+            h, w = self.image_size
+            if h % self.patch_size or w % self.patch_size:
+                raise ValueError(
+                    f"backbone {spec.name!r}: image size {self.image_size} is not a multiple of the patch size "
+                    f"{self.patch_size}; pick a profile image_size divisible by it"
+                )
+            self.channels, self.stride = int(self.model.embed_dim), self.patch_size
+        else:
+            with torch.no_grad():
+                was_training = self.model.training
+                self.model.eval()
+                out = self.features(torch.zeros(1, 3, *self.image_size))
+                self.model.train(was_training)
+            self.channels = int(out.shape[1])
+            self.stride = int(round(self.image_size[0] / out.shape[2]))
+
+    @property
+    def grid_size(self) -> tuple[int, int]:
+        return (self.image_size[0] // self.stride, self.image_size[1] // self.stride)
+
+    def normalize(self, images: Float[torch.Tensor, "N 3 H W"]) -> Float[torch.Tensor, "N 3 H W"]:
+        """``(x - mean) / std`` for images in [0, 1]."""
+        return (images - self.mean) / self.std
+
+    # --- ViT token pipeline -----------------------------------------------------------------------
+    def embed(self, images: Float[torch.Tensor, "N 3 H W"]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Patch tokens with position encoding: ``z_i = W x_i + b + p_i``.
+
+        Returns:
+            ``(prefix, patches)``: prefix tokens ``(N, P, D)`` (class / register tokens with their
+            position encoding; P may be 0) and patch tokens ``(N, h*w, D)``.
+        """
+        if not self.is_vit:
+            raise TypeError(f"backbone {self.spec.name!r} is not a ViT: it has no patch-token pipeline")
+        m = self.model
+        tokens = m._pos_embed(m.patch_embed(images))
+        n_prefix = int(getattr(m, "num_prefix_tokens", 0))
+        return tokens[:, :n_prefix], tokens[:, n_prefix:]
+
+    def encode(self, tokens: Float[torch.Tensor, "N L D"]) -> Float[torch.Tensor, "N L D"]:
+        """The ViT encoder (patch dropout, pre-norm, blocks, final norm) on any token sequence."""
+        m = self.model
+        x = m.norm_pre(m.patch_drop(tokens))
+        x = m.blocks(x)
+        return m.norm(x)
+
+    # --- generic path --------------------------------------------------------------------------------
+    def features(self, images: Float[torch.Tensor, "N 3 H W"]) -> Float[torch.Tensor, "N C h w"]:
+        """Feature grid of normalized images (any timm model)."""
+        if self.is_vit:
+            prefix, patches = self.embed(images)
+            n_prefix = prefix.shape[1]
+            tokens = self.encode(torch.cat([prefix, patches], dim=1))[:, n_prefix:]
+            h, w = self.grid_size
+            return tokens.transpose(1, 2).reshape(images.shape[0], -1, h, w)
+        out = self.model.forward_features(images)
+        if out.ndim == 3:  # tokens of a non-VisionTransformer ViT-like model: drop prefix, make a grid
+            n_prefix = int(getattr(self.model, "num_prefix_tokens", 0))
+            out = out[:, n_prefix:]
+            side = int(math.isqrt(out.shape[1]))
+            out = out.transpose(1, 2).reshape(out.shape[0], -1, side, out.shape[1] // side)
+        if out.ndim != 4:
+            raise TypeError(f"backbone {self.spec.name!r}: forward_features gave shape {tuple(out.shape)}")
+        return out
+
+
+def build_backbone(spec: BackboneSpec | Mapping[str, Any], image_size: tuple[int, int]) -> Backbone:
+    """A :class:`Backbone` for a spec or backbone config mapping, at input size ``(H, W)``."""
+    if not isinstance(spec, BackboneSpec):
+        spec = BackboneSpec.from_config(spec)
+    return Backbone(spec, image_size)

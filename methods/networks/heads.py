@@ -1,0 +1,135 @@
+"""Heatmap heads, heatmap targets, soft argmax and the heatmap loss.
+
+Coordinates: pixel centers sit at integer coordinates (OpenCV's convention). A heatmap cell ``j`` of a
+head with output stride ``r`` covers network-input pixels ``[j r - 0.5, (j + 1) r - 0.5)``, so its center
+is ``c_j = j r + (r - 1) / 2``.
+
+Heatmap model (Lightning Pose style): the head gives logits ``L``; the spatial softmax
+``P = softmax_{h,w}(L)`` is a distribution over cells; the keypoint estimate is its expectation
+``x = sum_j P_j c_j`` (soft argmax, differentiable, used by the 3D loss) and the loss is
+``sum_j (P_j - T_j)^2`` against a Gaussian target ``T`` normalized to sum 1, averaged over labeled
+(sample, view, keypoint) entries.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from jaxtyping import Float
+from torch import nn
+
+__all__ = ["HeatmapHead", "cell_centers", "soft_argmax", "gaussian_targets", "heatmap_loss"]
+
+
+class HeatmapHead(nn.Module):
+    """A light upsampling head shared by all views (ViTPose's classic decoder; the deconvolution head
+    of SimpleBaseline for ResNets): ``n_up`` blocks of [ConvTranspose 4x4 stride 2, BatchNorm, ReLU]
+    then a 1x1 convolution to one logit map per keypoint.
+
+    Args:
+        in_channels: feature channels C.
+        n_keypoints: K.
+        in_stride: feature stride (16 for ViT-/16, 32 for ResNet-50).
+        out_stride: heatmap stride (4 by default): ``n_up = log2(in_stride / out_stride)``.
+        channels: width of the upsampling blocks.
+    """
+
+    def __init__(self, in_channels: int, n_keypoints: int, in_stride: int, out_stride: int = 4, channels: int = 256):
+        super().__init__()
+        ratio = in_stride / out_stride
+        n_up = int(round(math.log2(ratio))) if ratio >= 1 else -1
+        if n_up < 0 or 2**n_up != ratio:
+            raise ValueError(
+                f"heatmap head: feature stride {in_stride} / heatmap stride {out_stride} must be a power of two >= 1"
+            )
+        layers: list[nn.Module] = []
+        width = in_channels
+        for _ in range(n_up):
+            layers += [
+                nn.ConvTranspose2d(width, channels, kernel_size=4, stride=2, padding=1, bias=False),
+                nn.BatchNorm2d(channels),
+                nn.ReLU(inplace=True),
+            ]
+            width = channels
+        self.upsample = nn.Sequential(*layers)
+        self.final = nn.Conv2d(width, n_keypoints, kernel_size=1)
+        self.out_stride = out_stride
+        for m in self.modules():
+            if isinstance(m, nn.ConvTranspose2d):
+                nn.init.normal_(m.weight, std=0.001)
+            elif isinstance(m, nn.Conv2d):
+                nn.init.normal_(m.weight, std=0.001)
+                nn.init.zeros_(m.bias)
+
+    def forward(self, features: Float[torch.Tensor, "N C h w"]) -> Float[torch.Tensor, "N K H4 W4"]:
+        return self.final(self.upsample(features))
+
+
+def cell_centers(n: int, stride: int, device=None, dtype=torch.float32) -> Float[torch.Tensor, "n"]:
+    """Network-pixel coordinates of the centers of ``n`` heatmap cells of stride ``stride``."""
+    return torch.arange(n, device=device, dtype=dtype) * stride + (stride - 1) / 2.0
+
+
+def soft_argmax(
+    logits: Float[torch.Tensor, "*B h w"], stride: int
+) -> tuple[Float[torch.Tensor, "*B 2"], Float[torch.Tensor, "*B"], Float[torch.Tensor, "*B h w"]]:
+    """Expected (x, y) under the spatial softmax, and a confidence in [0, 1].
+
+    The confidence is the probability mass of the 3x3 cells around the most likely cell: near 1 for a
+    sharp single peak, low for a flat or multi-modal map.
+
+    Returns:
+        ``(xy, confidence, P)``: network-pixel coordinates ``(*B, 2)``, confidence ``(*B,)`` and the
+        softmax heatmap ``(*B, h, w)``.
+    """
+    h, w = logits.shape[-2:]
+    lead = logits.shape[:-2]
+    prob = torch.softmax(logits.reshape(*lead, h * w).float(), dim=-1).reshape(*lead, h, w)
+    xs = cell_centers(w, stride, logits.device)
+    ys = cell_centers(h, stride, logits.device)
+    x = (prob.sum(-2) * xs).sum(-1)
+    y = (prob.sum(-1) * ys).sum(-1)
+    local = F.avg_pool2d(prob.reshape(-1, 1, h, w), 3, stride=1, padding=1, count_include_pad=True) * 9.0
+    confidence = local.reshape(*lead, h * w).amax(-1).clamp(0.0, 1.0)
+    return torch.stack([x, y], dim=-1), confidence, prob
+
+
+def gaussian_targets(
+    keypoints: Float[torch.Tensor, "*B 2"], shape: tuple[int, int], stride: int, sigma: float
+) -> tuple[Float[torch.Tensor, "*B h w"], torch.Tensor]:
+    """Gaussian heatmaps ``T_j ∝ exp(-|c_j - x|^2 / (2 (sigma r)^2))`` normalized to sum 1.
+
+    Args:
+        keypoints: network-pixel coordinates, NaN = unlabeled.
+        shape: heatmap ``(h, w)``.
+        stride: heatmap stride r.
+        sigma: Gaussian width in heatmap cells.
+
+    Returns:
+        ``(targets, valid)``: targets ``(*B, h, w)`` (zero where invalid) and the labeled mask ``(*B,)``.
+        A keypoint whose Gaussian has no mass on the grid counts as invalid.
+    """
+    h, w = shape
+    valid = torch.isfinite(keypoints).all(-1)
+    kp = torch.where(valid[..., None], keypoints, torch.zeros_like(keypoints)).float()
+    xs = cell_centers(w, stride, keypoints.device)
+    ys = cell_centers(h, stride, keypoints.device)
+    s2 = 2.0 * (sigma * stride) ** 2
+    gx = torch.exp(-((xs - kp[..., 0:1]) ** 2) / s2)  # (*B, w)
+    gy = torch.exp(-((ys - kp[..., 1:2]) ** 2) / s2)  # (*B, h)
+    target = gy[..., :, None] * gx[..., None, :]
+    total = target.sum((-2, -1), keepdim=True)
+    valid = valid & (total[..., 0, 0] > 1e-12)
+    target = torch.where(valid[..., None, None], target / total.clamp_min(1e-12), torch.zeros_like(target))
+    return target, valid
+
+
+def heatmap_loss(
+    prob: Float[torch.Tensor, "*B h w"], target: Float[torch.Tensor, "*B h w"], valid: torch.Tensor
+) -> Float[torch.Tensor, ""]:
+    """``mean over valid entries of sum_j (P_j - T_j)^2``; zero (with a graph) when nothing is labeled."""
+    per_entry = ((prob - target) ** 2).sum((-2, -1))
+    weight = valid.to(per_entry.dtype)
+    return (per_entry * weight).sum() / weight.sum().clamp_min(1.0)
