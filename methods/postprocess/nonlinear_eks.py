@@ -129,9 +129,9 @@ def _smooth(cams, model, obs, log_s):
         nll = -post.marginal_loglik - 0.5 * LOG_2PI * jnp.sum(~o.mask)
         proj = jax.vmap(lambda z: _project_scaled(cams, m, z))(post.smoothed_means)
         jac = jax.vmap(jax.jacfwd(lambda z: _project_scaled(cams, m, z)))(post.smoothed_means)
-        var = jnp.einsum("tni,tij,tnj->tn", jac, post.smoothed_covs, jac)
+        var = jnp.einsum("tni,tij,tnj->tn", jac, post.smoothed_covariances, jac)
         points = m.center + m.scale * post.smoothed_means
-        points_var = m.scale**2 * jnp.diagonal(post.smoothed_covs, axis1=-2, axis2=-1)
+        points_var = m.scale**2 * jnp.diagonal(post.smoothed_covariances, axis1=-2, axis2=-1)
         return nll, proj, var, points, points_var
 
     return jax.vmap(one)(model, obs, log_s)

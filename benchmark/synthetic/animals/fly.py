@@ -34,7 +34,7 @@ ABDOMEN = (np.array([-0.8, 0.0, -0.1]), (0.75, 0.42, 0.38))
 BALL_RADIUS = 4.0
 BALL_CENTER = np.array([0.05, 0.0, -0.62 - BALL_RADIUS])
 # per leg number: coxa root direction on the thorax (local, y for the left side), foot rest (x, y)
-COXA_DIR = {1: (0.55, 0.35, -0.75), 2: (0.05, 0.45, -0.85), 3: (-0.4, 0.4, -0.8)}
+COXA_DIR = {1: (0.6, 0.55, -0.6), 2: (0.05, 0.75, -0.65), 3: (-0.45, 0.65, -0.6)}
 FOOT_REST = {1: (1.35, 0.75), 2: (0.25, 1.25), 3: (-0.95, 1.0)}
 SEGMENTS = {1: (0.4, 0.7, 0.65, 0.55), 2: (0.3, 0.75, 0.7, 0.55), 3: (0.3, 0.8, 0.75, 0.6)}
 RADII = (0.085, 0.075, 0.06, 0.045)
@@ -44,8 +44,8 @@ BODY_COLOR = (0.42, 0.36, 0.3)
 
 RIG_DEFAULTS = {
     "distance": 12.0,
-    "extent": 4.6,
-    "target": [0.2, 0.0, -0.35],
+    "extent": 3.9,
+    "target": [0.2, 0.0, -0.2],
     "elevation_deg": [28.0, 6.0, -4.0],
     "azimuth_offset_deg": -150.0,
     "jitter_deg": 10.0,
@@ -107,7 +107,7 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
 
     b = SceneBuilder(T)
     eye3 = np.broadcast_to(np.eye(3), (T, 3, 3))
-    thorax = b.ellipsoid(THORAX[0], eye3, THORAX[1], BODY_COLOR)
+    b.ellipsoid(THORAX[0], eye3, THORAX[1], BODY_COLOR)
     head_rot = rot_z(0.08 * smooth_noise(rng, T, 1, 0.3 * fps)[:, 0]) @ rot_y(0.06 * smooth_noise(rng, T, 1, 0.3 * fps)[:, 0])
     neck = np.array([0.75, 0.0, 0.1])
     head_c = neck + np.einsum("tij,j->ti", head_rot, HEAD[0] - neck)
@@ -126,7 +126,7 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
         b.ellipsoid(wing_c, wing_rot, (0.85, 0.32, 0.03), (0.72, 0.72, 0.78), kind=0, amp=0.1, freq=4.0)
     ball_angle = -np.cumsum(m["stride"] * speed * 2 * (m["freq_hz"][0] + m["freq_hz"][1]) / 2 / fps) / BALL_RADIUS
     ball_rot = rot_y(ball_angle) @ rot_z(np.cumsum(turn) / fps)
-    b.ellipsoid(BALL_CENTER, ball_rot, (BALL_RADIUS,) * 3, (0.66, 0.6, 0.48), kind=1, amp=0.22, freq=6.0)
+    b.ellipsoid(BALL_CENTER, ball_rot, (BALL_RADIUS,) * 3, (0.66, 0.6, 0.48), kind=1, amp=0.15, freq=9.0)
 
     flick_rate = m["flick_rate_hz"] / fps
     for leg in LEGS:
@@ -168,5 +168,4 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
         owners = [segs[:1], segs[:2], segs[1:3], segs[2:4], segs[3:]]
         for letter, pos, radius, own in zip("ABCDE", joints, JOINT_RADII, owners):
             b.keypoint(f"{leg}{letter}", pos, radius, own)
-    del thorax
     return b.build(cfg.keypoints)

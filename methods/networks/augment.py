@@ -1,0 +1,171 @@
+"""Per-view 2D augmentation on batches, on the training device (paper Appendix "3D augmentations").
+
+The paper used imgaug (unmaintained, broken with numpy 2). Here kornia provides the motion blur,
+histogram equalization and the warps; the imgaug-specific ones (coarse dropout / salt / pepper, emboss)
+are a few lines of torch with imgaug's semantics. Every view of every sample draws its own parameters.
+
+Photometric (every model), with imgaug's parameters and probabilities p:
+    MotionBlur(k=5, angle=90)                          p=0.5
+    CoarseDropout(p=0.02, size_percent=0.3, per_channel=0.5)   p=0.5
+    CoarseSalt(p=0.01, size_percent=(0.05, 0.1))       p=0.5
+    CoarsePepper(p=0.01, size_percent=(0.05, 0.1))     p=0.5
+    AllChannelsHistogramEqualization()                 p=0.1
+    Emboss(alpha=(0, 0.5), strength=(0.5, 1.5))        p=0.1
+Geometric (single-view models), moving the keypoints with the pixels:
+    Affine(rotation=(-25, 25))                         p=0.4
+    ElasticTransformation(alpha=(0, 10), sigma=5)      p=0.5
+    CropAndPad(percent=(-0.15, 0.15), keep_size=False) p=0.4  (then resized back to the network size)
+Rotation and crop-and-pad compose into one affine warp per image; a keypoint that leaves the image
+becomes NaN. Images are float in [0, 1], ``(N, 3, H, W)``; keypoints ``(N, K, 2)`` network pixels.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from jaxtyping import Float
+
+__all__ = ["photometric", "geometric", "emboss", "coarse_mask", "outside_to_nan"]
+
+
+def _coin(n: int, p: float, device) -> torch.Tensor:
+    return torch.rand(n, device=device) < p
+
+
+def coarse_mask(
+    n: int, h: int, w: int, p: float, size_percent: torch.Tensor, channels: int, device
+) -> Float[torch.Tensor, "n channels h w"]:
+    """imgaug's coarse mask: Bernoulli(p) drawn on a grid of ``size_percent`` of the image size, upsampled
+    by nearest neighbour (so masked blocks are about ``1 / size_percent`` pixels wide).
+
+    Args:
+        size_percent: ``(n,)`` relative grid size per image (vectorized: each image its own grid).
+        channels: 1 (shared by all channels) or C (per channel).
+    """
+    gh = torch.clamp((size_percent * h).round(), min=1).long()  # (n,)
+    gw = torch.clamp((size_percent * w).round(), min=1).long()
+    max_h, max_w = int(gh.max()), int(gw.max())
+    grid = torch.rand(n, channels, max_h, max_w, device=device) < p
+    rows = (torch.arange(h, device=device)[None] * gh[:, None] // h).clamp(max=max_h - 1)  # (n, h)
+    cols = (torch.arange(w, device=device)[None] * gw[:, None] // w).clamp(max=max_w - 1)  # (n, w)
+    idx = torch.arange(n, device=device)[:, None, None, None]
+    ch = torch.arange(channels, device=device)[None, :, None, None]
+    return grid[idx, ch, rows[:, None, :, None], cols[:, None, None, :]].float()
+
+
+def emboss(images: Float[torch.Tensor, "N C H W"], alpha: torch.Tensor, strength: torch.Tensor) -> torch.Tensor:
+    """imgaug's Emboss: kernel ``[[-1-s, -s, 0], [-s, 1, s], [0, s, 1+s]]``, blended with weight alpha."""
+    n, c, h, w = images.shape
+    s = strength.view(n, 1, 1)
+    base = torch.tensor([[-1.0, -1.0, 0.0], [-1.0, 0.0, 1.0], [0.0, 1.0, 1.0]], device=images.device)
+    centre = torch.zeros(3, 3, device=images.device)
+    centre[1, 1] = 1.0
+    kernel = centre[None] + s * base[None]  # (n, 3, 3)
+    weight = kernel[:, None].repeat_interleave(c, dim=0)  # (n*c, 1, 3, 3)
+    out = F.conv2d(F.pad(images.reshape(1, n * c, h, w), (1, 1, 1, 1), mode="replicate"), weight, groups=n * c)
+    out = out.reshape(n, c, h, w).clamp(0.0, 1.0)
+    a = alpha.view(n, 1, 1, 1)
+    return (1.0 - a) * images + a * out
+
+
+def photometric(images: Float[torch.Tensor, "N C H W"]) -> Float[torch.Tensor, "N C H W"]:
+    """The Appendix's photometric set, each image its own draw (see module docstring)."""
+    from kornia.augmentation import RandomEqualize, RandomMotionBlur
+
+    n, c, h, w = images.shape
+    dev = images.device
+    x = RandomMotionBlur(kernel_size=5, angle=(90.0, 90.0), direction=(-1.0, 1.0), p=0.5)(images)
+    # CoarseDropout: per_channel=0.5 -> half the images drop per channel, half all channels together.
+    on = _coin(n, 0.5, dev).float().view(n, 1, 1, 1)
+    per_channel = _coin(n, 0.5, dev).view(n, 1, 1, 1)
+    size = torch.full((n,), 0.3, device=dev)
+    drop = torch.where(per_channel, coarse_mask(n, h, w, 0.02, size, c, dev), coarse_mask(n, h, w, 0.02, size, 1, dev))
+    x = x * (1.0 - on * drop)
+    for value in (1.0, 0.0):  # CoarseSalt, then CoarsePepper
+        on = _coin(n, 0.5, dev).float().view(n, 1, 1, 1)
+        size = 0.05 + 0.05 * torch.rand(n, device=dev)
+        hit = on * coarse_mask(n, h, w, 0.01, size, 1, dev)
+        x = x * (1.0 - hit) + value * hit
+    x = RandomEqualize(p=0.1)(x.clamp(0.0, 1.0))
+    on = _coin(n, 0.1, dev)
+    if bool(on.any()):
+        alpha = 0.5 * torch.rand(n, device=dev) * on.float()
+        x = emboss(x, alpha, 0.5 + torch.rand(n, device=dev))
+    return x.clamp(0.0, 1.0)
+
+
+def outside_to_nan(keypoints: Float[torch.Tensor, "*B K 2"], hw: tuple[int, int]) -> Float[torch.Tensor, "*B K 2"]:
+    """NaN for keypoints outside the image ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``."""
+    h, w = hw
+    x, y = keypoints[..., 0], keypoints[..., 1]
+    inside = (x >= -0.5) & (x <= w - 0.5) & (y >= -0.5) & (y <= h - 0.5)
+    return torch.where(inside[..., None], keypoints, torch.full_like(keypoints, float("nan")))
+
+
+def _affine_matrices(n: int, h: int, w: int, device) -> torch.Tensor:
+    """Random rotation (p=0.4) composed with crop-and-pad + resize (p=0.4): ``(n, 2, 3)`` output <- input."""
+    eye = torch.eye(3, device=device).repeat(n, 1, 1)
+    # crop-and-pad: each side moves by U(-15%, 15%) of its dimension (negative crops, positive pads);
+    # the padded/cropped canvas [-left, W - 1 + right] is resized back to [0, W - 1].
+    sides = (torch.rand(n, 4, device=device) * 0.3 - 0.15) * _coin(n, 0.4, device).float()[:, None]
+    top, right, bottom, left = (sides[:, i] for i in range(4))
+    pad_l, pad_r, pad_t, pad_b = left * w, right * w, top * h, bottom * h
+    sx = (w - 1) / (w - 1 + pad_l + pad_r)
+    sy = (h - 1) / (h - 1 + pad_t + pad_b)
+    crop = eye.clone()
+    crop[:, 0, 0], crop[:, 0, 2] = sx, sx * pad_l
+    crop[:, 1, 1], crop[:, 1, 2] = sy, sy * pad_t
+    # rotation by U(-25, 25) degrees about the image center
+    angle = (torch.rand(n, device=device) * 50.0 - 25.0) * _coin(n, 0.4, device).float() * math.pi / 180.0
+    cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
+    cos, sin = torch.cos(angle), torch.sin(angle)
+    rot = eye.clone()
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 0, 2] = cos, -sin, cx - cos * cx + sin * cy
+    rot[:, 1, 0], rot[:, 1, 1], rot[:, 1, 2] = sin, cos, cy - sin * cx - cos * cy
+    return (crop @ rot)[:, :2]
+
+
+def _elastic(
+    images: torch.Tensor, keypoints: torch.Tensor, p: float = 0.5, alpha_max: float = 10.0, sigma: float = 5.0
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """imgaug's ElasticTransformation: displacement ``alpha * G_sigma * U(-1, 1)`` pixels per axis.
+
+    ``out(q) = in(q + d(q))``, so a keypoint at ``x`` moves to ``x - d(x)`` (first order in d).
+    """
+    from kornia.filters import gaussian_blur2d
+
+    n, _, h, w = images.shape
+    dev = images.device
+    alpha = alpha_max * torch.rand(n, device=dev) * _coin(n, p, dev).float()
+    if not bool((alpha > 0).any()):
+        return images, keypoints
+    ksize = int(2 * math.ceil(3 * sigma) + 1)
+    noise = torch.rand(n, 2, h, w, device=dev) * 2.0 - 1.0
+    disp = gaussian_blur2d(noise, (ksize, ksize), (sigma, sigma), border_type="constant") * alpha.view(n, 1, 1, 1)
+    ys, xs = torch.meshgrid(torch.arange(h, device=dev), torch.arange(w, device=dev), indexing="ij")
+    src_x = xs[None].float() + disp[:, 0]
+    src_y = ys[None].float() + disp[:, 1]
+    grid = torch.stack([2.0 * src_x / (w - 1) - 1.0, 2.0 * src_y / (h - 1) - 1.0], dim=-1)
+    warped = F.grid_sample(images, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    finite = torch.isfinite(keypoints).all(-1, keepdim=True)
+    kp = torch.where(finite, keypoints, torch.zeros_like(keypoints))
+    at = torch.stack([2.0 * kp[..., 0] / (w - 1) - 1.0, 2.0 * kp[..., 1] / (h - 1) - 1.0], dim=-1)
+    d = F.grid_sample(disp, at[:, :, None, :], mode="bilinear", align_corners=True)[..., 0].transpose(1, 2)
+    moved = torch.where(finite, kp - d, keypoints)
+    return warped, moved
+
+
+def geometric(
+    images: Float[torch.Tensor, "N C H W"], keypoints: Float[torch.Tensor, "N K 2"]
+) -> tuple[Float[torch.Tensor, "N C H W"], Float[torch.Tensor, "N K 2"]]:
+    """Per-image rotation, crop-and-pad and elastic warp; keypoints follow, and NaN when they leave."""
+    from kornia.geometry.transform import warp_affine
+
+    n, _, h, w = images.shape
+    m = _affine_matrices(n, h, w, images.device)
+    warped = warp_affine(images, m, (h, w), mode="bilinear", padding_mode="zeros", align_corners=True)
+    kp = torch.einsum("nij,nkj->nki", m[:, :, :2], keypoints) + m[:, None, :, 2]
+    warped, kp = _elastic(warped, kp)
+    return warped, outside_to_nan(kp, (h, w))

@@ -1,0 +1,116 @@
+"""What distinguishes the network methods: architecture plus training options (one `MethodSpec`).
+
+A method config (``benchmark/conf/method/<name>.yaml``) instantiates one of these through its
+factory (``methods.networks.svt.make_method`` or ``methods.networks.mvt.make_method``). Iteration
+numbers in a spec are those of the paper's 5000-iteration recipe; training scales them to the
+profile's iteration count (:meth:`MethodSpec.scaled`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal, Mapping
+
+__all__ = ["PatchMaskSpec", "ViewMaskSpec", "Augment3DSpec", "MethodSpec", "RECIPE_ITERATIONS"]
+
+RECIPE_ITERATIONS = 5000
+
+
+@dataclass(frozen=True)
+class PatchMaskSpec:
+    """Patch masking curriculum: none before ``start``, then ``ratio[0] -> ratio[1]`` linearly by ``end``."""
+
+    start: int = 700
+    end: int = 5000
+    ratio: tuple[float, float] = (0.1, 0.5)
+    patch: int | None = None  # mask patch side in network pixels; None = the backbone's patch size
+
+
+@dataclass(frozen=True)
+class ViewMaskSpec:
+    """View masking curriculum: one random view from ``one_from``, two from ``two_from`` (when V > 2)."""
+
+    one_from: int = 800
+    two_from: int = 2900
+
+
+@dataclass(frozen=True)
+class Augment3DSpec:
+    """3D augmentation: scale by U(scale) about the median, translate by U(-t, t) x extent per axis."""
+
+    scale: tuple[float, float] = (0.8, 1.2)
+    translate: float = 0.25
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A network method.
+
+    Attributes:
+        name: the method's registered name (its config file's stem).
+        architecture: ``svt`` (views independent) or ``mvt`` (all views' tokens in one sequence).
+        geometric_augment: per-view geometric augmentation (rotation, elastic, crop-and-pad); the
+            paper applies it to single-view models only.
+        photometric_augment: the Appendix's photometric set, per view.
+        patch_mask, view_mask: masking curricula (None = off).
+        augment_3d: 3D augmentation (None = off); needs calibration.
+        loss_3d_log_weight: log of the 3D loss weight (paper: 0.3, i.e. weight e^0.3); None = no 3D loss.
+        head_channels: width of the heatmap head's upsampling blocks (None = the profile's).
+    """
+
+    name: str
+    architecture: Literal["svt", "mvt"]
+    geometric_augment: bool = False
+    photometric_augment: bool = True
+    patch_mask: PatchMaskSpec | None = None
+    view_mask: ViewMaskSpec | None = None
+    augment_3d: Augment3DSpec | None = None
+    loss_3d_log_weight: float | None = None
+    head_channels: int | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.architecture not in ("svt", "mvt"):
+            raise ValueError(f"method {self.name!r}: architecture must be 'svt' or 'mvt', got {self.architecture!r}")
+        if self.architecture == "svt" and (self.patch_mask or self.view_mask):
+            raise ValueError(f"method {self.name!r}: masking needs the multi-view architecture (mvt)")
+
+    @property
+    def needs_calibration(self) -> bool:
+        return self.augment_3d is not None or self.loss_3d_log_weight is not None
+
+    @property
+    def loss_3d_weight(self) -> float:
+        return 0.0 if self.loss_3d_log_weight is None else math.exp(self.loss_3d_log_weight)
+
+    def scaled(self, iterations: int) -> MethodSpec:
+        """The spec with every curriculum iteration scaled by ``iterations / 5000``."""
+        f = iterations / RECIPE_ITERATIONS
+        pm, vm = self.patch_mask, self.view_mask
+        return dataclasses.replace(
+            self,
+            patch_mask=None if pm is None else dataclasses.replace(pm, start=round(pm.start * f), end=round(pm.end * f)),
+            view_mask=None if vm is None else ViewMaskSpec(round(vm.one_from * f), round(vm.two_from * f)),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> MethodSpec:
+        d = dict(d)
+        for key, sub in (("patch_mask", PatchMaskSpec), ("view_mask", ViewMaskSpec), ("augment_3d", Augment3DSpec)):
+            if d.get(key) is not None and not isinstance(d[key], sub):
+                value = dict(d[key])
+                for k in ("ratio", "scale"):
+                    if k in value:
+                        value[k] = tuple(float(x) for x in value[k])
+                d[key] = sub(**value)
+        return cls(**d)
+
+
+def build_spec(name: str, architecture: str, **options: Any) -> MethodSpec:
+    """Shared body of the factories: config mappings -> spec dataclasses."""
+    return MethodSpec.from_dict({"name": name, "architecture": architecture, **options})
