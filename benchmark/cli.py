@@ -3,7 +3,14 @@
     bench list                                   registered names, grouped by kind
     bench data make dataset=<name> [seed=0]      generate a synthetic dataset under data_root
     bench data show dataset=<name>               load a dataset and print its summary
-    bench smooth input_dir=... views=[...] ...   post-process ensemble predictions (issue 3)
+    bench train method=<name> [dataset=...] [profile=smoke|cpu|paper] [seeds=[0,1,2]]
+                                                 train a network method, predict labeled frames and videos
+    bench run ablation=<name> [profile=...] [dataset=...] [--multirun ...]
+                                                 one paper figure's ablation end to end (MLflow, tables, figure)
+    bench figures [ablation=<name>] [results_dir=results]
+                                                 re-render figures and summary tables from logged tables only
+    bench smooth input_dir=... views=[...] method=... out_dir=...
+                                                 post-process ensemble prediction CSVs
     bench perf                                   speed benchmarks
 
 Every verb accepts `data_root=` and `results_dir=` and any other `key=value` Hydra override.
@@ -21,6 +28,8 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 REGISTRY_GROUPS = {"datasets": "dataset", "methods": "method", "backbones": "backbone", "ablations": "ablation"}
 # verb -> (config name, "module:function"); the config group folders are the registry (STYLE 1).
 VERBS = {
+    "train": ("train", "benchmark.train:main"),
+    "figures": ("figures", "figures:main"),
     "smooth": ("smooth", "benchmark.smooth:main"),
     "perf": ("perf", "benchmark.perf:main"),
 }
@@ -34,14 +43,20 @@ def registered(group: str) -> list[str]:
     return sorted(p.stem for p in folder.glob("*.yaml")) if folder.is_dir() else []
 
 
-def compose(config_name: str, overrides: list[str]):
-    """Compose `conf/<config_name>.yaml` with command-line overrides (Hydra compose API)."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
+def register_resolvers() -> None:
+    """``${repo_root:}``: the checkout's root, so default paths work from any working directory."""
     from omegaconf import OmegaConf
 
     if not OmegaConf.has_resolver("repo_root"):
         OmegaConf.register_new_resolver("repo_root", lambda: str(REPO_ROOT))
+
+
+def compose(config_name: str, overrides: list[str]):
+    """Compose `conf/<config_name>.yaml` with command-line overrides (Hydra compose API)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    register_resolvers()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
         return hydra_compose(config_name=config_name, overrides=overrides)
 
@@ -107,13 +122,21 @@ def main(argv: list[str] | None = None) -> None:
         _cmd_list(args)
     elif verb == "data":
         _cmd_data(args)
+    elif verb == "run":
+        for group in ("dataset", "ablation", "profile", "backbone"):
+            _check_choice(args, group)
+        from benchmark.run import cli
+
+        cli(args)
     elif verb in VERBS:
         config_name, target = VERBS[verb]
         module_name, function = target.split(":")
+        for group in ("dataset", "method", "ablation", "profile"):
+            _check_choice(args, group)
         cfg = compose(config_name, args)
         getattr(importlib.import_module(module_name), function)(cfg)
     else:
-        raise SystemExit(f"unknown verb {verb!r}; verbs: list, data, {', '.join(VERBS)}")
+        raise SystemExit(f"unknown verb {verb!r}; verbs: list, data, run, {', '.join(VERBS)}")
 
 
 if __name__ == "__main__":

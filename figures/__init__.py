@@ -1,0 +1,51 @@
+"""Figures: one module per paper figure, each `render(tables_dir, out_dir) -> list[Path]`.
+
+A figure reads only the ablation's tidy tables under ``<results_dir>/tables/<ablation>/`` (written by
+`bench run`), never the MLflow store or the networks, so `bench figures` re-renders everything
+without retraining. The module for ablation ``<name>`` is ``figures.<name>``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+__all__ = ["render_ablation", "main", "available"]
+
+
+def available(results_dir: Path) -> list[str]:
+    """Ablations with tables under ``<results_dir>/tables/``."""
+    tables = Path(results_dir) / "tables"
+    return sorted(p.name for p in tables.iterdir() if p.is_dir()) if tables.is_dir() else []
+
+
+def render_ablation(name: str, results_dir: Path) -> list[Path]:
+    """Render ablation `name`'s figure (PNG + PDF) and its Markdown summary from its tables."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from figures.common import write_summary
+
+    results_dir = Path(results_dir)
+    tables_dir = results_dir / "tables" / name
+    if not tables_dir.is_dir():
+        raise FileNotFoundError(f"no tables for ablation {name!r} under {tables_dir}: run `bench run ablation={name}`")
+    out_dir = results_dir / "figures"
+    module = importlib.import_module(f"figures.{name}")
+    paths = module.render(tables_dir, out_dir)
+    summary = write_summary(name, tables_dir, out_dir)
+    return [*paths, *([summary] if summary else [])]
+
+
+def main(cfg) -> list[Path]:
+    """`bench figures [ablation=<name>] [results_dir=...]`: re-render from the logged tables alone."""
+    results_dir = Path(cfg.results_dir)
+    names = [cfg.ablation] if cfg.get("ablation") else available(results_dir)
+    if not names:
+        raise SystemExit(f"no ablation tables under {results_dir / 'tables'}: run `bench run ablation=<name>` first")
+    paths = []
+    for name in names:
+        rendered = render_ablation(str(name), results_dir)
+        print(f"[bench figures] {name}: " + ", ".join(str(p) for p in rendered))
+        paths.extend(rendered)
+    return paths

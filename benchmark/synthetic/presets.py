@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SynthConfig", "PRESETS", "preset_module", "parse_config", "rng_for"]
+__all__ = ["SynthConfig", "PRESETS", "preset_module", "parse_config", "keypoint_names", "rng_for"]
 
 # (preset, version) -> module in benchmark.synthetic.animals; imported lazily.
 PRESETS: dict[tuple[str, int], str] = {
@@ -114,7 +114,9 @@ def parse_config(cfg: Any) -> SynthConfig:
     preset_version = _positive_int(synth, "preset_version", 1, name)
     if (preset, preset_version) not in PRESETS:
         known = sorted(f"{p} v{v}" for p, v in PRESETS)
-        raise ValueError(f"dataset {name!r}: unknown synthetic preset {preset!r} version {preset_version}; known: {known}")
+        raise ValueError(
+            f"dataset {name!r}: unknown synthetic preset {preset!r} version {preset_version}; known: {known}"
+        )
     views = tuple(str(v) for v in (_get(cfg, "views") or ()))
     n_cameras = _positive_int(synth, "n_cameras", len(views), name)
     if len(views) != n_cameras or len(set(views)) != len(views):
@@ -177,8 +179,11 @@ def parse_config(cfg: Any) -> SynthConfig:
 
 
 def preset_module(cfg: SynthConfig) -> ModuleType:
-    """The animal module of a config's preset and version."""
-    return importlib.import_module(PRESETS[(cfg.preset, cfg.preset_version)])
+    """The animal module of a config's preset and version (its ``VERSION`` must be the registered one)."""
+    module = importlib.import_module(PRESETS[(cfg.preset, cfg.preset_version)])
+    if module.VERSION != cfg.preset_version:
+        raise RuntimeError(f"{module.__name__} is version {module.VERSION}, registered as {cfg.preset_version}")
+    return module
 
 
 def keypoint_names(cfg: SynthConfig) -> list[str]:

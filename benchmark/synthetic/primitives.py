@@ -15,9 +15,10 @@ Ray ``o + t d`` (``|d| = 1``) against
   ``B = d^T M^T M (o - c)``, ``C = |M (o - c)|^2 - 1``.
 
 Every ray of one view starts at the camera center, so all terms without ``d`` are per-primitive
-constants and the per-ray terms are dot products: the work per (ray, primitive) pair is a few
-matrix products and a dozen element-wise operations. Everything is float64 (the mouse cameras sit
-1.1 m from 5 mm legs, where float32 loses the quadric's cancellations).
+constants (computed in float64) and the per-ray terms are dot products: the work per (ray, primitive)
+pair is a dozen element-wise operations in the rays' dtype. The renderer uses float32 rays (3x faster;
+at the mouse's 1.1 m camera distance about 0.2% of silhouette subsamples flip); the visibility test
+behind the ``visible`` labels uses float64.
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ __all__ = [
     "intersect",
     "capsule_t",
     "ellipsoid_t",
-    "bounding_spheres",
     "surface_shading",
     "frame_rotation",
     "take_frames",
@@ -138,17 +138,19 @@ def capsule_t(
     ``d`` holds the ray directions' components first (``d[0]`` all x), which keeps the per-ray products
     contiguous.
     """
-    ba, oa = b - a, origin - a
+    dt = d.dtype
+    ba, oa = b - a, origin - a  # per-primitive constants in float64, then cast to the rays' dtype
     baba = np.sum(ba * ba, axis=-1)[..., None]
     baoa = np.sum(ba * oa, axis=-1)[..., None]
     oaoa = np.sum(oa * oa, axis=-1)[..., None]
     r2 = (radius**2)[..., None]
-    c_cyl = baba * oaoa - baoa * baoa - r2 * baba
-    c_cap_a = oaoa - r2
-    c_cap_b = oaoa - 2.0 * baoa + baba - r2  # |o - b|^2 - r^2
+    c_cyl = (baba * oaoa - baoa * baoa - r2 * baba).astype(dt)
+    c_cap_a = (oaoa - r2).astype(dt)
+    c_cap_b = (oaoa - 2.0 * baoa + baba - r2).astype(dt)  # |o - b|^2 - r^2
+    ba, oa, baba, baoa = ba.astype(dt), oa.astype(dt), baba.astype(dt), baoa.astype(dt)
     bard = _dot(d, ba)
     rdoa = _dot(d, oa)
-    a_q = np.maximum(baba - bard * bard, 1e-300)
+    a_q = np.maximum(baba - bard * bard, np.finfo(dt).tiny)
     b_q = baba * rdoa - baoa * bard
     h = b_q * b_q - a_q * c_cyl
     hit_cyl = h >= 0.0
@@ -172,11 +174,12 @@ def ellipsoid_t(
 ) -> Float[np.ndarray, "*N P"]:
     """Distance to the first hit of rays with ellipsoids (inf = miss); leading dims broadcast, ``d`` as in
     `capsule_t`."""
+    dt = d.dtype
     m = np.swapaxes(rotation, -1, -2) / axes[..., :, None]  # diag(1/s) R^T
-    q = np.matmul(np.swapaxes(m, -1, -2), m)  # Q = M^T M
+    q = np.matmul(np.swapaxes(m, -1, -2), m).astype(dt)  # Q = M^T M
     local_o = np.einsum("...ij,...j->...i", m, origin - center)
-    w = np.einsum("...ji,...j->...i", m, local_o)  # M^T M (o - c)
-    c_q = (np.sum(local_o * local_o, axis=-1) - 1.0)[..., None]
+    w = np.einsum("...ji,...j->...i", m, local_o).astype(dt)  # M^T M (o - c)
+    c_q = (np.sum(local_o * local_o, axis=-1) - 1.0)[..., None].astype(dt)
     dx, dy, dz = d[0], d[1], d[2]
     a_q = (
         dx * (q[..., 0, 0, None] * dx + 2.0 * (q[..., 0, 1, None] * dy + q[..., 0, 2, None] * dz))
@@ -185,7 +188,7 @@ def ellipsoid_t(
     )
     b_q = _dot(d, w)
     h = b_q * b_q - a_q * c_q
-    t = (-b_q - np.sqrt(np.maximum(h, 0.0))) / a_q
+    t = (-b_q - np.sqrt(np.maximum(h, 0.0))) / np.maximum(a_q, np.finfo(dt).tiny)
     return np.where((h > 0.0) & (t > 0.0), t, MISS)
 
 
@@ -223,41 +226,42 @@ def intersect(
     return Hits(t_min, np.where(np.isfinite(t_min), index, -1))
 
 
-def bounding_spheres(scene: Scene) -> tuple[Float[np.ndarray, "F S 3"], Float[np.ndarray, "F S"]]:
-    """Center and radius of a sphere enclosing each primitive (capsules first, then ellipsoids)."""
-    caps, ells = scene.capsules, scene.ellipsoids
-    cap_c = 0.5 * (caps.a + caps.b)
-    cap_r = 0.5 * np.linalg.norm(caps.b - caps.a, axis=-1) + caps.radius
-    ell_r = np.broadcast_to(ells.axes.max(axis=-1), ells.center.shape[:-1])
-    return np.concatenate([cap_c, ells.center], axis=1), np.concatenate([cap_r, ell_r], axis=1)
-
-
 def surface_shading(
     points: Float[np.ndarray, "N 3"], frame: Int[np.ndarray, " N"], prim: Int[np.ndarray, " N"], scene: Scene
 ) -> tuple[Float[np.ndarray, "N 3"], Float[np.ndarray, " N"]]:
     """Unit outward normals and texture factors at surface points ``points`` of primitives ``prim`` in frames
-    ``frame``."""
+    ``frame`` (computed in the points' dtype)."""
+    dt = points.dtype
     n_caps = scene.capsules.radius.shape[0]
     normals = np.zeros_like(points)
-    texture = np.ones(points.shape[0])
+    texture = np.ones(points.shape[0], dtype=dt)
     is_cap = prim < n_caps
     if is_cap.any():
         f, c, p = frame[is_cap], prim[is_cap], points[is_cap]
         caps = scene.capsules
-        a, ba = caps.a[f, c], caps.b[f, c] - caps.a[f, c]
+        a = caps.a[f, c].astype(dt)
+        ba = caps.b[f, c].astype(dt) - a
         s = np.clip(np.sum((p - a) * ba, axis=-1) / np.sum(ba * ba, axis=-1), 0.0, 1.0)
         normals[is_cap] = p - a - s[:, None] * ba
-        texture[is_cap] = 1.0 + caps.stripe_amp[c] * np.cos(2 * np.pi * caps.stripe_freq[c] * s)
+        amp, freq = caps.stripe_amp[c].astype(dt), caps.stripe_freq[c].astype(dt)
+        texture[is_cap] = 1.0 + amp * np.cos((2 * np.pi) * freq * s)
     is_ell = ~is_cap
     if is_ell.any():
         f, e, p = frame[is_ell], prim[is_ell] - n_caps, points[is_ell]
         ells = scene.ellipsoids
-        rot = ells.rotation[f, e]  # (N, 3, 3)
-        local = np.einsum("nji,nj->ni", rot, p - ells.center[f, e]) / ells.axes[e]  # q = M (p - c)
-        normals[is_ell] = np.einsum("nij,nj->ni", rot, local / ells.axes[e])  # M^T q
-        amp, freq = ells.pattern_amp[e], ells.pattern_freq[e]
-        stripes = np.cos(np.pi * freq * local[:, 0])
-        spots = np.sign(np.cos(freq * local[:, 0]) * np.cos(freq * local[:, 1]) * np.cos(freq * local[:, 2]))
-        texture[is_ell] = 1.0 + amp * np.where(ells.pattern_kind[e] == 1, spots, stripes)
-    norm = np.linalg.norm(normals, axis=-1, keepdims=True)
+        rot = ells.rotation[f, e].astype(dt)  # (N, 3, 3), columns = axes
+        inv = (1.0 / ells.axes[e]).astype(dt)
+        rel = p - ells.center[f, e].astype(dt)
+        local = (rel[:, :, None] * rot).sum(axis=1) * inv  # q = diag(1/s) R^T (p - c)
+        normals[is_ell] = (rot * (local * inv)[:, None, :]).sum(axis=2)  # R diag(1/s) q
+        kind, amp, freq = ells.pattern_kind[e], ells.pattern_amp[e].astype(dt), ells.pattern_freq[e].astype(dt)
+        tex = np.ones(e.shape[0], dtype=dt)
+        stripes, spots = (kind == 0) & (amp != 0), (kind == 1) & (amp != 0)
+        if stripes.any():
+            tex[stripes] = 1.0 + amp[stripes] * np.cos(np.pi * freq[stripes] * local[stripes, 0])
+        if spots.any():
+            fq, q = freq[spots, None], local[spots]
+            tex[spots] = 1.0 + amp[spots] * np.sign(np.prod(np.cos(fq * q), axis=-1))
+        texture[is_ell] = tex
+    norm = np.sqrt(np.sum(normals * normals, axis=-1, keepdims=True))
     return normals / np.where(norm > 0, norm, 1.0), texture

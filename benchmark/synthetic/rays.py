@@ -19,7 +19,16 @@ from jaxtyping import Bool, Float
 
 from methods.geometry import Camera, CameraRig, RigArrays, undistort_points
 
-__all__ = ["TiledRays", "camera_rays", "grid_uv", "tile_rays", "untile", "UndistortLookup"]
+__all__ = [
+    "TiledRays",
+    "UndistortLookup",
+    "camera_rays",
+    "grid_uv",
+    "normalized_to_world",
+    "tile_rays",
+    "to_tiles",
+    "untile",
+]
 
 
 def grid_uv(height: int, width: int, supersample: int = 1) -> Float[np.ndarray, "Hs Ws 2"]:
@@ -49,52 +58,66 @@ def camera_rays(camera: Camera, uv: Float[np.ndarray, "*B 2"]) -> Float[np.ndarr
 
 
 class UndistortLookup(NamedTuple):
-    """Undistorted normalized coordinates sampled on a fine pixel grid, for fast bilinear lookup.
+    """Per-pixel values of a camera sampled on a fine pixel grid, for fast bilinear lookup.
 
-    Used for crops, whose pixel grids change every frame: bilinear interpolation of the smooth
-    undistortion map at a spacing of ``1 / density`` px is accurate to ~1e-4 px, far below a pixel.
+    Channels 0-1 are the undistorted normalized coordinates ``(x, y)`` of the pixel position; further
+    channels may hold anything smooth over the image (the room backdrop's color). Used for crops, whose
+    pixel grids change every frame: bilinear interpolation of the smooth undistortion map at a spacing of
+    ``1 / density`` px is accurate to ~1e-4 px, far below a pixel.
     """
 
-    xy: Float[np.ndarray, "Hl Wl 2"]
+    table: Float[np.ndarray, "cells C"]
+    grid_hw: tuple[int, int]
     density: int
     width: int
     height: int
 
     @classmethod
-    def build(cls, camera: Camera, density: int = 2) -> UndistortLookup:
+    def build(cls, camera: Camera, density: int = 2, extra=None) -> UndistortLookup:
+        """Sample the camera; ``extra(directions (..., 3)) -> (..., C')`` adds channels from the world rays."""
         width, height = camera.size
         u = np.arange((width - 1) * density + 1) / density
         v = np.arange((height - 1) * density + 1) / density
         uu, vv = np.meshgrid(u, v)
         uv = np.stack([uu, vv], axis=-1)
         xy = undistort_points(uv[..., None, :], _single(camera))[..., 0, :]
-        return cls(xy, density, width, height)
+        channels = [xy]
+        if extra is not None:
+            channels.append(extra(normalized_to_world(camera, xy)))
+        table = np.concatenate(channels, axis=-1)
+        return cls(table.reshape(-1, table.shape[-1]), table.shape[:2], density, width, height)
 
-    def __call__(self, uv: Float[np.ndarray, "*B 2"]) -> tuple[Float[np.ndarray, "*B 2"], Bool[np.ndarray, "*B"]]:
-        """Normalized coordinates at ``uv`` and whether ``uv`` lies on the sensor (else clamped)."""
+    def __call__(self, uv: Float[np.ndarray, "*B 2"]) -> tuple[Float[np.ndarray, "*B C"], Bool[np.ndarray, "*B"]]:
+        """Interpolated channels at ``uv`` and whether ``uv`` lies on the sensor (else clamped to its edge)."""
         inside = (uv[..., 0] >= -0.5) & (uv[..., 0] <= self.width - 0.5)
         inside &= (uv[..., 1] >= -0.5) & (uv[..., 1] <= self.height - 0.5)
-        gx = np.clip(uv[..., 0] * self.density, 0, self.xy.shape[1] - 1.000001)
-        gy = np.clip(uv[..., 1] * self.density, 0, self.xy.shape[0] - 1.000001)
-        x0, y0 = np.floor(gx).astype(int), np.floor(gy).astype(int)
+        rows, cols = self.grid_hw
+        gx = np.clip(uv[..., 0] * self.density, 0, cols - 1.000001)
+        gy = np.clip(uv[..., 1] * self.density, 0, rows - 1.000001)
+        x0, y0 = gx.astype(np.int64), gy.astype(np.int64)
         fx, fy = (gx - x0)[..., None], (gy - y0)[..., None]
-        g = self.xy
-        top = g[y0, x0] * (1 - fx) + g[y0, x0 + 1] * fx
-        bottom = g[y0 + 1, x0] * (1 - fx) + g[y0 + 1, x0 + 1] * fx
+        idx = y0 * cols + x0
+        t = self.table
+        top = np.take(t, idx, axis=0) * (1 - fx) + np.take(t, idx + 1, axis=0) * fx
+        bottom = np.take(t, idx + cols, axis=0) * (1 - fx) + np.take(t, idx + cols + 1, axis=0) * fx
         return top * (1 - fy) + bottom * fy, inside
 
 
 class TiledRays(NamedTuple):
-    """Rays of an image grid cut into square tiles, with a bounding cone per tile.
+    """Rays of a supersampled image grid cut into square tiles of pixels, with a bounding cone per tile.
+
+    Inside a tile the rays are ordered (pixel row, pixel column, subsample row, subsample column), so the
+    ``supersample**2`` subsamples of each output pixel are contiguous: ``P = tile**2 * supersample**2``.
 
     Attributes:
-        origin: camera center (3,).
-        directions: ``(3, F, n_tiles, tile * tile)``, components first (contiguous per component for the
+        origin: camera center (3,), float64.
+        directions: ``(3, F, n_tiles, P)`` float32, components first (contiguous per component for the
             intersection arithmetic); F = 1 when every frame shares the rays.
         axis: ``(F, n_tiles, 3)`` unit cone axis per tile.
         half_angle: ``(F, n_tiles)`` angle (rad) from the axis that contains every ray of the tile.
-        shape: the (supersampled) grid ``(Hs, Ws)`` before padding to whole tiles.
-        tile: tile side in rays.
+        shape: the output image ``(H, W)`` in pixels, before padding to whole tiles.
+        tile: tile side in output pixels.
+        supersample: subsamples per pixel side.
     """
 
     origin: Float[np.ndarray, "3"]
@@ -103,6 +126,7 @@ class TiledRays(NamedTuple):
     half_angle: Float[np.ndarray, "F tiles"]
     shape: tuple[int, int]
     tile: int
+    supersample: int
 
     def flat(self) -> Float[np.ndarray, "F R 3"]:
         """Directions as ``(F, n_tiles * P, 3)`` in tile order (the order of `Hits` from rasterizing)."""
@@ -110,28 +134,41 @@ class TiledRays(NamedTuple):
         return np.moveaxis(d, 0, -1).reshape(d.shape[1], -1, 3)
 
 
-def tile_rays(origin: np.ndarray, directions: Float[np.ndarray, "F Hs Ws 3"], tile: int = 8) -> TiledRays:
-    """Cut a grid of rays into ``tile x tile`` tiles (edge rays repeated to fill the last tiles)."""
-    n_frames, hs, ws, _ = directions.shape
-    ph, pw = -hs % tile, -ws % tile
-    padded = np.pad(directions, ((0, 0), (0, ph), (0, pw), (0, 0)), mode="edge")
-    ty, tx = padded.shape[1] // tile, padded.shape[2] // tile
-    tiles = padded.reshape(n_frames, ty, tile, tx, tile, 3).transpose(0, 1, 3, 2, 4, 5)
-    tiles = tiles.reshape(n_frames, ty * tx, tile * tile, 3)
+def to_tiles(grid: Float[np.ndarray, "F Hs Ws C"], tile: int, supersample: int) -> Float[np.ndarray, "F tiles P C"]:
+    """Per-subsample values of a supersampled grid in tile order (see `TiledRays`); edges repeated to fill."""
+    n_frames, hs, ws, n_ch = grid.shape
+    s = supersample
+    ph, pw = -(hs // s) % tile, -(ws // s) % tile
+    padded = np.pad(grid, ((0, 0), (0, ph * s), (0, pw * s), (0, 0)), mode="edge")
+    ty, tx = padded.shape[1] // (tile * s), padded.shape[2] // (tile * s)
+    tiles = padded.reshape(n_frames, ty, tile, s, tx, tile, s, n_ch).transpose(0, 1, 4, 2, 5, 3, 6, 7)
+    return tiles.reshape(n_frames, ty * tx, tile * tile * s * s, n_ch)
+
+
+def tile_rays(
+    origin: np.ndarray, directions: Float[np.ndarray, "F Hs Ws 3"], tile: int, supersample: int
+) -> TiledRays:
+    """Cut a supersampled grid of rays (``Hs = H * supersample``) into tiles of ``tile x tile`` pixels.
+
+    Edge rays are repeated to fill the last tiles; `untile` drops them again.
+    """
+    hs, ws = directions.shape[1:3]
+    tiles = to_tiles(directions, tile, supersample)
     axis = tiles.sum(axis=2)
     axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
     cos = np.clip(np.einsum("ftpi,fti->ftp", tiles, axis), -1.0, 1.0)
-    half = np.arccos(cos.min(axis=-1)) + 1e-9
-    soa = np.ascontiguousarray(np.moveaxis(tiles, -1, 0))
-    return TiledRays(np.asarray(origin, dtype=np.float64), soa, axis, half, (hs, ws), tile)
+    half = np.arccos(cos.min(axis=-1)) + 1e-6
+    soa = np.ascontiguousarray(np.moveaxis(tiles, -1, 0), dtype=np.float32)
+    shape = (hs // supersample, ws // supersample)
+    return TiledRays(np.asarray(origin, dtype=np.float64), soa, axis, half, shape, tile, supersample)
 
 
 def untile(values: np.ndarray, rays: TiledRays) -> np.ndarray:
-    """``(F, n_tiles, P, ...)`` per-ray values back to the ``(F, Hs, Ws, ...)`` grid."""
-    hs, ws = rays.shape
+    """``(F, n_tiles, tile**2, ...)`` per-pixel values back to the ``(F, H, W, ...)`` image."""
+    height, width = rays.shape
     tile = rays.tile
-    ty, tx = -(-hs // tile), -(-ws // tile)
+    ty, tx = -(-height // tile), -(-width // tile)
     rest = values.shape[3:]
     grid = values.reshape(values.shape[0], ty, tx, tile, tile, *rest)
     grid = np.moveaxis(grid, 3, 2).reshape(values.shape[0], ty * tile, tx * tile, *rest)
-    return grid[:, :hs, :ws]
+    return grid[:, :height, :width]

@@ -1,15 +1,17 @@
 """Ray-cast rendering of shaded body primitives over a textured room, vectorized with numpy.
 
-Per view and batch of frames:
+Per view and batch of frames (rays from `benchmark.synthetic.rays`, float32):
 
-1. Culling: every primitive's bounding sphere is tested against every tile's bounding cone
-   (angle between cone axis and sphere center <= cone half-angle + sphere's angular radius), giving
-   (frame, tile, primitive) pairs; only those are intersected (a leg touches a few tiles, not the image).
+1. Culling: primitives are bounded by spheres (capsules by a few along their axis) and tested against
+   every tile's bounding cone (angle between cone axis and sphere center <= cone half-angle + the sphere's
+   angular radius), after a first pass with one sphere around the whole scene; only the surviving
+   (frame, tile, primitive) pairs are intersected (a leg touches a few tiles, not the image).
 2. Z-buffer: the pairs' hit distances ``(pairs, rays)`` are reduced to the nearest primitive per ray
    (`np.minimum.reduceat` over the pairs of a tile), so bodies occlude each other by depth.
 3. Lambertian shading: ``albedo * texture * gain * (ambient + diffuse * max(0, n . L))`` with a
-   per-frame light direction and gain (lighting changes), over the room backdrop where no primitive is hit.
-4. Box-filter downsampling of the supersampled grid (anti-aliased edges); sensor noise is added later.
+   per-frame light direction and gain (lighting changes), over the room backdrop where no primitive is
+   hit; evaluated once per (pixel, primitive), then averaged over the pixel's subsamples (anti-aliased
+   edges). Sensor noise is added later (`imaging.to_uint8`).
 """
 
 from __future__ import annotations
@@ -22,14 +24,15 @@ from jaxtyping import Float
 from benchmark.synthetic.primitives import Hits, Scene, capsule_t, ellipsoid_t, surface_shading
 from benchmark.synthetic.rays import TiledRays, untile
 
-__all__ = ["Backdrop", "Lighting", "rasterize", "shade", "render_tiles", "downsample", "backdrop_color"]
+__all__ = ["Backdrop", "Lighting", "rasterize", "shade", "render_tiles", "backdrop_color"]
 
 
 class Backdrop(NamedTuple):
     """An axis-aligned room seen from inside, its walls textured by a sum of cosine waves.
 
     ``color(p) = base * (1 + sum_i amp_i cos(k_i . p + phase_i)) * (1 + tile_amp * tiles(p))`` where
-    ``tiles`` is a checker of period ``tile_size`` on the floor and walls.
+    ``tiles`` is a checker of period ``tile_size`` on the floor and walls; the floor inside
+    ``|x|, |y| < floor_half`` (an arena) is ``floor_gain`` times brighter.
     """
 
     lo: Float[np.ndarray, "3"]
@@ -40,6 +43,8 @@ class Backdrop(NamedTuple):
     wave_amp: Float[np.ndarray, " W"]
     tile_amp: float
     tile_size: float
+    floor_half: float = 0.0
+    floor_gain: float = 1.0
 
 
 class Lighting(NamedTuple):
@@ -61,16 +66,30 @@ def backdrop_color(backdrop: Backdrop, origin: np.ndarray, d: Float[np.ndarray, 
     waves = np.cos(p @ backdrop.wave_k.T + backdrop.wave_phase) @ backdrop.wave_amp
     checker = np.sign(np.sin(np.pi * p / backdrop.tile_size)).prod(axis=-1)
     value = (1.0 + waves) * (1.0 + backdrop.tile_amp * checker)
+    if backdrop.floor_half > 0:
+        arena = np.all(np.abs(p[..., :2]) < backdrop.floor_half, axis=-1) & (p[..., 2] < backdrop.lo[2] + 1e-3)
+        value = np.where(arena, backdrop.floor_gain * value, value)
     return np.clip(value, 0.0, None)[..., None] * backdrop.base
 
 
-def _cull(scene: Scene, rays: TiledRays, n_sub: int = 3) -> np.ndarray:
-    """``(F, n_tiles, S)`` True where primitive s may be hit by a ray of the tile (conservative).
+def _angular_radius(to_c: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit directions to sphere centers and the spheres' angular radii seen from the rays' origin."""
+    dist = np.linalg.norm(to_c, axis=-1)
+    angular = np.where(dist <= radii, np.pi, np.arcsin(np.clip(radii / np.maximum(dist, 1e-12), 0.0, 1.0)))
+    return to_c / np.maximum(dist, 1e-12)[..., None], angular
+
+
+def _cull(scene: Scene, rays: TiledRays, n_sub: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(frame, tile, primitive) pairs where the primitive may be hit by a ray of the tile (conservative).
 
     A primitive is bounded by spheres (an ellipsoid by one of its largest semi-axis; a capsule by ``n_sub``
     spheres along its axis, tighter for long thin limbs); a sphere seen under angular radius
     ``asin(R / dist)`` can only meet a tile's rays when its center is within that plus the tile's
-    half-angle of the tile's axis.
+    half-angle of the tile's axis. A first pass with one sphere around the whole scene skips the tiles
+    that see only the backdrop (most of a full arena frame).
+
+    Returns:
+        ``f_idx, tile_idx, s_idx`` sorted by (frame, tile, primitive).
     """
     caps, ells = scene.capsules, scene.ellipsoids
     frac = (np.arange(n_sub) + 0.5) / n_sub
@@ -78,18 +97,28 @@ def _cull(scene: Scene, rays: TiledRays, n_sub: int = 3) -> np.ndarray:
     cap_c = caps.a[:, :, None, :] + frac[None, None, :, None] * ba[:, :, None, :]  # (F, C, n_sub, 3)
     cap_r = 0.5 / n_sub * np.linalg.norm(ba, axis=-1)[..., None] + caps.radius[None, :, None]
     n_frames, n_caps = caps.a.shape[:2]
-    centers = np.concatenate([cap_c.reshape(n_frames, -1, 3), ells.center], axis=1)
+    centers = np.concatenate([cap_c.reshape(n_frames, -1, 3), ells.center], axis=1)  # (F, S', 3)
     ell_r = np.broadcast_to(ells.axes.max(axis=-1), ells.center.shape[:-1])
     radii = np.concatenate([np.broadcast_to(cap_r, cap_c.shape[:-1]).reshape(n_frames, -1), ell_r], axis=1)
-    to_c = centers - rays.origin
-    dist = np.linalg.norm(to_c, axis=-1)
-    angular = np.where(dist <= radii, np.pi, np.arcsin(np.clip(radii / np.maximum(dist, 1e-12), 0.0, 1.0)))
-    cos = np.einsum("fti,fsi->fts", rays.axis, to_c / dist[..., None])
-    overlap = np.arccos(np.clip(cos, -1.0, 1.0)) <= rays.half_angle[..., None] + angular[:, None, :]
+    shared = rays.axis.shape[0] == 1
     n_tiles = rays.axis.shape[1]
-    overlap = np.broadcast_to(overlap, (n_frames, n_tiles, overlap.shape[-1]))
-    cap_overlap = overlap[..., : n_caps * n_sub].reshape(n_frames, n_tiles, n_caps, n_sub).any(axis=-1)
-    return np.concatenate([cap_overlap, overlap[..., n_caps * n_sub :]], axis=-1)
+
+    mid = centers.mean(axis=1)
+    big = np.max(np.linalg.norm(centers - mid[:, None], axis=-1) + radii, axis=1)
+    u_mid, ang_mid = _angular_radius(mid - rays.origin, big)
+    cos = np.einsum("fti,fi->ft", rays.axis, u_mid)
+    coarse = np.arccos(np.clip(cos, -1.0, 1.0)) <= rays.half_angle + ang_mid[:, None]
+    f_t, tile_t = np.nonzero(np.broadcast_to(coarse, (n_frames, n_tiles)))
+    axis = rays.axis[0 if shared else f_t, tile_t]  # (A, 3)
+    half = rays.half_angle[0 if shared else f_t, tile_t]
+    u, angular = _angular_radius(centers - rays.origin, radii)  # (F, S', 3), (F, S')
+    cos = np.einsum("ai,asi->as", axis, u[f_t])
+    fine = np.arccos(np.clip(cos, -1.0, 1.0)) <= half[:, None] + angular[f_t]
+    fine = np.concatenate(
+        [fine[:, : n_caps * n_sub].reshape(-1, n_caps, n_sub).any(axis=-1), fine[:, n_caps * n_sub :]], axis=-1
+    )
+    a_idx, s_idx = np.nonzero(fine)
+    return f_t[a_idx], tile_t[a_idx], s_idx
 
 
 def rasterize(scene: Scene, rays: TiledRays) -> Hits:
@@ -97,12 +126,12 @@ def rasterize(scene: Scene, rays: TiledRays) -> Hits:
     n_frames = scene.keypoints.shape[0]
     n_tiles, n_per = rays.directions.shape[2:4]
     n_caps = scene.capsules.radius.shape[0]
-    f_idx, tile_idx, s_idx = np.nonzero(_cull(scene, rays))  # sorted by (frame, tile, primitive)
-    depth = np.full((n_frames, n_tiles, n_per), np.inf)
+    f_idx, tile_idx, s_idx = _cull(scene, rays)  # sorted by (frame, tile, primitive)
+    depth = np.full((n_frames, n_tiles, n_per), np.inf, dtype=rays.directions.dtype)
     index = np.full((n_frames, n_tiles, n_per), -1)
     if f_idx.size:
         ray_f = f_idx if rays.directions.shape[1] > 1 else np.zeros_like(f_idx)
-        t = np.empty((f_idx.size, n_per))
+        t = np.empty((f_idx.size, n_per), dtype=rays.directions.dtype)
         cap = s_idx < n_caps
         if cap.any():
             caps, fc, sc = scene.capsules, f_idx[cap], s_idx[cap]
@@ -125,38 +154,44 @@ def rasterize(scene: Scene, rays: TiledRays) -> Hits:
 
 def shade(
     scene: Scene, rays: TiledRays, hits: Hits, lighting: Lighting, background: Float[np.ndarray, "F R 3"]
-) -> Float[np.ndarray, "F R 3"]:
-    """Lambertian color of every ray: the primitive hit, or the backdrop where none is."""
+) -> Float[np.ndarray, "F tiles pixels 3"]:
+    """Pixel colors: the mean over each pixel's subsamples of the primitive hit, or the backdrop.
+
+    Shading is evaluated once per (pixel, primitive): a subsample that hits the same primitive as an
+    earlier subsample of its pixel reuses that subsample's color (inside a body all subsamples do), so
+    only silhouette pixels pay for several shading evaluations; tiles without any hit are the backdrop.
+    Lambertian model: ``albedo * texture * (ambient + diffuse * max(0, n . L))``, times the frame's gain.
+    """
     n_frames = hits.index.shape[0]
-    color = np.broadcast_to(background, (n_frames,) + background.shape[1:]).copy()
-    frame, ray = np.nonzero(hits.index >= 0)
-    if frame.size:
-        directions = rays.flat()
-        d = directions[frame if directions.shape[0] > 1 else 0, ray]
-        prim = hits.index[frame, ray]
-        points = rays.origin + hits.t[frame, ray, None] * d
+    n_tiles, n_per = rays.directions.shape[2:4]
+    s2 = rays.supersample**2
+    n_pix = n_per // s2
+    bg = background.reshape(-1, n_tiles, n_pix, s2, 3)
+    out = np.broadcast_to(bg.mean(axis=-2), (n_frames, n_tiles, n_pix, 3)).copy()
+    ids_all = hits.index.reshape(n_frames, n_tiles, n_pix, s2)
+    f_a, tile_a = np.nonzero((ids_all >= 0).any(axis=(-1, -2)))  # tiles with something in them
+    if f_a.size:
+        ids = ids_all[f_a, tile_a]  # (A, pixels, s2)
+        first = np.argmax(ids[..., :, None] == ids[..., None, :], axis=-2)  # first subsample with the same id
+        color = bg[0 if bg.shape[0] == 1 else f_a, tile_a].copy()
+        a, pixel, sub = np.nonzero((first == np.arange(s2)) & (ids >= 0))
+        frame, tile, ray = f_a[a], tile_a[a], pixel * s2 + sub
+        d_frame = frame if rays.directions.shape[1] > 1 else np.zeros_like(frame)
+        d = rays.directions[:, d_frame, tile, ray].T  # (N, 3)
+        prim = ids[a, pixel, sub]
+        t = hits.t.reshape(n_frames, n_tiles, n_per)[frame, tile, ray]
+        points = rays.origin.astype(d.dtype) + t[:, None] * d
         normals, texture = surface_shading(points, frame, prim, scene)
-        albedo = np.concatenate([scene.capsules.albedo, scene.ellipsoids.albedo], axis=0)[prim]
-        lambert = np.maximum(np.sum(normals * lighting.direction[frame], axis=-1), 0.0)
-        color[frame, ray] = albedo * (texture * (lighting.ambient + lighting.diffuse * lambert))[:, None]
-    return color * lighting.gain[:, None, None]
-
-
-def downsample(grid: Float[np.ndarray, "F Hs Ws C"], supersample: int) -> Float[np.ndarray, "F H W C"]:
-    """Mean over ``supersample x supersample`` blocks."""
-    if supersample == 1:
-        return grid
-    f, hs, ws, c = grid.shape
-    s = supersample
-    return grid.reshape(f, hs // s, s, ws // s, s, c).mean(axis=(2, 4))
+        albedo = np.concatenate([scene.capsules.albedo, scene.ellipsoids.albedo], axis=0)[prim].astype(d.dtype)
+        light = lighting.direction[frame].astype(d.dtype)
+        lambert = np.maximum(np.sum(normals * light, axis=-1), 0.0)
+        color[a, pixel, sub] = albedo * (texture * (lighting.ambient + lighting.diffuse * lambert))[:, None]
+        out[f_a, tile_a] = np.take_along_axis(color, first[..., None], axis=-2).mean(axis=-2)
+    return out * lighting.gain.astype(out.dtype)[:, None, None, None]
 
 
 def render_tiles(
-    scene: Scene,
-    rays: TiledRays,
-    lighting: Lighting,
-    background: Float[np.ndarray, "F R 3"],
-    supersample: int,
+    scene: Scene, rays: TiledRays, lighting: Lighting, background: Float[np.ndarray, "F R 3"]
 ) -> Float[np.ndarray, "F H W 3"]:
     """Noise-free images in [0, ~1] of a batch of frames seen through ``rays``.
 
@@ -164,11 +199,7 @@ def render_tiles(
         scene: F frames of primitives.
         rays: the view's tiled rays (shared by all frames or one set per frame).
         lighting: F frames of lighting.
-        background: backdrop color of every ray, ``(1 or F, n_tiles * P, 3)``.
-        supersample: subsamples per pixel side in ``rays``.
+        background: backdrop color of every ray in tile order, ``(1 or F, n_tiles * P, 3)``.
     """
     hits = rasterize(scene, rays)
-    color = shade(scene, rays, hits, lighting, background)
-    n_tiles, n_per = rays.directions.shape[2:4]
-    grid = untile(color.reshape(color.shape[0], n_tiles, n_per, 3), rays)
-    return downsample(grid, supersample)
+    return untile(shade(scene, rays, hits, lighting, background), rays)

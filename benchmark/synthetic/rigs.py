@@ -108,4 +108,5 @@ def make_camera(
 
 def build_rig(cameras: Sequence[Camera], preset: str, version: int, seed: int) -> CameraRig:
     """A rig with provenance metadata."""
-    return CameraRig(tuple(cameras), {"generator": "benchmark.synthetic", "preset": preset, "version": version, "seed": seed})
+    meta = {"generator": "benchmark.synthetic", "preset": preset, "version": version, "seed": seed}
+    return CameraRig(tuple(cameras), meta)

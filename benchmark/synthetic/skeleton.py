@@ -14,7 +14,7 @@ from jaxtyping import Float
 
 from benchmark.synthetic.primitives import Capsules, Ellipsoids, Scene
 
-__all__ = ["SceneBuilder", "two_link_ik", "surface_point", "rot_x", "rot_y", "rot_z", "unit"]
+__all__ = ["SceneBuilder", "two_link_ik", "surface_point", "rot_x", "rot_y", "rot_z", "unit", "soft_min_distance"]
 
 
 def unit(v: Float[np.ndarray, "*B 3"]) -> Float[np.ndarray, "*B 3"]:
@@ -55,8 +55,9 @@ def two_link_ik(
 ) -> Float[np.ndarray, "T 3"]:
     """Middle joint of a two-segment limb from its root to its tip (law of cosines).
 
-    The middle joint lies in the plane of ``tip - root`` and ``bend``, on the ``bend`` side. A tip out of
-    reach is pulled in along the root-tip line to 0.99 of the limb's length, so the limb never breaks.
+    The middle joint lies in the plane of ``tip - root`` and ``bend``, on the ``bend`` side. Near full
+    extension the root-tip distance is capped smoothly below the limb's length (so a tip out of reach is
+    pulled in along the root-tip line, without a kink in the motion).
 
     Returns:
         The middle joint ``(T, 3)``; ``|mid - root| = len1`` and ``|tip' - mid| = len2``.
@@ -64,12 +65,26 @@ def two_link_ik(
     axis = tip - root
     dist = np.linalg.norm(axis, axis=-1, keepdims=True)
     u = axis / np.maximum(dist, 1e-12)
-    dist = np.clip(dist, abs(len1 - len2) * 1.01 + 1e-9, (len1 + len2) * 0.99)
+    hi, width = (len1 + len2) * 0.995, 0.02 * (len1 + len2)
+    dist = hi - width * np.logaddexp(0.0, (hi - dist) / width)  # smooth cap below full extension
+    dist = np.maximum(dist, abs(len1 - len2) * 1.01 + 1e-9)
     w = bend - np.sum(bend * u, axis=-1, keepdims=True) * u
     w = unit(w)
     cos_a = np.clip((len1**2 + dist**2 - len2**2) / (2 * len1 * dist), -1.0, 1.0)
     sin_a = np.sqrt(1.0 - cos_a**2)
     return root + len1 * (cos_a * u + sin_a * w)
+
+
+def soft_min_distance(root: np.ndarray, tip: np.ndarray, minimum: float, width: float) -> np.ndarray:
+    """``tip`` pushed away from ``root`` so that their distance stays above ~``minimum``, smoothly.
+
+    The new distance is ``minimum + width * softplus((d - minimum) / width)``: equal to d far above the
+    minimum, never below it, and infinitely differentiable (a hard clamp would put kinks in the motion).
+    """
+    axis = tip - root
+    dist = np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-12)
+    soft = minimum + width * np.logaddexp(0.0, (dist - minimum) / width)
+    return root + axis * (soft / dist)
 
 
 def reach(root: np.ndarray, tip: np.ndarray, length: float) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Per-view 2D augmentation on batches, on the training device (paper Appendix "3D augmentations").
 
 The paper used imgaug (unmaintained, broken with numpy 2). Here kornia provides the motion blur,
-histogram equalization and the warps; the imgaug-specific ones (coarse dropout / salt / pepper, emboss)
+histogram equalization, Gaussian smoothing and the affine warp; the imgaug-specific ones (coarse dropout / salt / pepper, emboss)
 are a few lines of torch with imgaug's semantics. Every view of every sample draws its own parameters.
 
 Photometric (every model), with imgaug's parameters and probabilities p:
@@ -47,12 +47,11 @@ def coarse_mask(
     gh = torch.clamp((size_percent * h).round(), min=1).long()  # (n,)
     gw = torch.clamp((size_percent * w).round(), min=1).long()
     max_h, max_w = int(gh.max()), int(gw.max())
-    grid = torch.rand(n, channels, max_h, max_w, device=device) < p
+    grid = (torch.rand(n, channels, max_h, max_w, device=device) < p).float()
     rows = (torch.arange(h, device=device)[None] * gh[:, None] // h).clamp(max=max_h - 1)  # (n, h)
     cols = (torch.arange(w, device=device)[None] * gw[:, None] // w).clamp(max=max_w - 1)  # (n, w)
-    idx = torch.arange(n, device=device)[:, None, None, None]
-    ch = torch.arange(channels, device=device)[None, :, None, None]
-    return grid[idx, ch, rows[:, None, :, None], cols[:, None, None, :]].float()
+    grid = torch.gather(grid, 2, rows[:, None, :, None].expand(n, channels, h, max_w))
+    return torch.gather(grid, 3, cols[:, None, None, :].expand(n, channels, h, w))
 
 
 def emboss(images: Float[torch.Tensor, "N C H W"], alpha: torch.Tensor, strength: torch.Tensor) -> torch.Tensor:
@@ -70,29 +69,43 @@ def emboss(images: Float[torch.Tensor, "N C H W"], alpha: torch.Tensor, strength
     return (1.0 - a) * images + a * out
 
 
+def _subset(images: torch.Tensor, p: float, fn) -> torch.Tensor:
+    """Apply ``fn(images[chosen], chosen_count)`` to a Bernoulli(p) subset of the batch."""
+    chosen = torch.nonzero(_coin(images.shape[0], p, images.device)).flatten()
+    if chosen.numel() == 0:
+        return images
+    out = images.clone()
+    out[chosen] = fn(images[chosen], chosen.numel())
+    return out
+
+
 def photometric(images: Float[torch.Tensor, "N C H W"]) -> Float[torch.Tensor, "N C H W"]:
-    """The Appendix's photometric set, each image its own draw (see module docstring)."""
-    from kornia.augmentation import RandomEqualize, RandomMotionBlur
+    """The Appendix's photometric set, each image its own draw (see module docstring).
+
+    kornia's functional ops are applied to the drawn subset directly (its augmentation containers cost
+    more than the ops at these image sizes).
+    """
+    from kornia.enhance import equalize
+    from kornia.filters import motion_blur
 
     n, c, h, w = images.shape
     dev = images.device
-    x = RandomMotionBlur(kernel_size=5, angle=(90.0, 90.0), direction=(-1.0, 1.0), p=0.5)(images)
-    # CoarseDropout: per_channel=0.5 -> half the images drop per channel, half all channels together.
-    on = _coin(n, 0.5, dev).float().view(n, 1, 1, 1)
-    per_channel = _coin(n, 0.5, dev).view(n, 1, 1, 1)
-    size = torch.full((n,), 0.3, device=dev)
-    drop = torch.where(per_channel, coarse_mask(n, h, w, 0.02, size, c, dev), coarse_mask(n, h, w, 0.02, size, 1, dev))
-    x = x * (1.0 - on * drop)
-    for value in (1.0, 0.0):  # CoarseSalt, then CoarsePepper
-        on = _coin(n, 0.5, dev).float().view(n, 1, 1, 1)
-        size = 0.05 + 0.05 * torch.rand(n, device=dev)
-        hit = on * coarse_mask(n, h, w, 0.01, size, 1, dev)
+
+    def blur(x: torch.Tensor, m: int) -> torch.Tensor:  # MotionBlur(k=5, angle=90), direction U(-1, 1)
+        return motion_blur(x, 5, torch.full((m,), 90.0, device=dev), torch.rand(m, device=dev) * 2 - 1, "constant")
+
+    x = _subset(images, 0.5, blur)
+    # CoarseDropout(p=0.02, size_percent=0.3, per_channel=0.5): half the images drop per channel
+    drop = coarse_mask(n, h, w, 0.02, torch.full((n,), 0.3, device=dev), c, dev)
+    shared = ~_coin(n, 0.5, dev)
+    drop = torch.where(shared.view(n, 1, 1, 1), drop[:, :1].expand_as(drop), drop)
+    x = x * (1.0 - _coin(n, 0.5, dev).float().view(n, 1, 1, 1) * drop)
+    for value in (1.0, 0.0):  # CoarseSalt, then CoarsePepper: p=0.01, size_percent U(0.05, 0.1)
+        hit = _coin(n, 0.5, dev).float().view(n, 1, 1, 1) * coarse_mask(
+            n, h, w, 0.01, 0.05 + 0.05 * torch.rand(n, device=dev), 1, dev)
         x = x * (1.0 - hit) + value * hit
-    x = RandomEqualize(p=0.1)(x.clamp(0.0, 1.0))
-    on = _coin(n, 0.1, dev)
-    if bool(on.any()):
-        alpha = 0.5 * torch.rand(n, device=dev) * on.float()
-        x = emboss(x, alpha, 0.5 + torch.rand(n, device=dev))
+    x = _subset(x.clamp(0.0, 1.0), 0.1, lambda z, m: equalize(z))  # AllChannelsHistogramEqualization
+    x = _subset(x, 0.1, lambda z, m: emboss(z, 0.5 * torch.rand(m, device=dev), 0.5 + torch.rand(m, device=dev)))
     return x.clamp(0.0, 1.0)
 
 

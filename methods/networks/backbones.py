@@ -52,7 +52,9 @@ class BackboneSpec:
         weights: path of a local checkpoint (safetensors or torch state dict); implies pretrained.
         kwargs: extra ``timm.create_model`` arguments (e.g. ``embed_dim``, ``depth``, ``num_heads``,
             ``patch_size`` for a small ViT); applied to ViT-family models only when ``vit_only_kwargs``.
-        vit_only_kwargs: drop ``kwargs`` for non-ViT models (profiles shrink ViTs, not ResNets).
+        vit_only_kwargs: drop ``kwargs`` for non-ViT models (profiles shrink ViTs through ``kwargs``).
+        resnet_kwargs: extra ``timm.create_model`` arguments for timm ResNet-family models only (the smoke
+            profile shrinks ResNet-50 with ``layers`` and ``channels``).
     """
 
     name: str = "vit_small_patch16_224.dino"
@@ -60,11 +62,12 @@ class BackboneSpec:
     weights: str | None = None
     kwargs: dict[str, Any] = field(default_factory=dict)
     vit_only_kwargs: bool = True
+    resnet_kwargs: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_config(cls, cfg: Mapping[str, Any]) -> BackboneSpec:
         cfg = dict(cfg)
-        unknown = set(cfg) - {"name", "pretrained", "weights", "kwargs", "vit_only_kwargs"}
+        unknown = set(cfg) - {"name", "pretrained", "weights", "kwargs", "vit_only_kwargs", "resnet_kwargs"}
         if unknown:
             raise ValueError(f"backbone config: unknown keys {sorted(unknown)}")
         return cls(
@@ -73,6 +76,7 @@ class BackboneSpec:
             weights=None if cfg.get("weights") in (None, "") else str(cfg["weights"]),
             kwargs=dict(cfg.get("kwargs") or {}),
             vit_only_kwargs=bool(cfg.get("vit_only_kwargs", True)),
+            resnet_kwargs=dict(cfg.get("resnet_kwargs") or {}),
         )
 
 
@@ -169,6 +173,8 @@ def _create_timm(spec: BackboneSpec, image_size: tuple[int, int]) -> nn.Module:
     kwargs = dict(spec.kwargs)
     if spec.vit_only_kwargs and not _registered_as_vit(spec.name):
         kwargs = {}
+    if spec.resnet_kwargs and _entry_module(spec.name) == "timm.models.resnet":
+        kwargs.update(spec.resnet_kwargs)
     kwargs["img_size"] = tuple(int(s) for s in image_size)
     if spec.weights is not None:
         path = Path(spec.weights).expanduser()
@@ -188,12 +194,15 @@ def _create_timm(spec: BackboneSpec, image_size: tuple[int, int]) -> nn.Module:
         raise _offline_error(spec.name) from error
 
 
-def _registered_as_vit(name: str) -> bool:
-    """Whether timm builds ``name`` with its ``VisionTransformer`` class (without building it)."""
+def _entry_module(name: str) -> str:
     import timm
 
-    entry = timm.models.model_entrypoint(name.split(".")[0])
-    return entry.__module__ == "timm.models.vision_transformer"
+    return timm.models.model_entrypoint(name.split(".")[0]).__module__
+
+
+def _registered_as_vit(name: str) -> bool:
+    """Whether timm builds ``name`` with its ``VisionTransformer`` class (without building it)."""
+    return _entry_module(name) == "timm.models.vision_transformer"
 
 
 class Backbone(nn.Module):

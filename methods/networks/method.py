@@ -38,10 +38,22 @@ class ViewMaskSpec:
 
 @dataclass(frozen=True)
 class Augment3DSpec:
-    """3D augmentation: scale by U(scale) about the median, translate by U(-t, t) x extent per axis."""
+    """3D augmentation: scale by U(scale) about the median, translate by U(-t, t) x extent per axis.
+
+    ``labels``: ``affine`` (default) moves each label with its view's image warp, so heatmap targets
+    match the warped pixels exactly, and the 3D ground truth is the triangulation of those labels;
+    ``reprojected`` uses the reprojections of the augmented 3D pose (exactly consistent in 3D, but a
+    similarity warp cannot follow perspective exactly: on synth-fly at 64x64 they sit a median 0.2 px,
+    95th percentile 0.8 px, worst 2.6 px away from where the warped image shows the keypoint).
+    """
 
     scale: tuple[float, float] = (0.8, 1.2)
     translate: float = 0.25
+    labels: str = "affine"
+
+    def __post_init__(self) -> None:
+        if self.labels not in ("affine", "reprojected"):
+            raise ValueError(f"augment_3d.labels must be 'affine' or 'reprojected', got {self.labels!r}")
 
 
 @dataclass(frozen=True)
@@ -76,6 +88,11 @@ class MethodSpec:
             raise ValueError(f"method {self.name!r}: architecture must be 'svt' or 'mvt', got {self.architecture!r}")
         if self.architecture == "svt" and (self.patch_mask or self.view_mask):
             raise ValueError(f"method {self.name!r}: masking needs the multi-view architecture (mvt)")
+        if self.geometric_augment and self.needs_calibration:
+            raise ValueError(
+                f"method {self.name!r}: per-view geometric augmentation breaks the cross-view geometry that the "
+                f"3D augmentation and 3D loss rely on; turn one of them off"
+            )
 
     @property
     def needs_calibration(self) -> bool:

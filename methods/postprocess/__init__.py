@@ -14,7 +14,10 @@ from methods.postprocess.ensemble import ensemble_stats  # noqa: E402
 from methods.postprocess.inflation import inflate_variances, mahalanobis_per_view  # noqa: E402
 from methods.postprocess.kalman import kalman_filter, kalman_nll, kalman_smoother  # noqa: E402
 from methods.postprocess.linear_eks import eks_linear, fit_linear_model  # noqa: E402
+from methods.postprocess.nonlinear_eks import eks_nonlinear  # noqa: E402
+from methods.postprocess.projection_jacobian import projection_jacobian  # noqa: E402
 from methods.postprocess.smoothing import AdamConfig, fit_log_s  # noqa: E402
+from methods.postprocess.triangulation import anipose_triangulation, ensemble_median  # noqa: E402
 from methods.postprocess.types import (  # noqa: E402
     EnsembleStats,
     FilterPosterior,
@@ -34,7 +37,11 @@ __all__ = [
     "Observations",
     "PostprocessResult",
     "SmootherPosterior",
+    "anipose_triangulation",
+    "eks_nonlinear",
+    "ensemble_median",
     "ensemble_stats",
+    "projection_jacobian",
     "fit_linear_model",
     "fit_log_s",
     "inflate_variances",

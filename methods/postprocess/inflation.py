@@ -14,11 +14,13 @@ cannot determine the latent (``2 * (#other observed views) < d``, e.g. two views
 Appendix's all-views ``B = (W^T D^{-1} W)^{-1}`` and its posterior mean are used instead, the view
 itself included. A tiny ridge (1e-9 of the mean diagonal) stands in for the flat prior's limit.
 
-While a distance exceeds the threshold the view's ensemble variance is **doubled** and every
-distance is recomputed, at most ``max_doublings`` times per entry, so the loop always ends. Views are
-doubled one at a time per (frame, keypoint), the most inconsistent first: inflating an outlying
-view changes what the others predict, so innocent views it dragged over the threshold are not
-inflated with it. With exactly two views the two cannot be told apart and both are doubled together.
+While a distance exceeds the threshold the view's ensemble variance is **doubled** and the
+distance recomputed, at most ``max_doublings`` times per entry, so the loop always ends. The
+observations of a (frame, keypoint) are handled in order of decreasing distance: the most
+inconsistent view is doubled until it is consistent, then every distance is recomputed (inflating
+an outlying view changes what the others predict, so innocent views it dragged over the threshold
+are not inflated with it), and so on. With exactly two views the two cannot be told apart and both
+are doubled together.
 The published EKS package instead predicts a view from all views including itself, multiplies by
 10 and has no cap; this suite follows the paper.
 """
@@ -57,6 +59,13 @@ def mahalanobis_per_view(
     Returns:
         ``(d2, ok)``: distances ``(T, K, V)`` and whether each could be computed (enough views).
     """
+    d2, ok, _, _, _ = _distances(x, D, valid, W, mu)
+    return d2, ok
+
+
+def _distances(x, D, valid, W, mu):
+    """`mahalanobis_per_view` plus what a view's own doubling needs: whether its prediction came from
+    the other views only, its residual ``x - x_hat`` and ``G = W^v B W^v^T``."""
     d = W.shape[-1]
     n_views = x.shape[-2]
     prec = jnp.where(valid[..., None], 1.0 / jnp.where(valid[..., None], D, 1.0), 0.0)
@@ -79,43 +88,66 @@ def mahalanobis_per_view(
     B = jnp.einsum("...ki,...kj->...ij", inv_chol, inv_chol)  # (L L^T)^{-1} = L^{-T} L^{-1}
     z = jnp.einsum("...ij,...j->...i", B, eta)
     xhat = jnp.einsum("...ci,...i->...c", W, z) + mu
-    Q = jnp.einsum("...ci,...ij,...ej->...ce", W, B, W) + D[..., :, None] * jnp.eye(2, dtype=x.dtype)
+    G = jnp.einsum("...ci,...ij,...ej->...ce", W, B, W)
     r = x - xhat
-    det = Q[..., 0, 0] * Q[..., 1, 1] - Q[..., 0, 1] * Q[..., 1, 0]
-    quad = (Q[..., 1, 1] * r[..., 0] ** 2 - 2.0 * Q[..., 0, 1] * r[..., 0] * r[..., 1] + Q[..., 0, 0] * r[..., 1] ** 2)
     ok = valid & (others_ok | all_ok)
-    d2 = jnp.where(ok, quad / jnp.where(ok, det, 1.0), 0.0)
-    return d2, ok
+    d2 = jnp.where(ok, _quad2(G, D, r), 0.0)
+    return d2, ok, others_ok, r, G
+
+
+def _quad2(G: Array, D: Array, r: Array) -> Array:
+    """``r^T (G + diag(D))^{-1} r`` for 2 x 2 blocks, elementwise over leading axes."""
+    q00, q11, q01 = G[..., 0, 0] + D[..., 0], G[..., 1, 1] + D[..., 1], G[..., 0, 1]
+    det = q00 * q11 - q01 * q01
+    quad = q11 * r[..., 0] ** 2 - 2.0 * q01 * r[..., 0] * r[..., 1] + q00 * r[..., 1] ** 2
+    return quad / jnp.where(det > 0, det, 1.0)
 
 
 @partial(jax.jit, static_argnames=("max_doublings",))
 def _inflate(x, D, valid, W, mu, threshold, max_doublings: int):
+    """Doubling loop. Each round handles, per (frame, keypoint), the most inconsistent view still
+    over the threshold: it is doubled until its distance is at or below the threshold (closed form
+    when its prediction comes from the other views, whose B does not depend on its own variance;
+    one doubling per round when the all-views B is used), then every distance is recomputed.
+    With two views both are scaled together, which scales every distance by 1/2 per doubling."""
     n_views = x.shape[-2]
+    powers = 2.0 ** jnp.arange(max_doublings + 1, dtype=x.dtype)
 
-    def eligible(D, n):
-        d2, ok = mahalanobis_per_view(x, D, valid, W, mu)
-        return d2, ok & (d2 > threshold) & (n < max_doublings)
+    def evaluate(D, n):
+        d2, ok, others_ok, r, G = _distances(x, D, valid, W, mu)
+        return d2, ok & (d2 > threshold) & (n < max_doublings), others_ok, r, G
 
     def cond(state):
-        _, _, _, flag, rounds = state
-        return jnp.any(flag) & (rounds < n_views * max_doublings + 1)
+        _, _, _, done, rounds = state
+        return ~done & (rounds < n_views * max_doublings + 2)
 
     def body(state):
-        D, n, d2, flag, rounds = state
+        # evaluate, then double; a round that finds nothing over the threshold ends the loop
+        D, n, d2_first, _, rounds = state
+        d2, flag, others_ok, r, G = evaluate(D, n)
+        d2_first = jnp.where(rounds == 0, d2, d2_first)
+        room = max_doublings - n
+        any_flag = jnp.any(flag, axis=-1, keepdims=True)
         if n_views == 2:
-            pick = jnp.any(flag, axis=-1, keepdims=True) & valid & (n < max_doublings)
+            worst = jnp.max(jnp.where(flag, d2, 0.0), axis=-1, keepdims=True)
+            need = jnp.ceil(jnp.log2(jnp.maximum(worst, threshold) / threshold)).astype(n.dtype)
+            steps = jnp.where(any_flag & valid, jnp.clip(jnp.maximum(need, 1), 0, room), 0)
         else:
             worst = jnp.argmax(jnp.where(flag, d2, -jnp.inf), axis=-1)
-            pick = (jnp.arange(n_views) == worst[..., None]) & jnp.any(flag, axis=-1, keepdims=True)
-        D = jnp.where(pick[..., None], 2.0 * D, D)
-        n = n + pick
-        d2, flag = eligible(D, n)
-        return D, n, d2, flag, rounds + 1
+            pick = (jnp.arange(n_views) == worst[..., None]) & any_flag
+            # distance of this view after j more doublings, j = 0..max_doublings (others fixed)
+            d2_j = _quad2(G[..., None, :, :], D[..., None, :] * powers[:, None], r[..., None, :])
+            below = (d2_j <= threshold) | (jnp.arange(max_doublings + 1) >= room[..., None])
+            need = jnp.argmax(below, axis=-1).astype(n.dtype)
+            steps = jnp.where(pick, jnp.where(others_ok, jnp.maximum(need, 1), 1), 0)
+            steps = jnp.clip(steps, 0, room)
+        D = D * (2.0 ** steps.astype(D.dtype))[..., None]
+        return D, n + steps, d2_first, ~jnp.any(flag), rounds + 1
 
     n0 = jnp.zeros(valid.shape, jnp.int32)
-    d2_0, flag0 = eligible(D, n0)
-    D, n, _, _, _ = lax.while_loop(cond, body, (D, n0, d2_0, flag0, jnp.zeros((), jnp.int32)))
-    return D, n, d2_0
+    init = (D, n0, jnp.zeros(valid.shape, D.dtype), jnp.zeros((), bool), jnp.zeros((), jnp.int32))
+    D, n, d2_first, _, _ = lax.while_loop(cond, body, init)
+    return D, n, d2_first
 
 
 def inflate_variances(

@@ -23,7 +23,7 @@ float64 (the package enables ``jax_enable_x64`` on import).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -33,7 +33,14 @@ from jaxtyping import Array, Float
 from methods.postprocess import small_linalg as sl
 from methods.postprocess.types import FilterPosterior, LGSSMParams, Observations, SmootherPosterior
 
-__all__ = ["kalman_filter", "kalman_nll", "kalman_smoother", "rts_smoother", "observation_terms"]
+__all__ = [
+    "kalman_filter",
+    "kalman_nll",
+    "kalman_smoother",
+    "rts_smoother",
+    "observation_terms",
+    "extended_kalman_nll",
+]
 
 LOG_2PI = 1.8378770664093453
 UNROLL = 1
@@ -75,14 +82,20 @@ def _predict(mean: Array, cov: Array, Q: Array) -> tuple[Array, Array]:
     return mean, cov + Q
 
 
-def _update(pred_mean: Array, pred_cov: Array, terms: ObsTerms) -> tuple[Array, Array, Array]:
-    """Information-form conditioning on one frame; returns filtered mean, covariance and the frame's NLL.
+def _condition(
+    pred_mean: Array, pred_cov: Array, lam: Array, h: Array, quad_resid: Array, const: Array
+) -> tuple[Array, Array, Array]:
+    """Condition ``N(pred_mean, pred_cov)`` on one frame given in residual form.
 
-    With ``P^- = L L^T`` and ``M = I + L^T Lam L = C C^T`` (eigenvalues >= 1, so well conditioned even
-    when the observation noise is tiny or huge): ``P = (L C^{-T})(L C^{-T})^T``,
-    ``J^{-1} h = L C^{-T} C^{-1} L^T h`` and ``log det(P^- J) = log det M``.
+    ``lam = H^T R^{-1} H``, ``h = H^T R^{-1} e`` and ``quad_resid = e^T R^{-1} e`` with the residual
+    ``e = y - (H m^- + offset)``. With ``P^- = L L^T`` and ``M = I + L^T lam L = C C^T`` (eigenvalues
+    >= 1, so well conditioned even when the observation noise is tiny or huge):
+    ``P = (L C^{-T})(L C^{-T})^T``, ``m = m^- + L C^{-T} C^{-1} L^T h``, ``log det(P^- J) = log det M``
+    and ``e^T S^{-1} e = quad_resid - |C^{-1} L^T h|^2``.
+
+    Returns:
+        Filtered mean, covariance and ``-log p(y_t | y_{<t})``.
     """
-    lam, eta, c, const = terms
     d = pred_mean.shape[-1]
     eye = jnp.eye(d, dtype=pred_mean.dtype)
     chol_pred = sl.cholesky(pred_cov)
@@ -90,13 +103,63 @@ def _update(pred_mean: Array, pred_cov: Array, terms: ObsTerms) -> tuple[Array, 
     chol_m = sl.cholesky(eye + _mm(_mm(chol_pred_t, lam), chol_pred))
     inv_chol_m = sl.tri_inv_lower(chol_m)
     a = _mm(chol_pred, jnp.swapaxes(inv_chol_m, -1, -2))  # L C^{-T}
-    h = eta - _mv(lam, pred_mean)
     u = _mv(inv_chol_m, _mv(chol_pred_t, h))  # C^{-1} L^T h
     mean = pred_mean + _mv(a, u)
     cov = _mm(a, jnp.swapaxes(a, -1, -2))
-    quad = c - 2.0 * jnp.sum(pred_mean * eta, -1) + jnp.sum(pred_mean * _mv(lam, pred_mean), -1) - jnp.sum(u * u, -1)
-    nll = 0.5 * (const + sl.logdet_chol(chol_m) + quad)
+    nll = 0.5 * (const + sl.logdet_chol(chol_m) + quad_resid - jnp.sum(u * u, -1))
     return mean, cov, nll
+
+
+def _update(pred_mean: Array, pred_cov: Array, terms: ObsTerms) -> tuple[Array, Array, Array]:
+    """Information-form conditioning on one frame of the linear model (see `_condition`)."""
+    lam, eta, c, const = terms
+    lam_m = _mv(lam, pred_mean)
+    h = eta - lam_m
+    quad = c - 2.0 * jnp.sum(pred_mean * eta, -1) + jnp.sum(pred_mean * lam_m, -1)
+    return _condition(pred_mean, pred_cov, lam, h, quad, const)
+
+
+def extended_kalman_nll(
+    m0: Float[Array, " latent"],
+    P0: Float[Array, "latent latent"],
+    Q: Float[Array, "latent latent"],
+    emission: Callable[[Array], Array],
+    obs: Observations,
+    jacobian: Callable[[Array], Array] | None = None,
+) -> Float[Array, ""]:
+    """Negative log-likelihood of the first-order extended Kalman filter (random-walk dynamics).
+
+    Each frame linearizes ``y_t ~ N(h(z_t), diag(r_t))`` at the predicted mean (``H = dh/dz``,
+    residual ``e = y_t - h(m^-)``), exactly as dynamax's `extended_kalman_filter` with one iteration,
+    and conditions in information form (`_condition`), so only d x d matrices enter the sequential
+    step. Used inside the s search, where it is called hundreds of times; the returned value equals
+    dynamax's ``-marginal_loglik`` of the same model (tested).
+
+    Args:
+        m0, P0: initial state.
+        Q: dynamics covariance.
+        emission: ``h``, ``(d,) -> (2V,)``.
+        obs: ``(T, 2V)`` observations with variances and mask.
+        jacobian: ``dh/dz``, ``(d,) -> (2V, d)``; ``jax.jacfwd(emission)`` when None.
+    """
+    jacobian = jax.jacfwd(emission) if jacobian is None else jacobian
+
+    def step(carry, frame):
+        nll, pred_mean, pred_cov = carry
+        y, r, mask = frame
+        pred_y, H = emission(pred_mean), jacobian(pred_mean)
+        prec = jnp.where(mask, 1.0 / jnp.where(mask, r, 1.0), 0.0)
+        e = jnp.where(mask, y - pred_y, 0.0)
+        lam = jnp.einsum("ni,n,nj->ij", H, prec, H)
+        h = H.T @ (prec * e)
+        const = jnp.sum(jnp.where(mask, LOG_2PI + jnp.log(jnp.where(mask, r, 1.0)), 0.0))
+        mean, cov, nll_t = _condition(pred_mean, pred_cov, lam, h, jnp.sum(prec * e * e), const)
+        next_mean, next_cov = _predict(mean, cov, Q)
+        return (nll + nll_t, next_mean, next_cov), None
+
+    init = (jnp.zeros((), m0.dtype), m0, P0)
+    (nll, _, _), _ = lax.scan(step, init, (obs.y, obs.r, obs.mask))
+    return nll
 
 
 def _filter_scan(params: LGSSMParams, obs: Observations, s: Array, keep: bool):

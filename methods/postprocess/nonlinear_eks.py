@@ -34,12 +34,13 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from dynamax.nonlinear_gaussian_ssm import ParamsNLGSSM, extended_kalman_filter, extended_kalman_smoother
 from jaxtyping import Array, Float
 
 from methods.geometry import CameraRig, RigArrays, project_points, triangulate_pairwise
 from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.inflation import inflate_variances
+from methods.postprocess.kalman import extended_kalman_nll
+from methods.postprocess.projection_jacobian import projection_jacobian
 from methods.postprocess.linear_eks import observations, padded_length, predictive_fill, stack_views, unstack_views
 from methods.postprocess.smoothing import AdamConfig, fit_log_s
 from methods.postprocess.types import EnsembleStats, Observations, PostprocessResult
@@ -79,11 +80,19 @@ def fit_nonlinear_model(points: Float[np.ndarray, "time 3"], fallback_center: np
 
 
 def _project_scaled(cams: RigArrays, model: NonlinearModel, z: Array) -> Array:
+    """``h(z)``: all views' pixels ``(2V,)`` of the point ``center + scale * z``."""
     return project_points(model.center + model.scale * z, cams).reshape(-1)
+
+
+def _jacobian_scaled(cams: RigArrays, model: NonlinearModel, z: Array) -> Array:
+    """``dh/dz``: ``(2V, 3)``."""
+    return (projection_jacobian(model.center + model.scale * z, cams) * model.scale).reshape(-1, 3)
 
 
 def _ekf_params(cams: RigArrays, model: NonlinearModel, obs: Observations, s: Array):
     """dynamax parameters; the inputs carry the mask and the constant emitted for missing entries."""
+    from dynamax.nonlinear_gaussian_ssm import ParamsNLGSSM  # lazy: dynamax pulls in TFP (~1 s)
+
     n = obs.y.shape[-1]
 
     def emission(z, u):
@@ -103,16 +112,26 @@ def _ekf_params(cams: RigArrays, model: NonlinearModel, obs: Observations, s: Ar
 
 
 def _ekf_nll(cams, model, obs, s):
+    """``-log p(y)`` of dynamax's extended Kalman filter (missing entries' constants removed)."""
+    from dynamax.nonlinear_gaussian_ssm import extended_kalman_filter
+
     params, inputs = _ekf_params(cams, model, obs, s)
     post = extended_kalman_filter(params, obs.y, inputs=inputs, output_fields=[])
     n_missing = jnp.sum(~obs.mask)
     return -post.marginal_loglik - 0.5 * LOG_2PI * n_missing
 
 
+def _fast_ekf_nll(cams, model, obs, s):
+    """The same NLL as `_ekf_nll`, by the information-form EKF of `kalman.extended_kalman_nll`."""
+    return extended_kalman_nll(
+        model.m0, model.P0, s * model.E, partial(_project_scaled, cams, model), obs, partial(_jacobian_scaled, cams, model)
+    )
+
+
 @partial(jax.jit, static_argnames=("config",))
 def _fit_s(cams, model, obs, log_s0, config: AdamConfig):
     def one(m, o, ls):
-        res = fit_log_s(lambda v: _ekf_nll(cams, m, o, jnp.exp(v)), ls, config)
+        res = fit_log_s(lambda v: _fast_ekf_nll(cams, m, o, jnp.exp(v)), ls, config)
         return res.log_s, res.n_iter
 
     return jax.vmap(one)(model, obs, log_s0)
@@ -120,6 +139,8 @@ def _fit_s(cams, model, obs, log_s0, config: AdamConfig):
 
 @jax.jit
 def _smooth(cams, model, obs, log_s):
+    from dynamax.nonlinear_gaussian_ssm import extended_kalman_filter, extended_kalman_smoother
+
     def one(m, o, ls):
         params, inputs = _ekf_params(cams, m, o, jnp.exp(ls))
         filt = extended_kalman_filter(
@@ -128,7 +149,7 @@ def _smooth(cams, model, obs, log_s):
         post = extended_kalman_smoother(params, o.y, filtered_posterior=filt, inputs=inputs)
         nll = -post.marginal_loglik - 0.5 * LOG_2PI * jnp.sum(~o.mask)
         proj = jax.vmap(lambda z: _project_scaled(cams, m, z))(post.smoothed_means)
-        jac = jax.vmap(jax.jacfwd(lambda z: _project_scaled(cams, m, z)))(post.smoothed_means)
+        jac = jax.vmap(partial(_jacobian_scaled, cams, m))(post.smoothed_means)
         var = jnp.einsum("tni,tij,tnj->tn", jac, post.smoothed_covariances, jac)
         points = m.center + m.scale * post.smoothed_means
         points_var = m.scale**2 * jnp.diagonal(post.smoothed_covariances, axis1=-2, axis2=-1)
@@ -141,7 +162,7 @@ def _smooth(cams, model, obs, log_s):
 def linearize_projection(cams: RigArrays, points: Float[Array, "*B 3"]):
     """Projection ``f(p)`` and its Jacobian at each point: ``W = df/dp (*B, V, 2, 3)``, ``mu = f(p) - W p``."""
     flat = points.reshape(-1, 3)
-    jac = jax.vmap(jax.jacfwd(lambda p: project_points(p, cams)))(flat)  # (N, V, 2, 3)
+    jac = projection_jacobian(flat, cams)  # (N, V, 2, 3)
     uv = project_points(flat, cams)
     mu = uv - jnp.einsum("nvci,ni->nvc", jac, flat)
     V = uv.shape[-2]

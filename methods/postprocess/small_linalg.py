@@ -11,7 +11,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-__all__ = ["cholesky", "tri_inv_lower", "solve_lower", "solve_upper_t", "logdet_chol"]
+__all__ = ["cholesky", "tri_inv_lower", "logdet_chol"]
 
 
 def _entries(a: Array) -> list[list[Array]]:
@@ -50,28 +50,6 @@ def tri_inv_lower(chol: Float[Array, "... d d"]) -> Float[Array, "... d d"]:
         for j in range(i):
             X[i][j] = -sum((L[i][k] * X[k][j] for k in range(j, i)), zero) * inv
     return _stack(X)
-
-
-def solve_lower(chol: Float[Array, "... d d"], b: Float[Array, "... d"]) -> Float[Array, "... d"]:
-    """``L^{-1} b`` for lower-triangular ``L``."""
-    d = chol.shape[-1]
-    L = _entries(chol)
-    zero = jnp.zeros_like(L[0][0])
-    x: list[Array] = []
-    for i in range(d):
-        x.append((b[..., i] - sum((L[i][k] * x[k] for k in range(i)), zero)) / L[i][i])
-    return jnp.stack(x, axis=-1)
-
-
-def solve_upper_t(chol: Float[Array, "... d d"], b: Float[Array, "... d"]) -> Float[Array, "... d"]:
-    """``L^{-T} b`` for lower-triangular ``L``."""
-    d = chol.shape[-1]
-    L = _entries(chol)
-    zero = jnp.zeros_like(L[0][0])
-    x: list[Array] = [zero] * d
-    for i in reversed(range(d)):
-        x[i] = (b[..., i] - sum((L[k][i] * x[k] for k in range(i + 1, d)), zero)) / L[i][i]
-    return jnp.stack(x, axis=-1)
 
 
 def logdet_chol(chol: Float[Array, "... d d"]) -> Float[Array, "..."]:

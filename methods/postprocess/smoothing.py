@@ -34,11 +34,12 @@ class AdamConfig(NamedTuple):
 
     lr: float = 0.25
     max_iter: int = 300
-    tol: float = 1e-4
+    tol: float = 1e-3
 
 
 class SmoothingFit(NamedTuple):
-    """Result of `fit_log_s`: final log s, its loss, and the number of Adam steps taken."""
+    """Result of `fit_log_s`: final log s, the loss at the last evaluated iterate (the one before the
+    final step, within ``tol`` of it) and the number of Adam steps taken."""
 
     log_s: Float[Array, ""]
     loss: Float[Array, ""]
@@ -56,7 +57,7 @@ def fit_log_s(
         config: `AdamConfig`.
 
     Returns:
-        `SmoothingFit` with the last iterate and its loss.
+        `SmoothingFit` with the last iterate.
     """
     opt = optax.adam(config.lr)
     b2 = 0.999  # optax.adam's default second-moment decay, tracked here for the stopping rule
@@ -83,5 +84,5 @@ def fit_log_s(
 
     log_s0 = jnp.asarray(log_s0, dtype=jnp.float64)
     init = (log_s0, opt.init(log_s0), jnp.zeros((), jnp.int32), jnp.zeros((), bool), jnp.zeros_like(log_s0), log_s0)
-    log_s, _, n_iter, _, _, _ = lax.while_loop(cond, body, init)
-    return SmoothingFit(log_s, loss_fn(log_s), n_iter)
+    log_s, _, n_iter, _, _, last_loss = lax.while_loop(cond, body, init)
+    return SmoothingFit(log_s, last_loss, n_iter)

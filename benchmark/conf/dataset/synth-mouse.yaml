@@ -29,4 +29,4 @@ synthetic:
   distortion: {k1: 0.002, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0}
   noise_std: 0.03
   lighting: {ambient: 0.4, diffuse: 0.7, gain_drift: 0.08, session_gain: 0.1}
-  background: {brightness: 0.18, contrast: 0.3}
+  background: {brightness: 0.12, contrast: 0.3}

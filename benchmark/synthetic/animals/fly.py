@@ -20,7 +20,16 @@ from benchmark.synthetic.presets import SynthConfig
 from benchmark.synthetic.primitives import Scene
 from benchmark.synthetic.render import Backdrop
 from benchmark.synthetic.rigs import distortion_vector, make_camera, ring_positions
-from benchmark.synthetic.skeleton import SceneBuilder, rot_x, rot_y, rot_z, surface_point, two_link_ik, unit
+from benchmark.synthetic.skeleton import (
+    SceneBuilder,
+    rot_x,
+    rot_y,
+    rot_z,
+    soft_min_distance,
+    surface_point,
+    two_link_ik,
+    unit,
+)
 
 VERSION = 1
 LEGS = ("L1", "L2", "L3", "R1", "R2", "R3")
@@ -35,7 +44,7 @@ BALL_RADIUS = 4.0
 BALL_CENTER = np.array([0.05, 0.0, -0.62 - BALL_RADIUS])
 # per leg number: coxa root direction on the thorax (local, y for the left side), foot rest (x, y)
 COXA_DIR = {1: (0.6, 0.55, -0.6), 2: (0.05, 0.75, -0.65), 3: (-0.45, 0.65, -0.6)}
-FOOT_REST = {1: (1.35, 0.75), 2: (0.25, 1.25), 3: (-0.95, 1.0)}
+FOOT_REST = {1: (1.45, 0.95), 2: (0.3, 1.55), 3: (-1.05, 1.3)}
 SEGMENTS = {1: (0.4, 0.7, 0.65, 0.55), 2: (0.3, 0.75, 0.7, 0.55), 3: (0.3, 0.8, 0.75, 0.6)}
 RADII = (0.085, 0.075, 0.06, 0.045)
 JOINT_RADII = (0.09, 0.08, 0.07, 0.06, 0.05)
@@ -108,7 +117,8 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
     b = SceneBuilder(T)
     eye3 = np.broadcast_to(np.eye(3), (T, 3, 3))
     b.ellipsoid(THORAX[0], eye3, THORAX[1], BODY_COLOR)
-    head_rot = rot_z(0.08 * smooth_noise(rng, T, 1, 0.3 * fps)[:, 0]) @ rot_y(0.06 * smooth_noise(rng, T, 1, 0.3 * fps)[:, 0])
+    head_noise = smooth_noise(rng, T, 2, 0.3 * fps)
+    head_rot = rot_z(0.08 * head_noise[:, 0]) @ rot_y(0.06 * head_noise[:, 1])
     neck = np.array([0.75, 0.0, 0.1])
     head_c = neck + np.einsum("tij,j->ti", head_rot, HEAD[0] - neck)
     b.ellipsoid(head_c, head_rot, HEAD[1], (0.5, 0.33, 0.28))
@@ -154,13 +164,16 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
             foot = (1 - groom[:, None]) * foot + groom[:, None] * groom_pos
         foot = foot + m["flick_amp"] * fast_events(rng, T, flick_rate, 0.04 * fps, 3)
         l_cox, l_fem, l_tib, l_tar = SEGMENTS[num]
-        horiz = foot - root
-        horiz[:, 2] = 0.0
-        coxa = root + l_cox * unit(0.6 * unit(horiz) + np.array([0.0, 0.0, -0.8]))
-        back = coxa - foot
-        back[:, 2] = 0.0
-        tarsus_top = foot + l_tar * unit(0.75 * unit(back) + np.array([0.0, 0.0, 0.65]))
-        knee = two_link_ik(coxa, tarsus_top, l_fem, l_tib, np.broadcast_to([0.0, 0.5 * side, 1.0], (T, 3)))
+        outward = foot - root
+        outward[:, 2] = 0.0
+        outward = unit(outward)
+        coxa = root + l_cox * unit(0.35 * outward + np.array([0.0, 0.0, -0.9]))
+        tarsus = l_tar * unit(-0.95 * outward + np.array([0.0, 0.0, 0.3]))
+        # keep the femur-tibia pair away from full folding, where the knee would swing wildly
+        tarsus_top = soft_min_distance(coxa, foot + tarsus, 0.5 * (l_fem + l_tib), 0.05)
+        foot = tarsus_top - tarsus
+        bend = np.array([0.0, 0.6 * side, 1.0]) if num == 1 else 0.3 * outward + np.array([0.0, 0.0, 1.0])
+        knee = two_link_ik(coxa, tarsus_top, l_fem, l_tib, np.broadcast_to(bend, (T, 3)))
         tarsus_top = knee + l_tib * unit(tarsus_top - knee)  # where the tibia really ends when out of reach
         foot = tarsus_top + l_tar * unit(foot - tarsus_top)
         joints = [root, coxa, knee, tarsus_top, foot]
@@ -168,4 +181,4 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
         owners = [segs[:1], segs[:2], segs[1:3], segs[2:4], segs[3:]]
         for letter, pos, radius, own in zip("ABCDE", joints, JOINT_RADII, owners):
             b.keypoint(f"{leg}{letter}", pos, radius, own)
-    return b.build(cfg.keypoints)
+    return b.build(cfg.keypoints or KEYPOINTS)

@@ -31,15 +31,20 @@ LIGHTING = {"ambient": 0.4, "diffuse": 0.7, "gain_drift": 0.08}
 
 BODY_AXES = (38.0, 16.0, 14.0)
 HEAD_AXES = (17.0, 10.5, 9.0)
-FUR = (0.36, 0.34, 0.33)
+FUR = (0.62, 0.6, 0.58)
 SKIN = (0.78, 0.64, 0.6)
 # paw name -> (side +1 left, front?, gait group phase)
-PAWS = {"paw1LH": (1.0, False, np.pi), "paw2LF": (1.0, True, 0.0), "paw3RF": (-1.0, True, np.pi), "paw4RH": (-1.0, False, 0.0)}
+PAWS = {
+    "paw1LH": (1.0, False, np.pi),
+    "paw2LF": (1.0, True, 0.0),
+    "paw3RF": (-1.0, True, np.pi),
+    "paw4RH": (-1.0, False, 0.0),
+}
 
 RIG_DEFAULTS = {
     "distance": 1100.0,
-    "extent": 95.0,
-    "target": [-25.0, 0.0, 22.0],
+    "extent": 85.0,
+    "target": [-15.0, 0.0, 18.0],
     "jitter_deg": 2.0,
 }
 MOTION_DEFAULTS = {"freq_hz": [3.0, 7.0], "stride": 28.0, "lift": 8.0, "flick_rate_hz": 0.3, "obstacle_rate_hz": 0.25}
@@ -149,7 +154,8 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
     for i in range(n_seg):
         yaw = np.pi + swing * (i + 1) / n_seg
         pitch = -0.45 + 0.05 * i
-        step = seg_len * np.stack([np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), np.full(T, np.sin(pitch))], -1)
+        heading = [np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), np.full(T, np.sin(pitch))]
+        step = seg_len * np.stack(heading, axis=-1)
         nxt = points[-1] + step
         nxt[:, 2] = np.maximum(nxt[:, 2], 1.5)
         points.append(nxt)
@@ -159,8 +165,8 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
     b.keypoint("tailMid", points[n_seg // 2], 1.8, tail[n_seg // 2 - 1 : n_seg // 2 + 1])
 
     # the treadmill rim between the side camera (at -y) and the mouse; holes along it
-    b.ellipsoid([-20.0, -27.0, -10.0], np.eye(3), (230.0, 2.5, 14.0), (0.55, 0.55, 0.58), kind=1, amp=0.35, freq=60.0)
+    b.ellipsoid([-20.0, -27.0, -2.5], np.eye(3), (230.0, 2.5, 5.5), (0.55, 0.55, 0.58), kind=1, amp=0.35, freq=60.0)
     obstacle_x = _obstacle_x(rng, T, fps, m["obstacle_rate_hz"])
     bar_a = np.stack([obstacle_x, np.full(T, -24.0), np.full(T, 4.0)], axis=-1)
     b.capsule(bar_a, bar_a + [0.0, 55.0, 0.0], 2.0, (0.85, 0.85, 0.8))
-    return b.build(cfg.keypoints)
+    return b.build(cfg.keypoints or KEYPOINTS)

@@ -1,0 +1,1 @@
+"""Ablation runners: one function per ablation kind, called by `bench run` (benchmark/run.py)."""

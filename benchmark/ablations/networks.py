@@ -1,0 +1,298 @@
+"""Network ablations: train (or reuse) every (method, seed, n_train) of an ablation and score it.
+
+Each run is one MLflow run keyed by the hash of its resolved training config (paths excluded), so
+rerunning reuses finished runs and redoes interrupted ones. A run logs: metrics (mean test pixel
+error, ...), the long-format table (DESIGN §7), its per-entry test errors (`entries.csv`, with the
+predicted x, y so the pooled e.s.d. can be computed later) and its prediction CSVs.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
+
+__all__ = ["RunSpec", "plan_runs", "execute_run", "ENTRY_COLUMNS"]
+
+ENTRY_COLUMNS = ["method", "dataset", "seed", "n_train", "frame", "view", "keypoint", "x", "y", "error"]
+_PATH_KEYS = ("data_root", "results_dir", "shared_data", "run_dir", "root")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run of an ablation and the overrides that compose its `train.yaml` config."""
+
+    method: str
+    seed: int
+    n_train: Any
+    overrides: tuple[str, ...]
+    label: str = ""  # display name in tables (defaults to the method)
+
+    @property
+    def name(self) -> str:
+        return self.label or self.method
+
+
+def _strip_paths(node: Any) -> Any:
+    if isinstance(node, dict):
+        return {k: _strip_paths(v) for k, v in node.items() if k not in _PATH_KEYS}
+    if isinstance(node, list):
+        return [_strip_paths(v) for v in node]
+    return node
+
+
+def plan_runs(methods: Sequence[Any], seeds: Sequence[int], n_trains: Sequence[Any],
+              user_overrides: Sequence[str]) -> list[RunSpec]:
+    """Cross methods x n_train x seeds. A method entry is a name or ``{name, label, overrides}``."""
+    runs = []
+    for entry in methods:
+        if isinstance(entry, str):
+            name, label, extra = entry, entry, []
+        else:
+            name, label, extra = entry["name"], entry.get("label", entry["name"]), list(entry.get("overrides", []))
+        for n_train in n_trains:
+            for seed in seeds:
+                overrides = (*user_overrides, f"method={name}", *extra, f"seed={seed}", f"n_train={n_train}")
+                runs.append(RunSpec(name, int(seed), n_train, tuple(overrides), label))
+    return runs
+
+
+def run_key(train_cfg) -> tuple[str, dict]:
+    from omegaconf import OmegaConf
+
+    resolved = OmegaConf.to_container(train_cfg, resolve=True)
+    keyed = _strip_paths(resolved)
+    keyed["dataset_version"] = resolved["dataset"].get("version")
+    return config_hash(keyed), resolved
+
+
+def _entries(spec: RunSpec, dataset: str, n_train: int, frame_ids, views, keypoints, pred, labels) -> pd.DataFrame:
+    n, v, k, _ = pred.shape
+    err = np.linalg.norm(pred - labels, axis=-1)
+    grid = np.meshgrid(np.arange(n), np.arange(v), np.arange(k), indexing="ij")
+    return pd.DataFrame({
+        "method": spec.name, "dataset": dataset, "seed": spec.seed, "n_train": n_train,
+        "frame": np.asarray(frame_ids)[grid[0].ravel()], "view": np.asarray(views)[grid[1].ravel()],
+        "keypoint": np.asarray(keypoints)[grid[2].ravel()],
+        "x": pred[..., 0].ravel(), "y": pred[..., 1].ravel(), "error": err.ravel(),
+    })
+
+
+def long_rows(entries: pd.DataFrame, metric: str, value_column: str = "error") -> pd.DataFrame:
+    """Mean of `value_column` per (view, keypoint), per view, per keypoint and overall ("all")."""
+    keys = ["method", "dataset", "seed", "n_train"]
+    parts = []
+    for by in (["view", "keypoint"], ["view"], ["keypoint"], []):
+        grouped = entries.groupby(keys + by, dropna=False)[value_column].mean().reset_index()
+        for col in ("view", "keypoint"):
+            if col not in by:
+                grouped[col] = "all"
+        parts.append(grouped)
+    table = pd.concat(parts, ignore_index=True).rename(columns={value_column: "value"})
+    table["metric"] = metric
+    return table[LONG_COLUMNS]
+
+
+def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str) -> tuple[str, bool]:
+    """Train, predict and score one run unless a finished run with the same config hash exists.
+
+    Returns:
+        (config hash, whether it was reused).
+    """
+    from benchmark.loaders.splits import split_datasets
+    from benchmark.train import _labels_in_original, _load_or_make, _split, load_ensemble, train_one
+
+    key, resolved = run_key(train_cfg)
+    if tracker.finished_run(experiment, key) is not None:
+        return key, True
+    params = {"method": spec.name, "dataset": resolved["dataset"]["name"], "seed": spec.seed,
+              "n_train": spec.n_train, "backbone": resolved["backbone"]["name"],
+              "profile": resolved.get("profile_name"), "overrides": " ".join(spec.overrides)}
+    with tracker.run(experiment, f"{spec.name}-{params['dataset']}-s{spec.seed}-n{spec.n_train}", key,
+                     params) as log:
+        summary = train_one(train_cfg, spec.seed)
+        ds = _load_or_make(train_cfg.dataset)
+        _, _, test = split_datasets(ds, _split(ds, train_cfg, spec.seed, train_cfg.n_train))
+        pred, _ = load_ensemble([summary["run_dir"]], "test", ds.view_names)
+        entries = _entries(spec, ds.name, summary["n_train"], test.frame_ids, ds.view_names, ds.keypoint_names,
+                           pred[0], _labels_in_original(test))
+        table = long_rows(entries, "pixel_error")
+        video = _video_entries(spec, ds, summary)
+        if video is not None:
+            table = pd.concat([table, long_rows(video, "video_pixel_error")], ignore_index=True)
+        log.metrics({"test_pixel_error": float(np.nanmean(entries["error"])),
+                     "train_seconds": summary["train_seconds"], "seconds_per_step": summary["seconds_per_step"],
+                     **{f"{k}_pixel_error": v for k, v in summary["pixel_error"].items()}})
+        log.table(table)
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "entries.csv"
+            entries.to_csv(path, index=False)
+            log.files([path])
+        run_dir = Path(summary["run_dir"])
+        log.files(sorted((run_dir / "predictions").glob("*.csv")), "predictions")
+        for extra in ("metrics.csv", "summary.json"):
+            if (run_dir / extra).exists():
+                log.files([run_dir / extra])
+    return key, False
+
+
+def _video_entries(spec: RunSpec, ds, summary) -> pd.DataFrame | None:
+    """Score video predictions against the renderer's ground truth (synthetic datasets only)."""
+    from benchmark.train import load_ensemble
+
+    gt_dir = Path(ds.root) / "ground_truth" / "videos"
+    frames = []
+    for session in sorted(ds.videos):
+        gt_path = gt_dir / f"{session}.npz"
+        pred_file = Path(summary["run_dir"]) / "predictions" / f"video_{session}_{ds.view_names[0]}.csv"
+        if not gt_path.exists() or not pred_file.exists():
+            continue
+        with np.load(gt_path) as gt:
+            truth = np.asarray(gt["uv"], float)
+        pred, _ = load_ensemble([summary["run_dir"]], f"video_{session}", ds.view_names)
+        t = min(len(truth), pred.shape[1])
+        ids = [f"{session}/{i}" for i in range(t)]
+        frames.append(_entries(spec, ds.name, summary["n_train"], ids, ds.view_names, ds.keypoint_names,
+                               pred[0, :t], truth[:t]))
+    return pd.concat(frames, ignore_index=True) if frames else None
+
+
+# --------------------------------------------------------------------------- the runner of `bench run`
+
+
+def _needs_calibration(train_cfg) -> bool:
+    method = train_cfg.method
+    return method.get("augment_3d") is not None or method.get("loss_3d_log_weight") is not None
+
+
+def _seeds_and_sizes(cfg) -> tuple[list[int], list[Any]]:
+    profile_run = cfg.get("run") or {}
+    seeds = cfg.get("seeds") or profile_run.get("seeds") or [0]
+    n_train = cfg.get("n_train")
+    if n_train is None:
+        sizes = cfg.ablation.get("n_train") or [profile_run.get("n_train", 200)]
+    elif isinstance(n_train, (str, int)):
+        sizes = [n_train]
+    else:
+        sizes = list(n_train)
+    return [int(s) for s in seeds], list(sizes)
+
+
+def _method_entries(cfg, overrides: list[str]) -> tuple[list[Any], list[str]]:
+    """The ablation's method entries; `backbones` also adds the user's ``backbone=`` as one more entry."""
+    from omegaconf import OmegaConf
+
+    entries = OmegaConf.to_container(cfg.ablation.methods, resolve=True)
+    if not cfg.ablation.get("user_backbone_is_entry"):
+        return entries, overrides
+    user = [o for o in overrides if o.split("=", 1)[0].lstrip("+") in ("backbone", "backbone.name")]
+    rest = [o for o in overrides if o not in user]
+    for item in user:
+        value = item.split("=", 1)[1]
+        entries.append({"name": cfg.ablation.get("user_backbone_method", "svt"), "label": value,
+                        "overrides": [item]})
+    return entries, rest
+
+
+def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
+    """Train or reuse every run of a network ablation, printing progress."""
+    import time
+
+    from benchmark.cli import compose
+
+    seeds, sizes = _seeds_and_sizes(cfg)
+    entries, common = _method_entries(cfg, overrides)
+    plan = plan_runs(entries, seeds, sizes, common)
+    trained = reused = 0
+    keys, skipped = [], set()
+    started = time.perf_counter()
+    for i, spec in enumerate(plan, 1):
+        train_cfg = compose("train", list(spec.overrides))
+        if _needs_calibration(train_cfg) and not train_cfg.dataset.get("calibrated"):
+            if spec.name not in skipped:
+                print(f"[bench run] notice: {spec.name} needs calibration (3D augmentation / 3D loss); "
+                      f"{train_cfg.dataset.name} is uncalibrated, so it is left out", flush=True)
+                skipped.add(spec.name)
+            continue
+        print(f"[bench run] {i}/{len(plan)} {spec.name} seed {spec.seed} n_train {spec.n_train} "
+              f"(elapsed {(time.perf_counter() - started) / 60:.1f} min)", flush=True)
+        key, was_reused = execute_run(spec, train_cfg, tracker, cfg.ablation.name)
+        keys.append(key)
+        reused += was_reused
+        trained += not was_reused
+    return {"runs": keys, "trained": trained, "reused": reused, "skipped": sorted(skipped)}
+
+
+def write_tables(cfg, tracker: Tracker, tables_dir: Path) -> None:
+    """Rebuild the ablation's tables from its finished runs (newest run per config hash, current profile).
+
+    Writes ``metrics.csv`` (long format), ``entries.csv`` (per test entry, with the e.s.d. pooled over
+    every model and seed of the same dataset and n_train) and ``curves.csv`` (error versus e.s.d.).
+    """
+    from benchmark.evaluation.metrics import error_vs_esd
+    from benchmark.tracking import write_table_atomic
+
+    runs = _latest_runs(tracker, cfg.ablation.name, cfg.get("profile_name"))
+    if not runs:
+        return
+    long_tables, entry_tables = [], []
+    for run in runs:
+        long_table = tracker.load_table(run)
+        long_table["git_sha"] = run.data.tags.get("git_sha")
+        long_table["config_hash"] = run.data.tags.get("config_hash")
+        long_tables.append(long_table)
+        entry_tables.append(_load_csv_artifact(tracker, run, "entries.csv"))
+    write_table_atomic(pd.concat(long_tables, ignore_index=True), tables_dir / "metrics.csv")
+    entries = pd.concat(entry_tables, ignore_index=True)
+    entries["esd"] = _pooled_esd(entries)
+    write_table_atomic(entries, tables_dir / "entries.csv")
+    curves = []
+    for (dataset, n_train), group in entries.groupby(["dataset", "n_train"]):
+        finite = group["esd"].dropna()
+        thresholds = np.unique(np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 0.9, 0.95]), 2)) \
+            if len(finite) else []
+        for (method, seed), runs_entries in group.groupby(["method", "seed"]):
+            for row in error_vs_esd({method: runs_entries["error"].to_numpy()}, runs_entries["esd"].to_numpy(),
+                                    thresholds):
+                curves.append({"dataset": dataset, "n_train": n_train, "seed": seed, **row})
+    write_table_atomic(pd.DataFrame(curves), tables_dir / "curves.csv")
+    training = [_load_csv_artifact(tracker, run, "metrics.csv", required=False) for run in runs]
+    training = [t.assign(method=r.data.params["method"], seed=int(r.data.params["seed"]),
+                         dataset=r.data.params["dataset"]) for t, r in zip(training, runs) if t is not None]
+    if training:
+        write_table_atomic(pd.concat(training, ignore_index=True), tables_dir / "training.csv")
+
+
+def _latest_runs(tracker: Tracker, experiment: str, profile: str | None) -> list:
+    newest: dict[str, Any] = {}
+    for run in tracker.finished_runs(experiment):
+        if profile is not None and run.data.params.get("profile") not in (None, str(profile)):
+            continue
+        key = run.data.tags.get("config_hash")
+        if key not in newest or run.info.start_time > newest[key].info.start_time:
+            newest[key] = run
+    return sorted(newest.values(), key=lambda r: r.info.start_time)
+
+
+def _load_csv_artifact(tracker: Tracker, run, name: str, required: bool = True) -> pd.DataFrame | None:
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            return pd.read_csv(tracker.client.download_artifacts(run.info.run_id, name, tmp))
+        except Exception:
+            if required:
+                raise
+            return None
+
+
+def _pooled_esd(entries: pd.DataFrame) -> np.ndarray:
+    """e.s.d. per entry: ``sqrt((var_x + var_y) / 2)`` over all runs predicting that (frame, view, keypoint)."""
+    keys = ["dataset", "n_train", "frame", "view", "keypoint"]
+    grouped = entries.groupby(keys)[["x", "y"]].transform(lambda s: s.var(ddof=0))
+    return np.sqrt((grouped["x"] + grouped["y"]) / 2).to_numpy()

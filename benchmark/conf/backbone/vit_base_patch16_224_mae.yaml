@@ -1,0 +1,8 @@
+# ViT-B/16 pretrained with masked autoencoding.
+# Any other timm model: backbone.name=<timm name>. Offline: backbone.weights=<file.safetensors or .pth>.
+name: vit_base_patch16_224.mae
+pretrained: true      # timm hub weights (or the local weights file below); false = random init
+weights: null         # local checkpoint path: safetensors or a torch state dict
+kwargs: {}            # extra timm.create_model arguments (profiles shrink ViTs through these)
+vit_only_kwargs: true # apply kwargs to timm VisionTransformer models only
+resnet_kwargs: {}     # extra timm.create_model arguments for timm ResNet-family models only

@@ -1,0 +1,7 @@
+# MVT + 3D augmentation + 3D loss (calibrated datasets only): 3D scale U(0.8, 1.2) about the median and
+# translation up to 25% of the extent; pairwise-triangulation MSE to the triangulated labels, weight e^0.3.
+_target_: methods.networks.mvt.make_method
+name: mvt_3d
+photometric_augment: true
+augment_3d: {scale: [0.8, 1.2], translate: 0.25}
+loss_3d_log_weight: 0.3

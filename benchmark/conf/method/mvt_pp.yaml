@@ -1,0 +1,7 @@
+# MVT++ = MVT + patch masking + 3D augmentation + 3D loss (calibrated datasets only).
+_target_: methods.networks.mvt.make_method
+name: mvt_pp
+photometric_augment: true
+patch_mask: {start: 700, end: 5000, ratio: [0.1, 0.5], patch: null}
+augment_3d: {scale: [0.8, 1.2], translate: 0.25}
+loss_3d_log_weight: 0.3

@@ -1,0 +1,28 @@
+# @package _global_
+# profile=cpu: a laptop CPU. Random-init small ViT (patch 8, width 128, depth 4: 0.8M parameters),
+# views of at most 64x128 pixels (synth-fly: 6 views of 64x64), batch 8 instances. Sized by
+# measurement on the 2-core reference machine (see README / issue 4 report): one MVT on synth-fly
+# trains in about a minute. Schedules and curricula: the paper's recipe scaled to `train.iterations`.
+profile_name: cpu
+train:
+  iterations: 300
+  batch_size: 8
+  val_every: 50
+  image_size: null
+  max_view_pixels: 8192
+  size_multiple: 32
+  head_channels: 64
+  heatmap_stride: 4
+  heatmap_sigma: 1.25
+  lr: 1.0e-3
+  accelerator: auto
+  precision: auto
+  num_workers: 0
+  progress: true
+backbone:
+  pretrained: false
+  kwargs: {embed_dim: 128, depth: 4, num_heads: 4, patch_size: 8}
+predict:
+  batch_size: 32
+  videos: true
+  max_video_frames: null

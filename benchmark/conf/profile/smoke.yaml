@@ -1,0 +1,28 @@
+# @package _global_
+# profile=smoke: seconds, for tests. A tiny ViT (2 blocks, width 64) built through timm's
+# VisionTransformer with random init, 32x32 views, a few iterations. Schedules and curricula are the
+# paper's 5000-iteration recipe scaled to `train.iterations`.
+profile_name: smoke
+train:
+  iterations: 4
+  batch_size: 2
+  val_every: 2
+  image_size: null          # null: the dataset's image_size, shrunk to at most max_view_pixels per view
+  max_view_pixels: 1024
+  size_multiple: 32         # network sizes are multiples of this (ViT patch, ResNet stride 32, heatmap stride 4)
+  head_channels: 16
+  heatmap_stride: 4
+  heatmap_sigma: 1.25
+  lr: 1.0e-3
+  accelerator: cpu
+  precision: auto
+  num_workers: 0
+  progress: false
+backbone:
+  pretrained: false
+  kwargs: {embed_dim: 64, depth: 2, num_heads: 2}
+  resnet_kwargs: {layers: [1, 1, 1, 1], channels: [16, 32, 64, 128]}   # a tiny ResNet for the resnet50 method
+predict:
+  batch_size: 8
+  videos: true
+  max_video_frames: 6

@@ -1,0 +1,15 @@
+# Root config of `bench run ablation=<name>`: train what is missing, predict, post-process,
+# evaluate, log to MLflow, write tidy tables and render the ablation's figure.
+#   bench run ablation=mvt [profile=smoke|cpu|paper] [dataset=synth-mouse] [seeds=[0,1]] [backbone=...]
+defaults:
+  - dataset: synth-fly
+  - backbone: vit_small_patch16_224_dino
+  - profile: cpu
+  - ablation: mvt
+  - _self_
+
+data_root: datasets
+results_dir: results
+shared_data: ${repo_root:}/../shared/data
+seeds: null          # null: the profile's run.seeds
+n_train: null        # null: the ablation's n_train list, else the profile's run.n_train

@@ -1,0 +1,83 @@
+"""`bench run ablation=<name>`: one ablation end to end (a Hydra app, so `--multirun` works).
+
+Composes ``conf/run.yaml`` (dataset, backbone, profile, ablation), runs the ablation's runner
+(train / reuse every run, predict, post-process, evaluate, log to MLflow), rebuilds the ablation's
+tidy tables from the finished MLflow runs (atomically; reruns never duplicate rows) and renders its
+figure from those tables.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from pathlib import Path
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig
+
+from benchmark.cli import CONF_DIR, register_resolvers
+
+__all__ = ["main", "hydra_main", "train_overrides", "progress"]
+
+_NOT_FOR_TRAINING = ("ablation", "seeds", "n_train", "hydra", "extra_backbones")
+
+
+def train_overrides(task_overrides: list[str]) -> list[str]:
+    """The user's overrides that also apply to each training run (ablation-level keys removed)."""
+    out = []
+    for item in task_overrides:
+        key = item.split("=", 1)[0].lstrip("+~")
+        if key.split(".")[0].split("@")[0] in _NOT_FOR_TRAINING or key.startswith("hydra/"):
+            continue
+        out.append(item)
+    return out
+
+
+def progress(done: int, total: int, what: str, started: float) -> None:
+    """One line per step of an ablation: what runs now, how much is left, time so far."""
+    elapsed = time.perf_counter() - started
+    print(f"[bench run] {done}/{total} {what} (elapsed {elapsed / 60:.1f} min)", flush=True)
+
+
+def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, Any]:
+    """Run one ablation. Returns ``{"runs": [...], "tables": path, "figures": [paths]}``."""
+    from benchmark.tracking import Tracker
+
+    ablation = cfg.ablation
+    tracker = Tracker(cfg.results_dir)
+    runner = importlib.import_module(f"benchmark.ablations.{ablation.kind}")
+    overrides = train_overrides(list(task_overrides or []))
+    started = time.perf_counter()
+    print(f"[bench run] ablation {ablation.name} on {cfg.dataset.name} (profile {cfg.get('profile_name')}), "
+          f"MLflow: {tracker.tracking_uri}", flush=True)
+    result = runner.run(cfg, overrides, tracker)
+    tables_dir = Path(cfg.results_dir) / "tables" / ablation.name
+    runner.write_tables(cfg, tracker, tables_dir)
+    from figures import render_ablation
+
+    figures = render_ablation(ablation.name, Path(cfg.results_dir))
+    minutes = (time.perf_counter() - started) / 60
+    print(f"[bench run] {ablation.name}: {result.get('trained', 0)} trained, {result.get('reused', 0)} reused, "
+          f"{minutes:.1f} min; tables in {tables_dir}; figures: {[str(f) for f in figures]}", flush=True)
+    return result | {"tables": tables_dir, "figures": figures}
+
+
+@hydra.main(config_path=str(CONF_DIR), config_name="run", version_base=None)
+def hydra_main(cfg: DictConfig) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
+    main(cfg, list(HydraConfig.get().overrides.task))
+
+
+def cli(args: list[str]) -> None:
+    """`bench run ...`: hand the arguments to the Hydra app (keeps `--multirun`, launchers, sweeps)."""
+    import sys
+
+    register_resolvers()
+    hydra_args = list(args)
+    if not any(a.startswith("hydra.run.dir=") for a in hydra_args):
+        hydra_args += ["hydra.run.dir=${results_dir}/hydra/${now:%Y-%m-%d_%H-%M-%S}",
+                       "hydra.sweep.dir=${results_dir}/hydra/multirun-${now:%Y-%m-%d_%H-%M-%S}"]
+    sys.argv = ["bench run", *hydra_args]
+    hydra_main()

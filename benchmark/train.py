@@ -1,0 +1,220 @@
+"""`bench train`: train a network method on a dataset (one model per seed), then predict.
+
+    bench train [dataset=synth-fly] [method=mvt_pp] [backbone=...] [profile=smoke|cpu|paper]
+                [seed=0 | seeds=[0,1,2]] [n_train=200] [data_root=...] [results_dir=...]
+
+For each seed: the seeded split (`benchmark.loaders.splits`), `methods.networks.train_network` on
+the train/val frames (best validation checkpoint), then predictions of every labeled frame and of
+every video, written as Lightning Pose CSVs per view (original image pixels; crops mapped back to
+the full frame):
+
+    <run_dir>/best.ckpt, last.ckpt, metrics.csv (training curves)
+    <run_dir>/predictions/<train|val|test>_<view>.csv     labeled frames, one file per split and view
+    <run_dir>/predictions/video_<session>_<view>.csv      every video frame
+    <run_dir>/summary.json                                  timings and pixel errors per split
+
+Seeds of one (dataset, method, backbone, n_train) form the ensemble the post-processors consume
+(`load_ensemble`).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = ["main", "train_one", "resolve_image_size", "load_ensemble", "run_dir_for"]
+
+
+def _plain(cfg: Any) -> Any:
+    from omegaconf import DictConfig, ListConfig, OmegaConf
+
+    if isinstance(cfg, (DictConfig, ListConfig)):
+        return OmegaConf.to_container(cfg, resolve=True)
+    return cfg
+
+
+def resolve_image_size(train_cfg: dict, dataset_size: Sequence[int] | None, native_hw: Sequence[int]) -> tuple[int, int]:
+    """Network input ``(H, W)``: ``train.image_size`` if set, else the dataset's ``image_size`` (or the
+    images' own size) shrunk to at most ``max_view_pixels`` pixels, each side rounded to ``size_multiple``."""
+    if train_cfg.get("image_size"):
+        h, w = (int(s) for s in train_cfg["image_size"])
+    else:
+        h, w = (int(s) for s in (dataset_size or native_hw))
+        limit = train_cfg.get("max_view_pixels")
+        if limit and h * w > limit:
+            scale = (limit / (h * w)) ** 0.5
+            h, w = h * scale, w * scale
+    m = int(train_cfg.get("size_multiple", 32))
+    return (max(m, int(round(h / m)) * m), max(m, int(round(w / m)) * m))
+
+
+def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
+    if cfg.get("run_dir"):
+        return Path(cfg.run_dir)
+    backbone = str(cfg.backbone.name).replace("/", "_")
+    return (Path(cfg.results_dir) / "networks" / str(cfg.dataset.name) / method_name / backbone
+            / f"n{cfg.n_train}" / f"seed{seed}")
+
+
+def _load_or_make(dataset_cfg: Any):
+    from benchmark.loaders import load_dataset
+    from benchmark.loaders.errors import DatasetFileNotFoundError
+
+    try:
+        return load_dataset(dataset_cfg)
+    except DatasetFileNotFoundError:
+        if dataset_cfg.get("kind") != "synthetic":
+            raise
+        from benchmark.synthetic import make_dataset
+
+        print(f"[bench train] dataset {dataset_cfg.name!r} not generated yet: generating it under {dataset_cfg.root}")
+        make_dataset(dataset_cfg, Path(dataset_cfg.root), seed=0, progress=True)
+        return load_dataset(dataset_cfg)
+
+
+def _rigs(ds) -> list | None:
+    if not ds.calibrated:
+        return None
+    return [ds.rig_for(i).subset(ds.view_names) for i in range(len(ds))]
+
+
+def _labels_in_original(ds) -> np.ndarray:
+    """Labels ``(N, V, K, 2)`` in the frame predictions are written in (full frame for crops)."""
+    from methods.contracts import crop_to_full
+
+    if ds.bboxes is None:
+        return ds.labels
+    return crop_to_full(ds.labels, ds.bboxes[:, :, None, :], ds.image_hw[:, :, None, :])
+
+
+def _write_predictions(path: Path, index: list[str], keypoints: list[str], xy: np.ndarray, conf: np.ndarray) -> None:
+    from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
+
+    write_lp_csv(path, LabelTable(index=index, keypoints=keypoints, xy=xy, likelihood=conf, scorer="mvpose-bench"))
+
+
+def _image_index(ds, view: int) -> list[str]:
+    out = []
+    for row in ds.image_paths:
+        p = Path(row[view])
+        try:
+            out.append(p.relative_to(ds.root).as_posix())
+        except ValueError:
+            out.append(p.as_posix())
+    return out
+
+
+def train_one(cfg: Any, seed: int) -> dict[str, Any]:
+    """Train, predict and summarize one seed; returns the summary (also written as summary.json)."""
+    from hydra.utils import instantiate
+
+    from benchmark.loaders.splits import split_datasets, split_for_dataset
+    from methods.networks import CalibrationRequired, TrainOptions, load_module, predict_samples, predict_videos
+    from methods.networks import train_network
+
+    method = instantiate(cfg.method, _convert_="all")
+    ds = _load_or_make(cfg.dataset)
+    if method.needs_calibration and not ds.calibrated:
+        raise CalibrationRequired(
+            f"method {method.name!r} needs camera calibration (3D augmentation / 3D loss) but dataset "
+            f"{ds.name!r} is uncalibrated; pick svt, mvt, mvt_patchmask, mvt_viewmask or resnet50"
+        )
+    n_train = cfg.n_train
+    split = _split(ds, cfg, seed, n_train)
+    train, val, test = split_datasets(ds, split)
+    backbone = dict(_plain(cfg.backbone))
+    if method.extra.get("backbone"):  # e.g. resnet50: the method fixes its backbone's name
+        backbone.update(method.extra["backbone"])
+    train_cfg = dict(_plain(cfg.train))
+    options = TrainOptions.from_config(train_cfg)
+    options.image_size = resolve_image_size(train_cfg, cfg.dataset.get("image_size"), train.image_hw[0, 0])
+    out = run_dir_for(cfg, method.name, seed)
+    started = time.perf_counter()
+    result = train_network(method, backbone, options, train, val, out, seed=seed,
+                           rigs_train=_rigs(train), rigs_val=_rigs(val))
+    module = load_module(result.best_checkpoint)
+    predict_cfg = dict(_plain(cfg.get("predict")) or {})
+    batch = int(predict_cfg.get("batch_size", 16))
+    pred_dir = out / "predictions"
+    errors: dict[str, float] = {}
+    for name, part in (("train", train), ("val", val), ("test", test)):
+        if not len(part):
+            continue
+        pred = predict_samples(module, part, batch_size=batch)
+        err = np.linalg.norm(pred.xy - _labels_in_original(part), axis=-1)
+        errors[name] = float(np.nanmean(err)) if np.isfinite(err).any() else float("nan")
+        for v, view in enumerate(part.view_names):
+            _write_predictions(pred_dir / f"{name}_{view}.csv", _image_index(part, v), part.keypoint_names,
+                               pred.xy[:, v], pred.confidence[:, v])
+    n_video_frames = 0
+    if predict_cfg.get("videos", True):
+        for session, views in sorted(ds.videos.items()):
+            paths = [views[v] for v in ds.view_names]
+            pred = predict_videos(module, paths, batch_size=batch, view_crops=ds.view_crops,
+                                  max_frames=predict_cfg.get("max_video_frames"))
+            n_video_frames += len(pred.xy)
+            for v, view in enumerate(ds.view_names):
+                _write_predictions(pred_dir / f"video_{session}_{view}.csv", [str(t) for t in range(len(pred.xy))],
+                                   ds.keypoint_names, pred.xy[:, v], pred.confidence[:, v])
+    summary = {
+        "dataset": ds.name, "method": method.name, "backbone": backbone["name"], "seed": seed,
+        "n_train": len(train), "n_val": len(val), "n_test": len(test), "image_size": list(options.image_size),
+        "iterations": result.steps, "train_seconds": result.seconds,
+        "seconds_per_step": result.seconds / max(1, result.steps),
+        "total_seconds": time.perf_counter() - started, "pixel_error": errors, "video_frames": n_video_frames,
+        "checkpoint": str(result.best_checkpoint), "run_dir": str(out),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _split(ds, cfg: Any, seed: int, n_train: Any):
+    from benchmark.loaders.errors import DatasetError
+    from benchmark.loaders.splits import split_for_dataset
+
+    try:
+        return split_for_dataset(ds, cfg.dataset, seed, n_train)
+    except DatasetError:
+        if not cfg.get("n_train_clip", True) or n_train == "all":
+            raise
+        split = split_for_dataset(ds, cfg.dataset, seed, "all")
+        print(f"[bench train] n_train={n_train} > {len(split.train)} available training frames: using all")
+        return split
+
+
+def load_ensemble(run_dirs: Sequence[str | Path], part: str, views: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Stack the predictions of M runs: ``(M, T, V, K, 2)`` coordinates and ``(M, T, V, K)`` likelihoods.
+
+    Args:
+        run_dirs: one run folder per ensemble member.
+        part: ``train`` | ``val`` | ``test`` | ``video_<session>``.
+        views: the view order.
+    """
+    from benchmark.loaders.lp_csv import read_lp_csv
+
+    xy, lik = [], []
+    for run in run_dirs:
+        tables = [read_lp_csv(Path(run) / "predictions" / f"{part}_{view}.csv") for view in views]
+        xy.append(np.stack([t.xy for t in tables], axis=1))
+        lik.append(np.stack([t.likelihood for t in tables], axis=1))
+    return np.stack(xy), np.stack(lik)
+
+
+def main(cfg: Any) -> list[dict[str, Any]]:
+    """Entry point of `bench train` (composed from ``benchmark/conf/train.yaml``)."""
+    seeds = list(cfg.seeds) if cfg.get("seeds") else [int(cfg.seed)]
+    if cfg.get("run_dir") and len(seeds) > 1:
+        raise SystemExit("bench train: run_dir names one folder; with several seeds leave it null")
+    summaries = []
+    for seed in seeds:
+        summary = train_one(cfg, int(seed))
+        errs = ", ".join(f"{k} {v:.2f} px" for k, v in summary["pixel_error"].items())
+        print(f"[bench train] {summary['method']} seed {seed}: {summary['iterations']} steps in "
+              f"{summary['train_seconds']:.1f} s ({summary['seconds_per_step']:.3f} s/step); {errs}; "
+              f"-> {summary['run_dir']}")
+        summaries.append(summary)
+    return summaries

@@ -1,0 +1,109 @@
+"""Shared plotting helpers: style, saving PNG + PDF, the e.s.d. curve panel, Markdown summaries."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+__all__ = ["save", "esd_curve_panel", "write_summary", "method_order", "read_table"]
+
+PALETTE = "colorblind"
+
+
+def read_table(tables_dir: Path, name: str) -> pd.DataFrame | None:
+    path = Path(tables_dir) / name
+    return pd.read_csv(path) if path.exists() else None
+
+
+def method_order(frame: pd.DataFrame) -> list[str]:
+    """Methods in the order they first appear (the ablation config's order)."""
+    return list(dict.fromkeys(frame["method"]))
+
+
+def save(fig, out_dir: Path, stem: str) -> list[Path]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / f"{stem}.png", out_dir / f"{stem}.pdf"]
+    for path in paths:
+        fig.savefig(path, dpi=150, bbox_inches="tight")
+    plt.close(fig)
+    return paths
+
+
+def esd_curve_panel(ax, curves: pd.DataFrame, order: list[str], title: str, kept_ax=None) -> None:
+    """Mean pixel error over entries with e.s.d. > threshold, mean ± s.d. over seeds (paper Fig. 2c style)."""
+    import seaborn as sns
+
+    colors = dict(zip(order, sns.color_palette(PALETTE, len(order))))
+    for method in order:
+        part = curves[curves["method"] == method]
+        stats = part.groupby("esd_threshold")["mean_error"].agg(["mean", "std"]).reset_index()
+        ax.plot(stats["esd_threshold"], stats["mean"], marker="o", color=colors[method], label=method)
+        if part["seed"].nunique() > 1:
+            ax.fill_between(stats["esd_threshold"], stats["mean"] - stats["std"], stats["mean"] + stats["std"],
+                            color=colors[method], alpha=0.2)
+    ax.set_xlabel("ensemble std dev threshold (px)")
+    ax.set_ylabel("pixel error (px)")
+    ax.set_title(title)
+    if kept_ax is not None:
+        kept = curves.groupby("esd_threshold")["fraction_kept"].mean()
+        kept_ax.bar(kept.index.astype(str), kept.to_numpy(), color="0.6")
+        kept_ax.set_ylabel("fraction kept")
+        kept_ax.set_xlabel("e.s.d. threshold (px)")
+
+
+def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
+    """Markdown table: method x dataset -> mean pixel error ± s.d. over seeds, all keypoints and hardest e.s.d. bin."""
+    metrics = read_table(tables_dir, "metrics.csv")
+    if metrics is None or "pixel_error" not in set(metrics["metric"]):
+        return None
+    overall = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == "all")
+                      & (metrics["keypoint"] == "all")]
+    curves = read_table(tables_dir, "curves.csv")
+    lines = [f"# {name}", "", "Mean test pixel error (px), mean ± s.d. over seeds; hardest bin: entries above the "
+             "highest e.s.d. threshold of the comparison.", "",
+             "| method | dataset | n_train | seeds | all keypoints | hardest e.s.d. bin |", "|---|---|---|---|---|---|"]
+    for (method, dataset, n_train), part in overall.groupby(["method", "dataset", "n_train"], sort=False):
+        values = part["value"].to_numpy()
+        hard = ""
+        if curves is not None:
+            sub = curves[(curves["method"] == method) & (curves["dataset"] == dataset)
+                         & (curves["n_train"] == n_train)]
+            if len(sub):
+                top = sub[sub["esd_threshold"] == sub["esd_threshold"].max()]["mean_error"].to_numpy()
+                hard = _pm(top)
+        lines.append(f"| {method} | {dataset} | {n_train} | {len(values)} | {_pm(values)} | {hard} |")
+    path = Path(out_dir) / f"{name}_summary.md"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _pm(values: np.ndarray) -> str:
+    values = np.asarray(values, float)
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return "n/a"
+    return f"{values.mean():.2f} ± {values.std(ddof=1):.2f}" if len(values) > 1 else f"{values.mean():.2f}"
+
+
+def overall_errors(metrics: pd.DataFrame, metric: str = "pixel_error") -> pd.DataFrame:
+    """Per-run mean error over all views and keypoints: columns method, dataset, seed, n_train, value."""
+    rows = metrics[(metrics["metric"] == metric) & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
+    return rows[["method", "dataset", "seed", "n_train", "value"]]
+
+
+def bar_panel(ax, errors: pd.DataFrame, order: list[str], title: str) -> None:
+    """Mean pixel error per method, one dot per seed."""
+    import seaborn as sns
+
+    sns.barplot(data=errors, x="method", y="value", order=order, ax=ax, errorbar=None,
+                palette=PALETTE, hue="method", hue_order=order, legend=False, alpha=0.8)
+    sns.stripplot(data=errors, x="method", y="value", order=order, ax=ax, color="k", size=4)
+    ax.set_xlabel("")
+    ax.set_ylabel("test pixel error (px)")
+    ax.set_title(title)
+    ax.tick_params(axis="x", rotation=30)

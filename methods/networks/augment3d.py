@@ -1,0 +1,90 @@
+"""3D augmentation for calibrated rigs (paper Appendix "3D augmentations"), one sample at a time.
+
+1. Triangulate the labels (pairwise DLT, median over pairs: the shared geometry).
+2. Scale about the median, ``X' = s (X - m) + m`` with ``s ~ U(0.8, 1.2)``; translate by
+   ``u * extent`` per axis with ``u ~ U(-0.25, 0.25)`` and ``extent = max - min`` of the pose along
+   that axis (so the animal moves by at most a quarter of its size). Cameras stay fixed.
+3. Reproject ``X`` and ``X'`` into every view and fit, per view, the similarity transform
+   ``A_v`` (rotation, uniform scale, translation) from the original to the augmented 2D points with
+   ``cv2.estimateAffinePartial2D``; the caller warps view v's image by ``A_v``.
+4. Labels: with ``spec.labels == "reprojected"`` the reprojections of ``X'`` (the paper's wording;
+   exactly consistent in 3D); with ``"affine"`` (default) ``A_v`` applied to the original labels,
+   exactly where the warped image shows the keypoint (a similarity cannot follow perspective
+   exactly, see `Augment3DSpec`). A label whose keypoint could not be triangulated (seen in fewer
+   than two views) always moves with ``A_v``. Unlabeled entries stay NaN; the caller NaNs labels
+   that leave the frame and triangulates the final labels for the 3D loss.
+
+The affine is fitted between reprojections of the triangulated points rather than the raw labels, so
+it exists in every view that sees at least two triangulated keypoints, labeled there or not.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from jaxtyping import Float
+
+from methods.geometry import RigArrays, nanmedian, project_points, triangulate_pairwise
+from methods.networks.method import Augment3DSpec
+
+__all__ = ["augment_3d", "apply_affine"]
+
+
+def apply_affine(a: Float[np.ndarray, "*V 2 3"], xy: Float[np.ndarray, "*V K 2"]) -> Float[np.ndarray, "*V K 2"]:
+    """``A [x, y, 1]^T`` for every point (NaN stays NaN)."""
+    return np.einsum("...ij,...kj->...ki", a[..., :2], xy) + a[..., None, :, 2]
+
+
+def augment_3d(
+    labels: Float[np.ndarray, "views keypoints 2"],
+    cams: RigArrays,
+    spec: Augment3DSpec,
+    rng: np.random.Generator,
+    points: Float[np.ndarray, "keypoints 3"] | None = None,
+) -> tuple[Float[np.ndarray, "views keypoints 2"], Float[np.ndarray, "views 2 3"], Float[np.ndarray, "keypoints 3"]]:
+    """One random 3D scale-and-translate of a labeled instance.
+
+    Args:
+        labels: full-frame pixel labels ``(V, K, 2)`` in the rig's cameras, NaN = unlabeled.
+        cams: the rig (numpy float64).
+        spec: scale range and translation fraction.
+        rng: the random source.
+        points: the labels' triangulation ``(K, 3)`` when the caller has it already.
+
+    Returns:
+        ``(labels', A, X')``: augmented labels ``(V, K, 2)`` (not yet checked against the frame), the
+        per-view affine maps ``(V, 2, 3)`` (original -> augmented full-frame pixels; identity for a
+        view where fewer than two points project) and the augmented 3D points ``(K, 3)`` (NaN where
+        the labels did not triangulate).
+    """
+    labels = np.asarray(labels, dtype=np.float64)
+    n_views = labels.shape[0]
+    identity = np.tile(np.eye(2, 3), (n_views, 1, 1))
+    if points is None:
+        points = triangulate_pairwise(np.swapaxes(labels, 0, 1), cams)  # (K, 3)
+    finite = np.isfinite(points).all(-1)
+    scale = rng.uniform(*spec.scale)
+    shift_fraction = rng.uniform(-spec.translate, spec.translate, size=3)
+    if finite.sum() < 2:
+        return labels.copy(), identity, points.copy()
+    good = points[finite]
+    median = nanmedian(good, axis=0)
+    extent = good.max(0) - good.min(0)
+    moved = (points - median) * scale + median + shift_fraction * extent
+    before = project_points(good, cams)  # (Kf, V, 2)
+    after_all = project_points(np.where(finite[:, None], moved, 0.0), cams)  # (K, V, 2)
+    after = after_all[finite]
+    affines = identity.copy()
+    for v in range(n_views):
+        ok = np.isfinite(before[:, v]).all(-1) & np.isfinite(after[:, v]).all(-1)
+        if ok.sum() < 2:
+            continue
+        a, _ = cv2.estimateAffinePartial2D(before[ok, v].astype(np.float64), after[ok, v].astype(np.float64))
+        if a is not None and np.isfinite(a).all():
+            affines[v] = a
+    out = apply_affine(affines, labels)  # untriangulated keypoints follow the view's affine
+    if spec.labels == "reprojected":
+        reproj = np.swapaxes(after_all, 0, 1)  # (V, K, 2)
+        use = finite[None, :] & np.isfinite(labels).all(-1)
+        out[use] = reproj[use]
+    return out, affines, np.where(finite[:, None], moved, np.nan)

@@ -1,0 +1,82 @@
+"""3D loss (paper Appendix "3D loss"): pairwise triangulation of the predictions against the
+triangulated ground truth.
+
+For every sample b and keypoint k, the ground truth ``X_bk`` is the pairwise-DLT triangulation of the
+labels with the median over camera pairs, computed in the data pipeline (`methods.networks.data`,
+numpy, once per frame; after 3D augmentation it is the augmented 3D pose itself). The soft-argmax predictions are triangulated
+for *every* camera pair p (differentiable, through the shared torch geometry), and
+
+    L_3D = mean_{b, k, p : X_bk finite} |X^p_bk - X_bk|^2 / (3 e_b^2)
+
+with ``e_b`` the extent of sample b's ground-truth pose (its largest max - min over the axes). Dividing
+by the pose extent measures the error in units of the animal's size, so one weight (e^0.3 in the
+paper) suits rigs calibrated in mm or m alike. Keypoints whose ground truth is NaN (fewer than two
+labeled views, e.g. after augmentation moved them out of frame) are excluded; samples without a rig
+contribute nothing.
+"""
+
+from __future__ import annotations
+
+import torch
+from jaxtyping import Float
+
+from methods.geometry import RigArrays, triangulate_pairwise
+
+__all__ = ["rig_from_batch", "to_original", "triangulation_loss"]
+
+
+def rig_from_batch(batch: dict[str, torch.Tensor], dtype=torch.float64) -> RigArrays:
+    """Per-sample rigs shaped ``(B, 1, V, ...)`` so they broadcast against points ``(B, K, ...)``."""
+    return RigArrays(*(batch[k][:, None].to(dtype) for k in ("cam_K", "cam_dist", "cam_rvec", "cam_tvec")))
+
+
+def to_original(
+    xy_net: Float[torch.Tensor, "B V K 2"], orig_from_net: Float[torch.Tensor, "B V 2 3"]
+) -> Float[torch.Tensor, "B V K 2"]:
+    """Network pixels -> original (full-frame) pixels with the per-view affine maps."""
+    a = orig_from_net.to(xy_net.dtype)
+    return torch.einsum("bvij,bvkj->bvki", a[..., :2], xy_net) + a[..., None, :, 2]
+
+
+def triangulation_loss(
+    pred_uv: Float[torch.Tensor, "B V K 2"],
+    truth: Float[torch.Tensor, "B K 3"],
+    cams: RigArrays,
+    has_rig: torch.Tensor | None = None,
+) -> Float[torch.Tensor, ""]:
+    """The extent-normalized pairwise 3D MSE above.
+
+    Args:
+        pred_uv: predicted original-frame pixels (finite; gradients flow back to them).
+        truth: ground-truth 3D points (the labels' pairwise triangulation), NaN = excluded.
+        cams: per-sample rigs ``(B, 1, V, ...)`` (:func:`rig_from_batch`), float64 recommended.
+        has_rig: ``(B,)`` bool, samples without calibration are skipped.
+
+    Returns:
+        A scalar; exactly 0 (still attached to the graph) when no keypoint has a finite ground truth.
+    """
+    dtype = cams.K.dtype
+    if has_rig is not None:
+        keep = has_rig.to(torch.bool)
+        if not bool(keep.any()):
+            return pred_uv.sum() * 0.0
+        if not bool(keep.all()):
+            pred_uv, truth = pred_uv[keep], truth[keep]
+            cams = RigArrays(*(a[keep] for a in cams))
+    truth = truth.to(dtype)
+    # two inverse-iteration steps from the w = 1 solution already land on the homogeneous DLT point to
+    # well below a pixel for noisy predictions; more steps cost time, not accuracy that matters here
+    pairs = triangulate_pairwise(pred_uv.transpose(1, 2).to(dtype), cams, reduce=False, refine_steps=2)  # (B, K, P, 3)
+    finite = torch.isfinite(truth).all(-1)  # (B, K)
+    filled = torch.where(finite[..., None], truth, torch.zeros_like(truth))
+    high = filled.masked_fill(~finite[..., None], -torch.inf).amax(1)
+    low = filled.masked_fill(~finite[..., None], torch.inf).amin(1)
+    extent = (high - low).amax(-1)  # (B,)
+    ok_sample = torch.isfinite(extent) & (extent > 0)
+    weight = (finite & ok_sample[:, None]).to(dtype)  # (B, K)
+    scale = torch.where(ok_sample, extent, torch.ones_like(extent)) ** 2
+    sq = (pairs - filled[:, :, None, :]) ** 2
+    per_point = sq.mean((-1, -2)) / scale[:, None]  # (B, K): mean over pairs and xyz
+    per_point = torch.where(weight > 0, per_point, torch.zeros_like(per_point))
+    total = per_point.sum() / weight.sum().clamp_min(1.0)
+    return total.to(pred_uv.dtype)

@@ -1,0 +1,208 @@
+"""Train one network with Lightning; load a checkpoint back.
+
+`train_network` takes plain inputs (samples, rigs, specs) so it runs without the harness: the harness
+(`benchmark/train.py`) turns datasets and configs into these. CPU and CUDA; mixed precision on CUDA
+(bf16 where supported, else fp16); deterministic on CPU for a fixed seed (seeded split, model init,
+augmentation draws and data order); a progress bar; validation every ``val_every`` iterations and the
+best ``val/loss`` checkpoint kept (``best.ckpt``) beside the last (``last.ckpt``); training curves in
+``metrics.csv`` (Lightning's CSV logger).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple, Sequence
+
+import torch
+
+from methods.contracts import MultiViewSample
+from methods.geometry import CameraRig
+from methods.networks.data import PoseDataset
+from methods.networks.method import MethodSpec
+from methods.networks.model import NetworkSpec
+from methods.networks.module import PoseModule, Schedule
+
+__all__ = ["TrainOptions", "TrainResult", "train_network", "load_module", "resolve_precision", "CalibrationRequired"]
+
+
+class CalibrationRequired(ValueError):
+    """A 3D method was asked to train on an uncalibrated dataset."""
+
+
+@dataclass
+class TrainOptions:
+    """How long and on what (the profile's numbers).
+
+    Attributes:
+        iterations: optimizer steps (the paper: 5000); the schedule and curricula scale with it.
+        batch_size: instances per batch (each instance = all its views; the paper: 8).
+        val_every: validate every this many iterations.
+        image_size: network input ``(H, W)`` for every view.
+        head_channels, heatmap_stride, heatmap_sigma: head width, heatmap stride, target width (cells).
+        accelerator: ``auto`` | ``cpu`` | ``cuda``; precision ``auto`` = mixed on CUDA, fp32 on CPU.
+        num_workers: data loader workers.
+        progress: show Lightning's progress bar.
+        lr: Adam learning rate.
+    """
+
+    iterations: int = 5000
+    batch_size: int = 8
+    val_every: int = 250
+    image_size: tuple[int, int] = (256, 256)
+    head_channels: int = 256
+    heatmap_stride: int = 4
+    heatmap_sigma: float = 1.25
+    accelerator: str = "auto"
+    precision: str = "auto"
+    num_workers: int = 0
+    progress: bool = True
+    lr: float = 1e-3
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> TrainOptions:
+        names = {f.name for f in dataclasses.fields(cls)}
+        values = {k: v for k, v in dict(cfg).items() if k in names}
+        if values.get("image_size") is None:
+            values.pop("image_size", None)
+        else:
+            values["image_size"] = tuple(int(s) for s in values["image_size"])
+        return cls(**values)
+
+
+class TrainResult(NamedTuple):
+    best_checkpoint: Path
+    last_checkpoint: Path
+    metrics_csv: Path | None
+    seconds: float
+    steps: int
+    module: PoseModule | None = None  # the trained module in memory, at its last state (= last.ckpt)
+
+
+def resolve_precision(precision: str, accelerator: str) -> str:
+    if precision != "auto":
+        return precision
+    if accelerator == "cuda" or (accelerator == "auto" and torch.cuda.is_available()):
+        return "bf16-mixed" if torch.cuda.is_available() and torch.cuda.is_bf16_supported() else "16-mixed"
+    return "32-true"
+
+
+def _loader(dataset: PoseDataset, batch_size: int, shuffle: bool, workers: int, seed: int) -> torch.utils.data.DataLoader:
+    generator = torch.Generator().manual_seed(seed)
+    return torch.utils.data.DataLoader(
+        dataset, batch_size=min(batch_size, max(1, len(dataset))), shuffle=shuffle, num_workers=workers,
+        persistent_workers=workers > 0, drop_last=shuffle and len(dataset) > batch_size, generator=generator,
+        pin_memory=torch.cuda.is_available(),
+    )
+
+
+def train_network(
+    method: MethodSpec,
+    backbone: dict[str, Any],
+    options: TrainOptions,
+    train_samples: Sequence[MultiViewSample],
+    val_samples: Sequence[MultiViewSample],
+    out_dir: str | Path,
+    seed: int = 0,
+    rigs_train: CameraRig | Sequence[CameraRig | None] | None = None,
+    rigs_val: CameraRig | Sequence[CameraRig | None] | None = None,
+) -> TrainResult:
+    """Train ``method`` on the samples and keep the best validation checkpoint.
+
+    Args:
+        method: the method (unscaled: curricula at the paper's 5000-iteration recipe).
+        backbone: backbone config (``name``, ``pretrained``, ``weights``, ``kwargs``).
+        options: iterations, batch, image size, device (see :class:`TrainOptions`).
+        train_samples, val_samples: MultiViewSample sequences (labels in view pixels).
+        out_dir: where ``best.ckpt``, ``last.ckpt`` and ``metrics.csv`` go.
+        seed: seeds model init, augmentation and data order.
+        rigs_train, rigs_val: calibration (one rig or one per sample); required by 3D methods.
+
+    Raises:
+        CalibrationRequired: a method with 3D augmentation or 3D loss on an uncalibrated dataset.
+    """
+    import time
+
+    import lightning as L
+    from lightning.pytorch.callbacks import ModelCheckpoint
+    from lightning.pytorch.loggers import CSVLogger
+
+    if method.needs_calibration and rigs_train is None:
+        raise CalibrationRequired(
+            f"method {method.name!r} uses 3D augmentation / 3D loss and needs camera calibration, but the dataset "
+            f"is uncalibrated; use an uncalibrated method (svt, mvt, mvt_patchmask, mvt_viewmask, resnet50)"
+        )
+    if len(train_samples) == 0:
+        raise ValueError("train_network: no training samples")
+    first = train_samples[0]
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    L.seed_everything(seed, workers=True, verbose=False)
+    schedule = Schedule(lr=options.lr, heatmap_sigma=options.heatmap_sigma).scaled(options.iterations)
+    scaled = method.scaled(options.iterations)
+    network = NetworkSpec(
+        architecture=method.architecture, backbone=dict(backbone), n_views=len(first.view_names),
+        n_keypoints=len(first.keypoint_names), image_size=tuple(options.image_size),
+        heatmap_stride=options.heatmap_stride, head_channels=int(method.head_channels or options.head_channels),
+    )
+    module = PoseModule(network.to_dict(), scaled.to_dict(), dataclasses.asdict(schedule))
+    aug3d = scaled.augment_3d if rigs_train is not None else None
+    train_set = PoseDataset(train_samples, options.image_size, rigs_train, augment_3d=aug3d)
+    val_set = PoseDataset(val_samples, options.image_size, rigs_val) if len(val_samples) else None
+    has_val = val_set is not None
+    checkpoint = ModelCheckpoint(
+        dirpath=out_dir, filename="best", monitor="val/loss" if has_val else None, mode="min",
+        save_top_k=1, save_last=True, enable_version_counter=False,
+    )
+    accelerator = options.accelerator
+    cpu = accelerator == "cpu" or (accelerator == "auto" and not torch.cuda.is_available())
+    logger = CSVLogger(str(out_dir), name="", version="")
+    val_every = max(1, min(options.val_every, options.iterations))
+    trainer = L.Trainer(
+        max_steps=options.iterations, accelerator=accelerator, devices=1,
+        precision=resolve_precision(options.precision, accelerator), deterministic=True if cpu else False,
+        callbacks=[checkpoint], logger=logger, enable_progress_bar=options.progress, enable_model_summary=False,
+        num_sanity_val_steps=0, check_val_every_n_epoch=None if has_val else 1,
+        val_check_interval=val_every if has_val else None, limit_val_batches=1.0 if has_val else 0,
+        log_every_n_steps=max(1, min(50, val_every)), benchmark=False,
+    )
+    loaders = dict(train_dataloaders=_loader(train_set, options.batch_size, True, options.num_workers, seed))
+    if has_val:
+        loaders["val_dataloaders"] = _loader(val_set, options.batch_size, False, options.num_workers, seed)
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", ".*does not have many workers.*")
+        warnings.filterwarnings("ignore", ".*number of training batches.*")
+        trainer.fit(module, **loaders)
+    seconds = time.perf_counter() - start
+    last = out_dir / "last.ckpt"
+    best = out_dir / "best.ckpt"
+    if not best.exists() or not has_val:
+        best = last
+    metrics = out_dir / "metrics.csv"
+    module.eval()
+    return TrainResult(best, last, metrics if metrics.exists() else None, seconds, int(trainer.global_step), module)
+
+
+def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> PoseModule:
+    """Rebuild a :class:`PoseModule` from a checkpoint without the network or the original weights file:
+    the backbone is built with random init and every weight comes from the checkpoint."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    ckpt = torch.load(path, map_location=map_location, weights_only=False)
+    try:
+        hp = dict(ckpt["hyper_parameters"])
+        state = ckpt["state_dict"]
+    except KeyError as error:
+        raise ValueError(f"checkpoint {path} is not a pose network checkpoint (missing {error})") from None
+    network = dict(hp["network"])
+    network["backbone"] = {**dict(network["backbone"]), "pretrained": False, "weights": None}
+    module = PoseModule(network, hp["method"], hp["schedule"])
+    module.load_state_dict(state)
+    module.eval()
+    return module
+
+

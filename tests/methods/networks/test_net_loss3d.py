@@ -1,0 +1,79 @@
+"""3D loss: zero for perfect predictions, matches an OpenCV pairwise oracle, gradient reaches the heatmaps."""
+
+import itertools
+
+import cv2
+import numpy as np
+import torch
+
+import netdata
+from methods.geometry import RigArrays, triangulate_pairwise
+from methods.networks.heads import soft_argmax
+from methods.networks.loss3d import triangulation_loss
+
+
+def batch_of(rig, n=3, k=5, seed=0):
+    pts = netdata.poses(n, k, seed=seed)
+    uv = np.stack([np.swapaxes(rig.project(p), 0, 1) for p in pts])  # (B, V, K, 2)
+    cams = RigArrays(*(torch.as_tensor(a)[None].expand(n, *a.shape)[:, None] for a in RigArrays.from_rig(rig)))
+    truth = torch.as_tensor(triangulate_pairwise(np.swapaxes(uv, 1, 2), RigArrays.from_rig(rig)))
+    return torch.as_tensor(uv), truth, cams, pts
+
+
+def test_zero_for_perfect_predictions():
+    rig = netdata.ring_rig(4, size=(320, 240), focal=500.0, dist=(-0.05, 0.01, 0.0, 0.0, 0.0))
+    uv, truth, cams, _ = batch_of(rig)
+    assert float(triangulation_loss(uv, truth, cams)) < 1e-16
+
+
+def _opencv_pair_points(rig, uv_bk):
+    """Pairwise DLT with OpenCV: undistortPoints then triangulatePoints in normalized coordinates."""
+    out = []
+    for i, j in itertools.combinations(range(len(rig)), 2):
+        pts = []
+        for v in (i, j):
+            c = rig[v]
+            pts.append(cv2.undistortPoints(uv_bk[v][None, None].astype(np.float64), c.matrix, c.dist).reshape(2, 1))
+        proj = [np.hstack([cv2.Rodrigues(rig[v].rvec)[0], rig[v].tvec[:, None]]) for v in (i, j)]
+        hom = cv2.triangulatePoints(proj[0], proj[1], pts[0], pts[1]).ravel()
+        out.append(hom[:3] / hom[3])
+    return np.array(out)
+
+
+def test_matches_opencv_pairwise_oracle():
+    rig = netdata.ring_rig(3, size=(320, 240), focal=500.0, dist=(-0.05, 0.01, 0.0, 0.0, 0.0))
+    uv, truth, cams, pts = batch_of(rig, n=2, k=3, seed=2)
+    noisy = uv + torch.as_tensor(np.random.default_rng(0).normal(0, 2.0, uv.shape))
+    loss = float(triangulation_loss(noisy, truth, cams))
+    expected = []
+    for b in range(2):
+        extent = np.ptp(truth[b].numpy(), axis=0).max()
+        for k in range(3):
+            pairs = _opencv_pair_points(rig, noisy[b, :, k].numpy())
+            expected.append(((pairs - truth[b, k].numpy()) ** 2).mean() / extent**2)
+    np.testing.assert_allclose(loss, np.mean(expected), rtol=1e-3)
+
+
+def test_nan_ground_truth_is_excluded_and_samples_without_rig_skipped():
+    rig = netdata.ring_rig(3, size=(320, 240), focal=500.0)
+    uv, truth, cams, _ = batch_of(rig, n=2, k=4)
+    noisy = uv + 1.0
+    full = triangulation_loss(noisy, truth, cams)
+    truth2 = truth.clone()
+    truth2[0, 1] = float("nan")
+    partial = triangulation_loss(noisy, truth2, cams)
+    assert torch.isfinite(partial) and not torch.isclose(partial, full)
+    only_second = triangulation_loss(noisy, truth, cams, has_rig=torch.tensor([False, True]))
+    np.testing.assert_allclose(float(only_second), float(triangulation_loss(noisy[1:], truth[1:],
+                               type(cams)(*(a[1:] for a in cams)))))
+    assert float(triangulation_loss(noisy, truth, cams, has_rig=torch.tensor([False, False]))) == 0.0
+
+
+def test_gradient_reaches_the_heatmaps():
+    rig = netdata.ring_rig(3, size=(64, 48), focal=160.0)
+    uv, truth, cams, _ = batch_of(rig, n=2, k=4)
+    logits = torch.randn(2, 3, 4, 12, 16, dtype=torch.float64, requires_grad=True)
+    xy, _, _ = soft_argmax(logits, 4)  # network px == original px here (network size = image size)
+    loss = triangulation_loss(xy.double(), truth, cams)
+    loss.backward()
+    assert torch.isfinite(logits.grad).all() and logits.grad.abs().sum() > 0

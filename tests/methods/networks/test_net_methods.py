@@ -1,0 +1,72 @@
+"""Every registered method config trains a few smoke iterations on a tiny synthetic dataset through
+`bench train`'s main, predicts labeled frames and videos, and writes well-formed Lightning Pose CSVs."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmark.cli import compose, registered
+from benchmark.loaders.lp_csv import read_lp_csv
+
+TINY = ["dataset.image_size=[32,32]", "dataset.synthetic.n_labeled=12", "dataset.synthetic.n_test=3",
+        "dataset.synthetic.n_labeled_sessions=2", "dataset.synthetic.n_test_sessions=1",
+        "dataset.synthetic.session_frames=40", "dataset.synthetic.n_videos=1", "dataset.synthetic.video_frames=5",
+        "dataset.synthetic.supersample=1"]
+
+
+def tiny_cfg(root: Path, dataset: str, method: str, *extra: str):
+    return compose("train", [f"dataset={dataset}", f"method={method}", "profile=smoke", f"data_root={root}",
+                             f"results_dir={root / 'results'}", "n_train=8", *TINY, *extra])
+
+
+@pytest.fixture(scope="module")
+def tiny_root(tmp_path_factory):
+    from benchmark.synthetic import make_dataset
+
+    root = tmp_path_factory.mktemp("nets")
+    for name in ("synth-fly", "synth-mouse"):
+        cfg = tiny_cfg(root, name, "mvt")
+        make_dataset(cfg.dataset, Path(cfg.dataset.root), seed=0, progress=False)
+    return root
+
+
+METHODS = registered("method")
+
+
+def test_every_method_has_a_config_and_factory():
+    assert set(METHODS) == {"svt", "mvt", "mvt_patchmask", "mvt_viewmask", "mvt_3d", "mvt_pp", "resnet50"}
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_method_trains_and_predicts_at_smoke(tiny_root, method):
+    from benchmark.train import main
+
+    cfg = tiny_cfg(tiny_root, "synth-fly", method)
+    (summary,) = main(cfg)
+    run = Path(summary["run_dir"])
+    assert (run / "best.ckpt").is_file() and (run / "metrics.csv").is_file()
+    assert summary["iterations"] == 4
+    assert json.loads((run / "summary.json").read_text())["method"] == method
+    views = list(cfg.dataset.views)
+    h, w = cfg.dataset.image_size
+    for part, n in (("train", summary["n_train"]), ("val", summary["n_val"]), ("test", summary["n_test"]),
+                    ("video_video0", 5)):
+        for view in views:
+            table = read_lp_csv(run / "predictions" / f"{part}_{view}.csv")
+            assert table.xy.shape == (n, 30, 2) and table.likelihood.shape == (n, 30)
+            assert np.isfinite(table.xy).all()
+            assert (table.xy >= -0.5).all() and (table.xy[..., 0] <= w - 0.5).all() and (table.xy[..., 1] <= h - 0.5).all()
+            assert ((table.likelihood >= 0) & (table.likelihood <= 1)).all()
+    shutil.rmtree(run)
+
+
+@pytest.mark.parametrize("method", ["mvt_3d", "mvt_pp"])
+def test_3d_methods_refuse_an_uncalibrated_dataset(tiny_root, method):
+    from benchmark.train import main
+    from methods.networks import CalibrationRequired
+
+    with pytest.raises(CalibrationRequired, match="uncalibrated"):
+        main(tiny_cfg(tiny_root, "synth-mouse", method))
