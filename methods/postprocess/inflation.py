@@ -12,7 +12,7 @@ the nonlinear EKS). For each view v, the **other** views with an uninformative p
 (the Appendix's quadratic form; the threshold, 5 by default, applies to it). Where the other views
 cannot determine the latent (``2 * (#other observed views) < d``, e.g. two views with d = 3), the
 Appendix's all-views ``B = (W^T D^{-1} W)^{-1}`` and its posterior mean are used instead, the view
-itself included. A tiny ridge (1e-9 of the mean diagonal) stands in for the flat prior's limit.
+itself included. A tiny ridge (1e-12 of the mean diagonal) stands in for the flat prior's limit.
 
 While a distance exceeds the threshold the view's ensemble variance is **doubled** and the
 distance recomputed, at most ``max_doublings`` times per entry, so the loop always ends. The
@@ -83,7 +83,7 @@ def _distances(x, D, valid, W, mu):
     lam = jnp.where(others_ok[..., None, None], lam_o, lam_all)
     eta = jnp.where(others_ok[..., None], eta_o, eta_all)
     eye = jnp.eye(d, dtype=x.dtype)
-    ridge = 1e-9 * jnp.trace(lam, axis1=-2, axis2=-1)[..., None, None] / d + 1e-300
+    ridge = 1e-12 * jnp.trace(lam, axis1=-2, axis2=-1)[..., None, None] / d + 1e-300
     inv_chol = sl.tri_inv_lower(sl.cholesky(lam + ridge * eye))
     B = jnp.einsum("...ki,...kj->...ij", inv_chol, inv_chol)  # (L L^T)^{-1} = L^{-T} L^{-1}
     z = jnp.einsum("...ij,...j->...i", B, eta)

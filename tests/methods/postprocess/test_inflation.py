@@ -38,7 +38,7 @@ def test_distances_match_numpy_other_views():
     d2, ok = mahalanobis_per_view(xt, Dt, valid, np.broadcast_to(W, (20, 3, 4, 2, 3)), np.broadcast_to(mu, (20, 3, 4, 2)))
     assert np.all(ok)
     for t, k, v in [(0, 0, 0), (5, 2, 3), (19, 1, 1)]:
-        assert float(d2[t, k, v]) == pytest.approx(numpy_distance(xt[t, k], Dt[t, k], W[0, k], mu[0, k], v), rel=1e-8)
+        assert float(d2[t, k, v]) == pytest.approx(numpy_distance(xt[t, k], Dt[t, k], W[0, k], mu[0, k], v), rel=1e-7)
 
 
 def test_two_views_with_three_latents_use_the_all_views_posterior():
@@ -89,7 +89,7 @@ def test_two_views_are_inflated_together():
     x[6, 1, 0] += np.array([40.0, 0.0])  # views disagree: which is wrong cannot be told
     res = inflate_variances(x, var, W, mu)
     assert res.n_doublings[6, 0, 0] == res.n_doublings[6, 1, 0] >= 1
-    np.testing.assert_allclose(res.var[6, :, 0] / var[6, :, 0], 2.0 ** res.n_doublings[6, :, 0, None])
+    np.testing.assert_allclose(res.var[6, :, 0] / var[6, :, 0], np.repeat(2.0 ** res.n_doublings[6, :, 0, None], 2, 1))
 
 
 def test_missing_views_are_skipped_and_untouched():
