@@ -56,7 +56,11 @@ def compose(config_name: str, overrides: list[str]):
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
+    from hydra.core.global_hydra import GlobalHydra
+
     register_resolvers()
+    if GlobalHydra.instance().is_initialized():  # inside a Hydra app (`bench run`): same config folder
+        return hydra_compose(config_name=config_name, overrides=overrides)
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
         return hydra_compose(config_name=config_name, overrides=overrides)
 

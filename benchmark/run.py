@@ -18,7 +18,7 @@ from omegaconf import DictConfig
 
 from benchmark.cli import CONF_DIR, register_resolvers
 
-__all__ = ["main", "hydra_main", "train_overrides", "progress"]
+__all__ = ["main", "hydra_main", "train_overrides", "cli"]
 
 _NOT_FOR_TRAINING = ("ablation", "seeds", "n_train", "hydra", "extra_backbones")
 
@@ -32,12 +32,6 @@ def train_overrides(task_overrides: list[str]) -> list[str]:
             continue
         out.append(item)
     return out
-
-
-def progress(done: int, total: int, what: str, started: float) -> None:
-    """One line per step of an ablation: what runs now, how much is left, time so far."""
-    elapsed = time.perf_counter() - started
-    print(f"[bench run] {done}/{total} {what} (elapsed {elapsed / 60:.1f} min)", flush=True)
 
 
 def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, Any]:

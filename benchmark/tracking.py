@@ -21,6 +21,7 @@ from typing import Any
 import pandas as pd
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 
 __all__ = ["Tracker", "config_hash", "git_sha", "write_table_atomic", "LONG_COLUMNS"]
 

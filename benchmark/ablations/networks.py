@@ -8,7 +8,6 @@ predicted x, y so the pooled e.s.d. can be computed later) and its prediction CS
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmark.ablations.common import latest_runs, load_csv_artifact, log_csv
 from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
 
 __all__ = ["RunSpec", "plan_runs", "execute_run", "ENTRY_COLUMNS"]
@@ -131,10 +131,7 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str) -> 
                      "train_seconds": summary["train_seconds"], "seconds_per_step": summary["seconds_per_step"],
                      **{f"{k}_pixel_error": v for k, v in summary["pixel_error"].items()}})
         log.table(table)
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "entries.csv"
-            entries.to_csv(path, index=False)
-            log.files([path])
+        log_csv(log, entries, "entries.csv")
         run_dir = Path(summary["run_dir"])
         log.files(sorted((run_dir / "predictions").glob("*.csv")), "predictions")
         for extra in ("metrics.csv", "summary.json"):
@@ -239,7 +236,7 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path) -> None:
     from benchmark.evaluation.metrics import error_vs_esd
     from benchmark.tracking import write_table_atomic
 
-    runs = _latest_runs(tracker, cfg.ablation.name, cfg.get("profile_name"))
+    runs = latest_runs(tracker, cfg.ablation.name, cfg.get("profile_name"))
     if not runs:
         return
     long_tables, entry_tables = [], []
@@ -248,7 +245,7 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path) -> None:
         long_table["git_sha"] = run.data.tags.get("git_sha")
         long_table["config_hash"] = run.data.tags.get("config_hash")
         long_tables.append(long_table)
-        entry_tables.append(_load_csv_artifact(tracker, run, "entries.csv"))
+        entry_tables.append(load_csv_artifact(tracker, run, "entries.csv"))
     write_table_atomic(pd.concat(long_tables, ignore_index=True), tables_dir / "metrics.csv")
     entries = pd.concat(entry_tables, ignore_index=True)
     entries["esd"] = _pooled_esd(entries)
@@ -263,32 +260,11 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path) -> None:
                                     thresholds):
                 curves.append({"dataset": dataset, "n_train": n_train, "seed": seed, **row})
     write_table_atomic(pd.DataFrame(curves), tables_dir / "curves.csv")
-    training = [_load_csv_artifact(tracker, run, "metrics.csv", required=False) for run in runs]
+    training = [load_csv_artifact(tracker, run, "metrics.csv", required=False) for run in runs]
     training = [t.assign(method=r.data.params["method"], seed=int(r.data.params["seed"]),
                          dataset=r.data.params["dataset"]) for t, r in zip(training, runs) if t is not None]
     if training:
         write_table_atomic(pd.concat(training, ignore_index=True), tables_dir / "training.csv")
-
-
-def _latest_runs(tracker: Tracker, experiment: str, profile: str | None) -> list:
-    newest: dict[str, Any] = {}
-    for run in tracker.finished_runs(experiment):
-        if profile is not None and run.data.params.get("profile") not in (None, str(profile)):
-            continue
-        key = run.data.tags.get("config_hash")
-        if key not in newest or run.info.start_time > newest[key].info.start_time:
-            newest[key] = run
-    return sorted(newest.values(), key=lambda r: r.info.start_time)
-
-
-def _load_csv_artifact(tracker: Tracker, run, name: str, required: bool = True) -> pd.DataFrame | None:
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
-            return pd.read_csv(tracker.client.download_artifacts(run.info.run_id, name, tmp))
-        except Exception:
-            if required:
-                raise
-            return None
 
 
 def _pooled_esd(entries: pd.DataFrame) -> np.ndarray:

@@ -1,0 +1,64 @@
+"""Pieces every ablation runner shares: reading back finished runs and their artifacts, and the
+datasets an ablation covers."""
+
+from __future__ import annotations
+
+import tempfile
+from typing import Any
+
+import pandas as pd
+
+from benchmark.tracking import Tracker
+
+__all__ = ["latest_runs", "load_csv_artifact", "ablation_datasets", "log_csv"]
+
+
+def latest_runs(tracker: Tracker, experiment: str, profile: str | None) -> list:
+    """Finished runs of `experiment`, the newest per config hash, of the given profile, oldest first."""
+    newest: dict[str, Any] = {}
+    for run in tracker.finished_runs(experiment):
+        if profile is not None and run.data.params.get("profile") not in (None, str(profile)):
+            continue
+        key = run.data.tags.get("config_hash")
+        if key not in newest or run.info.start_time > newest[key].info.start_time:
+            newest[key] = run
+    return sorted(newest.values(), key=lambda r: r.info.start_time)
+
+
+def load_csv_artifact(tracker: Tracker, run, name: str, required: bool = True) -> pd.DataFrame | None:
+    """A CSV a run logged as an artifact (None if absent and not `required`)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            return pd.read_csv(tracker.client.download_artifacts(run.info.run_id, name, tmp))
+        except Exception:
+            if required:
+                raise
+            return None
+
+
+def log_csv(log, frame: pd.DataFrame, name: str) -> None:
+    """Log a DataFrame as a CSV artifact of the open run."""
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / name
+        frame.to_csv(path, index=False)
+        log.files([path])
+
+
+def ablation_datasets(cfg, overrides: list[str]) -> list:
+    """Dataset configs the ablation covers: its own `datasets` list, unless the user named `dataset=`.
+
+    Each is composed through ``run.yaml`` with the user's other overrides, so the profile's settings
+    (e.g. the smoke profile's tiny synthetic sizes and data root) apply to every dataset alike.
+    """
+    from benchmark.cli import compose
+
+    named = any(o.split("=", 1)[0].lstrip("+") == "dataset" for o in overrides)
+    if named or not cfg.ablation.get("datasets"):
+        return [cfg.dataset]
+    rest = [o for o in overrides if not o.split("=", 1)[0].lstrip("+").startswith("dataset")]
+    profile = cfg.get("profile_name")
+    if profile and not any(o.startswith("profile=") for o in rest):
+        rest.append(f"profile={profile}")
+    return [compose("run", [*rest, f"dataset={name}"]).dataset for name in cfg.ablation.datasets]

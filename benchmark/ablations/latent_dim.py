@@ -1,0 +1,91 @@
+"""`ablation=latent_dim`: how many PCA dimensions the multi-view observations need (Appendix figure
+"Multi-view observations are low-dimensional"). No network: the labeled 2D poses of each dataset,
+per keypoint the 2V-vector of every frame labeled in all views, in full-frame pixels (crops mapped
+back), PCA, cumulative variance explained by the first d components.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from benchmark.ablations.common import ablation_datasets, latest_runs, load_csv_artifact, log_csv
+from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
+
+__all__ = ["variance_explained", "run", "write_tables"]
+
+
+def variance_explained(labels: np.ndarray, max_dim: int | None = None) -> np.ndarray:
+    """Cumulative PCA variance explained per keypoint.
+
+    Args:
+        labels: ``(N, V, K, 2)`` 2D poses in full-frame pixels, NaN where unlabeled.
+        max_dim: largest dimension reported (default ``2V - 1``).
+
+    Returns:
+        ``(K, max_dim)``: entry ``[k, d-1]`` is the fraction of keypoint k's variance captured by d components
+        (NaN for keypoints with fewer complete frames than dimensions).
+    """
+    n, v, k, _ = labels.shape
+    max_dim = max_dim or 2 * v - 1
+    out = np.full((k, max_dim), np.nan)
+    for kp in range(k):
+        x = labels[:, :, kp].reshape(n, 2 * v)
+        x = x[np.all(np.isfinite(x), axis=1)]
+        if len(x) <= max_dim:
+            continue
+        sv = np.linalg.svd(x - x.mean(axis=0), compute_uv=False)
+        var = sv**2
+        out[kp] = np.cumsum(var)[:max_dim] / var.sum()
+    return out
+
+
+def _dataset_labels(dataset_cfg) -> tuple[np.ndarray, list[str]]:
+    from benchmark.train import _labels_in_original, _load_or_make
+
+    ds = _load_or_make(dataset_cfg)
+    return _labels_in_original(ds), list(ds.keypoint_names)
+
+
+def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
+    from omegaconf import OmegaConf
+
+    datasets = ablation_datasets(cfg, overrides)
+    trained = reused = 0
+    for i, dataset_cfg in enumerate(datasets, 1):
+        name = str(dataset_cfg.name)
+        key = config_hash({"ablation": "latent_dim", "dataset": OmegaConf.to_container(dataset_cfg, resolve=True)
+                           | {"root": None}, "profile": cfg.get("profile_name")})
+        if tracker.finished_run(cfg.ablation.name, key) is not None:
+            reused += 1
+            continue
+        print(f"[bench run] {i}/{len(datasets)} PCA of {name}'s labeled poses", flush=True)
+        params = {"method": "pca", "dataset": name, "seed": 0, "n_train": "all", "profile": cfg.get("profile_name")}
+        with tracker.run(cfg.ablation.name, f"pca-{name}", key, params) as log:
+            labels, keypoints = _dataset_labels(dataset_cfg)
+            explained = variance_explained(labels)
+            rows = [{"dataset": name, "keypoint": kp, "n_components": d + 1, "variance_explained": explained[k, d]}
+                    for k, kp in enumerate(keypoints) for d in range(explained.shape[1])]
+            table = pd.DataFrame(rows)
+            needed = [int(np.argmax(e >= 0.99)) + 1 if np.nanmax(e) >= 0.99 else np.nan for e in explained]
+            long = pd.DataFrame({"method": "pca", "dataset": name, "seed": 0, "n_train": len(labels),
+                                 "view": "all", "keypoint": keypoints, "metric": "n_components_99",
+                                 "value": needed})[LONG_COLUMNS]
+            log.metrics({f"variance_explained_d{d + 1}": float(np.nanmean(explained[:, d]))
+                         for d in range(min(6, explained.shape[1]))})
+            log.table(long)
+            log_csv(log, table, "variance.csv")
+        trained += 1
+    return {"trained": trained, "reused": reused}
+
+
+def write_tables(cfg, tracker: Tracker, tables_dir) -> None:
+    runs = latest_runs(tracker, cfg.ablation.name, cfg.get("profile_name"))
+    if not runs:
+        return
+    tables = [load_csv_artifact(tracker, r, "variance.csv") for r in runs]
+    longs = [tracker.load_table(r) for r in runs]
+    write_table_atomic(pd.concat(tables, ignore_index=True).drop_duplicates(["dataset", "keypoint", "n_components"],
+                                                                            keep="last"),
+                       tables_dir / "variance.csv")
+    write_table_atomic(pd.concat(longs, ignore_index=True), tables_dir / "metrics.csv")
