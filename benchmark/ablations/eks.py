@@ -1,0 +1,119 @@
+"""`ablation=eks` (Fig. 3f and the calibrated post-processor figure): individual ensemble members,
+ensemble median, linear EKS with and without variance inflation, nonlinear EKS with and without,
+and Anipose-style triangulation of the median, scored on video frames against the renderer's
+ground truth (synthetic datasets: every video frame has true 2D). Each post-processor is one MLflow
+run keyed by the members' config hashes and its own settings.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pandas as pd
+from omegaconf import OmegaConf
+
+from benchmark.ablations.common import latest_runs, load_csv_artifact, log_csv
+from benchmark.ablations.ensemble import ensure_ensemble, video_truth
+from benchmark.ablations.networks import long_rows
+from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, pixel_error
+from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
+
+__all__ = ["run", "write_tables", "postprocess"]
+
+CALIBRATED = ("eks_nonlinear", "anipose")
+
+
+def postprocess(entry: dict, dataset_cfg, preds: np.ndarray, likelihood: np.ndarray, rig):
+    """Run one post-processor of the ablation (`entry`: method, inflate, ...) through `bench smooth`'s dispatch."""
+    from benchmark.cli import compose
+    from benchmark.smooth import run_method
+
+    settings = compose("smooth", ["input_dir=-", "views=[]", "out_dir=-", f"method={entry['method']}",
+                                  f"inflate={str(bool(entry.get('inflate', False))).lower()}",
+                                  f"n_latent={int(dataset_cfg.get('latent_dim', 3))}"])
+    return run_method(settings, preds, likelihood, rig)
+
+
+def _entries(label, dataset, session, mean, truth, esd) -> pd.DataFrame:
+    t, v, k = esd.shape
+    grid = np.meshgrid(np.arange(t), np.arange(v), np.arange(k), indexing="ij")
+    return pd.DataFrame({"method": label, "dataset": dataset, "seed": 0, "n_train": 0,
+                         "frame": [f"{session}/{i}" for i in grid[0].ravel()], "view": grid[1].ravel(),
+                         "keypoint": grid[2].ravel(), "error": pixel_error(mean, truth).ravel(),
+                         "esd": esd.ravel()})
+
+
+def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
+    ensemble = ensure_ensemble(cfg, overrides, tracker)
+    ds = ensemble.dataset
+    if not any(video_truth(ds, s, 1) is not None for s in ensemble.sessions):
+        print(f"[bench run] notice: {ds.name} has no video ground truth (real data): the eks ablation scores "
+              "post-processors against the renderer's truth, so it needs a synthetic dataset", flush=True)
+        return {"trained": 0, "reused": 0}
+    rig = ds.rig.subset(ds.view_names) if ds.calibrated else None
+    entries = [{"label": f"member {i}", "member": i} for i in range(len(ensemble.keys))]
+    entries += OmegaConf.to_container(cfg.ablation.postprocessors, resolve=True)
+    trained = reused = 0
+    for i, entry in enumerate(entries, 1):
+        if entry.get("method") in CALIBRATED and rig is None:
+            print(f"[bench run] notice: {entry['label']} needs calibration; {ds.name} is uncalibrated, left out")
+            continue
+        key = config_hash({"members": ensemble.keys, "entry": entry, "latent_dim": ds.meta.get("latent_dim")})
+        if tracker.finished_run(cfg.ablation.name, key) is not None:
+            reused += 1
+            continue
+        print(f"[bench run] post-processor {i}/{len(entries)}: {entry['label']}", flush=True)
+        params = {"method": entry["label"], "dataset": ds.name, "seed": 0, "n_train": "ensemble",
+                  "profile": cfg.get("profile_name"), "members": len(ensemble.keys)}
+        with tracker.run(cfg.ablation.name, f"{entry['label']}-{ds.name}", key, params) as log:
+            _score(entry, ensemble, rig, cfg, log)
+        trained += 1
+    return {"trained": trained, "reused": reused}
+
+
+def _score(entry, ensemble, rig, cfg, log) -> None:
+    ds = ensemble.dataset
+    frames, curves, calib, seconds = [], [], [], 0.0
+    for session, (preds, likelihood) in ensemble.sessions.items():
+        truth = video_truth(ds, session, preds.shape[1])
+        preds, likelihood = preds[:, : len(truth)], likelihood[:, : len(truth)]
+        esd = ensemble_std(preds)
+        started = time.perf_counter()
+        if "member" in entry:
+            mean, var = preds[entry["member"]], None
+        else:
+            result = postprocess(entry, ds.meta, preds, likelihood, rig)
+            mean, var = result.mean, result.var
+        seconds += time.perf_counter() - started
+        frames.append(_entries(entry["label"], ds.name, session, mean, truth, esd))
+        if var is not None:
+            calib.append(calibration_metrics(mean, var, truth) | {"session": session})
+    table = pd.concat(frames, ignore_index=True)
+    finite = table["esd"].dropna()
+    thresholds = np.unique(np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 0.9, 0.95]), 2))
+    for row in error_vs_esd({entry["label"]: table["error"].to_numpy()}, table["esd"].to_numpy(), thresholds):
+        curves.append({"dataset": ds.name, "n_train": 0, "seed": 0, **row})
+    named = table.assign(view=np.asarray(ds.view_names)[table["view"]],
+                         keypoint=np.asarray(ds.keypoint_names)[table["keypoint"]])
+    long = long_rows(named, "video_pixel_error")
+    if calib:
+        pooled = pd.DataFrame(calib).drop(columns="session").mean()
+        long = pd.concat([long, pd.DataFrame([{"method": entry["label"], "dataset": ds.name, "seed": 0,
+                                               "n_train": 0, "view": "all", "keypoint": "all",
+                                               "metric": name, "value": value} for name, value in pooled.items()])],
+                         ignore_index=True)
+        log.metrics({k: v for k, v in pooled.items() if np.isfinite(v)})
+    log.metrics({"video_pixel_error": float(np.nanmean(table["error"])), "seconds": seconds})
+    log.table(long[LONG_COLUMNS])
+    log_csv(log, pd.DataFrame(curves), "curves.csv")
+
+
+def write_tables(cfg, tracker: Tracker, tables_dir) -> None:
+    runs = [r for r in latest_runs(tracker, cfg.ablation.name, cfg.get("profile_name"))
+            if r.data.params.get("n_train") == "ensemble"]
+    if not runs:
+        return
+    write_table_atomic(pd.concat([tracker.load_table(r) for r in runs], ignore_index=True), tables_dir / "metrics.csv")
+    write_table_atomic(pd.concat([load_csv_artifact(tracker, r, "curves.csv") for r in runs], ignore_index=True),
+                       tables_dir / "curves.csv")

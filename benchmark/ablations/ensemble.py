@@ -1,0 +1,69 @@
+"""The ensemble stage shared by the post-processor ablations (and distillation): M members of one
+network method, trained (or reused) as ordinary network runs of the ablation, and their video
+predictions read back from the runs' MLflow artifacts."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmark.ablations.networks import execute_run, plan_runs
+from benchmark.tracking import Tracker
+
+__all__ = ["Ensemble", "ensure_ensemble"]
+
+
+class Ensemble:
+    """Members' predictions per video session, ``(M, T, V, K, 2)`` and likelihoods ``(M, T, V, K)``."""
+
+    def __init__(self, method: str, keys: list[str], dataset, sessions: dict[str, tuple[np.ndarray, np.ndarray]]):
+        self.method, self.keys, self.dataset, self.sessions = method, keys, dataset, sessions
+
+
+def _member_predictions(tracker: Tracker, experiment: str, key: str, part: str, views: list[str]):
+    from benchmark.loaders.lp_csv import read_lp_csv
+
+    run = tracker.finished_run(experiment, key)
+    with tempfile.TemporaryDirectory() as tmp:
+        tables = [read_lp_csv(tracker.client.download_artifacts(run.info.run_id, f"predictions/{part}_{v}.csv", tmp))
+                  for v in views]
+    return np.stack([t.xy for t in tables], axis=1), np.stack([t.likelihood for t in tables], axis=1)
+
+
+def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker) -> Ensemble:
+    """Train or reuse the ablation's ensemble and load its video predictions.
+
+    ``ablation.ensemble``: ``method`` (calibrated datasets), ``uncalibrated_method``, ``members``.
+    The members differ by seed (split and initialization), as in the paper's Appendix.
+    """
+    from benchmark.cli import compose
+    from benchmark.train import _load_or_make
+
+    spec = cfg.ablation.ensemble
+    calibrated = bool(cfg.dataset.get("calibrated"))
+    method = spec.method if calibrated else spec.uncalibrated_method
+    seeds = list(cfg.get("seeds") or range(int(spec.members)))
+    n_train = cfg.get("n_train") or (cfg.get("run") or {}).get("n_train", 200)
+    keys = []
+    for i, run in enumerate(plan_runs([method], seeds, [n_train], overrides), 1):
+        print(f"[bench run] ensemble member {i}/{len(seeds)}: {method} seed {run.seed}", flush=True)
+        key, _ = execute_run(run, compose("train", list(run.overrides)), tracker, cfg.ablation.name)
+        keys.append(key)
+    ds = _load_or_make(cfg.dataset)
+    sessions: dict[str, Any] = {}
+    for session in sorted(ds.videos):
+        members = [_member_predictions(tracker, cfg.ablation.name, k, f"video_{session}", ds.view_names) for k in keys]
+        sessions[session] = (np.stack([m[0] for m in members]), np.stack([m[1] for m in members]))
+    return Ensemble(method, keys, ds, sessions)
+
+
+def video_truth(ds, session: str, n_frames: int) -> np.ndarray | None:
+    """The renderer's true 2D ``(T, V, K, 2)`` for a video session (None for real data)."""
+    path = Path(ds.root) / "ground_truth" / "videos" / f"{session}.npz"
+    if not path.exists():
+        return None
+    with np.load(path) as gt:
+        return np.asarray(gt["uv"], float)[:n_frames]

@@ -1,0 +1,43 @@
+"""Fig. 3f and the calibrated post-processor figure: video pixel error versus ensemble std dev for
+the individual members (mean over members), the ensemble median, linear / nonlinear EKS with and
+without variance inflation and Anipose-style triangulation; right: 90% coverage of each method's
+posterior predictive intervals (a calibrated method sits on the dashed line)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+
+from figures.common import esd_curve_panel, method_order, read_table, save
+
+
+def render(tables_dir: Path, out_dir: Path):
+    curves = read_table(tables_dir, "curves.csv")
+    metrics = read_table(tables_dir, "metrics.csv")
+    if curves is None or metrics is None:
+        raise FileNotFoundError(f"{tables_dir}: curves.csv and metrics.csv are needed")
+    curves = curves.copy()
+    members = curves["method"].str.startswith("member")
+    curves.loc[members, "seed"] = curves.loc[members, "method"].str.extract(r"(\d+)", expand=False).astype(int)
+    curves.loc[members, "method"] = "individual members"
+    datasets = list(dict.fromkeys(curves["dataset"]))
+    fig, axes = plt.subplots(len(datasets), 2, figsize=(12, 4.5 * len(datasets)), squeeze=False,
+                             gridspec_kw={"width_ratios": [3, 2]})
+    for row, dataset in enumerate(datasets):
+        part = curves[curves["dataset"] == dataset]
+        esd_curve_panel(axes[row, 0], part, method_order(part), f"{dataset}: video frames vs ground truth")
+        axes[row, 0].legend(frameon=False, fontsize=8)
+        cover = metrics[(metrics["dataset"] == dataset) & (metrics["metric"] == "coverage_90")]
+        ax = axes[row, 1]
+        if len(cover):
+            cover = cover.groupby("method", sort=False)["value"].mean()
+            ax.barh(cover.index, cover.to_numpy(), color="tab:green", alpha=0.7)
+            ax.axvline(0.9, color="k", ls="--", lw=1)
+            ax.set_xlim(0, 1)
+            ax.set_xlabel("coverage of the 90% posterior predictive interval")
+            ax.invert_yaxis()
+        else:
+            ax.set_axis_off()
+    fig.tight_layout()
+    return save(fig, out_dir, "eks")
