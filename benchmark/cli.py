@@ -26,12 +26,14 @@ from pathlib import Path
 CONF_DIR = Path(__file__).resolve().parent / "conf"
 REPO_ROOT = Path(__file__).resolve().parents[1]
 REGISTRY_GROUPS = {"datasets": "dataset", "methods": "method", "backbones": "backbone", "ablations": "ablation"}
-# verb -> (config name, "module:function"); the config group folders are the registry (STYLE 1).
+# verb -> (config name, "module:function", plain keys); the config group folders are the registry
+# (STYLE 1). A plain key shares its name with a config group (`bench smooth method=eks_linear` is not
+# a `conf/method/` network), so it is set after composing instead of being read as a group choice.
 VERBS = {
-    "train": ("train", "benchmark.train:main"),
-    "figures": ("figures", "figures:main"),
-    "smooth": ("smooth", "benchmark.smooth:main"),
-    "perf": ("perf", "benchmark.perf:main"),
+    "train": ("train", "benchmark.train:main", ()),
+    "figures": ("figures", "figures:main", ()),
+    "smooth": ("smooth", "benchmark.smooth:main", ("method",)),
+    "perf": ("perf", "benchmark.perf:main", ()),
 }
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
@@ -51,18 +53,31 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver("repo_root", lambda: str(REPO_ROOT))
 
 
-def compose(config_name: str, overrides: list[str]):
-    """Compose `conf/<config_name>.yaml` with command-line overrides (Hydra compose API)."""
+def compose(config_name: str, overrides: list[str], plain: tuple[str, ...] = ()):
+    """Compose `conf/<config_name>.yaml` with command-line overrides (Hydra compose API).
+
+    Args:
+        config_name: the root config.
+        overrides: ``key=value`` Hydra overrides.
+        plain: keys set as ordinary values after composing (see `VERBS`).
+    """
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
-
     from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
 
     register_resolvers()
+    late = [o for o in overrides if o.split("=", 1)[0] in plain]
+    overrides = [o for o in overrides if o not in late]
     if GlobalHydra.instance().is_initialized():  # inside a Hydra app (`bench run`): same config folder
-        return hydra_compose(config_name=config_name, overrides=overrides)
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-        return hydra_compose(config_name=config_name, overrides=overrides)
+        cfg = hydra_compose(config_name=config_name, overrides=overrides)
+    else:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+            cfg = hydra_compose(config_name=config_name, overrides=overrides)
+    for item in late:
+        key, value = item.split("=", 1)
+        OmegaConf.update(cfg, key, value, merge=False)
+    return cfg
 
 
 def _cmd_list(args: list[str]) -> None:
@@ -133,11 +148,12 @@ def main(argv: list[str] | None = None) -> None:
 
         cli(args)
     elif verb in VERBS:
-        config_name, target = VERBS[verb]
+        config_name, target, plain = VERBS[verb]
         module_name, function = target.split(":")
         for group in ("dataset", "method", "ablation", "profile"):
-            _check_choice(args, group)
-        cfg = compose(config_name, args)
+            if group not in plain:
+                _check_choice(args, group)
+        cfg = compose(config_name, args, plain)
         getattr(importlib.import_module(module_name), function)(cfg)
     else:
         raise SystemExit(f"unknown verb {verb!r}; verbs: list, data, run, {', '.join(VERBS)}")

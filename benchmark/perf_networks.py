@@ -12,8 +12,11 @@ images with labels projected from a ring rig, so the 3D augmentation and 3D loss
   loss, optimizer) timed between consecutive batch starts after warm-up, masking at its final 50%;
 * inference: multi-view frames per second of `predict_samples` (eval mode, batch 8).
 
+Step times are the minimum over the timed steps (after warm-up): on a shared machine the minimum is
+the estimate least disturbed by other processes.
+
 Entry points: :func:`benchmark_networks` returns rows (dicts); :func:`format_table` prints them;
-``python -m benchmark.perf_networks [cpu|paper|all]`` runs it standalone.
+``python -m benchmark.perf_networks [cpu|paper|all] [threads]`` runs it standalone.
 """
 
 from __future__ import annotations
@@ -100,7 +103,7 @@ def _bare(backbone: dict, views: int, hw: tuple[int, int], batch: int, joint: bo
         opt.zero_grad(set_to_none=True)
         if i >= warmup:
             times.append(time.perf_counter() - start)
-    return float(np.median(times))
+    return float(np.min(times))
 
 
 class _StepTimer:
@@ -122,7 +125,7 @@ class _StepTimer:
         self.callback = Timer()
 
     def per_step(self, warmup: int) -> float:
-        return float(np.median(np.diff(self.callback.starts)[warmup:]))
+        return float(np.min(np.diff(self.callback.starts)[warmup:]))
 
 
 def _train_step_time(method_name: str, backbone: dict, train: dict, samples, rig, hw, batch: int,
@@ -169,9 +172,13 @@ def _fps(module, samples, batch: int) -> float:
 
 
 def benchmark_networks(sizes: Sequence[str] = ("cpu",), methods: Sequence[str] = ("svt", "mvt", "mvt_pp"),
-                       batch: int = 8, steps: int | None = None, warmup: int = 2) -> list[dict[str, Any]]:
+                       batch: int = 8, steps: int | None = None, warmup: int = 2,
+                       threads: int | None = None) -> list[dict[str, Any]]:
     """Rows ``{size, work, seconds_per_step, fps, ratio}``; ``ratio`` = step time / bare backbone step
-    at the method's token layout (joint for MVTs, split for SVT)."""
+    at the method's token layout (joint for MVTs, split for SVT). ``threads`` sets torch's CPU threads
+    (1 gives stable numbers on a shared machine; None keeps torch's default)."""
+    if threads:
+        torch.set_num_threads(int(threads))
     rows = []
     for size in sizes:
         s = SIZES[size]
@@ -205,10 +212,11 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     args = list(sys.argv[1:] if argv is None else argv)
     which = args[0] if args else "cpu"
+    threads = int(args[1]) if len(args) > 1 else None
     sizes = list(SIZES) if which == "all" else [k for k in SIZES if k.startswith(which)]
     if not sizes:
-        raise SystemExit(f"usage: python -m benchmark.perf_networks [cpu|paper|all]; sizes: {list(SIZES)}")
-    rows = benchmark_networks(sizes)
+        raise SystemExit(f"usage: python -m benchmark.perf_networks [cpu|paper|all] [threads]; sizes: {list(SIZES)}")
+    rows = benchmark_networks(sizes, threads=threads)
     print(format_table(rows))
     return rows
 

@@ -143,7 +143,9 @@ def run_method(cfg: DictConfig, preds: np.ndarray, likelihood: np.ndarray, rig=N
         raise SmoothInputError(f"method {method!r} needs calibration=<toml> (methods without one: "
                                f"{[m for m in METHODS if m not in CALIBRATED]})")
     adam = pp.AdamConfig(**OmegaConf.to_container(cfg.adam)) if "adam" in cfg else pp.AdamConfig()
-    smooth_param = None if cfg.get("smooth_param") is None else OmegaConf.to_object(cfg.smooth_param)
+    smooth_param = cfg.get("smooth_param")
+    if OmegaConf.is_config(smooth_param):
+        smooth_param = OmegaConf.to_container(smooth_param)
     common = dict(smooth_param=smooth_param, inflate=bool(cfg.inflate), threshold=float(cfg.threshold),
                   max_doublings=int(cfg.max_doublings), adam=adam, s_fit_frames=cfg.get("s_fit_frames"))
     if method == "ensemble_median":
@@ -220,18 +222,18 @@ def main(cfg: DictConfig) -> None:
     for key in ("input_dir", "views", "out_dir"):
         if OmegaConf.is_missing(cfg, key) or cfg.get(key) is None:
             raise SmoothInputError(f"bench smooth needs {key}=... (see `bench --help`)")
-    views = [str(v) for v in cfg.views]
+    views = [str(cfg.views)] if isinstance(cfg.views, str) else [str(v) for v in cfg.views]
     if len(set(views)) != len(views) or not views:
         raise SmoothInputError(f"views must be distinct and non-empty, got {views}")
     if cfg.method not in METHODS:
         raise SmoothInputError(f"unknown method {cfg.method!r}; choose one of {list(METHODS)}")
+    rig = _load_rig(cfg, views) if cfg.get("calibration") else None
     members = discover_files(Path(cfg.input_dir), views)
     preds, likelihood, index, keypoints = load_ensemble(members, views)
-    rig = _load_rig(cfg, views) if cfg.get("calibration") else None
     result = run_method(cfg, preds, likelihood, rig)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # frames where every member is NaN
         valid = np.all(np.isfinite(preds), axis=-1)
         mean_like = np.nanmean(np.where(valid, likelihood, np.nan), axis=0)
-    written = write_outputs(Path(cfg.out_dir), result, mean_like, index, keypoints, views)
+    written = write_outputs(Path(cfg.out_dir), result, mean_like, index, keypoints, views, scorer=str(cfg.method))
     print(_summary(result, keypoints, cfg.method, time.perf_counter() - start, written))

@@ -37,7 +37,9 @@ def _plain(cfg: Any) -> Any:
     return cfg
 
 
-def resolve_image_size(train_cfg: dict, dataset_size: Sequence[int] | None, native_hw: Sequence[int]) -> tuple[int, int]:
+def resolve_image_size(
+    train_cfg: dict, dataset_size: Sequence[int] | None, native_hw: Sequence[int]
+) -> tuple[int, int]:
     """Network input ``(H, W)``: ``train.image_size`` if set, else the dataset's ``image_size`` (or the
     images' own size) shrunk to at most ``max_view_pixels`` pixels, each side rounded to ``size_multiple``."""
     if train_cfg.get("image_size"):
@@ -112,7 +114,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     """Train, predict and summarize one seed; returns the summary (also written as summary.json)."""
     from hydra.utils import instantiate
 
-    from benchmark.loaders.splits import split_datasets, split_for_dataset
+    from benchmark.loaders.splits import split_datasets
     from methods.networks import CalibrationRequired, TrainOptions, load_module, predict_samples, predict_videos
     from methods.networks import train_network
 

@@ -31,7 +31,7 @@ def postprocess(entry: dict, dataset_cfg, preds: np.ndarray, likelihood: np.ndar
 
     settings = compose("smooth", ["input_dir=-", "views=[]", "out_dir=-", f"method={entry['method']}",
                                   f"inflate={str(bool(entry.get('inflate', False))).lower()}",
-                                  f"n_latent={int(dataset_cfg.get('latent_dim', 3))}"])
+                                  f"n_latent={int(dataset_cfg.get('latent_dim', 3))}"], plain=("method",))
     return run_method(settings, preds, likelihood, rig)
 
 

@@ -7,7 +7,8 @@ out_dir: ???
 method: eks_linear        # ensemble_median | eks_linear | eks_nonlinear | anipose
 inflate: true             # variance inflation before smoothing (EKS methods only)
 calibration: null         # Anipose calibration TOML; required by eks_nonlinear and anipose
-smooth_param: null        # null: s per keypoint by Adam; else a float (or list, one per keypoint)
+smooth_param: null        # null: s per keypoint by Adam; else a float or a list (one per keypoint):
+                          # latent step variance per frame, px² (eks_linear) or world units² (eks_nonlinear)
 n_latent: 3               # linear EKS latent dimension d, 1 <= d < 2V (6 for chickadee-like data)
 pca_quantile: 0.5         # fraction of complete frames, lowest ensemble variance first, used for PCA
 threshold: 5.0            # squared-Mahalanobis inflation threshold

@@ -1,8 +1,9 @@
 """Per-view 2D augmentation on batches, on the training device (paper Appendix "3D augmentations").
 
 The paper used imgaug (unmaintained, broken with numpy 2). Here kornia provides the motion blur,
-histogram equalization, Gaussian smoothing and the affine warp; the imgaug-specific ones (coarse dropout / salt / pepper, emboss)
-are a few lines of torch with imgaug's semantics. Every view of every sample draws its own parameters.
+histogram equalization, Gaussian smoothing and the affine warp; the imgaug-specific ones (coarse
+dropout / salt / pepper, emboss) are a few lines of torch with imgaug's semantics. Every view of
+every sample draws its own parameters.
 
 Photometric (every model), with imgaug's parameters and probabilities p:
     MotionBlur(k=5, angle=90)                          p=0.5

@@ -138,7 +138,8 @@ class PoseDataset(torch.utils.data.Dataset):
         net_from_view, full_from_view = self.frames(sample)
         net_from_full = net_from_view @ invert_affine(full_from_view)
         full_from_net = invert_affine(net_from_full)
-        labels_full = np.einsum("vij,vkj->vki", full_from_view[:, :2, :2], sample.labels) + full_from_view[:, None, :2, 2]
+        labels_full = (np.einsum("vij,vkj->vki", full_from_view[:, :2, :2], sample.labels)
+                       + full_from_view[:, None, :2, 2])
         rig = self.rig_for(int(i), sample.view_names)
         n_kp = len(sample.keypoint_names)
         points = np.full((n_kp, 3), np.nan)

@@ -3,8 +3,9 @@ triangulated ground truth.
 
 For every sample b and keypoint k, the ground truth ``X_bk`` is the pairwise-DLT triangulation of the
 labels with the median over camera pairs, computed in the data pipeline (`methods.networks.data`,
-numpy, once per frame; after 3D augmentation it is the augmented 3D pose itself). The soft-argmax predictions are triangulated
-for *every* camera pair p (differentiable, through the shared torch geometry), and
+numpy, once per frame; after 3D augmentation it is the augmented 3D pose itself). The soft-argmax
+predictions are triangulated for *every* camera pair p (differentiable, through the shared torch
+geometry), and
 
     L_3D = mean_{b, k, p : X_bk finite} |X^p_bk - X_bk|^2 / (3 e_b^2)
 

@@ -89,7 +89,9 @@ def resolve_precision(precision: str, accelerator: str) -> str:
     return "32-true"
 
 
-def _loader(dataset: PoseDataset, batch_size: int, shuffle: bool, workers: int, seed: int) -> torch.utils.data.DataLoader:
+def _loader(
+    dataset: PoseDataset, batch_size: int, shuffle: bool, workers: int, seed: int
+) -> torch.utils.data.DataLoader:
     generator = torch.Generator().manual_seed(seed)
     return torch.utils.data.DataLoader(
         dataset, batch_size=min(batch_size, max(1, len(dataset))), shuffle=shuffle, num_workers=workers,

@@ -41,6 +41,7 @@ __all__ = [
     "stack_views",
     "unstack_views",
     "padded_length",
+    "prepare_linear",
     "fit_smoothing_params",
     "smooth_keypoints",
     "observations",
@@ -137,11 +138,14 @@ def fit_linear_model(
     return params, float(scale)
 
 
-def predictive_fill(var: Float[np.ndarray, "keypoints time obs"]) -> Float[np.ndarray, "keypoints time obs"]:
-    """Observation variance for the predictive of missing entries: the entry's largest finite value over time."""
+def predictive_fill(
+    var: Float[np.ndarray, "keypoints time obs"], never: float | np.ndarray = UNOBSERVED_VAR
+) -> Float[np.ndarray, "keypoints time obs"]:
+    """Observation variance for the predictive of missing entries: the entry's largest finite value
+    over time, or ``never`` (broadcast to ``(K, 1, 2V)``) for a coordinate never observed."""
     finite = np.isfinite(var)
     worst = np.max(np.where(finite, var, -np.inf), axis=1, keepdims=True)
-    worst = np.where(np.isfinite(worst), worst, UNOBSERVED_VAR)
+    worst = np.where(np.isfinite(worst), worst, never)
     return np.where(finite, var, worst)
 
 
@@ -209,6 +213,36 @@ def _smooth_param_array(smooth_param, n_keypoints: int) -> np.ndarray | None:
     return s
 
 
+def prepare_linear(
+    stats: EnsembleStats,
+    n_latent: int = 3,
+    pca_quantile: float = 0.5,
+    inflate: bool = False,
+    threshold: float = 5.0,
+    max_doublings: int = 20,
+):
+    """Model parameters and the observations the smoother sees (after optional inflation).
+
+    Returns:
+        ``(params, s0, x, r, n_doublings)``: stacked `LGSSMParams` (leading axis K), starting s
+        ``(K,)``, medians and (inflated) variances ``(K, T, 2V)`` and doublings ``(T, V, K)``.
+    """
+    T, V, K, _ = stats.median.shape
+    x = stack_views(stats.median)
+    var = stack_views(stats.var)
+    fits = [fit_linear_model(x[k], var[k], n_latent, pca_quantile) for k in range(K)]
+    params = _stack_params([f[0] for f in fits])
+    s0 = np.array([f[1] for f in fits])
+    used_var = stats.var
+    n_doublings = np.zeros((T, V, K))
+    if inflate:
+        W = np.asarray(params.W).reshape(K, V, 2, n_latent)[None]
+        mu = np.asarray(params.mu).reshape(K, V, 2)[None]
+        infl = inflate_variances(stats.median, stats.var, W, mu, threshold=threshold, max_doublings=max_doublings)
+        used_var, n_doublings = infl.var, infl.n_doublings
+    return params, s0, x, stack_views(used_var), n_doublings
+
+
 def eks_linear(
     preds: Float[np.ndarray, "members time views keypoints 2"],
     likelihood: Float[np.ndarray, "members time views keypoints"] | None = None,
@@ -246,21 +280,9 @@ def eks_linear(
     T, V, K, _ = stats.median.shape
     if 2 * V <= n_latent:
         raise ValueError(f"linear EKS: n_latent={n_latent} needs more than {n_latent / 2:g} views, got {V}")
-    x = stack_views(stats.median)
-    var = stack_views(stats.var)
-    fits = [fit_linear_model(x[k], var[k], n_latent, pca_quantile) for k in range(K)]
-    params = _stack_params([f[0] for f in fits])
-    s0 = np.array([f[1] for f in fits])
-
-    used_var = stats.var
-    n_doublings = np.zeros((T, V, K))
-    if inflate:
-        W = np.asarray(params.W).reshape(K, V, 2, n_latent)[None]
-        mu = np.asarray(params.mu).reshape(K, V, 2)[None]
-        infl = inflate_variances(stats.median, stats.var, W, mu, threshold=threshold, max_doublings=max_doublings)
-        used_var, n_doublings = infl.var, infl.n_doublings
-    r = stack_views(used_var)
-
+    params, s0, x, r, n_doublings = prepare_linear(
+        stats, n_latent, pca_quantile, inflate=inflate, threshold=threshold, max_doublings=max_doublings
+    )
     fixed = _smooth_param_array(smooth_param, K)
     if fixed is None:
         n_fit = T if s_fit_frames is None else min(T, int(s_fit_frames))

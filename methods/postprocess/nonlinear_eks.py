@@ -16,13 +16,18 @@ thousands of pixels and strong distortion neither overflow nor lose pixels.
   median (`methods.geometry.triangulate_pairwise`): ``z_0`` is the first triangulated frame with
   the trajectory's spread as covariance; ``E`` is the second moment of the triangulated steps
   normalized to unit mean diagonal; s starts at that spread and is fixed or fitted by Adam on the
-  EKF's NLL with the per-frame ``D_t`` (as in the linear EKS). Reported s is in world units² per
-  frame.
+  EKF's NLL with the per-frame ``D_t`` (as in the linear EKS). Inside that search the NLL comes
+  from `kalman.extended_kalman_nll`, the same first-order EKF in information form with the
+  closed-form camera Jacobian (`projection_jacobian`): it equals dynamax's value to 1e-9 (tested)
+  at a sixth of the cost, which matters over a hundred-odd Adam steps. Reported s is in world
+  units² per frame.
 * A missing entry gets an emission that ignores the state (``h`` returns a constant there, with
   unit variance), which is exact: it contributes no information and a known constant to the
   log-likelihood, removed from the reported NLL.
 * Posterior predictive of view v: mean ``f_v(p^s_t)``, variance ``diag(J_v P^s_t J_v^T) + D_t^v``
-  with that view's own ensemble variance (the published EKS adds camera 0's to every view).
+  with that view's own ensemble variance (the published EKS adds camera 0's to every view); a
+  missing entry uses that entry's largest ensemble variance over the sequence (the keypoint's
+  largest in any view if the view never saw it).
 * Variance inflation uses the projection linearized at the triangulated point (`inflation`).
 """
 
@@ -41,7 +46,7 @@ from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.inflation import inflate_variances
 from methods.postprocess.kalman import extended_kalman_nll
 from methods.postprocess.projection_jacobian import projection_jacobian
-from methods.postprocess.linear_eks import observations, padded_length, predictive_fill, stack_views, unstack_views
+from methods.postprocess.linear_eks import UNOBSERVED_VAR, observations, padded_length, predictive_fill, stack_views, unstack_views
 from methods.postprocess.smoothing import AdamConfig, fit_log_s
 from methods.postprocess.types import EnsembleStats, Observations, PostprocessResult
 
@@ -79,6 +84,18 @@ def fit_nonlinear_model(points: Float[np.ndarray, "time 3"], fallback_center: np
     return NonlinearModel(m0, P0, E, center, scale)
 
 
+def _dynamax():
+    """Import dynamax's nonlinear module lazily (it pulls in TFP, ~1 s) without its side effect:
+    ``import dynamax`` sets ``jax_default_matmul_precision`` globally, which would change the key of
+    every compiled function mid-run (and so recompile them all). The previous value is restored;
+    it does not matter for these float64 computations."""
+    previous = jax.config.jax_default_matmul_precision
+    import dynamax.nonlinear_gaussian_ssm as nlgssm
+
+    jax.config.update("jax_default_matmul_precision", previous)
+    return nlgssm
+
+
 def _project_scaled(cams: RigArrays, model: NonlinearModel, z: Array) -> Array:
     """``h(z)``: all views' pixels ``(2V,)`` of the point ``center + scale * z``."""
     return project_points(model.center + model.scale * z, cams).reshape(-1)
@@ -91,7 +108,7 @@ def _jacobian_scaled(cams: RigArrays, model: NonlinearModel, z: Array) -> Array:
 
 def _ekf_params(cams: RigArrays, model: NonlinearModel, obs: Observations, s: Array):
     """dynamax parameters; the inputs carry the mask and the constant emitted for missing entries."""
-    from dynamax.nonlinear_gaussian_ssm import ParamsNLGSSM  # lazy: dynamax pulls in TFP (~1 s)
+    ParamsNLGSSM = _dynamax().ParamsNLGSSM
 
     n = obs.y.shape[-1]
 
@@ -113,8 +130,7 @@ def _ekf_params(cams: RigArrays, model: NonlinearModel, obs: Observations, s: Ar
 
 def _ekf_nll(cams, model, obs, s):
     """``-log p(y)`` of dynamax's extended Kalman filter (missing entries' constants removed)."""
-    from dynamax.nonlinear_gaussian_ssm import extended_kalman_filter
-
+    extended_kalman_filter = _dynamax().extended_kalman_filter
     params, inputs = _ekf_params(cams, model, obs, s)
     post = extended_kalman_filter(params, obs.y, inputs=inputs, output_fields=[])
     n_missing = jnp.sum(~obs.mask)
@@ -139,7 +155,8 @@ def _fit_s(cams, model, obs, log_s0, config: AdamConfig):
 
 @jax.jit
 def _smooth(cams, model, obs, log_s):
-    from dynamax.nonlinear_gaussian_ssm import extended_kalman_filter, extended_kalman_smoother
+    nlgssm = _dynamax()
+    extended_kalman_filter, extended_kalman_smoother = nlgssm.extended_kalman_filter, nlgssm.extended_kalman_smoother
 
     def one(m, o, ls):
         params, inputs = _ekf_params(cams, m, o, jnp.exp(ls))
@@ -233,7 +250,10 @@ def eks_nonlinear(
     obs = observations(x, r, padded_length(T))
     nll, proj, var, points, points_var = (np.asarray(o)[:, :T] if o.ndim > 1 else np.asarray(o)
                                           for o in _smooth(cams, model, obs, log_s))
-    pred_var = var + predictive_fill(r)
+    # a view that never saw a keypoint still has a located prediction (from the 3D point): give it
+    # the keypoint's largest ensemble variance in any view rather than the "unobserved" flag value
+    any_view = np.max(np.where(np.isfinite(r), r, -np.inf), axis=(1, 2), keepdims=True)
+    pred_var = var + predictive_fill(r, np.where(np.isfinite(any_view), any_view, UNOBSERVED_VAR))
     observed = np.all(np.isfinite(stats.median), axis=-1)
     frac = (n_doublings > 0).sum(axis=(0, 1)) / np.maximum(observed.sum(axis=(0, 1)), 1)
     points3d = np.transpose(points, (1, 0, 2))

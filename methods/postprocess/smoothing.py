@@ -38,8 +38,8 @@ class AdamConfig(NamedTuple):
 
 
 class SmoothingFit(NamedTuple):
-    """Result of `fit_log_s`: final log s, the loss at the last evaluated iterate (the one before the
-    final step, within ``tol`` of it) and the number of Adam steps taken."""
+    """Result of `fit_log_s`: the iterate with the lowest loss Adam visited, that loss, and the number
+    of Adam steps taken."""
 
     log_s: Float[Array, ""]
     loss: Float[Array, ""]
@@ -57,7 +57,8 @@ def fit_log_s(
         config: `AdamConfig`.
 
     Returns:
-        `SmoothingFit` with the last iterate.
+        `SmoothingFit`. Adam circles the minimum with a slowly shrinking amplitude; of the points it
+        evaluated, the one with the lowest loss is returned (the last one is within ``tol`` of it).
     """
     opt = optax.adam(config.lr)
     b2 = 0.999  # optax.adam's default second-moment decay, tracked here for the stopping rule
@@ -66,12 +67,15 @@ def fit_log_s(
         return jax.jvp(loss_fn, (log_s,), (jnp.ones_like(log_s),))
 
     def cond(state):
-        _, _, it, done, _, _ = state
+        _, _, it, done, _, _, _ = state
         return (it < config.max_iter) & ~done
 
     def body(state):
-        log_s, opt_state, it, _, nu, _ = state
+        log_s, opt_state, it, _, nu, best_log_s, best_loss = state
         loss, grad = value_and_grad(log_s)
+        better = loss < best_loss
+        best_log_s = jnp.where(better, log_s, best_log_s)
+        best_loss = jnp.where(better, loss, best_loss)
         updates, opt_state = opt.update(grad, opt_state)
         nu = b2 * nu + (1.0 - b2) * grad * grad
         nu_hat = nu / (1.0 - b2 ** (it + 1.0))
@@ -80,9 +84,10 @@ def fit_log_s(
         # A non-finite loss or gradient ends the search at the last finite point.
         bad = ~jnp.isfinite(loss) | ~jnp.isfinite(grad)
         new_log_s = jnp.where(bad, log_s, log_s + updates)
-        return new_log_s, opt_state, it + 1, done | bad, nu, loss
+        return new_log_s, opt_state, it + 1, done | bad, nu, best_log_s, best_loss
 
     log_s0 = jnp.asarray(log_s0, dtype=jnp.float64)
-    init = (log_s0, opt.init(log_s0), jnp.zeros((), jnp.int32), jnp.zeros((), bool), jnp.zeros_like(log_s0), log_s0)
-    log_s, _, n_iter, _, _, last_loss = lax.while_loop(cond, body, init)
-    return SmoothingFit(log_s, last_loss, n_iter)
+    zero = jnp.zeros_like(log_s0)
+    init = (log_s0, opt.init(log_s0), jnp.zeros((), jnp.int32), jnp.zeros((), bool), zero, log_s0, zero + jnp.inf)
+    _, _, n_iter, _, _, best_log_s, best_loss = lax.while_loop(cond, body, init)
+    return SmoothingFit(best_log_s, best_loss, n_iter)

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 import netdata
-from methods.geometry import RigArrays, triangulate_pairwise
+from methods.geometry import RigArrays
 from methods.networks.augment3d import apply_affine, augment_3d
 from methods.networks.data import PoseDataset
 from methods.networks.method import Augment3DSpec

@@ -30,6 +30,12 @@ def test_resnet50_feature_grid():
     assert bb.features(torch.rand(1, 3, 64, 96)).shape == (1, 2048, 2, 3)
 
 
+def test_segment_anything_encoder_at_a_small_size():
+    bb = build_backbone({"name": "samvit_base_patch16.sa1b", "pretrained": False}, (64, 96))
+    assert not bb.is_vit and bb.stride == 16 and bb.channels == 256  # SAM's neck output
+    assert bb.features(torch.rand(1, 3, 64, 96)).shape == (1, 256, 4, 6)
+
+
 def test_size_not_multiple_of_patch_is_refused():
     with pytest.raises(ValueError, match="multiple of the patch size"):
         build_backbone(tiny_vit(), (40, 64))

@@ -58,7 +58,8 @@ def test_method_trains_and_predicts_at_smoke(tiny_root, method):
             table = read_lp_csv(run / "predictions" / f"{part}_{view}.csv")
             assert table.xy.shape == (n, 30, 2) and table.likelihood.shape == (n, 30)
             assert np.isfinite(table.xy).all()
-            assert (table.xy >= -0.5).all() and (table.xy[..., 0] <= w - 0.5).all() and (table.xy[..., 1] <= h - 0.5).all()
+            assert (table.xy >= -0.5).all()
+            assert (table.xy[..., 0] <= w - 0.5).all() and (table.xy[..., 1] <= h - 0.5).all()
             assert ((table.likelihood >= 0) & (table.likelihood <= 1)).all()
     shutil.rmtree(run)
 
@@ -70,3 +71,14 @@ def test_3d_methods_refuse_an_uncalibrated_dataset(tiny_root, method):
 
     with pytest.raises(CalibrationRequired, match="uncalibrated"):
         main(tiny_cfg(tiny_root, "synth-mouse", method))
+
+
+def test_seeds_make_an_ensemble(tiny_root):
+    from benchmark.train import load_ensemble, main
+
+    cfg = tiny_cfg(tiny_root, "synth-fly", "mvt", "seeds=[0,1]", "predict.videos=false")
+    summaries = main(cfg)
+    assert [s["seed"] for s in summaries] == [0, 1]
+    xy, likelihood = load_ensemble([s["run_dir"] for s in summaries], "test", list(cfg.dataset.views))
+    assert xy.shape == (2, summaries[0]["n_test"], 6, 30, 2) and likelihood.shape == xy.shape[:-1]
+    assert not np.array_equal(xy[0], xy[1])  # different seeds, different members

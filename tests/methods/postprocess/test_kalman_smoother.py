@@ -86,7 +86,10 @@ def test_filter_last_frame_is_smoother_last_frame_and_predictions_are_random_wal
 
 
 def test_dynamax_lgssm_smoother_agrees():
+    precision = jax.config.jax_default_matmul_precision  # `import dynamax` changes it globally
     from dynamax.linear_gaussian_ssm.inference import lgssm_smoother, make_lgssm_params
+
+    jax.config.update("jax_default_matmul_precision", precision)
 
     rng = np.random.default_rng(4)
     params, obs = random_model(rng, T=40, missing=0.0)  # dynamax has no missing-data mask

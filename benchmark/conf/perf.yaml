@@ -1,0 +1,12 @@
+# `bench perf`: speed benchmarks in one process, printed as one table (and <results_dir>/perf/perf.csv).
+#   bench perf [benchmarks=[linear_mirror_mouse,pairwise_triangulation]] [repeats=3]
+benchmarks: [linear_mirror_mouse, smooth_command, nonlinear_synthetic, linear_long, pairwise_triangulation]
+repeats: 3                         # timed calls after the first (compiling) one; the median is reported
+nonlinear_frames: 1000
+long_frames: [7500, 15000, 30000]  # linear EKS session lengths (growth with frames)
+long_full_fit: true                # also time the 30,000-frame case with s fitted on all frames
+seed: 0
+
+data_root: datasets
+results_dir: results
+shared_data: ${repo_root:}/../shared/data

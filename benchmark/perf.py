@@ -1,0 +1,214 @@
+"""`bench perf`: speed benchmarks, timed in one process, printed as one table.
+
+    bench perf [benchmarks=[linear_mirror_mouse,smooth_command,...]] [repeats=3]
+
+Each benchmark is a named function in `BENCHMARKS` returning rows (work, size, compile time, run time,
+target, per-keypoint s, NLL, note); later issues add their own. Compile time is the first call's time
+minus the steady run time (XLA compilation plus tracing); run time is the median of ``repeats``
+further calls with the same shapes. Rows are also written to ``<results_dir>/perf/perf.csv``.
+"""
+
+from __future__ import annotations
+
+import csv
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from omegaconf import DictConfig
+
+__all__ = ["BENCHMARKS", "main", "timed"]
+
+MIRROR = "ensembles/mirror-mouse-separate"
+
+
+def timed(fn: Callable[[], object], repeats: int) -> tuple[object, float, float]:
+    """``(result, compile_s, run_s)``: first call minus the median of ``repeats`` later calls."""
+    start = time.perf_counter()
+    result = fn()
+    first = time.perf_counter() - start
+    runs = []
+    for _ in range(max(int(repeats), 1)):
+        start = time.perf_counter()
+        result = fn()
+        runs.append(time.perf_counter() - start)
+    run = statistics.median(runs)
+    return result, max(first - run, 0.0), run
+
+
+def _row(work, size, compile_s, run_s, target, s=None, nll=None, note=""):
+    return {
+        "work": work, "size": size, "compile_s": compile_s, "run_s": run_s, "target_s": target,
+        "s": "" if s is None else " ".join(f"{v:.3g}" for v in np.atleast_1d(s)),
+        "nll": "" if nll is None else f"{float(np.sum(nll)):.2f}", "note": note,
+    }
+
+
+def _load_mirror(cfg: DictConfig):
+    from benchmark.smooth import discover_files, load_ensemble
+
+    folder = Path(cfg.shared_data) / MIRROR
+    preds, likes, _, _ = load_ensemble(discover_files(folder, ["top", "bot"]), ["top", "bot"])
+    return folder, preds, likes
+
+
+def linear_mirror_mouse(cfg: DictConfig) -> list[dict]:
+    """Linear mvEKS, automatic s and inflation, on the real 5-member mirror-mouse ensemble; the NLL
+    at the chosen s is compared with the best of a dense grid in log s (spacing 0.01)."""
+    import jax
+    import jax.numpy as jnp
+
+    import methods.postprocess as pp
+    from methods.postprocess.kalman import kalman_nll
+    from methods.postprocess.linear_eks import observations, padded_length, prepare_linear
+
+    _, preds, likes = _load_mirror(cfg)
+    res, compile_s, run_s = timed(lambda: pp.eks_linear(preds, likes, inflate=True), cfg.repeats)
+    params, s0, x, r, _ = prepare_linear(pp.ensemble_stats(preds, likes), inflate=True)
+    obs = observations(x, r, padded_length(x.shape[1]))
+    grid = np.log(s0)[:, None] + np.linspace(-4.0, 4.0, 801)[None]
+    values = np.asarray(jax.jit(jax.vmap(lambda p, o, g: jax.vmap(lambda v: kalman_nll(p, o, jnp.exp(v)))(g)))(
+        params, obs, jnp.asarray(grid)))
+    gap = res.nll - values.min(axis=1)
+    M, T, V, K, _ = preds.shape
+    return [_row("linear mvEKS auto-s + inflation (mirror-mouse)", f"{M}m x {T}f x {V}v x {K}kp", compile_s, run_s,
+                 1.5, res.s, res.nll, f"NLL - grid best (per kp): {' '.join(f'{g:+.4f}' for g in gap)}; "
+                 f"inflated {' '.join(f'{f:.1%}' for f in res.inflated_fraction)}")]
+
+
+def smooth_command(cfg: DictConfig) -> list[dict]:
+    """`bench smooth` on the mirror-mouse ensemble as a whole command (new process each time):
+    cold (no compilation cache) and warm (compiled smoothers cached on disk by the previous run)."""
+    import tempfile
+
+    folder = Path(cfg.shared_data) / MIRROR
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(tmp) / "jax-cache"
+        for label, cache_arg in (("cold, no cache", "jax_cache_dir=null"), ("cold, cache filled", f"jax_cache_dir={cache}"),
+                                 ("warm cache", f"jax_cache_dir={cache}")):
+            cmd = [sys.executable, "-m", "benchmark.cli", "smooth", f"input_dir={folder}", "views=[top,bot]",
+                   f"out_dir={tmp}/out", "inflate=true", cache_arg]
+            start = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            wall = time.perf_counter() - start
+            note = label if proc.returncode == 0 else f"{label}: FAILED {proc.stderr.strip().splitlines()[-1:]}"
+            rows.append(_row("bench smooth eks_linear inflate=true (whole command)", "5m x 501f x 2v x 4kp",
+                             float("nan"), wall, 8.0, note=note))
+    return rows
+
+
+def nonlinear_synthetic(cfg: DictConfig) -> list[dict]:
+    """Nonlinear mvEKS with automatic s and inflation: synth-fly rig, 6 cameras x 30 keypoints x 3 members
+    x 1000 frames (per-member noise and confident outliers around the simulated truth)."""
+    import methods.postprocess as pp
+
+    truth, preds = _synthetic_ensemble(cfg, "synth-fly", int(cfg.nonlinear_frames), n_members=3,
+                                       image_size=(256, 256))
+    res, compile_s, run_s = timed(lambda: pp.eks_nonlinear(preds, None, truth.rig, inflate=True), cfg.repeats)
+    M, T, V, K, _ = preds.shape
+    err = np.nanmean(np.linalg.norm(res.mean - truth.uv, axis=-1))
+    med = np.nanmean(np.linalg.norm(res.ens_median - truth.uv, axis=-1))
+    return [_row("nonlinear mvEKS auto-s + inflation (synth-fly)", f"{M}m x {T}f x {V}v x {K}kp", compile_s, run_s,
+                 10.0, res.s, res.nll, f"px error {err:.3f} (median {med:.3f})")]
+
+
+def linear_long(cfg: DictConfig) -> list[dict]:
+    """Linear mvEKS (automatic s, inflation) on long 2-view sessions (synth-mouse, 7 keypoints), at several
+    lengths to show the growth with frames; the last row fits s on all frames instead of the first
+    ``s_fit_frames``."""
+    import methods.postprocess as pp
+
+    lengths = [int(n) for n in cfg.long_frames]
+    truth, preds = _synthetic_ensemble(cfg, "synth-mouse", max(lengths), n_members=5, image_size=(128, 256))
+    rows = []
+    for T in lengths:
+        p = preds[:, :T]
+        res, compile_s, run_s = timed(lambda: pp.eks_linear(p, None, inflate=True), cfg.repeats)
+        rows.append(_row("linear mvEKS auto-s + inflation (synth-mouse)", f"5m x {T}f x 2v x 7kp", compile_s, run_s,
+                         10.0 if T == 30000 else None, res.s, res.nll,
+                         f"{run_s / T * 1e6:.0f} us/frame; s fitted on the first {min(T, 10000)} frames"))
+    if cfg.long_full_fit:
+        T = max(lengths)
+        res, compile_s, run_s = timed(lambda: pp.eks_linear(preds, None, inflate=True, s_fit_frames=None), 1)
+        rows.append(_row("linear mvEKS auto-s + inflation (synth-mouse)", f"5m x {T}f x 2v x 7kp", compile_s, run_s,
+                         None, res.s, res.nll, "s fitted on all frames (s_fit_frames=null)"))
+    return rows
+
+
+def pairwise_triangulation(cfg: DictConfig) -> list[dict]:
+    """Anipose-style pairwise DLT + median over pairs of 30,000 points seen by 6 cameras (numpy)."""
+    from methods.geometry import RigArrays, triangulate_pairwise
+
+    truth, preds = _synthetic_ensemble(cfg, "synth-fly", 1000, n_members=1, image_size=(256, 256))
+    uv = np.swapaxes(preds[0], 1, 2).reshape(-1, 6, 2)  # (T*K, V, 2) = 30,000 points
+    cams = RigArrays.from_rig(truth.rig)
+    _, compile_s, run_s = timed(lambda: triangulate_pairwise(uv, cams), cfg.repeats)
+    return [_row("pairwise triangulation (methods.geometry, numpy)", f"{uv.shape[0]} points x 6 cams", compile_s,
+                 run_s, 0.1)]
+
+
+def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: int, image_size):
+    from omegaconf import OmegaConf
+
+    from benchmark.synthetic.simulate import simulate
+
+    conf = OmegaConf.load(Path(__file__).resolve().parent / "conf" / "dataset" / f"{preset}.yaml")
+    conf.data_root = str(cfg.data_root)
+    conf.image_size = list(image_size)
+    truth = simulate(conf, int(cfg.seed), n_frames)
+    rng = np.random.default_rng(int(cfg.seed))
+    T, V, K, _ = truth.uv.shape
+    sigma = np.exp(rng.normal(0.0, 0.4, size=(T, V, K, 1)))
+    preds = truth.uv[None] + rng.normal(size=(1, T, V, K, 2)) * sigma + rng.normal(size=(n_members, T, V, K, 2)) * sigma
+    outlier = rng.uniform(size=(T, 1, K, 1)) < 0.02
+    preds[:, :, :1] = np.where(outlier, preds[:, :, :1] + 8.0, preds[:, :, :1])
+    return truth, preds
+
+
+BENCHMARKS: dict[str, Callable[[DictConfig], list[dict]]] = {
+    "linear_mirror_mouse": linear_mirror_mouse,
+    "smooth_command": smooth_command,
+    "nonlinear_synthetic": nonlinear_synthetic,
+    "linear_long": linear_long,
+    "pairwise_triangulation": pairwise_triangulation,
+}
+
+
+def _fmt_s(value) -> str:
+    return "-" if value is None or value != value else f"{value:.3f}"
+
+
+def _table(rows: list[dict]) -> str:
+    head = f"{'work':<52} {'size':<22} {'compile s':>9} {'run s':>8} {'target s':>8}  {'s per keypoint':<40} {'NLL':>11}  note"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        s = r["s"] if len(r["s"]) <= 40 else r["s"][:37] + "..."
+        lines.append(f"{r['work']:<52} {r['size']:<22} {_fmt_s(r['compile_s']):>9} {_fmt_s(r['run_s']):>8} "
+                     f"{_fmt_s(r['target_s']):>8}  {s:<40} {r['nll']:>11}  {r['note']}")
+    return "\n".join(lines)
+
+
+def main(cfg: DictConfig) -> None:
+    """Entry point of `bench perf`: run the configured benchmarks, print the table, write the CSV."""
+    import methods.postprocess  # noqa: F401  (float64 before anything is traced)
+
+    unknown = [b for b in cfg.benchmarks if b not in BENCHMARKS]
+    if unknown:
+        raise SystemExit(f"unknown benchmarks {unknown}; available: {list(BENCHMARKS)}")
+    rows: list[dict] = []
+    for name in cfg.benchmarks:
+        print(f"[perf] {name} ...", flush=True)
+        rows.extend(BENCHMARKS[name](cfg))
+    print(_table(rows))
+    out = Path(cfg.results_dir) / "perf" / "perf.csv"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"wrote {out}")

@@ -1,0 +1,176 @@
+"""`bench smooth`: the real mirror-mouse ensemble in, EKS-format CSVs out that the loader reads back;
+clear errors for inputs it cannot pair; 3D output with a calibration."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmark.cli import compose
+from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
+from benchmark.smooth import EKS_COORDS, SmoothInputError, discover_files, main
+from methods.geometry import write_calibration
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "methods" / "postprocess"))
+from synthetic_ensembles import make_ensemble, ring_rig, smooth_trajectories  # noqa: E402
+
+MEMBER = "180607_004.train_frames=75.rng={m}.{v}.csv"
+
+
+def run(args: list[str]):
+    """Compose `conf/smooth.yaml` like the CLI and run it. ``method=`` is set after composing: Hydra
+    reads ``method=<x>`` as a choice in the (network) ``method`` config group (see the report)."""
+    from omegaconf import OmegaConf
+
+    method = [a.split("=", 1)[1] for a in args if a.startswith("method=")]
+    cfg = compose("smooth", [a for a in args if not a.startswith("method=")] + ["jax_cache_dir=null"])
+    if method:
+        OmegaConf.update(cfg, "method", method[0])
+    main(cfg)
+
+
+@pytest.fixture(scope="module")
+def mirror_out(tmp_path_factory, shared_data):
+    out = tmp_path_factory.mktemp("mirror")
+    src = shared_data / "ensembles" / "mirror-mouse-separate"
+    run([f"input_dir={src}", "views=[top,bot]", "method=eks_linear", "inflate=true", f"out_dir={out}"])
+    return src, out
+
+
+def test_mirror_mouse_outputs_read_back_in_eks_format(mirror_out, capsys):
+    src, out = mirror_out
+    assert sorted(p.name for p in out.iterdir()) == ["bot.csv", "top.csv"]
+    for view in ("top", "bot"):
+        table = read_lp_csv(out / f"{view}.csv")
+        members = [read_lp_csv(src / MEMBER.format(m=m, v=view)) for m in range(5)]
+        assert table.keypoints == members[0].keypoints == ["paw1LH", "paw2LF", "paw3RF", "paw4RH"]
+        assert table.index == members[0].index and len(table.index) == 501
+        assert table.column_order == EKS_COORDS
+        median = np.median(np.stack([t.xy for t in members]), axis=0)
+        np.testing.assert_allclose(table.extra["x_ens_median"], median[..., 0])
+        np.testing.assert_allclose(table.extra["y_ens_var"], np.maximum(np.var(np.stack([t.xy for t in members]), 0)[..., 1], 1e-2))
+        assert np.all(np.isfinite(table.xy)) and np.all(table.extra["x_posterior_var"] > 0)
+        assert np.all(table.extra["x_posterior_var"] >= table.extra["x_ens_var"] * (1 - 1e-9))
+        np.testing.assert_allclose(table.likelihood, np.mean(np.stack([t.likelihood for t in members]), 0))
+        assert np.nanmean(np.abs(table.xy - median)) < 5.0  # smoothed, not moved elsewhere
+
+
+def test_summary_names_keypoints_with_s_and_inflation(tmp_path, shared_data, capsys):
+    src = shared_data / "ensembles" / "mirror-mouse-separate"
+    run([f"input_dir={src}", "views=[top,bot]", "method=ensemble_median", f"out_dir={tmp_path}"])
+    text = capsys.readouterr().out
+    assert "method=ensemble_median" in text and "paw3RF" in text and "inflated" in text
+
+
+def test_whole_command_runs_through_the_cli(tmp_path, shared_data):
+    src = shared_data / "ensembles" / "mirror-mouse-separate"
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmark.cli", "smooth", f"input_dir={src}", "views=[top,bot]",
+         f"out_dir={tmp_path}", "inflate=false", "smooth_param=20.0", "jax_cache_dir=null"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "paw1LH" in proc.stdout
+    assert read_lp_csv(tmp_path / "bot.csv").extra["x_posterior_var"].shape == (501, 4)
+
+
+def write_member_csvs(folder: Path, preds: np.ndarray, views: list[str], keypoints: list[str], stem="model{m}"):
+    folder.mkdir(parents=True, exist_ok=True)
+    M, T = preds.shape[:2]
+    for m in range(M):
+        for v, view in enumerate(views):
+            table = LabelTable(index=[str(t) for t in range(T)], keypoints=keypoints, xy=preds[m, :, v],
+                               likelihood=np.full((T, len(keypoints)), 0.9))
+            write_lp_csv(folder / f"{stem.format(m=m)}_{view}.csv", table)
+
+
+@pytest.fixture(scope="module")
+def calibrated_folder(tmp_path_factory):
+    root = tmp_path_factory.mktemp("calibrated")
+    rig = ring_rig(3, distortion=(-0.2, 0.05, 0.0, 0.0, 0.0), seed=4)
+    points = smooth_trajectories(np.random.default_rng(4), 80, 2, 0.3)
+    uv = np.swapaxes(rig.project(points), 1, 2)
+    ens = make_ensemble(uv, np.random.default_rng(4), n_members=3, outlier_rate=0.0)
+    write_member_csvs(root / "preds", ens.preds, rig.names, ["nose", "tail"])
+    write_calibration(rig, root / "calibration.toml")
+    return root, rig, points, uv
+
+
+@pytest.mark.parametrize("method", ["anipose", "eks_nonlinear"])
+def test_calibrated_methods_write_3d(calibrated_folder, tmp_path, method):
+    root, rig, points, uv = calibrated_folder
+    run([f"input_dir={root / 'preds'}", f"views=[{','.join(reversed(rig.names))}]", f"method={method}",
+         f"calibration={root / 'calibration.toml'}", f"out_dir={tmp_path}"])
+    table3d = read_lp_csv(tmp_path / "3d.csv")
+    assert table3d.column_order == ("x", "y", "z", "x_var", "y_var", "z_var")
+    xyz = np.concatenate([table3d.xy, table3d.extra["z"][..., None]], axis=-1)
+    assert np.nanmean(np.linalg.norm(xyz - points, axis=-1)) < 0.02
+    cam2 = read_lp_csv(tmp_path / f"{rig.names[2]}.csv")  # views given in reverse order: names still match
+    assert np.nanmean(np.linalg.norm(cam2.xy - uv[:, 2], axis=-1)) < 2.0
+
+
+def test_unpairable_inputs_give_clear_errors(calibrated_folder, tmp_path):
+    root, rig, _, _ = calibrated_folder
+    preds_dir = root / "preds"
+    views = f"views=[{','.join(rig.names)}]"
+    base = [f"input_dir={preds_dir}", views, f"out_dir={tmp_path / 'out'}"]
+    with pytest.raises(SmoothInputError, match="calibration=<toml>"):
+        run([*base, "method=anipose"])
+    with pytest.raises(SmoothInputError, match="match none of the views"):
+        run([f"input_dir={preds_dir}", "views=[top,bot]", f"out_dir={tmp_path}", "method=eks_nonlinear",
+             f"calibration={root / 'calibration.toml'}"])
+    with pytest.raises(SmoothInputError, match="unknown method"):
+        run([*base, "method=kalman"])
+
+    bad = tmp_path / "bad"
+    write_member_csvs(bad, np.zeros((1, 5, 2, 1, 2)), ["top", "bot"], ["nose"])
+    (bad / "notes.csv").write_text("scorer\n")
+    with pytest.raises(SmoothInputError, match="notes.csv"):
+        discover_files(bad, ["top", "bot"])
+    (bad / "notes.csv").unlink()
+    (bad / "model0_top_bot.csv").write_text("x")
+    with pytest.raises(SmoothInputError, match="model0_top_bot.csv"):
+        discover_files(bad, ["top", "bot"])
+    (bad / "model0_top_bot.csv").unlink()
+    (bad / "model0_bot.csv").unlink()
+    with pytest.raises(SmoothInputError, match="missing views.*bot"):
+        discover_files(bad, ["top", "bot"])
+
+    short = tmp_path / "short"
+    write_member_csvs(short, np.zeros((2, 5, 2, 1, 2)), ["top", "bot"], ["nose"])
+    write_member_csvs(short, np.zeros((1, 4, 2, 1, 2)), ["top", "bot"], ["nose"], stem="model{m}")
+    with pytest.raises(SmoothInputError, match="5 frames but model0_top.csv has 4"):
+        run([f"input_dir={short}", "views=[top,bot]", f"out_dir={tmp_path}"])
+    other_kp = tmp_path / "keypoints"
+    write_member_csvs(other_kp, np.zeros((1, 5, 2, 1, 2)), ["top", "bot"], ["nose"])
+    write_member_csvs(other_kp, np.zeros((1, 5, 2, 1, 2)), ["top", "bot"], ["paw"], stem="second{m}")
+    with pytest.raises(SmoothInputError, match="keypoints"):
+        run([f"input_dir={other_kp}", "views=[top,bot]", f"out_dir={tmp_path}"])
+
+
+def test_view_tokens_are_matched_whole(tmp_path):
+    names = ["a.top-left.csv", "a.top.csv", "b_top-left.csv", "b_top.csv"]
+    for n in names:
+        (tmp_path / n).write_text("")
+    members = discover_files(tmp_path, ["top", "top-left"])
+    assert members == {
+        "a.{view}": {"top": tmp_path / "a.top.csv", "top-left": tmp_path / "a.top-left.csv"},
+        "b_{view}": {"top": tmp_path / "b_top.csv", "top-left": tmp_path / "b_top-left.csv"},
+    }
+    (tmp_path / "c.stop.csv").write_text("")  # 'top' inside 'stop' is not a token
+    with pytest.raises(SmoothInputError, match="c.stop.csv"):
+        discover_files(tmp_path, ["top", "top-left"])
+
+
+def test_perf_prints_its_table(tmp_path, capsys):
+    import benchmark.perf as perf
+
+    cfg = compose("perf", ["benchmarks=[pairwise_triangulation]", "repeats=1", f"results_dir={tmp_path}"])
+    perf.main(cfg)
+    text = capsys.readouterr().out
+    assert "pairwise triangulation" in text and "compile s" in text and "target s" in text
+    assert (tmp_path / "perf" / "perf.csv").read_text().startswith("work,size,compile_s,run_s,target_s")
+    with pytest.raises(SystemExit, match="unknown benchmarks"):
+        perf.main(compose("perf", ["benchmarks=[nope]"]))
