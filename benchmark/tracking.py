@@ -83,10 +83,14 @@ class Tracker:
         location = artifacts.as_uri() if self.tracking_uri.startswith("sqlite") else None
         return self.client.create_experiment(name, artifact_location=location)
 
-    def finished_run(self, experiment: str, key: str):
-        """The newest FINISHED run of `experiment` whose ``config_hash`` tag is `key`, or None."""
+    def finished_run(self, experiment: str | None, key: str):
+        """The newest FINISHED run of `experiment` (None: of any experiment) whose ``config_hash`` is `key`."""
+        ids = ([self.experiment_id(experiment)] if experiment is not None
+               else [e.experiment_id for e in self.client.search_experiments()])
+        if not ids:
+            return None
         runs = self.client.search_runs(
-            [self.experiment_id(experiment)],
+            ids,
             filter_string=f"tags.config_hash = '{key}' and attributes.status = 'FINISHED'",
             order_by=["attributes.start_time DESC"],
             max_results=1,

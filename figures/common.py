@@ -58,13 +58,15 @@ def esd_curve_panel(ax, curves: pd.DataFrame, order: list[str], title: str, kept
 def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
     """Markdown table: method x dataset -> mean pixel error ± s.d. over seeds, all keypoints and hardest e.s.d. bin."""
     metrics = read_table(tables_dir, "metrics.csv")
-    if metrics is None or "pixel_error" not in set(metrics["metric"]):
+    metric = next((m for m in ("pixel_error", "video_pixel_error") if metrics is not None
+                   and m in set(metrics["metric"])), None)
+    if metric is None:
         return None
-    overall = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == "all")
-                      & (metrics["keypoint"] == "all")]
+    overall = metrics[(metrics["metric"] == metric) & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
     curves = read_table(tables_dir, "curves.csv")
-    lines = [f"# {name}", "", "Mean test pixel error (px), mean ± s.d. over seeds; hardest bin: entries above the "
-             "highest e.s.d. threshold of the comparison.", "",
+    what = "test" if metric == "pixel_error" else "video (against the renderer's ground truth)"
+    lines = [f"# {name}", "", f"Mean {what} pixel error (px), mean ± s.d. over seeds; hardest bin: entries above "
+             "the highest e.s.d. threshold of the comparison.", "",
              "| method | dataset | n_train | seeds | all keypoints | hardest e.s.d. bin |", "|---|---|---|---|---|---|"]
     for (method, dataset, n_train), part in overall.groupby(["method", "dataset", "n_train"], sort=False):
         values = part["value"].to_numpy()

@@ -23,10 +23,10 @@ class Ensemble:
         self.method, self.keys, self.dataset, self.sessions = method, keys, dataset, sessions
 
 
-def _member_predictions(tracker: Tracker, experiment: str, key: str, part: str, views: list[str]):
+def _member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
     from benchmark.loaders.lp_csv import read_lp_csv
 
-    run = tracker.finished_run(experiment, key)
+    run = tracker.finished_run(None, key)
     with tempfile.TemporaryDirectory() as tmp:
         tables = [read_lp_csv(tracker.client.download_artifacts(run.info.run_id, f"predictions/{part}_{v}.csv", tmp))
                   for v in views]
@@ -50,12 +50,13 @@ def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker) -> Ensemble:
     keys = []
     for i, run in enumerate(plan_runs([method], seeds, [n_train], overrides), 1):
         print(f"[bench run] ensemble member {i}/{len(seeds)}: {method} seed {run.seed}", flush=True)
-        key, _ = execute_run(run, compose("train", list(run.overrides)), tracker, cfg.ablation.name)
+        key, _ = execute_run(run, compose("train", list(run.overrides)), tracker, cfg.ablation.name,
+                             reuse_any_experiment=True)
         keys.append(key)
     ds = _load_or_make(cfg.dataset)
     sessions: dict[str, Any] = {}
     for session in sorted(ds.videos):
-        members = [_member_predictions(tracker, cfg.ablation.name, k, f"video_{session}", ds.view_names) for k in keys]
+        members = [_member_predictions(tracker, k, f"video_{session}", ds.view_names) for k in keys]
         sessions[session] = (np.stack([m[0] for m in members]), np.stack([m[1] for m in members]))
     return Ensemble(method, keys, ds, sessions)
 

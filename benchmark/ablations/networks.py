@@ -100,8 +100,10 @@ def long_rows(entries: pd.DataFrame, metric: str, value_column: str = "error") -
     return table[LONG_COLUMNS]
 
 
-def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str) -> tuple[str, bool]:
-    """Train, predict and score one run unless a finished run with the same config hash exists.
+def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str,
+                reuse_any_experiment: bool = False) -> tuple[str, bool]:
+    """Train, predict and score one run unless a finished run with the same config hash exists
+    (in `experiment`, or in any experiment with `reuse_any_experiment`: ensembles are shared).
 
     Returns:
         (config hash, whether it was reused).
@@ -110,7 +112,7 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str) -> 
     from benchmark.train import _labels_in_original, _load_or_make, _split, load_ensemble, train_one
 
     key, resolved = run_key(train_cfg)
-    if tracker.finished_run(experiment, key) is not None:
+    if tracker.finished_run(None if reuse_any_experiment else experiment, key) is not None:
         return key, True
     params = {"method": spec.name, "dataset": resolved["dataset"]["name"], "seed": spec.seed,
               "n_train": spec.n_train, "backbone": resolved["backbone"]["name"],

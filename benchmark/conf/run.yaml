@@ -2,11 +2,13 @@
 # evaluate, log to MLflow, write tidy tables and render the ablation's figure.
 #   bench run ablation=mvt [profile=smoke|cpu|paper] [dataset=synth-mouse] [seeds=[0,1]] [backbone=...]
 defaults:
+  - _self_          # first: the profile may set data_root etc.; the command line still wins
   - dataset: synth-fly
   - backbone: vit_small_patch16_224_dino
   - profile: cpu
   - ablation: mvt
-  - _self_
+  - override hydra/job_logging: none     # no log files or duplicated Lightning lines
+  - override hydra/hydra_logging: none
 
 data_root: datasets
 results_dir: results

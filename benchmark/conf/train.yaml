@@ -2,11 +2,11 @@
 # keep the best validation checkpoint, predict labeled frames (train/val/test) and videos as
 # Lightning Pose CSVs per view. `bench train method=mvt_pp profile=cpu seeds=[0,1,2]`.
 defaults:
+  - _self_          # first: the profile may set data_root etc.; the command line still wins
   - dataset: synth-fly
   - method: mvt
   - backbone: vit_small_patch16_224_dino
   - profile: cpu
-  - _self_
 
 data_root: datasets          # where datasets live (synthetic ones are generated here when missing)
 results_dir: results         # runs go to <results_dir>/networks/<dataset>/<method>/<backbone>/n<n_train>/seed<seed>

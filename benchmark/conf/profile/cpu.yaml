@@ -26,3 +26,5 @@ predict:
   batch_size: 32
   videos: true
   max_video_frames: null
+# `bench run`: seeds per (method, dataset) and labeled training frames (ablations may list their own).
+run: {seeds: [0, 1], n_train: 200}

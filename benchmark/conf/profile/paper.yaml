@@ -25,3 +25,5 @@ predict:
   batch_size: 32
   videos: true
   max_video_frames: null
+# `bench run`: three seeds per (method, dataset) as in the paper; every training frame.
+run: {seeds: [0, 1, 2], n_train: all}

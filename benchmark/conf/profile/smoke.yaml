@@ -26,3 +26,10 @@ predict:
   batch_size: 8
   videos: true
   max_video_frames: 6
+# `bench run`: one seed, a handful of frames; synthetic datasets shrunk and generated apart from the
+# full-size ones (under the results folder), so a smoke run never replaces a real-size dataset.
+run: {seeds: [0], n_train: 8}
+data_root: ${results_dir}/smoke-data
+dataset:
+  synthetic: {n_labeled_sessions: 2, n_test_sessions: 1, n_labeled: 24, n_test: 6, session_frames: 200,
+              n_videos: 1, video_frames: 40, supersample: 1}
