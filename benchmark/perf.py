@@ -170,12 +170,24 @@ def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: 
     return truth, preds
 
 
+def networks(cfg: DictConfig) -> list[dict]:
+    """Training seconds per step and inference fps of SVT, MVT and MVT++ next to the bare timm backbone."""
+    from benchmark.perf_networks import benchmark_networks
+
+    rows = benchmark_networks(sizes=list(cfg.network_sizes), threads=cfg.get("network_threads"))
+    return [_row(f"train step: {r['work']}", r["size"], None, r["seconds_per_step"], None,
+                 note=f"{r['ratio']:.2f}x bare backbone step (target for MVT++: <= 1.15x)"
+                 + (f"; inference {r['fps']:.1f} fps" if r.get("fps") else ""))
+            for r in rows]
+
+
 BENCHMARKS: dict[str, Callable[[DictConfig], list[dict]]] = {
     "linear_mirror_mouse": linear_mirror_mouse,
     "smooth_command": smooth_command,
     "nonlinear_synthetic": nonlinear_synthetic,
     "linear_long": linear_long,
     "pairwise_triangulation": pairwise_triangulation,
+    "networks": networks,
 }
 
 

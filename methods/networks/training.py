@@ -60,6 +60,8 @@ class TrainOptions:
     num_workers: int = 0
     progress: bool = True
     lr: float = 1e-3
+    devices: int | str = 1  # Lightning devices; with strategy="ddp" one training spans several GPUs
+    strategy: str = "auto"
 
     @classmethod
     def from_config(cls, cfg: Any) -> TrainOptions:
@@ -163,7 +165,7 @@ def train_network(
     logger = CSVLogger(str(out_dir), name="", version="")
     val_every = max(1, min(options.val_every, options.iterations))
     trainer = L.Trainer(
-        max_steps=options.iterations, accelerator=accelerator, devices=1,
+        max_steps=options.iterations, accelerator=accelerator, devices=options.devices, strategy=options.strategy,
         precision=resolve_precision(options.precision, accelerator), deterministic=True if cpu else False,
         callbacks=[checkpoint], logger=logger, enable_progress_bar=options.progress, enable_model_summary=False,
         num_sanity_val_steps=0, check_val_every_n_epoch=None if has_val else 1,

@@ -1,0 +1,101 @@
+"""`bench run ablation=<name> profile=smoke` for every registered ablation: runs, logs to a temporary
+MLflow store, writes tables and renders its figure; a rerun reuses every finished run; an interrupted
+run is never counted as finished; `bench figures` re-renders from the tables alone."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from benchmark.cli import compose, registered
+
+ABLATIONS = registered("ablation")
+
+
+@pytest.fixture(scope="module")
+def results_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("bench-results")
+
+
+def _run(name: str, results_dir: Path, *extra: str) -> dict:
+    from benchmark.run import main
+
+    overrides = [f"ablation={name}", "profile=smoke", f"results_dir={results_dir}", *extra]
+    return main(compose("run", overrides), overrides)
+
+
+def _finished(results_dir: Path, experiment: str) -> int:
+    from benchmark.tracking import Tracker
+
+    return len(Tracker(results_dir).finished_runs(experiment))
+
+
+def test_every_paper_figure_has_an_ablation():
+    expected = {"mvt", "masking", "backbones", "loss3d_weight", "aug3d", "data_scaling", "eks", "latent_dim",
+                "smoothing"}
+    assert expected <= set(ABLATIONS)
+
+
+@pytest.mark.parametrize("name", ABLATIONS)
+def test_ablation_runs_renders_and_reuses(name, results_dir):
+    first = _run(name, results_dir)
+    assert first["trained"] > 0
+    for figure in (results_dir / "figures" / f"{name}.png", results_dir / "figures" / f"{name}.pdf"):
+        assert figure.exists() and figure.stat().st_size > 1000
+    tables = sorted((results_dir / "tables" / name).glob("*.csv"))
+    assert tables and all(len(pd.read_csv(t)) > 0 for t in tables)
+    count = _finished(results_dir, name)
+    metrics = pd.read_csv(results_dir / "tables" / name / "metrics.csv")
+    second = _run(name, results_dir)
+    assert second["trained"] == 0 and second["reused"] == first["trained"] + first["reused"]
+    assert _finished(results_dir, name) == count
+    again = pd.read_csv(results_dir / "tables" / name / "metrics.csv")
+    assert len(again) == len(metrics) and not again.duplicated().any()
+
+
+def test_uncalibrated_dataset_leaves_out_3d_methods(results_dir, capsys):
+    result = _run("mvt", results_dir, "dataset=synth-mouse")
+    assert set(result["skipped"]) == {"mvt_3d", "mvt_pp"}
+    assert "needs calibration" in capsys.readouterr().out
+    methods = set(pd.read_csv(results_dir / "tables" / "mvt" / "metrics.csv")["method"])
+    assert {"svt", "mvt", "mvt_patchmask"} <= methods
+
+
+def test_interrupted_run_is_redone_not_counted(tmp_path, monkeypatch):
+    import benchmark.train as train
+
+    real = train.train_one
+    calls = {"n": 0}
+
+    def flaky(cfg, seed):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt  # Ctrl-C in the middle of the second training
+        return real(cfg, seed)
+
+    monkeypatch.setattr(train, "train_one", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        _run("aug3d", tmp_path)
+    assert _finished(tmp_path, "aug3d") == 1
+    monkeypatch.setattr(train, "train_one", real)
+    result = _run("aug3d", tmp_path)
+    assert (result["trained"], result["reused"]) == (1, 1)
+    assert _finished(tmp_path, "aug3d") == 2
+    table = pd.read_csv(tmp_path / "tables" / "aug3d" / "metrics.csv")
+    assert not table.duplicated(["method", "seed", "view", "keypoint", "metric"]).any()
+
+
+def test_bench_figures_rerenders_from_tables_only(results_dir):
+    if not (results_dir / "tables").is_dir():
+        pytest.skip("needs the ablation runs above")
+    for png in (results_dir / "figures").glob("*.png"):
+        png.unlink()
+    out = subprocess.run([sys.executable, "-m", "benchmark.cli", "figures", f"results_dir={results_dir}"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    rendered = {p.stem for p in (results_dir / "figures").glob("*.png")}
+    assert rendered == {p.name for p in (results_dir / "tables").iterdir() if p.is_dir()}
