@@ -47,7 +47,7 @@ def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, 
           f"MLflow: {tracker.tracking_uri}", flush=True)
     result = runner.run(cfg, overrides, tracker)
     tables_dir = Path(cfg.results_dir) / "tables" / ablation.name
-    runner.write_tables(cfg, tracker, tables_dir)
+    runner.write_tables(cfg, tracker, tables_dir, result["runs"])
     from figures import render_ablation
 
     figures = render_ablation(ablation.name, Path(cfg.results_dir))

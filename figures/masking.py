@@ -18,12 +18,15 @@ def render(tables_dir: Path, out_dir: Path):
     errors = overall_errors(metrics)
     order = method_order(errors)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    if training is not None and "train_loss" in training.columns:
-        step = "step" if "step" in training.columns else training.columns[0]
-        for method in order:
-            part = training[training["method"] == method].dropna(subset=["train_loss"])
-            curve = part.groupby(step)["train_loss"].mean()
-            axes[0].plot(curve.index, curve.to_numpy(), label=method)
+    loss = next((c for c in ("train/heatmap_loss", "train/loss") if training is not None and c in training.columns),
+                None)
+    if loss is not None:
+        step = "step"
+        several = training["dataset"].nunique() > 1
+        for (dataset, method), part in training.dropna(subset=[loss]).groupby(["dataset", "method"],
+                                                                                      sort=False):
+            curve = part.groupby(step)[loss].mean()  # mean over seeds
+            axes[0].plot(curve.index, curve.to_numpy(), label=f"{method} ({dataset})" if several else method)
         axes[0].set_yscale("log")
         axes[0].set_xlabel("iteration")
         axes[0].set_ylabel("heatmap MSE loss (train)")

@@ -4,25 +4,21 @@ datasets an ablation covers."""
 from __future__ import annotations
 
 import tempfile
-from typing import Any
-
 import pandas as pd
 
 from benchmark.tracking import Tracker
 
-__all__ = ["latest_runs", "load_csv_artifact", "ablation_datasets", "log_csv"]
+__all__ = ["runs_for", "load_csv_artifact", "ablation_datasets", "log_csv"]
 
 
-def latest_runs(tracker: Tracker, experiment: str, profile: str | None) -> list:
-    """Finished runs of `experiment`, the newest per config hash, of the given profile, oldest first."""
-    newest: dict[str, Any] = {}
-    for run in tracker.finished_runs(experiment):
-        if profile is not None and run.data.params.get("profile") not in (None, str(profile)):
-            continue
-        key = run.data.tags.get("config_hash")
-        if key not in newest or run.info.start_time > newest[key].info.start_time:
-            newest[key] = run
-    return sorted(newest.values(), key=lambda r: r.info.start_time)
+def runs_for(tracker: Tracker, keys: list[str]) -> list:
+    """The finished runs of these config hashes (from any experiment), in the order given.
+
+    An ablation's tables hold exactly the runs of its latest `bench run`: older runs with other
+    settings stay in MLflow but never mix into the tables as extra "seeds".
+    """
+    runs = [tracker.finished_run(None, key) for key in dict.fromkeys(keys)]
+    return [run for run in runs if run is not None]
 
 
 def load_csv_artifact(tracker: Tracker, run, name: str, required: bool = True) -> pd.DataFrame | None:

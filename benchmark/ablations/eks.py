@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import latest_runs, load_csv_artifact, log_csv
+from benchmark.ablations.common import load_csv_artifact, log_csv, runs_for
 from benchmark.ablations.ensemble import ensure_ensemble, video_truth
 from benchmark.ablations.networks import long_rows
 from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, pixel_error
@@ -24,15 +24,20 @@ __all__ = ["run", "write_tables", "postprocess"]
 CALIBRATED = ("eks_nonlinear", "anipose")
 
 
-def postprocess(entry: dict, dataset_cfg, preds: np.ndarray, likelihood: np.ndarray, rig):
-    """Run one post-processor of the ablation (`entry`: method, inflate, ...) through `bench smooth`'s dispatch."""
+def smooth_settings(entry: dict, dataset_cfg):
+    """`bench smooth`'s settings (conf/smooth.yaml) for one post-processor entry (method, inflate, ...)."""
     from benchmark.cli import compose
+
+    return compose("smooth", ["input_dir=-", "views=[]", "out_dir=-", f"method={entry['method']}",
+                              f"inflate={str(bool(entry.get('inflate', False))).lower()}",
+                              f"n_latent={int(dataset_cfg.get('latent_dim', 3))}"], plain=("method",))
+
+
+def postprocess(entry: dict, dataset_cfg, preds: np.ndarray, likelihood: np.ndarray, rig):
+    """Run one post-processor of the ablation through `bench smooth`'s dispatch."""
     from benchmark.smooth import run_method
 
-    settings = compose("smooth", ["input_dir=-", "views=[]", "out_dir=-", f"method={entry['method']}",
-                                  f"inflate={str(bool(entry.get('inflate', False))).lower()}",
-                                  f"n_latent={int(dataset_cfg.get('latent_dim', 3))}"], plain=("method",))
-    return run_method(settings, preds, likelihood, rig)
+    return run_method(smooth_settings(entry, dataset_cfg), preds, likelihood, rig)
 
 
 def _entries(label, dataset, session, mean, truth, esd) -> pd.DataFrame:
@@ -50,16 +55,19 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     if not any(video_truth(ds, s, 1) is not None for s in ensemble.sessions):
         print(f"[bench run] notice: {ds.name} has no video ground truth (real data): the eks ablation scores "
               "post-processors against the renderer's truth, so it needs a synthetic dataset", flush=True)
-        return {"trained": 0, "reused": 0}
+        return {"runs": [], "trained": 0, "reused": 0}
     rig = ds.rig.subset(ds.view_names) if ds.calibrated else None
     entries = [{"label": f"member {i}", "member": i} for i in range(len(ensemble.keys))]
     entries += OmegaConf.to_container(cfg.ablation.postprocessors, resolve=True)
     trained = reused = 0
+    keys = []
     for i, entry in enumerate(entries, 1):
         if entry.get("method") in CALIBRATED and rig is None:
             print(f"[bench run] notice: {entry['label']} needs calibration; {ds.name} is uncalibrated, left out")
             continue
-        key = config_hash({"members": ensemble.keys, "entry": entry, "latent_dim": ds.meta.get("latent_dim")})
+        settings = None if "member" in entry else OmegaConf.to_container(smooth_settings(entry, ds.meta))
+        key = config_hash({"members": ensemble.keys, "entry": entry, "settings": settings})
+        keys.append(key)
         if tracker.finished_run(cfg.ablation.name, key) is not None:
             reused += 1
             continue
@@ -69,7 +77,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
         with tracker.run(cfg.ablation.name, f"{entry['label']}-{ds.name}", key, params) as log:
             _score(entry, ensemble, rig, cfg, log)
         trained += 1
-    return {"trained": trained, "reused": reused}
+    return {"runs": keys, "trained": trained, "reused": reused}
 
 
 def _score(entry, ensemble, rig, cfg, log) -> None:
@@ -77,6 +85,8 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
     frames, curves, calib, seconds = [], [], [], 0.0
     for session, (preds, likelihood) in ensemble.sessions.items():
         truth = video_truth(ds, session, preds.shape[1])
+        if truth is None:
+            continue
         preds, likelihood = preds[:, : len(truth)], likelihood[:, : len(truth)]
         esd = ensemble_std(preds)
         started = time.perf_counter()
@@ -88,7 +98,7 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
         seconds += time.perf_counter() - started
         frames.append(_entries(entry["label"], ds.name, session, mean, truth, esd))
         if var is not None:
-            calib.append(calibration_metrics(mean, var, truth) | {"session": session})
+            calib.append(calibration_metrics(mean, var, truth))
     table = pd.concat(frames, ignore_index=True)
     finite = table["esd"].dropna()
     thresholds = np.unique(np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 0.9, 0.95]), 2))
@@ -98,7 +108,10 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
                          keypoint=np.asarray(ds.keypoint_names)[table["keypoint"]])
     long = long_rows(named, "video_pixel_error")
     if calib:
-        pooled = pd.DataFrame(calib).drop(columns="session").mean()
+        calib = pd.DataFrame(calib)
+        weights = calib["n_entries"] / calib["n_entries"].sum()
+        pooled = calib.drop(columns="n_entries").mul(weights, axis=0).sum() if weights.notna().all() \
+            else calib.mean()
         long = pd.concat([long, pd.DataFrame([{"method": entry["label"], "dataset": ds.name, "seed": 0,
                                                "n_train": 0, "view": "all", "keypoint": "all",
                                                "metric": name, "value": value} for name, value in pooled.items()])],
@@ -109,9 +122,8 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
     log_csv(log, pd.DataFrame(curves), "curves.csv")
 
 
-def write_tables(cfg, tracker: Tracker, tables_dir) -> None:
-    runs = [r for r in latest_runs(tracker, cfg.ablation.name, cfg.get("profile_name"))
-            if r.data.params.get("n_train") == "ensemble"]
+def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
+    runs = [r for r in runs_for(tracker, keys) if r.data.params.get("n_train") == "ensemble"]
     if not runs:
         return
     write_table_atomic(pd.concat([tracker.load_table(r) for r in runs], ignore_index=True), tables_dir / "metrics.csv")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import ablation_datasets, latest_runs, load_csv_artifact, log_csv
+from benchmark.ablations.common import ablation_datasets, load_csv_artifact, log_csv, runs_for
 from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
 
 __all__ = ["variance_explained", "run", "write_tables"]
@@ -52,10 +52,12 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
 
     datasets = ablation_datasets(cfg, overrides)
     trained = reused = 0
+    keys = []
     for i, dataset_cfg in enumerate(datasets, 1):
         name = str(dataset_cfg.name)
         key = config_hash({"ablation": "latent_dim", "dataset": OmegaConf.to_container(dataset_cfg, resolve=True)
                            | {"root": None}, "profile": cfg.get("profile_name")})
+        keys.append(key)
         if tracker.finished_run(cfg.ablation.name, key) is not None:
             reused += 1
             continue
@@ -76,16 +78,14 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             log.table(long)
             log_csv(log, table, "variance.csv")
         trained += 1
-    return {"trained": trained, "reused": reused}
+    return {"runs": keys, "trained": trained, "reused": reused}
 
 
-def write_tables(cfg, tracker: Tracker, tables_dir) -> None:
-    runs = latest_runs(tracker, cfg.ablation.name, cfg.get("profile_name"))
+def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
+    runs = runs_for(tracker, keys)
     if not runs:
         return
     tables = [load_csv_artifact(tracker, r, "variance.csv") for r in runs]
     longs = [tracker.load_table(r) for r in runs]
-    write_table_atomic(pd.concat(tables, ignore_index=True).drop_duplicates(["dataset", "keypoint", "n_components"],
-                                                                            keep="last"),
-                       tables_dir / "variance.csv")
+    write_table_atomic(pd.concat(tables, ignore_index=True), tables_dir / "variance.csv")
     write_table_atomic(pd.concat(longs, ignore_index=True), tables_dir / "metrics.csv")

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import latest_runs, load_csv_artifact, log_csv
+from benchmark.ablations.common import load_csv_artifact, log_csv, runs_for
 from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
 
 __all__ = ["RunSpec", "plan_runs", "execute_run", "ENTRY_COLUMNS"]
@@ -191,12 +191,15 @@ def _method_entries(cfg, overrides: list[str]) -> tuple[list[Any], list[str]]:
     entries = OmegaConf.to_container(cfg.ablation.methods, resolve=True)
     if not cfg.ablation.get("user_backbone_is_entry"):
         return entries, overrides
-    user = [o for o in overrides if o.split("=", 1)[0].lstrip("+") in ("backbone", "backbone.name")]
+    def key(o: str) -> str:
+        return o.split("=", 1)[0].lstrip("+")
+
+    user = [o for o in overrides if key(o) == "backbone" or key(o).startswith("backbone.")]
     rest = [o for o in overrides if o not in user]
-    for item in user:
-        value = item.split("=", 1)[1]
-        entries.append({"name": cfg.ablation.get("user_backbone_method", "svt"), "label": value,
-                        "overrides": [item]})
+    named = [o.split("=", 1)[1] for o in user if key(o) in ("backbone", "backbone.name")]
+    if user:  # `backbone=<name>` (+ `backbone.weights=<file>` ...) is one more entry, not a change to all
+        entries.append({"name": cfg.ablation.get("user_backbone_method", "svt"),
+                        "label": named[-1] if named else "user backbone", "overrides": user})
     return entries, rest
 
 
@@ -222,15 +225,15 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
             continue
         print(f"[bench run] {i}/{len(plan)} {spec.name} seed {spec.seed} n_train {spec.n_train} "
               f"(elapsed {(time.perf_counter() - started) / 60:.1f} min)", flush=True)
-        key, was_reused = execute_run(spec, train_cfg, tracker, cfg.ablation.name)
+        key, was_reused = execute_run(spec, train_cfg, tracker, cfg.ablation.name, reuse_any_experiment=True)
         keys.append(key)
         reused += was_reused
         trained += not was_reused
     return {"runs": keys, "trained": trained, "reused": reused, "skipped": sorted(skipped)}
 
 
-def write_tables(cfg, tracker: Tracker, tables_dir: Path) -> None:
-    """Rebuild the ablation's tables from its finished runs (newest run per config hash, current profile).
+def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> None:
+    """Rebuild the ablation's tables from the finished runs of this invocation (`keys`).
 
     Writes ``metrics.csv`` (long format), ``entries.csv`` (per test entry, with the e.s.d. pooled over
     every model and seed of the same dataset and n_train) and ``curves.csv`` (error versus e.s.d.).
@@ -238,7 +241,7 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path) -> None:
     from benchmark.evaluation.metrics import error_vs_esd
     from benchmark.tracking import write_table_atomic
 
-    runs = latest_runs(tracker, cfg.ablation.name, cfg.get("profile_name"))
+    runs = runs_for(tracker, keys)
     if not runs:
         return
     long_tables, entry_tables = [], []
@@ -257,9 +260,12 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path) -> None:
         finite = group["esd"].dropna()
         thresholds = np.unique(np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 0.9, 0.95]), 2)) \
             if len(finite) else []
-        for (method, seed), runs_entries in group.groupby(["method", "seed"]):
-            for row in error_vs_esd({method: runs_entries["error"].to_numpy()}, runs_entries["esd"].to_numpy(),
-                                    thresholds):
+        for seed, by_seed in group.groupby("seed"):  # every method scored on the same entries
+            wide = by_seed.pivot_table(index=["frame", "view", "keypoint"], columns="method", values="error",
+                                       aggfunc="first", dropna=False)
+            esd = by_seed.groupby(["frame", "view", "keypoint"])["esd"].first().reindex(wide.index)
+            errors = {method: wide[method].to_numpy() for method in dict.fromkeys(by_seed["method"])}
+            for row in error_vs_esd(errors, esd.to_numpy(), thresholds):
                 curves.append({"dataset": dataset, "n_train": n_train, "seed": seed, **row})
     write_table_atomic(pd.DataFrame(curves), tables_dir / "curves.csv")
     training = [load_csv_artifact(tracker, run, "metrics.csv", required=False) for run in runs]

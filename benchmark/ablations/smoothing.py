@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import latest_runs, load_csv_artifact, log_csv
+from benchmark.ablations.common import load_csv_artifact, log_csv, runs_for
 from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
 
 __all__ = ["nll_curve", "run", "write_tables"]
@@ -47,7 +47,7 @@ def _sources(cfg, overrides, tracker):
             session = sorted(ens.sessions)[0]
             preds, lik = ens.sessions[session]
             yield (f"{ens.dataset.name} {ens.method} ({session})", preds, lik, list(ens.dataset.keypoint_names),
-                   int(ens.dataset.meta.get("latent_dim", 3)), ens.keys)
+                   int(ens.dataset.meta.get("latent_dim", 3)), ens.keys, float(ens.dataset.meta.get("fps") or "nan"))
         else:
             folder = Path(source["dir"])
             if not folder.is_dir():
@@ -55,13 +55,16 @@ def _sources(cfg, overrides, tracker):
                 continue
             loaded = load_ensemble(discover_files(folder, list(source["views"])), list(source["views"]))
             preds, lik, keypoints = loaded[0], loaded[1], loaded[3]
-            yield source["name"], preds, lik, list(keypoints), int(source.get("latent_dim", 3)), str(folder)
+            yield (source["name"], preds, lik, list(keypoints), int(source.get("latent_dim", 3)), str(folder),
+                   float(source.get("fps") or "nan"))
 
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     trained = reused = 0
-    for name, preds, lik, keypoints, n_latent, material in _sources(cfg, overrides, tracker):
+    keys = []
+    for name, preds, lik, keypoints, n_latent, material, fps in _sources(cfg, overrides, tracker):
         key = config_hash({"source": name, "material": material, "n_latent": n_latent, "ablation": "smoothing"})
+        keys.append(key)
         if tracker.finished_run(cfg.ablation.name, key) is not None:
             reused += 1
             continue
@@ -72,8 +75,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             s, nll, rows = nll_curve(preds, lik, n_latent)
             grid = pd.DataFrame(rows).assign(source=name)
             grid["keypoint"] = np.asarray(keypoints)[grid["keypoint"]]
-            chosen = pd.DataFrame({"source": name, "keypoint": keypoints, "s": s, "nll": nll,
-                                   "fps": float(cfg.dataset.get("fps") or np.nan) if "trained" in name else np.nan})
+            chosen = pd.DataFrame({"source": name, "keypoint": keypoints, "s": s, "nll": nll, "fps": fps})
             long = pd.concat([
                 pd.DataFrame({"method": "eks_linear", "dataset": name, "seed": 0, "n_train": 0, "view": "all",
                               "keypoint": keypoints, "metric": metric, "value": values})
@@ -82,12 +84,11 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             log_csv(log, grid, "nll_grid.csv")
             log_csv(log, chosen, "chosen_s.csv")
         trained += 1
-    return {"trained": trained, "reused": reused}
+    return {"runs": keys, "trained": trained, "reused": reused}
 
 
-def write_tables(cfg, tracker: Tracker, tables_dir) -> None:
-    runs = [r for r in latest_runs(tracker, cfg.ablation.name, cfg.get("profile_name"))
-            if r.data.params.get("method") == "eks_linear"]
+def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
+    runs = runs_for(tracker, keys)
     if not runs:
         return
     for name in ("nll_grid.csv", "chosen_s.csv"):

@@ -12,8 +12,11 @@ import pandas as pd
 import pytest
 
 from benchmark.cli import compose, registered
+from benchmark.tracking import LONG_COLUMNS
 
 ABLATIONS = registered("ablation")
+# The smoke datasets hold 24 labeled frames: data_scaling's 100/200/400 would all clip to the same count.
+EXTRA = {"data_scaling": ("n_train=[4,8]",)}
 
 
 @pytest.fixture(scope="module")
@@ -42,19 +45,20 @@ def test_every_paper_figure_has_an_ablation():
 
 @pytest.mark.parametrize("name", ABLATIONS)
 def test_ablation_runs_renders_and_reuses(name, results_dir):
-    first = _run(name, results_dir)
-    assert first["trained"] > 0
+    first = _run(name, results_dir, *EXTRA.get(name, ()))
+    assert first["trained"] + first["reused"] > 0  # runs shared with an earlier ablation are reused
     for figure in (results_dir / "figures" / f"{name}.png", results_dir / "figures" / f"{name}.pdf"):
         assert figure.exists() and figure.stat().st_size > 1000
     tables = sorted((results_dir / "tables" / name).glob("*.csv"))
     assert tables and all(len(pd.read_csv(t)) > 0 for t in tables)
     count = _finished(results_dir, name)
     metrics = pd.read_csv(results_dir / "tables" / name / "metrics.csv")
-    second = _run(name, results_dir)
+    second = _run(name, results_dir, *EXTRA.get(name, ()))
     assert second["trained"] == 0 and second["reused"] == first["trained"] + first["reused"]
     assert _finished(results_dir, name) == count
     again = pd.read_csv(results_dir / "tables" / name / "metrics.csv")
-    assert len(again) == len(metrics) and not again.duplicated().any()
+    assert len(again) == len(metrics)
+    assert not again.duplicated(LONG_COLUMNS[:-1]).any()  # one value per (method, ..., keypoint, metric)
 
 
 def test_uncalibrated_dataset_leaves_out_3d_methods(results_dir, capsys):
@@ -89,9 +93,17 @@ def test_interrupted_run_is_redone_not_counted(tmp_path, monkeypatch):
     assert not table.duplicated(["method", "seed", "view", "keypoint", "metric"]).any()
 
 
+def test_changed_settings_replace_rows_instead_of_adding_seeds(results_dir):
+    _run("aug3d", results_dir)
+    _run("aug3d", results_dir, "train.lr=0.002")  # a different config: new runs, the table shows only those
+    table = pd.read_csv(results_dir / "tables" / "aug3d" / "metrics.csv")
+    overall = table[(table["view"] == "all") & (table["keypoint"] == "all") & (table["metric"] == "pixel_error")]
+    assert len(overall) == 2 and overall["config_hash"].nunique() == 2
+
+
 def test_bench_figures_rerenders_from_tables_only(results_dir):
-    if not (results_dir / "tables").is_dir():
-        pytest.skip("needs the ablation runs above")
+    if not (results_dir / "tables").is_dir():  # run alone: make one ablation's tables first
+        _run("latent_dim", results_dir, "dataset=synth-mouse")
     for png in (results_dir / "figures").glob("*.png"):
         png.unlink()
     out = subprocess.run([sys.executable, "-m", "benchmark.cli", "figures", f"results_dir={results_dir}"],

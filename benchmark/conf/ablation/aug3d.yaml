@@ -1,8 +1,10 @@
 # 3D augmentation (scale/translate the triangulated pose, reproject, warp each view) versus
-# independent per-view geometric augmentation, both with the 3D loss. Calibrated datasets only.
+# independent per-view geometric augmentation, neither with the 3D loss, so the comparison isolates
+# the augmentation (paper Appendix "3D augmentations"). Calibrated datasets only.
 name: aug3d
 kind: networks
 methods:
-  - {name: mvt_3d, label: 3D augmentation}
-  - {name: mvt_3d, label: per-view augmentation, overrides: [method.augment_3d=null, method.geometric_augment=true]}
+  - {name: mvt_3d, label: 3D augmentation, overrides: [method.loss_3d_log_weight=null]}
+  - {name: mvt_3d, label: per-view augmentation,
+     overrides: [method.loss_3d_log_weight=null, method.augment_3d=null, +method.geometric_augment=true]}
 n_train: null

@@ -6,4 +6,4 @@ kind: smoothing
 ensemble: {method: mvt_pp, uncalibrated_method: mvt, members: 3}
 sources:
   - {kind: trained}
-  - {kind: files, name: mirror-mouse ensemble, dir: "${shared_data}/ensembles/mirror-mouse-separate", views: [top, bot]}
+  - {kind: files, name: mirror-mouse ensemble, dir: "${shared_data}/ensembles/mirror-mouse-separate", views: [top, bot], fps: 250}

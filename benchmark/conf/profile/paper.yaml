@@ -25,5 +25,5 @@ predict:
   batch_size: 32
   videos: true
   max_video_frames: null
-# `bench run`: three seeds per (method, dataset) as in the paper; every training frame.
-run: {seeds: [0, 1, 2], n_train: all}
+# `bench run`: three seeds per (method, dataset) and 200 labeled training frames, as in the paper.
+run: {seeds: [0, 1, 2], n_train: 200}
