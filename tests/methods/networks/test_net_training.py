@@ -51,6 +51,26 @@ def test_backbone_frozen_for_the_scaled_warmup(data, tmp_path):
     assert result.module.schedule.milestones == [10, 15, 20]
 
 
+def test_frozen_backbone_gets_no_gradient_and_unfreezes(data, tmp_path):
+    module = run(data, tmp_path, make_method("mvt"), iterations=1).module.train()
+    images = torch.rand(2, module.network_spec.n_views, 3, 32, 48)
+
+    def grads_after_backward():
+        module.zero_grad(set_to_none=True)
+        module(images).square().mean().backward()
+        backbone = [p.grad for p in module.net.backbone.parameters()]
+        head = [p.grad for p in module.net.head.parameters()]
+        return backbone, head
+
+    module._set_backbone_frozen(True)
+    backbone, head = grads_after_backward()
+    assert all(g is None for g in backbone)  # Adam skips parameters without gradient: the weights stay put
+    assert any(g is not None and g.abs().sum() > 0 for g in head)
+    module._set_backbone_frozen(False)
+    backbone, _ = grads_after_backward()
+    assert any(g is not None and g.abs().sum() > 0 for g in backbone)
+
+
 def test_3d_method_without_rig_is_refused(data, tmp_path):
     samples, _ = data
     method = make_method("mvt_3d", augment_3d={"scale": [0.8, 1.2], "translate": 0.25}, loss_3d_log_weight=0.3)
