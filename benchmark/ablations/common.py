@@ -8,7 +8,7 @@ import pandas as pd
 
 from benchmark.tracking import Tracker
 
-__all__ = ["runs_for", "load_csv_artifact", "ablation_datasets", "log_csv"]
+__all__ = ["runs_for", "load_csv_artifact", "concat_artifacts", "write_long_table", "ablation_datasets", "log_csv"]
 
 
 def runs_for(tracker: Tracker, keys: list[str]) -> list:
@@ -30,6 +30,20 @@ def load_csv_artifact(tracker: Tracker, run, name: str, required: bool = True) -
             if required:
                 raise
             return None
+
+
+def concat_artifacts(tracker: Tracker, runs: list, name: str) -> pd.DataFrame:
+    """One CSV artifact of every run, stacked."""
+    return pd.concat([load_csv_artifact(tracker, run, name) for run in runs], ignore_index=True)
+
+
+def write_long_table(tracker: Tracker, runs: list, path) -> None:
+    """The runs' long-format metrics tables, with each run's git SHA and config hash, written atomically."""
+    from benchmark.tracking import write_table_atomic
+
+    tables = [tracker.load_table(run).assign(git_sha=run.data.tags.get("git_sha"),
+                                             config_hash=run.data.tags.get("config_hash")) for run in runs]
+    write_table_atomic(pd.concat(tables, ignore_index=True), path)
 
 
 def log_csv(log, frame: pd.DataFrame, name: str) -> None:

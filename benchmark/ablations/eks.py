@@ -13,10 +13,10 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import load_csv_artifact, log_csv, runs_for
+from benchmark.ablations.common import concat_artifacts, log_csv, runs_for, write_long_table
 from benchmark.ablations.ensemble import ensure_ensemble, video_truth
 from benchmark.ablations.networks import long_rows
-from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, pixel_error
+from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, esd_thresholds, pixel_error
 from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
 
 __all__ = ["run", "write_tables", "postprocess"]
@@ -100,9 +100,8 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
         if var is not None:
             calib.append(calibration_metrics(mean, var, truth))
     table = pd.concat(frames, ignore_index=True)
-    finite = table["esd"].dropna()
-    thresholds = np.unique(np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 0.9, 0.95]), 2))
-    for row in error_vs_esd({entry["label"]: table["error"].to_numpy()}, table["esd"].to_numpy(), thresholds):
+    esd = table["esd"].to_numpy()
+    for row in error_vs_esd({entry["label"]: table["error"].to_numpy()}, esd, esd_thresholds(esd)):
         curves.append({"dataset": ds.name, "n_train": 0, "seed": 0, **row})
     named = table.assign(view=np.asarray(ds.view_names)[table["view"]],
                          keypoint=np.asarray(ds.keypoint_names)[table["keypoint"]])
@@ -123,9 +122,8 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
-    runs = [r for r in runs_for(tracker, keys) if r.data.params.get("n_train") == "ensemble"]
+    runs = runs_for(tracker, keys)  # the post-processor runs (ensemble members are network runs elsewhere)
     if not runs:
         return
-    write_table_atomic(pd.concat([tracker.load_table(r) for r in runs], ignore_index=True), tables_dir / "metrics.csv")
-    write_table_atomic(pd.concat([load_csv_artifact(tracker, r, "curves.csv") for r in runs], ignore_index=True),
-                       tables_dir / "curves.csv")
+    write_long_table(tracker, runs, tables_dir / "metrics.csv")
+    write_table_atomic(concat_artifacts(tracker, runs, "curves.csv"), tables_dir / "curves.csv")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import ablation_datasets, load_csv_artifact, log_csv, runs_for
+from benchmark.ablations.common import ablation_datasets, concat_artifacts, log_csv, runs_for, write_long_table
 from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
 
 __all__ = ["variance_explained", "run", "write_tables"]
@@ -85,7 +85,5 @@ def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     runs = runs_for(tracker, keys)
     if not runs:
         return
-    tables = [load_csv_artifact(tracker, r, "variance.csv") for r in runs]
-    longs = [tracker.load_table(r) for r in runs]
-    write_table_atomic(pd.concat(tables, ignore_index=True), tables_dir / "variance.csv")
-    write_table_atomic(pd.concat(longs, ignore_index=True), tables_dir / "metrics.csv")
+    write_table_atomic(concat_artifacts(tracker, runs, "variance.csv"), tables_dir / "variance.csv")
+    write_long_table(tracker, runs, tables_dir / "metrics.csv")

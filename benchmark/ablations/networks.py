@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import load_csv_artifact, log_csv, runs_for
+from benchmark.ablations.common import concat_artifacts, load_csv_artifact, log_csv, runs_for, write_long_table
 from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
 
 __all__ = ["RunSpec", "plan_runs", "execute_run", "ENTRY_COLUMNS"]
@@ -238,28 +238,19 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
     Writes ``metrics.csv`` (long format), ``entries.csv`` (per test entry, with the e.s.d. pooled over
     every model and seed of the same dataset and n_train) and ``curves.csv`` (error versus e.s.d.).
     """
-    from benchmark.evaluation.metrics import error_vs_esd
+    from benchmark.evaluation.metrics import error_vs_esd, esd_thresholds
     from benchmark.tracking import write_table_atomic
 
     runs = runs_for(tracker, keys)
     if not runs:
         return
-    long_tables, entry_tables = [], []
-    for run in runs:
-        long_table = tracker.load_table(run)
-        long_table["git_sha"] = run.data.tags.get("git_sha")
-        long_table["config_hash"] = run.data.tags.get("config_hash")
-        long_tables.append(long_table)
-        entry_tables.append(load_csv_artifact(tracker, run, "entries.csv"))
-    write_table_atomic(pd.concat(long_tables, ignore_index=True), tables_dir / "metrics.csv")
-    entries = pd.concat(entry_tables, ignore_index=True)
+    write_long_table(tracker, runs, tables_dir / "metrics.csv")
+    entries = concat_artifacts(tracker, runs, "entries.csv")
     entries["esd"] = _pooled_esd(entries)
     write_table_atomic(entries, tables_dir / "entries.csv")
     curves = []
     for (dataset, n_train), group in entries.groupby(["dataset", "n_train"]):
-        finite = group["esd"].dropna()
-        thresholds = np.unique(np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 0.9, 0.95]), 2)) \
-            if len(finite) else []
+        thresholds = esd_thresholds(group["esd"])
         for seed, by_seed in group.groupby("seed"):  # every method scored on the same entries
             wide = by_seed.pivot_table(index=["frame", "view", "keypoint"], columns="method", values="error",
                                        aggfunc="first", dropna=False)

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import load_csv_artifact, log_csv, runs_for
+from benchmark.ablations.common import concat_artifacts, log_csv, runs_for, write_long_table
 from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
 
 __all__ = ["nll_curve", "run", "write_tables"]
@@ -92,6 +92,5 @@ def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     if not runs:
         return
     for name in ("nll_grid.csv", "chosen_s.csv"):
-        write_table_atomic(pd.concat([load_csv_artifact(tracker, r, name) for r in runs], ignore_index=True),
-                           tables_dir / name)
-    write_table_atomic(pd.concat([tracker.load_table(r) for r in runs], ignore_index=True), tables_dir / "metrics.csv")
+        write_table_atomic(concat_artifacts(tracker, runs, name), tables_dir / name)
+    write_long_table(tracker, runs, tables_dir / "metrics.csv")

@@ -19,6 +19,7 @@ __all__ = [
     "pixel_error",
     "ensemble_std",
     "error_vs_esd",
+    "esd_thresholds",
     "reprojection_error_2d",
     "pca_reprojection_error",
     "calibration_metrics",
@@ -83,6 +84,13 @@ def error_vs_esd(
                 "n_kept": int(kept.sum()),
             })
     return rows
+
+
+def esd_thresholds(esd: np.ndarray) -> np.ndarray:
+    """The e.s.d. thresholds of a comparison's curve: its 0/25/50/75/90/95th percentiles, rounded to 0.01 px."""
+    finite = np.asarray(esd, float)
+    finite = finite[np.isfinite(finite)]
+    return np.unique(np.round(np.quantile(finite, [0, 0.25, 0.5, 0.75, 0.9, 0.95]), 2)) if len(finite) else np.array([])
 
 
 def reprojection_error_2d(
