@@ -126,6 +126,11 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str,
         entries = _entries(spec, ds.name, summary["n_train"], test.frame_ids, ds.view_names, ds.keypoint_names,
                            pred[0], _labels_in_original(test))
         table = long_rows(entries, "pixel_error")
+        reprojection = _reprojection_error(ds, pred[0])
+        if reprojection is not None:
+            entries["reprojection_error"] = reprojection.ravel()  # same (frame, view, keypoint) order
+            table = pd.concat([table, long_rows(entries, "reprojection_error", "reprojection_error")],
+                              ignore_index=True)
         video = _video_entries(spec, ds, summary)
         if video is not None:
             table = pd.concat([table, long_rows(video, "video_pixel_error")], ignore_index=True)
@@ -140,6 +145,21 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str,
             if (run_dir / extra).exists():
                 log.files([run_dir / extra])
     return key, False
+
+
+def _reprojection_error(ds, pred: np.ndarray) -> np.ndarray | None:
+    """Cross-view consistency of predictions ``(N, V, K, 2)``: triangulate and reproject when calibrated
+    (one rig for the dataset), else reproject through a per-keypoint PCA of the dataset's latent dimension."""
+    from benchmark.evaluation.metrics import pca_reprojection_error, reprojection_error_2d
+
+    if ds.calibrated:
+        try:
+            rig = ds.rig.subset(ds.view_names)
+        except (ValueError, KeyError):  # per-session rigs that differ: no single rig to score with
+            return None
+        return reprojection_error_2d(pred, rig)[0]
+    latent_dim = int(ds.meta.get("latent_dim", 3))
+    return pca_reprojection_error(pred, latent_dim) if latent_dim < 2 * len(ds.view_names) else None
 
 
 def _video_entries(spec: RunSpec, ds, summary) -> pd.DataFrame | None:

@@ -65,8 +65,10 @@ def test_uncalibrated_dataset_leaves_out_3d_methods(results_dir, capsys):
     result = _run("mvt", results_dir, "dataset=synth-mouse")
     assert set(result["skipped"]) == {"mvt_3d", "mvt_pp"}
     assert "needs calibration" in capsys.readouterr().out
-    methods = set(pd.read_csv(results_dir / "tables" / "mvt" / "metrics.csv")["method"])
-    assert {"svt", "mvt", "mvt_patchmask"} <= methods
+    table = pd.read_csv(results_dir / "tables" / "mvt" / "metrics.csv")
+    assert {"svt", "mvt", "mvt_patchmask"} <= set(table["method"])
+    pca = table[table["metric"] == "reprojection_error"]["value"]  # uncalibrated: through the 3D PCA
+    assert len(pca) and (pca.dropna() >= 0).all() and pca.notna().any()
 
 
 def test_interrupted_run_is_redone_not_counted(tmp_path, monkeypatch):
@@ -91,6 +93,8 @@ def test_interrupted_run_is_redone_not_counted(tmp_path, monkeypatch):
     assert _finished(tmp_path, "aug3d") == 2
     table = pd.read_csv(tmp_path / "tables" / "aug3d" / "metrics.csv")
     assert not table.duplicated(["method", "seed", "view", "keypoint", "metric"]).any()
+    triangulated = table[table["metric"] == "reprojection_error"]["value"]  # calibrated: triangulate, reproject
+    assert len(triangulated) and triangulated.notna().any() and (triangulated.dropna() >= 0).all()
 
 
 def test_changed_settings_replace_rows_instead_of_adding_seeds(results_dir):
