@@ -5,7 +5,7 @@ Entry points: `load_dataset(cfg)` for a dataset config, `load_lightning_pose(roo
 `split_for_dataset` / `make_split` for the train / val / test frame lists.
 """
 
-from benchmark.loaders.dataset import DATASET_KINDS, MultiViewDataset, load_dataset
+from benchmark.loaders.dataset import DATASET_KINDS, MultiViewDataset, concat_datasets, load_dataset
 from benchmark.loaders.errors import DatasetError, DatasetFileNotFoundError, LabelCSVError
 from benchmark.loaders.layout import image_path, write_bboxes, write_labels
 from benchmark.loaders.lightning_pose import load_lightning_pose
@@ -22,6 +22,7 @@ __all__ = [
     "MultiViewDataset",
     "SPLIT_VERSION",
     "Split",
+    "concat_datasets",
     "image_path",
     "load_dataset",
     "load_lightning_pose",

@@ -17,7 +17,7 @@ from methods.contracts import MultiViewSample
 if TYPE_CHECKING:
     from methods.geometry import CameraRig
 
-__all__ = ["MultiViewDataset", "load_dataset", "read_image_rgb", "mask_out_of_frame", "DATASET_KINDS"]
+__all__ = ["MultiViewDataset", "load_dataset", "read_image_rgb", "mask_out_of_frame", "concat_datasets", "DATASET_KINDS"]
 
 DATASET_KINDS = ("lightning_pose", "mirror_fused", "synthetic")
 
@@ -252,6 +252,52 @@ class MultiViewDataset(Sequence):
             f"MultiViewDataset({s['name']!r} v{s['version']}: {s['frames']} frames (+{s['test_frames']} test), "
             f"views {s['views']}, {s['keypoints']} keypoints, calibrated={s['calibrated']})"
         )
+
+
+def concat_datasets(first: MultiViewDataset, extra: MultiViewDataset) -> MultiViewDataset:
+    """``first``'s rows followed by ``extra``'s (e.g. ground-truth training frames plus pseudo-labels).
+
+    The result keeps ``first``'s name, version, root, videos, test set and meta. Both must have the
+    same views and keypoints and both be cropped or both not; a calibrated ``first`` needs a calibrated
+    ``extra`` with the same camera names. Arrays only one side has (``points3d``; ``visible``, taken as
+    "labeled" on the other side) follow that rule: 3D where both have it, else None.
+    """
+    name = f"{first.name} + {extra.name}"
+    if extra.view_names != first.view_names or extra.keypoint_names != first.keypoint_names:
+        raise DatasetError(f"{name}: views/keypoints differ ({extra.root}: {extra.view_names}, "
+                           f"{len(extra.keypoint_names)} keypoints; {first.root}: {first.view_names}, "
+                           f"{len(first.keypoint_names)} keypoints)")
+    if first.view_crops != extra.view_crops:
+        raise DatasetError(f"{name}: the datasets cut their views from the image files differently "
+                           f"(view_crops {first.view_crops} vs {extra.view_crops}); write both with one image per view")
+    if (first.bboxes is None) != (extra.bboxes is None):
+        raise DatasetError(f"{name}: one dataset is cropped (bboxes_<view>.csv) and the other is not")
+    if first.calibrated != extra.calibrated:
+        raise DatasetError(f"{name}: {first.root if first.calibrated else extra.root} is calibrated, the other is not")
+    both = (lambda a, b: None if a is None or b is None else np.concatenate([a, b]))
+    def seen(ds):
+        return ds.visible if ds.visible is not None else np.isfinite(ds.labels[..., 0])
+    rigs = None
+    if first.calibrated:
+        for ds in (first, extra):
+            for rig in ds.rigs.values():
+                missing = [v for v in first.view_names if v not in rig.names]
+                if missing:
+                    raise DatasetError(f"{ds.root}: calibration has no cameras {missing}")
+        rigs = {**{s: r for s, r in extra.rigs.items()}, **first.rigs}
+        if first._shared_rig is not None and extra._shared_rig is not None:
+            rigs = first._shared_rig
+    return MultiViewDataset(
+        name=first.name, version=first.version, root=first.root,
+        view_names=first.view_names, keypoint_names=first.keypoint_names,
+        frame_ids=[*first.frame_ids, *extra.frame_ids], labels=np.concatenate([first.labels, extra.labels]),
+        image_paths=[*first.image_paths, *extra.image_paths],
+        image_hw=np.concatenate([first.image_hw, extra.image_hw]),
+        visible=None if first.visible is None and extra.visible is None else np.concatenate([seen(first), seen(extra)]),
+        points3d=both(first.points3d, extra.points3d), bboxes=both(first.bboxes, extra.bboxes),
+        sessions=[*first.sessions, *extra.sessions], rigs=rigs, videos=first.videos,
+        view_crops=first.view_crops, test=first.test, meta=first.meta,
+    )
 
 
 def _plain(cfg: Any) -> dict[str, Any]:

@@ -1,0 +1,167 @@
+"""Pseudo-labeled video frames as an ordinary Lightning Pose multiview dataset.
+
+`write_pseudo_labeled` extracts the picked frames of a dataset's videos and writes them with their
+pseudo-labels in the layout every loader reads (`benchmark.loaders.layout`)::
+
+    <out>/CollectedData_<view>.csv             the pseudo-labels (x, y per keypoint)
+    <out>/labeled-data/<session>_<view>/img%06d.png
+    <out>/bboxes_<view>.csv                    cropped datasets: crop boxes around the pseudo-labels
+    <out>/calibration.toml | calibrations/<session>.toml   the videos' cameras (calibrated datasets)
+    <out>/pseudo_labels.json                   provenance: source dataset, sessions, frames, settings
+
+For a cropped dataset (labeled images are crops, videos are full frames) each picked frame is cut
+around its pseudo-labels with the same square-box rule the labeled crops follow and resized to the
+dataset's crop size; the labels are then crop pixels, exactly like the dataset's own labeled rows.
+The folder is built next to ``out`` and renamed into place when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import uuid
+from pathlib import Path
+from typing import Any, Mapping
+
+import cv2
+import numpy as np
+
+from benchmark.loaders.dataset import MultiViewDataset, load_dataset
+from benchmark.loaders.errors import DatasetError, file_error
+from benchmark.loaders.layout import image_path, write_labels
+from benchmark.loaders.lp_csv import LabelTable
+
+__all__ = ["write_pseudo_labeled", "load_pseudo_labeled", "video_frames", "crop_frame", "SCORER"]
+
+SCORER = "eks-pseudo-labels"
+
+
+def video_frames(path: Path, frames: np.ndarray) -> dict[int, np.ndarray]:
+    """The requested frames (BGR uint8) of one video, read in one sequential pass."""
+    wanted = set(int(f) for f in frames)
+    capture = cv2.VideoCapture(str(path))
+    if not capture.isOpened():
+        raise file_error(path, "OpenCV cannot open this video")
+    out: dict[int, np.ndarray] = {}
+    try:
+        index, last = 0, max(wanted, default=-1)
+        while index <= last:
+            ok, image = capture.read()
+            if not ok:
+                break
+            if index in wanted:
+                out[index] = image
+            index += 1
+    finally:
+        capture.release()
+    missing = sorted(wanted - set(out))
+    if missing:
+        raise file_error(path, f"has only {index} readable frames; pseudo-labels ask for frames {missing[:5]}")
+    return out
+
+
+def crop_frame(image: np.ndarray, box: np.ndarray, crop_hw: tuple[int, int]) -> np.ndarray:
+    """Cut box ``(x, y, h, w)`` (full-frame pixels, may reach past the border: zero padding) and resize
+    to ``crop_hw``, with the mapping `methods.contracts.full_to_crop` uses for the labels."""
+    x, y, h, w = (float(b) for b in box)
+    ch, cw = int(crop_hw[0]), int(crop_hw[1])
+    sx, sy = cw / w, ch / h
+    warp = np.array([[sx, 0.0, -x * sx], [0.0, sy, -y * sy]])
+    return cv2.warpAffine(image, warp, (cw, ch), flags=cv2.INTER_AREA if sx < 1 else cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                         *, crop: Mapping[str, float] | None = None, crop_hw: tuple[int, int] | None = None,
+                         provenance: Mapping[str, Any] | None = None) -> Path:
+    """Write pseudo-labeled video frames of ``ds`` as a Lightning Pose layout at ``out``.
+
+    Args:
+        out: the dataset folder to create (replaced if it exists).
+        ds: the source dataset (its videos, views, keypoints and cameras).
+        picks: ``{session: (frames (N,), xy (N, V, K, 2))}``, pseudo-labels in the video's pixels.
+        crop: for a cropped dataset, the box rule ``{margin, min_size}`` of its labeled crops.
+        crop_hw: for a cropped dataset, the (height, width) of its crop images.
+        provenance: extra fields for ``pseudo_labels.json`` (selector, counts, ...).
+
+    Returns:
+        ``out``.
+    """
+    out = Path(out)
+    views, cropped = list(ds.view_names), ds.bboxes is not None
+    if ds.view_crops is not None:
+        raise DatasetError(f"{ds.root}: views are cut from fused frames (view_crops); pseudo-labeling "
+                           "writes one image per view, which this dataset's rows cannot mix with")
+    if cropped and (crop is None or crop_hw is None):
+        raise ValueError(f"{ds.name} is cropped: write_pseudo_labeled needs crop (margin, min_size) and crop_hw")
+    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
+    tmp.mkdir(parents=True)
+    try:
+        index = {v: [] for v in views}
+        labels = {v: [] for v in views}
+        boxes = {v: [] for v in views}
+        for session, (frames, xy) in sorted(picks.items()):
+            frames, xy = np.asarray(frames, int), np.asarray(xy, float)
+            if session not in ds.videos:
+                raise DatasetError(f"{ds.root}: no video session {session!r} (has {sorted(ds.videos)})")
+            if xy.shape != (len(frames), len(views), len(ds.keypoint_names), 2):
+                raise ValueError(f"{session}: pseudo-labels have shape {xy.shape}, expected "
+                                 f"{(len(frames), len(views), len(ds.keypoint_names), 2)}")
+            for v, view in enumerate(views):
+                images = video_frames(ds.videos[session][view], frames)
+                folder = tmp / "labeled-data" / f"{session}_{view}"
+                folder.mkdir(parents=True, exist_ok=True)
+                for i, frame in enumerate(frames):
+                    name = f"img{frame:06d}.png"
+                    image, label = images[int(frame)], xy[i, v]
+                    if cropped:
+                        from benchmark.synthetic.writer import crop_boxes
+                        from methods.contracts import full_to_crop
+
+                        finite = label[np.isfinite(label).all(axis=-1)]
+                        if not len(finite):
+                            raise ValueError(f"{session} frame {frame} view {view}: no finite pseudo-label to crop around")
+                        box = crop_boxes(finite, float(crop.get("margin", 0.2)), float(crop.get("min_size", 12)))
+                        image = crop_frame(image, box, crop_hw)
+                        label = full_to_crop(label, box, crop_hw)
+                        boxes[view].append(box)
+                    if not cv2.imwrite(str(folder / name), image):
+                        raise OSError(f"{folder / name}: could not write the image")
+                    index[view].append(image_path(session, view, name))
+                    labels[view].append(label)
+        k = len(ds.keypoint_names)
+        tables = [LabelTable(index=index[v], keypoints=ds.keypoint_names,
+                             xy=np.asarray(labels[v]).reshape(-1, k, 2), scorer=SCORER) for v in views]
+        write_labels(tmp, views, tables, bboxes=[np.asarray(boxes[v]).reshape(-1, 4) for v in views] if cropped else None)
+        _write_cameras(tmp, ds, sorted(picks))
+        record = {"source": ds.name, "source_root": str(ds.root), "source_version": ds.version,
+                  "sessions": {s: [int(f) for f in picks[s][0]] for s in sorted(picks)}, **dict(provenance or {})}
+        (tmp / "pseudo_labels.json").write_text(json.dumps(record, indent=2))
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def _write_cameras(root: Path, ds: MultiViewDataset, sessions: list[str]) -> None:
+    from methods.geometry import write_calibration
+
+    if not ds.calibrated:
+        return
+    rigs = {s: ds.rigs[s].subset(ds.view_names) for s in sessions}
+    if ds._shared_rig is not None or len({id(r) for r in ds.rigs.values()}) == 1:
+        write_calibration(next(iter(rigs.values())) if rigs else ds.rig.subset(ds.view_names), root / "calibration.toml")
+        return
+    (root / "calibrations").mkdir()
+    for session, rig in rigs.items():
+        write_calibration(rig, root / "calibrations" / f"{session}.toml")
+
+
+def load_pseudo_labeled(root: str | Path, ds: MultiViewDataset) -> MultiViewDataset:
+    """Read a folder `write_pseudo_labeled` wrote, with ``ds``'s views and keypoints."""
+    return load_dataset({"name": f"{ds.name}-pseudo", "kind": "lightning_pose", "root": str(root),
+                         "views": list(ds.view_names), "keypoints": list(ds.keypoint_names),
+                         "calibrated": ds.calibrated, "version": ds.version})
