@@ -56,31 +56,34 @@ def esd_curve_panel(ax, curves: pd.DataFrame, order: list[str], title: str, kept
 
 
 def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
-    """Markdown table: method x dataset -> mean pixel error ± s.d. over seeds, all keypoints and hardest e.s.d. bin."""
+    """Markdown tables: method x dataset -> mean pixel error ± s.d. over seeds, all keypoints and hardest
+    e.s.d. bin; one table for the labeled test frames and one for video frames, whichever were logged."""
     metrics = read_table(tables_dir, "metrics.csv")
-    metric = next((m for m in ("pixel_error", "video_pixel_error") if metrics is not None
-                   and m in set(metrics["metric"])), None)
-    if metric is None:
+    present = [m for m in ("pixel_error", "video_pixel_error") if metrics is not None and m in set(metrics["metric"])]
+    if not present:
         return None
-    overall = metrics[(metrics["metric"] == metric) & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
-    curves = read_table(tables_dir, "curves.csv")
-    what = "test" if metric == "pixel_error" else "video (against the renderer's ground truth)"
-    lines = [f"# {name}", "", f"Mean {what} pixel error (px), mean ± s.d. over seeds; hardest bin: entries above "
-             "the highest e.s.d. threshold of the comparison.", "",
-             "| method | dataset | n_train | seeds | all keypoints | hardest e.s.d. bin |", "|---|---|---|---|---|---|"]
-    for (method, dataset, n_train), part in overall.groupby(["method", "dataset", "n_train"], sort=False):
-        values = part["value"].to_numpy()
-        hard = ""
-        if curves is not None:
-            sub = curves[(curves["method"] == method) & (curves["dataset"] == dataset)
-                         & (curves["n_train"] == n_train)]
-            if len(sub):
-                top = sub[sub["esd_threshold"] == sub["esd_threshold"].max()]["mean_error"].to_numpy()
-                hard = _pm(top)
-        lines.append(f"| {method} | {dataset} | {n_train} | {len(values)} | {_pm(values)} | {hard} |")
+    curves = read_table(tables_dir, "curves.csv")  # e.s.d. curves of the first metric (test or video frames)
+    lines = [f"# {name}", ""]
+    for metric in present:
+        overall = metrics[(metrics["metric"] == metric) & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
+        what = "test" if metric == "pixel_error" else "video (against the renderer's ground truth)"
+        lines += [f"Mean {what} pixel error (px), mean ± s.d. over seeds; hardest bin: entries above "
+                  "the highest e.s.d. threshold of the comparison.", "",
+                  "| method | dataset | n_train | seeds | all keypoints | hardest e.s.d. bin |", "|---|---|---|---|---|---|"]
+        for (method, dataset, n_train), part in overall.groupby(["method", "dataset", "n_train"], sort=False):
+            values = part["value"].to_numpy()
+            hard = ""
+            if curves is not None and metric == present[0]:
+                sub = curves[(curves["method"] == method) & (curves["dataset"] == dataset)
+                             & (curves["n_train"] == n_train)]
+                if len(sub):
+                    top = sub[sub["esd_threshold"] == sub["esd_threshold"].max()]["mean_error"].to_numpy()
+                    hard = _pm(top)
+            lines.append(f"| {method} | {dataset} | {n_train} | {len(values)} | {_pm(values)} | {hard} |")
+        lines.append("")
     path = Path(out_dir) / f"{name}_summary.md"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines))
     return path
 
 

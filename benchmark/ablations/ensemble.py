@@ -13,7 +13,7 @@ import numpy as np
 from benchmark.ablations.networks import execute_run, plan_runs
 from benchmark.tracking import Tracker
 
-__all__ = ["Ensemble", "ensure_ensemble"]
+__all__ = ["Ensemble", "ensure_ensemble", "member_predictions", "video_truth"]
 
 
 class Ensemble:
@@ -23,7 +23,9 @@ class Ensemble:
         self.method, self.keys, self.dataset, self.sessions = method, keys, dataset, sessions
 
 
-def _member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
+def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
+    """A finished network run's predictions of ``part`` (``test``, ``video_<session>``, ...) from its
+    MLflow artifacts: ``(N, V, K, 2)`` coordinates and ``(N, V, K)`` likelihoods."""
     from benchmark.loaders.lp_csv import read_lp_csv
 
     run = tracker.finished_run(None, key)
@@ -56,7 +58,7 @@ def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker) -> Ensemble:
     ds = _load_or_make(cfg.dataset)
     sessions: dict[str, Any] = {}
     for session in sorted(ds.videos):
-        members = [_member_predictions(tracker, k, f"video_{session}", ds.view_names) for k in keys]
+        members = [member_predictions(tracker, k, f"video_{session}", ds.view_names) for k in keys]
         sessions[session] = (np.stack([m[0] for m in members]), np.stack([m[1] for m in members]))
     return Ensemble(method, keys, ds, sessions)
 

@@ -69,6 +69,12 @@ def run_key(train_cfg) -> tuple[str, dict]:
 
     resolved = OmegaConf.to_container(train_cfg, resolve=True)
     keyed = _strip_paths(resolved)
+    # settings that cannot change this run stay out of its key, so adding them never orphans finished runs
+    if not (resolved.get("pseudo_labels") or {}).get("root"):
+        keyed.pop("pseudo_labels", None)
+    dataset = resolved["dataset"]
+    if not ((dataset.get("synthetic") or {}).get("crop") or dataset.get("detector_data") or dataset.get("crop")):
+        keyed.pop("detector", None)  # only cropped datasets predict videos through the detector
     keyed["dataset_version"] = resolved["dataset"].get("version")
     return config_hash(keyed), resolved
 

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -16,7 +17,8 @@ from benchmark.tracking import LONG_COLUMNS
 
 ABLATIONS = registered("ablation")
 # The smoke datasets hold 24 labeled frames: data_scaling's 100/200/400 would all clip to the same count.
-EXTRA = {"data_scaling": ("n_train=[4,8]",)}
+# The smoke videos are predicted for 6 frames: distillation picks 3 per video (and 2 for its curve).
+EXTRA = {"data_scaling": ("n_train=[4,8]",), "distillation": ("ablation.n_per_video=3", "ablation.curve=[2]")}
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +41,7 @@ def _finished(results_dir: Path, experiment: str) -> int:
 
 def test_every_paper_figure_has_an_ablation():
     expected = {"mvt", "masking", "backbones", "loss3d_weight", "aug3d", "data_scaling", "eks", "latent_dim",
-                "smoothing"}
+                "smoothing", "distillation"}
     assert expected <= set(ABLATIONS)
 
 
@@ -115,3 +117,28 @@ def test_bench_figures_rerenders_from_tables_only(results_dir):
     assert out.returncode == 0, out.stderr
     rendered = {p.stem for p in (results_dir / "figures").glob("*.png")}
     assert rendered == {p.name for p in (results_dir / "tables").iterdir() if p.is_dir()}
+
+
+def test_distillation_pseudo_labels_are_a_lightning_pose_dataset(results_dir):
+    """The smoke distillation's pseudo-label sets: LP folders the loader reads, holding the selected frames."""
+    import json
+
+    from benchmark.loaders import load_dataset
+    from benchmark.loaders.pseudo_labels import load_pseudo_labeled
+
+    if not (results_dir / "tables" / "distillation").is_dir():
+        _run("distillation", results_dir, *EXTRA["distillation"])
+    selection = pd.read_csv(results_dir / "tables" / "distillation" / "selection.csv")
+    source = load_dataset(compose("run", ["profile=smoke", f"results_dir={results_dir}"]).dataset)
+    folders = sorted(p.parent for p in (results_dir / "distill" / "synth-fly").glob("*/pseudo_labels.json"))
+    assert len(folders) == 4  # distilled N_v=2 and 3, random selection, median pseudo-labels
+    for folder in folders:
+        record = json.loads((folder / "pseudo_labels.json").read_text())
+        back = load_pseudo_labeled(folder, source)
+        frames = record["sessions"]["video0"]
+        assert back.frame_ids == [f"labeled-data/video0/img{f:06d}.png" for f in frames]
+        assert np.isfinite(back.labels).any() and back.calibrated
+        variant = record["variant"]
+        picked = selection[(selection["selector"] == variant["selector"])
+                           & (selection["n_per_video"] == variant["n_per_video"])]
+        assert sorted(picked["frame"]) == frames

@@ -1,0 +1,336 @@
+"""`ablation=distillation` (Fig. 4b and the frame-selection figure): EKS distillation end to end.
+
+Stage 0: the ensemble (M members of MVT++ on calibrated data, MVT otherwise; shared with the eks
+ablation) predicts the videos; the post-processor (nonlinear EKS + inflation when calibrated, linear
+EKS + inflation otherwise) smooths them. Stages 1-2 (`methods.distill`): per pseudo-label video the
+N_f frames with the lowest sigma2_max stay, k-means on their 3D poses picks N_v, and the EKS 2D means
+become pseudo-labels, written with their frames as a Lightning Pose folder
+(`benchmark.loaders.pseudo_labels`). The distilled model is the ensemble's method retrained with the
+same recipe on the ground-truth split plus those frames (`bench train pseudo_labels.root=...`).
+
+Baselines: the same count of random frames (EKS labels), pseudo-labels from the ensemble median
+ranked by the ensemble variance, and ResNet-50 with Anipose-style triangulation (calibrated data).
+"distilled + triangulation" triangulates the distilled model's views and reprojects (calibrated).
+
+Scoring: every method on the held-out video(s) against the renderer's ground truth
+(``video_pixel_error``; synthetic data), and the network methods on the labeled test frames
+(``pixel_error``). By default the last video session is held out for scoring and the others are the
+pseudo-label source; with a single video both roles fall on it (a notice says so).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from omegaconf import OmegaConf
+
+from benchmark.ablations.common import concat_artifacts, log_csv, runs_for, write_long_table
+from benchmark.ablations.eks import postprocess, smooth_settings
+from benchmark.ablations.ensemble import ensure_ensemble, member_predictions, video_truth
+from benchmark.ablations.networks import RunSpec, execute_run, long_rows
+from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
+
+__all__ = ["run", "write_tables", "Variant"]
+
+TABLES = ("curve.csv", "selection.csv", "frames.csv")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One pseudo-label set: who labels (EKS or the median), how frames are picked, how many per video."""
+
+    label: str  # method label of the model trained on it
+    selector: str  # selection.csv's name for it
+    source: str  # "eks" | "median"
+    pick: str  # "kmeans" | "random"
+    n_per_video: int
+
+
+def _video_roles(spec, sessions: list[str]) -> tuple[list[str], list[str]]:
+    pseudo = list(spec.get("pseudo_videos") or [])
+    held = list(spec.get("eval_videos") or [])
+    unknown = [s for s in pseudo + held if s not in sessions]
+    if unknown:
+        raise SystemExit(f"[bench run] distillation: video sessions {unknown} not in the dataset ({sessions})")
+    if not held:
+        held = [sessions[-1]] if len(sessions) > 1 else list(sessions)
+    if not pseudo:
+        pseudo = [s for s in sessions if s not in held] or list(sessions)
+    if set(pseudo) & set(held):
+        print(f"[bench run] notice: video(s) {sorted(set(pseudo) & set(held))} are both the pseudo-label source "
+              "and the scoring video (the dataset has one video): scores there are not held out", flush=True)
+    return pseudo, held
+
+
+def _postprocessor(spec, calibrated: bool) -> dict:
+    chosen = spec.get("postprocessor") or ("eks_nonlinear" if calibrated else "eks_linear")
+    return {"label": "EKS", "method": chosen, "inflate": bool(spec.get("inflate", True))}
+
+
+def _n_keep(spec, n_frames: int) -> int:
+    from methods.distill import default_n_keep
+
+    if spec.get("n_keep"):
+        return min(int(spec.n_keep), n_frames)
+    return default_n_keep(n_frames, float(spec.get("keep_fraction", 0.75)))
+
+
+def _variants(spec, calibrated: bool) -> list[Variant]:
+    default = int(spec.n_per_video)
+    out = [Variant("distilled", "EKS k-means", "eks", "kmeans", n)
+           for n in sorted({default, *[int(n) for n in spec.get("curve") or []]})]
+    base = spec.get("baselines") or {}
+    if base.get("random", True):
+        out.append(Variant("random selection", "random", "eks", "random", default))
+    if base.get("median", True):
+        out.append(Variant("median pseudo-labels", "median k-means", "median", "kmeans", default))
+    return out
+
+
+def _picks(variant: Variant, results: dict, spec, rigs: dict, latent_dim: int, seed: int):
+    from methods.distill import pseudo_labels
+
+    out = {}
+    for session, result in results[variant.source].items():
+        out[session] = pseudo_labels(
+            result, n_keep=_n_keep(spec, len(result.mean)), n_clusters=variant.n_per_video, rig=rigs.get(session),
+            n_latent=latent_dim, selector=variant.pick,
+            uncertainty="posterior" if variant.source == "eks" else "ensemble", seed=seed)
+    return out
+
+
+def _write_pseudo_set(root: Path, ds, picks: dict, variant: Variant, members: list[str]) -> tuple[Path, str]:
+    """The variant's pseudo-labeled folder (reused when its digest matches) and that digest."""
+    import json
+
+    from benchmark.loaders.pseudo_labels import write_pseudo_labeled
+
+    digest = config_hash({"members": members, "variant": variant.__dict__, "dataset": ds.name,
+                          "picks": {s: [p.frames.tolist(), np.round(p.xy, 4).tolist()] for s, p in picks.items()}})
+    folder = root / digest
+    record = folder / "pseudo_labels.json"
+    if record.exists() and json.loads(record.read_text()).get("digest") == digest:
+        return folder, digest
+    cropped = ds.bboxes is not None
+    crop = (ds.meta.get("crop") or (ds.meta.get("synthetic") or {}).get("crop") or {}) if cropped else None
+    write_pseudo_labeled(folder, ds, {s: (p.frames, p.xy) for s, p in picks.items()},
+                         crop=crop, crop_hw=tuple(int(x) for x in ds.image_hw[0, 0]) if cropped else None,
+                         provenance={"digest": digest, "variant": variant.__dict__, "members": members})
+    return folder, digest
+
+
+def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
+    from benchmark.cli import compose
+    from benchmark.train import _load_or_make
+
+    spec = cfg.ablation
+    ensemble = ensure_ensemble(cfg, overrides, tracker)
+    ds = ensemble.dataset
+    calibrated = ds.calibrated
+    views = ds.view_names
+    rigs = {s: ds.rigs[s].subset(views) for s in ensemble.sessions} if calibrated else {}
+    pseudo_sessions, eval_sessions = _video_roles(spec, sorted(ensemble.sessions))
+    eks_entry = _postprocessor(spec, calibrated)
+    latent_dim = int(ds.meta.get("latent_dim", 3))
+    print(f"[bench run] distillation: {eks_entry['method']} (inflation {eks_entry['inflate']}) on "
+          f"{len(set(pseudo_sessions) | set(eval_sessions))} video(s); pseudo-labels from {pseudo_sessions}, "
+          f"scored on {eval_sessions}", flush=True)
+    results = {"eks": {}, "median": {}}
+    for session in dict.fromkeys(pseudo_sessions + eval_sessions):
+        preds, likelihood = ensemble.sessions[session]
+        results["eks"][session] = postprocess(eks_entry, ds.meta, preds, likelihood, rigs.get(session))
+    for session in pseudo_sessions:
+        preds, likelihood = ensemble.sessions[session]
+        results["median"][session] = postprocess({"method": "ensemble_median"}, ds.meta, preds, likelihood, None)
+    results_eval = {s: results["eks"][s] for s in eval_sessions}
+    results = {k: {s: r for s, r in v.items() if s in pseudo_sessions} for k, v in results.items()}
+
+    seeds = [int(s) for s in (cfg.get("seeds") or (cfg.get("run") or {}).get("seeds") or [0])]
+    n_train = cfg.get("n_train") or (cfg.get("run") or {}).get("n_train", 200)
+    pseudo_root = Path(cfg.results_dir) / "distill" / ds.name
+    kmeans_seed = int(spec.get("kmeans_seed", 0))
+    picks, networks = {}, []  # variant -> picks; (label, variant, seed, key)
+    trained = reused = 0
+    for variant in _variants(spec, calibrated):
+        picks[variant] = _picks(variant, results, spec, rigs, latent_dim, kmeans_seed)
+        folder, digest = _write_pseudo_set(pseudo_root, ds, picks[variant], variant, ensemble.keys)
+        n_pseudo = sum(len(p.frames) for p in picks[variant].values())
+        is_default = variant.n_per_video == int(spec.n_per_video)
+        for seed in (seeds if is_default and variant.label == "distilled" else seeds[:1]):
+            label = variant.label if is_default else f"{variant.label} N_v={variant.n_per_video}"
+            print(f"[bench run] {label} seed {seed}: {n_pseudo} pseudo-labeled + {n_train} labeled frames", flush=True)
+            run_overrides = (*overrides, f"method={ensemble.method}", f"seed={seed}", f"n_train={n_train}",
+                             f"pseudo_labels.root={folder}", f"pseudo_labels.digest={digest}")
+            key, was_reused = execute_run(RunSpec(ensemble.method, seed, n_train, run_overrides, label),
+                                          compose("train", list(run_overrides)), tracker, spec.name,
+                                          reuse_any_experiment=True)
+            networks.append((variant.label, variant, seed, key))
+            trained += not was_reused
+            reused += was_reused
+    if (spec.get("baselines") or {}).get("resnet50", True):
+        for seed in seeds[:1]:
+            run_overrides = (*overrides, "method=resnet50", f"seed={seed}", f"n_train={n_train}")
+            print(f"[bench run] ResNet-50 seed {seed}", flush=True)
+            key, was_reused = execute_run(RunSpec("resnet50", seed, n_train, run_overrides, "ResNet-50"),
+                                          compose("train", list(run_overrides)), tracker, spec.name,
+                                          reuse_any_experiment=True)
+            networks.append(("ResNet-50", None, seed, key))
+            trained += not was_reused
+            reused += was_reused
+
+    score_key = config_hash({"members": ensemble.keys, "eks": OmegaConf.to_container(smooth_settings(eks_entry, ds.meta)),
+                             "networks": [n[3] for n in networks], "pseudo": pseudo_sessions, "eval": eval_sessions,
+                             "n_keep": [_n_keep(spec, len(r.mean)) for r in results["eks"].values()]})
+    if tracker.finished_run(spec.name, score_key) is not None:
+        return {"runs": [score_key], "trained": trained, "reused": reused + 1}
+    params = {"method": "distillation", "dataset": ds.name, "members": len(ensemble.keys), "n_train": n_train,
+              "profile": cfg.get("profile_name"), "postprocessor": eks_entry["method"],
+              "n_per_video": int(spec.n_per_video)}
+    with tracker.run(spec.name, f"distillation-{ds.name}", score_key, params) as log:
+        _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, rigs, eval_sessions, n_train,
+               int(spec.n_per_video), _load_or_make)
+    return {"runs": [score_key], "trained": trained + 1, "reused": reused}
+
+
+def _errors(label: str, ds, seed, n_train, frames, xy, truth) -> pd.DataFrame:
+    from benchmark.evaluation.metrics import pixel_error
+
+    n, v, k = xy.shape[:3]
+    grid = np.meshgrid(np.arange(n), np.arange(v), np.arange(k), indexing="ij")
+    return pd.DataFrame({"method": label, "dataset": ds.name, "seed": seed, "n_train": n_train,
+                         "frame": np.asarray(frames)[grid[0].ravel()],
+                         "view": np.asarray(ds.view_names)[grid[1].ravel()],
+                         "keypoint": np.asarray(ds.keypoint_names)[grid[2].ravel()],
+                         "error": pixel_error(xy, truth).ravel()})
+
+
+def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, rigs, eval_sessions, n_train,
+           n_default, load_or_make) -> None:
+    from methods.distill import frame_uncertainty, geometric_consistency
+
+    video, test = [], []  # per-entry error frames for video_pixel_error / pixel_error
+    truths = {s: video_truth(ds, s, ensemble.sessions[s][0].shape[1]) for s in eval_sessions}
+    truths = {s: t for s, t in truths.items() if t is not None}
+    if not truths:
+        print(f"[bench run] notice: {ds.name} has no video ground truth: distillation is scored on the labeled "
+              "test frames only (EKS needs video context, so it has no test-frame score)", flush=True)
+    test_set = _test_set(ds, ensemble, load_or_make)
+
+    def score(label, seed, key=None, xy_video=None, consistent=False) -> tuple[list, list]:
+        """Per-entry errors of one method on the held-out videos and (networks) the labeled test frames."""
+        on_video, on_test = [], []
+        for session, truth in truths.items():
+            xy = xy_video[session] if xy_video is not None else \
+                member_predictions(tracker, key, f"video_{session}", ds.view_names)[0]
+            xy = xy[: len(truth)]
+            if consistent:
+                xy = geometric_consistency(xy, rigs[session])
+            on_video.append(_errors(label, ds, seed, n_train, [f"{session}/{i}" for i in range(len(xy))], xy,
+                                    truth[: len(xy)]))
+        if key is not None and test_set is not None:
+            frames, labels, rig = test_set
+            xy = member_predictions(tracker, key, "test", ds.view_names)[0]
+            if consistent:
+                xy = geometric_consistency(xy, rig)
+            on_test.append(_errors(label, ds, seed, n_train, frames, xy, labels))
+        return on_video, on_test
+
+    def add(*args, **kwargs) -> tuple[list, list]:
+        on_video, on_test = score(*args, **kwargs)
+        video.extend(on_video), test.extend(on_test)
+        return on_video, on_test
+
+    for seed, key in zip(_member_seeds(tracker, ensemble.keys), ensemble.keys):
+        add("ensemble member", seed, key)
+    add("EKS", 0, xy_video={s: r.mean for s, r in results_eval.items()})
+    curve = []
+    for label, variant, seed, key in networks:
+        triangulate = bool(rigs) and label in ("distilled", "ResNet-50")
+        tri_label = "distilled + triangulation" if label == "distilled" else "ResNet-50 + Anipose"
+        default = variant is None or variant.n_per_video == n_default
+        for name, consistent in ((label, False), (tri_label, True))[: 1 + triangulate]:
+            on_video, on_test = (add if default else score)(name, seed, key, consistent=consistent)
+            if label != "distilled":
+                continue
+            n_pseudo = sum(len(p.frames) for p in picks[variant].values())
+            for metric, parts in (("video_pixel_error", on_video), ("pixel_error", on_test)):
+                if parts:
+                    curve.append({"dataset": ds.name, "method": name, "n_per_video": variant.n_per_video,
+                                  "n_pseudo": n_pseudo, "seed": seed, "metric": metric,
+                                  "value": float(np.nanmean(pd.concat(parts)["error"]))})
+    tables = [long_rows(pd.concat(parts, ignore_index=True), metric)
+              for metric, parts in (("video_pixel_error", video), ("pixel_error", test)) if parts]
+    long = pd.concat(tables, ignore_index=True)
+    log.table(long[LONG_COLUMNS])
+    overall = long[(long["view"] == "all") & (long["keypoint"] == "all")]
+    means = overall.groupby(["metric", "method"])["value"].mean()
+    log.metrics({f"{m}/{label.replace('+', 'plus')}": v for (m, label), v in means.items() if np.isfinite(v)})
+    log_csv(log, pd.DataFrame(curve, columns=["dataset", "method", "n_per_video", "n_pseudo", "seed", "metric",
+                                              "value"]), "curve.csv")
+    log_csv(log, _selection_table(ds, picks, ensemble), "selection.csv")
+    log_csv(log, _frames_table(ds, results, picks, ensemble, frame_uncertainty), "frames.csv")
+
+
+def _member_seeds(tracker, keys) -> list[int]:
+    return [int(tracker.finished_run(None, k).data.params.get("seed", i)) for i, k in enumerate(keys)]
+
+
+def _test_set(ds, ensemble, load_or_make):
+    """Frame ids, labels (original pixels) and rig of the fixed labeled test set, or None if empty."""
+    from benchmark.loaders.splits import split_datasets, split_for_dataset
+    from benchmark.train import _labels_in_original
+
+    _, _, test = split_datasets(ds, split_for_dataset(ds, ds.meta, 0, "all"))
+    if not len(test):
+        return None
+    rig = test.rig.subset(ds.view_names) if test.calibrated else None
+    return test.frame_ids, _labels_in_original(test), rig
+
+
+def _frame_truth_error(ds, session, xy) -> np.ndarray:
+    truth = video_truth(ds, session, len(xy))
+    if truth is None:
+        return np.full(len(xy), np.nan)
+    from benchmark.evaluation.metrics import pixel_error
+
+    with np.errstate(all="ignore"):
+        return np.nanmean(pixel_error(xy[: len(truth)], truth), axis=(1, 2))
+
+
+def _selection_table(ds, picks, ensemble) -> pd.DataFrame:
+    rows = []
+    for variant, by_session in picks.items():
+        for session, p in by_session.items():
+            err = _frame_truth_error(ds, session, p.xy)
+            sigma = p.selection.sigma2_max[p.frames] if len(p.selection.sigma2_max) else np.nan
+            rows.append(pd.DataFrame({"dataset": ds.name, "selector": variant.selector,
+                                      "n_per_video": variant.n_per_video, "session": session, "frame": p.frames,
+                                      "sigma2_max": sigma, "cluster": p.selection.cluster, "true_error": err}))
+    return pd.concat(rows, ignore_index=True)
+
+
+def _frames_table(ds, results, picks, ensemble, frame_uncertainty) -> pd.DataFrame:
+    kept = {s: p.selection.kept for v, by in picks.items() if v.selector == "EKS k-means" for s, p in by.items()}
+    rows = []
+    for session, eks in results["eks"].items():
+        median = results["median"].get(session, eks)
+        t = len(eks.mean)
+        rows.append(pd.DataFrame({
+            "dataset": ds.name, "session": session, "frame": np.arange(t),
+            "sigma2_max_eks": frame_uncertainty(eks.var), "sigma2_max_ensemble": frame_uncertainty(eks.ens_var),
+            "error_eks": _frame_truth_error(ds, session, eks.mean),
+            "error_median": _frame_truth_error(ds, session, median.mean),
+            "kept": np.isin(np.arange(t), kept.get(session, []))}))
+    return pd.concat(rows, ignore_index=True)
+
+
+def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
+    runs = runs_for(tracker, keys)
+    if not runs:
+        return
+    write_long_table(tracker, runs, tables_dir / "metrics.csv")
+    for name in TABLES:
+        write_table_atomic(concat_artifacts(tracker, runs, name), tables_dir / name)

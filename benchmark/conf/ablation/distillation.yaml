@@ -1,0 +1,18 @@
+# Fig. 4b and the frame-selection figure: EKS distillation. The ensemble (shared with ablation=eks)
+# predicts the videos, mvEKS smooths them, pseudo-labels are picked per video by sigma2_max (keep N_f)
+# and k-means on 3D poses (N_v clusters), and one model of the ensemble's method is retrained on the
+# labeled split plus those frames. Scored on a held-out video (renderer ground truth) and the labeled
+# test frames. On an uncalibrated dataset triangulation and ResNet-50 + Anipose are left out.
+name: distillation
+kind: distillation
+ensemble: {method: mvt_pp, uncalibrated_method: mvt, members: 3}
+postprocessor: null        # null: eks_nonlinear when calibrated, eks_linear otherwise
+inflate: true              # variance inflation in the post-processor (its posterior variance ranks frames)
+keep_fraction: 0.75        # N_f = this share of each video's frames (Appendix: 450/600, 21k/30k, 1.2k/1.8k)
+n_keep: null               # or a fixed N_f per video
+n_per_video: 100           # N_v: k-means clusters = pseudo-labeled frames per video
+curve: [25, 50, 200]       # more N_v values for the error-vs-pseudo-labels curve (first seed only)
+kmeans_seed: 0
+pseudo_videos: null        # video sessions to pseudo-label; null: all but the held-out one(s)
+eval_videos: null          # video sessions scored against ground truth; null: the last session
+baselines: {random: true, median: true, resnet50: true}
