@@ -6,11 +6,15 @@
 For each seed: the seeded split (`benchmark.loaders.splits`), `methods.networks.train_network` on
 the train/val frames (best validation checkpoint), then predictions of every labeled frame and of
 every video, written as Lightning Pose CSVs per view (original image pixels; crops mapped back to
-the full frame):
+the full frame). Videos of a cropped dataset (labeled crops, full-frame videos) are predicted top-down
+(`benchmark.topdown`): a coarse detector trained once on full frames (cached under
+``<results_dir>/networks/<dataset>/detector/<config hash>/``) gives a box per frame and view, the pose
+network predicts the crop, and the result is mapped back to full-frame pixels:
 
     <run_dir>/best.ckpt, last.ckpt, metrics.csv (training curves)
     <run_dir>/predictions/<train|val|test>_<view>.csv     labeled frames, one file per split and view
-    <run_dir>/predictions/video_<session>_<view>.csv      every video frame
+    <run_dir>/predictions/video_<session>_<view>.csv      every video frame (full-frame pixels)
+    <run_dir>/predictions/video_<session>_boxes_<view>.csv  cropped datasets: the box of every frame (frame,x,y,h,w)
     <run_dir>/summary.json                                  timings and pixel errors per split
 
 Seeds of one (dataset, method, backbone, n_train) form the ensemble the post-processors consume
@@ -58,8 +62,10 @@ def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
     if cfg.get("run_dir"):
         return Path(cfg.run_dir)
     backbone = str(cfg.backbone.name).replace("/", "_")
+    pseudo = cfg.get("pseudo_labels") or {}
+    leaf = f"seed{seed}" + (f"-pseudo-{pseudo.get('digest') or Path(str(pseudo['root'])).name}" if pseudo.get("root") else "")
     return (Path(cfg.results_dir) / "networks" / str(cfg.dataset.name) / method_name / backbone
-            / f"n{cfg.n_train}" / f"seed{seed}")
+            / f"n{cfg.n_train}" / leaf)
 
 
 def _load_or_make(dataset_cfg: Any):
@@ -115,8 +121,8 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     from hydra.utils import instantiate
 
     from benchmark.loaders.splits import split_datasets
-    from methods.networks import CalibrationRequired, TrainOptions, load_module, predict_samples, predict_videos
-    from methods.networks import train_network
+    from benchmark.topdown import predict_dataset_videos
+    from methods.networks import CalibrationRequired, TrainOptions, load_module, predict_samples, train_network
 
     method = instantiate(cfg.method, _convert_="all")
     ds = _load_or_make(cfg.dataset)
@@ -128,6 +134,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     n_train = cfg.n_train
     split = _split(ds, cfg, seed, n_train)
     train, val, test = split_datasets(ds, split)
+    train = _with_pseudo_labels(train, ds, cfg)
     backbone = dict(_plain(cfg.backbone))
     if method.extra.get("backbone"):  # e.g. resnet50: the method fixes its backbone's name
         backbone.update(method.extra["backbone"])
@@ -152,26 +159,33 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         for v, view in enumerate(part.view_names):
             _write_predictions(pred_dir / f"{name}_{view}.csv", _image_index(part, v), part.keypoint_names,
                                pred.xy[:, v], pred.confidence[:, v])
-    n_video_frames = 0
-    if predict_cfg.get("videos", True):
-        for session, views in sorted(ds.videos.items()):
-            paths = [views[v] for v in ds.view_names]
-            pred = predict_videos(module, paths, batch_size=batch, view_crops=ds.view_crops,
-                                  max_frames=predict_cfg.get("max_video_frames"))
-            n_video_frames += len(pred.xy)
-            for v, view in enumerate(ds.view_names):
-                _write_predictions(pred_dir / f"video_{session}_{view}.csv", [str(t) for t in range(len(pred.xy))],
-                                   ds.keypoint_names, pred.xy[:, v], pred.confidence[:, v])
+    video: dict[str, Any] = {"video_frames": 0}
+    if predict_cfg.get("videos", True):  # cropped datasets: top-down through the cached detector
+        video = predict_dataset_videos(cfg, ds, module, pred_dir, batch_size=batch,
+                                       max_frames=predict_cfg.get("max_video_frames"))
     summary = {
         "dataset": ds.name, "method": method.name, "backbone": backbone["name"], "seed": seed,
         "n_train": len(train), "n_val": len(val), "n_test": len(test), "image_size": list(options.image_size),
         "iterations": result.steps, "train_seconds": result.seconds,
         "seconds_per_step": result.seconds / max(1, result.steps),
-        "total_seconds": time.perf_counter() - started, "pixel_error": errors, "video_frames": n_video_frames,
+        "total_seconds": time.perf_counter() - started, "pixel_error": errors, **video,
         "checkpoint": str(result.best_checkpoint), "run_dir": str(out),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _with_pseudo_labels(train, ds, cfg: Any):
+    """The training frames plus the pseudo-labeled frames of ``pseudo_labels.root`` (distillation), if set."""
+    root = (cfg.get("pseudo_labels") or {}).get("root")
+    if not root:
+        return train
+    from benchmark.loaders import concat_datasets
+    from benchmark.loaders.pseudo_labels import load_pseudo_labeled
+
+    extra = load_pseudo_labeled(root, ds)
+    print(f"[bench train] {len(train)} labeled + {len(extra)} pseudo-labeled training frames ({root})")
+    return concat_datasets(train, extra)
 
 
 def _split(ds, cfg: Any, seed: int, n_train: Any):

@@ -8,6 +8,8 @@ Torch-only (no JAX); never imports the harness. Typical use::
                            rigs_train=rig, rigs_val=rig)
     module = load_module(result.best_checkpoint)
     predictions = predict_samples(module, test_samples)          # xy (T, V, K, 2), confidence (T, V, K)
+    # cropped datasets: detector on full frames -> boxes -> crop-trained network -> full-frame pixels
+    predictions, boxes = predict_videos_topdown(detector, module, video_paths, box_margin=0.2, box_min_size=12)
 """
 
 from methods.networks.backbones import Backbone, BackboneSpec, BackboneWeightsError, build_backbone
@@ -15,6 +17,7 @@ from methods.networks.method import Augment3DSpec, MethodSpec, PatchMaskSpec, Vi
 from methods.networks.model import NetworkSpec, PoseNetwork
 from methods.networks.module import PoseModule, Schedule
 from methods.networks.predict import Predictions, predict_samples, predict_videos, stack_ensemble
+from methods.networks.topdown import predict_videos_topdown
 from methods.networks.training import CalibrationRequired, TrainOptions, TrainResult, load_module, train_network
 
 __all__ = [
@@ -37,6 +40,7 @@ __all__ = [
     "load_module",
     "predict_samples",
     "predict_videos",
+    "predict_videos_topdown",
     "stack_ensemble",
     "train_network",
 ]

@@ -20,7 +20,9 @@ from methods.contracts import MultiViewSample
 from methods.networks.data import PoseDataset, invert_affine, resize_matrix
 from methods.networks.module import PoseModule
 
-__all__ = ["Predictions", "predict_samples", "predict_videos", "iter_video_batches", "stack_ensemble"]
+__all__ = [
+    "Predictions", "predict_samples", "predict_videos", "predict_batches", "iter_video_batches", "stack_ensemble",
+]
 
 
 class Predictions(NamedTuple):
@@ -34,7 +36,9 @@ def _device(module: PoseModule) -> torch.device:
     return next(module.parameters()).device
 
 
-def _run(module: PoseModule, batches: Iterator[dict[str, torch.Tensor]]) -> Predictions:
+def predict_batches(module: PoseModule, batches: Iterator[dict[str, torch.Tensor]]) -> Predictions:
+    """Predict batches of ``images (B, V, 3, H, W)`` + ``orig_from_net (B, V, 2, 3)``; coordinates come back in
+    the frame ``orig_from_net`` maps to."""
     module.eval()
     device = _device(module)
     xy, conf = [], []
@@ -55,7 +59,7 @@ def predict_samples(module: PoseModule, samples: Sequence[MultiViewSample], batc
     """Predict labeled (or any) multi-view samples; crops are mapped back to full-frame pixels."""
     dataset = PoseDataset(samples, module.network_spec.image_size, cache_images=False)
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False)
-    return _run(module, iter(loader))
+    return predict_batches(module, iter(loader))
 
 
 def _read_frames(capture: cv2.VideoCapture, crop: tuple[int, int, int, int] | None) -> np.ndarray | None:
@@ -133,7 +137,7 @@ def predict_videos(
     if len(paths) != module.network_spec.n_views:
         raise ValueError(f"network has {module.network_spec.n_views} views, got {len(paths)} videos")
     batches = iter_video_batches(paths, module.network_spec.image_size, batch_size, view_crops, max_frames)
-    return _run(module, batches)
+    return predict_batches(module, batches)
 
 
 def stack_ensemble(members: Sequence[Predictions]) -> tuple[np.ndarray, np.ndarray]:

@@ -21,6 +21,8 @@ train:
 backbone:
   pretrained: true
   kwargs: {}
+detector:
+  image_size: [256, 256]   # the paper's coarse detector: full frames downsampled to 256x256
 predict:
   batch_size: 32
   videos: true

@@ -119,7 +119,7 @@ def test_kmeans_picks_cover_more_distinct_poses_than_the_lowest_variance_frames(
         poses = truth.points3d[:, ::3].reshape(len(uv), -1)  # true 3D poses, binned by a finer k-means
         bins = KMeans(2 * n_v, n_init=4, random_state=0).fit(poses).labels_
         covered, lowest_covered = len(set(bins[labels.frames])), len(set(bins[lowest]))
-        assert covered >= 1.3 * lowest_covered, (covered, lowest_covered)  # measured 32 vs 15 on seed 0
+        assert covered >= 1.3 * lowest_covered, (covered, lowest_covered)  # measured 37/36/34 vs 15/17/20 bins
 
 
 def test_select_frames_checks_its_inputs():

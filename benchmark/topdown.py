@@ -1,0 +1,321 @@
+"""Top-down video prediction for cropped datasets (paper Appendix A.3): the harness side.
+
+A cropped dataset (``ds.bboxes`` set: labeled frames are crops around the animal, videos full frames) gets
+a coarse detector, trained once per (dataset, detector and training config) on the full frames of the
+labeled rows and cached at ``<results_dir>/networks/<dataset>/detector/<config hash>/best.ckpt``; its
+videos are then predicted with `methods.networks.topdown.predict_videos_topdown`. The detector's frames:
+
+- synthetic cropped presets: rendered on demand into ``<dataset root>/detector-frames/``
+  (`benchmark.synthetic.full_frames`);
+- real data: the dataset config's ``detector_data: <folder>``, a Lightning Pose layout of full frames with
+  full-frame labels whose frame ids are those of the crop rows (so the seeded split applies to both).
+
+Written per video beside the predictions: ``video_<session>_boxes_<view>.csv`` (columns
+``frame, x, y, h, w``, full-frame pixels), the boxes the crops were cut at.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import os
+import shutil
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = [
+    "DETECTOR_DEFAULTS", "detector_settings", "box_rule", "box_min_sizes", "load_detector_frames",
+    "train_or_reuse_detector", "predict_dataset_videos", "write_video_boxes", "read_video_boxes", "box_coverage",
+]
+
+DETECTOR_DEFAULTS: dict[str, Any] = {
+    "method": "svt", "image_size": None, "iterations": None, "seed": 0, "smooth_window": 5,
+    "min_confidence": 0.1, "min_keypoints": 3, "extent_quantiles": [0.0, 1.0], "margin": None, "min_size": None,
+    # absent from a config: the crops' rule around the detector keypoints (train.yaml sets its own defaults)
+    "side": "keypoints", "side_quantile": 0.5, "side_scale": 1.0, "center": "extent",
+}
+# How boxes are cut from a trained detector, not what it learns: left out of the detector's config hash (so
+# changing them reuses the cached detector; the older box keys stay in for the hashes already cached).
+_BOX_ONLY = ("side", "side_quantile", "side_scale", "center")
+_CONF = Path(__file__).resolve().parent / "conf"
+_NOT_HASHED = ("progress", "num_workers")  # how a run is shown or fed, not what it computes
+
+
+def _plain(cfg: Any) -> Any:
+    from omegaconf import DictConfig, ListConfig, OmegaConf
+
+    if isinstance(cfg, (DictConfig, ListConfig)):
+        return OmegaConf.to_container(cfg, resolve=True)
+    return cfg
+
+
+def detector_settings(cfg: Any) -> dict[str, Any]:
+    """The ``detector:`` block of a train config over :data:`DETECTOR_DEFAULTS`."""
+    return {**DETECTOR_DEFAULTS, **dict(_plain(cfg.get("detector")) or {})}
+
+
+def box_rule(dataset_cfg: Any, settings: dict[str, Any]) -> tuple[float, float]:
+    """``(margin, min_size)`` of the boxes: the detector settings, else the dataset's crop rule
+    (``synthetic.crop`` or ``crop``), else the renderer's defaults 0.2 and 12 px."""
+    dataset_cfg = dict(_plain(dataset_cfg))
+    crop = dict((dataset_cfg.get("synthetic") or {}).get("crop") or dataset_cfg.get("crop") or {})
+    margin = settings.get("margin") if settings.get("margin") is not None else crop.get("margin", 0.2)
+    min_size = settings.get("min_size") if settings.get("min_size") is not None else crop.get("min_size", 12)
+    return float(margin), float(min_size)
+
+
+def box_min_sizes(ds, dataset_cfg: Any, settings: dict[str, Any]) -> np.ndarray:
+    """``(V,)`` least box side per view.
+
+    ``side: keypoints``: the crop rule's ``min_size`` (:func:`box_rule`) for every view. ``side: labeled``: at
+    least ``side_scale`` times the ``side_quantile`` quantile of the view's labeled crop sides
+    (``ds.bboxes[:, v, 2]``, the train/val pool), so a box keeps the crops' scale when the detector's
+    keypoints clump (an undertrained detector) instead of falling back to the tiny ``min_size``.
+
+    Raises:
+        ValueError: an unknown ``side``, or ``side: labeled`` on a dataset without boxes.
+    """
+    _, min_size = box_rule(dataset_cfg, settings)
+    n_views = len(ds.view_names)
+    side = str(settings.get("side") or "keypoints")
+    if side == "keypoints":
+        return np.full(n_views, min_size)
+    if side != "labeled":
+        raise ValueError(f"detector.side={side!r}: expected 'keypoints' or 'labeled'")
+    if ds.bboxes is None:
+        raise ValueError(f"detector.side=labeled: dataset {ds.name!r} has no labeled boxes (bboxes_<view>.csv)")
+    sides = np.asarray(ds.bboxes, float)[:, :, 2]
+    q, scale = float(settings.get("side_quantile", 0.5)), float(settings.get("side_scale", 1.0))
+    labeled = np.array([np.nanquantile(sides[:, v], q) if np.isfinite(sides[:, v]).any() else min_size
+                        for v in range(n_views)])
+    return np.maximum(scale * labeled, min_size)
+
+
+def load_detector_frames(ds, dataset_cfg: Any, progress: bool = True):
+    """The full frames of a cropped dataset's labeled rows as a `MultiViewDataset` (full-frame labels).
+
+    Raises:
+        DatasetFileNotFoundError: a real dataset without ``detector_data``, or a ``detector_data`` folder that
+            does not hold the layout.
+    """
+    from benchmark.loaders.errors import DatasetFileNotFoundError, file_error
+    from benchmark.loaders.lightning_pose import load_lightning_pose
+    from benchmark.loaders.paths import resolve_path
+
+    dataset_cfg = dict(_plain(dataset_cfg))
+    need = ("a Lightning Pose layout of FULL frames with full-frame labels: CollectedData_<view>.csv for the views "
+            f"{list(ds.view_names)}, labeled-data/<session>_<view>/<frame>.png, frame ids as the crop rows of "
+            f"{ds.root}")
+    if dataset_cfg.get("detector_data"):
+        root = resolve_path(dataset_cfg["detector_data"])
+        if not root.is_dir() or not any(root.glob("CollectedData_*.csv")):
+            raise file_error(root, f"detector_data of dataset {ds.name!r} must hold {need}", DatasetFileNotFoundError)
+    elif dataset_cfg.get("kind") == "synthetic":
+        from benchmark.synthetic.full_frames import ensure_full_frames
+
+        root = ensure_full_frames(dataset_cfg, ds.root, progress=progress)
+    else:
+        raise file_error(
+            ds.root, f"dataset {ds.name!r} is cropped (bboxes_<view>.csv) and its videos are full frames: top-down "
+            f"video prediction trains a detector on full frames; set `detector_data: <folder>` in its config to {need}",
+            DatasetFileNotFoundError,
+        )
+    return load_lightning_pose(root, name=f"{ds.name}-detector", version=ds.version, views=ds.view_names,
+                               keypoints=ds.keypoint_names, calibrated=False)
+
+
+def _method(name: str):
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    path = _CONF / "method" / f"{name}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in path.parent.glob("*.yaml"))
+        raise ValueError(f"detector.method={name!r}: no {path}; registered methods: {known}")
+    return instantiate(OmegaConf.load(path), _convert_="all")
+
+
+def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
+    """Train the coarse detector of a cropped dataset, or reuse the one with the same config hash.
+
+    The detector is ``detector.method`` (svt) on the full frames (all keypoints) at ``detector.image_size``,
+    or the profile's ``max_view_pixels`` rule applied to the frame size; ``detector.iterations`` (None =
+    ``train.iterations``) steps; the train/val rows of the seeded split (seed ``detector.seed``, all training
+    frames) of the crop dataset, so no test frame is used.
+
+    Returns:
+        The detector's ``best.ckpt``.
+    """
+    from benchmark.loaders.errors import DatasetError
+    from benchmark.loaders.splits import split_for_dataset
+    from benchmark.tracking import config_hash
+    from benchmark.train import resolve_image_size
+    from methods.networks import TrainOptions, train_network
+
+    settings = detector_settings(cfg)
+    frames = load_detector_frames(ds, cfg.dataset, progress)
+    method = _method(str(settings["method"]))
+    backbone = dict(_plain(cfg.backbone))
+    if method.extra.get("backbone"):
+        backbone.update(method.extra["backbone"])
+    train_cfg = {**dict(_plain(cfg.train)), "image_size": settings["image_size"]}
+    if settings.get("iterations"):
+        train_cfg["iterations"] = int(settings["iterations"])
+    options = TrainOptions.from_config(train_cfg)
+    options.image_size = resolve_image_size(train_cfg, None, frames.image_hw[0, 0])
+    split = split_for_dataset(ds, cfg.dataset, int(settings["seed"]), "all")
+    have = set(frames.frame_ids)
+    train_ids, val_ids = [f for f in split.train if f in have], [f for f in split.val if f in have]
+    if not train_ids:
+        raise DatasetError(f"{frames.root}: none of the training rows of {ds.name!r} (e.g. {split.train[:2]}) "
+                           "are among the detector frames; their frame ids must be those of the crop rows")
+    hashed = {k: v for k, v in dataclasses.asdict(options).items() if k not in _NOT_HASHED}
+    hashed_settings = {k: v for k, v in settings.items() if k not in _BOX_ONLY}
+    key = config_hash({"dataset": _plain(cfg.dataset), "frames": str(frames.root), "detector": hashed_settings,
+                       "train": hashed, "backbone": backbone, "method": method.to_dict()})
+    out = Path(cfg.results_dir) / "networks" / ds.name / "detector" / key
+    best = out / "best.ckpt"
+    if best.is_file():
+        if progress:
+            print(f"[bench train] detector for {ds.name}: reusing {best}", flush=True)
+        return best
+    h, w = options.image_size
+    if progress:
+        print(f"[bench train] detector for {ds.name}: training {method.name} on {len(train_ids)} full frames "
+              f"({len(val_ids)} val) at {h}x{w} for {options.iterations} steps -> {out}", flush=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{key}.tmp-{uuid.uuid4().hex[:8]}"
+    try:
+        result = train_network(method, backbone, options, frames.select(train_ids), frames.select(val_ids), tmp,
+                               seed=int(settings["seed"]))
+        if result.best_checkpoint.name != "best.ckpt":  # no validation rows: the last state is the best
+            shutil.copy2(result.best_checkpoint, tmp / "best.ckpt")
+        info = {"dataset": ds.name, "config_hash": key, "frames": str(frames.root), "settings": settings,
+                "image_size": [h, w], "n_train": len(train_ids), "n_val": len(val_ids), "steps": result.steps,
+                "train_seconds": result.seconds, "val_pixel_error": _val_error(tmp / "best.ckpt", frames, val_ids)}
+        (tmp / "detector.json").write_text(json.dumps(info, indent=2))
+        try:
+            os.replace(tmp, out)
+        except OSError:  # another process finished the same detector first: keep its copy
+            if not best.is_file():
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if progress:
+        err = info["val_pixel_error"]
+        print(f"[bench train] detector for {ds.name}: {result.steps} steps in {result.seconds:.1f} s"
+              + ("" if err is None else f", val error {err:.2f} px (full frame)"), flush=True)
+    return best
+
+
+def _val_error(checkpoint: Path, frames, val_ids: Sequence[str]) -> float | None:
+    from methods.networks import load_module, predict_samples
+
+    if not val_ids:
+        return None
+    part = frames.select(val_ids)
+    err = np.linalg.norm(predict_samples(load_module(checkpoint), part).xy - part.labels, axis=-1)
+    return float(np.nanmean(err)) if np.isfinite(err).any() else None
+
+
+def write_video_boxes(path: Path, boxes: np.ndarray) -> Path:
+    """Write ``(T, 4)`` boxes ``(x, y, h, w)`` of one view as CSV ``frame, x, y, h, w``, atomically."""
+    from benchmark.loaders.fsutil import atomic_write_text
+
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["frame", "x", "y", "h", "w"])
+    for t, box in enumerate(np.asarray(boxes, float).tolist()):
+        writer.writerow([t, *(repr(v) for v in box)])
+    return atomic_write_text(path, buf.getvalue())
+
+
+def read_video_boxes(run_dir: str | Path, session: str, views: Sequence[str]) -> np.ndarray:
+    """The ``(T, V, 4)`` boxes a top-down run cut video ``session`` at (``video_<session>_boxes_<view>.csv``)."""
+    import pandas as pd
+
+    tables = [pd.read_csv(Path(run_dir) / "predictions" / f"video_{session}_boxes_{view}.csv") for view in views]
+    return np.stack([t[["x", "y", "h", "w"]].to_numpy(float) for t in tables], axis=1)
+
+
+def box_coverage(boxes: np.ndarray, uv: np.ndarray, in_frame: np.ndarray) -> dict[str, float]:
+    """How often the true keypoints fall inside the boxes.
+
+    Args:
+        boxes: ``(T, V, 4)`` boxes ``(x, y, h, w)``.
+        uv: ``(T, V, K, 2)`` true full-frame keypoints.
+        in_frame: ``(T, V, K)`` whether each lies in the frame (only those count).
+
+    Returns:
+        ``frames``: fraction of (frame, view) pairs with every in-frame keypoint inside the box;
+        ``keypoints``: fraction of in-frame (frame, view, keypoint) entries inside.
+    """
+    b = np.asarray(boxes, float)[:, :, None, :]
+    x, y = uv[..., 0], uv[..., 1]
+    inside = (x >= b[..., 0]) & (x <= b[..., 0] + b[..., 3]) & (y >= b[..., 1]) & (y <= b[..., 1] + b[..., 2])
+    in_frame = np.asarray(in_frame, bool)
+    pairs = in_frame.any(-1)
+    every = (inside | ~in_frame).all(-1)
+    return {"frames": float(every[pairs].mean()) if pairs.any() else float("nan"),
+            "keypoints": float(inside[in_frame].mean()) if in_frame.any() else float("nan")}
+
+
+def predict_dataset_videos(cfg: Any, ds, module, pred_dir: Path, *, batch_size: int,
+                           max_frames: int | None = None) -> dict[str, Any]:
+    """Predict every video of ``ds`` with ``module`` into ``pred_dir/video_<session>_<view>.csv``
+    (full-frame pixels): top-down through the detector when ``ds`` is cropped, directly otherwise.
+
+    Returns:
+        ``video_frames`` (total), and for cropped datasets ``detector_checkpoint``, ``box_min_size`` (per view,
+        :func:`box_min_sizes`), ``topdown_seconds`` and,
+        where the renderer's ground truth exists, ``video_box_coverage`` (:func:`box_coverage` over all videos).
+    """
+    from benchmark.train import _write_predictions
+    from methods.networks import load_module, predict_videos, predict_videos_topdown
+
+    info: dict[str, Any] = {"video_frames": 0}
+    detector = None
+    if ds.bboxes is not None and ds.videos:
+        checkpoint = train_or_reuse_detector(cfg, ds)
+        detector = load_module(checkpoint).to(next(module.parameters()).device)
+        info["detector_checkpoint"] = str(checkpoint)
+        settings = detector_settings(cfg)
+        margin, _ = box_rule(cfg.dataset, settings)
+        min_sizes = box_min_sizes(ds, cfg.dataset, settings)
+        info["box_min_size"] = [float(s) for s in min_sizes]
+        crop_hw = tuple(int(s) for s in ds.image_hw[0, 0])
+    started, covered = time.perf_counter(), []
+    for session, views in sorted(ds.videos.items()):
+        paths = [views[v] for v in ds.view_names]
+        if detector is None:
+            pred = predict_videos(module, paths, batch_size=batch_size, view_crops=ds.view_crops, max_frames=max_frames)
+        else:
+            pred, boxes = predict_videos_topdown(
+                detector, module, paths, box_margin=margin, box_min_size=min_sizes,
+                box_center=str(settings["center"]), crop_hw=crop_hw,
+                min_confidence=float(settings["min_confidence"]), min_keypoints=int(settings["min_keypoints"]),
+                quantiles=tuple(float(q) for q in settings["extent_quantiles"]),
+                smooth_window=int(settings["smooth_window"]), batch_size=batch_size, max_frames=max_frames,
+            )
+            for v, view in enumerate(ds.view_names):
+                write_video_boxes(pred_dir / f"video_{session}_boxes_{view}.csv", boxes[:, v])
+            truth = Path(ds.root) / "ground_truth" / "videos" / f"{session}.npz"
+            if truth.is_file():
+                with np.load(truth) as gt:
+                    t = min(len(boxes), len(gt["uv"]))
+                    covered.append((boxes[:t], np.asarray(gt["uv"][:t], float), np.asarray(gt["in_frame"][:t])))
+        info["video_frames"] += len(pred.xy)
+        for v, view in enumerate(ds.view_names):
+            _write_predictions(pred_dir / f"video_{session}_{view}.csv", [str(t) for t in range(len(pred.xy))],
+                               ds.keypoint_names, pred.xy[:, v], pred.confidence[:, v])
+    if detector is not None:
+        info["topdown_seconds"] = time.perf_counter() - started
+        if covered:
+            info["video_box_coverage"] = box_coverage(*(np.concatenate(parts) for parts in zip(*covered)))
+    return info

@@ -1,0 +1,138 @@
+"""`train_one` on a cropped dataset (synth-chickadee, profile=smoke) predicts its full-frame videos top-down:
+the detector's full frames are an LP layout matching the crop rows and the renderer's ground truth, the
+detector is trained once and reused, video predictions are in full-frame pixels and the boxes are written."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmark.cli import compose
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    from benchmark.train import train_one
+
+    results = tmp_path_factory.mktemp("topdown-results")
+    cfg = compose("train", ["dataset=synth-chickadee", "profile=smoke", f"results_dir={results}", "method=mvt"])
+    return cfg, train_one(cfg, 0)
+
+
+def _datasets(cfg):
+    from benchmark.loaders import load_dataset
+    from benchmark.synthetic.full_frames import DETECTOR_FRAMES
+
+    ds = load_dataset(cfg.dataset)
+    frames_cfg = {"name": "synth-chickadee-full", "kind": "lightning_pose", "root": str(ds.root / DETECTOR_FRAMES),
+                  "views": list(ds.view_names), "calibrated": True}
+    return ds, load_dataset(frames_cfg)
+
+
+def test_detector_frames_are_the_crop_rows_in_full_frame(trained):
+    cfg, _ = trained
+    ds, full = _datasets(cfg)
+    assert full.frame_ids == ds.frame_ids and full.keypoint_names == ds.keypoint_names
+    assert full.bboxes is None and full.calibrated and full.test is None  # the train/val pool only
+    assert (full.image_hw == cfg.dataset.synthetic.frame_size).all()
+    with np.load(ds.root / "ground_truth" / "labeled.npz") as gt:
+        uv, in_frame = gt["uv"], gt["in_frame"]
+    np.testing.assert_allclose(full.labels[in_frame], uv[in_frame], atol=1e-6)
+    assert np.isnan(full.labels[~in_frame]).all()
+    from methods.contracts import crop_to_full  # the crop labels are the same points
+
+    back = crop_to_full(ds.labels, ds.bboxes[:, :, None, :], ds.image_hw[:, :, None, :])
+    np.testing.assert_allclose(back[in_frame], full.labels[in_frame], atol=1e-6)
+
+
+def test_videos_are_predicted_top_down_in_full_frame_pixels(trained):
+    from benchmark.loaders.lp_csv import read_lp_csv
+    from benchmark.topdown import read_video_boxes
+
+    cfg, summary = trained
+    ds, _ = _datasets(cfg)
+    height, width = cfg.dataset.synthetic.frame_size
+    run = Path(summary["run_dir"])
+    n = int(cfg.predict.max_video_frames)
+    assert summary["video_frames"] == n * len(ds.videos)
+    assert Path(summary["detector_checkpoint"]).is_file()
+    assert set(summary["video_box_coverage"]) == {"frames", "keypoints"}
+    assert cfg.detector.side == "labeled" and cfg.detector.center == "median"  # train.yaml's box defaults
+    least = np.maximum(cfg.detector.side_scale * np.median(ds.bboxes[:, :, 2], 0), cfg.dataset.synthetic.crop.min_size)
+    np.testing.assert_allclose(summary["box_min_size"], least)
+    for session in ds.videos:
+        for view in ds.view_names:
+            table = read_lp_csv(run / "predictions" / f"video_{session}_{view}.csv")
+            assert table.xy.shape == (n, len(ds.keypoint_names), 2) and np.isfinite(table.xy).all()
+            assert (table.xy[..., 0] >= 0).all() and (table.xy[..., 0] <= width).all()
+            assert (table.xy[..., 1] >= 0).all() and (table.xy[..., 1] <= height).all()
+        boxes = read_video_boxes(run, session, ds.view_names)
+        assert boxes.shape == (n, len(ds.view_names), 4)
+        assert (boxes[..., 2] == boxes[..., 3]).all() and (boxes == np.round(boxes)).all()
+        assert (boxes[..., 2] >= np.ceil(least)[None, :] - 1e-9).all()  # at least the labeled crops' scale
+        xy = np.stack([read_lp_csv(run / "predictions" / f"video_{session}_{v}.csv").xy for v in ds.view_names], 1)
+        lo, hi = boxes[:, :, None, :2], boxes[:, :, None, :2] + boxes[:, :, None, 2:]
+        assert ((xy >= lo - 1e-6) & (xy <= hi + 1e-6)).all()  # predicted inside the crop they came from
+
+
+def test_detector_is_trained_once_and_reused(trained, capsys):
+    from benchmark.topdown import train_or_reuse_detector
+
+    cfg, summary = trained
+    ds, _ = _datasets(cfg)
+    again = train_or_reuse_detector(cfg, ds)
+    assert str(again) == summary["detector_checkpoint"] and "reusing" in capsys.readouterr().out
+    assert len(list(again.parent.parent.iterdir())) == 1  # one detector, no leftover temporary folder
+    from omegaconf import OmegaConf
+
+    boxes_only = OmegaConf.merge(cfg, {"detector": {"side": "keypoints", "side_scale": 3.0, "center": "extent"}})
+    assert train_or_reuse_detector(boxes_only, ds) == again  # how boxes are cut does not retrain the detector
+
+
+def test_labeled_side_is_a_quantile_of_each_views_crop_sides():
+    from types import SimpleNamespace
+
+    from benchmark.topdown import box_min_sizes
+
+    sides = np.array([[10.0, 30.0], [20.0, 40.0], [30.0, np.nan], [40.0, 50.0]])  # (rows, views)
+    boxes = np.stack([np.zeros_like(sides)] * 2 + [sides] * 2, -1)  # (x, y, h, w)
+    ds = SimpleNamespace(name="toy", view_names=["a", "b"], bboxes=boxes)
+    crop = {"synthetic": {"crop": {"margin": 0.2, "min_size": 12}}}
+    np.testing.assert_allclose(box_min_sizes(ds, crop, {"side": "keypoints"}), [12.0, 12.0])
+    np.testing.assert_allclose(box_min_sizes(ds, crop, {"side": "labeled", "side_quantile": 0.5, "side_scale": 1.0}),
+                               [25.0, 40.0])  # medians; the missing row is skipped
+    np.testing.assert_allclose(box_min_sizes(ds, crop, {"side": "labeled", "side_quantile": 0.5, "side_scale": 2.0}),
+                               [50.0, 80.0])
+    np.testing.assert_allclose(box_min_sizes(ds, crop, {"side": "labeled", "side_quantile": 0.0, "side_scale": 0.5}),
+                               [12.0, 15.0])  # never below the crop rule's min_size
+    with pytest.raises(ValueError, match="side"):
+        box_min_sizes(ds, crop, {"side": "box"})
+    with pytest.raises(ValueError, match="no labeled boxes"):
+        box_min_sizes(SimpleNamespace(name="full", view_names=["a"], bboxes=None), crop, {"side": "labeled"})
+
+
+def test_real_cropped_dataset_needs_detector_data(trained, tmp_path):
+    from benchmark.loaders.errors import DatasetFileNotFoundError
+    from benchmark.topdown import load_detector_frames
+
+    cfg, _ = trained
+    ds, _ = _datasets(cfg)
+    with pytest.raises(DatasetFileNotFoundError, match="detector_data"):
+        load_detector_frames(ds, {"name": "chickadee", "kind": "lightning_pose"})
+    with pytest.raises(DatasetFileNotFoundError, match=f"{tmp_path}.*CollectedData_<view>.csv"):
+        load_detector_frames(ds, {"name": "chickadee", "kind": "lightning_pose", "detector_data": str(tmp_path)})
+    full = load_detector_frames(ds, {"kind": "lightning_pose", "detector_data": str(ds.root / "detector-frames")})
+    assert full.frame_ids == ds.frame_ids
+
+
+def test_full_frames_of_another_seed_are_refused(trained, tmp_path):
+    from benchmark.loaders.errors import DatasetError
+    from benchmark.synthetic.full_frames import write_full_frames
+
+    cfg, _ = trained
+    ds, _ = _datasets(cfg)
+    with pytest.raises(DatasetError, match="another config or seed"):
+        write_full_frames(cfg.dataset, ds.root, tmp_path / "frames", seed=1)
+    assert not (tmp_path / "frames").exists() and not list(tmp_path.iterdir())
