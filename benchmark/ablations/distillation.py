@@ -270,7 +270,7 @@ def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, r
     log.metrics({f"{m}/{label.replace('+', 'plus')}": v for (m, label), v in means.items() if np.isfinite(v)})
     log_csv(log, pd.DataFrame(curve, columns=["dataset", "method", "n_per_video", "n_pseudo", "seed", "metric",
                                               "value"]), "curve.csv")
-    log_csv(log, _selection_table(ds, picks, ensemble), "selection.csv")
+    log_csv(log, _selection_table(ds, picks, results), "selection.csv")
     log_csv(log, _frames_table(ds, results, picks, ensemble, frame_uncertainty), "frames.csv")
 
 
@@ -300,12 +300,17 @@ def _frame_truth_error(ds, session, xy) -> np.ndarray:
         return np.nanmean(pixel_error(xy[: len(truth)], truth), axis=(1, 2))
 
 
-def _selection_table(ds, picks, ensemble) -> pd.DataFrame:
+def _selection_table(ds, picks, results) -> pd.DataFrame:
+    """Every picked frame: its sigma2_max (of the variant's labeler: EKS posterior, or the ensemble variance
+    for median pseudo-labels; random picks get the EKS value too) and the true error of its pseudo-labels."""
+    from methods.distill import frame_uncertainty
+
     rows = []
     for variant, by_session in picks.items():
         for session, p in by_session.items():
             err = _frame_truth_error(ds, session, p.xy)
-            sigma = p.selection.sigma2_max[p.frames] if len(p.selection.sigma2_max) else np.nan
+            source = results[variant.source][session]
+            sigma = frame_uncertainty(source.var if variant.source == "eks" else source.ens_var)[p.frames]
             rows.append(pd.DataFrame({"dataset": ds.name, "selector": variant.selector,
                                       "n_per_video": variant.n_per_video, "session": session, "frame": p.frames,
                                       "sigma2_max": sigma, "cluster": p.selection.cluster, "true_error": err}))
