@@ -91,6 +91,11 @@ def box_min_sizes(ds, dataset_cfg: Any, settings: dict[str, Any]) -> np.ndarray:
     if ds.bboxes is None:
         raise ValueError(f"detector.side=labeled: dataset {ds.name!r} has no labeled boxes (bboxes_<view>.csv)")
     sides = np.asarray(ds.bboxes, float)[:, :, 2]
+    if ds.test is None:  # no _new test file: the test rows are inside ds; keep their boxes out
+        from benchmark.loaders.splits import split_for_dataset
+
+        pool = split_for_dataset(ds, None, 0, "all")
+        sides = sides[[ds.index_of(f) for f in (*pool.train, *pool.val)]]
     q, scale = float(settings.get("side_quantile", 0.5)), float(settings.get("side_scale", 1.0))
     labeled = np.array([np.nanquantile(sides[:, v], q) if np.isfinite(sides[:, v]).any() else min_size
                         for v in range(n_views)])

@@ -134,6 +134,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     n_train = cfg.n_train
     split = _split(ds, cfg, seed, n_train)
     train, val, test = split_datasets(ds, split)
+    n_labeled = len(train)
     train = _with_pseudo_labels(train, ds, cfg)
     backbone = dict(_plain(cfg.backbone))
     if method.extra.get("backbone"):  # e.g. resnet50: the method fixes its backbone's name
@@ -165,7 +166,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
                                        max_frames=predict_cfg.get("max_video_frames"))
     summary = {
         "dataset": ds.name, "method": method.name, "backbone": backbone["name"], "seed": seed,
-        "n_train": len(train), "n_val": len(val), "n_test": len(test), "image_size": list(options.image_size),
+        "n_train": n_labeled, "n_pseudo": len(train) - n_labeled, "n_val": len(val), "n_test": len(test), "image_size": list(options.image_size),
         "iterations": result.steps, "train_seconds": result.seconds,
         "seconds_per_step": result.seconds / max(1, result.steps),
         "total_seconds": time.perf_counter() - started, "pixel_error": errors, **video,

@@ -20,6 +20,8 @@ pseudo-label source; with a single video both roles fall on it (a notice says so
 
 from __future__ import annotations
 
+import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,20 +51,55 @@ class Variant:
     n_per_video: int
 
 
-def _video_roles(spec, sessions: list[str]) -> tuple[list[str], list[str]]:
+def _test_sessions(ds) -> set[str]:
+    """Sessions that hold labeled test rows (their videos must not be pseudo-labeled)."""
+    from benchmark.loaders.splits import split_datasets, split_for_dataset
+
+    _, _, test = split_datasets(ds, split_for_dataset(ds, ds.meta, 0, "all"))
+    return {s for s in test.sessions if s}
+
+
+def _video_roles(spec, sessions: list[str], ds) -> tuple[list[str], list[str]]:
+    """(pseudo-label source sessions, scoring sessions). Videos of sessions with labeled test frames are
+    never pseudo-labeled (their frames would leak into training); without video ground truth nothing is
+    held out for scoring, so every other video is a pseudo-label source."""
     pseudo = list(spec.get("pseudo_videos") or [])
     held = list(spec.get("eval_videos") or [])
     unknown = [s for s in pseudo + held if s not in sessions]
     if unknown:
         raise SystemExit(f"[bench run] distillation: video sessions {unknown} not in the dataset ({sessions})")
+    leaking = sorted(_test_sessions(ds) & set(sessions))
+    if set(pseudo) & set(leaking):
+        raise SystemExit(f"[bench run] distillation: pseudo_videos {sorted(set(pseudo) & set(leaking))} hold labeled "
+                         "test frames; pseudo-labeling them would train on the test set")
+    eligible = [s for s in sessions if s not in leaking]
+    if leaking and not pseudo:
+        print(f"[bench run] notice: videos {leaking} hold labeled test frames: not pseudo-labeled", flush=True)
+    has_truth = any(video_truth(ds, s, 1) is not None for s in sessions)
     if not held:
-        held = [sessions[-1]] if len(sessions) > 1 else list(sessions)
+        held = ([eligible[-1]] if len(eligible) > 1 else list(eligible or sessions)) if has_truth else []
     if not pseudo:
-        pseudo = [s for s in sessions if s not in held] or list(sessions)
+        pseudo = [s for s in eligible if s not in held] or list(eligible)
+    if not pseudo:
+        raise SystemExit(f"[bench run] distillation: no video of {ds.name} can be pseudo-labeled ({sessions})")
     if set(pseudo) & set(held):
         print(f"[bench run] notice: video(s) {sorted(set(pseudo) & set(held))} are both the pseudo-label source "
               "and the scoring video (the dataset has one video): scores there are not held out", flush=True)
     return pseudo, held
+
+
+def _labeled_instants(ds, session: str, n_frames: int) -> np.ndarray:
+    """``(T,)`` bool: video frames of ``session`` that are already labeled rows (train/val or test), by the
+    frame number in their image name (``img000123.png``), so they are never pseudo-labeled twice."""
+    out = np.zeros(n_frames, bool)
+    for source in (ds, ds.test):
+        if source is None:
+            continue
+        for frame_id, row_session in zip(source.frame_ids, source.sessions):
+            digits = re.findall(r"\d+", frame_id.rsplit("/", 1)[-1])
+            if row_session == session and digits and int(digits[-1]) < n_frames:
+                out[int(digits[-1])] = True
+    return out
 
 
 def _postprocessor(spec, calibrated: bool) -> dict:
@@ -70,12 +107,14 @@ def _postprocessor(spec, calibrated: bool) -> dict:
     return {"label": "EKS", "method": chosen, "inflate": bool(spec.get("inflate", True))}
 
 
-def _n_keep(spec, n_frames: int) -> int:
+def _n_keep(spec, n_frames: int, meta) -> int:
+    """N_f of a video: ``n_keep``, else ``keep_fraction`` of its frames, else the dataset's
+    ``distill_keep_fraction`` (the Appendix's ratios: fly 450/600, mouse 21k/30k, chickadee 1.2k/1.8k), else 0.75."""
     from methods.distill import default_n_keep
 
     if spec.get("n_keep"):
         return min(int(spec.n_keep), n_frames)
-    return default_n_keep(n_frames, float(spec.get("keep_fraction", 0.75)))
+    return default_n_keep(n_frames, float(spec.get("keep_fraction") or meta.get("distill_keep_fraction") or 0.75))
 
 
 def _variants(spec, calibrated: bool) -> list[Variant]:
@@ -90,15 +129,16 @@ def _variants(spec, calibrated: bool) -> list[Variant]:
     return out
 
 
-def _picks(variant: Variant, results: dict, spec, rigs: dict, latent_dim: int, seed: int):
+def _picks(variant: Variant, results: dict, spec, rigs: dict, latent_dim: int, seed: int, ds):
     from methods.distill import pseudo_labels
 
     out = {}
     for session, result in results[variant.source].items():
         out[session] = pseudo_labels(
-            result, n_keep=_n_keep(spec, len(result.mean)), n_clusters=variant.n_per_video, rig=rigs.get(session),
+            result, n_keep=_n_keep(spec, len(result.mean), ds.meta), n_clusters=variant.n_per_video, rig=rigs.get(session),
             n_latent=latent_dim, selector=variant.pick,
-            uncertainty="posterior" if variant.source == "eks" else "ensemble", seed=seed)
+            uncertainty="posterior" if variant.source == "eks" else "ensemble", seed=seed,
+            exclude=_labeled_instants(ds, session, len(result.mean)))
     return out
 
 
@@ -115,7 +155,11 @@ def _write_pseudo_set(root: Path, ds, picks: dict, variant: Variant, members: li
     if record.exists() and json.loads(record.read_text()).get("digest") == digest:
         return folder, digest
     cropped = ds.bboxes is not None
-    crop = (ds.meta.get("crop") or (ds.meta.get("synthetic") or {}).get("crop") or {}) if cropped else None
+    crop = (ds.meta.get("crop") or (ds.meta.get("synthetic") or {}).get("crop")) if cropped else None
+    if cropped and not crop:
+        print(f"[bench run] notice: {ds.name} has no `crop:` rule (margin, min_size) in its config: pseudo-label "
+              "crops use margin 0.2, min_size 12 px, which may not match how its labeled crops were cut", flush=True)
+        crop = {}
     write_pseudo_labeled(folder, ds, {s: (p.frames, p.xy) for s, p in picks.items()},
                          crop=crop, crop_hw=tuple(int(x) for x in ds.image_hw[0, 0]) if cropped else None,
                          provenance={"digest": digest, "variant": variant.__dict__, "members": members})
@@ -132,7 +176,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     calibrated = ds.calibrated
     views = ds.view_names
     rigs = {s: ds.rigs[s].subset(views) for s in ensemble.sessions} if calibrated else {}
-    pseudo_sessions, eval_sessions = _video_roles(spec, sorted(ensemble.sessions))
+    pseudo_sessions, eval_sessions = _video_roles(spec, sorted(ensemble.sessions), ds)
     eks_entry = _postprocessor(spec, calibrated)
     latent_dim = int(ds.meta.get("latent_dim", 3))
     print(f"[bench run] distillation: {eks_entry['method']} (inflation {eks_entry['inflate']}) on "
@@ -155,7 +199,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     picks, networks = {}, []  # variant -> picks; (label, variant, seed, key)
     trained = reused = 0
     for variant in _variants(spec, calibrated):
-        picks[variant] = _picks(variant, results, spec, rigs, latent_dim, kmeans_seed)
+        picks[variant] = _picks(variant, results, spec, rigs, latent_dim, kmeans_seed, ds)
         folder, digest = _write_pseudo_set(pseudo_root, ds, picks[variant], variant, ensemble.keys)
         n_pseudo = sum(len(p.frames) for p in picks[variant].values())
         is_default = variant.n_per_video == int(spec.n_per_video)
@@ -183,7 +227,9 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
 
     score_key = config_hash({"members": ensemble.keys, "eks": OmegaConf.to_container(smooth_settings(eks_entry, ds.meta)),
                              "networks": [n[3] for n in networks], "pseudo": pseudo_sessions, "eval": eval_sessions,
-                             "n_keep": [_n_keep(spec, len(r.mean)) for r in results["eks"].values()]})
+                             "n_keep": [_n_keep(spec, len(r.mean), ds.meta) for r in results["eks"].values()],
+                             "n_per_video": int(spec.n_per_video), "curve": list(spec.get("curve") or []),
+                             "baselines": OmegaConf.to_container(spec.get("baselines") or {}), "scoring": 2})
     if tracker.finished_run(spec.name, score_key) is not None:
         return {"runs": [score_key], "trained": trained, "reused": reused + 1}
     params = {"method": "distillation", "dataset": ds.name, "members": len(ensemble.keys), "n_train": n_train,
@@ -231,10 +277,13 @@ def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, r
             on_video.append(_errors(label, ds, seed, n_train, [f"{session}/{i}" for i in range(len(xy))], xy,
                                     truth[: len(xy)]))
         if key is not None and test_set is not None:
-            frames, labels, rig = test_set
+            frames, labels, row_rigs = test_set
             xy = member_predictions(tracker, key, "test", ds.view_names)[0]
-            if consistent:
-                xy = geometric_consistency(xy, rig)
+            if consistent:  # per calibration: sessions may have their own
+                xy = xy.copy()
+                for rig in {id(r): r for r in row_rigs}.values():
+                    rows = [i for i, r in enumerate(row_rigs) if r is rig]
+                    xy[rows] = geometric_consistency(xy[rows], rig)
             on_test.append(_errors(label, ds, seed, n_train, frames, xy, labels))
         return on_video, on_test
 
@@ -247,13 +296,14 @@ def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, r
         add("ensemble member", seed, key)
     add("EKS", 0, xy_video={s: r.mean for s, r in results_eval.items()})
     curve = []
+    first_seed = min((seed for label, _, seed, _ in networks if label == "distilled"), default=0)
     for label, variant, seed, key in networks:
         triangulate = bool(rigs) and label in ("distilled", "ResNet-50")
         tri_label = "distilled + triangulation" if label == "distilled" else "ResNet-50 + Anipose"
         default = variant is None or variant.n_per_video == n_default
         for name, consistent in ((label, False), (tri_label, True))[: 1 + triangulate]:
             on_video, on_test = (add if default else score)(name, seed, key, consistent=consistent)
-            if label != "distilled":
+            if label != "distilled" or seed != first_seed:  # the curve: one seed at every N_v
                 continue
             n_pseudo = sum(len(p.frames) for p in picks[variant].values())
             for metric, parts in (("video_pixel_error", on_video), ("pixel_error", on_test)):
@@ -279,25 +329,34 @@ def _member_seeds(tracker, keys) -> list[int]:
 
 
 def _test_set(ds, ensemble, load_or_make):
-    """Frame ids, labels (original pixels) and rig of the fixed labeled test set, or None if empty."""
+    """Frame ids, labels (original pixels) and per-row rigs (None uncalibrated) of the fixed test set, or None."""
     from benchmark.loaders.splits import split_datasets, split_for_dataset
     from benchmark.train import _labels_in_original
 
     _, _, test = split_datasets(ds, split_for_dataset(ds, ds.meta, 0, "all"))
     if not len(test):
         return None
-    rig = test.rig.subset(ds.view_names) if test.calibrated else None
-    return test.frame_ids, _labels_in_original(test), rig
+    rigs, subsets = None, {}
+    if test.calibrated:  # one subset object per calibration, so rows group by identity
+        rigs = [subsets.setdefault(id(r), r.subset(ds.view_names)) for r in map(test.rig_for, range(len(test)))]
+    return test.frame_ids, _labels_in_original(test), rigs
 
 
-def _frame_truth_error(ds, session, xy) -> np.ndarray:
-    truth = video_truth(ds, session, len(xy))
+def _frame_truth_error(ds, session, xy, frames=None) -> np.ndarray:
+    """Mean true pixel error per frame of ``xy`` (``(N, V, K, 2)``), whose rows are video frames ``frames``
+    (default ``0..N-1``); NaN without ground truth (real data) or past its end."""
+    frames = np.arange(len(xy)) if frames is None else np.asarray(frames, int)
+    truth = video_truth(ds, session, int(frames.max()) + 1 if len(frames) else 0)
     if truth is None:
         return np.full(len(xy), np.nan)
     from benchmark.evaluation.metrics import pixel_error
 
-    with np.errstate(all="ignore"):
-        return np.nanmean(pixel_error(xy[: len(truth)], truth), axis=(1, 2))
+    out = np.full(len(xy), np.nan)
+    inside = frames < len(truth)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        out[inside] = np.nanmean(pixel_error(xy[inside], truth[frames[inside]]), axis=(1, 2))
+    return out
 
 
 def _selection_table(ds, picks, results) -> pd.DataFrame:
@@ -308,7 +367,7 @@ def _selection_table(ds, picks, results) -> pd.DataFrame:
     rows = []
     for variant, by_session in picks.items():
         for session, p in by_session.items():
-            err = _frame_truth_error(ds, session, p.xy)
+            err = _frame_truth_error(ds, session, p.xy, p.frames)
             source = results[variant.source][session]
             sigma = frame_uncertainty(source.var if variant.source == "eks" else source.ens_var)[p.frames]
             rows.append(pd.DataFrame({"dataset": ds.name, "selector": variant.selector,

@@ -70,13 +70,33 @@ def run_key(train_cfg) -> tuple[str, dict]:
     resolved = OmegaConf.to_container(train_cfg, resolve=True)
     keyed = _strip_paths(resolved)
     # settings that cannot change this run stay out of its key, so adding them never orphans finished runs
-    if not (resolved.get("pseudo_labels") or {}).get("root"):
+    pseudo_root = (resolved.get("pseudo_labels") or {}).get("root")
+    if not pseudo_root:
         keyed.pop("pseudo_labels", None)
+    else:  # the folder's own record names its content, whatever digest the command line claims
+        keyed["pseudo_labels"] = {"digest": _pseudo_digest(pseudo_root)}
+    keyed["dataset"].pop("distill_keep_fraction", None)  # a distillation setting, not a network one
     dataset = resolved["dataset"]
     if not ((dataset.get("synthetic") or {}).get("crop") or dataset.get("detector_data") or dataset.get("crop")):
         keyed.pop("detector", None)  # only cropped datasets predict videos through the detector
     keyed["dataset_version"] = resolved["dataset"].get("version")
     return config_hash(keyed), resolved
+
+
+def _pseudo_digest(root) -> str:
+    """The digest a pseudo-label folder records (`benchmark.loaders.pseudo_labels`), else a hash of its label files."""
+    import hashlib
+    import json
+
+    record = Path(root) / "pseudo_labels.json"
+    if record.exists():
+        digest = json.loads(record.read_text()).get("digest")
+        if digest:
+            return str(digest)
+    files = sorted(Path(root).glob("CollectedData_*.csv")) + sorted(Path(root).glob("bboxes_*.csv"))
+    if not files:
+        raise FileNotFoundError(f"{root}: not a pseudo-label folder (no CollectedData_<view>.csv)")
+    return hashlib.sha256(b"".join(f.name.encode() + f.read_bytes() for f in files)).hexdigest()[:16]
 
 
 def _entries(spec: RunSpec, dataset: str, n_train: int, frame_ids, views, keypoints, pred, labels) -> pd.DataFrame:

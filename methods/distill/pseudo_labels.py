@@ -55,7 +55,8 @@ def video_poses(result, rig=None, n_latent: int = 3) -> Float[np.ndarray, "time 
 
 def pseudo_labels(result, *, n_keep: int, n_clusters: int, rig=None, n_latent: int = 3,
                   selector: Literal["kmeans", "random"] = "kmeans",
-                  uncertainty: Literal["posterior", "ensemble"] = "posterior", seed: int = 0) -> PseudoLabels:
+                  uncertainty: Literal["posterior", "ensemble"] = "posterior", seed: int = 0,
+                  exclude: np.ndarray | None = None) -> PseudoLabels:
     """Pick a video's pseudo-labeled frames.
 
     Args:
@@ -68,13 +69,17 @@ def pseudo_labels(result, *, n_keep: int, n_clusters: int, rig=None, n_latent: i
             with a prediction in every view).
         uncertainty: which variance ranks the frames.
         seed: k-means initialization / random draw.
+        exclude: optional ``(T,)`` bool of frames that must not become pseudo-labels (instants that are
+            already labeled, in the training or the test set).
     """
     mean = np.asarray(result.mean, float)
     var = np.asarray(result.var if uncertainty == "posterior" else result.ens_var, float)
     if selector == "kmeans":
-        selection = select_frames(var, video_poses(result, rig, n_latent), n_keep, n_clusters, seed)
+        selection = select_frames(var, video_poses(result, rig, n_latent), n_keep, n_clusters, seed, exclude)
     elif selector == "random":
         missing = ~np.isfinite(mean).all(axis=(1, 2, 3))
+        if exclude is not None:
+            missing |= np.asarray(exclude, bool)
         selection = random_frames(len(mean), n_clusters, seed, exclude_nan=missing)
     else:
         raise ValueError(f"selector must be 'kmeans' or 'random', got {selector!r}")

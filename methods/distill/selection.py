@@ -146,7 +146,7 @@ def kmeans_representatives(features: Float[np.ndarray, "n features"], n_clusters
 
 
 def select_frames(var: Float[np.ndarray, "time views keypoints 2"], poses: Float[np.ndarray, "time keypoints dims"],
-                  n_keep: int, n_clusters: int, seed: int = 0) -> Selection:
+                  n_keep: int, n_clusters: int, seed: int = 0, exclude: np.ndarray | None = None) -> Selection:
     """Quality then diversity selection of one video (module docstring).
 
     Args:
@@ -155,12 +155,16 @@ def select_frames(var: Float[np.ndarray, "time views keypoints 2"], poses: Float
         n_keep: N_f, frames kept by the quality filter.
         n_clusters: N_v, frames picked (one per k-means cluster).
         seed: k-means initialization seed.
+        exclude: optional ``(T,)`` bool, frames that must not be picked (e.g. already labeled instants);
+            they count as undefined (``sigma2_max = inf``).
     """
     if len(var) != len(poses):
         raise ValueError(f"variances cover {len(var)} frames but poses {len(poses)}")
     if n_clusters < 1:
         raise ValueError(f"n_clusters must be >= 1, got {n_clusters}")
     sigma2 = frame_uncertainty(var)
+    if exclude is not None:
+        sigma2 = np.where(np.asarray(exclude, bool), np.inf, sigma2)
     kept = lowest_uncertainty(sigma2, n_keep)
     rows, clusters = kmeans_representatives(pose_features(np.asarray(poses)[kept]), n_clusters, seed)
     order = np.argsort(kept[rows])

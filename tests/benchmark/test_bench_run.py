@@ -142,3 +142,7 @@ def test_distillation_pseudo_labels_are_a_lightning_pose_dataset(results_dir):
         picked = selection[(selection["selector"] == variant["selector"])
                            & (selection["n_per_video"] == variant["n_per_video"])]
         assert sorted(picked["frame"]) == frames
+    # each picked frame's pseudo-label error is that frame's EKS error (the same video frame's truth)
+    frames_table = pd.read_csv(results_dir / "tables" / "distillation" / "frames.csv")
+    eks = selection[selection["selector"] == "EKS k-means"].merge(frames_table, on=["dataset", "session", "frame"])
+    assert len(eks) and np.allclose(eks["true_error"], eks["error_eks"], rtol=1e-9)

@@ -8,7 +8,8 @@ kind: distillation
 ensemble: {method: mvt_pp, uncalibrated_method: mvt, members: 3}
 postprocessor: null        # null: eks_nonlinear when calibrated, eks_linear otherwise
 inflate: true              # variance inflation in the post-processor (its posterior variance ranks frames)
-keep_fraction: 0.75        # N_f = this share of each video's frames (Appendix: 450/600, 21k/30k, 1.2k/1.8k)
+keep_fraction: null        # N_f = this share of each video's frames; null: the dataset's distill_keep_fraction
+                           # (the Appendix's ratios: fly 450/600 = 0.75, mouse 21k/30k = 0.70, chickadee 1.2k/1.8k = 0.67), else 0.75
 n_keep: null               # or a fixed N_f per video
 n_per_video: 100           # N_v: k-means clusters = pseudo-labeled frames per video
 curve: [25, 50, 200]       # more N_v values for the error-vs-pseudo-labels curve (first seed only)

@@ -13,6 +13,7 @@ fps: 60
 image_size: [256, 256]     # (H, W) the networks resize views to (paper profile)
 detector_data: null        # full frames of the labeled rows for the top-down video detector: a Lightning Pose
                            # layout with full-frame labels and the crop rows' frame ids (benchmark/topdown.py)
+distill_keep_fraction: 0.667   # distillation N_f share of each video (paper Appendix)
 split:
   val_fraction: 0.05
   test_fraction: 0.25      # only used when the layout has no CollectedData_<view>_new.csv

@@ -10,6 +10,7 @@ calibrated: false
 latent_dim: 3              # mvEKS latent dimension
 fps: 250
 image_size: [128, 256]     # (H, W) the networks resize views to (paper profile)
+distill_keep_fraction: 0.7   # distillation N_f share of each video (paper Appendix)
 split:
   val_fraction: 0.05
   test_fraction: 0.25      # only used when the layout has no CollectedData_<view>_new.csv

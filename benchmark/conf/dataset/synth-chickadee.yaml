@@ -13,6 +13,7 @@ calibrated: true
 latent_dim: 6
 fps: 60
 image_size: [64, 64]       # (H, W) of the labeled crops (CPU profile; the paper crops to 320 x 320)
+distill_keep_fraction: 0.667   # distillation N_f share of each video (paper Appendix)
 split: {val_fraction: 0.05, test_fraction: 0.25, n_train: [100, 200, 400, all]}
 synthetic:
   preset: chickadee

@@ -11,6 +11,7 @@ calibrated: true
 latent_dim: 3
 fps: 300
 image_size: [64, 64]       # (H, W) rendered size (CPU profile)
+distill_keep_fraction: 0.75   # distillation N_f share of each video (paper Appendix)
 split: {val_fraction: 0.05, test_fraction: 0.25, n_train: [100, 200, 400, all]}
 synthetic:
   preset: fly

@@ -13,6 +13,7 @@ calibrated: false
 latent_dim: 3
 fps: 250
 image_size: [48, 96]       # (H, W) rendered size (CPU profile); the paper trains on 128 x 256
+distill_keep_fraction: 0.7   # distillation N_f share of each video (paper Appendix)
 split: {val_fraction: 0.05, test_fraction: 0.25, n_train: [100, 200, 400, all]}
 synthetic:
   preset: mouse

@@ -127,3 +127,13 @@ def test_select_frames_checks_its_inputs():
         select_frames(np.ones((5, 1, 1, 2)), np.ones((4, 1, 3)), 3, 2)
     with pytest.raises(ValueError, match="n_clusters"):
         select_frames(np.ones((5, 1, 1, 2)), np.ones((5, 1, 3)), 3, 0)
+
+
+def test_excluded_frames_are_never_picked(sessions):
+    truth, uv, result = sessions[0]
+    exclude = np.zeros(len(uv), bool)
+    exclude[::2] = True  # e.g. instants that are already labeled rows
+    for selector in ("kmeans", "random"):
+        labels = pseudo_labels(result, n_keep=default_n_keep(len(uv)), n_clusters=40, rig=truth.rig,
+                               selector=selector, exclude=exclude)
+        assert len(labels.frames) == 40 and not exclude[labels.frames].any()
