@@ -98,7 +98,7 @@ def test_labeled_side_is_a_quantile_of_each_views_crop_sides():
 
     sides = np.array([[10.0, 30.0], [20.0, 40.0], [30.0, np.nan], [40.0, 50.0]])  # (rows, views)
     boxes = np.stack([np.zeros_like(sides)] * 2 + [sides] * 2, -1)  # (x, y, h, w)
-    ds = SimpleNamespace(name="toy", view_names=["a", "b"], bboxes=boxes)
+    ds = SimpleNamespace(name="toy", view_names=["a", "b"], bboxes=boxes, test=object())  # a separate test set
     crop = {"synthetic": {"crop": {"margin": 0.2, "min_size": 12}}}
     np.testing.assert_allclose(box_min_sizes(ds, crop, {"side": "keypoints"}), [12.0, 12.0])
     np.testing.assert_allclose(box_min_sizes(ds, crop, {"side": "labeled", "side_quantile": 0.5, "side_scale": 1.0}),
@@ -110,7 +110,7 @@ def test_labeled_side_is_a_quantile_of_each_views_crop_sides():
     with pytest.raises(ValueError, match="side"):
         box_min_sizes(ds, crop, {"side": "box"})
     with pytest.raises(ValueError, match="no labeled boxes"):
-        box_min_sizes(SimpleNamespace(name="full", view_names=["a"], bboxes=None), crop, {"side": "labeled"})
+        box_min_sizes(SimpleNamespace(name="full", view_names=["a"], bboxes=None, test=None), crop, {"side": "labeled"})
 
 
 def test_real_cropped_dataset_needs_detector_data(trained, tmp_path):
