@@ -8,7 +8,8 @@ import pandas as pd
 
 from benchmark.tracking import Tracker
 
-__all__ = ["runs_for", "load_csv_artifact", "concat_artifacts", "write_long_table", "ablation_datasets", "log_csv"]
+__all__ = ["runs_for", "load_csv_artifact", "concat_artifacts", "write_long_table", "write_run_tables",
+           "ablation_datasets", "log_csv"]
 
 
 def runs_for(tracker: Tracker, keys: list[str]) -> list:
@@ -44,6 +45,19 @@ def write_long_table(tracker: Tracker, runs: list, path) -> None:
     tables = [tracker.load_table(run).assign(git_sha=run.data.tags.get("git_sha"),
                                              config_hash=run.data.tags.get("config_hash")) for run in runs]
     write_table_atomic(pd.concat(tables, ignore_index=True), path)
+
+
+def write_run_tables(tracker: Tracker, keys: list[str], tables_dir, artifacts: tuple[str, ...] = ()) -> list:
+    """An ablation's tables from the finished runs of ``keys``: ``metrics.csv`` (the long format) and each
+    named CSV artifact stacked over the runs. Writes nothing when no run finished; returns the runs."""
+    from benchmark.tracking import write_table_atomic
+
+    runs = runs_for(tracker, keys)
+    if runs:
+        write_long_table(tracker, runs, tables_dir / "metrics.csv")
+        for name in artifacts:
+            write_table_atomic(concat_artifacts(tracker, runs, name), tables_dir / name)
+    return runs
 
 
 def log_csv(log, frame: pd.DataFrame, name: str) -> None:

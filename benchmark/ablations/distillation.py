@@ -29,11 +29,11 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import concat_artifacts, log_csv, runs_for, write_long_table
+from benchmark.ablations.common import log_csv, write_run_tables
 from benchmark.ablations.eks import postprocess, smooth_settings
 from benchmark.ablations.ensemble import ensure_ensemble, member_predictions, video_truth
 from benchmark.ablations.networks import RunSpec, execute_run, long_rows
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
+from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
 
 __all__ = ["run", "write_tables", "Variant"]
 
@@ -51,12 +51,11 @@ class Variant:
     n_per_video: int
 
 
-def _test_sessions(ds) -> set[str]:
-    """Sessions that hold labeled test rows (their videos must not be pseudo-labeled)."""
+def _fixed_test(ds):
+    """The dataset's fixed labeled test set (seed-independent: the ``_new`` rows or the hash-chosen ones)."""
     from benchmark.loaders.splits import split_datasets, split_for_dataset
 
-    _, _, test = split_datasets(ds, split_for_dataset(ds, ds.meta, 0, "all"))
-    return {s for s in test.sessions if s}
+    return split_datasets(ds, split_for_dataset(ds, ds.meta, 0, "all"))[2]
 
 
 def _video_roles(spec, sessions: list[str], ds) -> tuple[list[str], list[str]]:
@@ -68,7 +67,7 @@ def _video_roles(spec, sessions: list[str], ds) -> tuple[list[str], list[str]]:
     unknown = [s for s in pseudo + held if s not in sessions]
     if unknown:
         raise SystemExit(f"[bench run] distillation: video sessions {unknown} not in the dataset ({sessions})")
-    leaking = sorted(_test_sessions(ds) & set(sessions))
+    leaking = sorted({s for s in _fixed_test(ds).sessions if s} & set(sessions))
     if set(pseudo) & set(leaking):
         raise SystemExit(f"[bench run] distillation: pseudo_videos {sorted(set(pseudo) & set(leaking))} hold labeled "
                          "test frames; pseudo-labeling them would train on the test set")
@@ -117,7 +116,7 @@ def _n_keep(spec, n_frames: int, meta) -> int:
     return default_n_keep(n_frames, float(spec.get("keep_fraction") or meta.get("distill_keep_fraction") or 0.75))
 
 
-def _variants(spec, calibrated: bool) -> list[Variant]:
+def _variants(spec) -> list[Variant]:
     default = int(spec.n_per_video)
     out = [Variant("distilled", "EKS k-means", "eks", "kmeans", n)
            for n in sorted({default, *[int(n) for n in spec.get("curve") or []]})]
@@ -168,8 +167,6 @@ def _write_pseudo_set(root: Path, ds, picks: dict, variant: Variant, members: li
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     from benchmark.cli import compose
-    from benchmark.train import _load_or_make
-
     spec = cfg.ablation
     ensemble = ensure_ensemble(cfg, overrides, tracker)
     ds = ensemble.dataset
@@ -198,7 +195,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     kmeans_seed = int(spec.get("kmeans_seed", 0))
     picks, networks = {}, []  # variant -> picks; (label, variant, seed, key)
     trained = reused = 0
-    for variant in _variants(spec, calibrated):
+    for variant in _variants(spec):
         picks[variant] = _picks(variant, results, spec, rigs, latent_dim, kmeans_seed, ds)
         folder, digest = _write_pseudo_set(pseudo_root, ds, picks[variant], variant, ensemble.keys)
         n_pseudo = sum(len(p.frames) for p in picks[variant].values())
@@ -237,7 +234,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
               "n_per_video": int(spec.n_per_video)}
     with tracker.run(spec.name, f"distillation-{ds.name}", score_key, params) as log:
         _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, rigs, eval_sessions, n_train,
-               int(spec.n_per_video), _load_or_make)
+               int(spec.n_per_video))
     return {"runs": [score_key], "trained": trained + 1, "reused": reused}
 
 
@@ -254,8 +251,8 @@ def _errors(label: str, ds, seed, n_train, frames, xy, truth) -> pd.DataFrame:
 
 
 def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, rigs, eval_sessions, n_train,
-           n_default, load_or_make) -> None:
-    from methods.distill import frame_uncertainty, geometric_consistency
+           n_default) -> None:
+    from methods.distill import geometric_consistency
 
     video, test = [], []  # per-entry error frames for video_pixel_error / pixel_error
     truths = {s: video_truth(ds, s, ensemble.sessions[s][0].shape[1]) for s in eval_sessions}
@@ -263,7 +260,7 @@ def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, r
     if not truths:
         print(f"[bench run] notice: {ds.name} has no video ground truth: distillation is scored on the labeled "
               "test frames only (EKS needs video context, so it has no test-frame score)", flush=True)
-    test_set = _test_set(ds, ensemble, load_or_make)
+    test_set = _test_set(ds)
 
     def score(label, seed, key=None, xy_video=None, consistent=False) -> tuple[list, list]:
         """Per-entry errors of one method on the held-out videos and (networks) the labeled test frames."""
@@ -321,19 +318,18 @@ def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, r
     log_csv(log, pd.DataFrame(curve, columns=["dataset", "method", "n_per_video", "n_pseudo", "seed", "metric",
                                               "value"]), "curve.csv")
     log_csv(log, _selection_table(ds, picks, results), "selection.csv")
-    log_csv(log, _frames_table(ds, results, picks, ensemble, frame_uncertainty), "frames.csv")
+    log_csv(log, _frames_table(ds, results, picks), "frames.csv")
 
 
 def _member_seeds(tracker, keys) -> list[int]:
     return [int(tracker.finished_run(None, k).data.params.get("seed", i)) for i, k in enumerate(keys)]
 
 
-def _test_set(ds, ensemble, load_or_make):
+def _test_set(ds):
     """Frame ids, labels (original pixels) and per-row rigs (None uncalibrated) of the fixed test set, or None."""
-    from benchmark.loaders.splits import split_datasets, split_for_dataset
     from benchmark.train import _labels_in_original
 
-    _, _, test = split_datasets(ds, split_for_dataset(ds, ds.meta, 0, "all"))
+    test = _fixed_test(ds)
     if not len(test):
         return None
     rigs, subsets = None, {}
@@ -376,7 +372,9 @@ def _selection_table(ds, picks, results) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True)
 
 
-def _frames_table(ds, results, picks, ensemble, frame_uncertainty) -> pd.DataFrame:
+def _frames_table(ds, results, picks) -> pd.DataFrame:
+    from methods.distill import frame_uncertainty
+
     kept = {s: p.selection.kept for v, by in picks.items() if v.selector == "EKS k-means" for s, p in by.items()}
     rows = []
     for session, eks in results["eks"].items():
@@ -392,9 +390,4 @@ def _frames_table(ds, results, picks, ensemble, frame_uncertainty) -> pd.DataFra
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
-    runs = runs_for(tracker, keys)
-    if not runs:
-        return
-    write_long_table(tracker, runs, tables_dir / "metrics.csv")
-    for name in TABLES:
-        write_table_atomic(concat_artifacts(tracker, runs, name), tables_dir / name)
+    write_run_tables(tracker, keys, tables_dir, TABLES)

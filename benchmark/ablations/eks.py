@@ -13,11 +13,11 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import concat_artifacts, log_csv, runs_for, write_long_table
+from benchmark.ablations.common import log_csv, write_run_tables
 from benchmark.ablations.ensemble import ensure_ensemble, video_truth
 from benchmark.ablations.networks import long_rows
 from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, esd_thresholds, pixel_error
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
+from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
 
 __all__ = ["run", "write_tables", "postprocess"]
 
@@ -122,8 +122,5 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
-    runs = runs_for(tracker, keys)  # the post-processor runs (ensemble members are network runs elsewhere)
-    if not runs:
-        return
-    write_long_table(tracker, runs, tables_dir / "metrics.csv")
-    write_table_atomic(concat_artifacts(tracker, runs, "curves.csv"), tables_dir / "curves.csv")
+    # the post-processor runs only (the ensemble members are network runs of their own ablations)
+    write_run_tables(tracker, keys, tables_dir, ("curves.csv",))

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import ablation_datasets, concat_artifacts, log_csv, runs_for, write_long_table
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
+from benchmark.ablations.common import ablation_datasets, log_csv, write_run_tables
+from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
 
 __all__ = ["variance_explained", "run", "write_tables"]
 
@@ -82,8 +82,4 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
-    runs = runs_for(tracker, keys)
-    if not runs:
-        return
-    write_table_atomic(concat_artifacts(tracker, runs, "variance.csv"), tables_dir / "variance.csv")
-    write_long_table(tracker, runs, tables_dir / "metrics.csv")
+    write_run_tables(tracker, keys, tables_dir, ("variance.csv",))

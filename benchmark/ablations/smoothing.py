@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import concat_artifacts, log_csv, runs_for, write_long_table
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, write_table_atomic
+from benchmark.ablations.common import log_csv, write_run_tables
+from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
 
 __all__ = ["nll_curve", "run", "write_tables"]
 
@@ -88,9 +88,4 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
-    runs = runs_for(tracker, keys)
-    if not runs:
-        return
-    for name in ("nll_grid.csv", "chosen_s.csv"):
-        write_table_atomic(concat_artifacts(tracker, runs, name), tables_dir / name)
-    write_long_table(tracker, runs, tables_dir / "metrics.csv")
+    write_run_tables(tracker, keys, tables_dir, ("nll_grid.csv", "chosen_s.csv"))
