@@ -3,23 +3,19 @@ colored blob at every visible keypoint (learnable in a few hundred steps, exact 
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import cv2
 import numpy as np
 
 from methods.contracts import MultiViewSample
 from methods.geometry import Camera, CameraRig
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "geometry"))
+from rigs import look_at_rvec  # noqa: E402
+
 COLORS = np.array([[255, 40, 40], [40, 255, 40], [40, 40, 255], [255, 255, 40], [255, 40, 255], [40, 255, 255]])
-
-
-def look_at(center: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    forward = -center / np.linalg.norm(center)
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    down = np.cross(forward, right)
-    rot = np.stack([right, down, forward])
-    rvec, _ = cv2.Rodrigues(rot)
-    return rvec.ravel(), -rot @ center
 
 
 def ring_rig(n_views: int = 3, size: tuple[int, int] = (64, 48), distance: float = 10.0, focal: float = 160.0,
@@ -30,7 +26,7 @@ def ring_rig(n_views: int = 3, size: tuple[int, int] = (64, 48), distance: float
     for i in range(n_views):
         angle = 2 * np.pi * i / n_views + rng.uniform(-0.1, 0.1)
         center = distance * np.array([np.cos(angle), np.sin(angle), rng.uniform(-0.2, 0.2)])
-        rvec, tvec = look_at(center)
+        rvec, tvec = look_at_rvec(center)
         w, h = size
         matrix = [[focal, 0, (w - 1) / 2], [0, focal, (h - 1) / 2], [0, 0, 1]]
         cams.append(Camera(f"cam{i}", size, matrix, np.asarray(dist, float), rvec, tvec))

@@ -17,12 +17,16 @@ Ensemble model (`make_ensemble`), per (frame, view, keypoint) entry with difficu
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from methods.geometry import Camera, CameraRig
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "geometry"))
+from rigs import look_at_rvec  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 
@@ -54,19 +58,6 @@ def simulated_truth(preset: str, seed: int, n_frames: int, image_size: tuple[int
     return Truth(sim.rig, sim.points3d, sim.uv, sim.visible)
 
 
-def look_at(center: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rodrigues vector and translation of a camera at ``center`` looking at ``target`` (z up in the world)."""
-    import cv2
-
-    forward = (target - center) / np.linalg.norm(target - center)
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    down = np.cross(forward, right)
-    rot = np.stack([right, down, forward])
-    rvec, _ = cv2.Rodrigues(rot)
-    return rvec.ravel(), -rot @ center
-
-
 def ring_rig(
     n_cameras: int = 4,
     focal: float = 800.0,
@@ -81,7 +72,7 @@ def ring_rig(
     for i in range(n_cameras):
         angle = 2 * np.pi * i / n_cameras + rng.uniform(-0.15, 0.15)
         center = np.array([radius * np.cos(angle), radius * np.sin(angle), rng.uniform(-0.5, 0.8)])
-        rvec, tvec = look_at(center, np.zeros(3))
+        rvec, tvec = look_at_rvec(center, np.zeros(3))
         f = focal * rng.uniform(0.95, 1.05)
         K = [[f, 0.0, size[0] / 2 + rng.uniform(-5, 5)], [0.0, f, size[1] / 2 + rng.uniform(-5, 5)], [0, 0, 1]]
         cams.append(Camera(f"cam{i}", size, K, np.asarray(distortion, float), rvec, tvec))
