@@ -10,8 +10,8 @@ pseudo-labels in the layout every loader reads (`benchmark.loaders.layout`)::
     <out>/pseudo_labels.json                   provenance: source dataset, sessions, frames, settings
 
 For a cropped dataset (labeled images are crops, videos are full frames) each picked frame is cut
-around its pseudo-labels with the same square-box rule the labeled crops follow and resized to the
-dataset's crop size; the labels are then crop pixels, exactly like the dataset's own labeled rows.
+around its pseudo-labels with the same square-box rule the labeled crops follow and sampled at the
+dataset's crop size as top-down prediction samples its crops (`methods.networks.topdown.crop_view`); the labels are then crop pixels, exactly like the dataset's own labeled rows.
 The folder is built next to ``out`` and renamed into place when complete.
 """
 
@@ -31,44 +31,28 @@ from benchmark.loaders.errors import DatasetError, file_error
 from benchmark.loaders.layout import image_path, write_labels
 from benchmark.loaders.lp_csv import LabelTable
 
-__all__ = ["write_pseudo_labeled", "load_pseudo_labeled", "video_frames", "crop_frame", "SCORER"]
+__all__ = ["write_pseudo_labeled", "load_pseudo_labeled", "video_frames", "SCORER"]
 
 SCORER = "eks-pseudo-labels"
 
 
 def video_frames(path: Path, frames: np.ndarray) -> dict[int, np.ndarray]:
-    """The requested frames (BGR uint8) of one video, read in one sequential pass."""
+    """The requested frames (RGB uint8) of one video, read in one sequential pass."""
+    from methods.networks.topdown import iter_video_frames
+
     wanted = set(int(f) for f in frames)
-    capture = cv2.VideoCapture(str(path))
-    if not capture.isOpened():
-        raise file_error(path, "OpenCV cannot open this video")
     out: dict[int, np.ndarray] = {}
+    read = 0
     try:
-        index, last = 0, max(wanted, default=-1)
-        while index <= last:
-            ok, image = capture.read()
-            if not ok:
-                break
-            if index in wanted:
-                out[index] = image
-            index += 1
-    finally:
-        capture.release()
+        for read, (image,) in enumerate(iter_video_frames([path], max(wanted, default=-1) + 1), 1):
+            if read - 1 in wanted:
+                out[read - 1] = image
+    except FileNotFoundError:
+        raise file_error(path, "OpenCV cannot open this video") from None
     missing = sorted(wanted - set(out))
     if missing:
-        raise file_error(path, f"has only {index} readable frames; pseudo-labels ask for frames {missing[:5]}")
+        raise file_error(path, f"has only {read} readable frames; pseudo-labels ask for frames {missing[:5]}")
     return out
-
-
-def crop_frame(image: np.ndarray, box: np.ndarray, crop_hw: tuple[int, int]) -> np.ndarray:
-    """Cut box ``(x, y, h, w)`` (full-frame pixels, may reach past the border: zero padding) and resize
-    to ``crop_hw``, with the mapping `methods.contracts.full_to_crop` uses for the labels."""
-    x, y, h, w = (float(b) for b in box)
-    ch, cw = int(crop_hw[0]), int(crop_hw[1])
-    sx, sy = cw / w, ch / h
-    warp = np.array([[sx, 0.0, -x * sx], [0.0, sy, -y * sy]])
-    return cv2.warpAffine(image, warp, (cw, ch), flags=cv2.INTER_AREA if sx < 1 else cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[str, tuple[np.ndarray, np.ndarray]],
@@ -94,6 +78,10 @@ def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[s
                            "writes one image per view, which this dataset's rows cannot mix with")
     if cropped and (crop is None or crop_hw is None):
         raise ValueError(f"{ds.name} is cropped: write_pseudo_labeled needs crop (margin, min_size) and crop_hw")
+    if cropped:  # the labeled crops' box rule, and the top-down path's crop sampling
+        from benchmark.synthetic.writer import crop_boxes
+        from methods.contracts import full_to_crop
+        from methods.networks.topdown import crop_view
     tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
     tmp.mkdir(parents=True)
     try:
@@ -115,17 +103,14 @@ def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[s
                     name = f"img{frame:06d}.png"
                     image, label = images[int(frame)], xy[i, v]
                     if cropped:
-                        from benchmark.synthetic.writer import crop_boxes
-                        from methods.contracts import full_to_crop
-
                         finite = label[np.isfinite(label).all(axis=-1)]
                         if not len(finite):
                             raise ValueError(f"{session} frame {frame} view {view}: no finite pseudo-label to crop around")
                         box = crop_boxes(finite, float(crop.get("margin", 0.2)), float(crop.get("min_size", 12)))
-                        image = crop_frame(image, box, crop_hw)
+                        image = crop_view(image, box, crop_hw)
                         label = full_to_crop(label, box, crop_hw)
                         boxes[view].append(box)
-                    if not cv2.imwrite(str(folder / name), image):
+                    if not cv2.imwrite(str(folder / name), np.ascontiguousarray(image[..., ::-1])):  # RGB -> BGR
                         raise OSError(f"{folder / name}: could not write the image")
                     index[view].append(image_path(session, view, name))
                     labels[view].append(label)

@@ -10,8 +10,9 @@ import pytest
 from benchmark.cli import compose
 from benchmark.loaders import DatasetError, concat_datasets, load_dataset
 from benchmark.loaders.dataset import mask_out_of_frame
-from benchmark.loaders.pseudo_labels import crop_frame, load_pseudo_labeled, video_frames, write_pseudo_labeled
+from benchmark.loaders.pseudo_labels import load_pseudo_labeled, video_frames, write_pseudo_labeled
 from methods.contracts import crop_to_full
+from methods.networks.topdown import crop_view
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +44,8 @@ def test_full_frame_pseudo_labels_round_trip(smoke_datasets, tmp_path):
     np.testing.assert_allclose(back.labels, mask_out_of_frame(xy, back.image_hw), atol=1e-9)  # out of frame: NaN
     assert back.calibrated and back.rig.names == ds.rig.subset(ds.view_names).names
     video = video_frames(ds.videos["video0"][ds.view_names[2]], frames)
-    image = back[1].images[2]  # RGB from the PNG = the video frame (BGR) as decoded
-    assert np.array_equal(image, video[11][..., ::-1])
+    image = back[1].images[2]  # RGB from the PNG = the video frame as decoded
+    assert np.array_equal(image, video[11])
     assert (out / "pseudo_labels.json").exists() and not list(tmp_path.glob(".pl.tmp-*"))
 
     merged = concat_datasets(ds.select(range(5)), back)
@@ -66,7 +67,7 @@ def test_cropped_dataset_gets_crops_around_the_pseudo_labels(smoke_datasets, tmp
     finite = back.labels[np.isfinite(back.labels)]
     assert finite.min() >= 0 and finite.max() <= max(crop_hw)  # the box holds every pseudo-label
     video = video_frames(ds.videos["video0"][ds.view_names[0]], frames)
-    assert np.array_equal(back[2].images[0], crop_frame(video[21], back.bboxes[2, 0], crop_hw)[..., ::-1])
+    assert np.array_equal(back[2].images[0], crop_view(video[21], back.bboxes[2, 0], crop_hw))
     merged = concat_datasets(ds.select(range(4)), back)  # crops mix with the labeled crops
     assert merged.bboxes.shape == (7, len(ds.view_names), 4)
 
