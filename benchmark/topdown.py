@@ -29,6 +29,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from benchmark.config import to_plain
+
 __all__ = [
     "DETECTOR_DEFAULTS", "detector_settings", "box_rule", "box_min_sizes", "load_detector_frames",
     "train_or_reuse_detector", "predict_dataset_videos", "write_video_boxes", "read_video_boxes", "box_coverage",
@@ -47,23 +49,15 @@ _CONF = Path(__file__).resolve().parent / "conf"
 _NOT_HASHED = ("progress", "num_workers")  # how a run is shown or fed, not what it computes
 
 
-def _plain(cfg: Any) -> Any:
-    from omegaconf import DictConfig, ListConfig, OmegaConf
-
-    if isinstance(cfg, (DictConfig, ListConfig)):
-        return OmegaConf.to_container(cfg, resolve=True)
-    return cfg
-
-
 def detector_settings(cfg: Any) -> dict[str, Any]:
     """The ``detector:`` block of a train config over :data:`DETECTOR_DEFAULTS`."""
-    return {**DETECTOR_DEFAULTS, **dict(_plain(cfg.get("detector")) or {})}
+    return {**DETECTOR_DEFAULTS, **dict(to_plain(cfg.get("detector")) or {})}
 
 
 def box_rule(dataset_cfg: Any, settings: dict[str, Any]) -> tuple[float, float]:
     """``(margin, min_size)`` of the boxes: the detector settings, else the dataset's crop rule
     (``synthetic.crop`` or ``crop``), else the renderer's defaults 0.2 and 12 px."""
-    dataset_cfg = dict(_plain(dataset_cfg))
+    dataset_cfg = dict(to_plain(dataset_cfg))
     crop = dict((dataset_cfg.get("synthetic") or {}).get("crop") or dataset_cfg.get("crop") or {})
     margin = settings.get("margin") if settings.get("margin") is not None else crop.get("margin", 0.2)
     min_size = settings.get("min_size") if settings.get("min_size") is not None else crop.get("min_size", 12)
@@ -113,7 +107,7 @@ def load_detector_frames(ds, dataset_cfg: Any, progress: bool = True):
     from benchmark.loaders.lightning_pose import load_lightning_pose
     from benchmark.loaders.paths import resolve_path
 
-    dataset_cfg = dict(_plain(dataset_cfg))
+    dataset_cfg = dict(to_plain(dataset_cfg))
     need = ("a Lightning Pose layout of FULL frames with full-frame labels: CollectedData_<view>.csv for the views "
             f"{list(ds.view_names)}, labeled-data/<session>_<view>/<frame>.png, frame ids as the crop rows of "
             f"{ds.root}")
@@ -166,10 +160,10 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     settings = detector_settings(cfg)
     frames = load_detector_frames(ds, cfg.dataset, progress)
     method = _method(str(settings["method"]))
-    backbone = dict(_plain(cfg.backbone))
+    backbone = dict(to_plain(cfg.backbone))
     if method.extra.get("backbone"):
         backbone.update(method.extra["backbone"])
-    train_cfg = {**dict(_plain(cfg.train)), "image_size": settings["image_size"]}
+    train_cfg = {**dict(to_plain(cfg.train)), "image_size": settings["image_size"]}
     if settings.get("iterations"):
         train_cfg["iterations"] = int(settings["iterations"])
     options = TrainOptions.from_config(train_cfg)
@@ -182,7 +176,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
                            "are among the detector frames; their frame ids must be those of the crop rows")
     hashed = {k: v for k, v in dataclasses.asdict(options).items() if k not in _NOT_HASHED}
     hashed_settings = {k: v for k, v in settings.items() if k not in _BOX_ONLY}
-    key = config_hash({"dataset": _plain(cfg.dataset), "frames": str(frames.root), "detector": hashed_settings,
+    key = config_hash({"dataset": to_plain(cfg.dataset), "frames": str(frames.root), "detector": hashed_settings,
                        "train": hashed, "backbone": backbone, "method": method.to_dict()})
     out = Path(cfg.results_dir) / "networks" / ds.name / "detector" / key
     best = out / "best.ckpt"

@@ -30,15 +30,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from benchmark.config import to_plain
+
 __all__ = ["main", "train_one", "resolve_image_size", "load_ensemble", "run_dir_for"]
-
-
-def _plain(cfg: Any) -> Any:
-    from omegaconf import DictConfig, ListConfig, OmegaConf
-
-    if isinstance(cfg, (DictConfig, ListConfig)):
-        return OmegaConf.to_container(cfg, resolve=True)
-    return cfg
 
 
 def resolve_image_size(
@@ -136,10 +130,10 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     train, val, test = split_datasets(ds, split)
     n_labeled = len(train)
     train = _with_pseudo_labels(train, ds, cfg)
-    backbone = dict(_plain(cfg.backbone))
+    backbone = dict(to_plain(cfg.backbone))
     if method.extra.get("backbone"):  # e.g. resnet50: the method fixes its backbone's name
         backbone.update(method.extra["backbone"])
-    train_cfg = dict(_plain(cfg.train))
+    train_cfg = dict(to_plain(cfg.train))
     options = TrainOptions.from_config(train_cfg)
     options.image_size = resolve_image_size(train_cfg, cfg.dataset.get("image_size"), train.image_hw[0, 0])
     out = run_dir_for(cfg, method.name, seed)
@@ -147,7 +141,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     result = train_network(method, backbone, options, train, val, out, seed=seed,
                            rigs_train=_rigs(train), rigs_val=_rigs(val))
     module = load_module(result.best_checkpoint)
-    predict_cfg = dict(_plain(cfg.get("predict")) or {})
+    predict_cfg = dict(to_plain(cfg.get("predict")) or {})
     batch = int(predict_cfg.get("batch_size", 16))
     pred_dir = out / "predictions"
     errors: dict[str, float] = {}

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any, Mapping
 import numpy as np
 from jaxtyping import Bool, Float
 
+from benchmark.config import to_plain
 from benchmark.loaders.errors import DatasetError, DatasetFileNotFoundError, file_error
 from methods.contracts import MultiViewSample
 
@@ -300,17 +301,6 @@ def concat_datasets(first: MultiViewDataset, extra: MultiViewDataset) -> MultiVi
     )
 
 
-def _plain(cfg: Any) -> dict[str, Any]:
-    try:
-        from omegaconf import DictConfig, OmegaConf
-
-        if isinstance(cfg, DictConfig):
-            return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
-    except ImportError:  # pragma: no cover - omegaconf is a dependency
-        pass
-    return dict(cfg)
-
-
 def load_dataset(cfg: Any) -> MultiViewDataset:
     """Build the dataset a dataset config describes (``benchmark/conf/dataset/<name>.yaml``).
 
@@ -325,7 +315,7 @@ def load_dataset(cfg: Any) -> MultiViewDataset:
     """
     from benchmark.loaders.paths import resolve_path
 
-    cfg = _plain(cfg)
+    cfg = dict(to_plain(cfg))
     missing = [k for k in ("name", "root") if cfg.get(k) in (None, "")]
     if missing:
         raise DatasetError(f"dataset config {cfg.get('name', '?')!r}: missing {missing}")

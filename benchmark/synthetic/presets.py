@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from benchmark.config import to_plain
+
 __all__ = ["SynthConfig", "PRESETS", "preset_module", "parse_config", "keypoint_names", "rng_for"]
 
 # (preset, version) -> module in benchmark.synthetic.animals; imported lazily.
@@ -64,23 +66,12 @@ class SynthConfig:
         return len(self.views)
 
 
-def _plain(value: Any) -> Any:
-    try:
-        from omegaconf import DictConfig, ListConfig, OmegaConf
-
-        if isinstance(value, (DictConfig, ListConfig)):
-            return OmegaConf.to_container(value, resolve=True)
-    except ImportError:  # pragma: no cover - omegaconf is a dependency
-        pass
-    return value
-
-
 def _get(cfg: Any, key: str, default: Any = KeyError) -> Any:
     if isinstance(cfg, Mapping):
         if key in cfg:
-            return _plain(cfg[key])
+            return to_plain(cfg[key])
     elif hasattr(cfg, key):
-        return _plain(getattr(cfg, key))
+        return to_plain(getattr(cfg, key))
     if default is KeyError:
         raise ValueError(f"synthetic dataset config lacks the key {key!r}")
     return default
