@@ -15,7 +15,7 @@ from jaxtyping import Float
 
 from methods.geometry import Camera, CameraRig
 
-__all__ = ["look_at", "ring_positions", "make_camera", "check_distortion", "distortion_vector"]
+__all__ = ["look_at", "ring_positions", "make_camera", "aimed_cameras", "check_distortion", "distortion_vector"]
 
 _DIST_KEYS = ("k1", "k2", "p1", "p2", "k3")
 
@@ -104,6 +104,33 @@ def make_camera(
     camera = Camera(name=name, size=(width, height), matrix=matrix, dist=dist, rvec=rvec, tvec=tvec)
     check_distortion(camera)
     return camera
+
+
+def aimed_cameras(
+    views: Sequence[str],
+    positions: Float[np.ndarray, "views 3"],
+    target: Float[np.ndarray, "3"],
+    rng: np.random.Generator,
+    *,
+    distortion: Mapping[str, float] | None,
+    jitter_default: float,
+    aim_std: float,
+    roll_deg: float,
+    size_wh: tuple[int, int],
+    extent: float,
+) -> list[Camera]:
+    """One z-up camera per view at ``positions``, each with its own jitter: distortion
+    ``base * (1 + jitter * N(0, 1))`` (``distortion.jitter``, else ``jitter_default``), aim point
+    ``target + N(0, aim_std)`` and roll ``U(-1, 1) * roll_deg``, drawn from ``rng`` in that order per view."""
+    base = distortion_vector(distortion)
+    jitter = float((distortion or {}).get("jitter", jitter_default))
+    cameras = []
+    for name, pos in zip(views, positions):
+        dist = base * (1 + jitter * rng.standard_normal(5))
+        aim = target + rng.normal(0, aim_std, 3)
+        roll = np.deg2rad(roll_deg) * rng.uniform(-1, 1)
+        cameras.append(make_camera(name, pos, aim, (0, 0, 1), size_wh, extent, dist, roll))
+    return cameras
 
 
 def build_rig(cameras: Sequence[Camera], preset: str, version: int, seed: int) -> CameraRig:

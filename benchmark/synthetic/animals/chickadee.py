@@ -18,7 +18,7 @@ from benchmark.synthetic.motion import fast_events, smooth_noise, smoothstep
 from benchmark.synthetic.presets import SynthConfig
 from benchmark.synthetic.primitives import Scene
 from benchmark.synthetic.render import Backdrop
-from benchmark.synthetic.rigs import distortion_vector, make_camera, ring_positions
+from benchmark.synthetic.rigs import aimed_cameras, ring_positions
 from benchmark.synthetic.skeleton import SceneBuilder, rot_x, rot_y, rot_z, surface_point
 
 VERSION = 1
@@ -59,15 +59,8 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
     radius = np.hypot(p["distance"], p["height"] - target[2])
     elevation = np.rad2deg(np.arctan2(p["height"] - target[2], p["distance"])) + rng.uniform(-3, 3, n)
     positions = ring_positions(target, radius, azimuth, elevation)
-    base = distortion_vector(cfg.distortion)
-    jitter = float(cfg.distortion.get("jitter", 0.15))
-    cameras = []
-    for name, pos in zip(cfg.views, positions):
-        dist = base * (1 + jitter * rng.standard_normal(5))
-        aim = target + rng.normal(0, 30.0, 3)
-        roll = np.deg2rad(p["roll_deg"]) * rng.uniform(-1, 1)
-        cameras.append(make_camera(name, pos, aim, (0, 0, 1), cfg.frame_size[::-1], p["extent"], dist, roll))
-    return cameras
+    return aimed_cameras(cfg.views, positions, target, rng, distortion=cfg.distortion, jitter_default=0.15,
+                         aim_std=30.0, roll_deg=p["roll_deg"], size_wh=cfg.frame_size[::-1], extent=p["extent"])
 
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:

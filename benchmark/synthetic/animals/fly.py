@@ -19,7 +19,7 @@ from benchmark.synthetic.motion import activity_gate, fast_events, gait_phase, s
 from benchmark.synthetic.presets import SynthConfig
 from benchmark.synthetic.primitives import Scene
 from benchmark.synthetic.render import Backdrop
-from benchmark.synthetic.rigs import distortion_vector, make_camera, ring_positions
+from benchmark.synthetic.rigs import aimed_cameras, ring_positions
 from benchmark.synthetic.skeleton import (
     SceneBuilder,
     rot_x,
@@ -71,15 +71,8 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
     elevation = np.resize(np.asarray(p["elevation_deg"], dtype=float), n) + rng.uniform(-1, 1, n) * p["jitter_deg"] / 2
     target = np.asarray(p["target"], dtype=float)
     positions = ring_positions(target, p["distance"], azimuth, elevation)
-    base = distortion_vector(cfg.distortion)
-    jitter = float(cfg.distortion.get("jitter", 0.2))
-    cameras = []
-    for name, pos in zip(cfg.views, positions):
-        dist = base * (1 + jitter * rng.standard_normal(5))
-        aim = target + rng.normal(0, 0.1, 3)
-        roll = np.deg2rad(p["roll_deg"]) * rng.uniform(-1, 1)
-        cameras.append(make_camera(name, pos, aim, (0, 0, 1), cfg.frame_size[::-1], p["extent"], dist, roll))
-    return cameras
+    return aimed_cameras(cfg.views, positions, target, rng, distortion=cfg.distortion, jitter_default=0.2,
+                         aim_std=0.1, roll_deg=p["roll_deg"], size_wh=cfg.frame_size[::-1], extent=p["extent"])
 
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
