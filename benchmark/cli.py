@@ -9,7 +9,7 @@
                                                  one paper figure's ablation end to end (MLflow, tables, figure)
     bench figures [ablation=<name>] [results_dir=results]
                                                  re-render figures and summary tables from logged tables only
-    bench smooth input_dir=... views=[...] method=... out_dir=...
+    bench smooth input_dir=... views=[...] postprocess=<name> out_dir=...
                                                  post-process ensemble prediction CSVs
     bench perf                                   speed benchmarks
 
@@ -23,61 +23,21 @@ import os
 import sys
 from pathlib import Path
 
-CONF_DIR = Path(__file__).resolve().parent / "conf"
-REPO_ROOT = Path(__file__).resolve().parents[1]
-REGISTRY_GROUPS = {"datasets": "dataset", "methods": "method", "backbones": "backbone", "ablations": "ablation"}
-# verb -> (config name, "module:function", plain keys); the config group folders are the registry
-# (STYLE 1). A plain key shares its name with a config group (`bench smooth method=eks_linear` is not
-# a `conf/method/` network), so it is set after composing instead of being read as a group choice.
+from benchmark.config import REGISTRY_GROUPS, compose, registered
+
+# verb -> (root config, "module:function"); the config group folders are the registry (STYLE 1)
 VERBS = {
-    "train": ("train", "benchmark.train:main", ()),
-    "figures": ("figures", "figures:main", ()),
-    "smooth": ("smooth", "benchmark.smooth:main", ("method",)),
-    "perf": ("perf", "benchmark.perf:main", ()),
+    "train": ("train", "benchmark.train:main"),
+    "figures": ("figures", "figures:main"),
+    "smooth": ("smooth", "benchmark.smooth:main"),
+    "perf": ("perf", "benchmark.perf:main"),
 }
+# groups whose `group=<name>` choice each verb checks against the registry before composing
+CHOICES = {"data": ("dataset",), "run": ("dataset", "ablation", "profile", "backbone"),
+           "train": ("dataset", "method", "profile", "backbone"), "figures": ("ablation",),
+           "smooth": ("postprocess",), "perf": ()}
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
-
-
-def registered(group: str) -> list[str]:
-    """Names of a config group: the yaml files in `benchmark/conf/<group>/`."""
-    folder = CONF_DIR / group
-    return sorted(p.stem for p in folder.glob("*.yaml")) if folder.is_dir() else []
-
-
-def register_resolvers() -> None:
-    """``${repo_root:}``: the checkout's root, so default paths work from any working directory."""
-    from omegaconf import OmegaConf
-
-    if not OmegaConf.has_resolver("repo_root"):
-        OmegaConf.register_new_resolver("repo_root", lambda: str(REPO_ROOT))
-
-
-def compose(config_name: str, overrides: list[str], plain: tuple[str, ...] = ()):
-    """Compose `conf/<config_name>.yaml` with command-line overrides (Hydra compose API).
-
-    Args:
-        config_name: the root config.
-        overrides: ``key=value`` Hydra overrides.
-        plain: keys set as ordinary values after composing (see `VERBS`).
-    """
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-    from omegaconf import OmegaConf
-
-    register_resolvers()
-    late = [o for o in overrides if o.split("=", 1)[0] in plain]
-    overrides = [o for o in overrides if o not in late]
-    if GlobalHydra.instance().is_initialized():  # inside a Hydra app (`bench run`): same config folder
-        cfg = hydra_compose(config_name=config_name, overrides=overrides)
-    else:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-            cfg = hydra_compose(config_name=config_name, overrides=overrides)
-    for item in late:
-        key, value = item.split("=", 1)
-        OmegaConf.update(cfg, key, value, merge=False)
-    return cfg
 
 
 def _cmd_list(args: list[str]) -> None:
@@ -95,7 +55,7 @@ def _cmd_data(args: list[str]) -> None:
     if not args or args[0] not in ("make", "show"):
         raise SystemExit("usage: bench data make|show dataset=<name> [data_root=<dir>] [seed=<int>]")
     action, overrides = args[0], args[1:]
-    _check_choice(overrides, "dataset")
+    _check_choices(overrides, CHOICES["data"])
     cfg = compose("config", overrides)
     if action == "make":
         if cfg.dataset.kind != "synthetic":
@@ -118,13 +78,14 @@ def _synthetic_names() -> list[str]:
     return [n for n in registered("dataset") if n.startswith("synth-")]
 
 
-def _check_choice(overrides: list[str], group: str) -> None:
+def _check_choices(overrides: list[str], groups: tuple[str, ...]) -> None:
     """Refuse an unknown `group=<name>` with the closest registered names (before Hydra's longer error)."""
     import difflib
 
     for item in overrides:
         key, _, value = item.partition("=")
-        if key.lstrip("+~") == group and value:
+        group = key.lstrip("+~")
+        if group in groups and value:
             names = registered(group)
             if value not in names:
                 close = difflib.get_close_matches(value, names, n=3) or names
@@ -142,18 +103,15 @@ def main(argv: list[str] | None = None) -> None:
     elif verb == "data":
         _cmd_data(args)
     elif verb == "run":
-        for group in ("dataset", "ablation", "profile", "backbone"):
-            _check_choice(args, group)
+        _check_choices(args, CHOICES["run"])
         from benchmark.run import cli
 
         cli(args)
     elif verb in VERBS:
-        config_name, target, plain = VERBS[verb]
+        config_name, target = VERBS[verb]
         module_name, function = target.split(":")
-        for group in ("dataset", "method", "ablation", "profile"):
-            if group not in plain:
-                _check_choice(args, group)
-        cfg = compose(config_name, args, plain)
+        _check_choices(args, CHOICES[verb])
+        cfg = compose(config_name, args)
         getattr(importlib.import_module(module_name), function)(cfg)
     else:
         raise SystemExit(f"unknown verb {verb!r}; verbs: list, data, run, {', '.join(VERBS)}")

@@ -1,10 +1,57 @@
-"""Config values as plain Python: the one helper every harness module uses to read Hydra/OmegaConf nodes."""
+"""Config plumbing every harness module shares: the config folder, the registry it forms, Hydra composing,
+the ``${repo_root:}`` resolver and reading OmegaConf nodes as plain Python.
+
+The config group folders under ``benchmark/conf/`` are the registry (STYLE 1): ``registered("method")``
+lists ``conf/method/*.yaml``. Runners compose their per-run configs through :func:`compose`, never
+through the command line module.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
-__all__ = ["to_plain"]
+__all__ = ["CONF_DIR", "REPO_ROOT", "REGISTRY_GROUPS", "compose", "registered", "register_resolvers", "to_plain"]
+
+CONF_DIR = Path(__file__).resolve().parent / "conf"
+REPO_ROOT = Path(__file__).resolve().parents[1]
+# `bench list` kinds -> config group folders
+REGISTRY_GROUPS = {"datasets": "dataset", "methods": "method", "backbones": "backbone",
+                   "post-processors": "postprocess", "ablations": "ablation"}
+
+
+def registered(group: str) -> list[str]:
+    """Names of a config group: the yaml files in `benchmark/conf/<group>/`."""
+    folder = CONF_DIR / group
+    return sorted(p.stem for p in folder.glob("*.yaml")) if folder.is_dir() else []
+
+
+def register_resolvers() -> None:
+    """``${repo_root:}`` (the checkout's root, so default paths work from any working directory) and the
+    structured-config schemas the root configs start from (`benchmark.schema`)."""
+    from omegaconf import OmegaConf
+
+    from benchmark.schema import register_schemas
+
+    if not OmegaConf.has_resolver("repo_root"):
+        OmegaConf.register_new_resolver("repo_root", lambda: str(REPO_ROOT))
+    register_schemas()
+
+
+def compose(config_name: str, overrides: list[str]):
+    """Compose `conf/<config_name>.yaml` with ``key=value`` Hydra overrides (Hydra's compose API).
+
+    Inside a running Hydra app (`bench run`) the app's own config folder is reused.
+    """
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    register_resolvers()
+    if GlobalHydra.instance().is_initialized():
+        return hydra_compose(config_name=config_name, overrides=list(overrides))
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        return hydra_compose(config_name=config_name, overrides=list(overrides))
 
 
 def to_plain(value: Any) -> Any:

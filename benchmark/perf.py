@@ -49,7 +49,7 @@ def _row(work, size, compile_s, run_s, target, s=None, nll=None, note=""):
 
 
 def _load_mirror(cfg: DictConfig):
-    from benchmark.smooth import discover_files, load_ensemble
+    from benchmark.predictions import discover_files, load_ensemble
 
     folder = Path(cfg.shared_data) / MIRROR
     preds, likes, _, _ = load_ensemble(discover_files(folder, ["top", "bot"]), ["top", "bot"])
@@ -92,7 +92,7 @@ def smooth_command(cfg: DictConfig) -> list[dict]:
         for label, cache_arg in (("cold, no cache", "jax_cache_dir=null"), ("cold, cache filled", f"jax_cache_dir={cache}"),
                                  ("warm cache", f"jax_cache_dir={cache}")):
             cmd = [sys.executable, "-m", "benchmark.cli", "smooth", f"input_dir={folder}", "views=[top,bot]",
-                   f"out_dir={tmp}/out", "inflate=true", cache_arg]
+                   f"out_dir={tmp}/out", "postprocess=eks_linear", "postprocess.inflate=true", cache_arg]
             start = time.perf_counter()
             proc = subprocess.run(cmd, capture_output=True, text=True)
             wall = time.perf_counter() - start

@@ -44,7 +44,7 @@ def _profile(name: str) -> tuple[dict, dict]:
     """``(backbone, train)`` settings of a profile config (``benchmark/conf/profile/<name>.yaml``)."""
     from omegaconf import OmegaConf
 
-    from benchmark.cli import compose
+    from benchmark.config import compose
 
     cfg = compose("train", [f"profile={name}"])
     backbone = OmegaConf.to_container(cfg.backbone, resolve=True)
@@ -133,11 +133,11 @@ def _train_step_time(method_name: str, backbone: dict, train: dict, samples, rig
     import lightning as L
     from hydra.utils import instantiate
 
-    from benchmark.cli import compose
-    from methods.networks import TrainOptions
+    from benchmark.config import compose
+    from benchmark.schema import train_options
     from methods.networks.module import PoseModule, Schedule
     from methods.networks.model import NetworkSpec
-    from methods.networks.training import _loader
+    from methods.networks.training import make_loader
     from methods.networks.data import PoseDataset
 
     method = instantiate(compose("train", [f"method={method_name}"]).method, _convert_="all")
@@ -145,7 +145,7 @@ def _train_step_time(method_name: str, backbone: dict, train: dict, samples, rig
     # masking at its final ratio from the first step, so the timing includes it
     if method.patch_mask is not None:
         method = dataclasses.replace(method, patch_mask=dataclasses.replace(method.patch_mask, start=0, end=0))
-    options = TrainOptions.from_config({**train, "image_size": list(hw), "batch_size": batch})
+    options = train_options({**train, "image_size": list(hw), "batch_size": batch})
     spec = NetworkSpec(method.architecture, backbone, len(rig), len(samples[0].keypoint_names), tuple(hw),
                        options.heatmap_stride, options.head_channels)
     schedule = Schedule(lr=options.lr).scaled(5000)
@@ -158,7 +158,7 @@ def _train_step_time(method_name: str, backbone: dict, train: dict, samples, rig
                             enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
                             callbacks=[timer.callback], default_root_dir=tmp,
                             precision="bf16-mixed" if torch.cuda.is_available() else "32-true")
-        trainer.fit(module, train_dataloaders=_loader(dataset, batch, True, 0, 0))
+        trainer.fit(module, train_dataloaders=make_loader(dataset, batch, True, 0, 0))
     return timer.per_step(warmup), module
 
 

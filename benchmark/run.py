@@ -16,7 +16,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
-from benchmark.cli import CONF_DIR, register_resolvers
+from benchmark.config import CONF_DIR, register_resolvers
 
 __all__ = ["main", "hydra_main", "train_overrides", "cli"]
 

@@ -1,7 +1,11 @@
 """`bench smooth`: post-process the prediction CSVs of an ensemble.
 
-    bench smooth input_dir=<dir> views=[top,bot] method=<ensemble_median|eks_linear|eks_nonlinear|anipose>
-                 inflate=<true|false> out_dir=<dir> [calibration=<toml>] [smooth_param=<float>]
+    bench smooth input_dir=<dir> views=[top,bot] postprocess=<ensemble_median|eks_linear|eks_nonlinear|anipose>
+                 out_dir=<dir> [calibration=<toml>] [postprocess.inflate=false] [postprocess.smooth_param=<float>]
+
+The post-processors are the config group ``benchmark/conf/postprocess/`` (``bench list``): each file's
+``_target_`` names the function, its other keys are that function's settings. Whether one needs
+calibration is read from the function itself (a ``rig`` argument without a default).
 
 Input: one Lightning Pose / EKS CSV per (member, view) in ``input_dir``, the view named in the file
 name as a ``.``/``_``/``-``-delimited token (``180607_004.train_frames=75.rng=0.top.csv``); the files
@@ -13,7 +17,6 @@ method has a 3D estimate.
 
 from __future__ import annotations
 
-import re
 import time
 import warnings
 from pathlib import Path
@@ -21,101 +24,19 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
+from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
+from benchmark.predictions import PredictionFilesError, discover_files, load_ensemble
 
-__all__ = ["main", "SmoothInputError", "enable_compilation_cache", "discover_files", "load_ensemble", "run_method", "write_outputs"]
+__all__ = ["main", "SmoothInputError", "enable_compilation_cache", "discover_files", "load_ensemble",
+           "postprocessor_name", "needs_calibration", "run_postprocessor", "write_outputs"]
 
-METHODS = ("ensemble_median", "eks_linear", "eks_nonlinear", "anipose")
-CALIBRATED = ("eks_nonlinear", "anipose")
 EKS_COORDS = (
     "x", "y", "likelihood", "x_ens_median", "y_ens_median", "x_ens_var", "y_ens_var",
     "x_posterior_var", "y_posterior_var",
 )
 
 
-class SmoothInputError(ValueError):
-    """The input folder, its CSVs or the calibration cannot be paired with the requested views."""
-
-
-def _view_spans(name: str, view: str) -> list[tuple[int, int]]:
-    pattern = r"(?:^|(?<=[._-]))" + re.escape(view) + r"(?=[._-]|$)"
-    return [(m.start(), m.end()) for m in re.finditer(pattern, name)]
-
-
-def discover_files(input_dir: Path, views: list[str]) -> dict[str, dict[str, Path]]:
-    """Pair the CSVs of ``input_dir`` into members: ``{member key: {view: path}}``.
-
-    A file belongs to view v when v occurs in its stem as a token delimited by ``.``, ``_``, ``-`` or
-    the ends; when two views match (``top`` inside ``top-left``) the longest match wins if it covers
-    the others. The member key is the file name with the view token replaced by ``{view}``.
-
-    Raises:
-        SmoothInputError: naming unmatched files, ambiguous files, duplicate or incomplete members.
-    """
-    if not input_dir.is_dir():
-        raise SmoothInputError(f"{input_dir}: input_dir is not a directory")
-    files = sorted(p for p in input_dir.iterdir() if p.suffix.lower() == ".csv" and p.is_file())
-    if not files:
-        raise SmoothInputError(f"{input_dir}: no .csv prediction files found")
-    members: dict[str, dict[str, Path]] = {}
-    unmatched, ambiguous = [], []
-    for path in files:
-        hits = [(view, span) for view in views for span in _view_spans(path.stem, view)]
-        if not hits:
-            unmatched.append(path.name)
-            continue
-        view, (a, b) = max(hits, key=lambda h: h[1][1] - h[1][0])
-        if any(not (a <= s and e <= b) for _, (s, e) in hits):
-            ambiguous.append(f"{path.name} (matches {sorted({v for v, _ in hits})})")
-            continue
-        key = path.stem[:a] + "{view}" + path.stem[b:]
-        if view in members.setdefault(key, {}):
-            raise SmoothInputError(f"{input_dir}: two files for member {key!r} and view {view!r}")
-        members[key][view] = path
-    if unmatched:
-        raise SmoothInputError(f"{input_dir}: files whose names contain none of the views {views}: {unmatched}")
-    if ambiguous:
-        raise SmoothInputError(f"{input_dir}: files matching several views: {ambiguous}")
-    incomplete = {k: sorted(set(views) - set(v)) for k, v in members.items() if set(v) != set(views)}
-    if incomplete:
-        raise SmoothInputError(
-            f"{input_dir}: members lacking a view's file (member name with {{view}}: missing views): {incomplete}"
-        )
-    return members
-
-
-def load_ensemble(members: dict[str, dict[str, Path]], views: list[str]):
-    """Read every member's CSVs into ``preds (M, T, V, K, 2)``, ``likelihood (M, T, V, K)``.
-
-    Raises:
-        SmoothInputError: files that disagree on frame count, frame index or keypoints (named).
-    """
-    tables = {key: {v: read_lp_csv(p) for v, p in per_view.items()} for key, per_view in members.items()}
-    first_key = next(iter(tables))
-    ref = tables[first_key][views[0]]
-    ref_path = members[first_key][views[0]]
-    preds, likes = [], []
-    for key, per_view in tables.items():
-        for view in views:
-            table, path = per_view[view], members[key][view]
-            if len(table.index) != len(ref.index):
-                raise SmoothInputError(
-                    f"{path}: {len(table.index)} frames but {ref_path.name} has {len(ref.index)}"
-                )
-            if table.index != ref.index:
-                bad = next(i for i, (a, b) in enumerate(zip(table.index, ref.index)) if a != b)
-                raise SmoothInputError(
-                    f"{path}: row {bad} is frame {table.index[bad]!r} but {ref_path.name} has {ref.index[bad]!r}"
-                )
-            if sorted(table.keypoints) != sorted(ref.keypoints):
-                raise SmoothInputError(
-                    f"{path}: keypoints {table.keypoints} differ from {ref_path.name}'s {ref.keypoints}"
-                )
-        ordered = [per_view[v].select_keypoints(ref.keypoints) for v in views]
-        preds.append(np.stack([t.xy for t in ordered], axis=1))
-        likes.append(np.stack([t.likelihood if t.likelihood is not None else np.ones(t.xy.shape[:2])
-                               for t in ordered], axis=1))
-    return np.stack(preds), np.stack(likes), ref.index, list(ref.keypoints)
+SmoothInputError = PredictionFilesError  # `bench smooth`'s bad-input error: the files, the calibration, the views
 
 
 def _load_rig(cfg: DictConfig, views: list[str]):
@@ -132,30 +53,42 @@ def _load_rig(cfg: DictConfig, views: list[str]):
     return rig.subset(views)
 
 
-def run_method(cfg: DictConfig, preds: np.ndarray, likelihood: np.ndarray, rig=None):
-    """Dispatch to the post-processor named by ``cfg.method`` with the config's settings."""
-    import methods.postprocess as pp
+def postprocessor_name(pp_cfg: DictConfig) -> str:
+    """The post-processor's function name (``eks_linear``, ``anipose_triangulation``, ...)."""
+    return str(pp_cfg._target_).rsplit(".", 1)[-1]
 
-    method = cfg.method
-    if method not in METHODS:
-        raise SmoothInputError(f"unknown method {method!r}; choose one of {list(METHODS)}")
-    if method in CALIBRATED and rig is None:
-        raise SmoothInputError(f"method {method!r} needs calibration=<toml> (methods without one: "
-                               f"{[m for m in METHODS if m not in CALIBRATED]})")
-    adam = pp.AdamConfig(**OmegaConf.to_container(cfg.adam)) if "adam" in cfg else pp.AdamConfig()
-    smooth_param = cfg.get("smooth_param")
-    if OmegaConf.is_config(smooth_param):
-        smooth_param = OmegaConf.to_container(smooth_param)
-    common = dict(smooth_param=smooth_param, inflate=bool(cfg.inflate), threshold=float(cfg.threshold),
-                  max_doublings=int(cfg.max_doublings), adam=adam, s_fit_frames=cfg.get("s_fit_frames"))
-    if method == "ensemble_median":
-        return pp.ensemble_median(preds, likelihood)
-    if method == "anipose":
-        return pp.anipose_triangulation(preds, likelihood, rig)
-    if method == "eks_linear":
-        return pp.eks_linear(preds, likelihood, n_latent=int(cfg.n_latent),
-                             pca_quantile=float(cfg.pca_quantile), **common)
-    return pp.eks_nonlinear(preds, likelihood, rig, **common)
+
+def needs_calibration(pp_cfg: DictConfig) -> bool:
+    """Whether the post-processor needs a camera rig: its function takes ``rig`` without a default.
+
+    The one place that says which post-processors are calibrated-only: the functions' signatures.
+    """
+    import inspect
+
+    from hydra.utils import get_method
+
+    param = inspect.signature(get_method(str(pp_cfg._target_))).parameters.get("rig")
+    return param is not None and param.default is inspect.Parameter.empty
+
+
+def run_postprocessor(pp_cfg: DictConfig, preds: np.ndarray, likelihood: np.ndarray, rig=None):
+    """Build the post-processor of ``pp_cfg`` (a ``conf/postprocess`` entry) and run it on one ensemble.
+
+    Args:
+        pp_cfg: the composed ``postprocess`` node (``_target_`` + settings).
+        preds, likelihood: ``(M, T, V, K, 2)`` and ``(M, T, V, K)``.
+        rig: the views' `CameraRig` (required by calibrated post-processors).
+
+    Raises:
+        SmoothInputError: a calibrated post-processor without a rig.
+    """
+    from hydra.utils import instantiate
+
+    calibrated = needs_calibration(pp_cfg)
+    if calibrated and rig is None:
+        raise SmoothInputError(f"postprocess {postprocessor_name(pp_cfg)!r} needs calibration=<toml>")
+    fn = instantiate(pp_cfg, _convert_="all")
+    return fn(preds, likelihood, rig) if calibrated else fn(preds, likelihood)
 
 
 def write_outputs(out_dir: Path, result, likelihood: np.ndarray, index: list[str], keypoints: list[str],
@@ -190,7 +123,7 @@ def write_outputs(out_dir: Path, result, likelihood: np.ndarray, index: list[str
 
 
 def _summary(result, keypoints: list[str], method: str, seconds: float, written: list[Path]) -> str:
-    lines = [f"bench smooth: method={method}, {result.mean.shape[0]} frames, {result.mean.shape[1]} views, "
+    lines = [f"bench smooth: postprocess={method}, {result.mean.shape[0]} frames, {result.mean.shape[1]} views, "
              f"{len(keypoints)} keypoints, {seconds:.2f} s"]
     lines.append(f"  {'keypoint':<16}{'s':>12}{'NLL':>14}{'inflated':>10}")
     for k, name in enumerate(keypoints):
@@ -225,15 +158,14 @@ def main(cfg: DictConfig) -> None:
     views = [str(cfg.views)] if isinstance(cfg.views, str) else [str(v) for v in cfg.views]
     if len(set(views)) != len(views) or not views:
         raise SmoothInputError(f"views must be distinct and non-empty, got {views}")
-    if cfg.method not in METHODS:
-        raise SmoothInputError(f"unknown method {cfg.method!r}; choose one of {list(METHODS)}")
+    name = postprocessor_name(cfg.postprocess)
     rig = _load_rig(cfg, views) if cfg.get("calibration") else None
     members = discover_files(Path(cfg.input_dir), views)
     preds, likelihood, index, keypoints = load_ensemble(members, views)
-    result = run_method(cfg, preds, likelihood, rig)
+    result = run_postprocessor(cfg.postprocess, preds, likelihood, rig)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # frames where every member is NaN
         valid = np.all(np.isfinite(preds), axis=-1)
         mean_like = np.nanmean(np.where(valid, likelihood, np.nan), axis=0)
-    written = write_outputs(Path(cfg.out_dir), result, mean_like, index, keypoints, views, scorer=str(cfg.method))
-    print(_summary(result, keypoints, cfg.method, time.perf_counter() - start, written))
+    written = write_outputs(Path(cfg.out_dir), result, mean_like, index, keypoints, views, scorer=name)
+    print(_summary(result, keypoints, name, time.perf_counter() - start, written))

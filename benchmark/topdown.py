@@ -10,48 +10,46 @@ videos are then predicted with `methods.networks.topdown.predict_videos_topdown`
 - real data: the dataset config's ``detector_data: <folder>``, a Lightning Pose layout of full frames with
   full-frame labels whose frame ids are those of the crop rows (so the seeded split applies to both).
 
-Written per video beside the predictions: ``video_<session>_boxes_<view>.csv`` (columns
-``frame, x, y, h, w``, full-frame pixels), the boxes the crops were cut at.
+Written per video beside the predictions: ``video_<session>_boxes_<view>.csv`` (the Lightning Pose
+``bboxes_<view>.csv`` format of `benchmark.loaders.boxes`: frame index, ``x, y, h, w`` in full-frame pixels), the boxes the crops were cut at.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import json
-import os
 import shutil
 import time
-import uuid
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
+from benchmark.schema import train_options
 from benchmark.config import to_plain
+from benchmark.predictions import write_predictions
+from benchmark.loaders.boxes import read_bboxes, write_bboxes
+from benchmark.evaluation.entries import video_truth_path
+from benchmark.runs import resolve_image_size
+from benchmark.tracking import run_key
+from methods.fsutil import atomic_dir
 
 __all__ = [
-    "DETECTOR_DEFAULTS", "detector_settings", "box_rule", "box_min_sizes", "load_detector_frames",
+    "detector_settings", "box_rule", "box_min_sizes", "load_detector_frames",
     "train_or_reuse_detector", "predict_dataset_videos", "write_video_boxes", "read_video_boxes", "box_coverage",
 ]
 
-DETECTOR_DEFAULTS: dict[str, Any] = {
-    "method": "svt", "image_size": None, "iterations": None, "seed": 0, "smooth_window": 5,
-    "min_confidence": 0.1, "min_keypoints": 3, "extent_quantiles": [0.0, 1.0], "margin": None, "min_size": None,
-    # absent from a config: the crops' rule around the detector keypoints (train.yaml sets its own defaults)
-    "side": "keypoints", "side_quantile": 0.5, "side_scale": 1.0, "center": "extent",
-}
 # How boxes are cut from a trained detector, not what it learns: left out of the detector's config hash (so
 # changing them reuses the cached detector; the older box keys stay in for the hashes already cached).
 _BOX_ONLY = ("side", "side_quantile", "side_scale", "center")
 _CONF = Path(__file__).resolve().parent / "conf"
-_NOT_HASHED = ("progress", "num_workers")  # how a run is shown or fed, not what it computes
 
 
 def detector_settings(cfg: Any) -> dict[str, Any]:
-    """The ``detector:`` block of a train config over :data:`DETECTOR_DEFAULTS`."""
-    return {**DETECTOR_DEFAULTS, **dict(to_plain(cfg.get("detector")) or {})}
+    """The ``detector:`` block of a train config over the schema's defaults (`benchmark.schema.DetectorSection`)."""
+    from benchmark.schema import DetectorSection
+
+    return {**dataclasses.asdict(DetectorSection()), **dict(to_plain(cfg.get("detector")) or {})}
 
 
 def box_rule(dataset_cfg: Any, settings: dict[str, Any]) -> tuple[float, float]:
@@ -153,9 +151,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     """
     from benchmark.loaders.errors import DatasetError
     from benchmark.loaders.splits import split_for_dataset
-    from benchmark.tracking import config_hash
-    from benchmark.train import resolve_image_size
-    from methods.networks import TrainOptions, train_network
+    from methods.networks import train_network
 
     settings = detector_settings(cfg)
     frames = load_detector_frames(ds, cfg.dataset, progress)
@@ -166,7 +162,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     train_cfg = {**dict(to_plain(cfg.train)), "image_size": settings["image_size"]}
     if settings.get("iterations"):
         train_cfg["iterations"] = int(settings["iterations"])
-    options = TrainOptions.from_config(train_cfg)
+    options = train_options(train_cfg)
     options.image_size = resolve_image_size(train_cfg, None, frames.image_hw[0, 0])
     split = split_for_dataset(ds, cfg.dataset, int(settings["seed"]), "all")
     have = set(frames.frame_ids)
@@ -174,10 +170,10 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     if not train_ids:
         raise DatasetError(f"{frames.root}: none of the training rows of {ds.name!r} (e.g. {split.train[:2]}) "
                            "are among the detector frames; their frame ids must be those of the crop rows")
-    hashed = {k: v for k, v in dataclasses.asdict(options).items() if k not in _NOT_HASHED}
+    hashed = dataclasses.asdict(options)
     hashed_settings = {k: v for k, v in settings.items() if k not in _BOX_ONLY}
-    key = config_hash({"dataset": to_plain(cfg.dataset), "frames": str(frames.root), "detector": hashed_settings,
-                       "train": hashed, "backbone": backbone, "method": method.to_dict()})
+    key = run_key({"dataset": cfg.dataset, "detector": hashed_settings, "train": hashed, "backbone": backbone,
+                   "method": method.to_dict()})
     out = Path(cfg.results_dir) / "networks" / ds.name / "detector" / key
     best = out / "best.ckpt"
     if best.is_file():
@@ -188,9 +184,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     if progress:
         print(f"[bench train] detector for {ds.name}: training {method.name} on {len(train_ids)} full frames "
               f"({len(val_ids)} val) at {h}x{w} for {options.iterations} steps -> {out}", flush=True)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{key}.tmp-{uuid.uuid4().hex[:8]}"
-    try:
+    with atomic_dir(out) as tmp:  # a copy another process finished meanwhile is swapped for this equal one
         result = train_network(method, backbone, options, frames.select(train_ids), frames.select(val_ids), tmp,
                                seed=int(settings["seed"]))
         if result.best_checkpoint.name != "best.ckpt":  # no validation rows: the last state is the best
@@ -199,13 +193,6 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
                 "image_size": [h, w], "n_train": len(train_ids), "n_val": len(val_ids), "steps": result.steps,
                 "train_seconds": result.seconds, "val_pixel_error": _val_error(tmp / "best.ckpt", frames, val_ids)}
         (tmp / "detector.json").write_text(json.dumps(info, indent=2))
-        try:
-            os.replace(tmp, out)
-        except OSError:  # another process finished the same detector first: keep its copy
-            if not best.is_file():
-                raise
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     if progress:
         err = info["val_pixel_error"]
         print(f"[bench train] detector for {ds.name}: {result.steps} steps in {result.seconds:.1f} s"
@@ -224,23 +211,15 @@ def _val_error(checkpoint: Path, frames, val_ids: Sequence[str]) -> float | None
 
 
 def write_video_boxes(path: Path, boxes: np.ndarray) -> Path:
-    """Write ``(T, 4)`` boxes ``(x, y, h, w)`` of one view as CSV ``frame, x, y, h, w``, atomically."""
-    from benchmark.loaders.fsutil import atomic_write_text
-
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["frame", "x", "y", "h", "w"])
-    for t, box in enumerate(np.asarray(boxes, float).tolist()):
-        writer.writerow([t, *(repr(v) for v in box)])
-    return atomic_write_text(path, buf.getvalue())
+    """Write ``(T, 4)`` boxes ``(x, y, h, w)`` of one view as a box CSV (`benchmark.loaders.boxes`: the format
+    of Lightning Pose's ``bboxes_<view>.csv``, indexed by frame number), atomically."""
+    return write_bboxes(path, [str(t) for t in range(len(boxes))], boxes)
 
 
 def read_video_boxes(run_dir: str | Path, session: str, views: Sequence[str]) -> np.ndarray:
     """The ``(T, V, 4)`` boxes a top-down run cut video ``session`` at (``video_<session>_boxes_<view>.csv``)."""
-    import pandas as pd
-
-    tables = [pd.read_csv(Path(run_dir) / "predictions" / f"video_{session}_boxes_{view}.csv") for view in views]
-    return np.stack([t[["x", "y", "h", "w"]].to_numpy(float) for t in tables], axis=1)
+    return np.stack([read_bboxes(Path(run_dir) / "predictions" / f"video_{session}_boxes_{view}.csv")
+                     for view in views], axis=1)  # fmt: skip
 
 
 def box_coverage(boxes: np.ndarray, uv: np.ndarray, in_frame: np.ndarray) -> dict[str, float]:
@@ -275,7 +254,6 @@ def predict_dataset_videos(cfg: Any, ds, module, pred_dir: Path, *, batch_size: 
         :func:`box_min_sizes`), ``topdown_seconds`` and,
         where the renderer's ground truth exists, ``video_box_coverage`` (:func:`box_coverage` over all videos).
     """
-    from benchmark.train import _write_predictions
     from methods.networks import load_module, predict_videos, predict_videos_topdown
 
     info: dict[str, Any] = {"video_frames": 0}
@@ -304,14 +282,14 @@ def predict_dataset_videos(cfg: Any, ds, module, pred_dir: Path, *, batch_size: 
             )
             for v, view in enumerate(ds.view_names):
                 write_video_boxes(pred_dir / f"video_{session}_boxes_{view}.csv", boxes[:, v])
-            truth = Path(ds.root) / "ground_truth" / "videos" / f"{session}.npz"
+            truth = video_truth_path(ds.root, session)
             if truth.is_file():
                 with np.load(truth) as gt:
                     t = min(len(boxes), len(gt["uv"]))
                     covered.append((boxes[:t], np.asarray(gt["uv"][:t], float), np.asarray(gt["in_frame"][:t])))
         info["video_frames"] += len(pred.xy)
         for v, view in enumerate(ds.view_names):
-            _write_predictions(pred_dir / f"video_{session}_{view}.csv", [str(t) for t in range(len(pred.xy))],
+            write_predictions(pred_dir / f"video_{session}_{view}.csv", [str(t) for t in range(len(pred.xy))],
                                ds.keypoint_names, pred.xy[:, v], pred.confidence[:, v])
     if detector is not None:
         info["topdown_seconds"] = time.perf_counter() - started

@@ -20,10 +20,12 @@ from typing import Any
 
 import pandas as pd
 
+from methods.fsutil import atomic_open
+
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 
-__all__ = ["Tracker", "config_hash", "git_sha", "write_table_atomic", "LONG_COLUMNS"]
+__all__ = ["Tracker", "config_hash", "run_key", "NOT_RESULT_KEYS", "git_sha", "write_table_atomic", "LONG_COLUMNS"]
 
 LONG_COLUMNS = ["method", "dataset", "seed", "n_train", "view", "keypoint", "metric", "value"]
 _TABLE_ARTIFACT = "metrics_long.csv"
@@ -33,6 +35,32 @@ def config_hash(config: Mapping[str, Any]) -> str:
     """A stable 16-hex-digit hash of a (resolved, JSON-serializable) config: key order does not matter."""
     canonical = json.dumps(config, sort_keys=True, default=str, separators=(",", ":"))
     return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+# The keys that cannot change a result: where things are read and written, how progress is shown, which
+# devices do the work. `run_key` drops them at any depth; every other key of a run's config is in its key
+# (tests/benchmark/test_run_key.py changes each one and checks that the key changes).
+NOT_RESULT_KEYS = frozenset({
+    "data_root", "results_dir", "shared_data", "run_dir", "root", "input_dir", "out_dir", "jax_cache_dir",
+    "hydra", "progress", "num_workers", "accelerator", "devices", "strategy", "num_nodes",
+    "distill_keep_fraction",  # a dataset's distillation share: distillation keys its N_f itself
+})
+
+
+def _result_keys(node: Any) -> Any:
+    if isinstance(node, Mapping):
+        return {k: _result_keys(v) for k, v in node.items() if k not in NOT_RESULT_KEYS}
+    if isinstance(node, (list, tuple)):
+        return [_result_keys(v) for v in node]
+    return node
+
+
+def run_key(config: Any) -> str:
+    """The key a run is found by: :func:`config_hash` of its composed config (an OmegaConf node or plain
+    mapping, resolved) without :data:`NOT_RESULT_KEYS`. Every runner derives its keys here."""
+    from benchmark.config import to_plain
+
+    return config_hash(_result_keys(to_plain(config)))
 
 
 def git_sha(repo: Path | None = None) -> str:
@@ -50,15 +78,8 @@ def git_sha(repo: Path | None = None) -> str:
 def write_table_atomic(frame: pd.DataFrame, path: Path) -> Path:
     """Write a CSV via a temporary file in the same folder and `os.replace`: readers never see half a table."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        frame.to_csv(tmp, index=False)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path, "w", encoding="utf-8", newline="") as handle:
+        frame.to_csv(handle, index=False)
     return path
 
 

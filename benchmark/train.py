@@ -14,100 +14,28 @@ network predicts the crop, and the result is mapped back to full-frame pixels:
     <run_dir>/best.ckpt, last.ckpt, metrics.csv (training curves)
     <run_dir>/predictions/<train|val|test>_<view>.csv     labeled frames, one file per split and view
     <run_dir>/predictions/video_<session>_<view>.csv      every video frame (full-frame pixels)
-    <run_dir>/predictions/video_<session>_boxes_<view>.csv  cropped datasets: the box of every frame (frame,x,y,h,w)
+    <run_dir>/predictions/video_<session>_boxes_<view>.csv  cropped datasets: the box of every frame (x,y,h,w; bboxes format)
     <run_dir>/summary.json                                  timings and pixel errors per split
 
 Seeds of one (dataset, method, backbone, n_train) form the ensemble the post-processors consume
-(`load_ensemble`).
+(`benchmark.runs.load_run_predictions`).
 """
 
 from __future__ import annotations
 
 import json
 import time
-from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
+from benchmark.schema import train_options
 from benchmark.config import to_plain
+from benchmark.predictions import write_predictions
+from benchmark.runs import (image_index, labels_in_original, load_or_make_dataset, resolve_image_size, rigs_of,
+                            run_dir_for, split_for_run)
 
-__all__ = ["main", "train_one", "resolve_image_size", "load_ensemble", "run_dir_for"]
-
-
-def resolve_image_size(
-    train_cfg: dict, dataset_size: Sequence[int] | None, native_hw: Sequence[int]
-) -> tuple[int, int]:
-    """Network input ``(H, W)``: ``train.image_size`` if set, else the dataset's ``image_size`` (or the
-    images' own size) shrunk to at most ``max_view_pixels`` pixels, each side rounded to ``size_multiple``."""
-    if train_cfg.get("image_size"):
-        h, w = (int(s) for s in train_cfg["image_size"])
-    else:
-        h, w = (int(s) for s in (dataset_size or native_hw))
-        limit = train_cfg.get("max_view_pixels")
-        if limit and h * w > limit:
-            scale = (limit / (h * w)) ** 0.5
-            h, w = h * scale, w * scale
-    m = int(train_cfg.get("size_multiple", 32))
-    return (max(m, int(round(h / m)) * m), max(m, int(round(w / m)) * m))
-
-
-def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
-    if cfg.get("run_dir"):
-        return Path(cfg.run_dir)
-    backbone = str(cfg.backbone.name).replace("/", "_")
-    pseudo = cfg.get("pseudo_labels") or {}
-    leaf = f"seed{seed}" + (f"-pseudo-{pseudo.get('digest') or Path(str(pseudo['root'])).name}" if pseudo.get("root") else "")
-    return (Path(cfg.results_dir) / "networks" / str(cfg.dataset.name) / method_name / backbone
-            / f"n{cfg.n_train}" / leaf)
-
-
-def _load_or_make(dataset_cfg: Any):
-    from benchmark.loaders import load_dataset
-    from benchmark.loaders.errors import DatasetFileNotFoundError
-
-    try:
-        return load_dataset(dataset_cfg)
-    except DatasetFileNotFoundError:
-        if dataset_cfg.get("kind") != "synthetic":
-            raise
-        from benchmark.synthetic import make_dataset
-
-        print(f"[bench train] dataset {dataset_cfg.name!r} not generated yet: generating it under {dataset_cfg.root}")
-        make_dataset(dataset_cfg, Path(dataset_cfg.root), seed=0, progress=True)
-        return load_dataset(dataset_cfg)
-
-
-def _rigs(ds) -> list | None:
-    if not ds.calibrated:
-        return None
-    return [ds.rig_for(i).subset(ds.view_names) for i in range(len(ds))]
-
-
-def _labels_in_original(ds) -> np.ndarray:
-    """Labels ``(N, V, K, 2)`` in the frame predictions are written in (full frame for crops)."""
-    from methods.contracts import crop_to_full
-
-    if ds.bboxes is None:
-        return ds.labels
-    return crop_to_full(ds.labels, ds.bboxes[:, :, None, :], ds.image_hw[:, :, None, :])
-
-
-def _write_predictions(path: Path, index: list[str], keypoints: list[str], xy: np.ndarray, conf: np.ndarray) -> None:
-    from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
-
-    write_lp_csv(path, LabelTable(index=index, keypoints=keypoints, xy=xy, likelihood=conf, scorer="mvpose-bench"))
-
-
-def _image_index(ds, view: int) -> list[str]:
-    out = []
-    for row in ds.image_paths:
-        p = Path(row[view])
-        try:
-            out.append(p.relative_to(ds.root).as_posix())
-        except ValueError:
-            out.append(p.as_posix())
-    return out
+__all__ = ["main", "train_one"]
 
 
 def train_one(cfg: Any, seed: int) -> dict[str, Any]:
@@ -116,17 +44,17 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
 
     from benchmark.loaders.splits import split_datasets
     from benchmark.topdown import predict_dataset_videos
-    from methods.networks import CalibrationRequired, TrainOptions, load_module, predict_samples, train_network
+    from methods.networks import CalibrationRequired, load_module, predict_samples, train_network
 
     method = instantiate(cfg.method, _convert_="all")
-    ds = _load_or_make(cfg.dataset)
+    ds = load_or_make_dataset(cfg.dataset)
     if method.needs_calibration and not ds.calibrated:
         raise CalibrationRequired(
             f"method {method.name!r} needs camera calibration (3D augmentation / 3D loss) but dataset "
             f"{ds.name!r} is uncalibrated; pick svt, mvt, mvt_patchmask, mvt_viewmask or resnet50"
         )
     n_train = cfg.n_train
-    split = _split(ds, cfg, seed, n_train)
+    split = split_for_run(ds, cfg, seed, n_train)
     train, val, test = split_datasets(ds, split)
     n_labeled = len(train)
     train = _with_pseudo_labels(train, ds, cfg)
@@ -134,12 +62,12 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     if method.extra.get("backbone"):  # e.g. resnet50: the method fixes its backbone's name
         backbone.update(method.extra["backbone"])
     train_cfg = dict(to_plain(cfg.train))
-    options = TrainOptions.from_config(train_cfg)
+    options = train_options(train_cfg)
     options.image_size = resolve_image_size(train_cfg, cfg.dataset.get("image_size"), train.image_hw[0, 0])
     out = run_dir_for(cfg, method.name, seed)
     started = time.perf_counter()
     result = train_network(method, backbone, options, train, val, out, seed=seed,
-                           rigs_train=_rigs(train), rigs_val=_rigs(val))
+                           rigs_train=rigs_of(train), rigs_val=rigs_of(val))
     module = load_module(result.best_checkpoint)
     predict_cfg = dict(to_plain(cfg.get("predict")) or {})
     batch = int(predict_cfg.get("batch_size", 16))
@@ -149,10 +77,10 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         if not len(part):
             continue
         pred = predict_samples(module, part, batch_size=batch)
-        err = np.linalg.norm(pred.xy - _labels_in_original(part), axis=-1)
+        err = np.linalg.norm(pred.xy - labels_in_original(part), axis=-1)
         errors[name] = float(np.nanmean(err)) if np.isfinite(err).any() else float("nan")
         for v, view in enumerate(part.view_names):
-            _write_predictions(pred_dir / f"{name}_{view}.csv", _image_index(part, v), part.keypoint_names,
+            write_predictions(pred_dir / f"{name}_{view}.csv", image_index(part, v), part.keypoint_names,
                                pred.xy[:, v], pred.confidence[:, v])
     video: dict[str, Any] = {"video_frames": 0}
     if predict_cfg.get("videos", True):  # cropped datasets: top-down through the cached detector
@@ -181,38 +109,6 @@ def _with_pseudo_labels(train, ds, cfg: Any):
     extra = load_pseudo_labeled(root, ds)
     print(f"[bench train] {len(train)} labeled + {len(extra)} pseudo-labeled training frames ({root})")
     return concat_datasets(train, extra)
-
-
-def _split(ds, cfg: Any, seed: int, n_train: Any):
-    from benchmark.loaders.errors import DatasetError
-    from benchmark.loaders.splits import split_for_dataset
-
-    try:
-        return split_for_dataset(ds, cfg.dataset, seed, n_train)
-    except DatasetError:
-        if not cfg.get("n_train_clip", True) or n_train == "all":
-            raise
-        split = split_for_dataset(ds, cfg.dataset, seed, "all")
-        print(f"[bench train] n_train={n_train} > {len(split.train)} available training frames: using all")
-        return split
-
-
-def load_ensemble(run_dirs: Sequence[str | Path], part: str, views: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Stack the predictions of M runs: ``(M, T, V, K, 2)`` coordinates and ``(M, T, V, K)`` likelihoods.
-
-    Args:
-        run_dirs: one run folder per ensemble member.
-        part: ``train`` | ``val`` | ``test`` | ``video_<session>``.
-        views: the view order.
-    """
-    from benchmark.loaders.lp_csv import read_lp_csv
-
-    xy, lik = [], []
-    for run in run_dirs:
-        tables = [read_lp_csv(Path(run) / "predictions" / f"{part}_{view}.csv") for view in views]
-        xy.append(np.stack([t.xy for t in tables], axis=1))
-        lik.append(np.stack([t.likelihood for t in tables], axis=1))
-    return np.stack(xy), np.stack(lik)
 
 
 def main(cfg: Any) -> list[dict[str, Any]]:

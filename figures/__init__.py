@@ -1,4 +1,5 @@
-"""Figures: one module per paper figure, each `render(tables_dir, out_dir) -> list[Path]`.
+"""Figures: one module per paper figure, each `plot(tables_dir) -> Figure` (the open figure, whose
+Axes tests read) and `render(tables_dir, out_dir) -> list[Path]` (`plot`, saved as PNG + PDF).
 
 A figure reads only the ablation's tidy tables under ``<results_dir>/tables/<ablation>/`` (written by
 `bench run`), never the MLflow store or the networks, so `bench figures` re-renders everything
@@ -40,7 +41,8 @@ def render_ablation(name: str, results_dir: Path) -> list[Path]:
 def main(cfg) -> list[Path]:
     """`bench figures [ablation=<name>] [results_dir=...]`: re-render from the logged tables alone."""
     results_dir = Path(cfg.results_dir)
-    names = [cfg.ablation] if cfg.get("ablation") else available(results_dir)
+    chosen = cfg.get("ablation")
+    names = [chosen.name] if chosen else available(results_dir)
     if not names:
         raise SystemExit(f"no ablation tables under {results_dir / 'tables'}: run `bench run ablation=<name>` first")
     paths = []

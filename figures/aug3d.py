@@ -4,8 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from matplotlib.figure import Figure
+
 from figures import mvt
+from figures.common import save
+
+TITLE = "3D augmentation vs per-view augmentation"
 
 
-def render(tables_dir: Path, out_dir: Path):
-    return mvt.render(tables_dir, out_dir, stem="aug3d", title="3D augmentation vs per-view augmentation")
+def plot(tables_dir: Path) -> Figure:
+    """The MVT figure's layout on this ablation's ``curves.csv``."""
+    return mvt.plot(tables_dir, TITLE)
+
+
+def render(tables_dir: Path, out_dir: Path) -> list[Path]:
+    """aug3d.png and aug3d.pdf in ``out_dir``."""
+    return save(plot(tables_dir), out_dir, "aug3d")

@@ -6,11 +6,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from figures.common import bar_panel, esd_curve_panel, method_order, overall_errors, read_table, save
 
 
-def render(tables_dir: Path, out_dir: Path):
+def plot(tables_dir: Path) -> Figure:
+    """The figure, from the tidy tables in ``tables_dir`` (see the module docstring)."""
     metrics = read_table(tables_dir, "metrics.csv")
     curves = read_table(tables_dir, "curves.csv")
     if metrics is None or curves is None:
@@ -25,4 +27,9 @@ def render(tables_dir: Path, out_dir: Path):
         esd_curve_panel(axes[1, col], sub, method_order(sub), "")
     axes[1, -1].legend(frameon=False, fontsize=8)
     fig.tight_layout()
-    return save(fig, out_dir, "backbones")
+    return fig
+
+
+def render(tables_dir: Path, out_dir: Path) -> list[Path]:
+    """backbones.png and backbones.pdf in ``out_dir``."""
+    return save(plot(tables_dir), out_dir, "backbones")

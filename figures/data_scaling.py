@@ -6,11 +6,13 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import seaborn as sns
+from matplotlib.figure import Figure
 
 from figures.common import PALETTE, method_order, overall_errors, read_table, save
 
 
-def render(tables_dir: Path, out_dir: Path):
+def plot(tables_dir: Path) -> Figure:
+    """The figure, from the tidy tables in ``tables_dir`` (see the module docstring)."""
     metrics = read_table(tables_dir, "metrics.csv")
     if metrics is None:
         raise FileNotFoundError(f"{tables_dir}/metrics.csv is missing")
@@ -27,4 +29,9 @@ def render(tables_dir: Path, out_dir: Path):
         ax.set_title(dataset)
         ax.legend(frameon=False)
     fig.tight_layout()
-    return save(fig, out_dir, "data_scaling")
+    return fig
+
+
+def render(tables_dir: Path, out_dir: Path) -> list[Path]:
+    """data_scaling.png and data_scaling.pdf in ``out_dir``."""
+    return save(plot(tables_dir), out_dir, "data_scaling")

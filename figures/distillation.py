@@ -25,10 +25,11 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 
 from figures.common import PALETTE, bar_panel, overall_errors, read_table, save
 
-__all__ = ["render", "METHODS", "SELECTORS"]
+__all__ = ["plot", "render", "METHODS", "SELECTORS"]
 
 METHODS = ["ensemble member", "EKS", "distilled", "distilled + triangulation", "random selection",
            "median pseudo-labels", "ResNet-50", "ResNet-50 + Anipose"]
@@ -37,7 +38,8 @@ CURVE_METHODS = ["distilled", "distilled + triangulation"]
 LOG_SPREAD = 30.0  # use a log axis when max / min of the positive values exceeds this
 
 
-def render(tables_dir: Path, out_dir: Path):
+def plot(tables_dir: Path) -> Figure:
+    """The figure, one row of panels per data set; panel titles start with ``(<letter>) <dataset>:``."""
     tables_dir = Path(tables_dir)
     metrics = read_table(tables_dir, "metrics.csv")
     if metrics is None or metrics.empty:
@@ -97,7 +99,12 @@ def render(tables_dir: Path, out_dir: Path):
                             transform=axes[r, 0].transAxes)
     fig.suptitle("Distilling the EKS ensemble into a single network")
     fig.tight_layout()
-    return save(fig, out_dir, "distillation")
+    return fig
+
+
+def render(tables_dir: Path, out_dir: Path) -> list[Path]:
+    """distillation.png and distillation.pdf in ``out_dir``."""
+    return save(plot(tables_dir), out_dir, "distillation")
 
 
 def _nonempty(frame: pd.DataFrame | None) -> pd.DataFrame | None:

@@ -8,11 +8,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from figures.common import esd_curve_panel, method_order, read_table, save
 
 
-def render(tables_dir: Path, out_dir: Path):
+def plot(tables_dir: Path) -> Figure:
+    """The figure, from the tidy tables in ``tables_dir`` (see the module docstring)."""
     curves = read_table(tables_dir, "curves.csv")
     metrics = read_table(tables_dir, "metrics.csv")
     if curves is None or metrics is None:
@@ -40,4 +42,9 @@ def render(tables_dir: Path, out_dir: Path):
         else:
             ax.set_axis_off()
     fig.tight_layout()
-    return save(fig, out_dir, "eks")
+    return fig
+
+
+def render(tables_dir: Path, out_dir: Path) -> list[Path]:
+    """eks.png and eks.pdf in ``out_dir``."""
+    return save(plot(tables_dir), out_dir, "eks")

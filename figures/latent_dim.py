@@ -7,11 +7,13 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import seaborn as sns
+from matplotlib.figure import Figure
 
 from figures.common import PALETTE, read_table, save
 
 
-def render(tables_dir: Path, out_dir: Path):
+def plot(tables_dir: Path) -> Figure:
+    """The figure, from the tidy tables in ``tables_dir`` (see the module docstring)."""
     table = read_table(tables_dir, "variance.csv")
     if table is None or table.empty:
         raise FileNotFoundError(f"{tables_dir}/variance.csv is missing or empty")
@@ -25,4 +27,9 @@ def render(tables_dir: Path, out_dir: Path):
     ax.set_ylim(top=1.005)
     ax.legend(frameon=False)
     fig.tight_layout()
-    return save(fig, out_dir, "latent_dim")
+    return fig
+
+
+def render(tables_dir: Path, out_dir: Path) -> list[Path]:
+    """latent_dim.png and latent_dim.pdf in ``out_dir``."""
+    return save(plot(tables_dir), out_dir, "latent_dim")

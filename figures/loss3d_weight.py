@@ -6,11 +6,13 @@ import re
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from figures.common import overall_errors, read_table, save
 
 
-def render(tables_dir: Path, out_dir: Path):
+def plot(tables_dir: Path) -> Figure:
+    """The figure, from the tidy tables in ``tables_dir`` (see the module docstring)."""
     metrics = read_table(tables_dir, "metrics.csv")
     if metrics is None:
         raise FileNotFoundError(f"{tables_dir}/metrics.csv is missing")
@@ -27,4 +29,9 @@ def render(tables_dir: Path, out_dir: Path):
     ax.set_ylabel("test pixel error (px)")
     ax.legend(frameon=False)
     fig.tight_layout()
-    return save(fig, out_dir, "loss3d_weight")
+    return fig
+
+
+def render(tables_dir: Path, out_dir: Path) -> list[Path]:
+    """loss3d_weight.png and loss3d_weight.pdf in ``out_dir``."""
+    return save(plot(tables_dir), out_dir, "loss3d_weight")

@@ -6,11 +6,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from figures.common import bar_panel, method_order, overall_errors, read_table, save
 
 
-def render(tables_dir: Path, out_dir: Path):
+def plot(tables_dir: Path) -> Figure:
+    """The figure, from the tidy tables in ``tables_dir`` (see the module docstring)."""
     metrics = read_table(tables_dir, "metrics.csv")
     training = read_table(tables_dir, "training.csv")
     if metrics is None:
@@ -37,4 +39,9 @@ def render(tables_dir: Path, out_dir: Path):
         axes[0].text(0.5, 0.5, "no training curves logged", ha="center")
     bar_panel(axes[1], errors, order, "test pixel error")
     fig.tight_layout()
-    return save(fig, out_dir, "masking")
+    return fig
+
+
+def render(tables_dir: Path, out_dir: Path) -> list[Path]:
+    """masking.png and masking.pdf in ``out_dir``."""
+    return save(plot(tables_dir), out_dir, "masking")

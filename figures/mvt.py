@@ -6,11 +6,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from figures.common import esd_curve_panel, method_order, read_table, save
 
+TITLE = "Multi-view transformer ablation"
 
-def render(tables_dir: Path, out_dir: Path, stem: str = "mvt", title: str = "Multi-view transformer ablation"):
+
+def plot(tables_dir: Path, title: str = TITLE) -> Figure:
+    """The figure, from ``curves.csv`` in ``tables_dir``: e.s.d. curves above, fraction kept below."""
     curves = read_table(tables_dir, "curves.csv")
     if curves is None or curves.empty:
         raise FileNotFoundError(f"{tables_dir}/curves.csv is missing or empty: nothing to plot")
@@ -23,4 +27,9 @@ def render(tables_dir: Path, out_dir: Path, stem: str = "mvt", title: str = "Mul
     axes[0, -1].legend(frameon=False, fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    return save(fig, out_dir, stem)
+    return fig
+
+
+def render(tables_dir: Path, out_dir: Path, stem: str = "mvt", title: str = TITLE) -> list[Path]:
+    """``<stem>.png`` and ``<stem>.pdf`` in ``out_dir``."""
+    return save(plot(tables_dir, title), out_dir, stem)

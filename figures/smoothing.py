@@ -7,11 +7,13 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from figures.common import read_table, save
 
 
-def render(tables_dir: Path, out_dir: Path):
+def plot(tables_dir: Path) -> Figure:
+    """The figure, from the tidy tables in ``tables_dir`` (see the module docstring)."""
     grid = read_table(tables_dir, "nll_grid.csv")
     chosen = read_table(tables_dir, "chosen_s.csv")
     if grid is None or chosen is None:
@@ -37,4 +39,9 @@ def render(tables_dir: Path, out_dir: Path):
         ax.tick_params(axis="x", rotation=60, labelsize=7)
         ax.set_title("chosen smoothing per keypoint")
     fig.tight_layout()
-    return save(fig, out_dir, "smoothing")
+    return fig
+
+
+def render(tables_dir: Path, out_dir: Path) -> list[Path]:
+    """smoothing.png and smoothing.pdf in ``out_dir``."""
+    return save(plot(tables_dir), out_dir, "smoothing")

@@ -76,7 +76,7 @@ def ablation_datasets(cfg, overrides: list[str]) -> list:
     Each is composed through ``run.yaml`` with the user's other overrides, so the profile's settings
     (e.g. the smoke profile's tiny synthetic sizes and data root) apply to every dataset alike.
     """
-    from benchmark.cli import compose
+    from benchmark.config import compose
 
     named = any(o.split("=", 1)[0].lstrip("+") == "dataset" for o in overrides)
     if named or not cfg.ablation.get("datasets"):

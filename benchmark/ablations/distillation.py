@@ -27,17 +27,23 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from omegaconf import OmegaConf
 
 from benchmark.ablations.common import log_csv, write_run_tables
-from benchmark.ablations.eks import postprocess, smooth_settings
-from benchmark.ablations.ensemble import ensure_ensemble, member_predictions, video_truth
-from benchmark.ablations.networks import RunSpec, execute_run, long_rows
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
+from benchmark.ablations.eks import postprocess_config
+from benchmark.ablations.ensemble import ensure_ensemble, member_predictions
+from benchmark.ablations.networks import RunSpec, execute_run
+from benchmark.config import compose
+from benchmark.evaluation.entries import entry_table, long_rows, video_truth
+from benchmark.runs import labels_in_original
+from benchmark.smooth import run_postprocessor
+from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, run_key
 
-__all__ = ["run", "write_tables", "Variant"]
+__all__ = ["run", "write_tables", "Variant", "SCORING_VERSION"]
 
 TABLES = ("curve.csv", "selection.csv", "frames.csv")
+# Bump when the scoring below changes what the tables hold for the same inputs (it is part of the scoring
+# run's key, so older scoring runs are not reused).
+SCORING_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -74,7 +80,7 @@ def _video_roles(spec, sessions: list[str], ds) -> tuple[list[str], list[str]]:
     eligible = [s for s in sessions if s not in leaking]
     if leaking and not pseudo:
         print(f"[bench run] notice: videos {leaking} hold labeled test frames: not pseudo-labeled", flush=True)
-    has_truth = any(video_truth(ds, s, 1) is not None for s in sessions)
+    has_truth = any(video_truth(ds.root, s, 1) is not None for s in sessions)
     if not held:
         held = ([eligible[-1]] if len(eligible) > 1 else list(eligible or sessions)) if has_truth else []
     if not pseudo:
@@ -103,7 +109,7 @@ def _labeled_instants(ds, session: str, n_frames: int) -> np.ndarray:
 
 def _postprocessor(spec, calibrated: bool) -> dict:
     chosen = spec.get("postprocessor") or ("eks_nonlinear" if calibrated else "eks_linear")
-    return {"label": "EKS", "method": chosen, "inflate": bool(spec.get("inflate", True))}
+    return {"label": "EKS", "postprocess": chosen, "inflate": bool(spec.get("inflate", True))}
 
 
 def _n_keep(spec, n_frames: int, meta) -> int:
@@ -166,7 +172,6 @@ def _write_pseudo_set(root: Path, ds, picks: dict, variant: Variant, members: li
 
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
-    from benchmark.cli import compose
     spec = cfg.ablation
     ensemble = ensure_ensemble(cfg, overrides, tracker)
     ds = ensemble.dataset
@@ -175,17 +180,19 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     rigs = {s: ds.rigs[s].subset(views) for s in ensemble.sessions} if calibrated else {}
     pseudo_sessions, eval_sessions = _video_roles(spec, sorted(ensemble.sessions), ds)
     eks_entry = _postprocessor(spec, calibrated)
+    eks_config = postprocess_config(eks_entry, ds.meta)
+    median_config = postprocess_config({"postprocess": "ensemble_median"}, ds.meta)
     latent_dim = int(ds.meta.get("latent_dim", 3))
-    print(f"[bench run] distillation: {eks_entry['method']} (inflation {eks_entry['inflate']}) on "
+    print(f"[bench run] distillation: {eks_entry['postprocess']} (inflation {eks_entry['inflate']}) on "
           f"{len(set(pseudo_sessions) | set(eval_sessions))} video(s); pseudo-labels from {pseudo_sessions}, "
           f"scored on {eval_sessions}", flush=True)
     results = {"eks": {}, "median": {}}
     for session in dict.fromkeys(pseudo_sessions + eval_sessions):
         preds, likelihood = ensemble.sessions[session]
-        results["eks"][session] = postprocess(eks_entry, ds.meta, preds, likelihood, rigs.get(session))
+        results["eks"][session] = run_postprocessor(eks_config, preds, likelihood, rigs.get(session))
     for session in pseudo_sessions:
         preds, likelihood = ensemble.sessions[session]
-        results["median"][session] = postprocess({"method": "ensemble_median"}, ds.meta, preds, likelihood, None)
+        results["median"][session] = run_postprocessor(median_config, preds, likelihood)
     results_eval = {s: results["eks"][s] for s in eval_sessions}
     results = {k: {s: r for s, r in v.items() if s in pseudo_sessions} for k, v in results.items()}
 
@@ -222,15 +229,15 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             trained += not was_reused
             reused += was_reused
 
-    score_key = config_hash({"members": ensemble.keys, "eks": OmegaConf.to_container(smooth_settings(eks_entry, ds.meta)),
-                             "networks": [n[3] for n in networks], "pseudo": pseudo_sessions, "eval": eval_sessions,
-                             "n_keep": [_n_keep(spec, len(r.mean), ds.meta) for r in results["eks"].values()],
-                             "n_per_video": int(spec.n_per_video), "curve": list(spec.get("curve") or []),
-                             "baselines": OmegaConf.to_container(spec.get("baselines") or {}), "scoring": 2})
+    score_key = run_key({"members": ensemble.keys, "eks": eks_config,
+                         "networks": [n[3] for n in networks], "pseudo": pseudo_sessions, "eval": eval_sessions,
+                         "n_keep": [_n_keep(spec, len(r.mean), ds.meta) for r in results["eks"].values()],
+                         "n_per_video": int(spec.n_per_video), "curve": list(spec.get("curve") or []),
+                         "baselines": spec.get("baselines") or {}, "scoring_version": SCORING_VERSION})
     if tracker.finished_run(spec.name, score_key) is not None:
         return {"runs": [score_key], "trained": trained, "reused": reused + 1}
     params = {"method": "distillation", "dataset": ds.name, "members": len(ensemble.keys), "n_train": n_train,
-              "profile": cfg.get("profile_name"), "postprocessor": eks_entry["method"],
+              "profile": cfg.get("profile_name"), "postprocessor": eks_entry["postprocess"],
               "n_per_video": int(spec.n_per_video)}
     with tracker.run(spec.name, f"distillation-{ds.name}", score_key, params) as log:
         _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, rigs, eval_sessions, n_train,
@@ -239,15 +246,8 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
 
 
 def _errors(label: str, ds, seed, n_train, frames, xy, truth) -> pd.DataFrame:
-    from benchmark.evaluation.metrics import pixel_error
-
-    n, v, k = xy.shape[:3]
-    grid = np.meshgrid(np.arange(n), np.arange(v), np.arange(k), indexing="ij")
-    return pd.DataFrame({"method": label, "dataset": ds.name, "seed": seed, "n_train": n_train,
-                         "frame": np.asarray(frames)[grid[0].ravel()],
-                         "view": np.asarray(ds.view_names)[grid[1].ravel()],
-                         "keypoint": np.asarray(ds.keypoint_names)[grid[2].ravel()],
-                         "error": pixel_error(xy, truth).ravel()})
+    return entry_table(xy, truth, method=label, dataset=ds.name, seed=seed, n_train=n_train, frames=frames,
+                       views=ds.view_names, keypoints=ds.keypoint_names)
 
 
 def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, rigs, eval_sessions, n_train,
@@ -255,7 +255,7 @@ def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, r
     from methods.distill import geometric_consistency
 
     video, test = [], []  # per-entry error frames for video_pixel_error / pixel_error
-    truths = {s: video_truth(ds, s, ensemble.sessions[s][0].shape[1]) for s in eval_sessions}
+    truths = {s: video_truth(ds.root, s, ensemble.sessions[s][0].shape[1]) for s in eval_sessions}
     truths = {s: t for s, t in truths.items() if t is not None}
     if not truths:
         print(f"[bench run] notice: {ds.name} has no video ground truth: distillation is scored on the labeled "
@@ -327,22 +327,20 @@ def _member_seeds(tracker, keys) -> list[int]:
 
 def _test_set(ds):
     """Frame ids, labels (original pixels) and per-row rigs (None uncalibrated) of the fixed test set, or None."""
-    from benchmark.train import _labels_in_original
-
     test = _fixed_test(ds)
     if not len(test):
         return None
     rigs, subsets = None, {}
     if test.calibrated:  # one subset object per calibration, so rows group by identity
         rigs = [subsets.setdefault(id(r), r.subset(ds.view_names)) for r in map(test.rig_for, range(len(test)))]
-    return test.frame_ids, _labels_in_original(test), rigs
+    return test.frame_ids, labels_in_original(test), rigs
 
 
 def _frame_truth_error(ds, session, xy, frames=None) -> np.ndarray:
     """Mean true pixel error per frame of ``xy`` (``(N, V, K, 2)``), whose rows are video frames ``frames``
     (default ``0..N-1``); NaN without ground truth (real data) or past its end."""
     frames = np.arange(len(xy)) if frames is None else np.asarray(frames, int)
-    truth = video_truth(ds, session, int(frames.max()) + 1 if len(frames) else 0)
+    truth = video_truth(ds.root, session, int(frames.max()) + 1 if len(frames) else 0)
     if truth is None:
         return np.full(len(xy), np.nan)
     from benchmark.evaluation.metrics import pixel_error

@@ -14,45 +14,32 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from benchmark.ablations.common import log_csv, write_run_tables
-from benchmark.ablations.ensemble import ensure_ensemble, video_truth
-from benchmark.ablations.networks import long_rows
-from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, esd_thresholds, pixel_error
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
+from benchmark.ablations.ensemble import ensure_ensemble
+from benchmark.config import compose
+from benchmark.evaluation.entries import entry_table, long_rows, video_truth
+from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, esd_thresholds
+from benchmark.smooth import needs_calibration, run_postprocessor
+from benchmark.tracking import LONG_COLUMNS, Tracker, run_key
 
-__all__ = ["run", "write_tables", "postprocess"]
-
-CALIBRATED = ("eks_nonlinear", "anipose")
-
-
-def smooth_settings(entry: dict, dataset_cfg):
-    """`bench smooth`'s settings (conf/smooth.yaml) for one post-processor entry (method, inflate, ...)."""
-    from benchmark.cli import compose
-
-    return compose("smooth", ["input_dir=-", "views=[]", "out_dir=-", f"method={entry['method']}",
-                              f"inflate={str(bool(entry.get('inflate', False))).lower()}",
-                              f"n_latent={int(dataset_cfg.get('latent_dim', 3))}"], plain=("method",))
+__all__ = ["run", "write_tables", "postprocess_config"]
 
 
-def postprocess(entry: dict, dataset_cfg, preds: np.ndarray, likelihood: np.ndarray, rig):
-    """Run one post-processor of the ablation through `bench smooth`'s dispatch."""
-    from benchmark.smooth import run_method
-
-    return run_method(smooth_settings(entry, dataset_cfg), preds, likelihood, rig)
-
-
-def _entries(label, dataset, session, mean, truth, esd) -> pd.DataFrame:
-    t, v, k = esd.shape
-    grid = np.meshgrid(np.arange(t), np.arange(v), np.arange(k), indexing="ij")
-    return pd.DataFrame({"method": label, "dataset": dataset, "seed": 0, "n_train": 0,
-                         "frame": [f"{session}/{i}" for i in grid[0].ravel()], "view": grid[1].ravel(),
-                         "keypoint": grid[2].ravel(), "error": pixel_error(mean, truth).ravel(),
-                         "esd": esd.ravel()})
+def postprocess_config(entry: dict, dataset_cfg):
+    """The ``conf/postprocess/<entry.postprocess>`` node for one ablation entry: its ``inflate`` (when
+    given) and, for the linear EKS, the dataset's ``latent_dim`` as ``n_latent``."""
+    overrides = [f"postprocess={entry['postprocess']}"]
+    if "inflate" in entry:
+        overrides.append(f"postprocess.inflate={str(bool(entry['inflate'])).lower()}")
+    pp = compose("smooth", overrides).postprocess
+    if "n_latent" in pp:
+        pp.n_latent = int(dataset_cfg.get("latent_dim", 3))
+    return pp
 
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     ensemble = ensure_ensemble(cfg, overrides, tracker)
     ds = ensemble.dataset
-    if not any(video_truth(ds, s, 1) is not None for s in ensemble.sessions):
+    if not any(video_truth(ds.root, s, 1) is not None for s in ensemble.sessions):
         print(f"[bench run] notice: {ds.name} has no video ground truth (real data): the eks ablation scores "
               "post-processors against the renderer's truth, so it needs a synthetic dataset", flush=True)
         return {"runs": [], "trained": 0, "reused": 0}
@@ -62,11 +49,12 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     trained = reused = 0
     keys = []
     for i, entry in enumerate(entries, 1):
-        if entry.get("method") in CALIBRATED and rig is None:
+        pp = None if "member" in entry else postprocess_config(entry, ds.meta)
+        if pp is not None and needs_calibration(pp) and rig is None:
             print(f"[bench run] notice: {entry['label']} needs calibration; {ds.name} is uncalibrated, left out")
             continue
-        settings = None if "member" in entry else OmegaConf.to_container(smooth_settings(entry, ds.meta))
-        key = config_hash({"members": ensemble.keys, "entry": entry, "settings": settings})
+        entry["config"] = pp
+        key = run_key({"members": ensemble.keys, "label": entry["label"], "postprocess": pp})
         keys.append(key)
         if tracker.finished_run(cfg.ablation.name, key) is not None:
             reused += 1
@@ -84,7 +72,7 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
     ds = ensemble.dataset
     frames, curves, calib, seconds = [], [], [], 0.0
     for session, (preds, likelihood) in ensemble.sessions.items():
-        truth = video_truth(ds, session, preds.shape[1])
+        truth = video_truth(ds.root, session, preds.shape[1])
         if truth is None:
             continue
         preds, likelihood = preds[:, : len(truth)], likelihood[:, : len(truth)]
@@ -93,19 +81,19 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
         if "member" in entry:
             mean, var = preds[entry["member"]], None
         else:
-            result = postprocess(entry, ds.meta, preds, likelihood, rig)
+            result = run_postprocessor(entry["config"], preds, likelihood, rig)
             mean, var = result.mean, result.var
         seconds += time.perf_counter() - started
-        frames.append(_entries(entry["label"], ds.name, session, mean, truth, esd))
+        frames.append(entry_table(mean, truth, method=entry["label"], dataset=ds.name, seed=0, n_train=0,
+                                  frames=[f"{session}/{i}" for i in range(len(mean))], views=ds.view_names,
+                                  keypoints=ds.keypoint_names, esd=esd))
         if var is not None:
             calib.append(calibration_metrics(mean, var, truth))
     table = pd.concat(frames, ignore_index=True)
     esd = table["esd"].to_numpy()
     for row in error_vs_esd({entry["label"]: table["error"].to_numpy()}, esd, esd_thresholds(esd)):
         curves.append({"dataset": ds.name, "n_train": 0, "seed": 0, **row})
-    named = table.assign(view=np.asarray(ds.view_names)[table["view"]],
-                         keypoint=np.asarray(ds.keypoint_names)[table["keypoint"]])
-    long = long_rows(named, "video_pixel_error")
+    long = long_rows(table, "video_pixel_error")
     if calib:
         calib = pd.DataFrame(calib)
         weights = calib["n_entries"] / calib["n_entries"].sum()

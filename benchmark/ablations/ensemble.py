@@ -5,15 +5,17 @@ predictions read back from the runs' MLflow artifacts."""
 from __future__ import annotations
 
 import tempfile
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from benchmark.ablations.networks import execute_run, plan_runs
+from benchmark.config import compose
+from benchmark.predictions import load_ensemble
+from benchmark.runs import load_or_make_dataset
 from benchmark.tracking import Tracker
 
-__all__ = ["Ensemble", "ensure_ensemble", "member_predictions", "video_truth"]
+__all__ = ["Ensemble", "ensure_ensemble", "member_predictions"]
 
 
 class Ensemble:
@@ -26,13 +28,11 @@ class Ensemble:
 def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
     """A finished network run's predictions of ``part`` (``test``, ``video_<session>``, ...) from its
     MLflow artifacts: ``(N, V, K, 2)`` coordinates and ``(N, V, K)`` likelihoods."""
-    from benchmark.loaders.lp_csv import read_lp_csv
-
     run = tracker.finished_run(None, key)
     with tempfile.TemporaryDirectory() as tmp:
-        tables = [read_lp_csv(tracker.client.download_artifacts(run.info.run_id, f"predictions/{part}_{v}.csv", tmp))
-                  for v in views]
-    return np.stack([t.xy for t in tables], axis=1), np.stack([t.likelihood for t in tables], axis=1)
+        files = {v: tracker.client.download_artifacts(run.info.run_id, f"predictions/{part}_{v}.csv", tmp) for v in views}
+        xy, likelihood, _, _ = load_ensemble({key: files}, views)
+    return xy[0], likelihood[0]
 
 
 def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker) -> Ensemble:
@@ -41,9 +41,6 @@ def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker) -> Ensemble:
     ``ablation.ensemble``: ``method`` (calibrated datasets), ``uncalibrated_method``, ``members``.
     The members differ by seed (split and initialization), as in the paper's Appendix.
     """
-    from benchmark.cli import compose
-    from benchmark.train import _load_or_make
-
     spec = cfg.ablation.ensemble
     calibrated = bool(cfg.dataset.get("calibrated"))
     method = spec.method if calibrated else spec.uncalibrated_method
@@ -55,18 +52,9 @@ def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker) -> Ensemble:
         key, _ = execute_run(run, compose("train", list(run.overrides)), tracker, cfg.ablation.name,
                              reuse_any_experiment=True)
         keys.append(key)
-    ds = _load_or_make(cfg.dataset)
+    ds = load_or_make_dataset(cfg.dataset)
     sessions: dict[str, Any] = {}
     for session in sorted(ds.videos):
         members = [member_predictions(tracker, k, f"video_{session}", ds.view_names) for k in keys]
         sessions[session] = (np.stack([m[0] for m in members]), np.stack([m[1] for m in members]))
     return Ensemble(method, keys, ds, sessions)
-
-
-def video_truth(ds, session: str, n_frames: int) -> np.ndarray | None:
-    """The renderer's true 2D ``(T, V, K, 2)`` for a video session (None for real data)."""
-    path = Path(ds.root) / "ground_truth" / "videos" / f"{session}.npz"
-    if not path.exists():
-        return None
-    with np.load(path) as gt:
-        return np.asarray(gt["uv"], float)[:n_frames]

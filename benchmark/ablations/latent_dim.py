@@ -10,7 +10,8 @@ import numpy as np
 import pandas as pd
 
 from benchmark.ablations.common import ablation_datasets, log_csv, write_run_tables
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
+from benchmark.tracking import LONG_COLUMNS, Tracker, run_key
+from methods.pca import fit_pca
 
 __all__ = ["variance_explained", "run", "write_tables"]
 
@@ -31,32 +32,27 @@ def variance_explained(labels: np.ndarray, max_dim: int | None = None) -> np.nda
     out = np.full((k, max_dim), np.nan)
     for kp in range(k):
         x = labels[:, :, kp].reshape(n, 2 * v)
-        x = x[np.all(np.isfinite(x), axis=1)]
-        if len(x) <= max_dim:
+        if np.all(np.isfinite(x), axis=1).sum() <= max_dim:
             continue
-        sv = np.linalg.svd(x - x.mean(axis=0), compute_uv=False)
-        var = sv**2
+        var = fit_pca(x).explained_variance  # the fit uses the complete frames only
         out[kp] = np.cumsum(var)[:max_dim] / var.sum()
     return out
 
 
 def _dataset_labels(dataset_cfg) -> tuple[np.ndarray, list[str]]:
-    from benchmark.train import _labels_in_original, _load_or_make
+    from benchmark.runs import labels_in_original, load_or_make_dataset
 
-    ds = _load_or_make(dataset_cfg)
-    return _labels_in_original(ds), list(ds.keypoint_names)
+    ds = load_or_make_dataset(dataset_cfg)
+    return labels_in_original(ds), list(ds.keypoint_names)
 
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
-    from omegaconf import OmegaConf
-
     datasets = ablation_datasets(cfg, overrides)
     trained = reused = 0
     keys = []
     for i, dataset_cfg in enumerate(datasets, 1):
         name = str(dataset_cfg.name)
-        key = config_hash({"ablation": "latent_dim", "dataset": OmegaConf.to_container(dataset_cfg, resolve=True)
-                           | {"root": None}, "profile": cfg.get("profile_name")})
+        key = run_key({"ablation": "latent_dim", "dataset": dataset_cfg, "profile": cfg.get("profile_name")})
         keys.append(key)
         if tracker.finished_run(cfg.ablation.name, key) is not None:
             reused += 1

@@ -17,12 +17,10 @@ import numpy as np
 import pandas as pd
 
 from benchmark.ablations.common import concat_artifacts, load_csv_artifact, log_csv, runs_for, write_long_table
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
+from benchmark.evaluation.entries import entry_table, long_rows, pooled_esd, video_truth
+from benchmark.tracking import Tracker, run_key
 
-__all__ = ["RunSpec", "plan_runs", "execute_run", "ENTRY_COLUMNS"]
-
-ENTRY_COLUMNS = ["method", "dataset", "seed", "n_train", "frame", "view", "keypoint", "x", "y", "error"]
-_PATH_KEYS = ("data_root", "results_dir", "shared_data", "run_dir", "root")
+__all__ = ["RunSpec", "plan_runs", "execute_run", "network_run_key"]
 
 
 @dataclass(frozen=True)
@@ -38,14 +36,6 @@ class RunSpec:
     @property
     def name(self) -> str:
         return self.label or self.method
-
-
-def _strip_paths(node: Any) -> Any:
-    if isinstance(node, dict):
-        return {k: _strip_paths(v) for k, v in node.items() if k not in _PATH_KEYS}
-    if isinstance(node, list):
-        return [_strip_paths(v) for v in node]
-    return node
 
 
 def plan_runs(methods: Sequence[Any], seeds: Sequence[int], n_trains: Sequence[Any],
@@ -64,23 +54,18 @@ def plan_runs(methods: Sequence[Any], seeds: Sequence[int], n_trains: Sequence[A
     return runs
 
 
-def run_key(train_cfg) -> tuple[str, dict]:
+def network_run_key(train_cfg) -> tuple[str, dict]:
+    """The run key of a composed `train.yaml` config (`benchmark.tracking.run_key`) and the resolved config.
+
+    A pseudo-labeled run is keyed by the digest its folder records, whatever digest the command line claims.
+    """
     from omegaconf import OmegaConf
 
     resolved = OmegaConf.to_container(train_cfg, resolve=True)
-    keyed = _strip_paths(resolved)
-    # settings that cannot change this run stay out of its key, so adding them never orphans finished runs
     pseudo_root = (resolved.get("pseudo_labels") or {}).get("root")
-    if not pseudo_root:
-        keyed.pop("pseudo_labels", None)
-    else:  # the folder's own record names its content, whatever digest the command line claims
-        keyed["pseudo_labels"] = {"digest": _pseudo_digest(pseudo_root)}
-    keyed["dataset"].pop("distill_keep_fraction", None)  # a distillation setting, not a network one
-    dataset = resolved["dataset"]
-    if not ((dataset.get("synthetic") or {}).get("crop") or dataset.get("detector_data") or dataset.get("crop")):
-        keyed.pop("detector", None)  # only cropped datasets predict videos through the detector
-    keyed["dataset_version"] = resolved["dataset"].get("version")
-    return config_hash(keyed), resolved
+    if pseudo_root:
+        resolved["pseudo_labels"]["digest"] = _pseudo_digest(pseudo_root)
+    return run_key(resolved), resolved
 
 
 def _pseudo_digest(root) -> str:
@@ -99,33 +84,6 @@ def _pseudo_digest(root) -> str:
     return hashlib.sha256(b"".join(f.name.encode() + f.read_bytes() for f in files)).hexdigest()[:16]
 
 
-def _entries(spec: RunSpec, dataset: str, n_train: int, frame_ids, views, keypoints, pred, labels) -> pd.DataFrame:
-    n, v, k, _ = pred.shape
-    err = np.linalg.norm(pred - labels, axis=-1)
-    grid = np.meshgrid(np.arange(n), np.arange(v), np.arange(k), indexing="ij")
-    return pd.DataFrame({
-        "method": spec.name, "dataset": dataset, "seed": spec.seed, "n_train": n_train,
-        "frame": np.asarray(frame_ids)[grid[0].ravel()], "view": np.asarray(views)[grid[1].ravel()],
-        "keypoint": np.asarray(keypoints)[grid[2].ravel()],
-        "x": pred[..., 0].ravel(), "y": pred[..., 1].ravel(), "error": err.ravel(),
-    })
-
-
-def long_rows(entries: pd.DataFrame, metric: str, value_column: str = "error") -> pd.DataFrame:
-    """Mean of `value_column` per (view, keypoint), per view, per keypoint and overall ("all")."""
-    keys = ["method", "dataset", "seed", "n_train"]
-    parts = []
-    for by in (["view", "keypoint"], ["view"], ["keypoint"], []):
-        grouped = entries.groupby(keys + by, dropna=False)[value_column].mean().reset_index()
-        for col in ("view", "keypoint"):
-            if col not in by:
-                grouped[col] = "all"
-        parts.append(grouped)
-    table = pd.concat(parts, ignore_index=True).rename(columns={value_column: "value"})
-    table["metric"] = metric
-    return table[LONG_COLUMNS]
-
-
 def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str,
                 reuse_any_experiment: bool = False) -> tuple[str, bool]:
     """Train, predict and score one run unless a finished run with the same config hash exists
@@ -135,9 +93,10 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str,
         (config hash, whether it was reused).
     """
     from benchmark.loaders.splits import split_datasets
-    from benchmark.train import _labels_in_original, _load_or_make, _split, load_ensemble, train_one
+    from benchmark.runs import labels_in_original, load_or_make_dataset, load_run_predictions, split_for_run
+    from benchmark.train import train_one
 
-    key, resolved = run_key(train_cfg)
+    key, resolved = network_run_key(train_cfg)
     if tracker.finished_run(None if reuse_any_experiment else experiment, key) is not None:
         return key, True
     params = {"method": spec.name, "dataset": resolved["dataset"]["name"], "seed": spec.seed,
@@ -146,11 +105,12 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str,
     with tracker.run(experiment, f"{spec.name}-{params['dataset']}-s{spec.seed}-n{spec.n_train}", key,
                      params) as log:
         summary = train_one(train_cfg, spec.seed)
-        ds = _load_or_make(train_cfg.dataset)
-        _, _, test = split_datasets(ds, _split(ds, train_cfg, spec.seed, train_cfg.n_train))
-        pred, _ = load_ensemble([summary["run_dir"]], "test", ds.view_names)
-        entries = _entries(spec, ds.name, summary["n_train"], test.frame_ids, ds.view_names, ds.keypoint_names,
-                           pred[0], _labels_in_original(test))
+        ds = load_or_make_dataset(train_cfg.dataset)
+        _, _, test = split_datasets(ds, split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train))
+        pred, _ = load_run_predictions([summary["run_dir"]], "test", ds.view_names)
+        entries = entry_table(pred[0], labels_in_original(test), method=spec.name, dataset=ds.name, seed=spec.seed,
+                              n_train=summary["n_train"], frames=test.frame_ids, views=ds.view_names,
+                              keypoints=ds.keypoint_names)
         table = long_rows(entries, "pixel_error")
         reprojection = _reprojection_error(ds, pred[0])
         if reprojection is not None:
@@ -190,22 +150,19 @@ def _reprojection_error(ds, pred: np.ndarray) -> np.ndarray | None:
 
 def _video_entries(spec: RunSpec, ds, summary) -> pd.DataFrame | None:
     """Score video predictions against the renderer's ground truth (synthetic datasets only)."""
-    from benchmark.train import load_ensemble
+    from benchmark.runs import load_run_predictions
 
-    gt_dir = Path(ds.root) / "ground_truth" / "videos"
     frames = []
     for session in sorted(ds.videos):
-        gt_path = gt_dir / f"{session}.npz"
+        truth = video_truth(ds.root, session)
         pred_file = Path(summary["run_dir"]) / "predictions" / f"video_{session}_{ds.view_names[0]}.csv"
-        if not gt_path.exists() or not pred_file.exists():
+        if truth is None or not pred_file.exists():
             continue
-        with np.load(gt_path) as gt:
-            truth = np.asarray(gt["uv"], float)
-        pred, _ = load_ensemble([summary["run_dir"]], f"video_{session}", ds.view_names)
+        pred, _ = load_run_predictions([summary["run_dir"]], f"video_{session}", ds.view_names)
         t = min(len(truth), pred.shape[1])
-        ids = [f"{session}/{i}" for i in range(t)]
-        frames.append(_entries(spec, ds.name, summary["n_train"], ids, ds.view_names, ds.keypoint_names,
-                               pred[0, :t], truth[:t]))
+        frames.append(entry_table(pred[0, :t], truth[:t], method=spec.name, dataset=ds.name, seed=spec.seed,
+                                  n_train=summary["n_train"], frames=[f"{session}/{i}" for i in range(t)],
+                                  views=ds.view_names, keypoints=ds.keypoint_names))
     return pd.concat(frames, ignore_index=True) if frames else None
 
 
@@ -253,7 +210,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
     """Train or reuse every run of a network ablation, printing progress."""
     import time
 
-    from benchmark.cli import compose
+    from benchmark.config import compose
 
     seeds, sizes = _seeds_and_sizes(cfg)
     entries, common = _method_entries(cfg, overrides)
@@ -292,7 +249,7 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
         return
     write_long_table(tracker, runs, tables_dir / "metrics.csv")
     entries = concat_artifacts(tracker, runs, "entries.csv")
-    entries["esd"] = _pooled_esd(entries)
+    entries["esd"] = pooled_esd(entries)
     write_table_atomic(entries, tables_dir / "entries.csv")
     curves = []
     for (dataset, n_train), group in entries.groupby(["dataset", "n_train"]):
@@ -310,10 +267,3 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
                          dataset=r.data.params["dataset"]) for t, r in zip(training, runs) if t is not None]
     if training:
         write_table_atomic(pd.concat(training, ignore_index=True), tables_dir / "training.csv")
-
-
-def _pooled_esd(entries: pd.DataFrame) -> np.ndarray:
-    """e.s.d. per entry: ``sqrt((var_x + var_y) / 2)`` over all runs predicting that (frame, view, keypoint)."""
-    keys = ["dataset", "n_train", "frame", "view", "keypoint"]
-    grouped = entries.groupby(keys)[["x", "y"]].transform(lambda s: s.var(ddof=0))
-    return np.sqrt((grouped["x"] + grouped["y"]) / 2).to_numpy()

@@ -13,7 +13,7 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from benchmark.ablations.common import log_csv, write_run_tables
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash
+from benchmark.tracking import LONG_COLUMNS, Tracker, run_key
 
 __all__ = ["nll_curve", "run", "write_tables"]
 
@@ -39,7 +39,7 @@ def nll_curve(preds, likelihood, n_latent: int, grid_width: float = 4.0, n_grid:
 def _sources(cfg, overrides, tracker):
     """(name, preds, likelihood, keypoints, latent_dim, key-material) for each source."""
     from benchmark.ablations.ensemble import ensure_ensemble
-    from benchmark.smooth import discover_files, load_ensemble
+    from benchmark.predictions import discover_files, load_ensemble
 
     for source in OmegaConf.to_container(cfg.ablation.sources, resolve=True):
         if source["kind"] == "trained":
@@ -63,7 +63,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     trained = reused = 0
     keys = []
     for name, preds, lik, keypoints, n_latent, material, fps in _sources(cfg, overrides, tracker):
-        key = config_hash({"source": name, "material": material, "n_latent": n_latent, "ablation": "smoothing"})
+        key = run_key({"ablation": "smoothing", "source": name, "material": material, "n_latent": n_latent})
         keys.append(key)
         if tracker.finished_run(cfg.ablation.name, key) is not None:
             reused += 1

@@ -14,6 +14,7 @@ from jaxtyping import Float
 from scipy import stats
 
 from methods.geometry import CameraRig, RigArrays, reprojection_error, triangulate_pairwise
+from methods.pca import fit_pca, reconstruct
 
 __all__ = [
     "pixel_error",
@@ -120,10 +121,7 @@ def pca_reprojection_error(
         full = np.all(np.isfinite(x), axis=1)
         if full.sum() <= n_components:
             continue
-        mean = x[full].mean(axis=0)
-        _, _, vt = np.linalg.svd(x[full] - mean, full_matrices=False)
-        basis = vt[:n_components]
-        recon = (x[full] - mean) @ basis.T @ basis + mean
+        recon = reconstruct(fit_pca(x, n_components), x[full])  # the fit uses the complete frames only
         out[full, :, kp] = np.linalg.norm((x[full] - recon).reshape(-1, v, 2), axis=-1)
     return out
 

@@ -11,16 +11,13 @@ from typing import TYPE_CHECKING, Any, Mapping
 import numpy as np
 from jaxtyping import Bool, Float
 
-from benchmark.config import to_plain
-from benchmark.loaders.errors import DatasetError, DatasetFileNotFoundError, file_error
+from benchmark.loaders.errors import DatasetError, file_error
 from methods.contracts import MultiViewSample
 
 if TYPE_CHECKING:
     from methods.geometry import CameraRig
 
-__all__ = ["MultiViewDataset", "load_dataset", "read_image_rgb", "mask_out_of_frame", "concat_datasets", "DATASET_KINDS"]
-
-DATASET_KINDS = ("lightning_pose", "mirror_fused", "synthetic")
+__all__ = ["MultiViewDataset", "read_image_rgb", "mask_out_of_frame", "concat_datasets"]
 
 
 def read_image_rgb(path: Path) -> np.ndarray:
@@ -200,6 +197,11 @@ class MultiViewDataset(Sequence):
         return self._shared_rig is not None or bool(self._rigs)
 
     @property
+    def shared_rig(self) -> "CameraRig | None":
+        """The one rig of every session (a ``calibration.toml`` layout); None with per-session rigs or none."""
+        return self._shared_rig
+
+    @property
     def rigs(self) -> dict[str, "CameraRig"]:
         """``{session: rig}`` for every session with frames or videos (empty when uncalibrated)."""
         if self._shared_rig is not None:
@@ -299,53 +301,3 @@ def concat_datasets(first: MultiViewDataset, extra: MultiViewDataset) -> MultiVi
         sessions=[*first.sessions, *extra.sessions], rigs=rigs, videos=first.videos,
         view_crops=first.view_crops, test=first.test, meta=first.meta,
     )
-
-
-def load_dataset(cfg: Any) -> MultiViewDataset:
-    """Build the dataset a dataset config describes (``benchmark/conf/dataset/<name>.yaml``).
-
-    Args:
-        cfg: the resolved dataset node (DictConfig or mapping) with ``name``, ``version``,
-            ``kind`` (lightning_pose | mirror_fused | synthetic), ``root``, ``views``,
-            ``keypoints``, ``calibrated`` and, for mirror_fused, a ``mirror`` block. A relative
-            ``root`` is resolved against the current directory, then the repository root.
-
-    Returns:
-        The dataset, with the whole config kept in ``meta``.
-    """
-    from benchmark.loaders.paths import resolve_path
-
-    cfg = dict(to_plain(cfg))
-    missing = [k for k in ("name", "root") if cfg.get(k) in (None, "")]
-    if missing:
-        raise DatasetError(f"dataset config {cfg.get('name', '?')!r}: missing {missing}")
-    name, kind = str(cfg["name"]), str(cfg.get("kind", "lightning_pose"))
-    root = resolve_path(cfg["root"])
-    common = dict(name=name, version=int(cfg.get("version", 0)), meta=cfg)
-    if kind in ("lightning_pose", "synthetic"):
-        if kind == "synthetic" and not root.exists():
-            raise file_error(
-                root, f"synthetic dataset not generated yet; run `bench data make dataset={name}`",
-                DatasetFileNotFoundError,
-            )
-        if (root / "README.md").is_file() and not any(root.glob("CollectedData_*.csv")):
-            raise file_error(
-                root, f"has no labeled data yet; {root / 'README.md'} says where the {name} data is published "
-                "and how to lay it out", DatasetFileNotFoundError,
-            )
-        from benchmark.loaders.lightning_pose import load_lightning_pose
-
-        return load_lightning_pose(
-            root, views=cfg.get("views"), keypoints=cfg.get("keypoints"), calibrated=cfg.get("calibrated"), **common
-        )
-    if kind == "mirror_fused":
-        from benchmark.loaders.mirror_mouse import load_mirror_fused
-
-        if not isinstance(cfg.get("mirror"), Mapping):
-            raise DatasetError(f"dataset config {name!r}: kind mirror_fused needs a 'mirror' block")
-        mirror = dict(cfg["mirror"])
-        if cfg.get("views"):
-            if mirror.setdefault("views", cfg["views"]) != cfg["views"]:
-                raise DatasetError(f"dataset config {name!r}: views {cfg['views']} != mirror.views {mirror['views']}")
-        return load_mirror_fused(root, mirror, keypoints=cfg.get("keypoints"), **common)
-    raise DatasetError(f"dataset config {name!r}: unknown kind {kind!r}; expected one of {list(DATASET_KINDS)}")

@@ -8,22 +8,24 @@ separate-views layout the ``mouse`` config reads::
 Images are cut per view and written as ``labeled-data/<session>_<view>/<frame>.png``; the
 session is the frame's folder (``labeled-data/<session>/img.png``), or ``session0``. Labels,
 crop boxes and 3D ground truth go through `write_labels`. Everything is written to a temporary
-folder beside the target and moved into place at the end, so a failure leaves nothing behind.
+folder beside the target and moved into place at the end (`methods.fsutil.atomic_dir`), so a failure
+leaves nothing behind.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
-import tempfile
 from pathlib import Path, PurePosixPath
 
 import cv2
 
 from benchmark.loaders.dataset import MultiViewDataset
-from benchmark.loaders.layout import image_path, write_labels
+from benchmark.loaders.layout import image_path
+from benchmark.loaders.layout_writer import write_labels
 from benchmark.loaders.lp_csv import LabelTable
+from benchmark.loaders.mirror_mouse import load_mirror_fused
+from methods.fsutil import atomic_dir
 
 __all__ = ["export_layout"]
 
@@ -72,9 +74,7 @@ def export_layout(ds: MultiViewDataset, dst: str | Path, *, session: str = "sess
     dst = Path(dst)
     if dst.exists():
         raise FileExistsError(f"{dst}: already exists; export writes a new folder")
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", dir=dst.parent))
-    try:
+    with atomic_dir(dst) as tmp:
         tables, boxes = _write_rows(ds, tmp, session)
         new_tables = new_boxes = None
         if ds.test is not None:
@@ -89,10 +89,6 @@ def export_layout(ds: MultiViewDataset, dst: str | Path, *, session: str = "sess
                 shutil.copy2(src, tmp / name)
             elif src.is_dir():
                 shutil.copytree(src, tmp / name)
-        os.replace(tmp, dst)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return dst
 
 
@@ -104,8 +100,6 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--views", nargs="+", default=["top", "bot"])
     parser.add_argument("--drop-prefix", default="obs")
     args = parser.parse_args(argv)
-    from benchmark.loaders.mirror_mouse import load_mirror_fused
-
     ds = load_mirror_fused(
         args.src, {"split_y": args.mirror_split_y, "views": args.views, "drop_prefix": args.drop_prefix}
     )

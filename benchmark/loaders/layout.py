@@ -1,4 +1,4 @@
-"""The Lightning Pose multiview layout on disk: file names, per-view checks, and the writer.
+"""The Lightning Pose multiview layout on disk: file names, per-view checks, and the reader of its files.
 
 Layout of a dataset folder (DESIGN.md §3)::
 
@@ -8,34 +8,36 @@ Layout of a dataset folder (DESIGN.md §3)::
     videos/<session>_<view>.mp4
     calibration.toml | calibrations/<session>.toml
     bboxes_<view>.csv, bboxes_<view>_new.csv   optional crop boxes ``,x,y,h,w`` per row (same
-                                       index as the CSV); labels are then in crop pixels
+                                       index as the CSV, `benchmark.loaders.boxes`); labels
+                                       are then in crop pixels
     ground_truth/labeled.npz           optional (synthetic): points3d (N, K, 3), points3d_new
 
 A frame's id is its image path with the view name removed (``labeled-data/sess0_top/img1.png``
--> ``labeled-data/sess0/img1.png``); the views of one row must agree on it.
+-> ``labeled-data/sess0/img1.png``); the views of one row must agree on it. `read_layout` reads and
+checks a folder's label files (`benchmark.loaders.lightning_pose` turns them into a dataset);
+`benchmark.loaders.layout_writer.write_labels` writes them.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import re
-import struct
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
-from jaxtyping import Float
+from jaxtyping import Float, Int
+from PIL import Image, UnidentifiedImageError
 
-from benchmark.loaders.errors import DatasetError, DatasetFileNotFoundError, file_error
-from benchmark.loaders.fsutil import atomic_save_npz, atomic_write_text
-from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
+from benchmark.loaders.boxes import read_bboxes
+from benchmark.loaders.errors import DatasetFileNotFoundError, file_error
+from benchmark.loaders.lp_csv import LabelTable, read_lp_csv
 
 __all__ = [
     "labels_csv", "bboxes_csv", "ground_truth_npz", "image_path", "video_path",
     "discover_views", "frame_key", "session_of", "check_tables_agree",
-    "read_bboxes", "write_bboxes", "read_ground_truth", "discover_videos", "image_hw",
-    "write_labels", "require_file",
+    "read_ground_truth", "discover_videos", "image_hw", "require_file",
+    "LayoutRows", "Layout", "read_rows", "read_layout",
 ]
 
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv")
@@ -147,46 +149,6 @@ def check_tables_agree(tables: Sequence[LabelTable], views: Sequence[str], files
     return keys
 
 
-def read_bboxes(path: Path, index: Sequence[str]) -> Float[np.ndarray, "rows 4"]:
-    """Read ``bboxes_<view>.csv`` (header ``,x,y,h,w``) whose rows must match ``index``.
-
-    Returns:
-        ``(N, 4)`` float64 boxes ``(x, y, h, w)`` in full-frame pixels.
-    """
-    path = Path(path)
-    with open(path, newline="", encoding="utf-8-sig") as f:
-        rows = [r for r in csv.reader(f) if any(c.strip() for c in r)]
-    if not rows or [c.strip() for c in rows[0][1:]] != ["x", "y", "h", "w"]:
-        raise file_error(path, f"header must be ',x,y,h,w', found {','.join(rows[0]) if rows else 'an empty file'!r}")
-    body = rows[1:]
-    if len(body) != len(index):
-        raise file_error(path, f"has {len(body)} rows but the label CSV has {len(index)}")
-    boxes = np.empty((len(body), 4))
-    for r, row in enumerate(body):
-        if len(row) != 5:
-            raise file_error(path, f"row {r + 2} has {len(row)} cells, expected 5 (index,x,y,h,w)")
-        if row[0].strip() != index[r]:
-            raise file_error(path, f"row {r + 2} is {row[0]!r} but the label CSV row is {index[r]!r}")
-        try:
-            boxes[r] = [float(c) for c in row[1:]]
-        except ValueError:
-            raise file_error(path, f"row {r + 2} has a non-numeric box {row[1:]}") from None
-    return boxes
-
-
-def write_bboxes(path: Path, index: Sequence[str], boxes: np.ndarray) -> Path:
-    """Write ``(N, 4)`` boxes ``(x, y, h, w)`` as ``bboxes_<view>.csv``, atomically."""
-    boxes = np.asarray(boxes, float)
-    if boxes.shape != (len(index), 4):
-        raise ValueError(f"{path}: boxes have shape {boxes.shape}, expected {(len(index), 4)}")
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["", "x", "y", "h", "w"])
-    for name, box in zip(index, boxes.tolist()):
-        w.writerow([name, *(repr(v) for v in box)])
-    return atomic_write_text(path, buf.getvalue())
-
-
 def read_ground_truth(root: Path, n_rows: int, n_new: int | None, n_keypoints: int) -> dict[str, np.ndarray]:
     """Read ``ground_truth/labeled.npz`` if present and check its shapes against the labels.
 
@@ -225,110 +187,136 @@ def discover_videos(root: Path, views: Sequence[str]) -> dict[str, dict[str, Pat
 def image_hw(path: Path) -> tuple[int, int] | None:
     """(height, width) of an image, or None when the file does not exist.
 
-    PNGs are sized from their header (24 bytes, no decoding); other formats are decoded.
+    Read from the file's header by PIL (``Image.open`` is lazy: no pixels are decoded).
     """
     try:
-        with open(path, "rb") as f:
-            head = f.read(24)
+        with Image.open(path) as img:
+            width, height = img.size
     except (FileNotFoundError, IsADirectoryError, NotADirectoryError):
         return None
-    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
-        width, height = struct.unpack(">II", head[16:24])
-        return int(height), int(width)
-    import cv2
-
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise file_error(path, "is not an image OpenCV can read")
-    return int(img.shape[0]), int(img.shape[1])
+    except UnidentifiedImageError:
+        raise file_error(path, "is not an image PIL can read") from None
+    return int(height), int(width)
 
 
-def _as_list(view_names: Sequence[str], items, what: str) -> list:
-    if items is None:
-        return [None] * len(view_names)
-    if isinstance(items, Mapping):
-        missing = [v for v in view_names if v not in items]
+def _image_sizes(root: Path, files: Sequence[Path], indices: Sequence[Sequence[str]]):
+    """Absolute image paths (N x V) and their ``(N, V, 2)`` sizes; an error names the CSV listing absent images."""
+    n, v = len(indices[0]), len(files)
+    paths = [[root / indices[j][i] for j in range(v)] for i in range(n)]
+    hw = np.zeros((n, v, 2), dtype=np.int64)
+    for j, csv_path in enumerate(files):
+        missing = []
+        for i in range(n):
+            size = image_hw(paths[i][j])
+            if size is None:
+                missing.append(indices[j][i])
+            else:
+                hw[i, j] = size
         if missing:
-            raise ValueError(f"write_labels: {what} missing for views {missing}")
-        return [items[v] for v in view_names]
-    items = list(items)
-    if len(items) != len(view_names):
-        raise ValueError(f"write_labels: {len(items)} {what} for {len(view_names)} views")
-    return items
+            shown = ", ".join(repr(m) for m in missing[:3])
+            raise file_error(
+                csv_path,
+                f"{len(missing)} of {n} listed images are missing under {root} (e.g. {shown})",
+                DatasetFileNotFoundError,
+            )
+    return paths, hw
 
 
-def write_labels(
-    root: str | Path,
-    view_names: Sequence[str],
-    tables: Mapping[str, LabelTable] | Sequence[LabelTable],
-    *,
-    new_tables: Mapping[str, LabelTable] | Sequence[LabelTable] | None = None,
-    bboxes: Mapping[str, np.ndarray] | Sequence[np.ndarray] | None = None,
-    bboxes_new: Mapping[str, np.ndarray] | Sequence[np.ndarray] | None = None,
-    points3d: Float[np.ndarray, "rows keypoints 3"] | None = None,
-    points3d_new: Float[np.ndarray, "rows_new keypoints 3"] | None = None,
-) -> list[Path]:
-    """Write the label files of a Lightning Pose multiview layout under ``root``.
+@dataclass(eq=False)
+class LayoutRows:
+    """One set of rows of every view (``CollectedData_<view>.csv``, or the ``_new`` test rows), checked.
 
-    Everything is checked first (the same rules the reader applies), then each file is written
-    atomically: a call that fails a check writes nothing, and no file is ever half-written
-    (whole-folder atomicity is the caller's: write into a temporary folder, then move it). Images, videos and calibration are written by
-    the caller (``cv2.imwrite``, ``methods.geometry.write_calibration``).
+    Attributes:
+        files: the V label CSVs.
+        tables: their tables, keypoints in the first view's file order in every view.
+        frame_ids: N frame ids (:func:`frame_key` of the first view's image paths).
+        sessions: N session names (:func:`session_of`, "" where the paths name none).
+        image_paths: N x V absolute image paths.
+        image_hw: ``(N, V, 2)`` image (height, width).
+        bboxes: ``(N, V, 4)`` crop boxes ``(x, y, h, w)`` from ``bboxes_<view>[_new].csv``, or None.
+    """
+
+    files: list[Path]
+    tables: list[LabelTable]
+    frame_ids: list[str]
+    sessions: list[str]
+    image_paths: list[list[Path]]
+    image_hw: Int[np.ndarray, "rows views 2"]
+    bboxes: Float[np.ndarray, "rows views 4"] | None
+
+    @property
+    def keypoints(self) -> list[str]:
+        return list(self.tables[0].keypoints)
+
+
+@dataclass(eq=False)
+class Layout:
+    """The label files of a Lightning Pose multiview layout, read and checked (:func:`read_layout`).
+
+    Attributes:
+        root, views: the folder and its V views.
+        rows: the ``CollectedData_<view>.csv`` rows.
+        new: the ``CollectedData_<view>_new.csv`` rows (fixed test set), or None.
+        ground_truth: ``ground_truth/labeled.npz`` arrays (:func:`read_ground_truth`; ``{}`` without it).
+        videos: ``{session: {view: path}}`` (:func:`discover_videos`).
+    """
+
+    root: Path
+    views: list[str]
+    rows: LayoutRows
+    new: LayoutRows | None
+    ground_truth: dict[str, np.ndarray]
+    videos: dict[str, dict[str, Path]]
+
+
+def read_rows(root: Path, views: Sequence[str], new: bool = False) -> LayoutRows:
+    """Read and check one set of rows of every view: label CSVs, their images' sizes, crop boxes."""
+    root = Path(root)
+    files = [require_file(labels_csv(root, v, new), "label CSV") for v in views]
+    tables = [read_lp_csv(f) for f in files]
+    frame_ids = check_tables_agree(tables, views, files)
+    tables = [t.select_keypoints(tables[0].keypoints) for t in tables]  # same order in every view
+    paths, hw = _image_sizes(root, files, [t.index for t in tables])
+    box_files = [bboxes_csv(root, v, new) for v in views]
+    present = [p.exists() for p in box_files]
+    if any(present) and not all(present):
+        absent = [p.name for p, ok in zip(box_files, present) if not ok]
+        raise file_error(root, f"has crop boxes for some views but not {absent}")
+    bboxes = np.stack([read_bboxes(p, t.index) for p, t in zip(box_files, tables)], axis=1) if all(present) else None
+    sessions = [session_of(p, views[0]) for p in tables[0].index]
+    return LayoutRows(files, tables, frame_ids, sessions, paths, hw, bboxes)
+
+
+def read_layout(root: str | Path, views: Sequence[str] | None = None) -> Layout:
+    """Read the label files of a Lightning Pose multiview layout (calibration is read by the loader).
 
     Args:
         root: dataset folder.
-        view_names: the V views, in order.
-        tables: per view label table (mapping view -> table, or a sequence in view order); the
-            index holds image paths (see :func:`image_path`).
-        new_tables: optional fixed test set, written as ``CollectedData_<view>_new.csv``.
-        bboxes: optional per view ``(N, 4)`` crop boxes ``(x, y, h, w)``.
-        bboxes_new: optional per view boxes of the ``_new`` rows.
-        points3d: optional ``(N, K, 3)`` ground truth aligned with the rows.
-        points3d_new: optional ``(N_new, K, 3)`` ground truth of the ``_new`` rows.
+        views: ordered view names; None = from ``CollectedData_<view>.csv`` (sorted).
 
-    Returns:
-        The paths written.
+    Raises:
+        DatasetFileNotFoundError: missing folder, CSV or image; a ``_new`` CSV for some views only.
+        DatasetError: malformed files or views that disagree (the message names the file).
     """
     root = Path(root)
-    views = list(view_names)
-    plan: list[tuple[Path, object]] = []
-    for new, group, boxes in ((False, tables, bboxes), (True, new_tables, bboxes_new)):
-        if group is None:
-            if boxes is not None:
-                raise ValueError("write_labels: bboxes_new given without new_tables")
-            continue
-        group = _as_list(views, group, "tables")
-        files = [labels_csv(root, v, new) for v in views]
-        try:
-            check_tables_agree(group, views, files)
-        except DatasetError as err:
-            raise ValueError(f"write_labels: {err}") from None
-        plan += list(zip(files, group))
-        for view, table, box in zip(views, group, _as_list(views, boxes, "bboxes")):
-            if box is not None:
-                box = np.asarray(box, float)
-                if box.shape != (len(table.index), 4):
-                    raise ValueError(f"write_labels: bboxes of {view} have shape {box.shape}")
-                plan.append((bboxes_csv(root, view, new), (table.index, box)))
-    gt = {}
-    for key, arr, group in (("points3d", points3d, tables), ("points3d_new", points3d_new, new_tables)):
-        if arr is not None:
-            if group is None:
-                raise ValueError(f"write_labels: {key} given without its tables")
-            first = _as_list(views, group, "tables")[0]
-            arr = np.asarray(arr, float)
-            if arr.shape != (len(first.index), len(first.keypoints), 3):
-                raise ValueError(f"write_labels: {key} has shape {arr.shape}")
-            gt[key] = arr
-    written = []
-    for path, item in plan:
-        if isinstance(item, LabelTable):
-            written.append(write_lp_csv(path, item))
-        else:
-            written.append(write_bboxes(path, *item))
-    if gt:
-        written.append(atomic_save_npz(ground_truth_npz(root), **gt))
-    return written
+    if not root.is_dir():
+        raise file_error(root, "dataset folder not found", DatasetFileNotFoundError)
+    views = list(views) if views else discover_views(root)
+    if not views:
+        raise file_error(
+            root, "has no CollectedData_<view>.csv files (Lightning Pose multiview layout)", DatasetFileNotFoundError
+        )
+    rows = read_rows(root, views)
+    new_files = [labels_csv(root, v, True) for v in views]
+    has_new = [p.exists() for p in new_files]
+    if any(has_new) and not all(has_new):
+        absent = [p.name for p, ok in zip(new_files, has_new) if not ok]
+        raise file_error(root, f"has a test set (_new CSV) for some views but not {absent}", DatasetFileNotFoundError)
+    new = read_rows(root, views, new=True) if all(has_new) else None
+    if new is not None and new.keypoints != rows.keypoints:
+        raise file_error(new_files[0], f"keypoints {new.keypoints} differ from {rows.files[0].name}")
+    gt = read_ground_truth(root, len(rows.frame_ids), None if new is None else len(new.frame_ids), len(rows.keypoints))
+    return Layout(root, views, rows, new, gt, discover_videos(root, views))
 
 
 def require_file(path: Path, what: str) -> Path:

@@ -27,7 +27,7 @@ import numpy as np
 from jaxtyping import Bool, Float
 
 from benchmark.loaders.errors import DatasetFileNotFoundError, LabelCSVError, file_error
-from benchmark.loaders.fsutil import atomic_write_text
+from methods.fsutil import atomic_write_text
 
 __all__ = ["LabelTable", "read_lp_csv", "write_lp_csv", "HEADER_ROWS"]
 

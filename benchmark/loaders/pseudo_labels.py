@@ -12,24 +12,26 @@ pseudo-labels in the layout every loader reads (`benchmark.loaders.layout`)::
 For a cropped dataset (labeled images are crops, videos are full frames) each picked frame is cut
 around its pseudo-labels with the same square-box rule the labeled crops follow and sampled at the
 dataset's crop size as top-down prediction samples its crops (`methods.networks.topdown.crop_view`); the labels are then crop pixels, exactly like the dataset's own labeled rows.
-The folder is built next to ``out`` and renamed into place when complete.
+The folder is built next to ``out`` and swapped into place when complete (`methods.fsutil.atomic_dir`).
 """
 
 from __future__ import annotations
 
 import json
-import shutil
-import uuid
 from pathlib import Path
 from typing import Any, Mapping
 
 import cv2
 import numpy as np
 
-from benchmark.loaders.dataset import MultiViewDataset, load_dataset
+from benchmark.loaders.boxes import crop_boxes
+from benchmark.loaders.dataset import MultiViewDataset
+from benchmark.loaders.dispatch import load_dataset
 from benchmark.loaders.errors import DatasetError, file_error
-from benchmark.loaders.layout import image_path, write_labels
+from benchmark.loaders.layout import image_path
+from benchmark.loaders.layout_writer import write_labels
 from benchmark.loaders.lp_csv import LabelTable
+from methods.fsutil import atomic_dir
 
 __all__ = ["write_pseudo_labeled", "load_pseudo_labeled", "video_frames", "SCORER"]
 
@@ -38,7 +40,7 @@ SCORER = "eks-pseudo-labels"
 
 def video_frames(path: Path, frames: np.ndarray) -> dict[int, np.ndarray]:
     """The requested frames (RGB uint8) of one video, read in one sequential pass."""
-    from methods.networks.topdown import iter_video_frames
+    from methods.networks.topdown import iter_video_frames  # torch: imported only when videos are read
 
     wanted = set(int(f) for f in frames)
     out: dict[int, np.ndarray] = {}
@@ -78,13 +80,10 @@ def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[s
                            "writes one image per view, which this dataset's rows cannot mix with")
     if cropped and (crop is None or crop_hw is None):
         raise ValueError(f"{ds.name} is cropped: write_pseudo_labeled needs crop (margin, min_size) and crop_hw")
-    if cropped:  # the labeled crops' box rule, and the top-down path's crop sampling
-        from benchmark.synthetic.writer import crop_boxes
+    if cropped:  # the top-down path's crop sampling
         from methods.contracts import full_to_crop
         from methods.networks.topdown import crop_view
-    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
-    tmp.mkdir(parents=True)
-    try:
+    with atomic_dir(out) as tmp:
         index = {v: [] for v in views}
         labels = {v: [] for v in views}
         boxes = {v: [] for v in views}
@@ -122,12 +121,6 @@ def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[s
         record = {"source": ds.name, "source_root": str(ds.root), "source_version": ds.version,
                   "sessions": {s: [int(f) for f in picks[s][0]] for s in sorted(picks)}, **dict(provenance or {})}
         (tmp / "pseudo_labels.json").write_text(json.dumps(record, indent=2))
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
 
 
@@ -137,7 +130,7 @@ def _write_cameras(root: Path, ds: MultiViewDataset, sessions: list[str]) -> Non
     if not ds.calibrated:
         return
     rigs = {s: ds.rigs[s].subset(ds.view_names) for s in sessions}
-    if ds._shared_rig is not None or len({id(r) for r in ds.rigs.values()}) == 1:
+    if ds.shared_rig is not None or len({id(r) for r in ds.rigs.values()}) == 1:
         write_calibration(next(iter(rigs.values())) if rigs else ds.rig.subset(ds.view_names), root / "calibration.toml")
         return
     (root / "calibrations").mkdir()

@@ -45,21 +45,22 @@ class SynthConfig:
     frame_size: tuple[int, int]  # (H, W) of full camera frames (videos); = image_size unless cropped
     calibrated: bool
     cropped: bool
-    n_labeled_sessions: int
-    n_test_sessions: int
-    n_labeled: int
-    n_test: int
-    session_frames: int
-    n_videos: int
-    video_frames: int
-    supersample: int
-    distortion: dict
-    noise_std: float
-    lighting: dict
-    background: dict
-    crop: dict
-    rig: dict
-    motion: dict
+    # the ``synthetic:`` section; these defaults are the only ones (parse_config reads them from here)
+    n_labeled_sessions: int = 4
+    n_test_sessions: int = 1
+    n_labeled: int = 100
+    n_test: int = 20
+    session_frames: int = 1000
+    n_videos: int = 1
+    video_frames: int = 300
+    supersample: int = 2
+    distortion: dict = dataclasses.field(default_factory=dict)
+    noise_std: float = 0.02
+    lighting: dict = dataclasses.field(default_factory=dict)
+    background: dict = dataclasses.field(default_factory=dict)
+    crop: dict = dataclasses.field(default_factory=dict)
+    rig: dict = dataclasses.field(default_factory=dict)
+    motion: dict = dataclasses.field(default_factory=dict)
 
     @property
     def n_views(self) -> int:
@@ -77,8 +78,11 @@ def _get(cfg: Any, key: str, default: Any = KeyError) -> Any:
     return default
 
 
-def _positive_int(section: Mapping, key: str, default: int, name: str, minimum: int = 1) -> int:
-    value = section.get(key, default)
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SynthConfig) if f.default is not dataclasses.MISSING}
+
+
+def _positive_int(section: Mapping, key: str, name: str, minimum: int = 1, default: Any = None) -> int:
+    value = section.get(key, _DEFAULTS.get(key) if default is None else default)
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"dataset {name!r}: synthetic.{key} must be an integer >= {minimum}, got {value!r}")
     return int(value)
@@ -102,14 +106,14 @@ def parse_config(cfg: Any) -> SynthConfig:
     if not isinstance(synth, Mapping):
         raise ValueError(f"dataset {name!r}: no 'synthetic:' section, so it is not a synthetic dataset config")
     preset = str(synth.get("preset", ""))
-    preset_version = _positive_int(synth, "preset_version", 1, name)
+    preset_version = _positive_int(synth, "preset_version", name, default=1)
     if (preset, preset_version) not in PRESETS:
         known = sorted(f"{p} v{v}" for p, v in PRESETS)
         raise ValueError(
             f"dataset {name!r}: unknown synthetic preset {preset!r} version {preset_version}; known: {known}"
         )
     views = tuple(str(v) for v in (_get(cfg, "views") or ()))
-    n_cameras = _positive_int(synth, "n_cameras", len(views), name)
+    n_cameras = _positive_int(synth, "n_cameras", name, default=len(views))
     if len(views) != n_cameras or len(set(views)) != len(views):
         raise ValueError(
             f"dataset {name!r}: views {list(views)} must be {n_cameras} distinct names (synthetic.n_cameras)"
@@ -118,7 +122,7 @@ def parse_config(cfg: Any) -> SynthConfig:
     image_size = _size(_get(cfg, "image_size"), "image_size", name)
     cropped = bool(synth.get("crop"))
     frame_size = _size(synth["frame_size"], "synthetic.frame_size", name) if cropped else image_size
-    noise = float(synth.get("noise_std", 0.02))
+    noise = float(synth.get("noise_std", _DEFAULTS["noise_std"]))
     if not 0.0 <= noise < 0.5:
         raise ValueError(f"dataset {name!r}: synthetic.noise_std must be in [0, 0.5), got {noise}")
     fps = float(_get(cfg, "fps"))
@@ -136,14 +140,14 @@ def parse_config(cfg: Any) -> SynthConfig:
         frame_size=frame_size,
         calibrated=bool(_get(cfg, "calibrated", True)),
         cropped=cropped,
-        n_labeled_sessions=_positive_int(synth, "n_labeled_sessions", 4, name),
-        n_test_sessions=_positive_int(synth, "n_test_sessions", 1, name),
-        n_labeled=_positive_int(synth, "n_labeled", 100, name),
-        n_test=_positive_int(synth, "n_test", 20, name, minimum=0),
-        session_frames=_positive_int(synth, "session_frames", 1000, name, minimum=2),
-        n_videos=_positive_int(synth, "n_videos", 1, name, minimum=0),
-        video_frames=_positive_int(synth, "video_frames", 300, name, minimum=2),
-        supersample=_positive_int(synth, "supersample", 2, name),
+        n_labeled_sessions=_positive_int(synth, "n_labeled_sessions", name),
+        n_test_sessions=_positive_int(synth, "n_test_sessions", name),
+        n_labeled=_positive_int(synth, "n_labeled", name),
+        n_test=_positive_int(synth, "n_test", name, minimum=0),
+        session_frames=_positive_int(synth, "session_frames", name, minimum=2),
+        n_videos=_positive_int(synth, "n_videos", name, minimum=0),
+        video_frames=_positive_int(synth, "video_frames", name, minimum=2),
+        supersample=_positive_int(synth, "supersample", name),
         distortion=dict(synth.get("distortion") or {}),
         noise_std=noise,
         lighting=dict(synth.get("lighting") or {}),

@@ -29,6 +29,7 @@ import numpy as np
 from jaxtyping import Bool, Float, Int
 
 __all__ = [
+    "Texture",
     "Capsules",
     "Ellipsoids",
     "Scene",
@@ -44,21 +45,27 @@ __all__ = [
 MISS = np.inf
 
 
+class Texture(NamedTuple):
+    """Surface appearance of P primitives: RGB albedo and a pattern of amplitude ``amp`` and frequency ``freq``."""
+
+    albedo: Float[np.ndarray, "prims 3"]
+    amp: Float[np.ndarray, " prims"]
+    freq: Float[np.ndarray, " prims"]
+
+
 class Capsules(NamedTuple):
-    """Capsules over time. ``pattern`` stripes run along the axis: ``1 + amp cos(2 pi freq s)``, s in [0, 1]."""
+    """Capsules over time. Texture stripes run along the axis: ``1 + amp cos(2 pi freq s)``, s in [0, 1]."""
 
     a: Float[np.ndarray, "time caps 3"]
     b: Float[np.ndarray, "time caps 3"]
     radius: Float[np.ndarray, " caps"]
-    albedo: Float[np.ndarray, "caps 3"]
-    stripe_amp: Float[np.ndarray, " caps"]
-    stripe_freq: Float[np.ndarray, " caps"]
+    texture: Texture
 
 
 class Ellipsoids(NamedTuple):
     """Ellipsoids over time; ``rotation[..., :, i]`` is local axis i in world coordinates.
 
-    Texture in local unit coordinates q: stripes ``1 + amp cos(pi freq q_x)`` (kind 0) or spots
+    Texture in local unit coordinates q: stripes ``1 + amp cos(pi freq q_x)`` (``pattern_kind`` 0) or spots
     ``1 + amp sign(cos(freq q_x) cos(freq q_y) cos(freq q_z))`` (kind 1); a rotating rotation (the fly's
     ball) moves the texture with the surface.
     """
@@ -66,10 +73,8 @@ class Ellipsoids(NamedTuple):
     center: Float[np.ndarray, "time ells 3"]
     rotation: Float[np.ndarray, "time ells 3 3"]
     axes: Float[np.ndarray, "ells 3"]
-    albedo: Float[np.ndarray, "ells 3"]
     pattern_kind: Int[np.ndarray, " ells"]
-    pattern_amp: Float[np.ndarray, " ells"]
-    pattern_freq: Float[np.ndarray, " ells"]
+    texture: Texture
 
 
 class Scene(NamedTuple):
@@ -127,11 +132,8 @@ def _dot(d: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def capsule_t(
-    d: Float[np.ndarray, "3 *N P"],
-    origin: Float[np.ndarray, "3"],
-    a: Float[np.ndarray, "*N 3"],
-    b: Float[np.ndarray, "*N 3"],
-    radius: Float[np.ndarray, "*N"],
+    d: Float[np.ndarray, "3 *N P"], origin: Float[np.ndarray, "3"],
+    a: Float[np.ndarray, "*N 3"], b: Float[np.ndarray, "*N 3"], radius: Float[np.ndarray, "*N"],
 ) -> Float[np.ndarray, "*N P"]:
     """Distance to the first hit of rays ``origin + t d`` with capsules (inf = miss); leading dims broadcast.
 
@@ -166,11 +168,8 @@ def capsule_t(
 
 
 def ellipsoid_t(
-    d: Float[np.ndarray, "3 *N P"],
-    origin: Float[np.ndarray, "3"],
-    center: Float[np.ndarray, "*N 3"],
-    rotation: Float[np.ndarray, "*N 3 3"],
-    axes: Float[np.ndarray, "*N 3"],
+    d: Float[np.ndarray, "3 *N P"], origin: Float[np.ndarray, "3"],
+    center: Float[np.ndarray, "*N 3"], rotation: Float[np.ndarray, "*N 3 3"], axes: Float[np.ndarray, "*N 3"],
 ) -> Float[np.ndarray, "*N P"]:
     """Distance to the first hit of rays with ellipsoids (inf = miss); leading dims broadcast, ``d`` as in
     `capsule_t`."""
@@ -243,7 +242,7 @@ def surface_shading(
         ba = caps.b[f, c].astype(dt) - a
         s = np.clip(np.sum((p - a) * ba, axis=-1) / np.sum(ba * ba, axis=-1), 0.0, 1.0)
         normals[is_cap] = p - a - s[:, None] * ba
-        amp, freq = caps.stripe_amp[c].astype(dt), caps.stripe_freq[c].astype(dt)
+        amp, freq = caps.texture.amp[c].astype(dt), caps.texture.freq[c].astype(dt)
         texture[is_cap] = 1.0 + amp * np.cos((2 * np.pi) * freq * s)
     is_ell = ~is_cap
     if is_ell.any():
@@ -254,7 +253,7 @@ def surface_shading(
         rel = p - ells.center[f, e].astype(dt)
         local = (rel[:, :, None] * rot).sum(axis=1) * inv  # q = diag(1/s) R^T (p - c)
         normals[is_ell] = (rot * (local * inv)[:, None, :]).sum(axis=2)  # R diag(1/s) q
-        kind, amp, freq = ells.pattern_kind[e], ells.pattern_amp[e].astype(dt), ells.pattern_freq[e].astype(dt)
+        kind, amp, freq = ells.pattern_kind[e], ells.texture.amp[e].astype(dt), ells.texture.freq[e].astype(dt)
         tex = np.ones(e.shape[0], dtype=dt)
         stripes, spots = (kind == 0) & (amp != 0), (kind == 1) & (amp != 0)
         if stripes.any():

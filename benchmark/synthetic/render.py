@@ -16,7 +16,7 @@ Per view and batch of frames (rays from `benchmark.synthetic.rays`, float32):
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Mapping, NamedTuple
 
 import numpy as np
 from jaxtyping import Float
@@ -24,7 +24,9 @@ from jaxtyping import Float
 from benchmark.synthetic.primitives import Hits, Scene, capsule_t, ellipsoid_t, surface_shading
 from benchmark.synthetic.rays import TiledRays, untile
 
-__all__ = ["Backdrop", "Lighting", "rasterize", "shade", "render_tiles", "backdrop_color"]
+__all__ = [
+    "Backdrop", "Lighting", "room_backdrop", "take_lighting", "rasterize", "shade", "render_tiles", "backdrop_color",
+]
 
 
 class Backdrop(NamedTuple):
@@ -54,6 +56,39 @@ class Lighting(NamedTuple):
     gain: Float[np.ndarray, " F"]
     ambient: float
     diffuse: float
+
+
+def take_lighting(lighting: Lighting, frames: slice | np.ndarray) -> Lighting:
+    """The lighting of some frames (the per-frame fields only; `primitives.take_frames` for the scene)."""
+    return lighting._replace(direction=lighting.direction[frames], gain=lighting.gain[frames])
+
+
+def room_backdrop(
+    rng: np.random.Generator, background: Mapping[str, float], *, lo, hi, color, wave_scale: float, **tiles
+) -> Backdrop:
+    """A room from ``lo`` to ``hi`` whose walls carry six random cosine waves.
+
+    ``base = brightness * color``; wave vectors ``k_i ~ N(0, wave_scale^2 I)``, phases uniform in
+    ``[0, 2 pi)`` and amplitudes Dirichlet-distributed, summing to ``contrast`` (drawn in that order).
+
+    Args:
+        rng: the preset's backdrop stream.
+        background: ``brightness`` and ``contrast`` (preset defaults merged with the config's).
+        lo, hi: the room's corners (world units).
+        color: the walls' RGB tint.
+        wave_scale: std of the wave vectors' components (1 / world units).
+        tiles: the checker and arena fields of `Backdrop` (``tile_amp``, ``tile_size``, ``floor_half``,
+            ``floor_gain``).
+    """
+    return Backdrop(
+        lo=np.asarray(lo, dtype=np.float64),
+        hi=np.asarray(hi, dtype=np.float64),
+        base=float(background["brightness"]) * np.asarray(color, dtype=np.float64),
+        wave_k=rng.normal(0, wave_scale, (6, 3)),
+        wave_phase=rng.uniform(0, 2 * np.pi, 6),
+        wave_amp=float(background["contrast"]) * rng.dirichlet(np.ones(6)),
+        **tiles,
+    )
 
 
 def backdrop_color(backdrop: Backdrop, origin: np.ndarray, d: Float[np.ndarray, "*B 3"]) -> Float[np.ndarray, "*B 3"]:
@@ -182,7 +217,7 @@ def shade(
         t = hits.t.reshape(n_frames, n_tiles, n_per)[frame, tile, ray]
         points = rays.origin.astype(d.dtype) + t[:, None] * d
         normals, texture = surface_shading(points, frame, prim, scene)
-        albedo = np.concatenate([scene.capsules.albedo, scene.ellipsoids.albedo], axis=0)[prim].astype(d.dtype)
+        albedo = np.concatenate([scene.capsules.texture.albedo, scene.ellipsoids.texture.albedo])[prim].astype(d.dtype)
         light = lighting.direction[frame].astype(d.dtype)
         lambert = np.maximum(np.sum(normals * light, axis=-1), 0.0)
         color[a, pixel, sub] = albedo * (texture * (lighting.ambient + lighting.diffuse * lambert))[:, None]

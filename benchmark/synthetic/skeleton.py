@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 from jaxtyping import Float
 
-from benchmark.synthetic.primitives import Capsules, Ellipsoids, Scene
+from benchmark.synthetic.primitives import Capsules, Ellipsoids, Scene, Texture
 
 __all__ = ["SceneBuilder", "two_link_ik", "surface_point", "rot_x", "rot_y", "rot_z", "unit", "soft_min_distance"]
 
@@ -109,13 +109,21 @@ def surface_point(
     return center + np.einsum("tij,j->ti", rotation, local)
 
 
+def _texture(rows: Sequence[tuple]) -> Texture:
+    """One `Texture` from per-primitive ``(albedo, amp, freq)``."""
+    albedo, amp, freq = zip(*rows)
+    return Texture(np.array(albedo, dtype=np.float64), np.array(amp, dtype=np.float64), np.array(freq, dtype=np.float64))
+
+
 class SceneBuilder:
     """Collects primitives and keypoints over T frames, then packs them into a `Scene`."""
 
     def __init__(self, n_frames: int):
         self.n_frames = n_frames
-        self._caps: list[tuple] = []
-        self._ells: list[tuple] = []
+        self._caps: list[tuple] = []  # (a, b, radius)
+        self._ells: list[tuple] = []  # (center, rotation, axes, pattern kind)
+        self._cap_textures: list[tuple] = []  # (albedo, amp, freq) per primitive
+        self._ell_textures: list[tuple] = []
         self._kps: dict[str, tuple] = {}
 
     def _time(self, x: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -123,7 +131,8 @@ class SceneBuilder:
 
     def capsule(self, a, b, radius: float, albedo, stripe_amp: float = 0.0, stripe_freq: float = 0.0) -> tuple:
         """Add a capsule from ``a`` to ``b`` (``(T, 3)`` or ``(3,)``); returns its handle."""
-        self._caps.append((self._time(a, (3,)), self._time(b, (3,)), radius, albedo, stripe_amp, stripe_freq))
+        self._caps.append((self._time(a, (3,)), self._time(b, (3,)), radius))
+        self._cap_textures.append((albedo, stripe_amp, stripe_freq))
         return ("cap", len(self._caps) - 1)
 
     def chain(self, points: Sequence[np.ndarray], radii: Sequence[float], albedo, **texture) -> list[tuple]:
@@ -132,7 +141,8 @@ class SceneBuilder:
 
     def ellipsoid(self, center, rotation, axes, albedo, kind: int = 0, amp: float = 0.0, freq: float = 0.0) -> tuple:
         """Add an ellipsoid (rotation columns = its axes in the world); returns its handle."""
-        self._ells.append((self._time(center, (3,)), self._time(rotation, (3, 3)), axes, albedo, kind, amp, freq))
+        self._ells.append((self._time(center, (3,)), self._time(rotation, (3, 3)), axes, kind))
+        self._ell_textures.append((albedo, amp, freq))
         return ("ell", len(self._ells) - 1)
 
     def keypoint(self, name: str, position, radius: float, owners: Sequence[tuple] = ()) -> None:
@@ -152,23 +162,12 @@ class SceneBuilder:
         if unknown:
             raise KeyError(f"unknown keypoints {unknown}; this animal has {list(self._kps)}")
         n_caps = len(self._caps)
-        caps = Capsules(
-            a=np.stack([c[0] for c in self._caps], axis=1),
-            b=np.stack([c[1] for c in self._caps], axis=1),
-            radius=np.array([c[2] for c in self._caps], dtype=np.float64),
-            albedo=np.array([c[3] for c in self._caps], dtype=np.float64),
-            stripe_amp=np.array([c[4] for c in self._caps], dtype=np.float64),
-            stripe_freq=np.array([c[5] for c in self._caps], dtype=np.float64),
-        )
-        ells = Ellipsoids(
-            center=np.stack([e[0] for e in self._ells], axis=1),
-            rotation=np.stack([e[1] for e in self._ells], axis=1),
-            axes=np.array([e[2] for e in self._ells], dtype=np.float64),
-            albedo=np.array([e[3] for e in self._ells], dtype=np.float64),
-            pattern_kind=np.array([e[4] for e in self._ells], dtype=np.int64),
-            pattern_amp=np.array([e[5] for e in self._ells], dtype=np.float64),
-            pattern_freq=np.array([e[6] for e in self._ells], dtype=np.float64),
-        )
+        a, b, radius = zip(*self._caps)
+        caps = Capsules(np.stack(a, axis=1), np.stack(b, axis=1), np.array(radius, dtype=np.float64),
+                        _texture(self._cap_textures))  # fmt: skip
+        center, rotation, axes, kinds = zip(*self._ells)
+        ells = Ellipsoids(np.stack(center, axis=1), np.stack(rotation, axis=1), np.array(axes, dtype=np.float64),
+                          np.array(kinds, dtype=np.int64), _texture(self._ell_textures))  # fmt: skip
         owner = np.zeros((len(names), n_caps + len(self._ells)), dtype=bool)
         for k, name in enumerate(names):
             for kind, i in self._kps[name][2]:

@@ -1,7 +1,8 @@
 """`make_dataset`: render a synthetic preset and write it as a Lightning Pose multiview dataset.
 
-Layout written at ``out_dir`` (DESIGN §3), built in a temporary sibling folder and moved into place only
-when complete (a failure leaves no ``out_dir``, and an existing one untouched):
+Layout written at ``out_dir`` (DESIGN §3), built in a temporary sibling folder and swapped into place only
+when complete (`methods.fsutil.atomic_dir`: a failure leaves no ``out_dir``, and an existing one untouched).
+The labeled instants come from `benchmark.synthetic.sessions`:
 
 - ``CollectedData_<view>.csv`` (train/val pool from the labeled sessions) and ``CollectedData_<view>_new.csv``
   (the fixed test set, from held-out sessions): the true 2D of every keypoint, occluded ones too, with a
@@ -19,31 +20,28 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import shutil
-import sys
 import time
-import uuid
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
+from tqdm import tqdm
 
-from benchmark.loaders.fsutil import atomic_save_npz, atomic_write_text
-from benchmark.loaders.layout import write_bboxes
-from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
-from benchmark.synthetic.imaging import ViewRenderer, to_uint8
-from benchmark.synthetic.presets import SynthConfig, keypoint_names, parse_config, preset_module, rng_for
+from benchmark.loaders.boxes import crop_boxes
+from benchmark.loaders.layout import video_path
+from benchmark.loaders.layout_writer import write_labels
+from benchmark.loaders.lp_csv import LabelTable
+from benchmark.synthetic.presets import SynthConfig, parse_config, rng_for
 from benchmark.synthetic.primitives import take_frames
-from benchmark.synthetic.simulate import make_rig, project_and_test, session_lighting, session_scene
+from benchmark.synthetic.render import take_lighting
+from benchmark.synthetic.sessions import RigRenderer, label_tables, labeled_sessions, write_images
+from benchmark.synthetic.simulate import project_and_test, session_lighting, session_scene
 from methods.contracts import full_to_crop
+from methods.fsutil import atomic_dir, atomic_save_npz, atomic_write_text
 from methods.geometry import write_calibration
 
-__all__ = ["DatasetSummary", "make_dataset", "occluded_visible_elsewhere", "crop_boxes"]
-
-_BATCH = 2
-SCORER = "synthetic"
+__all__ = ["DatasetSummary", "make_dataset", "occluded_visible_elsewhere"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,84 +106,29 @@ def occluded_visible_elsewhere(visible: np.ndarray, in_frame: np.ndarray) -> flo
     return float(np.mean(in_frame & ~visible & (others >= need)))
 
 
-def crop_boxes(uv: np.ndarray, margin: float, min_size: float) -> np.ndarray:
-    """Square boxes ``(..., 4)``: integer ``x, y, h, w`` (Lightning Pose order) around keypoints ``(..., K, 2)``.
-
-    Side ``(1 + 2 margin)`` times the keypoints' larger extent (at least ``min_size``), centered on them.
-    """
-    lo, hi = uv.min(axis=-2), uv.max(axis=-2)
-    side = np.maximum((hi - lo).max(axis=-1) * (1 + 2 * margin), min_size)
-    side = np.ceil(side)
-    corner = np.round((lo + hi) / 2 - side[..., None] / 2)
-    return np.concatenate([corner, side[..., None], side[..., None]], axis=-1)  # h = w
-
-
-def _stratified_frames(rng: np.random.Generator, n_frames: int, k: int) -> np.ndarray:
-    """k distinct sorted frames spread over the session: one uniformly drawn inside each of k integer bins."""
-    edges = np.round(np.linspace(0, n_frames, k + 1)).astype(int)
-    return edges[:-1] + rng.integers(0, np.maximum(np.diff(edges), 1))
-
-
 def cat(parts: list[np.ndarray], empty_shape: tuple[int, ...]) -> np.ndarray:
     """Concatenate along frames; an empty split gets a zero-length array of the right shape."""
     return np.concatenate(parts) if parts else np.zeros(empty_shape)
 
 
-def _split_counts(total: int, parts: int) -> list[int]:
-    return [total // parts + (i < total % parts) for i in range(parts)]
-
-
-class _Progress:
-    def __init__(self, name: str, total: int, enabled: bool):
-        self.name, self.total, self.enabled, self.done = name, total, enabled, 0
-        self.start, self.last = time.perf_counter(), -1.0
-
-    def step(self, n: int, what: str) -> None:
-        self.done += n
-        now = time.perf_counter()
-        if self.enabled and (now - self.last > 2.0 or self.done >= self.total):
-            self.last = now
-            pct = 100.0 * self.done / max(self.total, 1)
-            print(f"[{self.name}] {pct:5.1f}% rendered ({what}), {now - self.start:.1f} s", file=sys.stdout, flush=True)
-
-
 class _Job:
-    """State shared while writing one dataset."""
+    """State shared while writing one dataset into ``root``."""
 
-    def __init__(self, cfg: SynthConfig, seed: int, root: Path, progress: _Progress):
+    def __init__(self, cfg: SynthConfig, seed: int, root: Path, progress: tqdm):
         self.cfg, self.seed, self.root, self.progress = cfg, seed, root, progress
-        self.rig = make_rig(cfg, seed)
-        backdrop = preset_module(cfg).make_backdrop(cfg, rng_for(seed, cfg, "backdrop"))
-        self.renderers = [ViewRenderer(cam, backdrop, cfg.supersample, with_lookup=cfg.cropped) for cam in self.rig]
-        self.keypoints = keypoint_names(cfg)
+        self.renderer = RigRenderer(cfg, seed)
+        self.rig, self.keypoints = self.renderer.rig, self.renderer.keypoints
 
-    def render(self, scene, lighting, view: int, boxes: np.ndarray | None, noise: np.random.Generator):
-        """uint8 images of every frame of ``scene`` in one view (crops when ``boxes`` is given)."""
-        renderer, out = self.renderers[view], []
-        for start in range(0, scene.keypoints.shape[0], _BATCH):
-            sl = slice(start, start + _BATCH)
-            part = take_frames(scene, sl)
-            light = lighting._replace(direction=lighting.direction[sl], gain=lighting.gain[sl])
-            if boxes is None:
-                images = renderer.full(part, light)
-            else:
-                images = renderer.crops(part, light, boxes[sl], self.cfg.image_size)
-            out.append(to_uint8(images, self.cfg.noise_std, noise))
-        return np.concatenate(out, axis=0)
+    def _step(self, n: int, what: str) -> None:
+        self.progress.set_postfix_str(what, refresh=False)
+        self.progress.update(n)
 
     def labeled_split(self, kind: str, n_sessions: int, n_total: int) -> dict[str, Any]:
         """Render and label the frames of one split (``train`` pool or ``test``) in every view."""
         cfg = self.cfg
         index = {v: [] for v in cfg.views}
         labels, vis_all, inf_all, uv_all, pts_all, boxes_all = [], [], [], [], [], []
-        for s, count in enumerate(_split_counts(n_total, n_sessions)):
-            if count == 0:
-                continue
-            session = f"{kind}{s}"
-            frames = _stratified_frames(rng_for(self.seed, cfg, "frames", session), cfg.session_frames, count)
-            scene = take_frames(session_scene(cfg, self.seed, session, cfg.session_frames), frames)
-            lighting = session_lighting(cfg, self.seed, session, cfg.session_frames)
-            lighting = lighting._replace(direction=lighting.direction[frames], gain=lighting.gain[frames])
+        for session, frames, scene, lighting in labeled_sessions(cfg, self.seed, kind, n_sessions, n_total):
             uv, visible, in_frame = project_and_test(scene, self.rig)
             boxes = None
             if cfg.cropped:
@@ -193,18 +136,12 @@ class _Job:
                 boxes_all.append(boxes)
             xy = np.where(in_frame[..., None], uv, np.nan)
             for v, view in enumerate(cfg.views):
-                folder = self.root / "labeled-data" / f"{session}_{view}"
-                folder.mkdir(parents=True, exist_ok=True)
-                images = self.render(scene, lighting, v, None if boxes is None else boxes[:, v],
-                                     rng_for(self.seed, cfg, "noise", session, view))  # fmt: skip
-                for frame, image in zip(frames, images):
-                    name = f"img{frame:06d}.png"
-                    if not cv2.imwrite(str(folder / name), image[..., ::-1]):
-                        raise OSError(f"{folder / name}: could not write the image")
-                    index[view].append(f"labeled-data/{session}_{view}/{name}")
+                images = self.renderer.render(scene, lighting, v, None if boxes is None else boxes[:, v],
+                                              rng_for(self.seed, cfg, "noise", session, view))  # fmt: skip
+                index[view] += write_images(self.root, session, view, frames, images)
                 if boxes is not None:
                     xy[:, v] = full_to_crop(xy[:, v], boxes[:, v, None, :], cfg.image_size)
-                self.progress.step(len(frames), f"{kind} {session} {view}")
+                self._step(len(frames), f"{kind} {session} {view}")
             labels.append(xy), vis_all.append(visible), inf_all.append(in_frame)
             uv_all.append(uv), pts_all.append(scene.keypoints)
         n_v, n_k = cfg.n_views, len(self.keypoints)
@@ -218,18 +155,9 @@ class _Job:
             "boxes": cat(boxes_all, (0, n_v, 4)) if cfg.cropped else None,
         }
 
-    def write_split(self, split: dict[str, Any], suffix: str) -> None:
-        for v, view in enumerate(self.cfg.views):
-            table = LabelTable(
-                index=split["index"][view],
-                keypoints=self.keypoints,
-                xy=split["xy"][:, v],
-                visible=split["visible"][:, v],
-                scorer=SCORER,
-            )
-            write_lp_csv(self.root / f"CollectedData_{view}{suffix}.csv", table)
-            if split["boxes"] is not None:
-                write_bboxes(self.root / f"bboxes_{view}{suffix}.csv", split["index"][view], split["boxes"][:, v])
+    def tables(self, split: dict[str, Any]) -> list[LabelTable]:
+        """The split's label table of every view."""
+        return label_tables(self.cfg.views, split["index"], self.keypoints, split["xy"], split["visible"])
 
     def video(self, i: int) -> None:
         cfg = self.cfg
@@ -237,10 +165,10 @@ class _Job:
         scene = session_scene(cfg, self.seed, session, cfg.video_frames)
         lighting = session_lighting(cfg, self.seed, session, cfg.video_frames)
         uv, visible, in_frame = project_and_test(scene, self.rig)
-        (self.root / "videos").mkdir(exist_ok=True)
         height, width = cfg.frame_size
         for v, view in enumerate(cfg.views):
-            path = self.root / "videos" / f"{session}_{view}.mp4"
+            path = video_path(self.root, session, view)
+            path.parent.mkdir(exist_ok=True)
             writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), cfg.fps, (width, height))
             if not writer.isOpened():
                 raise OSError(f"{path}: cv2.VideoWriter (mp4v) could not open the file")
@@ -248,32 +176,15 @@ class _Job:
             for start in range(0, cfg.video_frames, 100):
                 sl = slice(start, start + 100)
                 part = take_frames(scene, sl)
-                light = lighting._replace(direction=lighting.direction[sl], gain=lighting.gain[sl])
-                for image in self.render(part, light, v, None, noise):
+                for image in self.renderer.render(part, take_lighting(lighting, sl), v, None, noise):
                     writer.write(np.ascontiguousarray(image[..., ::-1]))
-                self.progress.step(part.keypoints.shape[0], f"{session} {view}")
+                self._step(part.keypoints.shape[0], f"{session} {view}")
             writer.release()
         atomic_save_npz(
             self.root / "ground_truth" / "videos" / f"{session}.npz",
             points3d=scene.keypoints, uv=uv, visible=visible, in_frame=in_frame,
             view_names=np.array(cfg.views), keypoint_names=np.array(self.keypoints), fps=np.array(cfg.fps),
         )  # fmt: skip
-
-
-def _replace_dir(tmp: Path, out_dir: Path) -> None:
-    """Move the finished ``tmp`` to ``out_dir``; an existing ``out_dir`` is swapped out first, then removed."""
-    old = None
-    if out_dir.exists():
-        old = out_dir.parent / f".{out_dir.name}.old-{uuid.uuid4().hex[:8]}"
-        os.replace(out_dir, old)
-    try:
-        os.replace(tmp, out_dir)
-    except BaseException:
-        if old is not None:
-            os.replace(old, out_dir)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 def make_dataset(dataset_cfg: Any, out_dir: Path, seed: int = 0, progress: bool = True) -> DatasetSummary:
@@ -283,7 +194,7 @@ def make_dataset(dataset_cfg: Any, out_dir: Path, seed: int = 0, progress: bool 
         dataset_cfg: a synth-* dataset config (``cfg.dataset``; DictConfig or mapping).
         out_dir: the dataset folder to create (replaced if it exists, only once the new one is complete).
         seed: the dataset seed.
-        progress: print progress lines while rendering (the caller prints the summary).
+        progress: show a tqdm progress bar of the frames rendered (stderr; the caller prints the summary).
 
     Returns:
         The `DatasetSummary` (also written to ``dataset_summary.json``).
@@ -291,16 +202,14 @@ def make_dataset(dataset_cfg: Any, out_dir: Path, seed: int = 0, progress: bool 
     start = time.perf_counter()
     cfg = dataset_cfg if isinstance(dataset_cfg, SynthConfig) else parse_config(dataset_cfg)
     out_dir = Path(out_dir).absolute()
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_dir.parent / f".{out_dir.name}.tmp-{uuid.uuid4().hex[:8]}"
-    tmp.mkdir()
-    try:
-        total = (cfg.n_labeled + cfg.n_test + cfg.n_videos * cfg.video_frames) * cfg.n_views
-        job = _Job(cfg, seed, tmp, _Progress(cfg.name, total, progress))
+    total = (cfg.n_labeled + cfg.n_test + cfg.n_videos * cfg.video_frames) * cfg.n_views
+    bar = tqdm(total=total, desc=f"[{cfg.name}] rendered", unit="frame", disable=not progress, mininterval=2.0)
+    with atomic_dir(out_dir) as tmp, bar:
+        job = _Job(cfg, seed, tmp, bar)
         pool = job.labeled_split("train", cfg.n_labeled_sessions, cfg.n_labeled)
         test = job.labeled_split("test", cfg.n_test_sessions, cfg.n_test)
-        job.write_split(pool, "")
-        job.write_split(test, "_new")
+        write_labels(tmp, cfg.views, job.tables(pool), new_tables=job.tables(test),
+                     bboxes=_view_boxes(pool["boxes"]), bboxes_new=_view_boxes(test["boxes"]))  # fmt: skip
         if cfg.calibrated:
             write_calibration(job.rig, tmp / "calibration.toml")
         atomic_save_npz(
@@ -341,8 +250,9 @@ def make_dataset(dataset_cfg: Any, out_dir: Path, seed: int = 0, progress: bool 
         record = dataclasses.asdict(summary)
         record["config"] = dataclasses.asdict(cfg)
         atomic_write_text(tmp / "dataset_summary.json", json.dumps(record, indent=2, default=list) + "\n")
-        _replace_dir(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return summary
+
+
+def _view_boxes(boxes: np.ndarray | None) -> list[np.ndarray] | None:
+    """``(N, V, 4)`` boxes as one ``(N, 4)`` array per view (None stays None)."""
+    return None if boxes is None else [boxes[:, v] for v in range(boxes.shape[1])]

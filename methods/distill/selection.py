@@ -20,6 +20,8 @@ from typing import NamedTuple
 import numpy as np
 from jaxtyping import Float, Int
 
+from methods.pca import fit_pca, project
+
 __all__ = [
     "Selection",
     "frame_uncertainty",
@@ -82,7 +84,9 @@ def lowest_uncertainty(sigma2_max: Float[np.ndarray, " time"], n_keep: int) -> I
 def pca_latent(xy: Float[np.ndarray, "time views keypoints 2"], n_latent: int = 3) -> Float[np.ndarray, "time keypoints latent"]:
     """Per-keypoint PCA of the stacked views ``[x_1, y_1, ..., x_V, y_V]`` (the uncalibrated 3D pose).
 
-    Frames with a missing view are projected with the other entries' mean in place of the gap.
+    The PCA (`methods.pca`) is fit on the frames where every view is present, at least two of them;
+    frames with a missing view are projected with that coordinate's mean in place of the gap. With
+    fewer complete frames than ``n_latent`` the latent coordinates past their count stay NaN.
     """
     xy = np.asarray(xy, float)
     t, v, k, _ = xy.shape
@@ -90,13 +94,11 @@ def pca_latent(xy: Float[np.ndarray, "time views keypoints 2"], n_latent: int = 
     out = np.full((t, k, d), np.nan)
     for j in range(k):
         obs = xy[:, :, j, :].reshape(t, 2 * v)
-        complete = np.isfinite(obs).all(axis=1)
-        if complete.sum() < 2:
+        n_complete = int(np.isfinite(obs).all(axis=1).sum())
+        if n_complete < 2:
             continue
-        mean = obs[complete].mean(axis=0)
-        _, _, vt = np.linalg.svd(obs[complete] - mean, full_matrices=False)
-        filled = np.where(np.isfinite(obs), obs, mean)
-        out[:, j, : min(d, len(vt))] = (filled - mean) @ vt[:d].T
+        fit = fit_pca(obs, min(d, n_complete))
+        out[:, j, : len(fit.components)] = project(fit, obs)
     return out
 
 

@@ -2,8 +2,9 @@
 triangulation and reprojection error, for numpy, torch and JAX arrays alike (DESIGN §4)."""
 
 from methods.geometry.calibration import CalibrationError, read_calibration, write_calibration
-from methods.geometry.camera import Camera, CameraRig, RigArrays
+from methods.geometry.camera import Camera, CameraRig
 from methods.geometry.projection import (
+    RigArrays,
     distort_normalized,
     pixels_to_normalized,
     project_points,

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 import tomllib
 from pathlib import Path
 
 import tomli_w
 
+from methods.fsutil import atomic_open
 from methods.geometry.camera import Camera, CameraRig
 
 __all__ = ["CalibrationError", "read_calibration", "write_calibration"]
@@ -99,12 +99,5 @@ def write_calibration(rig: CameraRig, path: str | os.PathLike) -> None:
         for i, cam in enumerate(rig)
     }
     data["metadata"] = dict(rig.metadata)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            tomli_w.dump(data, handle)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path, "wb") as handle:
+        tomli_w.dump(data, handle)

@@ -3,20 +3,23 @@
 A camera follows the OpenCV / Anipose pinhole model with Brown-Conrady distortion (the paper's
 Appendix "Nonlinear EKS"): world point X -> camera point R X + t (R from the Rodrigues vector),
 perspective divide, radial (k1, k2, k3) and tangential (p1, p2) distortion, then the intrinsic
-matrix K. Parameters are stored as float64 numpy arrays; `RigArrays.from_rig` converts a rig to
-stacked arrays of any array-API namespace (numpy, torch, JAX) for the projection code.
+matrix K. Parameters are stored as float64 numpy arrays; `RigArrays.from_rig` (defined beside the
+projection code that consumes it, re-exported here) converts a rig to stacked arrays of any array-API
+namespace (numpy, torch, JAX). This module builds on `projection`, never the other way round.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from jaxtyping import Float
 
-__all__ = ["Camera", "CameraRig", "RigArrays"]
+from methods.geometry.projection import RigArrays, project_points, rodrigues
+
+__all__ = ["Camera", "CameraRig", "RigArrays"]  # RigArrays re-exported from projection
 
 
 def _as_f64(value: Any, shape: tuple[int, ...], what: str, name: str) -> np.ndarray:
@@ -61,8 +64,6 @@ class Camera:
 
     @property
     def rotation_matrix(self) -> Float[np.ndarray, "3 3"]:
-        from methods.geometry.projection import rodrigues
-
         return rodrigues(self.rvec)
 
     @property
@@ -123,45 +124,7 @@ class CameraRig:
 
     def project(self, points3d: Float[np.ndarray, "*batch 3"]) -> Float[np.ndarray, "*batch views 2"]:
         """Project world points into every camera (numpy convenience for `project_points`)."""
-        from methods.geometry.projection import project_points
-
         return project_points(np.asarray(points3d, dtype=np.float64), RigArrays.from_rig(self))
 
     def equals(self, other: CameraRig, atol: float = 0.0) -> bool:
         return len(self) == len(other) and all(a.equals(b, atol) for a, b in zip(self, other))
-
-
-class RigArrays(NamedTuple):
-    """A rig's parameters stacked over views, in one array namespace (a JAX pytree when JAX arrays)."""
-
-    K: Any  # (V, 3, 3)
-    dist: Any  # (V, 5)
-    rvec: Any  # (V, 3)
-    tvec: Any  # (V, 3)
-
-    @classmethod
-    def from_rig(cls, rig: CameraRig, like: Any = None) -> RigArrays:
-        """Stack a rig's parameters.
-
-        Args:
-            rig: the cameras, in view order.
-            like: an array whose namespace, dtype (if floating) and device the result takes; numpy float64
-                when None. Use a float64 array for extreme focal lengths (float32 loses pixels there).
-        """
-        stacked = [
-            np.stack([c.matrix for c in rig]),
-            np.stack([c.dist for c in rig]),
-            np.stack([c.rvec for c in rig]),
-            np.stack([c.tvec for c in rig]),
-        ]
-        if like is None or isinstance(like, np.ndarray):
-            dtype = like.dtype if isinstance(like, np.ndarray) and like.dtype.kind == "f" else np.float64
-            return cls(*(a.astype(dtype) for a in stacked))
-        import array_api_compat
-
-        xp = array_api_compat.array_namespace(like)
-        kwargs = {"dtype": like.dtype}
-        device = array_api_compat.device(like)
-        if array_api_compat.is_torch_array(like):
-            kwargs["device"] = device
-        return cls(*(xp.asarray(a, **kwargs) for a in stacked))

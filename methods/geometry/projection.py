@@ -16,17 +16,58 @@ Shapes: points ``(*B, 3)`` project to ``(*B, V, 2)``; the views axis sits just b
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Iterable
+from typing import Any, NamedTuple
 
 import array_api_compat
 import numpy as np
 from jaxtyping import Float
 
-from methods.geometry.camera import RigArrays
-
-__all__ = ["rodrigues", "project_points", "distort_normalized", "undistort_points", "pixels_to_normalized"]
+__all__ = [
+    "RigArrays", "rodrigues", "project_points", "distort_normalized", "undistort_points", "pixels_to_normalized",
+]
 
 Array = Any
+
+
+class RigArrays(NamedTuple):
+    """A rig's parameters stacked over views, in one array namespace (a JAX pytree when JAX arrays).
+
+    It lives here, with the code that consumes it, so that `camera` (the dataclasses) builds on this
+    module and not the other way round.
+    """
+
+    K: Any  # (V, 3, 3)
+    dist: Any  # (V, 5)
+    rvec: Any  # (V, 3)
+    tvec: Any  # (V, 3)
+
+    @classmethod
+    def from_rig(cls, rig: Iterable[Any], like: Any = None) -> RigArrays:
+        """Stack a rig's parameters.
+
+        Args:
+            rig: the cameras, in view order: a `CameraRig`, or any iterable of `Camera`s (anything with
+                ``matrix``, ``dist``, ``rvec`` and ``tvec``).
+            like: an array whose namespace, dtype (if floating) and device the result takes; numpy float64
+                when None. Use a float64 array for extreme focal lengths (float32 loses pixels there).
+        """
+        cameras = list(rig)
+        stacked = [
+            np.stack([c.matrix for c in cameras]),
+            np.stack([c.dist for c in cameras]),
+            np.stack([c.rvec for c in cameras]),
+            np.stack([c.tvec for c in cameras]),
+        ]
+        if like is None or isinstance(like, np.ndarray):
+            dtype = like.dtype if isinstance(like, np.ndarray) and like.dtype.kind == "f" else np.float64
+            return cls(*(a.astype(dtype) for a in stacked))
+        xp = array_api_compat.array_namespace(like)
+        kwargs = {"dtype": like.dtype}
+        device = array_api_compat.device(like)
+        if array_api_compat.is_torch_array(like):
+            kwargs["device"] = device
+        return cls(*(xp.asarray(a, **kwargs) for a in stacked))
 
 
 def _xp(*arrays: Array):

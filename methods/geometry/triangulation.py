@@ -16,8 +16,7 @@ import array_api_compat
 import numpy as np
 from jaxtyping import Float
 
-from methods.geometry.camera import RigArrays
-from methods.geometry.projection import iterate, project_points, rodrigues, undistort_points
+from methods.geometry.projection import RigArrays, iterate, project_points, rodrigues, undistort_points
 
 __all__ = ["triangulate_dlt", "triangulate_pairwise", "reprojection_error", "nanmedian"]
 

@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 import torch
 from jaxtyping import Float
+from scipy.ndimage import median_filter
 
 from methods.contracts import crop_to_full
 from methods.networks.data import invert_affine, resize_matrix
@@ -53,7 +54,7 @@ def keypoint_boxes(
     With ``lo, hi`` the ``quantiles`` of the confident keypoints' coordinates (per axis), the box is centered
     on ``(lo + hi) / 2`` (``center="extent"``) or on the keypoints' per-axis median (``center="median"``) with
     side ``max((1 + 2 margin) max(hi - lo), min_size)``. ``quantiles=(0, 1)``, ``center="extent"`` is the
-    labeled crops' rule (`benchmark.synthetic.writer.crop_boxes` before rounding); inner quantiles make the
+    labeled crops' rule (`benchmark.loaders.boxes.crop_boxes` before rounding); inner quantiles make the
     box robust to a stray keypoint.
 
     Args:
@@ -87,16 +88,6 @@ def keypoint_boxes(
     return np.where(enough[..., None], boxes, np.nan)
 
 
-def _running_median(values: np.ndarray, window: int) -> np.ndarray:
-    """Centered running median over axis 0 (edges repeat the first / last value)."""
-    if window <= 1 or len(values) <= 1:
-        return values
-    half = window // 2
-    padded = np.concatenate([np.repeat(values[:1], half, 0), values, np.repeat(values[-1:], half, 0)])
-    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1, axis=0)
-    return np.median(windows, axis=-1)
-
-
 def smooth_boxes(
     boxes: Float[np.ndarray, "frames views 4"],
     frame_hw: Sequence[tuple[int, int]],
@@ -113,7 +104,7 @@ def smooth_boxes(
     Args:
         boxes: ``(T, V, 4)`` boxes ``(x, y, h, w)``, NaN where missing.
         frame_hw: per view the frame's (height, width).
-        window: frames of the running median (1 = no smoothing).
+        window: frames of the running median (an even window grows by one; 1 = no smoothing).
 
     Returns:
         ``(T, V, 4)`` integer-valued square boxes, no NaN.
@@ -131,7 +122,10 @@ def smooth_boxes(
             b = b[np.where(last >= 0, last, np.argmax(valid))]
         center = b[:, :2] + b[:, 2:] / 2
         side = np.maximum(b[:, 2], b[:, 3])
-        track = _running_median(np.concatenate([center, side[:, None]], axis=1), window)
+        # centered running median of 2 (window // 2) + 1 frames; the edges repeat the first / last frame
+        track = median_filter(
+            np.concatenate([center, side[:, None]], axis=1), size=(2 * max(window // 2, 0) + 1, 1), mode="nearest"
+        )
         side = np.ceil(np.clip(track[:, 2], 1.0, max(height, width)))
         center = np.clip(track[:, :2], 0.0, [width, height])
         corner = np.round(center - side[:, None] / 2)

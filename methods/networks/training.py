@@ -25,7 +25,10 @@ from methods.networks.method import MethodSpec
 from methods.networks.model import NetworkSpec
 from methods.networks.module import PoseModule, Schedule
 
-__all__ = ["TrainOptions", "TrainResult", "train_network", "load_module", "resolve_precision", "CalibrationRequired"]
+__all__ = [
+    "TrainOptions", "TrainResult", "train_network", "load_module", "make_loader", "resolve_precision",
+    "CalibrationRequired",
+]
 
 
 class CalibrationRequired(ValueError):
@@ -65,8 +68,16 @@ class TrainOptions:
 
     @classmethod
     def from_config(cls, cfg: Any) -> TrainOptions:
+        """From a mapping of these fields; ``image_size`` None keeps the default.
+
+        Raises:
+            ValueError: a key that is not a field (a misspelt option is never dropped silently).
+        """
         names = {f.name for f in dataclasses.fields(cls)}
-        values = {k: v for k, v in dict(cfg).items() if k in names}
+        unknown = sorted(set(dict(cfg)) - names)
+        if unknown:
+            raise ValueError(f"unknown training options {unknown}; known: {sorted(names)}")
+        values = dict(cfg)
         if values.get("image_size") is None:
             values.pop("image_size", None)
         else:
@@ -91,9 +102,22 @@ def resolve_precision(precision: str, accelerator: str) -> str:
     return "32-true"
 
 
-def _loader(
+def make_loader(
     dataset: PoseDataset, batch_size: int, shuffle: bool, workers: int, seed: int
 ) -> torch.utils.data.DataLoader:
+    """The data loader `train_network` uses, seeded so the data order is reproducible.
+
+    Args:
+        dataset: the instances to batch.
+        batch_size: instances per batch, capped at ``len(dataset)`` so a tiny set still gives one batch.
+        shuffle: shuffle each epoch (training); a shuffled loader also drops a last partial batch when the set
+            holds more than one batch, so every training step sees a full batch.
+        workers: loader worker processes (kept alive between epochs when > 0).
+        seed: seeds the shuffling generator.
+
+    Returns:
+        A ``torch.utils.data.DataLoader`` (pinned memory when CUDA is available).
+    """
     generator = torch.Generator().manual_seed(seed)
     return torch.utils.data.DataLoader(
         dataset, batch_size=min(batch_size, max(1, len(dataset))), shuffle=shuffle, num_workers=workers,
@@ -172,9 +196,9 @@ def train_network(
         val_check_interval=val_every if has_val else None, limit_val_batches=1.0 if has_val else 0,
         log_every_n_steps=max(1, min(50, val_every)), benchmark=False,
     )
-    loaders = dict(train_dataloaders=_loader(train_set, options.batch_size, True, options.num_workers, seed))
+    loaders = dict(train_dataloaders=make_loader(train_set, options.batch_size, True, options.num_workers, seed))
     if has_val:
-        loaders["val_dataloaders"] = _loader(val_set, options.batch_size, False, options.num_workers, seed)
+        loaders["val_dataloaders"] = make_loader(val_set, options.batch_size, False, options.num_workers, seed)
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", ".*does not have many workers.*")

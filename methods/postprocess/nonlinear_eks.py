@@ -29,6 +29,8 @@ thousands of pixels and strong distortion neither overflow nor lose pixels.
   missing entry uses that entry's largest ensemble variance over the sequence (the keypoint's
   largest in any view if the view never saw it).
 * Variance inflation uses the projection linearized at the triangulated point (`inflation`).
+
+This module supplies the model (`nonlinear_eks_model`); the shared driver `eks.run_eks` runs the inference.
 """
 
 from __future__ import annotations
@@ -42,21 +44,25 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from methods.geometry import CameraRig, RigArrays, project_points, triangulate_pairwise
+from methods.postprocess.eks import EKSModel, KeypointPosterior, run_eks
 from methods.postprocess.ensemble import ensemble_stats
-from methods.postprocess.inflation import inflate_variances
-from methods.postprocess.kalman import extended_kalman_nll
+from methods.postprocess.kalman import LOG_2PI, extended_kalman_nll
 from methods.postprocess.projection_jacobian import projection_jacobian
-from methods.postprocess.linear_eks import UNOBSERVED_VAR, observations, padded_length, predictive_fill, stack_views, unstack_views
-from methods.postprocess.smoothing import AdamConfig, fit_log_s
+from methods.postprocess.smoothing import AdamConfig
 from methods.postprocess.types import EnsembleStats, Observations, PostprocessResult
 
-__all__ = ["NonlinearModel", "fit_nonlinear_model", "eks_nonlinear", "linearize_projection"]
-
-LOG_2PI = 1.8378770664093453
+__all__ = ["NonlinearModel", "fit_nonlinear_model", "nonlinear_eks_model", "eks_nonlinear", "linearize_projection"]
 
 
 class NonlinearModel(NamedTuple):
-    """Random-walk 3D model of one keypoint in scaled coordinates ``p = center + scale * z``."""
+    """Random-walk 3D model of one keypoint in scaled coordinates ``p = center + scale * z``.
+
+    Attributes:
+        m0, P0: ``z_0 ~ N(m0, P0)``, the first triangulated point and the trajectory's spread (scaled).
+        E: dynamics shape, ``z_t ~ N(z_{t-1}, s E)`` with unit mean diagonal.
+        center: ``(3,)`` world point the latent is centred on (median triangulated point).
+        scale: world units per latent unit (RMS triangulated step), so s in world units² is ``scale² s``.
+    """
 
     m0: Float[Array, " 3"]
     P0: Float[Array, "3 3"]
@@ -144,35 +150,22 @@ def _fast_ekf_nll(cams, model, obs, s):
     )
 
 
-@partial(jax.jit, static_argnames=("config",))
-def _fit_s(cams, model, obs, log_s0, config: AdamConfig):
-    def one(m, o, ls):
-        res = fit_log_s(lambda v: _fast_ekf_nll(cams, m, o, jnp.exp(v)), ls, config)
-        return res.log_s, res.n_iter
-
-    return jax.vmap(one)(model, obs, log_s0)
-
-
-@jax.jit
-def _smooth(cams, model, obs, log_s):
+def _smooth(cams: RigArrays, model: NonlinearModel, obs: Observations, s: Array) -> KeypointPosterior:
+    """dynamax's extended Kalman smoother on one keypoint; the projection and its Jacobian at the
+    smoothed point give the predictive mean and ``diag(J P^s_t J^T)``; the latent is in world units."""
     nlgssm = _dynamax()
-    extended_kalman_filter, extended_kalman_smoother = nlgssm.extended_kalman_filter, nlgssm.extended_kalman_smoother
-
-    def one(m, o, ls):
-        params, inputs = _ekf_params(cams, m, o, jnp.exp(ls))
-        filt = extended_kalman_filter(
-            params, o.y, inputs=inputs, output_fields=["filtered_means", "filtered_covariances"]
-        )
-        post = extended_kalman_smoother(params, o.y, filtered_posterior=filt, inputs=inputs)
-        nll = -post.marginal_loglik - 0.5 * LOG_2PI * jnp.sum(~o.mask)
-        proj = jax.vmap(lambda z: _project_scaled(cams, m, z))(post.smoothed_means)
-        jac = jax.vmap(partial(_jacobian_scaled, cams, m))(post.smoothed_means)
-        var = jnp.einsum("tni,tij,tnj->tn", jac, post.smoothed_covariances, jac)
-        points = m.center + m.scale * post.smoothed_means
-        points_var = m.scale**2 * jnp.diagonal(post.smoothed_covariances, axis1=-2, axis2=-1)
-        return nll, proj, var, points, points_var
-
-    return jax.vmap(one)(model, obs, log_s)
+    params, inputs = _ekf_params(cams, model, obs, s)
+    filt = nlgssm.extended_kalman_filter(
+        params, obs.y, inputs=inputs, output_fields=["filtered_means", "filtered_covariances"]
+    )
+    post = nlgssm.extended_kalman_smoother(params, obs.y, filtered_posterior=filt, inputs=inputs)
+    nll = -post.marginal_loglik - 0.5 * LOG_2PI * jnp.sum(~obs.mask)
+    proj = jax.vmap(lambda z: _project_scaled(cams, model, z))(post.smoothed_means)
+    jac = jax.vmap(partial(_jacobian_scaled, cams, model))(post.smoothed_means)
+    var = jnp.einsum("tni,tij,tnj->tn", jac, post.smoothed_covariances, jac)
+    points = model.center + model.scale * post.smoothed_means
+    points_var = model.scale**2 * jnp.diagonal(post.smoothed_covariances, axis1=-2, axis2=-1)
+    return KeypointPosterior(nll, proj, var, points, points_var)
 
 
 @jax.jit
@@ -184,6 +177,34 @@ def linearize_projection(cams: RigArrays, points: Float[Array, "*B 3"]):
     mu = uv - jnp.einsum("nvci,ni->nvc", jac, flat)
     V = uv.shape[-2]
     return jac.reshape(*points.shape[:-1], V, 2, 3), mu.reshape(*points.shape[:-1], V, 2)
+
+
+def nonlinear_eks_model(stats: EnsembleStats, rig: CameraRig) -> EKSModel:
+    """The nonlinear EKS as an `EKSModel`: the median triangulated, `fit_nonlinear_model` per keypoint.
+
+    Raises:
+        ValueError: the rig's camera count is not the views'.
+    """
+    _, V, K, _ = stats.median.shape
+    if len(rig) != V:
+        raise ValueError(f"nonlinear EKS: the rig has {len(rig)} cameras for {V} views ({rig.names})")
+    cams_np = RigArrays.from_rig(rig)
+    cams = RigArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in cams_np))
+    tri = triangulate_pairwise(np.swapaxes(stats.median, 1, 2), cams_np)  # (T, K, V, 2) -> (T, K, 3)
+    finite = np.isfinite(tri).all(-1)
+    fallback = np.median(tri[finite], axis=0) if finite.any() else np.zeros(3)
+    models = [fit_nonlinear_model(tri[:, k], fallback) for k in range(K)]
+    model = NonlinearModel(*(jnp.asarray(np.stack(f), dtype=jnp.float64) for f in zip(*models)))
+
+    def linearized():  # the projection linearized at each frame's triangulated point
+        W, mu = linearize_projection(cams, jnp.asarray(np.where(finite[..., None], tri, 0.0)))
+        W = np.where(finite[..., None, None, None], np.asarray(W), np.nan)
+        return W, np.where(finite[..., None, None], np.asarray(mu), np.nan)
+
+    return EKSModel(
+        params=model, shared=cams, nll=_fast_ekf_nll, smooth=_smooth, s0=np.ones(K),
+        s_unit=np.asarray(model.scale) ** 2, linearized=linearized, places_unseen=True,
+    )
 
 
 def eks_nonlinear(
@@ -216,56 +237,7 @@ def eks_nonlinear(
         `PostprocessResult` with ``points3d`` (world units) and ``latent`` equal to it.
     """
     stats = stats if stats is not None else ensemble_stats(preds, likelihood)
-    T, V, K, _ = stats.median.shape
-    if len(rig) != V:
-        raise ValueError(f"nonlinear EKS: the rig has {len(rig)} cameras for {V} views ({rig.names})")
-    cams_np = RigArrays.from_rig(rig)
-    cams = RigArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in cams_np))
-    tri = triangulate_pairwise(np.swapaxes(stats.median, 1, 2), cams_np)  # (T, K, V, 2) -> (T, K, 3)
-    finite = np.isfinite(tri).all(-1)
-    fallback = np.median(tri[finite], axis=0) if finite.any() else np.zeros(3)
-    models = [fit_nonlinear_model(tri[:, k], fallback) for k in range(K)]
-    model = NonlinearModel(*(jnp.asarray(np.stack(f), dtype=jnp.float64) for f in zip(*models)))
-    scale2 = np.asarray(model.scale) ** 2
-
-    used_var = stats.var
-    n_doublings = np.zeros((T, V, K))
-    if inflate:
-        W, mu = linearize_projection(cams, jnp.asarray(np.where(finite[..., None], tri, 0.0)))
-        W = np.where(finite[..., None, None, None], np.asarray(W), np.nan)
-        mu = np.where(finite[..., None, None], np.asarray(mu), np.nan)
-        infl = inflate_variances(stats.median, stats.var, W, mu, threshold=threshold, max_doublings=max_doublings)
-        used_var, n_doublings = infl.var, infl.n_doublings
-    x, r = stack_views(stats.median), stack_views(used_var)
-
-    if smooth_param is None:
-        n_fit = T if s_fit_frames is None else min(T, int(s_fit_frames))
-        obs_fit = observations(x[:, :n_fit], r[:, :n_fit], padded_length(n_fit))
-        log_s, _ = _fit_s(cams, model, obs_fit, jnp.zeros(K), config=adam)
-    else:
-        s = np.broadcast_to(np.asarray(smooth_param, dtype=np.float64), (K,))
-        if not np.all(np.isfinite(s) & (s > 0)):
-            raise ValueError(f"smooth_param must be positive and finite, got {smooth_param}")
-        log_s = jnp.asarray(np.log(s / scale2))
-    obs = observations(x, r, padded_length(T))
-    nll, proj, var, points, points_var = (np.asarray(o)[:, :T] if o.ndim > 1 else np.asarray(o)
-                                          for o in _smooth(cams, model, obs, log_s))
-    # a view that never saw a keypoint still has a located prediction (from the 3D point): give it
-    # the keypoint's largest ensemble variance in any view rather than the "unobserved" flag value
-    any_view = np.max(np.where(np.isfinite(r), r, -np.inf), axis=(1, 2), keepdims=True)
-    pred_var = var + predictive_fill(r, np.where(np.isfinite(any_view), any_view, UNOBSERVED_VAR))
-    observed = np.all(np.isfinite(stats.median), axis=-1)
-    frac = (n_doublings > 0).sum(axis=(0, 1)) / np.maximum(observed.sum(axis=(0, 1)), 1)
-    points3d = np.transpose(points, (1, 0, 2))
-    return PostprocessResult(
-        mean=unstack_views(proj),
-        var=unstack_views(pred_var),
-        ens_median=stats.median,
-        ens_var=stats.var,
-        inflated_fraction=frac,
-        s=np.exp(np.asarray(log_s)) * scale2,
-        nll=nll,
-        latent=points3d,
-        latent_var=np.transpose(points_var, (1, 0, 2)),
-        points3d=points3d,
-    )
+    model = nonlinear_eks_model(stats, rig)
+    result = run_eks(stats, model, smooth_param=smooth_param, inflate=inflate, threshold=threshold,
+                     max_doublings=max_doublings, adam=adam, s_fit_frames=s_fit_frames)
+    return result._replace(points3d=result.latent)

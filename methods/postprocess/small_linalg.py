@@ -23,12 +23,16 @@ def _stack(rows: list[list[Array]]) -> Array:
     return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
+def _unpack(a: Array) -> tuple[int, list[list[Array]], Array, list[list[Array]]]:
+    """``(d, entries of a, a zero entry, a d x d result of zero entries to fill)``."""
+    entries = _entries(a)
+    zero = jnp.zeros_like(entries[0][0])
+    return len(entries), entries, zero, [[zero] * len(entries) for _ in entries]
+
+
 def cholesky(a: Float[Array, "... d d"]) -> Float[Array, "... d d"]:
     """Lower Cholesky factor ``L L^T = a`` of a symmetric positive definite matrix."""
-    d = a.shape[-1]
-    A = _entries(a)
-    zero = jnp.zeros_like(A[0][0])
-    L = [[zero] * d for _ in range(d)]
+    d, A, zero, L = _unpack(a)
     for j in range(d):
         diag = A[j][j] - sum((L[j][k] * L[j][k] for k in range(j)), zero)
         L[j][j] = jnp.sqrt(diag)
@@ -40,10 +44,7 @@ def cholesky(a: Float[Array, "... d d"]) -> Float[Array, "... d d"]:
 
 def tri_inv_lower(chol: Float[Array, "... d d"]) -> Float[Array, "... d d"]:
     """Inverse of a lower-triangular matrix (lower-triangular), by forward substitution."""
-    d = chol.shape[-1]
-    L = _entries(chol)
-    zero = jnp.zeros_like(L[0][0])
-    X = [[zero] * d for _ in range(d)]
+    d, L, zero, X = _unpack(chol)
     for i in range(d):
         inv = 1.0 / L[i][i]
         X[i][i] = inv

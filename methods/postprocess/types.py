@@ -66,7 +66,13 @@ class Observations(NamedTuple):
 
 
 class FilterPosterior(NamedTuple):
-    """Kalman filter output (``predicted_*[t]`` is p(z_t | y_{<t}))."""
+    """Kalman filter output.
+
+    Attributes:
+        nll: ``-log p(y_{0:T-1})`` of the observed entries.
+        filtered_means, filtered_covs: ``(T, d)``, ``(T, d, d)``, the filtered ``p(z_t | y_{<=t})``.
+        predicted_means, predicted_covs: the same shapes, the one-step predictions ``p(z_t | y_{<t})``.
+    """
 
     nll: Float[Array, ""]
     filtered_means: Float[Array, "time latent"]
@@ -76,7 +82,12 @@ class FilterPosterior(NamedTuple):
 
 
 class SmootherPosterior(NamedTuple):
-    """RTS smoother output: p(z_t | y_{0:T-1}) plus the filter's negative log-likelihood."""
+    """RTS smoother output.
+
+    Attributes:
+        nll: the filter's ``-log p(y_{0:T-1})``.
+        smoothed_means, smoothed_covs: ``(T, d)``, ``(T, d, d)``, the smoothed ``p(z_t | y_{0:T-1})``.
+    """
 
     nll: Float[Array, ""]
     smoothed_means: Float[Array, "time latent"]

@@ -12,30 +12,21 @@ from benchmark.cli import compose
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
 from benchmark.smooth import EKS_COORDS, SmoothInputError, discover_files, main
 from methods.geometry import write_calibration
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "methods" / "postprocess"))
-from synthetic_ensembles import make_ensemble, ring_rig, smooth_trajectories  # noqa: E402
+from tests.helpers.synthetic_ensembles import make_ensemble, ring_rig, smooth_trajectories
 
 MEMBER = "180607_004.train_frames=75.rng={m}.{v}.csv"
 
 
 def run(args: list[str]):
-    """Compose `conf/smooth.yaml` like the CLI and run it. ``method=`` is set after composing: Hydra
-    reads ``method=<x>`` as a choice in the (network) ``method`` config group (see the report)."""
-    from omegaconf import OmegaConf
-
-    method = [a.split("=", 1)[1] for a in args if a.startswith("method=")]
-    cfg = compose("smooth", [a for a in args if not a.startswith("method=")] + ["jax_cache_dir=null"])
-    if method:
-        OmegaConf.update(cfg, "method", method[0])
-    main(cfg)
+    """Compose `conf/smooth.yaml` like the CLI (``postprocess=<name>`` picks the group entry) and run it."""
+    main(compose("smooth", [*args, "jax_cache_dir=null"]))
 
 
 @pytest.fixture(scope="module")
 def mirror_out(tmp_path_factory, shared_data):
     out = tmp_path_factory.mktemp("mirror")
     src = shared_data / "ensembles" / "mirror-mouse-separate"
-    run([f"input_dir={src}", "views=[top,bot]", "method=eks_linear", "inflate=true", f"out_dir={out}"])
+    run([f"input_dir={src}", "views=[top,bot]", "postprocess=eks_linear", "postprocess.inflate=true", f"out_dir={out}"])
     return src, out
 
 
@@ -59,16 +50,16 @@ def test_mirror_mouse_outputs_read_back_in_eks_format(mirror_out, capsys):
 
 def test_summary_names_keypoints_with_s_and_inflation(tmp_path, shared_data, capsys):
     src = shared_data / "ensembles" / "mirror-mouse-separate"
-    run([f"input_dir={src}", "views=[top,bot]", "method=ensemble_median", f"out_dir={tmp_path}"])
+    run([f"input_dir={src}", "views=[top,bot]", "postprocess=ensemble_median", f"out_dir={tmp_path}"])
     text = capsys.readouterr().out
-    assert "method=ensemble_median" in text and "paw3RF" in text and "inflated" in text
+    assert "postprocess=ensemble_median" in text and "paw3RF" in text and "inflated" in text
 
 
 def test_whole_command_runs_through_the_cli(tmp_path, shared_data):
     src = shared_data / "ensembles" / "mirror-mouse-separate"
     proc = subprocess.run(
         [sys.executable, "-m", "benchmark.cli", "smooth", f"input_dir={src}", "views=[top,bot]",
-         f"out_dir={tmp_path}", "inflate=false", "smooth_param=20.0", "jax_cache_dir=null"],
+         f"out_dir={tmp_path}", "postprocess.inflate=false", "postprocess.smooth_param=20.0", "jax_cache_dir=null"],
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -101,7 +92,7 @@ def calibrated_folder(tmp_path_factory):
 @pytest.mark.parametrize("method", ["anipose", "eks_nonlinear"])
 def test_calibrated_methods_write_3d(calibrated_folder, tmp_path, method):
     root, rig, points, uv = calibrated_folder
-    run([f"input_dir={root / 'preds'}", f"views=[{','.join(reversed(rig.names))}]", f"method={method}",
+    run([f"input_dir={root / 'preds'}", f"views=[{','.join(reversed(rig.names))}]", f"postprocess={method}",
          f"calibration={root / 'calibration.toml'}", f"out_dir={tmp_path}"])
     table3d = read_lp_csv(tmp_path / "3d.csv")
     assert table3d.column_order == ("x", "y", "z", "x_var", "y_var", "z_var")
@@ -117,12 +108,14 @@ def test_unpairable_inputs_give_clear_errors(calibrated_folder, tmp_path):
     views = f"views=[{','.join(rig.names)}]"
     base = [f"input_dir={preds_dir}", views, f"out_dir={tmp_path / 'out'}"]
     with pytest.raises(SmoothInputError, match="calibration=<toml>"):
-        run([*base, "method=anipose"])
+        run([*base, "postprocess=anipose"])
     with pytest.raises(SmoothInputError, match="match none of the views"):
-        run([f"input_dir={preds_dir}", "views=[top,bot]", f"out_dir={tmp_path}", "method=eks_nonlinear",
+        run([f"input_dir={preds_dir}", "views=[top,bot]", f"out_dir={tmp_path}", "postprocess=eks_nonlinear",
              f"calibration={root / 'calibration.toml'}"])
-    with pytest.raises(SmoothInputError, match="unknown method"):
-        run([*base, "method=kalman"])
+    from benchmark.cli import main as cli_main
+
+    with pytest.raises(SystemExit, match="unknown postprocess 'kalman'"):
+        cli_main(["smooth", *base, "postprocess=kalman"])
 
     bad = tmp_path / "bad"
     write_member_csvs(bad, np.zeros((1, 5, 2, 1, 2)), ["top", "bot"], ["nose"])

@@ -1,5 +1,7 @@
-"""The distillation figure (Fig. 4b + frame selection) renders from fabricated tidy tables alone,
-including a real data set without ground truth and a tables folder holding only metrics.csv."""
+"""The distillation figure (Fig. 4b + frame selection) from fabricated tidy tables alone: every panel
+plots the table values (bar heights, dots, curves, reference lines, scatter points, read back from
+the matplotlib Axes), including a real data set without ground truth and a tables folder holding only
+metrics.csv."""
 
 from __future__ import annotations
 
@@ -7,9 +9,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.collections import PathCollection
 
 import figures
 from figures import distillation
@@ -24,7 +28,7 @@ def _metrics() -> pd.DataFrame:
             "random selection": 5.0, "median pseudo-labels": 5.2, "ResNet-50": 7.0, "ResNet-50 + Anipose": 6.5}
     rows = []
     for dataset in (SYNTH, REAL):
-        for method, err in base.items():
+        for method, err in reversed(base.items()):  # not the figure's order: it must sort them
             if dataset == REAL and method in ("distilled + triangulation", "ResNet-50 + Anipose"):
                 continue  # uncalibrated: no triangulation rows
             seeds = [0, 1, 2, 3] if method == "ensemble member" else SEEDS
@@ -47,12 +51,13 @@ def _curve() -> pd.DataFrame:
     for dataset in (SYNTH, REAL):
         methods = ["distilled", "distilled + triangulation"] if dataset == SYNTH else ["distilled"]
         metrics = ["video_pixel_error", "pixel_error"] if dataset == SYNTH else ["pixel_error"]
-        for method in methods:
+        for offset, method in enumerate(methods):
             for n in (10, 50, 200):
                 for seed in SEEDS:
-                    for metric in metrics:
+                    for m, metric in enumerate(metrics):
                         rows.append(dict(dataset=dataset, method=method, n_per_video=n, n_pseudo=4 * n,
-                                         seed=seed, metric=metric, value=6.0 - np.log10(n) + 0.1 * seed))
+                                         seed=seed, metric=metric,
+                                         value=6.0 - np.log10(n) + 0.1 * seed - 0.3 * offset + 0.7 * m))
     return pd.DataFrame(rows)
 
 
@@ -127,3 +132,125 @@ def test_render_ablation_writes_summary(tmp_path):
 def test_missing_metrics_raises(tmp_path):
     with pytest.raises(FileNotFoundError):
         distillation.render(tmp_path, tmp_path / "out")
+
+
+# --- the plotted data ---------------------------------------------------------------------------------
+
+
+def _panel(fig, prefix: str):
+    """The one Axes whose title starts with ``prefix`` (e.g. ``"(a) chickadee"``)."""
+    (ax,) = [ax for ax in fig.axes if ax.get_title().startswith(prefix)]
+    return ax
+
+
+def _titles(fig) -> set[str]:
+    return {ax.get_title().split(":")[0] for ax in fig.axes if ax.get_title()}
+
+
+def _overall(metrics: pd.DataFrame, dataset: str, metric: str) -> pd.core.groupby.SeriesGroupBy:
+    """The per-seed errors over all views and keypoints, grouped by method (the bars' source)."""
+    rows = metrics[(metrics["dataset"] == dataset) & (metrics["metric"] == metric) & (metrics["view"] == "all")
+                   & (metrics["keypoint"] == "all")]
+    return rows.groupby("method")["value"]
+
+
+def _dots(ax) -> np.ndarray:
+    """y of every point of the Axes' scatter/strip collections."""
+    return np.concatenate([np.asarray(c.get_offsets())[:, 1] for c in ax.collections
+                           if isinstance(c, PathCollection)])
+
+
+@pytest.fixture
+def plotted(tmp_path):
+    tables = _write(tmp_path / "tables" / "distillation")
+    fig = distillation.plot(tables)
+    yield fig, {name: pd.read_csv(tables / f"{name}.csv") for name in ("metrics", "curve", "selection", "frames")}
+    plt.close(fig)
+
+
+def test_panels_per_dataset(plotted):
+    fig, _ = plotted
+    assert _titles(fig) == {"(a) synthetic-mouse", "(b) synthetic-mouse", "(c) synthetic-mouse", "(d) synthetic-mouse",
+                            "(e) synthetic-mouse", "(a) chickadee", "(c) chickadee"}  # no ground truth: no (b), (d), (e)
+    assert "video frames" in _panel(fig, "(a) synthetic-mouse").get_title()
+    assert "labeled test frames" in _panel(fig, "(a) chickadee").get_title()  # falls back to the test frames
+
+
+@pytest.mark.parametrize("panel, dataset, metric", [("(a) synthetic-mouse", SYNTH, "video_pixel_error"),
+                                                     ("(b) synthetic-mouse", SYNTH, "pixel_error"),
+                                                     ("(a) chickadee", REAL, "pixel_error")])
+def test_bars_dots_and_error_bars_are_the_overall_errors(plotted, panel, dataset, metric):
+    fig, tables = plotted
+    ax = _panel(fig, panel)
+    errors = _overall(tables["metrics"], dataset, metric)
+    order = [m for m in distillation.METHODS if m in errors.groups]  # canonical order, present methods only
+    assert [t.get_text() for t in ax.get_xticklabels()] == order
+    bars = sorted(ax.patches, key=lambda p: p.get_x())
+    np.testing.assert_allclose([b.get_height() for b in bars], errors.mean()[order].to_numpy())
+    np.testing.assert_allclose(np.sort(_dots(ax)), np.sort(np.concatenate([errors.get_group(m) for m in order])))
+    low, high = (line.get_ydata() for line in ax.lines if line.get_marker() == "_")  # error bar caps
+    np.testing.assert_allclose((high - low) / 2, errors.std()[order].fillna(0).to_numpy())
+
+
+@pytest.mark.parametrize("dataset, metric, refs", [(SYNTH, "video_pixel_error", ("ensemble member", "EKS")),
+                                                   (REAL, "pixel_error", ("ensemble member",))])
+def test_curve_is_the_mean_over_seeds_with_the_reference_means(plotted, dataset, metric, refs):
+    fig, tables = plotted
+    ax = _panel(fig, f"(c) {dataset}")
+    curve = tables["curve"]
+    curve = curve[(curve["dataset"] == dataset) & (curve["metric"] == metric)]
+    lines = {line.get_label(): line for line in ax.lines}
+    for method, part in curve.groupby("method"):
+        stats = part.groupby("n_per_video")["value"].mean()
+        np.testing.assert_array_equal(lines[method].get_xdata(), stats.index.to_numpy())
+        np.testing.assert_allclose(lines[method].get_ydata(), stats.to_numpy())
+    errors = _overall(tables["metrics"], dataset, metric).mean()
+    assert {label for label in lines if label.endswith("(mean)")} == {f"{m} (mean)" for m in refs}
+    for method in refs:  # horizontal reference lines at the mean error of the members and of EKS
+        np.testing.assert_allclose(lines[f"{method} (mean)"].get_ydata(), errors[method])
+
+
+def test_selection_means_are_marked_per_selector_and_n_per_video(plotted):
+    fig, tables = plotted
+    ax = _panel(fig, f"(d) {SYNTH}")
+    selection = tables["selection"][tables["selection"]["dataset"] == SYNTH]
+    means = selection.groupby(["selector", "n_per_video"])["true_error"].mean()
+    levels = sorted(selection["n_per_video"].unique())
+    expected = sorted((i + (j - (len(levels) - 1) / 2) * 0.8 / len(levels), means[(selector, level)])
+                      for i, selector in enumerate(distillation.SELECTORS) for j, level in enumerate(levels))
+    marked = sorted((line.get_xdata()[0], line.get_ydata()[0]) for line in ax.lines if line.get_marker() == "D")
+    np.testing.assert_allclose(marked, expected)
+    assert [t.get_text() for t in ax.get_xticklabels()] == distillation.SELECTORS
+    np.testing.assert_allclose(np.sort(_dots(ax)), np.sort(selection["true_error"].to_numpy()))
+
+
+def test_quality_filter_scatter_splits_kept_and_filtered_frames(plotted):
+    fig, tables = plotted
+    ax = _panel(fig, f"(e) {SYNTH}")
+    frames = tables["frames"][tables["frames"]["dataset"] == SYNTH]
+    kept, dropped = (c for c in ax.collections if isinstance(c, PathCollection))
+    for collection, part in ((kept, frames[frames["kept"]]), (dropped, frames[~frames["kept"]])):
+        points = np.asarray(collection.get_offsets())
+        expected = part[["sigma2_max_eks", "error_eks"]].to_numpy()
+        np.testing.assert_allclose(points[np.argsort(points[:, 0])], expected[np.argsort(expected[:, 0])])
+    assert 0 < len(dropped.get_offsets()) < len(kept.get_offsets())
+    assert ax.get_xscale() == "log"
+
+
+def test_metrics_only_and_no_video_ground_truth_keep_the_bars(tmp_path):
+    tables = _write(tmp_path / "metrics-only", only_metrics=True)
+    fig = distillation.plot(tables)
+    assert _titles(fig) == {"(a) synthetic-mouse", "(b) synthetic-mouse", "(a) chickadee"}
+    plt.close(fig)
+    tables = _write(tmp_path / "no-video")
+    metrics = pd.read_csv(tables / "metrics.csv")
+    metrics = metrics[metrics["metric"] != "video_pixel_error"]
+    metrics.to_csv(tables / "metrics.csv", index=False)
+    fig = distillation.plot(tables)
+    ax = _panel(fig, "(a) synthetic-mouse")
+    assert "labeled test frames" in ax.get_title() and "(b) synthetic-mouse" not in _titles(fig)
+    errors = _overall(metrics, SYNTH, "pixel_error")
+    order = [m for m in distillation.METHODS if m in errors.groups]
+    bars = sorted(ax.patches, key=lambda p: p.get_x())
+    np.testing.assert_allclose([b.get_height() for b in bars], errors.mean()[order].to_numpy())
+    plt.close(fig)

@@ -6,7 +6,7 @@
 name: distillation
 kind: distillation
 ensemble: {method: mvt_pp, uncalibrated_method: mvt, members: 3}
-postprocessor: null        # null: eks_nonlinear when calibrated, eks_linear otherwise
+postprocessor: null        # a conf/postprocess entry; null: eks_nonlinear when calibrated, eks_linear otherwise
 inflate: true              # variance inflation in the post-processor (its posterior variance ranks frames)
 keep_fraction: null        # N_f = this share of each video's frames; null: the dataset's distill_keep_fraction
                            # (the Appendix's ratios: fly 450/600 = 0.75, mouse 21k/30k = 0.70, chickadee 1.2k/1.8k = 0.67), else 0.75

@@ -4,10 +4,10 @@
 name: eks
 kind: eks
 ensemble: {method: mvt_pp, uncalibrated_method: mvt, members: 3}
-postprocessors:
-  - {label: ensemble median, method: ensemble_median}
-  - {label: linear EKS, method: eks_linear, inflate: false}
-  - {label: linear EKS + inflation, method: eks_linear, inflate: true}
-  - {label: nonlinear EKS, method: eks_nonlinear, inflate: false}
-  - {label: nonlinear EKS + inflation, method: eks_nonlinear, inflate: true}
-  - {label: Anipose (median), method: anipose}
+postprocessors:       # entries of the post-processor group (conf/postprocess) with their label and inflation
+  - {label: ensemble median, postprocess: ensemble_median}
+  - {label: linear EKS, postprocess: eks_linear, inflate: false}
+  - {label: linear EKS + inflation, postprocess: eks_linear, inflate: true}
+  - {label: nonlinear EKS, postprocess: eks_nonlinear, inflate: false}
+  - {label: nonlinear EKS + inflation, postprocess: eks_nonlinear, inflate: true}
+  - {label: Anipose (median), postprocess: anipose}

@@ -17,7 +17,7 @@ import numpy as np
 from benchmark.synthetic.motion import fast_events, smooth_noise, smoothstep
 from benchmark.synthetic.presets import SynthConfig
 from benchmark.synthetic.primitives import Scene
-from benchmark.synthetic.render import Backdrop
+from benchmark.synthetic.render import Backdrop, room_backdrop
 from benchmark.synthetic.rigs import aimed_cameras, ring_positions
 from benchmark.synthetic.skeleton import SceneBuilder, rot_x, rot_y, rot_z, surface_point
 
@@ -29,6 +29,7 @@ KEYPOINTS = [
 ]  # fmt: skip
 VIEWS = ["cam1", "cam2", "cam3", "cam4", "cam5", "cam6"]
 LIGHTING = {"ambient": 0.4, "diffuse": 0.7, "gain_drift": 0.1}
+BACKGROUND = {"brightness": 0.5, "contrast": 0.25}  # config synthetic.background overrides
 
 ARENA = 600.0
 BODY_AXES = (40.0, 24.0, 25.0)
@@ -65,20 +66,9 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
     """The room; its floor (the arena) has large tiles and smooth stains."""
-    brightness = float(cfg.background.get("brightness", 0.5))
-    contrast = float(cfg.background.get("contrast", 0.25))
-    return Backdrop(
-        lo=np.array([-2000.0, -2000.0, 0.0]),
-        hi=np.array([2000.0, 2000.0, 2000.0]),
-        base=brightness * np.array([0.85, 0.82, 0.76]),
-        wave_k=rng.normal(0, 0.012, (6, 3)),
-        wave_phase=rng.uniform(0, 2 * np.pi, 6),
-        wave_amp=contrast * rng.dirichlet(np.ones(6)),
-        tile_amp=0.08,
-        tile_size=150.0,
-        floor_half=ARENA,
-        floor_gain=1.35,
-    )
+    return room_backdrop(rng, {**BACKGROUND, **cfg.background}, lo=(-2000.0, -2000.0, 0.0), hi=(2000.0, 2000.0, 2000.0),
+                         color=(0.85, 0.82, 0.76), wave_scale=0.012, tile_amp=0.08, tile_size=150.0,
+                         floor_half=ARENA, floor_gain=1.35)
 
 
 def _trajectory(rng: np.random.Generator, n_frames: int, fps: float, m: dict):

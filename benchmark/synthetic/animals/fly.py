@@ -18,7 +18,7 @@ import numpy as np
 from benchmark.synthetic.motion import activity_gate, fast_events, gait_phase, smooth_noise
 from benchmark.synthetic.presets import SynthConfig
 from benchmark.synthetic.primitives import Scene
-from benchmark.synthetic.render import Backdrop
+from benchmark.synthetic.render import Backdrop, room_backdrop
 from benchmark.synthetic.rigs import aimed_cameras, ring_positions
 from benchmark.synthetic.skeleton import (
     SceneBuilder,
@@ -36,6 +36,7 @@ LEGS = ("L1", "L2", "L3", "R1", "R2", "R3")
 KEYPOINTS = [f"{leg}{joint}" for leg in LEGS for joint in "ABCDE"]
 VIEWS = ["Cam-A", "Cam-B", "Cam-C", "Cam-D", "Cam-E", "Cam-F"]
 LIGHTING = {"ambient": 0.35, "diffuse": 0.75, "gain_drift": 0.12}
+BACKGROUND = {"brightness": 0.25, "contrast": 0.25}  # config synthetic.background overrides
 
 THORAX = (np.array([0.25, 0.0, 0.05]), (0.6, 0.45, 0.45))
 HEAD = (np.array([0.95, 0.0, 0.12]), (0.3, 0.42, 0.38))
@@ -77,18 +78,8 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
     """A dim enclosure around the rig."""
-    brightness = float(cfg.background.get("brightness", 0.25))
-    contrast = float(cfg.background.get("contrast", 0.25))
-    return Backdrop(
-        lo=np.array([-40.0, -40.0, -30.0]),
-        hi=np.array([40.0, 40.0, 40.0]),
-        base=brightness * np.array([0.95, 1.0, 1.05]),
-        wave_k=rng.normal(0, 0.35, (6, 3)),
-        wave_phase=rng.uniform(0, 2 * np.pi, 6),
-        wave_amp=contrast * rng.dirichlet(np.ones(6)),
-        tile_amp=0.06,
-        tile_size=7.0,
-    )
+    return room_backdrop(rng, {**BACKGROUND, **cfg.background}, lo=(-40.0, -40.0, -30.0), hi=(40.0, 40.0, 40.0),
+                         color=(0.95, 1.0, 1.05), wave_scale=0.35, tile_amp=0.06, tile_size=7.0)
 
 
 def _ball_z(xy: np.ndarray, foot_radius: float) -> np.ndarray:

@@ -20,7 +20,7 @@ import numpy as np
 from benchmark.synthetic.motion import activity_gate, fast_events, gait_phase, smooth_noise
 from benchmark.synthetic.presets import SynthConfig
 from benchmark.synthetic.primitives import Scene
-from benchmark.synthetic.render import Backdrop
+from benchmark.synthetic.render import Backdrop, room_backdrop
 from benchmark.synthetic.rigs import distortion_vector, make_camera
 from benchmark.synthetic.skeleton import SceneBuilder, rot_x, rot_y, rot_z, surface_point, two_link_ik, unit
 
@@ -28,6 +28,7 @@ VERSION = 1
 KEYPOINTS = ["paw1LH", "paw2LF", "paw3RF", "paw4RH", "tailBase", "tailMid", "nose"]
 VIEWS = ["top", "bot"]
 LIGHTING = {"ambient": 0.4, "diffuse": 0.7, "gain_drift": 0.08}
+BACKGROUND = {"brightness": 0.18, "contrast": 0.3}  # config synthetic.background overrides
 
 BODY_AXES = (38.0, 16.0, 14.0)
 HEAD_AXES = (17.0, 10.5, 9.0)
@@ -72,18 +73,8 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
     """A dark room (infrared-lit rigs look like this)."""
-    brightness = float(cfg.background.get("brightness", 0.18))
-    contrast = float(cfg.background.get("contrast", 0.3))
-    return Backdrop(
-        lo=np.array([-400.0, -400.0, -1500.0]),
-        hi=np.array([400.0, 1500.0, 400.0]),
-        base=brightness * np.ones(3),
-        wave_k=rng.normal(0, 0.03, (6, 3)),
-        wave_phase=rng.uniform(0, 2 * np.pi, 6),
-        wave_amp=contrast * rng.dirichlet(np.ones(6)),
-        tile_amp=0.12,
-        tile_size=9.0,
-    )
+    return room_backdrop(rng, {**BACKGROUND, **cfg.background}, lo=(-400.0, -400.0, -1500.0), hi=(400.0, 1500.0, 400.0),
+                         color=(1.0, 1.0, 1.0), wave_scale=0.03, tile_amp=0.12, tile_size=9.0)
 
 
 def _obstacle_x(rng: np.random.Generator, n_frames: int, fps: float, rate_hz: float) -> np.ndarray:

@@ -1,16 +1,11 @@
 """Evaluators against hand-computed values and a known rig."""
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from benchmark.evaluation.metrics import (calibration_metrics, ensemble_std, error_vs_esd, pca_reprojection_error,
                                           pixel_error, reprojection_error_2d)
-
-sys.path.insert(0, str(Path(__file__).parents[2] / "methods" / "geometry"))
-from rigs import MILD, points_in_view, ring_rig  # noqa: E402
+from tests.helpers.rigs import MILD, points_in_view, ring_rig
 
 
 def test_pixel_error_and_nan():

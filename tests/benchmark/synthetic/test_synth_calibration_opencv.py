@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from benchmark.synthetic import make_dataset
-from conftest import load_config
 from methods.geometry import RigArrays, read_calibration, triangulate_dlt, triangulate_pairwise
+from tests.helpers.synth_configs import load_config
 
 
 @pytest.mark.parametrize("name", ["synth-fly", "synth-chickadee"])

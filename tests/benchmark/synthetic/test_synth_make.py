@@ -7,14 +7,15 @@ import json
 import cv2
 import numpy as np
 import pytest
-from conftest import load_config
 
-from benchmark.loaders.layout import read_bboxes
+from benchmark.loaders.boxes import read_bboxes
 from benchmark.loaders.lightning_pose import load_lightning_pose
 from benchmark.loaders.lp_csv import read_lp_csv
 from benchmark.synthetic import make_dataset, occluded_visible_elsewhere, simulate
 from benchmark.synthetic import writer as writer_module
+from benchmark.synthetic.sessions import stratified_frames
 from methods.geometry import RigArrays, project_points, read_calibration
+from tests.helpers.synth_configs import load_config
 
 
 @pytest.fixture(scope="module")
@@ -149,8 +150,10 @@ def test_a_keypoint_subset_and_progress_lines(tmp_path, capsys):
     summary = make_dataset(cfg, tmp_path / "sub", seed=0, progress=True)
     assert summary.keypoints == ["R3E", "L1A"]
     assert read_lp_csv(tmp_path / "sub" / "CollectedData_Cam-A.csv").keypoints == ["R3E", "L1A"]
-    out = capsys.readouterr().out
-    assert "% rendered" in out and "[synth-fly]" in out
+    err = capsys.readouterr().err  # a tqdm bar of the frames rendered
+    assert "[synth-fly] rendered" in err and "100%" in err and f"{(2 + 1) * 6}/{(2 + 1) * 6}" in err
+    make_dataset(cfg, tmp_path / "quiet", seed=0, progress=False)
+    assert capsys.readouterr() == ("", "")
 
 
 @pytest.mark.parametrize(
@@ -177,7 +180,7 @@ def test_bad_configs_are_refused_with_the_dataset_and_key_named(tmp_path, change
 def test_labeled_frames_are_distinct_and_spread_over_the_session():
     rng = np.random.default_rng(0)
     for n_frames, k in [(3000, 50), (120, 4), (100, 50), (7, 3)]:
-        frames = writer_module._stratified_frames(rng, n_frames, k)
+        frames = stratified_frames(rng, n_frames, k)
         assert len(frames) == k and np.all(np.diff(frames) > 0) and 0 <= frames[0] and frames[-1] < n_frames
         bins = np.floor(frames * k / n_frames)  # one frame in each k-th of the session (up to rounding)
         assert len(np.unique(bins)) >= k - 1

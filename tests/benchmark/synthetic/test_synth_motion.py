@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import load_config
 
 from benchmark.synthetic import simulate
 from benchmark.synthetic.motion import activity_gate, fast_events, gait_phase, smooth_noise, smoothstep
+from tests.helpers.synth_configs import load_config
 
 
 def test_smooth_noise_has_unit_std_and_the_gaussian_filter_autocorrelation():

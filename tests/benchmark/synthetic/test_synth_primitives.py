@@ -9,6 +9,7 @@ from benchmark.synthetic.primitives import (
     Capsules,
     Ellipsoids,
     Scene,
+    Texture,
     capsule_t,
     ellipsoid_t,
     frame_rotation,
@@ -94,14 +95,14 @@ def test_ellipsoid_hits_match_a_bisection_oracle():
 def _random_scene(rng, n_frames=3, n_caps=12, n_ells=4):
     a = rng.normal(0, 0.8, (n_frames, n_caps, 3))
     caps = Capsules(
-        a, a + rng.normal(0, 0.4, a.shape), rng.uniform(0.03, 0.15, n_caps), rng.uniform(0.2, 1, (n_caps, 3)),
-        np.zeros(n_caps), np.zeros(n_caps),
+        a, a + rng.normal(0, 0.4, a.shape), rng.uniform(0.03, 0.15, n_caps),
+        Texture(rng.uniform(0.2, 1, (n_caps, 3)), np.zeros(n_caps), np.zeros(n_caps)),
     )  # fmt: skip
     ells = Ellipsoids(
         rng.normal(0, 0.8, (n_frames, n_ells, 3)),
         _random_rotations(rng, n_frames * n_ells).reshape(n_frames, n_ells, 3, 3),
-        rng.uniform(0.05, 0.6, (n_ells, 3)), rng.uniform(0.2, 1, (n_ells, 3)),
-        np.array([0, 1] * (n_ells // 2)), np.full(n_ells, 0.2), np.full(n_ells, 3.0),
+        rng.uniform(0.05, 0.6, (n_ells, 3)), np.array([0, 1] * (n_ells // 2)),
+        Texture(rng.uniform(0.2, 1, (n_ells, 3)), np.full(n_ells, 0.2), np.full(n_ells, 3.0)),
     )  # fmt: skip
     n_prims = n_caps + n_ells
     return Scene(caps, ells, np.zeros((n_frames, 1, 3)), np.zeros(1), np.zeros((1, n_prims), bool))

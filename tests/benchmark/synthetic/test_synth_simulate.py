@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import load_config
 
 from benchmark.synthetic import occluded_visible_elsewhere, parse_config, simulate
 from benchmark.synthetic.presets import preset_module
 from benchmark.synthetic.simulate import make_rig, session_scene
 from methods.geometry import RigArrays, project_points
+from tests.helpers.synth_configs import load_config
 
 
 def test_same_seed_gives_identical_arrays_and_other_seeds_differ(preset_name):

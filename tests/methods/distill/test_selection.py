@@ -3,20 +3,15 @@ on synthetic ensembles of simulated sessions scored against the renderer's groun
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.ndimage import gaussian_filter1d
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "postprocess"))
-from synthetic_ensembles import make_ensemble, simulated_truth  # noqa: E402
-
-from methods.distill import (  # noqa: E402
+from methods.distill import (
     default_n_keep, frame_uncertainty, geometric_consistency, kmeans_representatives, lowest_uncertainty,
     pca_latent, pseudo_labels, random_frames, select_frames,
 )
+from tests.helpers.synthetic_ensembles import make_ensemble, simulated_truth
 
 
 def test_sigma2_max_is_the_largest_variance_over_keypoints_views_and_coordinates():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from methods.geometry import CalibrationError, Camera, CameraRig, read_calibration, write_calibration
-from rigs import STRONG, ring_rig
+from tests.helpers.rigs import STRONG, ring_rig
 
 
 def test_round_trip_is_exact(tmp_path):

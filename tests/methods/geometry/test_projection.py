@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from methods.geometry import RigArrays, project_points, rodrigues, undistort_points, world_to_camera
-from rigs import MILD, STRONG, points_in_view, ring_rig
+from tests.helpers.rigs import MILD, STRONG, points_in_view, ring_rig
 
 DISTORTIONS = {"none": (0, 0, 0, 0, 0), "mild": MILD, "strong": STRONG}
 

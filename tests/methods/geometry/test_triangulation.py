@@ -9,7 +9,7 @@ import torch
 
 from methods.geometry import (RigArrays, nanmedian, reprojection_error, triangulate_dlt, triangulate_pairwise,
                               undistort_points)
-from rigs import MILD, STRONG, points_in_view, ring_rig
+from tests.helpers.rigs import MILD, STRONG, points_in_view, ring_rig
 
 TRIANGULATORS = {"dlt": triangulate_dlt, "pairwise": triangulate_pairwise}
 DISTORTIONS = {"none": (0, 0, 0, 0, 0), "mild": MILD, "strong": STRONG}

@@ -31,13 +31,124 @@ def test_outside_to_nan():
     assert torch.isnan(out[0, :, 0]).tolist() == [True, False, False, True]
 
 
-def test_photometric_shape_range_and_per_image_draws():
+def _spy(monkeypatch, owner, name: str) -> list[tuple]:
+    """Record the arguments of every call to ``owner.name``, which still runs."""
+    calls = []
+    real = getattr(owner, name)
+
+    def spy(*args):
+        calls.append(args)
+        return real(*args)
+
+    monkeypatch.setattr(owner, name, spy)
+    return calls
+
+
+def _all_drawn(values: torch.Tensor) -> bool:
+    """One draw per entry: (almost) no two equal, where one shared draw would make them all equal."""
+    return torch.unique(values).numel() > 0.99 * values.numel()
+
+
+def _binomial_ok(count: int, n: int, p: float) -> bool:
+    """``count`` is within 5 standard deviations of Binomial(n, p)."""
+    return abs(count - n * p) < 5 * np.sqrt(n * p * (1 - p))
+
+
+def test_photometric_shape_range_and_per_image_draws(monkeypatch):
+    """Each op hits its own Bernoulli(p) subset and every image draws its own parameters, with the
+    probabilities and ranges of the Appendix table (module docstring of `augment`)."""
+    import kornia.enhance
+    import kornia.filters
+
+    from methods.networks import augment
+
+    blur = _spy(monkeypatch, kornia.filters, "motion_blur")
+    equalize = _spy(monkeypatch, kornia.enhance, "equalize")
+    embossed = _spy(monkeypatch, augment, "emboss")
+    masks = _spy(monkeypatch, augment, "coarse_mask")
     torch.manual_seed(0)
-    images = torch.rand(32, 3, 32, 32)
+    n = 1000
+    images = torch.rand(n, 3, 16, 16)
+    before = images.clone()
     out = photometric(images)
-    assert out.shape == images.shape and out.min() >= 0 and out.max() <= 1
-    changed = (out - images).abs().flatten(1).amax(-1) > 1e-6
-    assert 0 < changed.sum() < 32 or changed.all()
+    assert out.shape == images.shape and out.dtype == images.dtype
+    assert out.min() >= 0 and out.max() <= 1
+    assert torch.equal(images, before)  # the input batch is not modified in place
+
+    ((x, kernel, angle, direction, border),) = blur  # MotionBlur(k=5, angle=90), p=0.5
+    m = x.shape[0]
+    assert _binomial_ok(m, n, 0.5) and kernel == 5 and border == "constant"
+    assert angle.shape == direction.shape == (m,) and torch.all(angle == 90.0)
+    assert direction.min() >= -1 and direction.max() <= 1 and _all_drawn(direction)
+    assert abs(float(direction.std()) - 2 / np.sqrt(12)) < 0.05  # U(-1, 1)
+
+    ((x,),) = equalize  # AllChannelsHistogramEqualization, p=0.1
+    assert _binomial_ok(x.shape[0], n, 0.1)
+
+    ((x, alpha, strength),) = embossed  # Emboss(alpha=(0, 0.5), strength=(0.5, 1.5)), p=0.1
+    m = x.shape[0]
+    assert _binomial_ok(m, n, 0.1)
+    assert alpha.shape == (m,) and alpha.min() >= 0 and alpha.max() <= 0.5 and _all_drawn(alpha)
+    assert strength.shape == (m,) and strength.min() >= 0.5 and strength.max() <= 1.5 and _all_drawn(strength)
+    assert abs(float(alpha.mean()) - 0.25) < 0.05 and abs(float(strength.mean()) - 1.0) < 0.1
+
+    # CoarseDropout(p=0.02, size_percent=0.3, per channel), then CoarseSalt and CoarsePepper
+    # (p=0.01, size_percent U(0.05, 0.1) drawn per image, one mask for all channels)
+    (dropout, salt, pepper) = masks
+    assert dropout[:4] == (n, 16, 16, 0.02) and torch.all(dropout[4] == 0.3) and dropout[5] == 3
+    for call in (salt, pepper):
+        assert call[:4] == (n, 16, 16, 0.01) and call[5] == 1
+        size = call[4]
+        assert size.shape == (n,) and size.min() >= 0.05 and size.max() <= 0.1 and _all_drawn(size)
+    assert not torch.equal(salt[4], pepper[4])
+
+
+def test_photometric_masks_have_the_configured_rates(monkeypatch):
+    """On a constant gray batch, with blur, equalization and emboss switched off, only the coarse
+    masks act: pixels become 0 (dropout, pepper) or 1 (salt) at the configured rates, half the
+    dropouts per channel, and copies of one image come out differently (per-image draws)."""
+    import kornia.enhance
+    import kornia.filters
+
+    from methods.networks import augment
+
+    monkeypatch.setattr(kornia.filters, "motion_blur", lambda x, *args: x)
+    monkeypatch.setattr(kornia.enhance, "equalize", lambda x: x)
+    monkeypatch.setattr(augment, "emboss", lambda x, alpha, strength: x)
+    torch.manual_seed(0)
+    n = 2000
+    images = torch.full((n, 3, 48, 48), 0.5)
+    out = photometric(images)
+    assert set(torch.unique(out).tolist()) == {0.0, 0.5, 1.0}
+    p_drop, p_salt, p_pepper = 0.5 * 0.02, 0.5 * 0.01, 0.5 * 0.01  # image coin (p=0.5) x mask rate
+    salt = float((out == 1).all(1).float().mean())  # salt, unless pepper covered it afterwards
+    assert abs(salt / (p_salt * (1 - p_pepper)) - 1) < 0.3
+    zero = float((out == 0).float().mean())  # per channel: pepper, or a dropout that salt did not cover
+    assert abs(zero / (p_pepper + (1 - p_pepper) * (1 - p_salt) * p_drop) - 1) < 0.15
+    mixed = (out.amax(1) != out.amin(1)).flatten(1).any(1).float().mean()  # per-channel dropout: 0.5 x 0.5
+    assert abs(float(mixed) - 0.25) < 0.05
+    changed = (out != images).flatten(1).any(1)
+    distinct = torch.unique(out[changed].flatten(1), dim=0).shape[0]
+    assert changed.sum() > n // 4 and distinct > 0.8 * int(changed.sum())  # one draw per batch: all equal
+
+
+def test_photometric_augmentation_in_the_training_step_moves_no_label():
+    """Only the geometric set moves labels: a photometric-only method's step changes images, not keypoints."""
+    from types import SimpleNamespace
+
+    from methods.networks.module import PoseModule
+    from methods.networks.mvt import make_method
+
+    torch.manual_seed(0)
+    method = make_method("mvt")
+    assert method.photometric_augment and not method.geometric_augment
+    stub = SimpleNamespace(method=method, global_step=0, mask_patch=8)
+    keypoints = torch.rand(4, 2, 3, 2) * 40
+    keypoints[0, 1, 2] = float("nan")
+    batch = {"images": torch.full((4, 2, 3, 48, 48), 128, dtype=torch.uint8), "keypoints": keypoints.clone()}
+    augmented, moved = PoseModule._augment(stub, batch)
+    torch.testing.assert_close(moved, keypoints, rtol=0, atol=0, equal_nan=True)
+    assert augmented.shape == (4, 2, 3, 48, 48) and not torch.equal(augmented, batch["images"].float() / 255)
 
 
 def test_coarse_mask_rate_and_block_size():

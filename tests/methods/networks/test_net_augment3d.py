@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-import netdata
 from methods.geometry import RigArrays
 from methods.networks.augment3d import apply_affine, augment_3d
 from methods.networks.data import PoseDataset
 from methods.networks.method import Augment3DSpec
+from tests.helpers import netdata
 
 
 def test_reprojected_labels_within_half_pixel_of_affine_image():

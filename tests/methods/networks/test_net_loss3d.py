@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import torch
 
-import netdata
 from methods.geometry import RigArrays, triangulate_pairwise
 from methods.networks.heads import soft_argmax
 from methods.networks.loss3d import triangulation_loss
+from tests.helpers import netdata
 
 
 def batch_of(rig, n=3, k=5, seed=0):

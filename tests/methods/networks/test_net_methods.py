@@ -34,10 +34,47 @@ def tiny_root(tmp_path_factory):
 
 
 METHODS = registered("method")
+METHOD_CONFIGS = sorted((Path(__file__).resolve().parents[3] / "benchmark" / "conf" / "method").glob("*.yaml"))
 
 
-def test_every_method_has_a_config_and_factory():
-    assert set(METHODS) == {"svt", "mvt", "mvt_patchmask", "mvt_viewmask", "mvt_3d", "mvt_pp", "resnet50"}
+def test_the_method_registry_is_the_config_folder():
+    assert METHODS == [p.stem for p in METHOD_CONFIGS] and len(METHODS) >= 2
+
+
+@pytest.mark.parametrize("path", METHOD_CONFIGS, ids=lambda p: p.stem)
+def test_every_method_config_instantiates_its_method(path):
+    """``bench train method=<name>``'s config builds, through its ``_target_``, the method its yaml
+    describes: the name, the architecture of the factory's module, and every option."""
+    import math
+
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    from methods.networks.method import MethodSpec
+
+    raw = OmegaConf.to_container(OmegaConf.load(path))
+    method = instantiate(compose("train", [f"method={path.stem}"]).method, _convert_="all")
+    assert isinstance(method, MethodSpec)
+    assert method.name == raw["name"] == path.stem
+    module, factory = raw["_target_"].rsplit(".", 1)
+    assert factory == "make_method" and module in ("methods.networks.svt", "methods.networks.mvt")
+    assert method.architecture == module.rsplit(".", 1)[1]
+    # the paper's recipe: per-view geometric augmentation for the single-view models only
+    assert method.geometric_augment == raw.get("geometric_augment", False) == (method.architecture == "svt")
+    assert method.photometric_augment == raw.get("photometric_augment", True)
+    for key in ("patch_mask", "view_mask", "augment_3d"):
+        spec = getattr(method, key)
+        assert (spec is None) == (key not in raw), key
+        for field, value in (raw.get(key) or {}).items():
+            got = getattr(spec, field)
+            assert (list(got) if isinstance(got, tuple) else got) == value, (key, field)
+    assert method.needs_calibration == ("augment_3d" in raw or "loss_3d_log_weight" in raw)
+    if "loss_3d_log_weight" in raw:
+        assert method.loss_3d_weight == pytest.approx(math.exp(raw["loss_3d_log_weight"]))
+    else:
+        assert method.loss_3d_log_weight is None and method.loss_3d_weight == 0.0
+    assert method.extra.get("backbone") == raw.get("backbone")  # a method that fixes its backbone (resnet50)
+    assert MethodSpec.from_dict(method.to_dict()) == method  # what a checkpoint stores rebuilds it
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -74,11 +111,12 @@ def test_3d_methods_refuse_an_uncalibrated_dataset(tiny_root, method):
 
 
 def test_seeds_make_an_ensemble(tiny_root):
-    from benchmark.train import load_ensemble, main
+    from benchmark.runs import load_run_predictions
+    from benchmark.train import main
 
     cfg = tiny_cfg(tiny_root, "synth-fly", "mvt", "seeds=[0,1]", "predict.videos=false")
     summaries = main(cfg)
     assert [s["seed"] for s in summaries] == [0, 1]
-    xy, likelihood = load_ensemble([s["run_dir"] for s in summaries], "test", list(cfg.dataset.views))
+    xy, likelihood = load_run_predictions([s["run_dir"] for s in summaries], "test", list(cfg.dataset.views))
     assert xy.shape == (2, summaries[0]["n_test"], 6, 30, 2) and likelihood.shape == xy.shape[:-1]
     assert not np.array_equal(xy[0], xy[1])  # different seeds, different members

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-import netdata
 from methods.networks import TrainOptions, load_module, predict_samples, train_network
 from methods.networks.mvt import make_method
 from methods.networks.training import CalibrationRequired
+from tests.helpers import netdata
 
 BACKBONE = {"name": "vit_small_patch16_224.dino", "pretrained": False,
             "kwargs": {"embed_dim": 32, "depth": 1, "num_heads": 2, "patch_size": 8}}
@@ -41,14 +41,37 @@ def test_deterministic_for_a_fixed_seed_and_checkpoint_reload_is_exact(data, tmp
     assert a.best_checkpoint.name == "best.ckpt" and a.best_checkpoint.is_file()
 
 
-def test_backbone_frozen_for_the_scaled_warmup(data, tmp_path):
-    method = make_method("mvt")
-    iterations = 25  # freeze 400 of 5000 -> 2 of 25
-    samples, rig = data
-    torch.manual_seed(0)
-    result = run(data, tmp_path, method, iterations=iterations)
+def test_backbone_frozen_for_the_scaled_warmup(data, tmp_path, monkeypatch):
+    """At 25 iterations the 400-of-5000 warm-up is 2 steps: the backbone's weights stay put through
+    optimizer steps 0 and 1 while the head learns, and move from step 2 on."""
+    from methods.networks.module import PoseModule
+
+    weights = {}  # global step -> (backbone, head, backbone trainable) at the start of that step
+    hook = PoseModule.on_train_batch_start
+
+    def record(self, batch, batch_idx):
+        hook(self, batch, batch_idx)
+        backbone = list(self.net.backbone.parameters())
+        weights[int(self.global_step)] = ([p.detach().clone() for p in backbone],
+                                          [p.detach().clone() for p in self.net.head.parameters()],
+                                          [p.requires_grad for p in backbone])
+
+    monkeypatch.setattr(PoseModule, "on_train_batch_start", record)
+    result = run(data, tmp_path, make_method("mvt"), iterations=25)
     assert result.module.schedule.freeze_backbone == 2
     assert result.module.schedule.milestones == [10, 15, 20]
+    assert sorted(weights) == list(range(25))
+
+    def same(a, b):
+        return all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+
+    (b0, h0, t0), (b1, h1, t1), (b2, h2, t2), (b3, h3, t3) = (weights[s] for s in range(4))
+    assert not any(t0) and not any(t1) and all(t2) and all(t3)
+    assert same(b0, b1) and same(b1, b2)  # steps 0 and 1: frozen
+    assert not same(h0, h1) and not same(h1, h2)  # ... while the head trains
+    assert not same(b2, b3)  # step 2: the backbone trains
+    final = [p.detach() for p in result.module.net.backbone.parameters()]
+    assert all(not torch.equal(a, b) for a, b in zip(b2, final))  # every backbone tensor once unfrozen
 
 
 def test_frozen_backbone_gets_no_gradient_and_unfreezes(data, tmp_path):
@@ -78,8 +101,79 @@ def test_3d_method_without_rig_is_refused(data, tmp_path):
         train_network(method, BACKBONE, TrainOptions(iterations=1, image_size=(32, 48)), samples[:4], [], tmp_path)
 
 
-def test_predictions_map_back_to_original_pixels(data):
-    """A network whose heatmaps peak at known network pixels predicts the matching original pixels."""
+class PeakNetwork(torch.nn.Module):
+    """Stand-in for `PoseNetwork`: one sharp logit peak per (view, keypoint) at a heatmap cell that is a
+    function of the gray level of the image it is given (so each sample's peaks follow its own image)."""
+
+    def __init__(self, n_keypoints: int, heatmap_hw: tuple[int, int]):
+        super().__init__()
+        self.height = torch.nn.Parameter(torch.tensor(50.0))  # predict_batches finds the device through it
+        self.n_keypoints, self.heatmap_hw = n_keypoints, heatmap_hw
+        self.seen = []
+
+    @staticmethod
+    def cell(level: int, k: int, heatmap_hw: tuple[int, int]) -> tuple[int, int]:
+        h, w = heatmap_hw
+        return (level // 7 + k) % h, (level + 3 * k) % w  # (row, column)
+
+    def forward(self, images):
+        self.seen.append(images.detach().clone())
+        b, v = images.shape[:2]
+        logits = torch.zeros(b, v, self.n_keypoints, *self.heatmap_hw)
+        levels = (images.float().mean((2, 3, 4)) * 255).round().long()
+        for i in range(b):
+            for j in range(v):
+                for k in range(self.n_keypoints):
+                    logits[i, j, k][self.cell(int(levels[i, j]), k, self.heatmap_hw)] = self.height
+        return logits
+
+
+def test_predictions_map_back_to_original_pixels():
+    """Predicting through `predict_samples` (resize to the network, decode, map back) puts a network whose
+    heatmaps peak at known cells at the matching full-frame pixels, for a resized full frame and for a
+    crop that was resized after cropping (crop box offsets differ per sample)."""
+    import dataclasses
+
+    from methods.contracts import MultiViewSample
+    from methods.networks.model import NetworkSpec
+    from methods.networks.module import PoseModule, Schedule
+
+    net_hw, stride, n_kp = (16, 24), 4, 3
+    spec = NetworkSpec("mvt", BACKBONE, n_views=2, n_keypoints=n_kp, image_size=net_hw, heatmap_stride=stride,
+                       head_channels=8)
+    module = PoseModule(spec.to_dict(), make_method("mvt").to_dict(), dataclasses.asdict(Schedule()))
+    heatmap_hw = (net_hw[0] // stride, net_hw[1] // stride)
+    module.net = PeakNetwork(n_kp, heatmap_hw)
+    full_hw, crop_hw = (40, 60), (30, 20)  # view 0: the full frame; view 1: a 60 x 40 box resized to 30 x 20
+    samples, boxes = [], []
+    for i in range(5):
+        box = np.array([[0.0, 0.0, *full_hw], [100.0 + 7 * i, 50.0 - 3 * i, 60.0, 40.0]])  # (x, y, h, w)
+        images = tuple(np.full((*hw, 3), 20 * i + 10 * v + 5, np.uint8) for v, hw in enumerate((full_hw, crop_hw)))
+        samples.append(MultiViewSample(images=images, labels=np.full((2, n_kp, 2), np.nan), view_names=("a", "b"),
+                                       keypoint_names=("k0", "k1", "k2"), frame_id=f"f{i}", bboxes=box))
+        boxes.append(box)
+
+    pred = predict_samples(module, samples, batch_size=2)
+
+    seen = torch.cat(module.net.seen)
+    assert seen.shape == (5, 2, 3, *net_hw) and seen.dtype == torch.float32 and seen.max() <= 1
+    expected = np.zeros((5, 2, n_kp, 2))
+    for i, box in enumerate(boxes):
+        for v, view_hw in enumerate((full_hw, crop_hw)):
+            for k in range(n_kp):
+                row, col = PeakNetwork.cell(20 * i + 10 * v + 5, k, heatmap_hw)
+                net_xy = np.array([col, row]) * stride + (stride - 1) / 2  # heatmap cell center, network px
+                # network -> view: x_view = (x_net + 0.5) W_view / W - 0.5; view -> full: x_box + x_view w_box / W_view
+                view_xy = (net_xy + 0.5) * np.array(view_hw[::-1]) / np.array(net_hw[::-1]) - 0.5
+                expected[i, v, k] = box[v, :2] + view_xy * box[v, [3, 2]] / np.array(view_hw[::-1])
+    assert pred.xy.shape == (5, 2, n_kp, 2) and pred.confidence.shape == (5, 2, n_kp)
+    np.testing.assert_allclose(pred.xy, expected, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(pred.confidence, 1.0, atol=1e-6)
+    assert expected[:, 1, :, 0].min() >= 100 and np.ptp(expected[:, 1, 0, 0]) > 20  # the crop boxes moved them
+
+
+def test_dataset_keypoints_map_back_to_the_labels(data):
+    """The dataset's ``orig_from_net`` is the inverse of the resize its keypoints went through."""
     samples, _ = data
     from methods.networks.data import PoseDataset
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from benchmark.synthetic.writer import crop_boxes
+from benchmark.loaders.boxes import crop_boxes
 from methods.contracts import full_to_crop
 from methods.networks.topdown import (
     crop_view, detector_boxes, keypoint_boxes, predict_videos_topdown, smooth_boxes,

@@ -10,7 +10,7 @@ import pytest
 
 import methods.postprocess as pp
 from methods.postprocess.ensemble import ensemble_stats
-from synthetic_ensembles import make_ensemble, ring_rig, smooth_trajectories
+from tests.helpers.synthetic_ensembles import make_ensemble, ring_rig, smooth_trajectories
 
 STRONG = (-0.35, 0.15, 0.002, -0.003, -0.03)
 

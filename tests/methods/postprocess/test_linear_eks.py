@@ -7,7 +7,7 @@ import pytest
 
 import methods.postprocess as pp
 from methods.postprocess.linear_eks import fit_linear_model, padded_length, stack_views
-from synthetic_ensembles import (
+from tests.helpers.synthetic_ensembles import (
     coverage,
     make_ensemble,
     pixel_error,

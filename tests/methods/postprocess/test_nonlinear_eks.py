@@ -12,7 +12,7 @@ import methods.postprocess as pp
 from methods.geometry import RigArrays, project_points, triangulate_pairwise
 from methods.postprocess import nonlinear_eks as ne
 from methods.postprocess.linear_eks import observations, stack_views
-from synthetic_ensembles import make_ensemble, pixel_error, ring_rig, simulated_truth, smooth_trajectories
+from tests.helpers.synthetic_ensembles import make_ensemble, pixel_error, ring_rig, simulated_truth, smooth_trajectories
 
 STRONG = (-0.35, 0.15, 0.002, -0.003, -0.03)
 # a telephoto rig like the real ones that break float32: f = 30,000 px, large distortion coefficients

@@ -3,17 +3,12 @@ colored blob at every visible keypoint (learnable in a few hundred steps, exact 
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import cv2
 import numpy as np
 
 from methods.contracts import MultiViewSample
 from methods.geometry import Camera, CameraRig
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "geometry"))
-from rigs import look_at_rvec  # noqa: E402
+from tests.helpers.rigs import look_at_rvec
 
 COLORS = np.array([[255, 40, 40], [40, 255, 40], [40, 40, 255], [255, 255, 40], [255, 40, 255], [40, 255, 255]])
 

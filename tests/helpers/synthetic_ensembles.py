@@ -17,18 +17,15 @@ Ensemble model (`make_ensemble`), per (frame, view, keypoint) entry with difficu
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from methods.geometry import Camera, CameraRig
+from tests.helpers.rigs import look_at_rvec
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "geometry"))
-from rigs import look_at_rvec  # noqa: E402
-
-REPO_ROOT = Path(__file__).resolve().parents[3]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 class Truth(NamedTuple):

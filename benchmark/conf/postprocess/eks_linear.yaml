@@ -1,0 +1,13 @@
+# Linear multi-view EKS (paper Appendix "Linear EKS"): a PCA latent of dimension n_latent shared by all
+# views, random-walk dynamics with step variance s per keypoint (fitted by Adam on the marginal NLL unless
+# smooth_param is given), per-frame observation noise = the ensemble variance; optional variance inflation.
+_target_: methods.postprocess.eks_linear
+_partial_: true
+inflate: true             # variance inflation before smoothing (Appendix "Variance inflation")
+threshold: 5.0            # squared-Mahalanobis inflation threshold
+max_doublings: 20         # cap on variance doublings per entry
+smooth_param: null        # null: s per keypoint by Adam; else a float or a list (one per keypoint), px² per frame
+s_fit_frames: 10000       # s is fitted on the first this-many frames (null: all); smoothing uses all
+adam: {_target_: methods.postprocess.AdamConfig, lr: 0.25, max_iter: 300, tol: 1.0e-3}
+n_latent: 3               # latent dimension d, 1 <= d < 2V (6 for chickadee-like data)
+pca_quantile: 0.5         # fraction of complete frames, lowest ensemble variance first, used for PCA

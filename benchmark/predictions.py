@@ -1,0 +1,121 @@
+"""Prediction files of an ensemble: Lightning Pose CSVs, one per (member, view), written and stacked.
+
+The one reader of stacked ensembles: :func:`load_ensemble` turns ``{member: {view: path}}`` into
+``(M, T, V, K, 2)`` coordinates and ``(M, T, V, K)`` likelihoods, checking that the files agree on frames
+and keypoints. `bench smooth` finds the files by name (:func:`discover_files`); a run folder's files are
+``<run_dir>/predictions/<part>_<view>.csv`` (:func:`run_prediction_files`).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
+
+__all__ = ["PredictionFilesError", "discover_files", "load_ensemble", "run_prediction_files", "write_predictions"]
+
+SCORER = "mvpose-bench"
+
+
+class PredictionFilesError(ValueError):
+    """The prediction CSVs (or their folder) cannot be paired with the requested views."""
+
+
+def write_predictions(path: Path, index: list[str], keypoints: list[str], xy: np.ndarray, conf: np.ndarray) -> Path:
+    """One view's predictions ``(N, K, 2)`` and confidences ``(N, K)`` as a Lightning Pose CSV (atomic)."""
+    return write_lp_csv(path, LabelTable(index=index, keypoints=keypoints, xy=xy, likelihood=conf, scorer=SCORER))
+
+
+def run_prediction_files(run_dirs: Sequence[str | Path], part: str, views: Sequence[str]) -> dict[str, dict[str, Path]]:
+    """``{run folder: {view: <run>/predictions/<part>_<view>.csv}}`` for :func:`load_ensemble`."""
+    return {str(run): {v: Path(run) / "predictions" / f"{part}_{v}.csv" for v in views} for run in run_dirs}
+
+
+def _view_spans(name: str, view: str) -> list[tuple[int, int]]:
+    pattern = r"(?:^|(?<=[._-]))" + re.escape(view) + r"(?=[._-]|$)"
+    return [(m.start(), m.end()) for m in re.finditer(pattern, name)]
+
+
+def discover_files(input_dir: Path, views: list[str]) -> dict[str, dict[str, Path]]:
+    """Pair the CSVs of ``input_dir`` into members: ``{member key: {view: path}}``.
+
+    A file belongs to view v when v occurs in its stem as a token delimited by ``.``, ``_``, ``-`` or
+    the ends; when two views match (``top`` inside ``top-left``) the longest match wins if it covers
+    the others. The member key is the file name with the view token replaced by ``{view}``.
+
+    Raises:
+        PredictionFilesError: naming unmatched files, ambiguous files, duplicate or incomplete members.
+    """
+    if not input_dir.is_dir():
+        raise PredictionFilesError(f"{input_dir}: input_dir is not a directory")
+    files = sorted(p for p in input_dir.iterdir() if p.suffix.lower() == ".csv" and p.is_file())
+    if not files:
+        raise PredictionFilesError(f"{input_dir}: no .csv prediction files found")
+    members: dict[str, dict[str, Path]] = {}
+    unmatched, ambiguous = [], []
+    for path in files:
+        hits = [(view, span) for view in views for span in _view_spans(path.stem, view)]
+        if not hits:
+            unmatched.append(path.name)
+            continue
+        view, (a, b) = max(hits, key=lambda h: h[1][1] - h[1][0])
+        if any(not (a <= s and e <= b) for _, (s, e) in hits):
+            ambiguous.append(f"{path.name} (matches {sorted({v for v, _ in hits})})")
+            continue
+        key = path.stem[:a] + "{view}" + path.stem[b:]
+        if view in members.setdefault(key, {}):
+            raise PredictionFilesError(f"{input_dir}: two files for member {key!r} and view {view!r}")
+        members[key][view] = path
+    if unmatched:
+        raise PredictionFilesError(f"{input_dir}: files whose names contain none of the views {views}: {unmatched}")
+    if ambiguous:
+        raise PredictionFilesError(f"{input_dir}: files matching several views: {ambiguous}")
+    incomplete = {k: sorted(set(views) - set(v)) for k, v in members.items() if set(v) != set(views)}
+    if incomplete:
+        raise PredictionFilesError(
+            f"{input_dir}: members lacking a view's file (member name with {{view}}: missing views): {incomplete}"
+        )
+    return members
+
+
+def load_ensemble(members: Mapping[str, Mapping[str, str | Path]], views: Sequence[str]):
+    """Read every member's CSVs into ``preds (M, T, V, K, 2)``, ``likelihood (M, T, V, K)``.
+
+    Keypoints follow the first file's order; a file without a likelihood column counts as confidence 1.
+
+    Returns:
+        ``(preds, likelihood, frame index, keypoint names)``.
+
+    Raises:
+        PredictionFilesError: files that disagree on frame count, frame index or keypoints (named).
+    """
+    tables = {key: {v: read_lp_csv(Path(p)) for v, p in per_view.items()} for key, per_view in members.items()}
+    first_key = next(iter(tables))
+    ref = tables[first_key][views[0]]
+    ref_path = Path(members[first_key][views[0]])
+    preds, likes = [], []
+    for key, per_view in tables.items():
+        for view in views:
+            table, path = per_view[view], members[key][view]
+            if len(table.index) != len(ref.index):
+                raise PredictionFilesError(
+                    f"{path}: {len(table.index)} frames but {ref_path.name} has {len(ref.index)}"
+                )
+            if table.index != ref.index:
+                bad = next(i for i, (a, b) in enumerate(zip(table.index, ref.index)) if a != b)
+                raise PredictionFilesError(
+                    f"{path}: row {bad} is frame {table.index[bad]!r} but {ref_path.name} has {ref.index[bad]!r}"
+                )
+            if sorted(table.keypoints) != sorted(ref.keypoints):
+                raise PredictionFilesError(
+                    f"{path}: keypoints {table.keypoints} differ from {ref_path.name}'s {ref.keypoints}"
+                )
+        ordered = [per_view[v].select_keypoints(ref.keypoints) for v in views]
+        preds.append(np.stack([t.xy for t in ordered], axis=1))
+        likes.append(np.stack([t.likelihood if t.likelihood is not None else np.ones(t.xy.shape[:2])
+                               for t in ordered], axis=1))
+    return np.stack(preds), np.stack(likes), ref.index, list(ref.keypoints)

@@ -1,0 +1,117 @@
+"""What every network run of the harness shares: where its folder is, the dataset it loads (generated when
+a synthetic one is missing), its seeded split, its network input size and labels in the frame its
+predictions are written in. `bench train`, the top-down detector and the ablation runners call these."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmark.predictions import load_ensemble, run_prediction_files
+
+__all__ = ["resolve_image_size", "run_dir_for", "load_or_make_dataset", "split_for_run", "rigs_of",
+           "labels_in_original", "image_index", "load_run_predictions"]
+
+
+def resolve_image_size(
+    train_cfg: dict, dataset_size: Sequence[int] | None, native_hw: Sequence[int]
+) -> tuple[int, int]:
+    """Network input ``(H, W)``: ``train.image_size`` if set, else the dataset's ``image_size`` (or the
+    images' own size) shrunk to at most ``max_view_pixels`` pixels, each side rounded to ``size_multiple``."""
+    if train_cfg.get("image_size"):
+        h, w = (int(s) for s in train_cfg["image_size"])
+    else:
+        h, w = (int(s) for s in (dataset_size or native_hw))
+        limit = train_cfg.get("max_view_pixels")
+        if limit and h * w > limit:
+            scale = (limit / (h * w)) ** 0.5
+            h, w = h * scale, w * scale
+    m = int(train_cfg.get("size_multiple", 32))
+    return (max(m, int(round(h / m)) * m), max(m, int(round(w / m)) * m))
+
+
+def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
+    """``<results_dir>/networks/<dataset>/<method>/<backbone>/n<n_train>/seed<seed>[-pseudo-<digest>]``,
+    or ``cfg.run_dir`` when given."""
+    if cfg.get("run_dir"):
+        return Path(cfg.run_dir)
+    backbone = str(cfg.backbone.name).replace("/", "_")
+    pseudo = cfg.get("pseudo_labels") or {}
+    leaf = f"seed{seed}" + (f"-pseudo-{pseudo.get('digest') or Path(str(pseudo['root'])).name}" if pseudo.get("root") else "")
+    return (Path(cfg.results_dir) / "networks" / str(cfg.dataset.name) / method_name / backbone
+            / f"n{cfg.n_train}" / leaf)
+
+
+def load_or_make_dataset(dataset_cfg: Any):
+    """Load the dataset; a synthetic one that is not on disk yet is generated first (seed 0)."""
+    from benchmark.loaders import load_dataset
+    from benchmark.loaders.errors import DatasetFileNotFoundError
+
+    try:
+        return load_dataset(dataset_cfg)
+    except DatasetFileNotFoundError:
+        if dataset_cfg.get("kind") != "synthetic":
+            raise
+        from benchmark.synthetic import make_dataset
+
+        print(f"[bench train] dataset {dataset_cfg.name!r} not generated yet: generating it under {dataset_cfg.root}")
+        make_dataset(dataset_cfg, Path(dataset_cfg.root), seed=0, progress=True)
+        return load_dataset(dataset_cfg)
+
+
+def split_for_run(ds, cfg: Any, seed: int, n_train: Any):
+    """The seeded split of a run; ``n_train`` larger than the split is clipped to all (``n_train_clip``)."""
+    from benchmark.loaders.errors import DatasetError
+    from benchmark.loaders.splits import split_for_dataset
+
+    try:
+        return split_for_dataset(ds, cfg.dataset, seed, n_train)
+    except DatasetError:
+        if not cfg.get("n_train_clip", True) or n_train == "all":
+            raise
+        split = split_for_dataset(ds, cfg.dataset, seed, "all")
+        print(f"[bench train] n_train={n_train} > {len(split.train)} available training frames: using all")
+        return split
+
+
+def rigs_of(ds) -> list | None:
+    """One rig per sample (its session's calibration, the dataset's views), None when uncalibrated."""
+    if not ds.calibrated:
+        return None
+    return [ds.rig_for(i).subset(ds.view_names) for i in range(len(ds))]
+
+
+def labels_in_original(ds) -> np.ndarray:
+    """Labels ``(N, V, K, 2)`` in the frame predictions are written in (full frame for crops)."""
+    from methods.contracts import crop_to_full
+
+    if ds.bboxes is None:
+        return ds.labels
+    return crop_to_full(ds.labels, ds.bboxes[:, :, None, :], ds.image_hw[:, :, None, :])
+
+
+def image_index(ds, view: int) -> list[str]:
+    """Row names of a view's prediction CSV: image paths relative to the dataset root."""
+    out = []
+    for row in ds.image_paths:
+        p = Path(row[view])
+        try:
+            out.append(p.relative_to(ds.root).as_posix())
+        except ValueError:
+            out.append(p.as_posix())
+    return out
+
+
+def load_run_predictions(run_dirs: Sequence[str | Path], part: str, views: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Stack the predictions of M run folders: ``(M, T, V, K, 2)`` coordinates, ``(M, T, V, K)`` likelihoods.
+
+    Args:
+        run_dirs: one run folder per ensemble member.
+        part: ``train`` | ``val`` | ``test`` | ``video_<session>``.
+        views: the view order.
+    """
+    xy, likelihood, _, _ = load_ensemble(run_prediction_files(run_dirs, part, views), views)
+    return xy, likelihood

@@ -1,0 +1,156 @@
+"""Hydra structured configs: the types and defaults of the root configs, registered in Hydra's ConfigStore.
+
+``train.yaml``, ``run.yaml`` and ``smooth.yaml`` list their schema first in their defaults, so a composed
+config is checked against these dataclasses: a misspelt key (``train.iteration=``) or a value of the wrong
+type (``train.iterations=abc``) fails when the config is composed, naming the key. The config groups
+(dataset, method, backbone, ablation, postprocess) keep their own YAML shapes (``Any`` here); the
+sections every run shares are typed. ``train:`` holds `methods.networks.TrainOptions`' fields with the
+same defaults (a test holds them equal; this module stays free of torch so `bench smooth` never loads it)
+plus how the harness sizes the network input.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, List, Optional, Union
+
+__all__ = ["TrainSection", "DetectorSection", "PredictSection", "PseudoLabelsSection", "RunSection",
+           "TrainRoot", "RunRoot", "SmoothRoot", "register_schemas", "train_options"]
+
+
+@dataclass
+class TrainSection:
+    """``train:``: the fields of `methods.networks.TrainOptions` (see its docstring) plus how the harness
+    picks the network input size (`benchmark.runs.resolve_image_size`)."""
+
+    iterations: int = 5000
+    batch_size: int = 8
+    val_every: int = 250
+    head_channels: int = 256
+    heatmap_stride: int = 4
+    heatmap_sigma: float = 1.25
+    accelerator: str = "auto"
+    precision: str = "auto"
+    num_workers: int = 0
+    progress: bool = True
+    lr: float = 1e-3
+    devices: Union[int, str] = 1
+    strategy: str = "auto"
+    image_size: Optional[List[int]] = None  # (H, W); null: the dataset's size shrunk to max_view_pixels
+    max_view_pixels: Optional[int] = None   # at most this many pixels per view (null: no limit)
+    size_multiple: int = 32                 # sides rounded to a multiple (ViT patch, ResNet stride, heatmap stride)
+
+
+HARNESS_TRAIN_KEYS = ("max_view_pixels", "size_multiple")
+
+
+def train_options(train: dict):
+    """The `methods.networks.TrainOptions` of a (plain) ``train:`` section (harness-only keys left out)."""
+    from methods.networks import TrainOptions
+
+    return TrainOptions.from_config({k: v for k, v in train.items() if k not in HARNESS_TRAIN_KEYS})
+
+
+@dataclass
+class DetectorSection:
+    """``detector:``: the coarse detector of cropped datasets (paper Appendix A.3, `benchmark.topdown`)."""
+
+    method: str = "svt"                      # a registered method, trained on all keypoints
+    image_size: Optional[List[int]] = None   # (H, W) detector input; null: the frame under max_view_pixels
+    iterations: Optional[int] = None         # null: train.iterations
+    seed: int = 0                            # seeds the detector's split and init
+    min_confidence: float = 0.1              # keypoints below this do not shape the box
+    min_keypoints: int = 3                   # fewer: the frame carries the previous frame's box
+    extent_quantiles: List[float] = field(default_factory=lambda: [0.0, 1.0])
+    margin: Optional[float] = None           # null: the dataset's crop rule, else 0.2
+    min_size: Optional[float] = None         # null: the dataset's crop rule, else 12 px
+    # keypoints: the crops' rule alone; labeled: the side per view is also >= side_scale x the side_quantile
+    # of that view's labeled crop sides (synth-chickadee, cpu: video error 12.8 px -> 10.4 px, see train.yaml)
+    side: str = "labeled"
+    side_quantile: float = 0.5
+    side_scale: float = 2.0
+    center: str = "median"                   # extent: middle of the keypoints' extent; median: median keypoint
+    smooth_window: int = 5                   # running median of box centres and sides over this many frames
+
+
+@dataclass
+class PredictSection:
+    batch_size: int = 16
+    videos: bool = True
+    max_video_frames: Optional[int] = None
+
+
+@dataclass
+class PseudoLabelsSection:
+    root: Optional[str] = None     # a Lightning Pose folder of pseudo-labeled frames added to train
+    digest: Optional[str] = None   # its content digest (the folder's own record keys the run)
+
+
+@dataclass
+class RunSection:
+    seeds: List[int] = field(default_factory=lambda: [0])
+    n_train: Union[int, str] = 200
+
+
+@dataclass
+class _Common:
+    data_root: str = "datasets"
+    results_dir: str = "results"
+    shared_data: str = "${repo_root:}/../shared/data"
+
+
+@dataclass
+class _RunCommon(_Common):
+    dataset: Any = None
+    backbone: Any = None
+    profile_name: Optional[str] = None
+    train: TrainSection = field(default_factory=TrainSection)
+    detector: DetectorSection = field(default_factory=DetectorSection)
+    predict: PredictSection = field(default_factory=PredictSection)
+    run: RunSection = field(default_factory=RunSection)
+
+
+@dataclass
+class TrainRoot(_RunCommon):
+    """``train.yaml`` (`bench train`, and every network run an ablation composes)."""
+
+    method: Any = None
+    seed: int = 0
+    seeds: Optional[List[int]] = None
+    n_train: Union[int, str] = 200
+    n_train_clip: bool = True
+    run_dir: Optional[str] = None
+    pseudo_labels: PseudoLabelsSection = field(default_factory=PseudoLabelsSection)
+
+
+@dataclass
+class RunRoot(_RunCommon):
+    """``run.yaml`` (`bench run ablation=<name>`)."""
+
+    ablation: Any = None
+    seeds: Optional[List[int]] = None
+    n_train: Optional[Any] = None
+
+
+@dataclass
+class SmoothRoot(_Common):
+    """``smooth.yaml`` (`bench smooth`)."""
+
+    input_dir: str = "???"
+    views: List[str] = field(default_factory=lambda: ["???"])
+    out_dir: str = "???"
+    calibration: Optional[str] = None
+    jax_cache_dir: Optional[str] = "~/.cache/mvpose-bench/jax"
+    postprocess: Any = None
+
+
+SCHEMAS = {"train_schema": TrainRoot, "run_schema": RunRoot, "smooth_schema": SmoothRoot}
+
+
+def register_schemas() -> None:
+    """Store the root schemas in Hydra's ConfigStore (idempotent)."""
+    from hydra.core.config_store import ConfigStore
+
+    store = ConfigStore.instance()
+    for name, node in SCHEMAS.items():
+        store.store(name=name, node=node)

@@ -1,0 +1,267 @@
+"""One driver for the multi-view Ensemble Kalman Smoothers (linear and nonlinear EKS).
+
+A smoother is a model of one keypoint, a random-walk latent observed in every view,
+
+    z_t ~ N(z_{t-1}, s E),        x_t ~ N(h(z_t), D_t),
+
+``D_t`` the diagonal (possibly inflated) ensemble variance of frame t and ``h`` the linear PCA map
+(`linear_eks`) or the cameras' projection (`nonlinear_eks`). As in dynamax's ``ssm.py``, the model
+supplies its pieces (an `EKSModel`: parameters stacked over keypoints, its filter's NLL, its
+smoother, its linearization for the inflation) and this driver runs the same inference for both:
+
+1. optionally inflate ``D_t`` where a view disagrees with the others (`inflation`), testing it
+   against the model's per-view linear(ized) observation model;
+2. choose s per keypoint, by Adam on the filter's NLL over the first ``s_fit_frames`` frames
+   (`smoothing`), or take it fixed;
+3. smooth every keypoint at its s over all frames (keypoints vmapped, frames padded to a coarse
+   grid of lengths so nearby lengths share a compile);
+4. assemble the `PostprocessResult`: posterior predictive mean ``h(m^s_t)`` and variance
+   ``diag(H P^s_t H^T) + D_t`` per view, latents, s, NLL and the inflated fraction. An entry with
+   no ensemble prediction takes its largest ``D`` over the sequence; a coordinate never predicted
+   takes `UNOBSERVED_VAR`, or, when the latent still places it (a 3D point projects into every
+   camera), the keypoint's largest ``D`` in any view.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from methods.postprocess.inflation import inflate_variances
+from methods.postprocess.smoothing import AdamConfig, fit_log_s
+from methods.postprocess.types import EnsembleStats, Observations, PostprocessResult
+
+__all__ = [
+    "UNOBSERVED_VAR",
+    "EKSModel",
+    "KeypointPosterior",
+    "run_eks",
+    "smoother_inputs",
+    "fit_smoothing",
+    "smooth_all",
+    "stack_views",
+    "unstack_views",
+    "padded_length",
+    "observations",
+    "predictive_fill",
+]
+
+UNOBSERVED_VAR = 1e6  # px², variance reported for a coordinate the ensemble never predicted
+
+
+class KeypointPosterior(NamedTuple):
+    """What a model's ``smooth`` returns for one keypoint (``T`` padded frames).
+
+    Attributes:
+        nll: ``()`` the filter's negative log-likelihood at s.
+        mean: ``(T, 2V)`` posterior predictive mean ``h(m^s_t)``, stacked views.
+        var: ``(T, 2V)`` latent part ``diag(H P^s_t H^T)`` of the predictive variance.
+        latent: ``(T, d)`` smoothed latent means (in the units reported).
+        latent_var: ``(T, d)`` their marginal variances.
+    """
+
+    nll: Float[Array, ""]
+    mean: Float[Array, "time obs"]
+    var: Float[Array, "time obs"]
+    latent: Float[Array, "time latent"]
+    latent_var: Float[Array, "time latent"]
+
+
+class EKSModel(NamedTuple):
+    """One smoother's pieces, as `run_eks` uses them.
+
+    Attributes:
+        params: per-keypoint parameters, a pytree whose leaves have the leading axis K.
+        shared: a pytree every keypoint uses (the cameras), or None.
+        nll: ``nll(shared, params_k, obs_k, s) -> ()``, the filter's NLL of one keypoint at s. A
+            module-level function: `fit_smoothing` compiles once per function object.
+        smooth: ``smooth(shared, params_k, obs_k, s) -> KeypointPosterior`` (module-level too).
+        s0: ``(K,)`` Adam's starting s, in the model's units.
+        s_unit: ``(K,)`` the reported s per model-unit s (ones when the model works in reported units).
+        linearized: ``() -> (W, mu)``, ``W (T or 1, K, V, 2, d)`` and ``mu (T or 1, K, V, 2)``: the
+            per-view linear(ized) observation model the inflation tests views against; called only
+            when inflating.
+        places_unseen: the latent places a view that never saw the keypoint (see module docstring).
+    """
+
+    params: Any
+    shared: Any
+    nll: Callable[..., Array]
+    smooth: Callable[..., KeypointPosterior]
+    s0: Float[np.ndarray, " keypoints"]
+    s_unit: Float[np.ndarray, " keypoints"]
+    linearized: Callable[[], tuple[np.ndarray, np.ndarray]]
+    places_unseen: bool
+
+
+def padded_length(n_frames: int) -> int:
+    """Frame count rounded up to a coarse grid (at most 1/8 extra), so nearby lengths share a compile.
+
+    Trailing padded frames are unobserved; they change neither the NLL nor the smoothed real frames.
+    """
+    if n_frames <= 64:
+        return 64
+    step = 2 ** (int(math.floor(math.log2(n_frames))) - 3)
+    return int(math.ceil(n_frames / step) * step)
+
+
+def stack_views(a: Float[np.ndarray, "time views keypoints 2"]) -> Float[np.ndarray, "keypoints time obs"]:
+    """``(T, V, K, 2)`` -> ``(K, T, 2V)`` with entries ``[x_1, y_1, ..., x_V, y_V]``."""
+    T, V, K, _ = a.shape
+    return np.ascontiguousarray(np.transpose(a, (2, 0, 1, 3)).reshape(K, T, 2 * V))
+
+
+def unstack_views(a: Float[np.ndarray, "keypoints time obs"]) -> Float[np.ndarray, "time views keypoints 2"]:
+    """Inverse of `stack_views`."""
+    K, T, n = a.shape
+    return np.transpose(np.asarray(a).reshape(K, T, n // 2, 2), (1, 2, 0, 3))
+
+
+def observations(x: np.ndarray, r: np.ndarray, n_frames: int) -> Observations:
+    """`Observations` ``(K, n_frames, 2V)`` from stacked medians/variances, padded with unobserved frames."""
+    T = x.shape[1]
+    pad = ((0, 0), (0, n_frames - T), (0, 0))
+    mask = np.isfinite(x) & np.isfinite(r)
+    return Observations(
+        y=jnp.asarray(np.pad(np.where(mask, x, 0.0), pad)),
+        r=jnp.asarray(np.pad(np.where(mask, r, 1.0), pad, constant_values=1.0)),
+        mask=jnp.asarray(np.pad(mask, pad)),
+    )
+
+
+def predictive_fill(
+    var: Float[np.ndarray, "keypoints time obs"], never: float | np.ndarray = UNOBSERVED_VAR
+) -> Float[np.ndarray, "keypoints time obs"]:
+    """Observation variance for the predictive of missing entries: the entry's largest finite value
+    over time, or ``never`` (broadcast to ``(K, 1, 2V)``) for a coordinate never observed."""
+    finite = np.isfinite(var)
+    worst = np.max(np.where(finite, var, -np.inf), axis=1, keepdims=True)
+    worst = np.where(np.isfinite(worst), worst, never)
+    return np.where(finite, var, worst)
+
+
+@partial(jax.jit, static_argnames=("nll", "config"))
+def fit_smoothing(
+    nll: Callable[..., Array],
+    shared: Any,
+    params: Any,
+    obs: Observations,
+    log_s0: Float[Array, " keypoints"],
+    config: AdamConfig = AdamConfig(),
+):
+    """Adam on log s per keypoint, each on its own NLL (vmapped); returns ``(log_s (K,), n_iter (K,))``.
+
+    Args:
+        nll: the model's ``nll(shared, params_k, obs_k, s)`` (`EKSModel`).
+        shared: what every keypoint shares.
+        params: parameters stacked over keypoints (leading axis K).
+        obs: `Observations` ``(K, T, 2V)``.
+        log_s0: ``(K,)`` starting points.
+        config: `AdamConfig`.
+    """
+
+    def one(p, o, ls):
+        res = fit_log_s(lambda v: nll(shared, p, o, jnp.exp(v)), ls, config)
+        return res.log_s, res.n_iter
+
+    return jax.vmap(one)(params, obs, log_s0)
+
+
+@partial(jax.jit, static_argnames=("smooth",))
+def smooth_all(
+    smooth: Callable[..., KeypointPosterior],
+    shared: Any,
+    params: Any,
+    obs: Observations,
+    log_s: Float[Array, " keypoints"],
+) -> KeypointPosterior:
+    """The model's ``smooth`` for every keypoint at ``s = exp(log_s)`` (vmapped; leaves gain axis K)."""
+    return jax.vmap(lambda p, o, ls: smooth(shared, p, o, jnp.exp(ls)))(params, obs, log_s)
+
+
+def smoother_inputs(
+    stats: EnsembleStats, model: EKSModel, inflate: bool, threshold: float, max_doublings: int
+) -> tuple[Float[np.ndarray, "keypoints time obs"], Float[np.ndarray, "keypoints time obs"], np.ndarray]:
+    """The observations the smoother sees: medians and (optionally inflated) variances.
+
+    The settings have no defaults here: the public smoothers (`eks_linear`, `eks_nonlinear`) own them.
+
+    Returns:
+        ``(x, r, n_doublings)``: stacked medians and variances ``(K, T, 2V)`` and the doublings
+        ``(T, V, K)`` of the inflation (zeros without it).
+    """
+    T, V, K, _ = stats.median.shape
+    used_var, n_doublings = stats.var, np.zeros((T, V, K))
+    if inflate:
+        W, mu = model.linearized()
+        infl = inflate_variances(stats.median, stats.var, W, mu, threshold=threshold, max_doublings=max_doublings)
+        used_var, n_doublings = infl.var, infl.n_doublings
+    return stack_views(stats.median), stack_views(used_var), n_doublings
+
+
+def _fixed_log_s(smooth_param, s_unit: np.ndarray) -> Array:
+    s = np.broadcast_to(np.asarray(smooth_param, dtype=np.float64), s_unit.shape)
+    if not np.all(np.isfinite(s) & (s > 0)):
+        raise ValueError(f"smooth_param must be positive and finite, got {smooth_param}")
+    return jnp.asarray(np.log(s / s_unit))
+
+
+def run_eks(
+    stats: EnsembleStats,
+    model: EKSModel,
+    *,
+    smooth_param: float | np.ndarray | None,
+    inflate: bool,
+    threshold: float,
+    max_doublings: int,
+    adam: AdamConfig,
+    s_fit_frames: int | None,
+) -> PostprocessResult:
+    """Inflate, fit s, smooth and assemble the result (module docstring, steps 1-4); the public
+    smoothers own the settings' defaults.
+
+    Args:
+        stats: the ensemble's `ensemble_stats` (medians, variances).
+        model: the smoother's `EKSModel`.
+        smooth_param: None to choose s per keypoint by Adam, else a scalar or ``(K,)`` fixed s in the
+            reported units.
+        inflate, threshold, max_doublings: variance inflation and its settings (`inflation`).
+        adam: `AdamConfig` of the automatic smoothing.
+        s_fit_frames: s is fitted on the first this-many frames (None: all); smoothing uses all.
+
+    Returns:
+        `PostprocessResult` without ``points3d``.
+    """
+    T = stats.median.shape[0]
+    x, r, n_doublings = smoother_inputs(stats, model, inflate, threshold, max_doublings)
+    if smooth_param is None:
+        n_fit = T if s_fit_frames is None else min(T, int(s_fit_frames))
+        obs_fit = observations(x[:, :n_fit], r[:, :n_fit], padded_length(n_fit))
+        log_s0 = jnp.asarray(np.log(model.s0))
+        log_s, _ = fit_smoothing(model.nll, model.shared, model.params, obs_fit, log_s0, config=adam)
+    else:
+        log_s = _fixed_log_s(smooth_param, model.s_unit)
+    post = smooth_all(model.smooth, model.shared, model.params, observations(x, r, padded_length(T)), log_s)
+    mean, var, latent, latent_var = (np.asarray(a)[:, :T] for a in post[1:])
+    never = UNOBSERVED_VAR
+    if model.places_unseen:
+        any_view = np.max(np.where(np.isfinite(r), r, -np.inf), axis=(1, 2), keepdims=True)
+        never = np.where(np.isfinite(any_view), any_view, UNOBSERVED_VAR)
+    observed = np.all(np.isfinite(stats.median), axis=-1)  # (T, V, K)
+    return PostprocessResult(
+        mean=unstack_views(mean),
+        var=unstack_views(var + predictive_fill(r, never)),
+        ens_median=stats.median,
+        ens_var=stats.var,
+        inflated_fraction=(n_doublings > 0).sum(axis=(0, 1)) / np.maximum(observed.sum(axis=(0, 1)), 1),
+        s=np.exp(np.asarray(log_s)) * model.s_unit,
+        nll=np.asarray(post.nll),
+        latent=np.transpose(latent, (1, 0, 2)),
+        latent_var=np.transpose(latent_var, (1, 0, 2)),
+    )

@@ -1,0 +1,77 @@
+"""The evaluation stage (`benchmark.evaluation.entries`): entry tables, the pooled e.s.d., long rows, the
+video ground-truth reader and the mean-pose floor, checked against direct numpy computations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from benchmark.evaluation.entries import entry_table, long_rows, mean_pose, pooled_esd, video_truth
+from benchmark.evaluation.metrics import ensemble_std
+
+VIEWS, KEYPOINTS = ["a", "b"], ["k0", "k1", "k2"]
+
+
+def _table(rng, method, seed, pred, truth, frames):
+    return entry_table(pred, truth, method=method, dataset="d", seed=seed, n_train=10, frames=frames,
+                       views=VIEWS, keypoints=KEYPOINTS)
+
+
+def test_entry_table_rows_are_the_entries_in_order():
+    rng = np.random.default_rng(0)
+    pred, truth = rng.normal(size=(4, 2, 3, 2)), rng.normal(size=(4, 2, 3, 2))
+    truth[1, 0, 2] = np.nan
+    table = _table(rng, "m", 0, pred, truth, [f"f{i}" for i in range(4)])
+    assert len(table) == 24
+    row = table.iloc[1 * 6 + 1 * 3 + 2]  # frame 1, view b, keypoint k2
+    assert (row.frame, row.view, row.keypoint) == ("f1", "b", "k2")
+    assert (row.x, row.y) == (pred[1, 1, 2, 0], pred[1, 1, 2, 1])
+    np.testing.assert_allclose(row.error, np.hypot(*(pred[1, 1, 2] - truth[1, 1, 2])))
+    assert np.isnan(table.iloc[1 * 6 + 0 * 3 + 2].error)
+
+
+def test_pooled_esd_equals_ensemble_std_over_the_runs():
+    rng = np.random.default_rng(1)
+    truth = rng.normal(size=(5, 2, 3, 2))
+    preds = truth + rng.normal(scale=[[[[0.1]], [[2.0]]]], size=(3, 5, 2, 3, 2))  # view b harder
+    preds[2, 0, 0, 0] = np.nan  # one run misses an entry: the others still pool
+    frames = [f"f{i}" for i in range(5)]
+    tables = [_table(rng, method, seed, preds[i], truth, frames)
+              for i, (method, seed) in enumerate([("svt", 0), ("svt", 1), ("mvt", 0)])]
+    entries = pd.concat(tables[::-1], ignore_index=True)  # any row order
+    entries["esd"] = pooled_esd(entries)
+    expected = ensemble_std(preds)
+    for table, got in zip(tables[::-1], np.split(entries["esd"].to_numpy(), 3)):
+        np.testing.assert_allclose(got, expected.ravel(), rtol=1e-12)
+    assert np.nanmean(expected[:, 1]) > 5 * np.nanmean(expected[:, 0])
+
+
+def test_long_rows_average_per_view_keypoint_and_overall():
+    rng = np.random.default_rng(2)
+    pred, truth = rng.normal(size=(6, 2, 3, 2)), rng.normal(size=(6, 2, 3, 2))
+    table = _table(rng, "m", 0, pred, truth, [str(i) for i in range(6)])
+    err = np.linalg.norm(pred - truth, axis=-1)
+    long = long_rows(table, "pixel_error").set_index(["view", "keypoint"])["value"]
+    np.testing.assert_allclose(long[("b", "k1")], err[:, 1, 1].mean())
+    np.testing.assert_allclose(long[("a", "all")], err[:, 0].mean())
+    np.testing.assert_allclose(long[("all", "k2")], err[:, :, 2].mean())
+    np.testing.assert_allclose(long[("all", "all")], err.mean())
+
+
+def test_video_truth_reads_the_renderer_file(tmp_path):
+    uv = np.random.default_rng(3).normal(size=(7, 2, 3, 2))
+    (tmp_path / "ground_truth" / "videos").mkdir(parents=True)
+    np.savez(tmp_path / "ground_truth" / "videos" / "s0.npz", uv=uv)
+    np.testing.assert_array_equal(video_truth(tmp_path, "s0"), uv)
+    np.testing.assert_array_equal(video_truth(tmp_path, "s0", 4), uv[:4])
+    assert video_truth(tmp_path, "s1") is None
+
+
+def test_mean_pose_is_the_per_view_keypoint_mean_without_nan():
+    labels = np.random.default_rng(4).normal(size=(9, 2, 3, 2))
+    labels[0, 1, 2] = np.nan
+    labels[:, 0, 1] = np.nan  # never labeled in view a
+    mean = mean_pose(labels)
+    np.testing.assert_allclose(mean[1, 2], labels[1:, 1, 2].mean(axis=0))
+    np.testing.assert_allclose(mean[0, 0], labels[:, 0, 0].mean(axis=0))
+    assert np.all(np.isnan(mean[0, 1]))

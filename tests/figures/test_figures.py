@@ -1,0 +1,258 @@
+"""Every ablation figure but distillation (its own file) from fabricated tidy tables: the plotted data,
+read back from the matplotlib Axes (line x/y, bar heights and widths, scatter offsets), equal the
+table values the figure is documented to show; `render` writes the PNG and PDF."""
+
+from __future__ import annotations
+
+import importlib
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.collections import PathCollection
+
+DATASETS = ("synth-fly", "chickadee")
+SEEDS = (0, 1)
+THRESHOLDS = (0.0, 2.0, 5.0)
+
+
+def _curves(methods, seeds=SEEDS) -> pd.DataFrame:
+    """e.s.d. curves with values that differ per method, dataset, seed and threshold."""
+    rows = []
+    for d, dataset in enumerate(DATASETS):
+        for m, method in enumerate(methods):
+            for seed in seeds:
+                for t, threshold in enumerate(THRESHOLDS):
+                    rows.append(dict(method=method, dataset=dataset, seed=seed, n_train=100, esd_threshold=threshold,
+                                     mean_error=3.0 + m + 2.0 * t + 0.3 * seed + 0.5 * d,
+                                     fraction_kept=(1.0 - 0.25 * t) * (1.0 + 0.02 * m) - 0.01 * seed))
+    return pd.DataFrame(rows)
+
+
+def _metrics(methods, n_trains=(100,), metric="pixel_error") -> pd.DataFrame:
+    """Overall (view=all, keypoint=all) rows plus per-keypoint rows the figures must leave out."""
+    rows = []
+    for d, dataset in enumerate(DATASETS):
+        for m, method in enumerate(methods):
+            for n, n_train in enumerate(n_trains):
+                for seed in SEEDS:
+                    value = 4.0 + m - 0.5 * n + 0.2 * seed + d
+                    for view, keypoint, v in (("all", "all", value), ("top", "nose", value + 5.0),
+                                              ("all", "nose", value + 7.0)):
+                        rows.append(dict(method=method, dataset=dataset, seed=seed, n_train=n_train, view=view,
+                                         keypoint=keypoint, metric=metric, value=v, git_sha="abc", config_hash="h"))
+    return pd.DataFrame(rows)
+
+
+def _overall(metrics: pd.DataFrame, dataset: str) -> pd.DataFrame:
+    return metrics[(metrics["dataset"] == dataset) & (metrics["metric"] == "pixel_error")
+                   & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
+
+
+def _write(tmp_path, **tables) -> object:
+    for name, table in tables.items():
+        table.to_csv(tmp_path / f"{name}.csv", index=False)
+    return tmp_path
+
+
+@pytest.fixture
+def plot(tmp_path):
+    """``plot(name, **tables)``: write the tables, plot figure ``name``, close it after the test."""
+    figures = []
+
+    def make(name, **tables):
+        fig = importlib.import_module(f"figures.{name}").plot(_write(tmp_path, **tables))
+        figures.append(fig)
+        return fig
+
+    yield make
+    for fig in figures:
+        plt.close(fig)
+
+
+def _lines(ax) -> dict:
+    return {line.get_label(): line for line in ax.lines}
+
+
+def _bar_heights(ax) -> list[float]:
+    return [p.get_height() for p in sorted(ax.patches, key=lambda p: p.get_x())]
+
+
+def _assert_esd_curves(ax, curves: pd.DataFrame) -> None:
+    """One line per method: x the thresholds, y the mean error over seeds."""
+    lines = _lines(ax)
+    for method, part in curves.groupby("method"):
+        stats = part.groupby("esd_threshold")["mean_error"].mean()
+        np.testing.assert_allclose(lines[method].get_xdata(), stats.index.to_numpy())
+        np.testing.assert_allclose(lines[method].get_ydata(), stats.to_numpy())
+
+
+def _assert_bars(ax, errors: pd.DataFrame, order: list[str]) -> None:
+    """`bar_panel`: bar = mean over seeds per method in ``order``, one dot per seed."""
+    assert [t.get_text() for t in ax.get_xticklabels()] == order
+    np.testing.assert_allclose(_bar_heights(ax), errors.groupby("method")["value"].mean()[order].to_numpy())
+    dots = np.concatenate([np.asarray(c.get_offsets())[:, 1] for c in ax.collections
+                           if isinstance(c, PathCollection)])
+    np.testing.assert_allclose(np.sort(dots), np.sort(errors["value"].to_numpy()))
+
+
+@pytest.mark.parametrize("name, title", [("mvt", "Multi-view transformer ablation"),
+                                         ("aug3d", "3D augmentation vs per-view augmentation")])
+def test_mvt_and_aug3d_plot_the_curves_and_the_fraction_kept(plot, name, title):
+    curves = _curves(["svt", "mvt", "mvt_pp"])
+    fig = plot(name, curves=curves)
+    assert fig._suptitle.get_text() == title
+    assert len(fig.axes) == 2 * len(DATASETS)
+    for dataset in DATASETS:
+        (top,) = [ax for ax in fig.axes if ax.get_title() == dataset]
+        part = curves[curves["dataset"] == dataset]
+        _assert_esd_curves(top, part)
+        (kept,) = [ax for ax in fig.axes if ax.get_ylabel() == "fraction kept"
+                   and ax.get_subplotspec().colspan.start == top.get_subplotspec().colspan.start]
+        expected = part.groupby("esd_threshold")["fraction_kept"].mean()  # mean over methods and seeds
+        np.testing.assert_allclose(_bar_heights(kept), expected.to_numpy())
+        assert [t.get_text() for t in kept.get_xticklabels()] == [str(t) for t in expected.index]
+
+
+def test_backbones_bars_and_curves_per_dataset(plot):
+    order = ["vit_b_dino", "vit_s_dino", "resnet50"]
+    metrics, curves = _metrics(order), _curves(order)
+    fig = plot("backbones", metrics=metrics, curves=curves)
+    for dataset in DATASETS:
+        (bars,) = [ax for ax in fig.axes if ax.get_title() == dataset]
+        _assert_bars(bars, _overall(metrics, dataset), order)
+        col = bars.get_subplotspec().colspan.start
+        (below,) = [ax for ax in fig.axes if ax is not bars and ax.get_subplotspec().colspan.start == col]
+        _assert_esd_curves(below, curves[curves["dataset"] == dataset])
+
+
+def test_data_scaling_lines_are_the_mean_over_seeds_per_n_train(plot):
+    order = ["svt", "mvt", "mvt_pp"]
+    metrics = _metrics(order, n_trains=(50, 100, 200))
+    fig = plot("data_scaling", metrics=metrics)
+    for dataset in DATASETS:
+        (ax,) = [ax for ax in fig.axes if ax.get_title() == dataset]
+        errors = _overall(metrics, dataset)
+        for method, line in zip(order, ax.lines):  # seaborn draws one line per hue level, in hue order
+            stats = errors[errors["method"] == method].groupby("n_train")["value"].mean()
+            np.testing.assert_allclose(line.get_xdata(), stats.index.to_numpy())
+            np.testing.assert_allclose(line.get_ydata(), stats.to_numpy())
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == order
+
+
+def test_eks_curves_pool_the_members_and_bars_are_the_coverage(plot):
+    curves = _curves(["member0", "member1", "median", "eks_linear"], seeds=(0,))
+    metrics = pd.concat([_metrics(["median", "eks_linear"]),
+                         _metrics(["median", "eks_linear"], metric="coverage_90").assign(
+                             value=lambda t: 0.5 + 0.1 * t["value"] / t["value"].max())])
+    fig = plot("eks", curves=curves, metrics=metrics)
+    for dataset in DATASETS:
+        (left,) = [ax for ax in fig.axes if ax.get_title().startswith(f"{dataset}:")]
+        part = curves[curves["dataset"] == dataset].copy()
+        members = part["method"].str.startswith("member")
+        part.loc[members, "method"] = "individual members"  # mean over the members, as over seeds
+        assert set(_lines(left)) >= {"individual members", "median", "eks_linear"}
+        assert not {"member0", "member1"} & set(_lines(left))
+        _assert_esd_curves(left, part)
+        row = left.get_subplotspec().rowspan.start
+        (right,) = [ax for ax in fig.axes if ax is not left and ax.get_subplotspec().rowspan.start == row]
+        cover = metrics[(metrics["dataset"] == dataset) & (metrics["metric"] == "coverage_90")]
+        expected = cover.groupby("method", sort=False)["value"].mean()  # over seeds, views and keypoints
+        bars = sorted(right.patches, key=lambda p: p.get_y())  # y axis inverted: first method on top
+        np.testing.assert_allclose([b.get_width() for b in bars], expected.to_numpy())
+        assert [t.get_text() for t in right.get_yticklabels()] == list(expected.index)
+
+
+def test_latent_dim_lines_are_the_mean_over_keypoints(plot):
+    rows = [dict(dataset=dataset, keypoint=f"kp{k}", n_components=n, variance_explained=1 - 0.5 ** (n + k + d))
+            for d, dataset in enumerate(DATASETS) for k in range(3) for n in range(1, 6)]
+    table = pd.DataFrame(rows)
+    fig = plot("latent_dim", variance=table)
+    (ax,) = fig.axes
+    for dataset, line in zip(DATASETS, ax.lines):
+        stats = table[table["dataset"] == dataset].groupby("n_components")["variance_explained"].mean()
+        np.testing.assert_allclose(line.get_xdata(), stats.index.to_numpy())
+        np.testing.assert_allclose(line.get_ydata(), stats.to_numpy())
+    assert any(np.allclose(line.get_ydata(), 0.99) for line in ax.lines)  # the 99% reference
+
+
+def test_loss3d_weight_points_sit_at_the_parsed_log_weight(plot):
+    methods = ["mvt_3d_w-1.0", "mvt_3d_w0.3", "mvt_3d_w1.5"]
+    metrics = _metrics(methods)
+    fig = plot("loss3d_weight", metrics=metrics)
+    (ax,) = fig.axes
+    lines = {c.get_label(): c.lines[0] for c in ax.containers} | _lines(ax)  # errorbar: data line per dataset
+    scatter = iter(c for c in ax.collections if isinstance(c, PathCollection))
+    for dataset in DATASETS:
+        errors = _overall(metrics, dataset).assign(log_weight=lambda t: t["method"].map(
+            {m: w for m, w in zip(methods, (-1.0, 0.3, 1.5))}))
+        stats = errors.groupby("log_weight")["value"].mean()
+        np.testing.assert_allclose(np.asarray(lines[dataset].get_xdata(), float), stats.index.to_numpy())
+        np.testing.assert_allclose(np.asarray(lines[dataset].get_ydata(), float), stats.to_numpy())
+        points = np.asarray(next(scatter).get_offsets())
+        expected = errors[["log_weight", "value"]].to_numpy()
+        np.testing.assert_allclose(points[np.lexsort(points.T[::-1])], expected[np.lexsort(expected.T[::-1])])
+    np.testing.assert_allclose(lines["paper default (0.3)"].get_xdata(), 0.3)
+
+
+def test_masking_training_curves_and_bars(plot):
+    order = ["mvt", "mvt_patchmask", "mvt_viewmask"]
+    metrics = _metrics(order)
+    rows = [{"dataset": dataset, "method": method, "seed": seed, "step": step,
+             "train/heatmap_loss": (1 + m) / (1 + step) + 0.01 * seed + 0.1 * d}
+            for d, dataset in enumerate(DATASETS) for m, method in enumerate(order) for seed in SEEDS
+            for step in range(0, 50, 10)]
+    training = pd.DataFrame(rows)
+    fig = plot("masking", metrics=metrics, training=training)
+    curves_ax, bars_ax = fig.axes
+    lines = _lines(curves_ax)
+    for (dataset, method), part in training.groupby(["dataset", "method"]):
+        line = lines[f"{method} ({dataset})"]  # several datasets: the label names both
+        stats = part.groupby("step")["train/heatmap_loss"].mean()
+        np.testing.assert_allclose(line.get_xdata(), stats.index.to_numpy())
+        np.testing.assert_allclose(line.get_ydata(), stats.to_numpy())
+    overall = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == "all")
+                      & (metrics["keypoint"] == "all")]
+    _assert_bars(bars_ax, overall, order)
+
+
+def test_smoothing_nll_curves_relative_to_the_minimum_and_chosen_s(plot):
+    rows, picks = [], []
+    for r, source in enumerate(("synth-fly", "mirror-mouse")):
+        for k in range(3):
+            log_s = np.linspace(-2, 4, 7)
+            best = 0.5 + k + 0.1 * r
+            rows += [dict(source=source, keypoint=f"kp{k}", log_s=x, nll=100 + k + (x - best) ** 2) for x in log_s]
+            picks.append(dict(source=source, keypoint=f"kp{k}", s=np.exp(best), nll=100 + k - 0.01))
+    grid, chosen = pd.DataFrame(rows), pd.DataFrame(picks)
+    fig = plot("smoothing", nll_grid=grid, chosen_s=chosen)
+    for source in ("synth-fly", "mirror-mouse"):
+        (curves,) = [ax for ax in fig.axes if ax.get_title().startswith(f"{source}:")]
+        row = curves.get_subplotspec().rowspan.start
+        (bars,) = [ax for ax in fig.axes if ax is not curves and ax.get_subplotspec().rowspan.start == row]
+        part, pick = grid[grid["source"] == source], chosen[chosen["source"] == source]
+        drawn = [line for line in curves.lines if line.get_marker() != "o"]
+        dots = [line for line in curves.lines if line.get_marker() == "o"]
+        for (keypoint, curve), line, dot in zip(part.groupby("keypoint", sort=False), drawn, dots, strict=True):
+            best = pick[pick["keypoint"] == keypoint].iloc[0]
+            base = min(curve["nll"].min(), best["nll"])
+            np.testing.assert_allclose(line.get_xdata(), curve["log_s"].to_numpy())
+            np.testing.assert_allclose(line.get_ydata(), curve["nll"].to_numpy() - base)
+            np.testing.assert_allclose([dot.get_xdata()[0], dot.get_ydata()[0]], [np.log(best["s"]), best["nll"] - base])
+        np.testing.assert_allclose(_bar_heights(bars), pick["s"].to_numpy())
+        assert [t.get_text() for t in bars.get_xticklabels()] == list(pick["keypoint"])
+
+
+def test_render_writes_png_and_pdf(tmp_path):
+    from figures import mvt
+
+    tables = tmp_path / "tables"
+    tables.mkdir()
+    paths = mvt.render(_write(tables, curves=_curves(["svt", "mvt"])), tmp_path / "out", stem="aug3d")
+    assert [p.name for p in paths] == ["aug3d.png", "aug3d.pdf"]
+    assert all(p.stat().st_size > 1000 for p in paths)
