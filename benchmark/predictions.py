@@ -82,33 +82,38 @@ def discover_files(input_dir: Path, views: list[str]) -> dict[str, dict[str, Pat
     return members
 
 
-def load_ensemble(members: Mapping[str, Mapping[str, str | Path]], views: Sequence[str]):
+def load_ensemble(members: Mapping[str, Mapping[str, str | Path]], views: Sequence[str], rows_by_view: bool = False):
     """Read every member's CSVs into ``preds (M, T, V, K, 2)``, ``likelihood (M, T, V, K)``.
 
-    Keypoints follow the first file's order; a file without a likelihood column counts as confidence 1.
+    Every file has the first file's frame count, frame index and keypoints (in any order; the first file's
+    order is used). With ``rows_by_view`` the frame index need only agree among the files of one view
+    (labeled-frame predictions name their rows by each view's image path). A file without a likelihood
+    column counts as confidence 1.
 
     Returns:
-        ``(preds, likelihood, frame index, keypoint names)``.
+        ``(preds, likelihood, frame index of the first view, keypoint names)``.
 
     Raises:
         PredictionFilesError: files that disagree on frame count, frame index or keypoints (named).
     """
     tables = {key: {v: read_lp_csv(Path(p)) for v, p in per_view.items()} for key, per_view in members.items()}
     first_key = next(iter(tables))
-    ref = tables[first_key][views[0]]
-    ref_path = Path(members[first_key][views[0]])
+    ref, ref_path = tables[first_key][views[0]], Path(members[first_key][views[0]])
     preds, likes = [], []
     for key, per_view in tables.items():
         for view in views:
             table, path = per_view[view], members[key][view]
+            view_ref, view_ref_path = (tables[first_key][view], Path(members[first_key][view])) if rows_by_view \
+                else (ref, ref_path)
             if len(table.index) != len(ref.index):
                 raise PredictionFilesError(
                     f"{path}: {len(table.index)} frames but {ref_path.name} has {len(ref.index)}"
                 )
-            if table.index != ref.index:
-                bad = next(i for i, (a, b) in enumerate(zip(table.index, ref.index)) if a != b)
+            if table.index != view_ref.index:
+                bad = next(i for i, (a, b) in enumerate(zip(table.index, view_ref.index)) if a != b)
                 raise PredictionFilesError(
-                    f"{path}: row {bad} is frame {table.index[bad]!r} but {ref_path.name} has {ref.index[bad]!r}"
+                    f"{path}: row {bad} is frame {table.index[bad]!r} but {view_ref_path.name} has "
+                    f"{view_ref.index[bad]!r}"
                 )
             if sorted(table.keypoints) != sorted(ref.keypoints):
                 raise PredictionFilesError(

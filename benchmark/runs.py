@@ -113,5 +113,5 @@ def load_run_predictions(run_dirs: Sequence[str | Path], part: str, views: Seque
         part: ``train`` | ``val`` | ``test`` | ``video_<session>``.
         views: the view order.
     """
-    xy, likelihood, _, _ = load_ensemble(run_prediction_files(run_dirs, part, views), views)
+    xy, likelihood, _, _ = load_ensemble(run_prediction_files(run_dirs, part, views), views, rows_by_view=True)
     return xy, likelihood

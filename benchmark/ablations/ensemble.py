@@ -31,7 +31,7 @@ def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
     run = tracker.finished_run(None, key)
     with tempfile.TemporaryDirectory() as tmp:
         files = {v: tracker.client.download_artifacts(run.info.run_id, f"predictions/{part}_{v}.csv", tmp) for v in views}
-        xy, likelihood, _, _ = load_ensemble({key: files}, views)
+        xy, likelihood, _, _ = load_ensemble({key: files}, views, rows_by_view=True)
     return xy[0], likelihood[0]
 
 
