@@ -33,9 +33,14 @@ VERBS = {
     "perf": ("perf", "benchmark.perf:main"),
 }
 # groups whose `group=<name>` choice each verb checks against the registry before composing
-CHOICES = {"data": ("dataset",), "run": ("dataset", "ablation", "profile", "backbone"),
-           "train": ("dataset", "method", "profile", "backbone"), "figures": ("ablation",),
-           "smooth": ("postprocess",), "perf": ()}
+CHOICES = {
+    "data": ("dataset",),
+    "run": ("dataset", "ablation", "profile", "backbone"),
+    "train": ("dataset", "method", "profile", "backbone"),
+    "figures": ("ablation",),
+    "smooth": ("postprocess",),
+    "perf": (),
+}
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 

@@ -16,8 +16,13 @@ __all__ = ["CONF_DIR", "REPO_ROOT", "REGISTRY_GROUPS", "compose", "registered", 
 CONF_DIR = Path(__file__).resolve().parent / "conf"
 REPO_ROOT = Path(__file__).resolve().parents[1]
 # `bench list` kinds -> config group folders
-REGISTRY_GROUPS = {"datasets": "dataset", "methods": "method", "backbones": "backbone",
-                   "post-processors": "postprocess", "ablations": "ablation"}
+REGISTRY_GROUPS = {
+    "datasets": "dataset",
+    "methods": "method",
+    "backbones": "backbone",
+    "post-processors": "postprocess",
+    "ablations": "ablation",
+}
 
 
 def registered(group: str) -> list[str]:

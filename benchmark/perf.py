@@ -15,8 +15,8 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from omegaconf import DictConfig
@@ -42,9 +42,14 @@ def timed(fn: Callable[[], object], repeats: int) -> tuple[object, float, float]
 
 def _row(work, size, compile_s, run_s, target, s=None, nll=None, note=""):
     return {
-        "work": work, "size": size, "compile_s": compile_s, "run_s": run_s, "target_s": target,
+        "work": work,
+        "size": size,
+        "compile_s": compile_s,
+        "run_s": run_s,
+        "target_s": target,
         "s": "" if s is None else " ".join(f"{v:.3g}" for v in np.atleast_1d(s)),
-        "nll": "" if nll is None else f"{float(np.sum(nll)):.2f}", "note": note,
+        "nll": "" if nll is None else f"{float(np.sum(nll)):.2f}",
+        "note": note,
     }
 
 
@@ -71,13 +76,26 @@ def linear_mirror_mouse(cfg: DictConfig) -> list[dict]:
     params, s0, x, r, _ = prepare_linear(pp.ensemble_stats(preds, likes), inflate=True)
     obs = observations(x, r, padded_length(x.shape[1]))
     grid = np.log(s0)[:, None] + np.linspace(-4.0, 4.0, 801)[None]
-    values = np.asarray(jax.jit(jax.vmap(lambda p, o, g: jax.vmap(lambda v: kalman_nll(p, o, jnp.exp(v)))(g)))(
-        params, obs, jnp.asarray(grid)))
+    values = np.asarray(
+        jax.jit(jax.vmap(lambda p, o, g: jax.vmap(lambda v: kalman_nll(p, o, jnp.exp(v)))(g)))(
+            params, obs, jnp.asarray(grid)
+        )
+    )
     gap = res.nll - values.min(axis=1)
     M, T, V, K, _ = preds.shape
-    return [_row("linear mvEKS auto-s + inflation (mirror-mouse)", f"{M}m x {T}f x {V}v x {K}kp", compile_s, run_s,
-                 1.5, res.s, res.nll, f"NLL - grid best (per kp): {' '.join(f'{g:+.4f}' for g in gap)}; "
-                 f"inflated {' '.join(f'{f:.1%}' for f in res.inflated_fraction)}")]
+    return [
+        _row(
+            "linear mvEKS auto-s + inflation (mirror-mouse)",
+            f"{M}m x {T}f x {V}v x {K}kp",
+            compile_s,
+            run_s,
+            1.5,
+            res.s,
+            res.nll,
+            f"NLL - grid best (per kp): {' '.join(f'{g:+.4f}' for g in gap)}; "
+            f"inflated {' '.join(f'{f:.1%}' for f in res.inflated_fraction)}",
+        )
+    ]
 
 
 def smooth_command(cfg: DictConfig) -> list[dict]:
@@ -89,16 +107,37 @@ def smooth_command(cfg: DictConfig) -> list[dict]:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         cache = Path(tmp) / "jax-cache"
-        for label, cache_arg in (("cold, no cache", "jax_cache_dir=null"), ("cold, cache filled", f"jax_cache_dir={cache}"),
-                                 ("warm cache", f"jax_cache_dir={cache}")):
-            cmd = [sys.executable, "-m", "benchmark.cli", "smooth", f"input_dir={folder}", "views=[top,bot]",
-                   f"out_dir={tmp}/out", "postprocess=eks_linear", "postprocess.inflate=true", cache_arg]
+        for label, cache_arg in (
+            ("cold, no cache", "jax_cache_dir=null"),
+            ("cold, cache filled", f"jax_cache_dir={cache}"),
+            ("warm cache", f"jax_cache_dir={cache}"),
+        ):
+            cmd = [
+                sys.executable,
+                "-m",
+                "benchmark.cli",
+                "smooth",
+                f"input_dir={folder}",
+                "views=[top,bot]",
+                f"out_dir={tmp}/out",
+                "postprocess=eks_linear",
+                "postprocess.inflate=true",
+                cache_arg,
+            ]
             start = time.perf_counter()
             proc = subprocess.run(cmd, capture_output=True, text=True)
             wall = time.perf_counter() - start
             note = label if proc.returncode == 0 else f"{label}: FAILED {proc.stderr.strip().splitlines()[-1:]}"
-            rows.append(_row("bench smooth eks_linear inflate=true (whole command)", "5m x 501f x 2v x 4kp",
-                             float("nan"), wall, 8.0, note=note))
+            rows.append(
+                _row(
+                    "bench smooth eks_linear inflate=true (whole command)",
+                    "5m x 501f x 2v x 4kp",
+                    float("nan"),
+                    wall,
+                    8.0,
+                    note=note,
+                )
+            )
     return rows
 
 
@@ -107,14 +146,23 @@ def nonlinear_synthetic(cfg: DictConfig) -> list[dict]:
     x 1000 frames (per-member noise and confident outliers around the simulated truth)."""
     import methods.postprocess as pp
 
-    truth, preds = _synthetic_ensemble(cfg, "synth-fly", int(cfg.nonlinear_frames), n_members=3,
-                                       image_size=(256, 256))
+    truth, preds = _synthetic_ensemble(cfg, "synth-fly", int(cfg.nonlinear_frames), n_members=3, image_size=(256, 256))
     res, compile_s, run_s = timed(lambda: pp.eks_nonlinear(preds, None, truth.rig, inflate=True), cfg.repeats)
     M, T, V, K, _ = preds.shape
     err = np.nanmean(np.linalg.norm(res.mean - truth.uv, axis=-1))
     med = np.nanmean(np.linalg.norm(res.ens_median - truth.uv, axis=-1))
-    return [_row("nonlinear mvEKS auto-s + inflation (synth-fly)", f"{M}m x {T}f x {V}v x {K}kp", compile_s, run_s,
-                 10.0, res.s, res.nll, f"px error {err:.3f} (median {med:.3f})")]
+    return [
+        _row(
+            "nonlinear mvEKS auto-s + inflation (synth-fly)",
+            f"{M}m x {T}f x {V}v x {K}kp",
+            compile_s,
+            run_s,
+            10.0,
+            res.s,
+            res.nll,
+            f"px error {err:.3f} (median {med:.3f})",
+        )
+    ]
 
 
 def linear_long(cfg: DictConfig) -> list[dict]:
@@ -128,15 +176,34 @@ def linear_long(cfg: DictConfig) -> list[dict]:
     rows = []
     for T in lengths:
         p = preds[:, :T]
-        res, compile_s, run_s = timed(lambda: pp.eks_linear(p, None, inflate=True), cfg.repeats)
-        rows.append(_row("linear mvEKS auto-s + inflation (synth-mouse)", f"5m x {T}f x 2v x 7kp", compile_s, run_s,
-                         10.0 if T == 30000 else None, res.s, res.nll,
-                         f"{run_s / T * 1e6:.0f} us/frame; s fitted on the first {min(T, 10000)} frames"))
+        res, compile_s, run_s = timed(lambda p=p: pp.eks_linear(p, None, inflate=True), cfg.repeats)
+        rows.append(
+            _row(
+                "linear mvEKS auto-s + inflation (synth-mouse)",
+                f"5m x {T}f x 2v x 7kp",
+                compile_s,
+                run_s,
+                10.0 if T == 30000 else None,
+                res.s,
+                res.nll,
+                f"{run_s / T * 1e6:.0f} us/frame; s fitted on the first {min(T, 10000)} frames",
+            )
+        )
     if cfg.long_full_fit:
         T = max(lengths)
         res, compile_s, run_s = timed(lambda: pp.eks_linear(preds, None, inflate=True, s_fit_frames=None), 1)
-        rows.append(_row("linear mvEKS auto-s + inflation (synth-mouse)", f"5m x {T}f x 2v x 7kp", compile_s, run_s,
-                         None, res.s, res.nll, "s fitted on all frames (s_fit_frames=null)"))
+        rows.append(
+            _row(
+                "linear mvEKS auto-s + inflation (synth-mouse)",
+                f"5m x {T}f x 2v x 7kp",
+                compile_s,
+                run_s,
+                None,
+                res.s,
+                res.nll,
+                "s fitted on all frames (s_fit_frames=null)",
+            )
+        )
     return rows
 
 
@@ -148,8 +215,11 @@ def pairwise_triangulation(cfg: DictConfig) -> list[dict]:
     uv = np.swapaxes(preds[0], 1, 2).reshape(-1, 6, 2)  # (T*K, V, 2) = 30,000 points
     cams = RigArrays.from_rig(truth.rig)
     _, compile_s, run_s = timed(lambda: triangulate_pairwise(uv, cams), cfg.repeats)
-    return [_row("pairwise triangulation (methods.geometry, numpy)", f"{uv.shape[0]} points x 6 cams", compile_s,
-                 run_s, 0.1)]
+    return [
+        _row(
+            "pairwise triangulation (methods.geometry, numpy)", f"{uv.shape[0]} points x 6 cams", compile_s, run_s, 0.1
+        )
+    ]
 
 
 def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: int, image_size):
@@ -175,10 +245,18 @@ def networks(cfg: DictConfig) -> list[dict]:
     from benchmark.perf_networks import benchmark_networks
 
     rows = benchmark_networks(sizes=list(cfg.network_sizes), threads=cfg.get("network_threads"))
-    return [_row(f"train step: {r['work']}", r["size"], None, r["seconds_per_step"], None,
-                 note=f"{r['ratio']:.2f}x bare backbone step (target for MVT++: <= 1.15x)"
-                 + (f"; inference {r['fps']:.1f} fps" if r.get("fps") else ""))
-            for r in rows]
+    return [
+        _row(
+            f"train step: {r['work']}",
+            r["size"],
+            None,
+            r["seconds_per_step"],
+            None,
+            note=f"{r['ratio']:.2f}x bare backbone step (target for MVT++: <= 1.15x)"
+            + (f"; inference {r['fps']:.1f} fps" if r.get("fps") else ""),
+        )
+        for r in rows
+    ]
 
 
 BENCHMARKS: dict[str, Callable[[DictConfig], list[dict]]] = {
@@ -196,12 +274,17 @@ def _fmt_s(value) -> str:
 
 
 def _table(rows: list[dict]) -> str:
-    head = f"{'work':<52} {'size':<22} {'compile s':>9} {'run s':>8} {'target s':>8}  {'s per keypoint':<40} {'NLL':>11}  note"
+    head = (
+        f"{'work':<52} {'size':<22} {'compile s':>9} {'run s':>8} {'target s':>8}  "
+        f"{'s per keypoint':<40} {'NLL':>11}  note"
+    )
     lines = [head, "-" * len(head)]
     for r in rows:
         s = r["s"] if len(r["s"]) <= 40 else r["s"][:37] + "..."
-        lines.append(f"{r['work']:<52} {r['size']:<22} {_fmt_s(r['compile_s']):>9} {_fmt_s(r['run_s']):>8} "
-                     f"{_fmt_s(r['target_s']):>8}  {s:<40} {r['nll']:>11}  {r['note']}")
+        lines.append(
+            f"{r['work']:<52} {r['size']:<22} {_fmt_s(r['compile_s']):>9} {_fmt_s(r['run_s']):>8} "
+            f"{_fmt_s(r['target_s']):>8}  {s:<40} {r['nll']:>11}  {r['note']}"
+        )
     return "\n".join(lines)
 
 

@@ -25,7 +25,8 @@ import dataclasses
 import sys
 import tempfile
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -71,8 +72,16 @@ def _samples(n: int, views: int, hw: tuple[int, int], keypoints: int, seed: int 
         right /= np.linalg.norm(right)
         rot = np.stack([right, np.cross(forward, right), forward])
         focal = 2.2 * min(h, w)
-        cams.append(Camera(f"v{v}", (w, h), [[focal, 0, (w - 1) / 2], [0, focal, (h - 1) / 2], [0, 0, 1]],
-                           [-0.05, 0.01, 0, 0, 0], cv2.Rodrigues(rot)[0].ravel(), -rot @ center))
+        cams.append(
+            Camera(
+                f"v{v}",
+                (w, h),
+                [[focal, 0, (w - 1) / 2], [0, focal, (h - 1) / 2], [0, 0, 1]],
+                [-0.05, 0.01, 0, 0, 0],
+                cv2.Rodrigues(rot)[0].ravel(),
+                -rot @ center,
+            )
+        )
     rig = CameraRig(tuple(cams))
     base = rng.uniform(-1.0, 1.0, size=(keypoints, 3))
     out = []
@@ -80,8 +89,15 @@ def _samples(n: int, views: int, hw: tuple[int, int], keypoints: int, seed: int 
         pts = base + rng.normal(0, 0.1, size=base.shape) + rng.uniform(-0.3, 0.3, size=3)
         labels = np.swapaxes(rig.project(pts), 0, 1)
         images = rng.integers(0, 255, size=(views, h, w, 3), dtype=np.uint8)
-        out.append(MultiViewSample(images=images, labels=labels, view_names=tuple(rig.names),
-                                   keypoint_names=tuple(f"k{k}" for k in range(keypoints)), frame_id=f"f{i}"))
+        out.append(
+            MultiViewSample(
+                images=images,
+                labels=labels,
+                view_names=tuple(rig.names),
+                keypoint_names=tuple(f"k{k}" for k in range(keypoints)),
+                frame_id=f"f{i}",
+            )
+        )
     return out, rig
 
 
@@ -90,8 +106,9 @@ def _bare(backbone: dict, views: int, hw: tuple[int, int], batch: int, joint: bo
 
     h, w = hw
     kwargs = dict(backbone.get("kwargs") or {})
-    model = timm.create_model(backbone["name"], pretrained=False, num_classes=0,
-                              img_size=(h, w * views) if joint else (h, w), **kwargs)
+    model = timm.create_model(
+        backbone["name"], pretrained=False, num_classes=0, img_size=(h, w * views) if joint else (h, w), **kwargs
+    )
     model.train()
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     x = torch.rand(batch, 3, h, w * views) if joint else torch.rand(batch * views, 3, h, w)
@@ -128,17 +145,18 @@ class _StepTimer:
         return float(np.min(np.diff(self.callback.starts)[warmup:]))
 
 
-def _train_step_time(method_name: str, backbone: dict, train: dict, samples, rig, hw, batch: int,
-                     steps: int, warmup: int) -> tuple[float, Any]:
+def _train_step_time(
+    method_name: str, backbone: dict, train: dict, samples, rig, hw, batch: int, steps: int, warmup: int
+) -> tuple[float, Any]:
     import lightning as L
     from hydra.utils import instantiate
 
     from benchmark.config import compose
     from benchmark.schema import train_options
-    from methods.networks.module import PoseModule, Schedule
-    from methods.networks.model import NetworkSpec
-    from methods.networks.training import make_loader
     from methods.networks.data import PoseDataset
+    from methods.networks.model import NetworkSpec
+    from methods.networks.module import PoseModule, Schedule
+    from methods.networks.training import make_loader
 
     method = instantiate(compose("train", [f"method={method_name}"]).method, _convert_="all")
     iterations = warmup + steps
@@ -146,18 +164,33 @@ def _train_step_time(method_name: str, backbone: dict, train: dict, samples, rig
     if method.patch_mask is not None:
         method = dataclasses.replace(method, patch_mask=dataclasses.replace(method.patch_mask, start=0, end=0))
     options = train_options({**train, "image_size": list(hw), "batch_size": batch})
-    spec = NetworkSpec(method.architecture, backbone, len(rig), len(samples[0].keypoint_names), tuple(hw),
-                       options.heatmap_stride, options.head_channels)
+    spec = NetworkSpec(
+        method.architecture,
+        backbone,
+        len(rig),
+        len(samples[0].keypoint_names),
+        tuple(hw),
+        options.heatmap_stride,
+        options.head_channels,
+    )
     schedule = Schedule(lr=options.lr).scaled(5000)
     schedule.freeze_backbone = 0
     module = PoseModule(spec.to_dict(), method.to_dict(), dataclasses.asdict(schedule))
     dataset = PoseDataset(samples, hw, rig, augment_3d=method.augment_3d)
     timer = _StepTimer()
     with tempfile.TemporaryDirectory() as tmp:
-        trainer = L.Trainer(max_steps=iterations, accelerator="auto", devices=1, logger=False,
-                            enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
-                            callbacks=[timer.callback], default_root_dir=tmp,
-                            precision="bf16-mixed" if torch.cuda.is_available() else "32-true")
+        trainer = L.Trainer(
+            max_steps=iterations,
+            accelerator="auto",
+            devices=1,
+            logger=False,
+            enable_checkpointing=False,
+            enable_progress_bar=False,
+            enable_model_summary=False,
+            callbacks=[timer.callback],
+            default_root_dir=tmp,
+            precision="bf16-mixed" if torch.cuda.is_available() else "32-true",
+        )
         trainer.fit(module, train_dataloaders=make_loader(dataset, batch, True, 0, 0))
     return timer.per_step(warmup), module
 
@@ -171,9 +204,14 @@ def _fps(module, samples, batch: int) -> float:
     return len(samples) / (time.perf_counter() - start)
 
 
-def benchmark_networks(sizes: Sequence[str] = ("cpu",), methods: Sequence[str] = ("svt", "mvt", "mvt_pp"),
-                       batch: int = 8, steps: int | None = None, warmup: int = 2,
-                       threads: int | None = None) -> list[dict[str, Any]]:
+def benchmark_networks(
+    sizes: Sequence[str] = ("cpu",),
+    methods: Sequence[str] = ("svt", "mvt", "mvt_pp"),
+    batch: int = 8,
+    steps: int | None = None,
+    warmup: int = 2,
+    threads: int | None = None,
+) -> list[dict[str, Any]]:
     """Rows ``{size, work, seconds_per_step, fps, ratio}``; ``ratio`` = step time / bare backbone step
     at the method's token layout (joint for MVTs, split for SVT). ``threads`` sets torch's CPU threads
     (1 gives stable numbers on a shared machine; None keeps torch's default)."""
@@ -188,15 +226,39 @@ def benchmark_networks(sizes: Sequence[str] = ("cpu",), methods: Sequence[str] =
         samples, rig = _samples(max(2 * batch, 16), views, hw, s["keypoints"])
         label = f"{views} views {hw[0]}x{hw[1]}, batch {batch}, {backbone['name']} {backbone.get('kwargs') or ''}"
         bare = {j: _bare(backbone, views, hw, batch, j, n_steps, warmup) for j in (True, False)}
-        rows.append({"size": size, "work": "bare backbone, joint tokens", "setup": label,
-                     "seconds_per_step": bare[True], "fps": None, "ratio": 1.0})
-        rows.append({"size": size, "work": "bare backbone, split views", "setup": label,
-                     "seconds_per_step": bare[False], "fps": None, "ratio": 1.0})
+        rows.append(
+            {
+                "size": size,
+                "work": "bare backbone, joint tokens",
+                "setup": label,
+                "seconds_per_step": bare[True],
+                "fps": None,
+                "ratio": 1.0,
+            }
+        )
+        rows.append(
+            {
+                "size": size,
+                "work": "bare backbone, split views",
+                "setup": label,
+                "seconds_per_step": bare[False],
+                "fps": None,
+                "ratio": 1.0,
+            }
+        )
         for name in methods:
             seconds, module = _train_step_time(name, backbone, train, samples, rig, hw, batch, n_steps, warmup)
             ref = bare[False] if name in ("svt", "resnet50") else bare[True]
-            rows.append({"size": size, "work": f"{name} training step", "setup": label, "seconds_per_step": seconds,
-                         "fps": _fps(module, samples, batch), "ratio": seconds / ref})
+            rows.append(
+                {
+                    "size": size,
+                    "work": f"{name} training step",
+                    "setup": label,
+                    "seconds_per_step": seconds,
+                    "fps": _fps(module, samples, batch),
+                    "ratio": seconds / ref,
+                }
+            )
     return rows
 
 
@@ -204,8 +266,9 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     lines = [f"{'size':<16} {'work':<30} {'s/step':>9} {'fps':>8} {'x bare':>7}  setup"]
     for r in rows:
         fps = "" if r["fps"] is None else f"{r['fps']:.1f}"
-        lines.append(f"{r['size']:<16} {r['work']:<30} {r['seconds_per_step']:>9.4f} {fps:>8} "
-                     f"{r['ratio']:>7.2f}  {r['setup']}")
+        lines.append(
+            f"{r['size']:<16} {r['work']:<30} {r['seconds_per_step']:>9.4f} {fps:>8} {r['ratio']:>7.2f}  {r['setup']}"
+        )
     return "\n".join(lines)
 
 

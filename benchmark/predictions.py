@@ -103,8 +103,9 @@ def load_ensemble(members: Mapping[str, Mapping[str, str | Path]], views: Sequen
     for key, per_view in tables.items():
         for view in views:
             table, path = per_view[view], members[key][view]
-            view_ref, view_ref_path = (tables[first_key][view], Path(members[first_key][view])) if rows_by_view \
-                else (ref, ref_path)
+            view_ref, view_ref_path = (
+                (tables[first_key][view], Path(members[first_key][view])) if rows_by_view else (ref, ref_path)
+            )
             if len(table.index) != len(ref.index):
                 raise PredictionFilesError(
                     f"{path}: {len(table.index)} frames but {ref_path.name} has {len(ref.index)}"
@@ -121,6 +122,7 @@ def load_ensemble(members: Mapping[str, Mapping[str, str | Path]], views: Sequen
                 )
         ordered = [per_view[v].select_keypoints(ref.keypoints) for v in views]
         preds.append(np.stack([t.xy for t in ordered], axis=1))
-        likes.append(np.stack([t.likelihood if t.likelihood is not None else np.ones(t.xy.shape[:2])
-                               for t in ordered], axis=1))
+        likes.append(
+            np.stack([t.likelihood if t.likelihood is not None else np.ones(t.xy.shape[:2]) for t in ordered], axis=1)
+        )
     return np.stack(preds), np.stack(likes), ref.index, list(ref.keypoints)

@@ -43,8 +43,11 @@ def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, 
     runner = importlib.import_module(f"benchmark.ablations.{ablation.kind}")
     overrides = train_overrides(list(task_overrides or []))
     started = time.perf_counter()
-    print(f"[bench run] ablation {ablation.name} on {cfg.dataset.name} (profile {cfg.get('profile_name')}), "
-          f"MLflow: {tracker.tracking_uri}", flush=True)
+    print(
+        f"[bench run] ablation {ablation.name} on {cfg.dataset.name} (profile {cfg.get('profile_name')}), "
+        f"MLflow: {tracker.tracking_uri}",
+        flush=True,
+    )
     result = runner.run(cfg, overrides, tracker)
     tables_dir = Path(cfg.results_dir) / "tables" / ablation.name
     runner.write_tables(cfg, tracker, tables_dir, result["runs"])
@@ -52,8 +55,11 @@ def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, 
 
     figures = render_ablation(ablation.name, Path(cfg.results_dir))
     minutes = (time.perf_counter() - started) / 60
-    print(f"[bench run] {ablation.name}: {result.get('trained', 0)} trained, {result.get('reused', 0)} reused, "
-          f"{minutes:.1f} min; tables in {tables_dir}; figures: {[str(f) for f in figures]}", flush=True)
+    print(
+        f"[bench run] {ablation.name}: {result.get('trained', 0)} trained, {result.get('reused', 0)} reused, "
+        f"{minutes:.1f} min; tables in {tables_dir}; figures: {[str(f) for f in figures]}",
+        flush=True,
+    )
     return result | {"tables": tables_dir, "figures": figures}
 
 
@@ -71,7 +77,9 @@ def cli(args: list[str]) -> None:
     register_resolvers()
     hydra_args = list(args)
     if not any(a.startswith("hydra.run.dir=") for a in hydra_args):
-        hydra_args += ["hydra.run.dir=${results_dir}/hydra/${now:%Y-%m-%d_%H-%M-%S}",
-                       "hydra.sweep.dir=${results_dir}/hydra/multirun-${now:%Y-%m-%d_%H-%M-%S}"]
+        hydra_args += [
+            "hydra.run.dir=${results_dir}/hydra/${now:%Y-%m-%d_%H-%M-%S}",
+            "hydra.sweep.dir=${results_dir}/hydra/multirun-${now:%Y-%m-%d_%H-%M-%S}",
+        ]
     sys.argv = ["bench run", *hydra_args]
     hydra_main()

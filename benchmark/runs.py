@@ -12,8 +12,16 @@ import numpy as np
 
 from benchmark.predictions import load_ensemble, run_prediction_files
 
-__all__ = ["resolve_image_size", "run_dir_for", "load_or_make_dataset", "split_for_run", "rigs_of",
-           "labels_in_original", "image_index", "load_run_predictions"]
+__all__ = [
+    "resolve_image_size",
+    "run_dir_for",
+    "load_or_make_dataset",
+    "split_for_run",
+    "rigs_of",
+    "labels_in_original",
+    "image_index",
+    "load_run_predictions",
+]
 
 
 def resolve_image_size(
@@ -40,9 +48,12 @@ def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
         return Path(cfg.run_dir)
     backbone = str(cfg.backbone.name).replace("/", "_")
     pseudo = cfg.get("pseudo_labels") or {}
-    leaf = f"seed{seed}" + (f"-pseudo-{pseudo.get('digest') or Path(str(pseudo['root'])).name}" if pseudo.get("root") else "")
-    return (Path(cfg.results_dir) / "networks" / str(cfg.dataset.name) / method_name / backbone
-            / f"n{cfg.n_train}" / leaf)
+    leaf = f"seed{seed}" + (
+        f"-pseudo-{pseudo.get('digest') or Path(str(pseudo['root'])).name}" if pseudo.get("root") else ""
+    )
+    return (
+        Path(cfg.results_dir) / "networks" / str(cfg.dataset.name) / method_name / backbone / f"n{cfg.n_train}" / leaf
+    )
 
 
 def load_or_make_dataset(dataset_cfg: Any):
@@ -105,7 +116,9 @@ def image_index(ds, view: int) -> list[str]:
     return out
 
 
-def load_run_predictions(run_dirs: Sequence[str | Path], part: str, views: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+def load_run_predictions(
+    run_dirs: Sequence[str | Path], part: str, views: Sequence[str]
+) -> tuple[np.ndarray, np.ndarray]:
     """Stack the predictions of M run folders: ``(M, T, V, K, 2)`` coordinates, ``(M, T, V, K)`` likelihoods.
 
     Args:

@@ -14,8 +14,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, List, Optional, Union
 
-__all__ = ["TrainSection", "DetectorSection", "PredictSection", "PseudoLabelsSection", "RunSection",
-           "TrainRoot", "RunRoot", "SmoothRoot", "register_schemas", "train_options"]
+__all__ = [
+    "TrainSection",
+    "DetectorSection",
+    "PredictSection",
+    "PseudoLabelsSection",
+    "RunSection",
+    "TrainRoot",
+    "RunRoot",
+    "SmoothRoot",
+    "register_schemas",
+    "train_options",
+]
 
 
 @dataclass
@@ -37,8 +47,8 @@ class TrainSection:
     devices: Union[int, str] = 1
     strategy: str = "auto"
     image_size: Optional[List[int]] = None  # (H, W); null: the dataset's size shrunk to max_view_pixels
-    max_view_pixels: Optional[int] = None   # at most this many pixels per view (null: no limit)
-    size_multiple: int = 32                 # sides rounded to a multiple (ViT patch, ResNet stride, heatmap stride)
+    max_view_pixels: Optional[int] = None  # at most this many pixels per view (null: no limit)
+    size_multiple: int = 32  # sides rounded to a multiple (ViT patch, ResNet stride, heatmap stride)
 
 
 HARNESS_TRAIN_KEYS = ("max_view_pixels", "size_multiple")
@@ -55,22 +65,22 @@ def train_options(train: dict):
 class DetectorSection:
     """``detector:``: the coarse detector of cropped datasets (paper Appendix A.3, `benchmark.topdown`)."""
 
-    method: str = "svt"                      # a registered method, trained on all keypoints
-    image_size: Optional[List[int]] = None   # (H, W) detector input; null: the frame under max_view_pixels
-    iterations: Optional[int] = None         # null: train.iterations
-    seed: int = 0                            # seeds the detector's split and init
-    min_confidence: float = 0.1              # keypoints below this do not shape the box
-    min_keypoints: int = 3                   # fewer: the frame carries the previous frame's box
+    method: str = "svt"  # a registered method, trained on all keypoints
+    image_size: Optional[List[int]] = None  # (H, W) detector input; null: the frame under max_view_pixels
+    iterations: Optional[int] = None  # null: train.iterations
+    seed: int = 0  # seeds the detector's split and init
+    min_confidence: float = 0.1  # keypoints below this do not shape the box
+    min_keypoints: int = 3  # fewer: the frame carries the previous frame's box
     extent_quantiles: List[float] = field(default_factory=lambda: [0.0, 1.0])
-    margin: Optional[float] = None           # null: the dataset's crop rule, else 0.2
-    min_size: Optional[float] = None         # null: the dataset's crop rule, else 12 px
+    margin: Optional[float] = None  # null: the dataset's crop rule, else 0.2
+    min_size: Optional[float] = None  # null: the dataset's crop rule, else 12 px
     # keypoints: the crops' rule alone; labeled: the side per view is also >= side_scale x the side_quantile
     # of that view's labeled crop sides (synth-chickadee, cpu: video error 12.8 px -> 10.4 px, see train.yaml)
     side: str = "labeled"
     side_quantile: float = 0.5
     side_scale: float = 2.0
-    center: str = "median"                   # extent: middle of the keypoints' extent; median: median keypoint
-    smooth_window: int = 5                   # running median of box centres and sides over this many frames
+    center: str = "median"  # extent: middle of the keypoints' extent; median: median keypoint
+    smooth_window: int = 5  # running median of box centres and sides over this many frames
 
 
 @dataclass
@@ -82,8 +92,8 @@ class PredictSection:
 
 @dataclass
 class PseudoLabelsSection:
-    root: Optional[str] = None     # a Lightning Pose folder of pseudo-labeled frames added to train
-    digest: Optional[str] = None   # its content digest (the folder's own record keys the run)
+    root: Optional[str] = None  # a Lightning Pose folder of pseudo-labeled frames added to train
+    digest: Optional[str] = None  # its content digest (the folder's own record keys the run)
 
 
 @dataclass

@@ -27,12 +27,28 @@ from omegaconf import DictConfig, OmegaConf
 from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
 from benchmark.predictions import PredictionFilesError, discover_files, load_ensemble
 
-__all__ = ["main", "SmoothInputError", "enable_compilation_cache", "discover_files", "load_ensemble",
-           "postprocessor_name", "needs_calibration", "run_postprocessor", "write_outputs"]
+__all__ = [
+    "main",
+    "SmoothInputError",
+    "enable_compilation_cache",
+    "discover_files",
+    "load_ensemble",
+    "postprocessor_name",
+    "needs_calibration",
+    "run_postprocessor",
+    "write_outputs",
+]
 
 EKS_COORDS = (
-    "x", "y", "likelihood", "x_ens_median", "y_ens_median", "x_ens_var", "y_ens_var",
-    "x_posterior_var", "y_posterior_var",
+    "x",
+    "y",
+    "likelihood",
+    "x_ens_median",
+    "y_ens_median",
+    "x_ens_var",
+    "y_ens_var",
+    "x_posterior_var",
+    "y_posterior_var",
 )
 
 
@@ -91,8 +107,15 @@ def run_postprocessor(pp_cfg: DictConfig, preds: np.ndarray, likelihood: np.ndar
     return fn(preds, likelihood, rig) if calibrated else fn(preds, likelihood)
 
 
-def write_outputs(out_dir: Path, result, likelihood: np.ndarray, index: list[str], keypoints: list[str],
-                  views: list[str], scorer: str = "ensemble-kalman") -> list[Path]:
+def write_outputs(
+    out_dir: Path,
+    result,
+    likelihood: np.ndarray,
+    index: list[str],
+    keypoints: list[str],
+    views: list[str],
+    scorer: str = "ensemble-kalman",
+) -> list[Path]:
     """Write one EKS-format CSV per view and ``3d.csv`` when the result has 3D points.
 
     Args:
@@ -106,25 +129,43 @@ def write_outputs(out_dir: Path, result, likelihood: np.ndarray, index: list[str
     written = []
     for v, view in enumerate(views):
         extra = {
-            "x_ens_median": result.ens_median[:, v, :, 0], "y_ens_median": result.ens_median[:, v, :, 1],
-            "x_ens_var": result.ens_var[:, v, :, 0], "y_ens_var": result.ens_var[:, v, :, 1],
-            "x_posterior_var": result.var[:, v, :, 0], "y_posterior_var": result.var[:, v, :, 1],
+            "x_ens_median": result.ens_median[:, v, :, 0],
+            "y_ens_median": result.ens_median[:, v, :, 1],
+            "x_ens_var": result.ens_var[:, v, :, 0],
+            "y_ens_var": result.ens_var[:, v, :, 1],
+            "x_posterior_var": result.var[:, v, :, 0],
+            "y_posterior_var": result.var[:, v, :, 1],
         }
-        table = LabelTable(index=index, keypoints=keypoints, xy=result.mean[:, v], likelihood=likelihood[:, v],
-                           extra=extra, scorer=scorer, coords=EKS_COORDS)
+        table = LabelTable(
+            index=index,
+            keypoints=keypoints,
+            xy=result.mean[:, v],
+            likelihood=likelihood[:, v],
+            extra=extra,
+            scorer=scorer,
+            coords=EKS_COORDS,
+        )
         written.append(write_lp_csv(out_dir / f"{view}.csv", table))
     if result.points3d is not None:
         var3 = result.latent_var if result.latent_var is not None else np.full_like(result.points3d, np.nan)
         extra = {"z": result.points3d[..., 2], "x_var": var3[..., 0], "y_var": var3[..., 1], "z_var": var3[..., 2]}
-        table = LabelTable(index=index, keypoints=keypoints, xy=result.points3d[..., :2], extra=extra,
-                           scorer=scorer, coords=("x", "y", "z", "x_var", "y_var", "z_var"))
+        table = LabelTable(
+            index=index,
+            keypoints=keypoints,
+            xy=result.points3d[..., :2],
+            extra=extra,
+            scorer=scorer,
+            coords=("x", "y", "z", "x_var", "y_var", "z_var"),
+        )
         written.append(write_lp_csv(out_dir / "3d.csv", table))
     return written
 
 
 def _summary(result, keypoints: list[str], method: str, seconds: float, written: list[Path]) -> str:
-    lines = [f"bench smooth: postprocess={method}, {result.mean.shape[0]} frames, {result.mean.shape[1]} views, "
-             f"{len(keypoints)} keypoints, {seconds:.2f} s"]
+    lines = [
+        f"bench smooth: postprocess={method}, {result.mean.shape[0]} frames, {result.mean.shape[1]} views, "
+        f"{len(keypoints)} keypoints, {seconds:.2f} s"
+    ]
     lines.append(f"  {'keypoint':<16}{'s':>12}{'NLL':>14}{'inflated':>10}")
     for k, name in enumerate(keypoints):
         s = "-" if result.s is None else f"{result.s[k]:.4g}"

@@ -11,7 +11,8 @@ videos are then predicted with `methods.networks.topdown.predict_videos_topdown`
   full-frame labels whose frame ids are those of the crop rows (so the seeded split applies to both).
 
 Written per video beside the predictions: ``video_<session>_boxes_<view>.csv`` (the Lightning Pose
-``bboxes_<view>.csv`` format of `benchmark.loaders.boxes`: frame index, ``x, y, h, w`` in full-frame pixels), the boxes the crops were cut at.
+``bboxes_<view>.csv`` format of `benchmark.loaders.boxes`: frame index, ``x, y, h, w`` in full-frame
+pixels), the boxes the crops were cut at.
 """
 
 from __future__ import annotations
@@ -20,23 +21,31 @@ import dataclasses
 import json
 import shutil
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from benchmark.schema import train_options
 from benchmark.config import to_plain
-from benchmark.predictions import write_predictions
-from benchmark.loaders.boxes import read_bboxes, write_bboxes
 from benchmark.evaluation.entries import video_truth_path
+from benchmark.loaders.boxes import read_bboxes, write_bboxes
+from benchmark.predictions import write_predictions
 from benchmark.runs import resolve_image_size
+from benchmark.schema import train_options
 from benchmark.tracking import run_key
 from methods.fsutil import atomic_dir
 
 __all__ = [
-    "detector_settings", "box_rule", "box_min_sizes", "load_detector_frames",
-    "train_or_reuse_detector", "predict_dataset_videos", "write_video_boxes", "read_video_boxes", "box_coverage",
+    "detector_settings",
+    "box_rule",
+    "box_min_sizes",
+    "load_detector_frames",
+    "train_or_reuse_detector",
+    "predict_dataset_videos",
+    "write_video_boxes",
+    "read_video_boxes",
+    "box_coverage",
 ]
 
 # How boxes are cut from a trained detector, not what it learns: left out of the detector's config hash (so
@@ -89,8 +98,9 @@ def box_min_sizes(ds, dataset_cfg: Any, settings: dict[str, Any]) -> np.ndarray:
         pool = split_for_dataset(ds, None, 0, "all")
         sides = sides[[ds.index_of(f) for f in (*pool.train, *pool.val)]]
     q, scale = float(settings.get("side_quantile", 0.5)), float(settings.get("side_scale", 1.0))
-    labeled = np.array([np.nanquantile(sides[:, v], q) if np.isfinite(sides[:, v]).any() else min_size
-                        for v in range(n_views)])
+    labeled = np.array(
+        [np.nanquantile(sides[:, v], q) if np.isfinite(sides[:, v]).any() else min_size for v in range(n_views)]
+    )
     return np.maximum(scale * labeled, min_size)
 
 
@@ -106,9 +116,11 @@ def load_detector_frames(ds, dataset_cfg: Any, progress: bool = True):
     from benchmark.loaders.paths import resolve_path
 
     dataset_cfg = dict(to_plain(dataset_cfg))
-    need = ("a Lightning Pose layout of FULL frames with full-frame labels: CollectedData_<view>.csv for the views "
-            f"{list(ds.view_names)}, labeled-data/<session>_<view>/<frame>.png, frame ids as the crop rows of "
-            f"{ds.root}")
+    need = (
+        "a Lightning Pose layout of FULL frames with full-frame labels: CollectedData_<view>.csv for the views "
+        f"{list(ds.view_names)}, labeled-data/<session>_<view>/<frame>.png, frame ids as the crop rows of "
+        f"{ds.root}"
+    )
     if dataset_cfg.get("detector_data"):
         root = resolve_path(dataset_cfg["detector_data"])
         if not root.is_dir() or not any(root.glob("CollectedData_*.csv")):
@@ -119,12 +131,19 @@ def load_detector_frames(ds, dataset_cfg: Any, progress: bool = True):
         root = ensure_full_frames(dataset_cfg, ds.root, progress=progress)
     else:
         raise file_error(
-            ds.root, f"dataset {ds.name!r} is cropped (bboxes_<view>.csv) and its videos are full frames: top-down "
+            ds.root,
+            f"dataset {ds.name!r} is cropped (bboxes_<view>.csv) and its videos are full frames: top-down "
             f"video prediction trains a detector on full frames; set `detector_data: <folder>` in its config to {need}",
             DatasetFileNotFoundError,
         )
-    return load_lightning_pose(root, name=f"{ds.name}-detector", version=ds.version, views=ds.view_names,
-                               keypoints=ds.keypoint_names, calibrated=False)
+    return load_lightning_pose(
+        root,
+        name=f"{ds.name}-detector",
+        version=ds.version,
+        views=ds.view_names,
+        keypoints=ds.keypoint_names,
+        calibrated=False,
+    )
 
 
 def _method(name: str):
@@ -168,12 +187,21 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     have = set(frames.frame_ids)
     train_ids, val_ids = [f for f in split.train if f in have], [f for f in split.val if f in have]
     if not train_ids:
-        raise DatasetError(f"{frames.root}: none of the training rows of {ds.name!r} (e.g. {split.train[:2]}) "
-                           "are among the detector frames; their frame ids must be those of the crop rows")
+        raise DatasetError(
+            f"{frames.root}: none of the training rows of {ds.name!r} (e.g. {split.train[:2]}) "
+            "are among the detector frames; their frame ids must be those of the crop rows"
+        )
     hashed = dataclasses.asdict(options)
     hashed_settings = {k: v for k, v in settings.items() if k not in _BOX_ONLY}
-    key = run_key({"dataset": cfg.dataset, "detector": hashed_settings, "train": hashed, "backbone": backbone,
-                   "method": method.to_dict()})
+    key = run_key(
+        {
+            "dataset": cfg.dataset,
+            "detector": hashed_settings,
+            "train": hashed,
+            "backbone": backbone,
+            "method": method.to_dict(),
+        }
+    )
     out = Path(cfg.results_dir) / "networks" / ds.name / "detector" / key
     best = out / "best.ckpt"
     if best.is_file():
@@ -182,21 +210,37 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
         return best
     h, w = options.image_size
     if progress:
-        print(f"[bench train] detector for {ds.name}: training {method.name} on {len(train_ids)} full frames "
-              f"({len(val_ids)} val) at {h}x{w} for {options.iterations} steps -> {out}", flush=True)
+        print(
+            f"[bench train] detector for {ds.name}: training {method.name} on {len(train_ids)} full frames "
+            f"({len(val_ids)} val) at {h}x{w} for {options.iterations} steps -> {out}",
+            flush=True,
+        )
     with atomic_dir(out) as tmp:  # a copy another process finished meanwhile is swapped for this equal one
-        result = train_network(method, backbone, options, frames.select(train_ids), frames.select(val_ids), tmp,
-                               seed=int(settings["seed"]))
+        result = train_network(
+            method, backbone, options, frames.select(train_ids), frames.select(val_ids), tmp, seed=int(settings["seed"])
+        )
         if result.best_checkpoint.name != "best.ckpt":  # no validation rows: the last state is the best
             shutil.copy2(result.best_checkpoint, tmp / "best.ckpt")
-        info = {"dataset": ds.name, "config_hash": key, "frames": str(frames.root), "settings": settings,
-                "image_size": [h, w], "n_train": len(train_ids), "n_val": len(val_ids), "steps": result.steps,
-                "train_seconds": result.seconds, "val_pixel_error": _val_error(tmp / "best.ckpt", frames, val_ids)}
+        info = {
+            "dataset": ds.name,
+            "config_hash": key,
+            "frames": str(frames.root),
+            "settings": settings,
+            "image_size": [h, w],
+            "n_train": len(train_ids),
+            "n_val": len(val_ids),
+            "steps": result.steps,
+            "train_seconds": result.seconds,
+            "val_pixel_error": _val_error(tmp / "best.ckpt", frames, val_ids),
+        }
         (tmp / "detector.json").write_text(json.dumps(info, indent=2))
     if progress:
         err = info["val_pixel_error"]
-        print(f"[bench train] detector for {ds.name}: {result.steps} steps in {result.seconds:.1f} s"
-              + ("" if err is None else f", val error {err:.2f} px (full frame)"), flush=True)
+        print(
+            f"[bench train] detector for {ds.name}: {result.steps} steps in {result.seconds:.1f} s"
+            + ("" if err is None else f", val error {err:.2f} px (full frame)"),
+            flush=True,
+        )
     return best
 
 
@@ -240,12 +284,15 @@ def box_coverage(boxes: np.ndarray, uv: np.ndarray, in_frame: np.ndarray) -> dic
     in_frame = np.asarray(in_frame, bool)
     pairs = in_frame.any(-1)
     every = (inside | ~in_frame).all(-1)
-    return {"frames": float(every[pairs].mean()) if pairs.any() else float("nan"),
-            "keypoints": float(inside[in_frame].mean()) if in_frame.any() else float("nan")}
+    return {
+        "frames": float(every[pairs].mean()) if pairs.any() else float("nan"),
+        "keypoints": float(inside[in_frame].mean()) if in_frame.any() else float("nan"),
+    }
 
 
-def predict_dataset_videos(cfg: Any, ds, module, pred_dir: Path, *, batch_size: int,
-                           max_frames: int | None = None) -> dict[str, Any]:
+def predict_dataset_videos(
+    cfg: Any, ds, module, pred_dir: Path, *, batch_size: int, max_frames: int | None = None
+) -> dict[str, Any]:
     """Predict every video of ``ds`` with ``module`` into ``pred_dir/video_<session>_<view>.csv``
     (full-frame pixels): top-down through the detector when ``ds`` is cropped, directly otherwise.
 
@@ -274,11 +321,19 @@ def predict_dataset_videos(cfg: Any, ds, module, pred_dir: Path, *, batch_size: 
             pred = predict_videos(module, paths, batch_size=batch_size, view_crops=ds.view_crops, max_frames=max_frames)
         else:
             pred, boxes = predict_videos_topdown(
-                detector, module, paths, box_margin=margin, box_min_size=min_sizes,
-                box_center=str(settings["center"]), crop_hw=crop_hw,
-                min_confidence=float(settings["min_confidence"]), min_keypoints=int(settings["min_keypoints"]),
+                detector,
+                module,
+                paths,
+                box_margin=margin,
+                box_min_size=min_sizes,
+                box_center=str(settings["center"]),
+                crop_hw=crop_hw,
+                min_confidence=float(settings["min_confidence"]),
+                min_keypoints=int(settings["min_keypoints"]),
                 quantiles=tuple(float(q) for q in settings["extent_quantiles"]),
-                smooth_window=int(settings["smooth_window"]), batch_size=batch_size, max_frames=max_frames,
+                smooth_window=int(settings["smooth_window"]),
+                batch_size=batch_size,
+                max_frames=max_frames,
             )
             for v, view in enumerate(ds.view_names):
                 write_video_boxes(pred_dir / f"video_{session}_boxes_{view}.csv", boxes[:, v])
@@ -289,8 +344,13 @@ def predict_dataset_videos(cfg: Any, ds, module, pred_dir: Path, *, batch_size: 
                     covered.append((boxes[:t], np.asarray(gt["uv"][:t], float), np.asarray(gt["in_frame"][:t])))
         info["video_frames"] += len(pred.xy)
         for v, view in enumerate(ds.view_names):
-            write_predictions(pred_dir / f"video_{session}_{view}.csv", [str(t) for t in range(len(pred.xy))],
-                               ds.keypoint_names, pred.xy[:, v], pred.confidence[:, v])
+            write_predictions(
+                pred_dir / f"video_{session}_{view}.csv",
+                [str(t) for t in range(len(pred.xy))],
+                ds.keypoint_names,
+                pred.xy[:, v],
+                pred.confidence[:, v],
+            )
     if detector is not None:
         info["topdown_seconds"] = time.perf_counter() - started
         if covered:

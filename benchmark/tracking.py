@@ -40,11 +40,26 @@ def config_hash(config: Mapping[str, Any]) -> str:
 # The keys that cannot change a result: where things are read and written, how progress is shown, which
 # devices do the work. `run_key` drops them at any depth; every other key of a run's config is in its key
 # (tests/benchmark/test_run_key.py changes each one and checks that the key changes).
-NOT_RESULT_KEYS = frozenset({
-    "data_root", "results_dir", "shared_data", "run_dir", "root", "input_dir", "out_dir", "jax_cache_dir",
-    "hydra", "progress", "num_workers", "accelerator", "devices", "strategy", "num_nodes",
-    "distill_keep_fraction",  # a dataset's distillation share: distillation keys its N_f itself
-})
+NOT_RESULT_KEYS = frozenset(
+    {
+        "data_root",
+        "results_dir",
+        "shared_data",
+        "run_dir",
+        "root",
+        "input_dir",
+        "out_dir",
+        "jax_cache_dir",
+        "hydra",
+        "progress",
+        "num_workers",
+        "accelerator",
+        "devices",
+        "strategy",
+        "num_nodes",
+        "distill_keep_fraction",  # a dataset's distillation share: distillation keys its N_f itself
+    }
+)
 
 
 def _result_keys(node: Any) -> Any:
@@ -68,8 +83,13 @@ def git_sha(repo: Path | None = None) -> str:
     repo = repo or Path(__file__).resolve().parents[1]
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo,
-                               capture_output=True, text=True, check=True)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=repo,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         return sha.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -91,8 +111,10 @@ class Tracker:
 
         self.results_dir = Path(results_dir)
         self.results_dir.mkdir(parents=True, exist_ok=True)
-        self.tracking_uri = tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or (
-            f"sqlite:///{(self.results_dir / 'mlflow.db').resolve()}"
+        self.tracking_uri = (
+            tracking_uri
+            or os.environ.get("MLFLOW_TRACKING_URI")
+            or (f"sqlite:///{(self.results_dir / 'mlflow.db').resolve()}")
         )
         self.client = mlflow.MlflowClient(tracking_uri=self.tracking_uri)
 
@@ -106,8 +128,11 @@ class Tracker:
 
     def finished_run(self, experiment: str | None, key: str):
         """The newest FINISHED run of `experiment` (None: of any experiment) whose ``config_hash`` is `key`."""
-        ids = ([self.experiment_id(experiment)] if experiment is not None
-               else [e.experiment_id for e in self.client.search_experiments()])
+        ids = (
+            [self.experiment_id(experiment)]
+            if experiment is not None
+            else [e.experiment_id for e in self.client.search_experiments()]
+        )
         if not ids:
             return None
         runs = self.client.search_runs(

@@ -14,7 +14,7 @@ network predicts the crop, and the result is mapped back to full-frame pixels:
     <run_dir>/best.ckpt, last.ckpt, metrics.csv (training curves)
     <run_dir>/predictions/<train|val|test>_<view>.csv     labeled frames, one file per split and view
     <run_dir>/predictions/video_<session>_<view>.csv      every video frame (full-frame pixels)
-    <run_dir>/predictions/video_<session>_boxes_<view>.csv  cropped datasets: the box of every frame (x,y,h,w; bboxes format)
+    <run_dir>/predictions/video_<session>_boxes_<view>.csv  cropped datasets: every frame's box (x,y,h,w)
     <run_dir>/summary.json                                  timings and pixel errors per split
 
 Seeds of one (dataset, method, backbone, n_train) form the ensemble the post-processors consume
@@ -29,11 +29,18 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.schema import train_options
 from benchmark.config import to_plain
 from benchmark.predictions import write_predictions
-from benchmark.runs import (image_index, labels_in_original, load_or_make_dataset, resolve_image_size, rigs_of,
-                            run_dir_for, split_for_run)
+from benchmark.runs import (
+    image_index,
+    labels_in_original,
+    load_or_make_dataset,
+    resolve_image_size,
+    rigs_of,
+    run_dir_for,
+    split_for_run,
+)
+from benchmark.schema import train_options
 
 __all__ = ["main", "train_one"]
 
@@ -66,8 +73,9 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     options.image_size = resolve_image_size(train_cfg, cfg.dataset.get("image_size"), train.image_hw[0, 0])
     out = run_dir_for(cfg, method.name, seed)
     started = time.perf_counter()
-    result = train_network(method, backbone, options, train, val, out, seed=seed,
-                           rigs_train=rigs_of(train), rigs_val=rigs_of(val))
+    result = train_network(
+        method, backbone, options, train, val, out, seed=seed, rigs_train=rigs_of(train), rigs_val=rigs_of(val)
+    )
     module = load_module(result.best_checkpoint)
     predict_cfg = dict(to_plain(cfg.get("predict")) or {})
     batch = int(predict_cfg.get("batch_size", 16))
@@ -80,19 +88,36 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         err = np.linalg.norm(pred.xy - labels_in_original(part), axis=-1)
         errors[name] = float(np.nanmean(err)) if np.isfinite(err).any() else float("nan")
         for v, view in enumerate(part.view_names):
-            write_predictions(pred_dir / f"{name}_{view}.csv", image_index(part, v), part.keypoint_names,
-                               pred.xy[:, v], pred.confidence[:, v])
+            write_predictions(
+                pred_dir / f"{name}_{view}.csv",
+                image_index(part, v),
+                part.keypoint_names,
+                pred.xy[:, v],
+                pred.confidence[:, v],
+            )
     video: dict[str, Any] = {"video_frames": 0}
     if predict_cfg.get("videos", True):  # cropped datasets: top-down through the cached detector
-        video = predict_dataset_videos(cfg, ds, module, pred_dir, batch_size=batch,
-                                       max_frames=predict_cfg.get("max_video_frames"))
+        video = predict_dataset_videos(
+            cfg, ds, module, pred_dir, batch_size=batch, max_frames=predict_cfg.get("max_video_frames")
+        )
     summary = {
-        "dataset": ds.name, "method": method.name, "backbone": backbone["name"], "seed": seed,
-        "n_train": n_labeled, "n_pseudo": len(train) - n_labeled, "n_val": len(val), "n_test": len(test), "image_size": list(options.image_size),
-        "iterations": result.steps, "train_seconds": result.seconds,
+        "dataset": ds.name,
+        "method": method.name,
+        "backbone": backbone["name"],
+        "seed": seed,
+        "n_train": n_labeled,
+        "n_pseudo": len(train) - n_labeled,
+        "n_val": len(val),
+        "n_test": len(test),
+        "image_size": list(options.image_size),
+        "iterations": result.steps,
+        "train_seconds": result.seconds,
         "seconds_per_step": result.seconds / max(1, result.steps),
-        "total_seconds": time.perf_counter() - started, "pixel_error": errors, **video,
-        "checkpoint": str(result.best_checkpoint), "run_dir": str(out),
+        "total_seconds": time.perf_counter() - started,
+        "pixel_error": errors,
+        **video,
+        "checkpoint": str(result.best_checkpoint),
+        "run_dir": str(out),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
@@ -120,8 +145,10 @@ def main(cfg: Any) -> list[dict[str, Any]]:
     for seed in seeds:
         summary = train_one(cfg, int(seed))
         errs = ", ".join(f"{k} {v:.2f} px" for k, v in summary["pixel_error"].items())
-        print(f"[bench train] {summary['method']} seed {seed}: {summary['iterations']} steps in "
-              f"{summary['train_seconds']:.1f} s ({summary['seconds_per_step']:.3f} s/step); {errs}; "
-              f"-> {summary['run_dir']}")
+        print(
+            f"[bench train] {summary['method']} seed {seed}: {summary['iterations']} steps in "
+            f"{summary['train_seconds']:.1f} s ({summary['seconds_per_step']:.3f} s/step); {errs}; "
+            f"-> {summary['run_dir']}"
+        )
         summaries.append(summary)
     return summaries

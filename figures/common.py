@@ -43,8 +43,13 @@ def esd_curve_panel(ax, curves: pd.DataFrame, order: list[str], title: str, kept
         stats = part.groupby("esd_threshold")["mean_error"].agg(["mean", "std"]).reset_index()
         ax.plot(stats["esd_threshold"], stats["mean"], marker="o", color=colors[method], label=method)
         if part["seed"].nunique() > 1:
-            ax.fill_between(stats["esd_threshold"], stats["mean"] - stats["std"], stats["mean"] + stats["std"],
-                            color=colors[method], alpha=0.2)
+            ax.fill_between(
+                stats["esd_threshold"],
+                stats["mean"] - stats["std"],
+                stats["mean"] + stats["std"],
+                color=colors[method],
+                alpha=0.2,
+            )
     ax.set_xlabel("ensemble std dev threshold (px)")
     ax.set_ylabel("pixel error (px)")
     ax.set_title(title)
@@ -67,15 +72,20 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
     for metric in present:
         overall = metrics[(metrics["metric"] == metric) & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
         what = "test" if metric == "pixel_error" else "video (against the renderer's ground truth)"
-        lines += [f"Mean {what} pixel error (px), mean ± s.d. over seeds; hardest bin: entries above "
-                  "the highest e.s.d. threshold of the comparison.", "",
-                  "| method | dataset | n_train | seeds | all keypoints | hardest e.s.d. bin |", "|---|---|---|---|---|---|"]
+        lines += [
+            f"Mean {what} pixel error (px), mean ± s.d. over seeds; hardest bin: entries above "
+            "the highest e.s.d. threshold of the comparison.",
+            "",
+            "| method | dataset | n_train | seeds | all keypoints | hardest e.s.d. bin |",
+            "|---|---|---|---|---|---|",
+        ]
         for (method, dataset, n_train), part in overall.groupby(["method", "dataset", "n_train"], sort=False):
             values = part["value"].to_numpy()
             hard = ""
             if curves is not None and metric == present[0]:
-                sub = curves[(curves["method"] == method) & (curves["dataset"] == dataset)
-                             & (curves["n_train"] == n_train)]
+                sub = curves[
+                    (curves["method"] == method) & (curves["dataset"] == dataset) & (curves["n_train"] == n_train)
+                ]
                 if len(sub):
                     top = sub[sub["esd_threshold"] == sub["esd_threshold"].max()]["mean_error"].to_numpy()
                     hard = _pm(top)
@@ -105,8 +115,19 @@ def bar_panel(ax, errors: pd.DataFrame, order: list[str], title: str) -> None:
     """Mean pixel error per method, one dot per seed."""
     import seaborn as sns
 
-    sns.barplot(data=errors, x="method", y="value", order=order, ax=ax, errorbar=None,
-                palette=PALETTE, hue="method", hue_order=order, legend=False, alpha=0.8)
+    sns.barplot(
+        data=errors,
+        x="method",
+        y="value",
+        order=order,
+        ax=ax,
+        errorbar=None,
+        palette=PALETTE,
+        hue="method",
+        hue_order=order,
+        legend=False,
+        alpha=0.8,
+    )
     sns.stripplot(data=errors, x="method", y="value", order=order, ax=ax, color="k", size=4)
     ax.set_xlabel("")
     ax.set_ylabel("test pixel error (px)")

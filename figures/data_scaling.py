@@ -22,8 +22,17 @@ def plot(tables_dir: Path) -> Figure:
     for ax, dataset in zip(axes[0], datasets):
         part = errors[errors["dataset"] == dataset]
         order = method_order(part)
-        sns.lineplot(data=part, x="n_train", y="value", hue="method", hue_order=order, marker="o",
-                     errorbar="sd", palette=PALETTE, ax=ax)
+        sns.lineplot(
+            data=part,
+            x="n_train",
+            y="value",
+            hue="method",
+            hue_order=order,
+            marker="o",
+            errorbar="sd",
+            palette=PALETTE,
+            ax=ax,
+        )
         ax.set_xlabel("labeled training frames")
         ax.set_ylabel("test pixel error (px)")
         ax.set_title(dataset)

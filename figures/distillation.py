@@ -31,8 +31,16 @@ from figures.common import PALETTE, bar_panel, overall_errors, read_table, save
 
 __all__ = ["plot", "render", "METHODS", "SELECTORS"]
 
-METHODS = ["ensemble member", "EKS", "distilled", "distilled + triangulation", "random selection",
-           "median pseudo-labels", "ResNet-50", "ResNet-50 + Anipose"]
+METHODS = [
+    "ensemble member",
+    "EKS",
+    "distilled",
+    "distilled + triangulation",
+    "random selection",
+    "median pseudo-labels",
+    "ResNet-50",
+    "ResNet-50 + Anipose",
+]
 SELECTORS = ["EKS k-means", "random", "median k-means"]
 CURVE_METHODS = ["distilled", "distilled + triangulation"]
 LOG_SPREAD = 30.0  # use a log axis when max / min of the positive values exceeds this
@@ -48,8 +56,11 @@ def plot(tables_dir: Path) -> Figure:
     selection = _nonempty(read_table(tables_dir, "selection.csv"))
     frames = _nonempty(read_table(tables_dir, "frames.csv"))
 
-    datasets = list(dict.fromkeys(pd.concat([t["dataset"] for t in (metrics, curve, selection, frames)
-                                             if t is not None]).astype(str)))
+    datasets = list(
+        dict.fromkeys(
+            pd.concat([t["dataset"] for t in (metrics, curve, selection, frames) if t is not None]).astype(str)
+        )
+    )
     rows = []
     for dataset in datasets:
         panels = {}  # panel letter -> (kind, *data); letters are fixed so columns line up across rows
@@ -77,8 +88,7 @@ def plot(tables_dir: Path) -> Figure:
         rows.append((dataset, panels))
 
     letters = [x for x in "abcde" if any(x in panels for _, panels in rows)] or ["a"]
-    fig, axes = plt.subplots(len(rows), len(letters), figsize=(5 * len(letters), 4.6 * len(rows)),
-                             squeeze=False)
+    fig, axes = plt.subplots(len(rows), len(letters), figsize=(5 * len(letters), 4.6 * len(rows)), squeeze=False)
     for r, (dataset, panels) in enumerate(rows):
         for col, letter in enumerate(letters):
             ax = axes[r, col]
@@ -95,8 +105,9 @@ def plot(tables_dir: Path) -> Figure:
             else:
                 _frames(ax, data[0], f"({letter}) {dataset}: EKS quality filter")
         if not panels:
-            axes[r, 0].text(0.5, 0.5, f"{dataset}: no overall errors", ha="center", va="center",
-                            transform=axes[r, 0].transAxes)
+            axes[r, 0].text(
+                0.5, 0.5, f"{dataset}: no overall errors", ha="center", va="center", transform=axes[r, 0].transAxes
+            )
     fig.suptitle("Distilling the EKS ensemble into a single network")
     fig.tight_layout()
     return fig
@@ -130,14 +141,25 @@ def _bars(ax, errors: pd.DataFrame, ylabel: str, title: str) -> None:
     order = _order(errors["method"], METHODS)
     bar_panel(ax, errors, order, title)
     # one color per method across all data sets (bar_panel colors by position among present methods)
-    colors = dict(zip(METHODS + [m for m in order if m not in METHODS],
-                      sns.color_palette(PALETTE, len(METHODS) + len(set(order) - set(METHODS)))))
+    colors = dict(
+        zip(
+            METHODS + [m for m in order if m not in METHODS],
+            sns.color_palette(PALETTE, len(METHODS) + len(set(order) - set(METHODS))),
+        )
+    )
     if len(ax.patches) == len(order):
         for patch, method in zip(ax.patches, order):
             patch.set_facecolor((*colors[method][:3], 0.8))
     stats = errors.groupby("method")["value"].agg(["mean", "std"]).reindex(order)
-    ax.errorbar(np.arange(len(order)), stats["mean"].to_numpy(), yerr=stats["std"].fillna(0).to_numpy(),
-                fmt="none", ecolor="0.2", capsize=3, lw=1)
+    ax.errorbar(
+        np.arange(len(order)),
+        stats["mean"].to_numpy(),
+        yerr=stats["std"].fillna(0).to_numpy(),
+        fmt="none",
+        ecolor="0.2",
+        capsize=3,
+        lw=1,
+    )
     ax.set_ylabel(ylabel)
     ax.set_ylim(bottom=0)
     for label in ax.get_xticklabels():
@@ -154,8 +176,13 @@ def _curve(ax, curve: pd.DataFrame, refs: pd.DataFrame, metric: str, title: str)
         stats = part.groupby("n_per_video")["value"].agg(["mean", "std"]).sort_index()
         ax.plot(stats.index, stats["mean"], marker="o", color=colors[method], label=method)
         if part["seed"].nunique() > 1:
-            ax.fill_between(stats.index, stats["mean"] - stats["std"].fillna(0),
-                            stats["mean"] + stats["std"].fillna(0), color=colors[method], alpha=0.2)
+            ax.fill_between(
+                stats.index,
+                stats["mean"] - stats["std"].fillna(0),
+                stats["mean"] + stats["std"].fillna(0),
+                color=colors[method],
+                alpha=0.2,
+            )
     for method, style in (("ensemble member", ":"), ("EKS", "--")):
         values = refs.loc[refs["method"] == method, "value"]
         if len(values):
@@ -164,8 +191,9 @@ def _curve(ax, curve: pd.DataFrame, refs: pd.DataFrame, metric: str, title: str)
     if n.min() > 0 and n.max() / n.min() > 10:
         ax.set_xscale("log")
     ax.set_xlabel("pseudo-labeled frames per video N_v")
-    ax.set_ylabel(("video pixel error vs ground truth" if metric == "video_pixel_error"
-                   else "test pixel error") + " (px)")
+    ax.set_ylabel(
+        ("video pixel error vs ground truth" if metric == "video_pixel_error" else "test pixel error") + " (px)"
+    )
     ax.set_title(title)
     ax.legend(frameon=False, fontsize=8)
 
@@ -181,12 +209,32 @@ def _selection(ax, selection: pd.DataFrame, title: str) -> None:
     log = _log_spread(data["true_error"])
     if log:
         data = data[data["true_error"] > 0]
-    sns.boxplot(data=data, x="selector", y="true_error", order=order, hue=hue,
-                palette=PALETTE if hue else None, color=None if hue else "0.85", showfliers=False,
-                ax=ax, legend=bool(hue))
-    sns.stripplot(data=data, x="selector", y="true_error", order=order, hue=hue, dodge=bool(hue),
-                  color="k" if hue is None else None, palette="dark:k" if hue else None, size=2, alpha=0.4,
-                  legend=False, ax=ax)
+    sns.boxplot(
+        data=data,
+        x="selector",
+        y="true_error",
+        order=order,
+        hue=hue,
+        palette=PALETTE if hue else None,
+        color=None if hue else "0.85",
+        showfliers=False,
+        ax=ax,
+        legend=bool(hue),
+    )
+    sns.stripplot(
+        data=data,
+        x="selector",
+        y="true_error",
+        order=order,
+        hue=hue,
+        dodge=bool(hue),
+        color="k" if hue is None else None,
+        palette="dark:k" if hue else None,
+        size=2,
+        alpha=0.4,
+        legend=False,
+        ax=ax,
+    )
     # annotate each box with its mean (positions follow seaborn's dodge: width 0.8 split over hue levels)
     means = data.groupby(["selector", "n_per_video"])["true_error"].mean()
     for i, selector in enumerate(order):
@@ -194,8 +242,16 @@ def _selection(ax, selection: pd.DataFrame, title: str) -> None:
             if (selector, level) not in means.index:
                 continue
             x = i + ((j - (len(levels) - 1) / 2) * 0.8 / len(levels) if hue else 0.0)
-            ax.annotate(f"{means[(selector, level)]:.2g}", (x, means[(selector, level)]), ha="center",
-                        va="bottom", fontsize=7, color="tab:red", xytext=(0, 2), textcoords="offset points")
+            ax.annotate(
+                f"{means[(selector, level)]:.2g}",
+                (x, means[(selector, level)]),
+                ha="center",
+                va="bottom",
+                fontsize=7,
+                color="tab:red",
+                xytext=(0, 2),
+                textcoords="offset points",
+            )
             ax.plot([x], [means[(selector, level)]], marker="D", color="tab:red", ms=4, ls="none")
     if log:
         ax.set_yscale("log")
@@ -210,17 +266,25 @@ def _selection(ax, selection: pd.DataFrame, title: str) -> None:
 
 
 def _frames(ax, frames: pd.DataFrame, title: str) -> None:
-    data = frames.assign(sigma2_max_eks=pd.to_numeric(frames["sigma2_max_eks"], errors="coerce"),
-                         error_eks=pd.to_numeric(frames["error_eks"], errors="coerce"))
-    data = data[np.isfinite(data["error_eks"]) & np.isfinite(data["sigma2_max_eks"])
-                & (data["sigma2_max_eks"] > 0)]
+    data = frames.assign(
+        sigma2_max_eks=pd.to_numeric(frames["sigma2_max_eks"], errors="coerce"),
+        error_eks=pd.to_numeric(frames["error_eks"], errors="coerce"),
+    )
+    data = data[np.isfinite(data["error_eks"]) & np.isfinite(data["sigma2_max_eks"]) & (data["sigma2_max_eks"] > 0)]
     kept = _as_bool(data["kept"])
     for mask, label, color in ((kept, "kept", "tab:blue"), (~kept, "filtered out", "tab:orange")):
         part = data[mask]
         if len(part):
-            ax.scatter(part["sigma2_max_eks"], part["error_eks"], s=4, alpha=0.4, color=color,
-                       label=f"{label} ({len(part)}, mean {part['error_eks'].mean():.2g} px)",
-                       rasterized=True, edgecolors="none")
+            ax.scatter(
+                part["sigma2_max_eks"],
+                part["error_eks"],
+                s=4,
+                alpha=0.4,
+                color=color,
+                label=f"{label} ({len(part)}, mean {part['error_eks'].mean():.2g} px)",
+                rasterized=True,
+                edgecolors="none",
+            )
     ax.set_xscale("log")
     if _log_spread(data["error_eks"]):
         ax.set_yscale("log")

@@ -24,8 +24,9 @@ def plot(tables_dir: Path) -> Figure:
     curves.loc[members, "seed"] = curves.loc[members, "method"].str.extract(r"(\d+)", expand=False).astype(int)
     curves.loc[members, "method"] = "individual members"
     datasets = list(dict.fromkeys(curves["dataset"]))
-    fig, axes = plt.subplots(len(datasets), 2, figsize=(12, 4.5 * len(datasets)), squeeze=False,
-                             gridspec_kw={"width_ratios": [3, 2]})
+    fig, axes = plt.subplots(
+        len(datasets), 2, figsize=(12, 4.5 * len(datasets)), squeeze=False, gridspec_kw={"width_ratios": [3, 2]}
+    )
     for row, dataset in enumerate(datasets):
         part = curves[curves["dataset"] == dataset]
         esd_curve_panel(axes[row, 0], part, method_order(part), f"{dataset}: video frames vs ground truth")

@@ -18,8 +18,16 @@ def plot(tables_dir: Path) -> Figure:
     if table is None or table.empty:
         raise FileNotFoundError(f"{tables_dir}/variance.csv is missing or empty")
     fig, ax = plt.subplots(figsize=(5, 4))
-    sns.lineplot(data=table, x="n_components", y="variance_explained", hue="dataset", marker="o",
-                 errorbar="sd", palette=PALETTE, ax=ax)
+    sns.lineplot(
+        data=table,
+        x="n_components",
+        y="variance_explained",
+        hue="dataset",
+        marker="o",
+        errorbar="sd",
+        palette=PALETTE,
+        ax=ax,
+    )
     ax.axhline(0.99, color="0.5", ls="--", lw=1)
     ax.text(ax.get_xlim()[1], 0.99, " 99%", va="center", fontsize=8, color="0.4")
     ax.set_xlabel("PCA dimensions")

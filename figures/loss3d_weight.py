@@ -21,8 +21,9 @@ def plot(tables_dir: Path) -> Figure:
     fig, ax = plt.subplots(figsize=(5, 4))
     for dataset, part in errors.groupby("dataset", sort=False):
         stats = part.groupby("log_weight")["value"].agg(["mean", "std"]).reset_index()
-        ax.errorbar(stats["log_weight"], stats["mean"], yerr=stats["std"].fillna(0), marker="o", capsize=3,
-                    label=dataset)
+        ax.errorbar(
+            stats["log_weight"], stats["mean"], yerr=stats["std"].fillna(0), marker="o", capsize=3, label=dataset
+        )
         ax.scatter(part["log_weight"], part["value"], color="k", s=8, zorder=3)
     ax.axvline(0.3, color="0.6", ls="--", lw=1, label="paper default (0.3)")
     ax.set_xlabel("log weight of the 3D loss")

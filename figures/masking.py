@@ -20,13 +20,13 @@ def plot(tables_dir: Path) -> Figure:
     errors = overall_errors(metrics)
     order = method_order(errors)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    loss = next((c for c in ("train/heatmap_loss", "train/loss") if training is not None and c in training.columns),
-                None)
+    loss = next(
+        (c for c in ("train/heatmap_loss", "train/loss") if training is not None and c in training.columns), None
+    )
     if loss is not None:
         step = "step"
         several = training["dataset"].nunique() > 1
-        for (dataset, method), part in training.dropna(subset=[loss]).groupby(["dataset", "method"],
-                                                                                      sort=False):
+        for (dataset, method), part in training.dropna(subset=[loss]).groupby(["dataset", "method"], sort=False):
             curve = part.groupby(step)[loss].mean()  # mean over seeds
             axes[0].plot(curve.index, curve.to_numpy(), label=f"{method} ({dataset})" if several else method)
         axes[0].set_yscale("log")

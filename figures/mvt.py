@@ -19,8 +19,9 @@ def plot(tables_dir: Path, title: str = TITLE) -> Figure:
     if curves is None or curves.empty:
         raise FileNotFoundError(f"{tables_dir}/curves.csv is missing or empty: nothing to plot")
     datasets = list(dict.fromkeys(curves["dataset"]))
-    fig, axes = plt.subplots(2, len(datasets), figsize=(5 * len(datasets), 6), squeeze=False,
-                             gridspec_kw={"height_ratios": [3, 1]})
+    fig, axes = plt.subplots(
+        2, len(datasets), figsize=(5 * len(datasets), 6), squeeze=False, gridspec_kw={"height_ratios": [3, 1]}
+    )
     for col, dataset in enumerate(datasets):
         part = curves[curves["dataset"] == dataset]
         esd_curve_panel(axes[0, col], part, method_order(part), dataset, kept_ax=axes[1, col])

@@ -26,7 +26,7 @@ def plot(tables_dir: Path) -> Figure:
         for keypoint, curve in part.groupby("keypoint", sort=False):
             best = pick[pick["keypoint"] == keypoint]
             base = min(curve["nll"].min(), best["nll"].min())
-            line, = ax.plot(curve["log_s"], curve["nll"] - base, lw=1)
+            (line,) = ax.plot(curve["log_s"], curve["nll"] - base, lw=1)
             ax.plot(np.log(best["s"]), best["nll"] - base, "o", color=line.get_color())
         ax.set_yscale("symlog", linthresh=1.0)
         ax.set_xlabel("log s")

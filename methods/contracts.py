@@ -15,8 +15,9 @@ Conventions:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence, Union
+from typing import Union
 
 import numpy as np
 from jaxtyping import Bool, Float, UInt8
@@ -25,7 +26,9 @@ __all__ = ["MultiViewSample", "ViewImages", "crop_to_full", "full_to_crop"]
 
 #: Images of one sample: one ``(V, H, W, 3)`` array when every view has the same size, else a
 #: tuple of V arrays ``(H_v, W_v, 3)``. Both index as ``images[v]`` and iterate over views.
-ViewImages = Union[UInt8[np.ndarray, "views height width 3"], Sequence[UInt8[np.ndarray, "height width 3"]]]
+ViewImages = Union[  # noqa: UP007 (a run-time alias of jaxtyping types)
+    UInt8[np.ndarray, "views height width 3"], Sequence[UInt8[np.ndarray, "height width 3"]]
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,8 +67,7 @@ class MultiViewSample:
             raise ValueError(f"sample {self.frame_id!r}: {len(self.images)} images for {n_views} views")
         if np.shape(self.labels) != (n_views, n_kp, 2):
             raise ValueError(
-                f"sample {self.frame_id!r}: labels have shape {np.shape(self.labels)}, "
-                f"expected {(n_views, n_kp, 2)}"
+                f"sample {self.frame_id!r}: labels have shape {np.shape(self.labels)}, expected {(n_views, n_kp, 2)}"
             )
         for name, value, shape in (
             ("visible", self.visible, (n_views, n_kp)),
@@ -73,9 +75,7 @@ class MultiViewSample:
             ("bboxes", self.bboxes, (n_views, 4)),
         ):
             if value is not None and np.shape(value) != shape:
-                raise ValueError(
-                    f"sample {self.frame_id!r}: {name} has shape {np.shape(value)}, expected {shape}"
-                )
+                raise ValueError(f"sample {self.frame_id!r}: {name} has shape {np.shape(value)}, expected {shape}")
 
     @property
     def image_hw(self) -> list[tuple[int, int]]:

@@ -4,12 +4,20 @@ datasets an ablation covers."""
 from __future__ import annotations
 
 import tempfile
+
 import pandas as pd
 
 from benchmark.tracking import Tracker
 
-__all__ = ["runs_for", "load_csv_artifact", "concat_artifacts", "write_long_table", "write_run_tables",
-           "ablation_datasets", "log_csv"]
+__all__ = [
+    "runs_for",
+    "load_csv_artifact",
+    "concat_artifacts",
+    "write_long_table",
+    "write_run_tables",
+    "ablation_datasets",
+    "log_csv",
+]
 
 
 def runs_for(tracker: Tracker, keys: list[str]) -> list:
@@ -42,8 +50,12 @@ def write_long_table(tracker: Tracker, runs: list, path) -> None:
     """The runs' long-format metrics tables, with each run's git SHA and config hash, written atomically."""
     from benchmark.tracking import write_table_atomic
 
-    tables = [tracker.load_table(run).assign(git_sha=run.data.tags.get("git_sha"),
-                                             config_hash=run.data.tags.get("config_hash")) for run in runs]
+    tables = [
+        tracker.load_table(run).assign(
+            git_sha=run.data.tags.get("git_sha"), config_hash=run.data.tags.get("config_hash")
+        )
+        for run in runs
+    ]
     write_table_atomic(pd.concat(tables, ignore_index=True), path)
 
 

@@ -75,8 +75,10 @@ def _video_roles(spec, sessions: list[str], ds) -> tuple[list[str], list[str]]:
         raise SystemExit(f"[bench run] distillation: video sessions {unknown} not in the dataset ({sessions})")
     leaking = sorted({s for s in _fixed_test(ds).sessions if s} & set(sessions))
     if set(pseudo) & set(leaking):
-        raise SystemExit(f"[bench run] distillation: pseudo_videos {sorted(set(pseudo) & set(leaking))} hold labeled "
-                         "test frames; pseudo-labeling them would train on the test set")
+        raise SystemExit(
+            f"[bench run] distillation: pseudo_videos {sorted(set(pseudo) & set(leaking))} hold labeled "
+            "test frames; pseudo-labeling them would train on the test set"
+        )
     eligible = [s for s in sessions if s not in leaking]
     if leaking and not pseudo:
         print(f"[bench run] notice: videos {leaking} hold labeled test frames: not pseudo-labeled", flush=True)
@@ -88,8 +90,11 @@ def _video_roles(spec, sessions: list[str], ds) -> tuple[list[str], list[str]]:
     if not pseudo:
         raise SystemExit(f"[bench run] distillation: no video of {ds.name} can be pseudo-labeled ({sessions})")
     if set(pseudo) & set(held):
-        print(f"[bench run] notice: video(s) {sorted(set(pseudo) & set(held))} are both the pseudo-label source "
-              "and the scoring video (the dataset has one video): scores there are not held out", flush=True)
+        print(
+            f"[bench run] notice: video(s) {sorted(set(pseudo) & set(held))} are both the pseudo-label source "
+            "and the scoring video (the dataset has one video): scores there are not held out",
+            flush=True,
+        )
     return pseudo, held
 
 
@@ -124,8 +129,10 @@ def _n_keep(spec, n_frames: int, meta) -> int:
 
 def _variants(spec) -> list[Variant]:
     default = int(spec.n_per_video)
-    out = [Variant("distilled", "EKS k-means", "eks", "kmeans", n)
-           for n in sorted({default, *[int(n) for n in spec.get("curve") or []]})]
+    out = [
+        Variant("distilled", "EKS k-means", "eks", "kmeans", n)
+        for n in sorted({default, *[int(n) for n in spec.get("curve") or []]})
+    ]
     base = spec.get("baselines") or {}
     if base.get("random", True):
         out.append(Variant("random selection", "random", "eks", "random", default))
@@ -140,10 +147,16 @@ def _picks(variant: Variant, results: dict, spec, rigs: dict, latent_dim: int, s
     out = {}
     for session, result in results[variant.source].items():
         out[session] = pseudo_labels(
-            result, n_keep=_n_keep(spec, len(result.mean), ds.meta), n_clusters=variant.n_per_video, rig=rigs.get(session),
-            n_latent=latent_dim, selector=variant.pick,
-            uncertainty="posterior" if variant.source == "eks" else "ensemble", seed=seed,
-            exclude=_labeled_instants(ds, session, len(result.mean)))
+            result,
+            n_keep=_n_keep(spec, len(result.mean), ds.meta),
+            n_clusters=variant.n_per_video,
+            rig=rigs.get(session),
+            n_latent=latent_dim,
+            selector=variant.pick,
+            uncertainty="posterior" if variant.source == "eks" else "ensemble",
+            seed=seed,
+            exclude=_labeled_instants(ds, session, len(result.mean)),
+        )
     return out
 
 
@@ -153,8 +166,14 @@ def _write_pseudo_set(root: Path, ds, picks: dict, variant: Variant, members: li
 
     from benchmark.loaders.pseudo_labels import write_pseudo_labeled
 
-    digest = config_hash({"members": members, "variant": variant.__dict__, "dataset": ds.name,
-                          "picks": {s: [p.frames.tolist(), np.round(p.xy, 4).tolist()] for s, p in picks.items()}})
+    digest = config_hash(
+        {
+            "members": members,
+            "variant": variant.__dict__,
+            "dataset": ds.name,
+            "picks": {s: [p.frames.tolist(), np.round(p.xy, 4).tolist()] for s, p in picks.items()},
+        }
+    )
     folder = root / digest
     record = folder / "pseudo_labels.json"
     if record.exists() and json.loads(record.read_text()).get("digest") == digest:
@@ -162,12 +181,20 @@ def _write_pseudo_set(root: Path, ds, picks: dict, variant: Variant, members: li
     cropped = ds.bboxes is not None
     crop = (ds.meta.get("crop") or (ds.meta.get("synthetic") or {}).get("crop")) if cropped else None
     if cropped and not crop:
-        print(f"[bench run] notice: {ds.name} has no `crop:` rule (margin, min_size) in its config: pseudo-label "
-              "crops use margin 0.2, min_size 12 px, which may not match how its labeled crops were cut", flush=True)
+        print(
+            f"[bench run] notice: {ds.name} has no `crop:` rule (margin, min_size) in its config: pseudo-label "
+            "crops use margin 0.2, min_size 12 px, which may not match how its labeled crops were cut",
+            flush=True,
+        )
         crop = {}
-    write_pseudo_labeled(folder, ds, {s: (p.frames, p.xy) for s, p in picks.items()},
-                         crop=crop, crop_hw=tuple(int(x) for x in ds.image_hw[0, 0]) if cropped else None,
-                         provenance={"digest": digest, "variant": variant.__dict__, "members": members})
+    write_pseudo_labeled(
+        folder,
+        ds,
+        {s: (p.frames, p.xy) for s, p in picks.items()},
+        crop=crop,
+        crop_hw=tuple(int(x) for x in ds.image_hw[0, 0]) if cropped else None,
+        provenance={"digest": digest, "variant": variant.__dict__, "members": members},
+    )
     return folder, digest
 
 
@@ -183,9 +210,12 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     eks_config = postprocess_config(eks_entry, ds.meta)
     median_config = postprocess_config({"postprocess": "ensemble_median"}, ds.meta)
     latent_dim = int(ds.meta.get("latent_dim", 3))
-    print(f"[bench run] distillation: {eks_entry['postprocess']} (inflation {eks_entry['inflate']}) on "
-          f"{len(set(pseudo_sessions) | set(eval_sessions))} video(s); pseudo-labels from {pseudo_sessions}, "
-          f"scored on {eval_sessions}", flush=True)
+    print(
+        f"[bench run] distillation: {eks_entry['postprocess']} (inflation {eks_entry['inflate']}) on "
+        f"{len(set(pseudo_sessions) | set(eval_sessions))} video(s); pseudo-labels from {pseudo_sessions}, "
+        f"scored on {eval_sessions}",
+        flush=True,
+    )
     results = {"eks": {}, "median": {}}
     for session in dict.fromkeys(pseudo_sessions + eval_sessions):
         preds, likelihood = ensemble.sessions[session]
@@ -207,14 +237,24 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
         folder, digest = _write_pseudo_set(pseudo_root, ds, picks[variant], variant, ensemble.keys)
         n_pseudo = sum(len(p.frames) for p in picks[variant].values())
         is_default = variant.n_per_video == int(spec.n_per_video)
-        for seed in (seeds if is_default and variant.label == "distilled" else seeds[:1]):
+        for seed in seeds if is_default and variant.label == "distilled" else seeds[:1]:
             label = variant.label if is_default else f"{variant.label} N_v={variant.n_per_video}"
             print(f"[bench run] {label} seed {seed}: {n_pseudo} pseudo-labeled + {n_train} labeled frames", flush=True)
-            run_overrides = (*overrides, f"method={ensemble.method}", f"seed={seed}", f"n_train={n_train}",
-                             f"pseudo_labels.root={folder}", f"pseudo_labels.digest={digest}")
-            key, was_reused = execute_run(RunSpec(ensemble.method, seed, n_train, run_overrides, label),
-                                          compose("train", list(run_overrides)), tracker, spec.name,
-                                          reuse_any_experiment=True)
+            run_overrides = (
+                *overrides,
+                f"method={ensemble.method}",
+                f"seed={seed}",
+                f"n_train={n_train}",
+                f"pseudo_labels.root={folder}",
+                f"pseudo_labels.digest={digest}",
+            )
+            key, was_reused = execute_run(
+                RunSpec(ensemble.method, seed, n_train, run_overrides, label),
+                compose("train", list(run_overrides)),
+                tracker,
+                spec.name,
+                reuse_any_experiment=True,
+            )
             networks.append((variant.label, variant, seed, key))
             trained += not was_reused
             reused += was_reused
@@ -222,57 +262,105 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
         for seed in seeds[:1]:
             run_overrides = (*overrides, "method=resnet50", f"seed={seed}", f"n_train={n_train}")
             print(f"[bench run] ResNet-50 seed {seed}", flush=True)
-            key, was_reused = execute_run(RunSpec("resnet50", seed, n_train, run_overrides, "ResNet-50"),
-                                          compose("train", list(run_overrides)), tracker, spec.name,
-                                          reuse_any_experiment=True)
+            key, was_reused = execute_run(
+                RunSpec("resnet50", seed, n_train, run_overrides, "ResNet-50"),
+                compose("train", list(run_overrides)),
+                tracker,
+                spec.name,
+                reuse_any_experiment=True,
+            )
             networks.append(("ResNet-50", None, seed, key))
             trained += not was_reused
             reused += was_reused
 
-    score_key = run_key({"members": ensemble.keys, "eks": eks_config,
-                         "networks": [n[3] for n in networks], "pseudo": pseudo_sessions, "eval": eval_sessions,
-                         "n_keep": [_n_keep(spec, len(r.mean), ds.meta) for r in results["eks"].values()],
-                         "n_per_video": int(spec.n_per_video), "curve": list(spec.get("curve") or []),
-                         "baselines": spec.get("baselines") or {}, "scoring_version": SCORING_VERSION})
+    score_key = run_key(
+        {
+            "members": ensemble.keys,
+            "eks": eks_config,
+            "networks": [n[3] for n in networks],
+            "pseudo": pseudo_sessions,
+            "eval": eval_sessions,
+            "n_keep": [_n_keep(spec, len(r.mean), ds.meta) for r in results["eks"].values()],
+            "n_per_video": int(spec.n_per_video),
+            "curve": list(spec.get("curve") or []),
+            "baselines": spec.get("baselines") or {},
+            "scoring_version": SCORING_VERSION,
+        }
+    )
     if tracker.finished_run(spec.name, score_key) is not None:
         return {"runs": [score_key], "trained": trained, "reused": reused + 1}
-    params = {"method": "distillation", "dataset": ds.name, "members": len(ensemble.keys), "n_train": n_train,
-              "profile": cfg.get("profile_name"), "postprocessor": eks_entry["postprocess"],
-              "n_per_video": int(spec.n_per_video)}
+    params = {
+        "method": "distillation",
+        "dataset": ds.name,
+        "members": len(ensemble.keys),
+        "n_train": n_train,
+        "profile": cfg.get("profile_name"),
+        "postprocessor": eks_entry["postprocess"],
+        "n_per_video": int(spec.n_per_video),
+    }
     with tracker.run(spec.name, f"distillation-{ds.name}", score_key, params) as log:
-        _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, rigs, eval_sessions, n_train,
-               int(spec.n_per_video))
+        _score(
+            log,
+            tracker,
+            ds,
+            ensemble,
+            networks,
+            picks,
+            results,
+            results_eval,
+            rigs,
+            eval_sessions,
+            n_train,
+            int(spec.n_per_video),
+        )
     return {"runs": [score_key], "trained": trained + 1, "reused": reused}
 
 
 def _errors(label: str, ds, seed, n_train, frames, xy, truth) -> pd.DataFrame:
-    return entry_table(xy, truth, method=label, dataset=ds.name, seed=seed, n_train=n_train, frames=frames,
-                       views=ds.view_names, keypoints=ds.keypoint_names)
+    return entry_table(
+        xy,
+        truth,
+        method=label,
+        dataset=ds.name,
+        seed=seed,
+        n_train=n_train,
+        frames=frames,
+        views=ds.view_names,
+        keypoints=ds.keypoint_names,
+    )
 
 
-def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, rigs, eval_sessions, n_train,
-           n_default) -> None:
+def _score(
+    log, tracker, ds, ensemble, networks, picks, results, results_eval, rigs, eval_sessions, n_train, n_default
+) -> None:
     from methods.distill import geometric_consistency
 
     video, test = [], []  # per-entry error frames for video_pixel_error / pixel_error
     truths = {s: video_truth(ds.root, s, ensemble.sessions[s][0].shape[1]) for s in eval_sessions}
     truths = {s: t for s, t in truths.items() if t is not None}
     if not truths:
-        print(f"[bench run] notice: {ds.name} has no video ground truth: distillation is scored on the labeled "
-              "test frames only (EKS needs video context, so it has no test-frame score)", flush=True)
+        print(
+            f"[bench run] notice: {ds.name} has no video ground truth: distillation is scored on the labeled "
+            "test frames only (EKS needs video context, so it has no test-frame score)",
+            flush=True,
+        )
     test_set = _test_set(ds)
 
     def score(label, seed, key=None, xy_video=None, consistent=False) -> tuple[list, list]:
         """Per-entry errors of one method on the held-out videos and (networks) the labeled test frames."""
         on_video, on_test = [], []
         for session, truth in truths.items():
-            xy = xy_video[session] if xy_video is not None else \
-                member_predictions(tracker, key, f"video_{session}", ds.view_names)[0]
+            xy = (
+                xy_video[session]
+                if xy_video is not None
+                else member_predictions(tracker, key, f"video_{session}", ds.view_names)[0]
+            )
             xy = xy[: len(truth)]
             if consistent:
                 xy = geometric_consistency(xy, rigs[session])
-            on_video.append(_errors(label, ds, seed, n_train, [f"{session}/{i}" for i in range(len(xy))], xy,
-                                    truth[: len(xy)]))
+            on_video.append(
+                _errors(label, ds, seed, n_train, [f"{session}/{i}" for i in range(len(xy))], xy, truth[: len(xy)])
+            )
         if key is not None and test_set is not None:
             frames, labels, row_rigs = test_set
             xy = member_predictions(tracker, key, "test", ds.view_names)[0]
@@ -305,18 +393,32 @@ def _score(log, tracker, ds, ensemble, networks, picks, results, results_eval, r
             n_pseudo = sum(len(p.frames) for p in picks[variant].values())
             for metric, parts in (("video_pixel_error", on_video), ("pixel_error", on_test)):
                 if parts:
-                    curve.append({"dataset": ds.name, "method": name, "n_per_video": variant.n_per_video,
-                                  "n_pseudo": n_pseudo, "seed": seed, "metric": metric,
-                                  "value": float(np.nanmean(pd.concat(parts)["error"]))})
-    tables = [long_rows(pd.concat(parts, ignore_index=True), metric)
-              for metric, parts in (("video_pixel_error", video), ("pixel_error", test)) if parts]
+                    curve.append(
+                        {
+                            "dataset": ds.name,
+                            "method": name,
+                            "n_per_video": variant.n_per_video,
+                            "n_pseudo": n_pseudo,
+                            "seed": seed,
+                            "metric": metric,
+                            "value": float(np.nanmean(pd.concat(parts)["error"])),
+                        }
+                    )
+    tables = [
+        long_rows(pd.concat(parts, ignore_index=True), metric)
+        for metric, parts in (("video_pixel_error", video), ("pixel_error", test))
+        if parts
+    ]
     long = pd.concat(tables, ignore_index=True)
     log.table(long[LONG_COLUMNS])
     overall = long[(long["view"] == "all") & (long["keypoint"] == "all")]
     means = overall.groupby(["metric", "method"])["value"].mean()
     log.metrics({f"{m}/{label.replace('+', 'plus')}": v for (m, label), v in means.items() if np.isfinite(v)})
-    log_csv(log, pd.DataFrame(curve, columns=["dataset", "method", "n_per_video", "n_pseudo", "seed", "metric",
-                                              "value"]), "curve.csv")
+    log_csv(
+        log,
+        pd.DataFrame(curve, columns=["dataset", "method", "n_per_video", "n_pseudo", "seed", "metric", "value"]),
+        "curve.csv",
+    )
     log_csv(log, _selection_table(ds, picks, results), "selection.csv")
     log_csv(log, _frames_table(ds, results, picks), "frames.csv")
 
@@ -364,9 +466,20 @@ def _selection_table(ds, picks, results) -> pd.DataFrame:
             err = _frame_truth_error(ds, session, p.xy, p.frames)
             source = results[variant.source][session]
             sigma = frame_uncertainty(source.var if variant.source == "eks" else source.ens_var)[p.frames]
-            rows.append(pd.DataFrame({"dataset": ds.name, "selector": variant.selector,
-                                      "n_per_video": variant.n_per_video, "session": session, "frame": p.frames,
-                                      "sigma2_max": sigma, "cluster": p.selection.cluster, "true_error": err}))
+            rows.append(
+                pd.DataFrame(
+                    {
+                        "dataset": ds.name,
+                        "selector": variant.selector,
+                        "n_per_video": variant.n_per_video,
+                        "session": session,
+                        "frame": p.frames,
+                        "sigma2_max": sigma,
+                        "cluster": p.selection.cluster,
+                        "true_error": err,
+                    }
+                )
+            )
     return pd.concat(rows, ignore_index=True)
 
 
@@ -378,12 +491,20 @@ def _frames_table(ds, results, picks) -> pd.DataFrame:
     for session, eks in results["eks"].items():
         median = results["median"].get(session, eks)
         t = len(eks.mean)
-        rows.append(pd.DataFrame({
-            "dataset": ds.name, "session": session, "frame": np.arange(t),
-            "sigma2_max_eks": frame_uncertainty(eks.var), "sigma2_max_ensemble": frame_uncertainty(eks.ens_var),
-            "error_eks": _frame_truth_error(ds, session, eks.mean),
-            "error_median": _frame_truth_error(ds, session, median.mean),
-            "kept": np.isin(np.arange(t), kept.get(session, []))}))
+        rows.append(
+            pd.DataFrame(
+                {
+                    "dataset": ds.name,
+                    "session": session,
+                    "frame": np.arange(t),
+                    "sigma2_max_eks": frame_uncertainty(eks.var),
+                    "sigma2_max_ensemble": frame_uncertainty(eks.ens_var),
+                    "error_eks": _frame_truth_error(ds, session, eks.mean),
+                    "error_median": _frame_truth_error(ds, session, median.mean),
+                    "kept": np.isin(np.arange(t), kept.get(session, [])),
+                }
+            )
+        )
     return pd.concat(rows, ignore_index=True)
 
 

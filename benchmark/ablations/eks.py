@@ -40,8 +40,11 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     ensemble = ensure_ensemble(cfg, overrides, tracker)
     ds = ensemble.dataset
     if not any(video_truth(ds.root, s, 1) is not None for s in ensemble.sessions):
-        print(f"[bench run] notice: {ds.name} has no video ground truth (real data): the eks ablation scores "
-              "post-processors against the renderer's truth, so it needs a synthetic dataset", flush=True)
+        print(
+            f"[bench run] notice: {ds.name} has no video ground truth (real data): the eks ablation scores "
+            "post-processors against the renderer's truth, so it needs a synthetic dataset",
+            flush=True,
+        )
         return {"runs": [], "trained": 0, "reused": 0}
     rig = ds.rig.subset(ds.view_names) if ds.calibrated else None
     entries = [{"label": f"member {i}", "member": i} for i in range(len(ensemble.keys))]
@@ -60,8 +63,14 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             reused += 1
             continue
         print(f"[bench run] post-processor {i}/{len(entries)}: {entry['label']}", flush=True)
-        params = {"method": entry["label"], "dataset": ds.name, "seed": 0, "n_train": "ensemble",
-                  "profile": cfg.get("profile_name"), "members": len(ensemble.keys)}
+        params = {
+            "method": entry["label"],
+            "dataset": ds.name,
+            "seed": 0,
+            "n_train": "ensemble",
+            "profile": cfg.get("profile_name"),
+            "members": len(ensemble.keys),
+        }
         with tracker.run(cfg.ablation.name, f"{entry['label']}-{ds.name}", key, params) as log:
             _score(entry, ensemble, rig, cfg, log)
         trained += 1
@@ -84,9 +93,20 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
             result = run_postprocessor(entry["config"], preds, likelihood, rig)
             mean, var = result.mean, result.var
         seconds += time.perf_counter() - started
-        frames.append(entry_table(mean, truth, method=entry["label"], dataset=ds.name, seed=0, n_train=0,
-                                  frames=[f"{session}/{i}" for i in range(len(mean))], views=ds.view_names,
-                                  keypoints=ds.keypoint_names, esd=esd))
+        frames.append(
+            entry_table(
+                mean,
+                truth,
+                method=entry["label"],
+                dataset=ds.name,
+                seed=0,
+                n_train=0,
+                frames=[f"{session}/{i}" for i in range(len(mean))],
+                views=ds.view_names,
+                keypoints=ds.keypoint_names,
+                esd=esd,
+            )
+        )
         if var is not None:
             calib.append(calibration_metrics(mean, var, truth))
     table = pd.concat(frames, ignore_index=True)
@@ -97,12 +117,28 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
     if calib:
         calib = pd.DataFrame(calib)
         weights = calib["n_entries"] / calib["n_entries"].sum()
-        pooled = calib.drop(columns="n_entries").mul(weights, axis=0).sum() if weights.notna().all() \
-            else calib.mean()
-        long = pd.concat([long, pd.DataFrame([{"method": entry["label"], "dataset": ds.name, "seed": 0,
-                                               "n_train": 0, "view": "all", "keypoint": "all",
-                                               "metric": name, "value": value} for name, value in pooled.items()])],
-                         ignore_index=True)
+        pooled = calib.drop(columns="n_entries").mul(weights, axis=0).sum() if weights.notna().all() else calib.mean()
+        long = pd.concat(
+            [
+                long,
+                pd.DataFrame(
+                    [
+                        {
+                            "method": entry["label"],
+                            "dataset": ds.name,
+                            "seed": 0,
+                            "n_train": 0,
+                            "view": "all",
+                            "keypoint": "all",
+                            "metric": name,
+                            "value": value,
+                        }
+                        for name, value in pooled.items()
+                    ]
+                ),
+            ],
+            ignore_index=True,
+        )
         log.metrics({k: v for k, v in pooled.items() if np.isfinite(v)})
     log.metrics({"video_pixel_error": float(np.nanmean(table["error"])), "seconds": seconds})
     log.table(long[LONG_COLUMNS])

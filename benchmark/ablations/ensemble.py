@@ -30,7 +30,9 @@ def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
     MLflow artifacts: ``(N, V, K, 2)`` coordinates and ``(N, V, K)`` likelihoods."""
     run = tracker.finished_run(None, key)
     with tempfile.TemporaryDirectory() as tmp:
-        files = {v: tracker.client.download_artifacts(run.info.run_id, f"predictions/{part}_{v}.csv", tmp) for v in views}
+        files = {
+            v: tracker.client.download_artifacts(run.info.run_id, f"predictions/{part}_{v}.csv", tmp) for v in views
+        }
         xy, likelihood, _, _ = load_ensemble({key: files}, views, rows_by_view=True)
     return xy[0], likelihood[0]
 
@@ -49,8 +51,9 @@ def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker) -> Ensemble:
     keys = []
     for i, run in enumerate(plan_runs([method], seeds, [n_train], overrides), 1):
         print(f"[bench run] ensemble member {i}/{len(seeds)}: {method} seed {run.seed}", flush=True)
-        key, _ = execute_run(run, compose("train", list(run.overrides)), tracker, cfg.ablation.name,
-                             reuse_any_experiment=True)
+        key, _ = execute_run(
+            run, compose("train", list(run.overrides)), tracker, cfg.ablation.name, reuse_any_experiment=True
+        )
         keys.append(key)
     ds = load_or_make_dataset(cfg.dataset)
     sessions: dict[str, Any] = {}

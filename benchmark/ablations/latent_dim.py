@@ -62,15 +62,31 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
         with tracker.run(cfg.ablation.name, f"pca-{name}", key, params) as log:
             labels, keypoints = _dataset_labels(dataset_cfg)
             explained = variance_explained(labels)
-            rows = [{"dataset": name, "keypoint": kp, "n_components": d + 1, "variance_explained": explained[k, d]}
-                    for k, kp in enumerate(keypoints) for d in range(explained.shape[1])]
+            rows = [
+                {"dataset": name, "keypoint": kp, "n_components": d + 1, "variance_explained": explained[k, d]}
+                for k, kp in enumerate(keypoints)
+                for d in range(explained.shape[1])
+            ]
             table = pd.DataFrame(rows)
             needed = [int(np.argmax(e >= 0.99)) + 1 if np.nanmax(e) >= 0.99 else np.nan for e in explained]
-            long = pd.DataFrame({"method": "pca", "dataset": name, "seed": 0, "n_train": len(labels),
-                                 "view": "all", "keypoint": keypoints, "metric": "n_components_99",
-                                 "value": needed})[LONG_COLUMNS]
-            log.metrics({f"variance_explained_d{d + 1}": float(np.nanmean(explained[:, d]))
-                         for d in range(min(6, explained.shape[1]))})
+            long = pd.DataFrame(
+                {
+                    "method": "pca",
+                    "dataset": name,
+                    "seed": 0,
+                    "n_train": len(labels),
+                    "view": "all",
+                    "keypoint": keypoints,
+                    "metric": "n_components_99",
+                    "value": needed,
+                }
+            )[LONG_COLUMNS]
+            log.metrics(
+                {
+                    f"variance_explained_d{d + 1}": float(np.nanmean(explained[:, d]))
+                    for d in range(min(6, explained.shape[1]))
+                }
+            )
             log.table(long)
             log_csv(log, table, "variance.csv")
         trained += 1

@@ -38,8 +38,9 @@ class RunSpec:
         return self.label or self.method
 
 
-def plan_runs(methods: Sequence[Any], seeds: Sequence[int], n_trains: Sequence[Any],
-              user_overrides: Sequence[str]) -> list[RunSpec]:
+def plan_runs(
+    methods: Sequence[Any], seeds: Sequence[int], n_trains: Sequence[Any], user_overrides: Sequence[str]
+) -> list[RunSpec]:
     """Cross methods x n_train x seeds. A method entry is a name or ``{name, label, overrides}``."""
     runs = []
     for entry in methods:
@@ -84,8 +85,9 @@ def _pseudo_digest(root) -> str:
     return hashlib.sha256(b"".join(f.name.encode() + f.read_bytes() for f in files)).hexdigest()[:16]
 
 
-def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str,
-                reuse_any_experiment: bool = False) -> tuple[str, bool]:
+def execute_run(
+    spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reuse_any_experiment: bool = False
+) -> tuple[str, bool]:
     """Train, predict and score one run unless a finished run with the same config hash exists
     (in `experiment`, or in any experiment with `reuse_any_experiment`: ensembles are shared).
 
@@ -99,30 +101,49 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str,
     key, resolved = network_run_key(train_cfg)
     if tracker.finished_run(None if reuse_any_experiment else experiment, key) is not None:
         return key, True
-    params = {"method": spec.name, "dataset": resolved["dataset"]["name"], "seed": spec.seed,
-              "n_train": spec.n_train, "backbone": resolved["backbone"]["name"],
-              "profile": resolved.get("profile_name"), "overrides": " ".join(spec.overrides)}
-    with tracker.run(experiment, f"{spec.name}-{params['dataset']}-s{spec.seed}-n{spec.n_train}", key,
-                     params) as log:
+    params = {
+        "method": spec.name,
+        "dataset": resolved["dataset"]["name"],
+        "seed": spec.seed,
+        "n_train": spec.n_train,
+        "backbone": resolved["backbone"]["name"],
+        "profile": resolved.get("profile_name"),
+        "overrides": " ".join(spec.overrides),
+    }
+    with tracker.run(experiment, f"{spec.name}-{params['dataset']}-s{spec.seed}-n{spec.n_train}", key, params) as log:
         summary = train_one(train_cfg, spec.seed)
         ds = load_or_make_dataset(train_cfg.dataset)
         _, _, test = split_datasets(ds, split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train))
         pred, _ = load_run_predictions([summary["run_dir"]], "test", ds.view_names)
-        entries = entry_table(pred[0], labels_in_original(test), method=spec.name, dataset=ds.name, seed=spec.seed,
-                              n_train=summary["n_train"], frames=test.frame_ids, views=ds.view_names,
-                              keypoints=ds.keypoint_names)
+        entries = entry_table(
+            pred[0],
+            labels_in_original(test),
+            method=spec.name,
+            dataset=ds.name,
+            seed=spec.seed,
+            n_train=summary["n_train"],
+            frames=test.frame_ids,
+            views=ds.view_names,
+            keypoints=ds.keypoint_names,
+        )
         table = long_rows(entries, "pixel_error")
         reprojection = _reprojection_error(ds, pred[0])
         if reprojection is not None:
             entries["reprojection_error"] = reprojection.ravel()  # same (frame, view, keypoint) order
-            table = pd.concat([table, long_rows(entries, "reprojection_error", "reprojection_error")],
-                              ignore_index=True)
+            table = pd.concat(
+                [table, long_rows(entries, "reprojection_error", "reprojection_error")], ignore_index=True
+            )
         video = _video_entries(spec, ds, summary)
         if video is not None:
             table = pd.concat([table, long_rows(video, "video_pixel_error")], ignore_index=True)
-        log.metrics({"test_pixel_error": float(np.nanmean(entries["error"])),
-                     "train_seconds": summary["train_seconds"], "seconds_per_step": summary["seconds_per_step"],
-                     **{f"{k}_pixel_error": v for k, v in summary["pixel_error"].items()}})
+        log.metrics(
+            {
+                "test_pixel_error": float(np.nanmean(entries["error"])),
+                "train_seconds": summary["train_seconds"],
+                "seconds_per_step": summary["seconds_per_step"],
+                **{f"{k}_pixel_error": v for k, v in summary["pixel_error"].items()},
+            }
+        )
         log.table(table)
         log_csv(log, entries, "entries.csv")
         run_dir = Path(summary["run_dir"])
@@ -160,9 +181,19 @@ def _video_entries(spec: RunSpec, ds, summary) -> pd.DataFrame | None:
             continue
         pred, _ = load_run_predictions([summary["run_dir"]], f"video_{session}", ds.view_names)
         t = min(len(truth), pred.shape[1])
-        frames.append(entry_table(pred[0, :t], truth[:t], method=spec.name, dataset=ds.name, seed=spec.seed,
-                                  n_train=summary["n_train"], frames=[f"{session}/{i}" for i in range(t)],
-                                  views=ds.view_names, keypoints=ds.keypoint_names))
+        frames.append(
+            entry_table(
+                pred[0, :t],
+                truth[:t],
+                method=spec.name,
+                dataset=ds.name,
+                seed=spec.seed,
+                n_train=summary["n_train"],
+                frames=[f"{session}/{i}" for i in range(t)],
+                views=ds.view_names,
+                keypoints=ds.keypoint_names,
+            )
+        )
     return pd.concat(frames, ignore_index=True) if frames else None
 
 
@@ -194,6 +225,7 @@ def _method_entries(cfg, overrides: list[str]) -> tuple[list[Any], list[str]]:
     entries = OmegaConf.to_container(cfg.ablation.methods, resolve=True)
     if not cfg.ablation.get("user_backbone_is_entry"):
         return entries, overrides
+
     def key(o: str) -> str:
         return o.split("=", 1)[0].lstrip("+")
 
@@ -201,8 +233,13 @@ def _method_entries(cfg, overrides: list[str]) -> tuple[list[Any], list[str]]:
     rest = [o for o in overrides if o not in user]
     named = [o.split("=", 1)[1] for o in user if key(o) in ("backbone", "backbone.name")]
     if user:  # `backbone=<name>` (+ `backbone.weights=<file>` ...) is one more entry, not a change to all
-        entries.append({"name": cfg.ablation.get("user_backbone_method", "svt"),
-                        "label": named[-1] if named else "user backbone", "overrides": user})
+        entries.append(
+            {
+                "name": cfg.ablation.get("user_backbone_method", "svt"),
+                "label": named[-1] if named else "user backbone",
+                "overrides": user,
+            }
+        )
     return entries, rest
 
 
@@ -222,12 +259,18 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
         train_cfg = compose("train", list(spec.overrides))
         if _needs_calibration(train_cfg) and not train_cfg.dataset.get("calibrated"):
             if spec.name not in skipped:
-                print(f"[bench run] notice: {spec.name} needs calibration (3D augmentation / 3D loss); "
-                      f"{train_cfg.dataset.name} is uncalibrated, so it is left out", flush=True)
+                print(
+                    f"[bench run] notice: {spec.name} needs calibration (3D augmentation / 3D loss); "
+                    f"{train_cfg.dataset.name} is uncalibrated, so it is left out",
+                    flush=True,
+                )
                 skipped.add(spec.name)
             continue
-        print(f"[bench run] {i}/{len(plan)} {spec.name} seed {spec.seed} n_train {spec.n_train} "
-              f"(elapsed {(time.perf_counter() - started) / 60:.1f} min)", flush=True)
+        print(
+            f"[bench run] {i}/{len(plan)} {spec.name} seed {spec.seed} n_train {spec.n_train} "
+            f"(elapsed {(time.perf_counter() - started) / 60:.1f} min)",
+            flush=True,
+        )
         key, was_reused = execute_run(spec, train_cfg, tracker, cfg.ablation.name, reuse_any_experiment=True)
         keys.append(key)
         reused += was_reused
@@ -255,15 +298,19 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
     for (dataset, n_train), group in entries.groupby(["dataset", "n_train"]):
         thresholds = esd_thresholds(group["esd"])
         for seed, by_seed in group.groupby("seed"):  # every method scored on the same entries
-            wide = by_seed.pivot_table(index=["frame", "view", "keypoint"], columns="method", values="error",
-                                       aggfunc="first", dropna=False)
+            wide = by_seed.pivot_table(
+                index=["frame", "view", "keypoint"], columns="method", values="error", aggfunc="first", dropna=False
+            )
             esd = by_seed.groupby(["frame", "view", "keypoint"])["esd"].first().reindex(wide.index)
             errors = {method: wide[method].to_numpy() for method in dict.fromkeys(by_seed["method"])}
             for row in error_vs_esd(errors, esd.to_numpy(), thresholds):
                 curves.append({"dataset": dataset, "n_train": n_train, "seed": seed, **row})
     write_table_atomic(pd.DataFrame(curves), tables_dir / "curves.csv")
     training = [load_csv_artifact(tracker, run, "metrics.csv", required=False) for run in runs]
-    training = [t.assign(method=r.data.params["method"], seed=int(r.data.params["seed"]),
-                         dataset=r.data.params["dataset"]) for t, r in zip(training, runs) if t is not None]
+    training = [
+        t.assign(method=r.data.params["method"], seed=int(r.data.params["seed"]), dataset=r.data.params["dataset"])
+        for t, r in zip(training, runs)
+        if t is not None
+    ]
     if training:
         write_table_atomic(pd.concat(training, ignore_index=True), tables_dir / "training.csv")

@@ -32,7 +32,9 @@ def nll_curve(preds, likelihood, n_latent: int, grid_width: float = 4.0, n_grid:
     rows = []
     for offset in offsets:
         res = eks_linear(preds, likelihood, n_latent=n_latent, smooth_param=np.exp(log_s + offset))
-        rows += [{"keypoint": k, "log_s": float(log_s[k] + offset), "nll": float(res.nll[k])} for k in range(len(log_s))]
+        rows += [
+            {"keypoint": k, "log_s": float(log_s[k] + offset), "nll": float(res.nll[k])} for k in range(len(log_s))
+        ]
     return fit.s, fit.nll, rows
 
 
@@ -46,8 +48,15 @@ def _sources(cfg, overrides, tracker):
             ens = ensure_ensemble(cfg, overrides, tracker)
             session = sorted(ens.sessions)[0]
             preds, lik = ens.sessions[session]
-            yield (f"{ens.dataset.name} {ens.method} ({session})", preds, lik, list(ens.dataset.keypoint_names),
-                   int(ens.dataset.meta.get("latent_dim", 3)), ens.keys, float(ens.dataset.meta.get("fps") or "nan"))
+            yield (
+                f"{ens.dataset.name} {ens.method} ({session})",
+                preds,
+                lik,
+                list(ens.dataset.keypoint_names),
+                int(ens.dataset.meta.get("latent_dim", 3)),
+                ens.keys,
+                float(ens.dataset.meta.get("fps") or "nan"),
+            )
         else:
             folder = Path(source["dir"])
             if not folder.is_dir():
@@ -55,8 +64,15 @@ def _sources(cfg, overrides, tracker):
                 continue
             loaded = load_ensemble(discover_files(folder, list(source["views"])), list(source["views"]))
             preds, lik, keypoints = loaded[0], loaded[1], loaded[3]
-            yield (source["name"], preds, lik, list(keypoints), int(source.get("latent_dim", 3)), str(folder),
-                   float(source.get("fps") or "nan"))
+            yield (
+                source["name"],
+                preds,
+                lik,
+                list(keypoints),
+                int(source.get("latent_dim", 3)),
+                str(folder),
+                float(source.get("fps") or "nan"),
+            )
 
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
@@ -69,17 +85,36 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             reused += 1
             continue
         print(f"[bench run] NLL versus s on {name} ({preds.shape[1]} frames, {len(keypoints)} keypoints)", flush=True)
-        params = {"method": "eks_linear", "dataset": name, "seed": 0, "n_train": "ensemble",
-                  "profile": cfg.get("profile_name")}
+        params = {
+            "method": "eks_linear",
+            "dataset": name,
+            "seed": 0,
+            "n_train": "ensemble",
+            "profile": cfg.get("profile_name"),
+        }
         with tracker.run(cfg.ablation.name, f"smoothing-{name}", key, params) as log:
             s, nll, rows = nll_curve(preds, lik, n_latent)
             grid = pd.DataFrame(rows).assign(source=name)
             grid["keypoint"] = np.asarray(keypoints)[grid["keypoint"]]
             chosen = pd.DataFrame({"source": name, "keypoint": keypoints, "s": s, "nll": nll, "fps": fps})
-            long = pd.concat([
-                pd.DataFrame({"method": "eks_linear", "dataset": name, "seed": 0, "n_train": 0, "view": "all",
-                              "keypoint": keypoints, "metric": metric, "value": values})
-                for metric, values in (("smoothing_s", s), ("nll", nll))], ignore_index=True)
+            long = pd.concat(
+                [
+                    pd.DataFrame(
+                        {
+                            "method": "eks_linear",
+                            "dataset": name,
+                            "seed": 0,
+                            "n_train": 0,
+                            "view": "all",
+                            "keypoint": keypoints,
+                            "metric": metric,
+                            "value": values,
+                        }
+                    )
+                    for metric, values in (("smoothing_s", s), ("nll", nll))
+                ],
+                ignore_index=True,
+            )
             log.table(long[LONG_COLUMNS])
             log_csv(log, grid, "nll_grid.csv")
             log_csv(log, chosen, "chosen_s.csv")

@@ -22,8 +22,16 @@ import pandas as pd
 from benchmark.evaluation.metrics import ensemble_std, pixel_error
 from benchmark.tracking import LONG_COLUMNS
 
-__all__ = ["ENTRY_COLUMNS", "ENTRY_KEYS", "entry_table", "long_rows", "pooled_esd", "video_truth",
-           "video_truth_path", "mean_pose"]
+__all__ = [
+    "ENTRY_COLUMNS",
+    "ENTRY_KEYS",
+    "entry_table",
+    "long_rows",
+    "pooled_esd",
+    "video_truth",
+    "video_truth_path",
+    "mean_pose",
+]
 
 ENTRY_COLUMNS = ["method", "dataset", "seed", "n_train", "frame", "view", "keypoint", "x", "y", "error"]
 ENTRY_KEYS = ["frame", "view", "keypoint"]
@@ -44,9 +52,19 @@ def video_truth(root: str | Path, session: str, n_frames: int | None = None) -> 
     return uv if n_frames is None else uv[:n_frames]
 
 
-def entry_table(pred: np.ndarray, truth: np.ndarray, *, method: str, dataset: str, seed: int, n_train,
-                frames: Sequence, views: Sequence[str], keypoints: Sequence[str],
-                esd: np.ndarray | None = None) -> pd.DataFrame:
+def entry_table(
+    pred: np.ndarray,
+    truth: np.ndarray,
+    *,
+    method: str,
+    dataset: str,
+    seed: int,
+    n_train,
+    frames: Sequence,
+    views: Sequence[str],
+    keypoints: Sequence[str],
+    esd: np.ndarray | None = None,
+) -> pd.DataFrame:
     """One row per (frame, view, keypoint) of ``pred`` ``(N, V, K, 2)`` scored against ``truth`` (same shape).
 
     Args:
@@ -55,12 +73,20 @@ def entry_table(pred: np.ndarray, truth: np.ndarray, *, method: str, dataset: st
     """
     n, v, k, _ = pred.shape
     grid = np.meshgrid(np.arange(n), np.arange(v), np.arange(k), indexing="ij")
-    table = pd.DataFrame({
-        "method": method, "dataset": dataset, "seed": seed, "n_train": n_train,
-        "frame": np.asarray(frames)[grid[0].ravel()], "view": np.asarray(views)[grid[1].ravel()],
-        "keypoint": np.asarray(keypoints)[grid[2].ravel()],
-        "x": pred[..., 0].ravel(), "y": pred[..., 1].ravel(), "error": pixel_error(pred, truth).ravel(),
-    })
+    table = pd.DataFrame(
+        {
+            "method": method,
+            "dataset": dataset,
+            "seed": seed,
+            "n_train": n_train,
+            "frame": np.asarray(frames)[grid[0].ravel()],
+            "view": np.asarray(views)[grid[1].ravel()],
+            "keypoint": np.asarray(keypoints)[grid[2].ravel()],
+            "x": pred[..., 0].ravel(),
+            "y": pred[..., 1].ravel(),
+            "error": pixel_error(pred, truth).ravel(),
+        }
+    )
     if esd is not None:
         table["esd"] = np.asarray(esd, float).ravel()
     return table

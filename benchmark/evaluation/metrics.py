@@ -6,7 +6,6 @@ predictions and labels ``(T, V, K, 2)`` in original image pixels, NaN where miss
 from __future__ import annotations
 
 import warnings
-
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -77,13 +76,15 @@ def error_vs_esd(
     for threshold in thresholds:
         kept = valid & (esd > threshold) if threshold > 0 else valid
         for method, err in errors.items():
-            rows.append({
-                "method": method,
-                "esd_threshold": float(threshold),
-                "mean_error": float(np.mean(err[kept])) if kept.any() else float("nan"),
-                "fraction_kept": float(kept.sum() / n_valid) if n_valid else 0.0,
-                "n_kept": int(kept.sum()),
-            })
+            rows.append(
+                {
+                    "method": method,
+                    "esd_threshold": float(threshold),
+                    "mean_error": float(np.mean(err[kept])) if kept.any() else float("nan"),
+                    "fraction_kept": float(kept.sum() / n_valid) if n_valid else 0.0,
+                    "n_kept": int(kept.sum()),
+                }
+            )
     return rows
 
 

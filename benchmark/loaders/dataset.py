@@ -4,9 +4,9 @@ images read lazily on `__getitem__`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from jaxtyping import Bool, Float
@@ -87,7 +87,7 @@ class MultiViewDataset(Sequence):
         points3d: Float[np.ndarray, "frames keypoints 3"] | None = None,
         bboxes: Float[np.ndarray, "frames views 4"] | None = None,
         sessions: Sequence[str] | None = None,
-        rigs: "CameraRig | Mapping[str, CameraRig] | None" = None,
+        rigs: CameraRig | Mapping[str, CameraRig] | None = None,
         videos: Mapping[str, Mapping[str, Path]] | None = None,
         view_crops: Sequence[tuple[int, int, int, int]] | None = None,
         test: MultiViewDataset | None = None,
@@ -179,16 +179,26 @@ class MultiViewDataset(Sequence):
     def select(self, rows: Sequence[int] | Sequence[str]) -> MultiViewDataset:
         """A dataset of the given rows (indices or frame ids), in that order; keeps ``test``."""
         idx = [self.index_of(r) if isinstance(r, str) else int(r) for r in rows]
-        pick = (lambda a: None if a is None else a[idx])
+        pick = lambda a: None if a is None else a[idx]
         return MultiViewDataset(
-            name=self.name, version=self.version, root=self.root,
-            view_names=self.view_names, keypoint_names=self.keypoint_names,
-            frame_ids=[self.frame_ids[i] for i in idx], labels=self.labels[idx],
-            image_paths=[self.image_paths[i] for i in idx], image_hw=self.image_hw[idx],
-            visible=pick(self.visible), points3d=pick(self.points3d), bboxes=pick(self.bboxes),
+            name=self.name,
+            version=self.version,
+            root=self.root,
+            view_names=self.view_names,
+            keypoint_names=self.keypoint_names,
+            frame_ids=[self.frame_ids[i] for i in idx],
+            labels=self.labels[idx],
+            image_paths=[self.image_paths[i] for i in idx],
+            image_hw=self.image_hw[idx],
+            visible=pick(self.visible),
+            points3d=pick(self.points3d),
+            bboxes=pick(self.bboxes),
             sessions=[self.sessions[i] for i in idx],
             rigs=self._shared_rig if self._shared_rig is not None else self._rigs,
-            videos=self.videos, view_crops=self.view_crops, test=self.test, meta=self.meta,
+            videos=self.videos,
+            view_crops=self.view_crops,
+            test=self.test,
+            meta=self.meta,
         )
 
     # --- calibration -------------------------------------------------------------------------------
@@ -197,19 +207,19 @@ class MultiViewDataset(Sequence):
         return self._shared_rig is not None or bool(self._rigs)
 
     @property
-    def shared_rig(self) -> "CameraRig | None":
+    def shared_rig(self) -> CameraRig | None:
         """The one rig of every session (a ``calibration.toml`` layout); None with per-session rigs or none."""
         return self._shared_rig
 
     @property
-    def rigs(self) -> dict[str, "CameraRig"]:
+    def rigs(self) -> dict[str, CameraRig]:
         """``{session: rig}`` for every session with frames or videos (empty when uncalibrated)."""
         if self._shared_rig is not None:
             return {s: self._shared_rig for s in sorted({*self.sessions, *self.videos})}
         return dict(self._rigs)
 
     @property
-    def rig(self) -> "CameraRig | None":
+    def rig(self) -> CameraRig | None:
         """The rig of the dataset: None when uncalibrated.
 
         Raises:
@@ -225,7 +235,7 @@ class MultiViewDataset(Sequence):
             f"{self.root}: has one calibration per session ({sorted(self._rigs)}); use rig_for(i) or rigs[session]"
         )
 
-    def rig_for(self, i: int) -> "CameraRig | None":
+    def rig_for(self, i: int) -> CameraRig | None:
         """The rig of row ``i`` (its session's calibration), None when uncalibrated."""
         if self._shared_rig is not None or not self._rigs:
             return self._shared_rig
@@ -267,19 +277,25 @@ def concat_datasets(first: MultiViewDataset, extra: MultiViewDataset) -> MultiVi
     """
     name = f"{first.name} + {extra.name}"
     if extra.view_names != first.view_names or extra.keypoint_names != first.keypoint_names:
-        raise DatasetError(f"{name}: views/keypoints differ ({extra.root}: {extra.view_names}, "
-                           f"{len(extra.keypoint_names)} keypoints; {first.root}: {first.view_names}, "
-                           f"{len(first.keypoint_names)} keypoints)")
+        raise DatasetError(
+            f"{name}: views/keypoints differ ({extra.root}: {extra.view_names}, "
+            f"{len(extra.keypoint_names)} keypoints; {first.root}: {first.view_names}, "
+            f"{len(first.keypoint_names)} keypoints)"
+        )
     if first.view_crops != extra.view_crops:
-        raise DatasetError(f"{name}: the datasets cut their views from the image files differently "
-                           f"(view_crops {first.view_crops} vs {extra.view_crops}); write both with one image per view")
+        raise DatasetError(
+            f"{name}: the datasets cut their views from the image files differently "
+            f"(view_crops {first.view_crops} vs {extra.view_crops}); write both with one image per view"
+        )
     if (first.bboxes is None) != (extra.bboxes is None):
         raise DatasetError(f"{name}: one dataset is cropped (bboxes_<view>.csv) and the other is not")
     if first.calibrated != extra.calibrated:
         raise DatasetError(f"{name}: {first.root if first.calibrated else extra.root} is calibrated, the other is not")
-    both = (lambda a, b: None if a is None or b is None else np.concatenate([a, b]))
+    both = lambda a, b: None if a is None or b is None else np.concatenate([a, b])
+
     def seen(ds):
         return ds.visible if ds.visible is not None else np.isfinite(ds.labels[..., 0])
+
     rigs = None
     if first.calibrated:
         for ds in (first, extra):
@@ -291,13 +307,22 @@ def concat_datasets(first: MultiViewDataset, extra: MultiViewDataset) -> MultiVi
         if first._shared_rig is not None and extra._shared_rig is not None:
             rigs = first._shared_rig
     return MultiViewDataset(
-        name=first.name, version=first.version, root=first.root,
-        view_names=first.view_names, keypoint_names=first.keypoint_names,
-        frame_ids=[*first.frame_ids, *extra.frame_ids], labels=np.concatenate([first.labels, extra.labels]),
+        name=first.name,
+        version=first.version,
+        root=first.root,
+        view_names=first.view_names,
+        keypoint_names=first.keypoint_names,
+        frame_ids=[*first.frame_ids, *extra.frame_ids],
+        labels=np.concatenate([first.labels, extra.labels]),
         image_paths=[*first.image_paths, *extra.image_paths],
         image_hw=np.concatenate([first.image_hw, extra.image_hw]),
         visible=None if first.visible is None and extra.visible is None else np.concatenate([seen(first), seen(extra)]),
-        points3d=both(first.points3d, extra.points3d), bboxes=both(first.bboxes, extra.bboxes),
-        sessions=[*first.sessions, *extra.sessions], rigs=rigs, videos=first.videos,
-        view_crops=first.view_crops, test=first.test, meta=first.meta,
+        points3d=both(first.points3d, extra.points3d),
+        bboxes=both(first.bboxes, extra.bboxes),
+        sessions=[*first.sessions, *extra.sessions],
+        rigs=rigs,
+        videos=first.videos,
+        view_crops=first.view_crops,
+        test=first.test,
+        meta=first.meta,
     )

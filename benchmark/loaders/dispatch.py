@@ -7,7 +7,8 @@ the layout primitives below it.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from benchmark.config import to_plain
 from benchmark.loaders.dataset import MultiViewDataset
@@ -43,13 +44,16 @@ def load_dataset(cfg: Any) -> MultiViewDataset:
     if kind in ("lightning_pose", "synthetic"):
         if kind == "synthetic" and not root.exists():
             raise file_error(
-                root, f"synthetic dataset not generated yet; run `bench data make dataset={name}`",
+                root,
+                f"synthetic dataset not generated yet; run `bench data make dataset={name}`",
                 DatasetFileNotFoundError,
             )
         if (root / "README.md").is_file() and not any(root.glob("CollectedData_*.csv")):
             raise file_error(
-                root, f"has no labeled data yet; {root / 'README.md'} says where the {name} data is published "
-                "and how to lay it out", DatasetFileNotFoundError,
+                root,
+                f"has no labeled data yet; {root / 'README.md'} says where the {name} data is published "
+                "and how to lay it out",
+                DatasetFileNotFoundError,
             )
         return load_lightning_pose(
             root, views=cfg.get("views"), keypoints=cfg.get("keypoints"), calibrated=cfg.get("calibrated"), **common

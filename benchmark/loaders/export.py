@@ -50,7 +50,9 @@ def _write_rows(ds: MultiViewDataset, tmp: Path, default_session: str):
                 raise OSError(f"{path}: cv2.imwrite failed")
     tables = [
         LabelTable(
-            index=[r[v] for r in rel], keypoints=ds.keypoint_names, xy=ds.labels[:, v],
+            index=[r[v] for r in rel],
+            keypoints=ds.keypoint_names,
+            xy=ds.labels[:, v],
             visible=None if ds.visible is None else ds.visible[:, v],
         )
         for v in range(len(ds.view_names))
@@ -80,8 +82,14 @@ def export_layout(ds: MultiViewDataset, dst: str | Path, *, session: str = "sess
         if ds.test is not None:
             new_tables, new_boxes = _write_rows(ds.test, tmp, session)
         write_labels(
-            tmp, ds.view_names, tables, new_tables=new_tables, bboxes=boxes, bboxes_new=new_boxes,
-            points3d=ds.points3d, points3d_new=None if ds.test is None else ds.test.points3d,
+            tmp,
+            ds.view_names,
+            tables,
+            new_tables=new_tables,
+            bboxes=boxes,
+            bboxes_new=new_boxes,
+            points3d=ds.points3d,
+            points3d_new=None if ds.test is None else ds.test.points3d,
         )
         for name in ("calibration.toml", "calibrations"):
             src = ds.root / name

@@ -21,9 +21,9 @@ checks a folder's label files (`benchmark.loaders.lightning_pose` turns them int
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 from jaxtyping import Float, Int
@@ -34,10 +34,23 @@ from benchmark.loaders.errors import DatasetFileNotFoundError, file_error
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv
 
 __all__ = [
-    "labels_csv", "bboxes_csv", "ground_truth_npz", "image_path", "video_path",
-    "discover_views", "frame_key", "session_of", "check_tables_agree",
-    "read_ground_truth", "discover_videos", "image_hw", "require_file",
-    "LayoutRows", "Layout", "read_rows", "read_layout",
+    "labels_csv",
+    "bboxes_csv",
+    "ground_truth_npz",
+    "image_path",
+    "video_path",
+    "discover_views",
+    "frame_key",
+    "session_of",
+    "check_tables_agree",
+    "read_ground_truth",
+    "discover_videos",
+    "image_hw",
+    "require_file",
+    "LayoutRows",
+    "Layout",
+    "read_rows",
+    "read_layout",
 ]
 
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv")
@@ -73,7 +86,7 @@ def discover_views(root: Path) -> list[str]:
     """View names from ``CollectedData_<view>.csv`` files (``_new`` files excluded), sorted."""
     views = []
     for p in Path(root).glob("CollectedData_*.csv"):
-        view = p.stem[len("CollectedData_"):]
+        view = p.stem[len("CollectedData_") :]
         if view.endswith("_new") and (Path(root) / f"CollectedData_{view[:-4]}.csv").exists():
             continue
         views.append(view)

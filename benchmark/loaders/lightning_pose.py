@@ -9,8 +9,9 @@ match the views. Each error names the file.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -63,7 +64,8 @@ def load_rigs(root: Path, views: Sequence[str], sessions: Sequence[str], require
         return rigs
     if required:
         raise file_error(
-            root, "is configured as calibrated but has neither calibration.toml nor calibrations/<session>.toml",
+            root,
+            "is configured as calibrated but has neither calibration.toml nor calibrations/<session>.toml",
             DatasetFileNotFoundError,
         )
     return None
@@ -76,9 +78,15 @@ def _dataset(rows: LayoutRows, kp_index: list[int], points3d, **common) -> Multi
     if all(t.visible is not None for t in rows.tables):
         visible = np.stack([t.visible[:, kp_index] for t in rows.tables], axis=1)
     return MultiViewDataset(
-        frame_ids=rows.frame_ids, labels=mask_out_of_frame(labels, rows.image_hw), image_paths=rows.image_paths,
-        image_hw=rows.image_hw, visible=visible, points3d=None if points3d is None else points3d[:, kp_index],
-        bboxes=rows.bboxes, sessions=rows.sessions, **common,
+        frame_ids=rows.frame_ids,
+        labels=mask_out_of_frame(labels, rows.image_hw),
+        image_paths=rows.image_paths,
+        image_hw=rows.image_hw,
+        visible=visible,
+        points3d=None if points3d is None else points3d[:, kp_index],
+        bboxes=rows.bboxes,
+        sessions=rows.sessions,
+        **common,
     )
 
 
@@ -121,8 +129,16 @@ def load_lightning_pose(
         )
     kp_index = [file_kps.index(k) for k in keypoints]
     sessions = sorted({*layout.rows.sessions, *([] if layout.new is None else layout.new.sessions)})
-    common = dict(name=name or root.name, version=version, root=root, view_names=views, keypoint_names=keypoints,
-                  rigs=load_rigs(root, views, sessions, calibrated), videos=layout.videos, meta=meta)
+    common = dict(
+        name=name or root.name,
+        version=version,
+        root=root,
+        view_names=views,
+        keypoint_names=keypoints,
+        rigs=load_rigs(root, views, sessions, calibrated),
+        videos=layout.videos,
+        meta=meta,
+    )
     gt = layout.ground_truth
     test = None if layout.new is None else _dataset(layout.new, kp_index, gt.get("points3d_new"), **common)
     return _dataset(layout.rows, kp_index, gt.get("points3d"), test=test, **common)

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 from jaxtyping import Bool, Float
@@ -115,7 +115,7 @@ class LabelTable:
             return self.extra[coord]
         raise KeyError(f"LabelTable has no column {coord!r}; it has {list(self.column_order)}")
 
-    def select_keypoints(self, names: Sequence[str]) -> "LabelTable":
+    def select_keypoints(self, names: Sequence[str]) -> LabelTable:
         """A table with only ``names``, in that order (KeyError naming the missing ones)."""
         missing = [n for n in names if n not in self.keypoints]
         if missing:
@@ -143,7 +143,8 @@ def _index_width(coords_row: list[str]) -> int:
 def _parse_header(path: Path, rows: list[list[str]]):
     if len(rows) < 3:
         raise file_error(
-            path, f"has {len(rows)} non-empty rows; expected the 3-row header scorer / bodyparts / coords",
+            path,
+            f"has {len(rows)} non-empty rows; expected the 3-row header scorer / bodyparts / coords",
             LabelCSVError,
         )
     for i, name in enumerate(HEADER_ROWS):

@@ -10,8 +10,9 @@ keypoints starting with ``drop_prefix`` (the obstacle markers ``obs*``) are drop
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -71,7 +72,8 @@ def load_mirror_fused(
     bounds = [int(split)] if isinstance(split, (int, float)) else [int(b) for b in (split or [])]
     if len(suffixes) != len(views) or len(bounds) != len(views) - 1 or bounds != sorted(bounds):
         raise file_error(
-            csv_path, f"mirror config needs one suffix per view and {len(views) - 1} increasing split_y "
+            csv_path,
+            f"mirror config needs one suffix per view and {len(views) - 1} increasing split_y "
             f"boundaries; got views {views}, suffixes {suffixes}, split_y {split}",
         )
     table = read_lp_csv(csv_path)
@@ -87,8 +89,15 @@ def load_mirror_fused(
         for p in sorted((root / "videos").iterdir()):
             if p.suffix.lower() in VIDEO_EXTENSIONS:
                 videos[p.stem] = {v: p for v in views}
-    common = dict(name=name or root.name, version=version, root=root, view_names=views,
-                  keypoint_names=keypoints, videos=videos, meta=meta)
+    common = dict(
+        name=name or root.name,
+        version=version,
+        root=root,
+        view_names=views,
+        keypoint_names=keypoints,
+        videos=videos,
+        meta=meta,
+    )
     test = None
     new_path = csv_path.with_name(f"{csv_path.stem}_new{csv_path.suffix}")
     if new_path.exists():
@@ -107,7 +116,8 @@ def _split_rows(root: Path, csv_path: Path, table, keypoints, suffixes, bounds) 
     absent = [table.index[i] for i, s in enumerate(sizes) if s is None]
     if absent:
         raise file_error(
-            csv_path, f"{len(absent)} of {len(paths)} listed images are missing under {root} (e.g. {absent[:3]})",
+            csv_path,
+            f"{len(absent)} of {len(paths)} listed images are missing under {root} (e.g. {absent[:3]})",
             DatasetFileNotFoundError,
         )
     shapes = sorted(set(sizes))
@@ -124,6 +134,9 @@ def _split_rows(root: Path, csv_path: Path, table, keypoints, suffixes, bounds) 
         labels[:, v] = table.xy[:, cols] - np.array([0.0, y0])
     hw = np.array([[(y1 - y0, x1 - x0) for y0, y1, x0, x1 in windows]] * len(paths)).reshape(len(paths), -1, 2)
     return dict(
-        frame_ids=list(table.index), labels=mask_out_of_frame(labels, hw), image_hw=hw,
-        image_paths=[[p] * len(suffixes) for p in paths], view_crops=windows,
+        frame_ids=list(table.index),
+        labels=mask_out_of_frame(labels, hw),
+        image_hw=hw,
+        image_paths=[[p] * len(suffixes) for p in paths],
+        view_crops=windows,
     )

@@ -11,15 +11,17 @@ pseudo-labels in the layout every loader reads (`benchmark.loaders.layout`)::
 
 For a cropped dataset (labeled images are crops, videos are full frames) each picked frame is cut
 around its pseudo-labels with the same square-box rule the labeled crops follow and sampled at the
-dataset's crop size as top-down prediction samples its crops (`methods.networks.topdown.crop_view`); the labels are then crop pixels, exactly like the dataset's own labeled rows.
+dataset's crop size as top-down prediction samples its crops (`methods.networks.topdown.crop_view`); the
+labels are then crop pixels, exactly like the dataset's own labeled rows.
 The folder is built next to ``out`` and swapped into place when complete (`methods.fsutil.atomic_dir`).
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import cv2
 import numpy as np
@@ -32,6 +34,7 @@ from benchmark.loaders.layout import image_path
 from benchmark.loaders.layout_writer import write_labels
 from benchmark.loaders.lp_csv import LabelTable
 from methods.fsutil import atomic_dir
+from methods.video import iter_video_frames
 
 __all__ = ["write_pseudo_labeled", "load_pseudo_labeled", "video_frames", "SCORER"]
 
@@ -40,7 +43,6 @@ SCORER = "eks-pseudo-labels"
 
 def video_frames(path: Path, frames: np.ndarray) -> dict[int, np.ndarray]:
     """The requested frames (RGB uint8) of one video, read in one sequential pass."""
-    from methods.networks.topdown import iter_video_frames  # torch: imported only when videos are read
 
     wanted = set(int(f) for f in frames)
     out: dict[int, np.ndarray] = {}
@@ -57,9 +59,15 @@ def video_frames(path: Path, frames: np.ndarray) -> dict[int, np.ndarray]:
     return out
 
 
-def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[str, tuple[np.ndarray, np.ndarray]],
-                         *, crop: Mapping[str, float] | None = None, crop_hw: tuple[int, int] | None = None,
-                         provenance: Mapping[str, Any] | None = None) -> Path:
+def write_pseudo_labeled(
+    out: str | Path,
+    ds: MultiViewDataset,
+    picks: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    *,
+    crop: Mapping[str, float] | None = None,
+    crop_hw: tuple[int, int] | None = None,
+    provenance: Mapping[str, Any] | None = None,
+) -> Path:
     """Write pseudo-labeled video frames of ``ds`` as a Lightning Pose layout at ``out``.
 
     Args:
@@ -76,8 +84,10 @@ def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[s
     out = Path(out)
     views, cropped = list(ds.view_names), ds.bboxes is not None
     if ds.view_crops is not None:
-        raise DatasetError(f"{ds.root}: views are cut from fused frames (view_crops); pseudo-labeling "
-                           "writes one image per view, which this dataset's rows cannot mix with")
+        raise DatasetError(
+            f"{ds.root}: views are cut from fused frames (view_crops); pseudo-labeling "
+            "writes one image per view, which this dataset's rows cannot mix with"
+        )
     if cropped and (crop is None or crop_hw is None):
         raise ValueError(f"{ds.name} is cropped: write_pseudo_labeled needs crop (margin, min_size) and crop_hw")
     if cropped:  # the top-down path's crop sampling
@@ -92,8 +102,10 @@ def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[s
             if session not in ds.videos:
                 raise DatasetError(f"{ds.root}: no video session {session!r} (has {sorted(ds.videos)})")
             if xy.shape != (len(frames), len(views), len(ds.keypoint_names), 2):
-                raise ValueError(f"{session}: pseudo-labels have shape {xy.shape}, expected "
-                                 f"{(len(frames), len(views), len(ds.keypoint_names), 2)}")
+                raise ValueError(
+                    f"{session}: pseudo-labels have shape {xy.shape}, expected "
+                    f"{(len(frames), len(views), len(ds.keypoint_names), 2)}"
+                )
             for v, view in enumerate(views):
                 images = video_frames(ds.videos[session][view], frames)
                 folder = tmp / "labeled-data" / f"{session}_{view}"
@@ -104,7 +116,9 @@ def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[s
                     if cropped:
                         finite = label[np.isfinite(label).all(axis=-1)]
                         if not len(finite):
-                            raise ValueError(f"{session} frame {frame} view {view}: no finite pseudo-label to crop around")
+                            raise ValueError(
+                                f"{session} frame {frame} view {view}: no finite pseudo-label to crop around"
+                            )
                         box = crop_boxes(finite, float(crop.get("margin", 0.2)), float(crop.get("min_size", 12)))
                         image = crop_view(image, box, crop_hw)
                         label = full_to_crop(label, box, crop_hw)
@@ -114,12 +128,23 @@ def write_pseudo_labeled(out: str | Path, ds: MultiViewDataset, picks: Mapping[s
                     index[view].append(image_path(session, view, name))
                     labels[view].append(label)
         k = len(ds.keypoint_names)
-        tables = [LabelTable(index=index[v], keypoints=ds.keypoint_names,
-                             xy=np.asarray(labels[v]).reshape(-1, k, 2), scorer=SCORER) for v in views]
-        write_labels(tmp, views, tables, bboxes=[np.asarray(boxes[v]).reshape(-1, 4) for v in views] if cropped else None)
+        tables = [
+            LabelTable(
+                index=index[v], keypoints=ds.keypoint_names, xy=np.asarray(labels[v]).reshape(-1, k, 2), scorer=SCORER
+            )
+            for v in views
+        ]
+        write_labels(
+            tmp, views, tables, bboxes=[np.asarray(boxes[v]).reshape(-1, 4) for v in views] if cropped else None
+        )
         _write_cameras(tmp, ds, sorted(picks))
-        record = {"source": ds.name, "source_root": str(ds.root), "source_version": ds.version,
-                  "sessions": {s: [int(f) for f in picks[s][0]] for s in sorted(picks)}, **dict(provenance or {})}
+        record = {
+            "source": ds.name,
+            "source_root": str(ds.root),
+            "source_version": ds.version,
+            "sessions": {s: [int(f) for f in picks[s][0]] for s in sorted(picks)},
+            **dict(provenance or {}),
+        }
         (tmp / "pseudo_labels.json").write_text(json.dumps(record, indent=2))
     return out
 
@@ -131,7 +156,9 @@ def _write_cameras(root: Path, ds: MultiViewDataset, sessions: list[str]) -> Non
         return
     rigs = {s: ds.rigs[s].subset(ds.view_names) for s in sessions}
     if ds.shared_rig is not None or len({id(r) for r in ds.rigs.values()}) == 1:
-        write_calibration(next(iter(rigs.values())) if rigs else ds.rig.subset(ds.view_names), root / "calibration.toml")
+        write_calibration(
+            next(iter(rigs.values())) if rigs else ds.rig.subset(ds.view_names), root / "calibration.toml"
+        )
         return
     (root / "calibrations").mkdir()
     for session, rig in rigs.items():
@@ -140,6 +167,14 @@ def _write_cameras(root: Path, ds: MultiViewDataset, sessions: list[str]) -> Non
 
 def load_pseudo_labeled(root: str | Path, ds: MultiViewDataset) -> MultiViewDataset:
     """Read a folder `write_pseudo_labeled` wrote, with ``ds``'s views and keypoints."""
-    return load_dataset({"name": f"{ds.name}-pseudo", "kind": "lightning_pose", "root": str(root),
-                         "views": list(ds.view_names), "keypoints": list(ds.keypoint_names),
-                         "calibrated": ds.calibrated, "version": ds.version})
+    return load_dataset(
+        {
+            "name": f"{ds.name}-pseudo",
+            "kind": "lightning_pose",
+            "root": str(root),
+            "views": list(ds.view_names),
+            "keypoints": list(ds.keypoint_names),
+            "calibrated": ds.calibrated,
+            "version": ds.version,
+        }
+    )

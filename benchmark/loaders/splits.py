@@ -17,7 +17,8 @@ and independent of the order frame ids are given in. Change the algorithm only t
 from __future__ import annotations
 
 import hashlib
-from typing import Any, Iterable, Mapping, NamedTuple, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, NamedTuple
 
 from benchmark.loaders.errors import DatasetError
 
@@ -139,12 +140,19 @@ def split_for_dataset(ds: Any, cfg: Mapping[str, Any] | None, seed: int, n_train
         test_ids = list(ds.test.frame_ids)
     else:
         test_ids = select_test_ids(
-            ds.frame_ids, dataset_name=ds.name, dataset_version=ds.version,
+            ds.frame_ids,
+            dataset_name=ds.name,
+            dataset_version=ds.version,
             test_fraction=float(split.get("test_fraction", 0.25)),
         )
     return make_split(
-        ds.frame_ids, test_ids, dataset_name=ds.name, dataset_version=ds.version,
-        seed=seed, n_train=n_train, val_fraction=val_fraction,
+        ds.frame_ids,
+        test_ids,
+        dataset_name=ds.name,
+        dataset_version=ds.version,
+        seed=seed,
+        n_train=n_train,
+        val_fraction=val_fraction,
     )
 
 

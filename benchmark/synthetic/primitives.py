@@ -132,8 +132,11 @@ def _dot(d: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def capsule_t(
-    d: Float[np.ndarray, "3 *N P"], origin: Float[np.ndarray, "3"],
-    a: Float[np.ndarray, "*N 3"], b: Float[np.ndarray, "*N 3"], radius: Float[np.ndarray, "*N"],
+    d: Float[np.ndarray, "3 *N P"],
+    origin: Float[np.ndarray, "3"],
+    a: Float[np.ndarray, "*N 3"],
+    b: Float[np.ndarray, "*N 3"],
+    radius: Float[np.ndarray, "*N"],
 ) -> Float[np.ndarray, "*N P"]:
     """Distance to the first hit of rays ``origin + t d`` with capsules (inf = miss); leading dims broadcast.
 
@@ -168,8 +171,11 @@ def capsule_t(
 
 
 def ellipsoid_t(
-    d: Float[np.ndarray, "3 *N P"], origin: Float[np.ndarray, "3"],
-    center: Float[np.ndarray, "*N 3"], rotation: Float[np.ndarray, "*N 3 3"], axes: Float[np.ndarray, "*N 3"],
+    d: Float[np.ndarray, "3 *N P"],
+    origin: Float[np.ndarray, "3"],
+    center: Float[np.ndarray, "*N 3"],
+    rotation: Float[np.ndarray, "*N 3 3"],
+    axes: Float[np.ndarray, "*N 3"],
 ) -> Float[np.ndarray, "*N P"]:
     """Distance to the first hit of rays with ellipsoids (inf = miss); leading dims broadcast, ``d`` as in
     `capsule_t`."""

@@ -145,9 +145,7 @@ def to_tiles(grid: Float[np.ndarray, "F Hs Ws C"], tile: int, supersample: int) 
     return tiles.reshape(n_frames, ty * tx, tile * tile * s * s, n_ch)
 
 
-def tile_rays(
-    origin: np.ndarray, directions: Float[np.ndarray, "F Hs Ws 3"], tile: int, supersample: int
-) -> TiledRays:
+def tile_rays(origin: np.ndarray, directions: Float[np.ndarray, "F Hs Ws 3"], tile: int, supersample: int) -> TiledRays:
     """Cut a supersampled grid of rays (``Hs = H * supersample``) into tiles of ``tile x tile`` pixels.
 
     Edge rays are repeated to fill the last tiles; `untile` drops them again.

@@ -16,7 +16,8 @@ Per view and batch of frames (rays from `benchmark.synthetic.rays`, float32):
 
 from __future__ import annotations
 
-from typing import Mapping, NamedTuple
+from collections.abc import Mapping
+from typing import NamedTuple
 
 import numpy as np
 from jaxtyping import Float
@@ -25,7 +26,14 @@ from benchmark.synthetic.primitives import Hits, Scene, capsule_t, ellipsoid_t, 
 from benchmark.synthetic.rays import TiledRays, untile
 
 __all__ = [
-    "Backdrop", "Lighting", "room_backdrop", "take_lighting", "rasterize", "shade", "render_tiles", "backdrop_color",
+    "Backdrop",
+    "Lighting",
+    "room_backdrop",
+    "take_lighting",
+    "rasterize",
+    "shade",
+    "render_tiles",
+    "backdrop_color",
 ]
 
 

@@ -27,8 +27,14 @@ from benchmark.synthetic.render import Lighting, take_lighting
 from benchmark.synthetic.simulate import make_rig, session_lighting, session_scene
 
 __all__ = [
-    "SCORER", "split_counts", "stratified_frames", "LabeledSession", "labeled_sessions", "RigRenderer",
-    "write_images", "label_tables",
+    "SCORER",
+    "split_counts",
+    "stratified_frames",
+    "LabeledSession",
+    "labeled_sessions",
+    "RigRenderer",
+    "write_images",
+    "label_tables",
 ]
 
 SCORER = "synthetic"  # the label CSVs' scorer

@@ -112,7 +112,9 @@ def surface_point(
 def _texture(rows: Sequence[tuple]) -> Texture:
     """One `Texture` from per-primitive ``(albedo, amp, freq)``."""
     albedo, amp, freq = zip(*rows)
-    return Texture(np.array(albedo, dtype=np.float64), np.array(amp, dtype=np.float64), np.array(freq, dtype=np.float64))
+    return Texture(
+        np.array(albedo, dtype=np.float64), np.array(amp, dtype=np.float64), np.array(freq, dtype=np.float64)
+    )
 
 
 class SceneBuilder:

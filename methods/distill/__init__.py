@@ -17,7 +17,17 @@ from methods.distill.selection import (
 )
 
 __all__ = [
-    "PseudoLabels", "Selection", "default_n_keep", "frame_uncertainty", "geometric_consistency",
-    "kmeans_representatives", "lowest_uncertainty", "pca_latent", "pose_features", "pseudo_labels",
-    "random_frames", "select_frames", "video_poses",
+    "PseudoLabels",
+    "Selection",
+    "default_n_keep",
+    "frame_uncertainty",
+    "geometric_consistency",
+    "kmeans_representatives",
+    "lowest_uncertainty",
+    "pca_latent",
+    "pose_features",
+    "pseudo_labels",
+    "random_frames",
+    "select_frames",
+    "video_poses",
 ]

@@ -53,10 +53,18 @@ def video_poses(result, rig=None, n_latent: int = 3) -> Float[np.ndarray, "time 
     return pca_latent(result.mean, n_latent)
 
 
-def pseudo_labels(result, *, n_keep: int, n_clusters: int, rig=None, n_latent: int = 3,
-                  selector: Literal["kmeans", "random"] = "kmeans",
-                  uncertainty: Literal["posterior", "ensemble"] = "posterior", seed: int = 0,
-                  exclude: np.ndarray | None = None) -> PseudoLabels:
+def pseudo_labels(
+    result,
+    *,
+    n_keep: int,
+    n_clusters: int,
+    rig=None,
+    n_latent: int = 3,
+    selector: Literal["kmeans", "random"] = "kmeans",
+    uncertainty: Literal["posterior", "ensemble"] = "posterior",
+    seed: int = 0,
+    exclude: np.ndarray | None = None,
+) -> PseudoLabels:
     """Pick a video's pseudo-labeled frames.
 
     Args:
@@ -87,7 +95,9 @@ def pseudo_labels(result, *, n_keep: int, n_clusters: int, rig=None, n_latent: i
     return PseudoLabels(frames, mean[frames], var[frames], selection)
 
 
-def geometric_consistency(xy: Float[np.ndarray, "time views keypoints 2"], rig) -> Float[np.ndarray, "time views keypoints 2"]:
+def geometric_consistency(
+    xy: Float[np.ndarray, "time views keypoints 2"], rig
+) -> Float[np.ndarray, "time views keypoints 2"]:
     """Triangulate one model's predictions (pairwise DLT, median over pairs) and reproject into every view.
 
     The "distilled + triangulation" step: Anipose-style triangulation of a one-member ensemble.

@@ -81,7 +81,9 @@ def lowest_uncertainty(sigma2_max: Float[np.ndarray, " time"], n_keep: int) -> I
     return np.sort(order[: max(0, int(n_keep))])
 
 
-def pca_latent(xy: Float[np.ndarray, "time views keypoints 2"], n_latent: int = 3) -> Float[np.ndarray, "time keypoints latent"]:
+def pca_latent(
+    xy: Float[np.ndarray, "time views keypoints 2"], n_latent: int = 3
+) -> Float[np.ndarray, "time keypoints latent"]:
     """Per-keypoint PCA of the stacked views ``[x_1, y_1, ..., x_V, y_V]`` (the uncalibrated 3D pose).
 
     The PCA (`methods.pca`) is fit on the frames where every view is present, at least two of them;
@@ -119,8 +121,9 @@ def pose_features(poses: Float[np.ndarray, "time keypoints dims"]) -> Float[np.n
     return np.where(np.isfinite(flat), flat - mean, 0.0)
 
 
-def kmeans_representatives(features: Float[np.ndarray, "n features"], n_clusters: int, seed: int = 0,
-                           n_init: int = 10) -> tuple[Int[np.ndarray, " picked"], Int[np.ndarray, " picked"]]:
+def kmeans_representatives(
+    features: Float[np.ndarray, "n features"], n_clusters: int, seed: int = 0, n_init: int = 10
+) -> tuple[Int[np.ndarray, " picked"], Int[np.ndarray, " picked"]]:
     """k-means (scikit-learn) on ``features``; per cluster the member nearest its center.
 
     Returns:
@@ -147,8 +150,14 @@ def kmeans_representatives(features: Float[np.ndarray, "n features"], n_clusters
     return np.asarray(rows, int), np.asarray(clusters, int)
 
 
-def select_frames(var: Float[np.ndarray, "time views keypoints 2"], poses: Float[np.ndarray, "time keypoints dims"],
-                  n_keep: int, n_clusters: int, seed: int = 0, exclude: np.ndarray | None = None) -> Selection:
+def select_frames(
+    var: Float[np.ndarray, "time views keypoints 2"],
+    poses: Float[np.ndarray, "time keypoints dims"],
+    n_keep: int,
+    n_clusters: int,
+    seed: int = 0,
+    exclude: np.ndarray | None = None,
+) -> Selection:
     """Quality then diversity selection of one video (module docstring).
 
     Args:

@@ -53,9 +53,7 @@ def read_calibration(path: str | os.PathLike, views: list[str] | None = None) ->
         raise CalibrationError(f"{path}: calibration file not found") from None
     except tomllib.TOMLDecodeError as err:
         raise CalibrationError(f"{path}: not valid TOML ({err})") from None
-    sections = sorted(
-        ((int(m.group(1)), key) for key in data if (m := _SECTION.match(key))), key=lambda item: item[0]
-    )
+    sections = sorted(((int(m.group(1)), key) for key in data if (m := _SECTION.match(key))), key=lambda item: item[0])
     if not sections:
         raise CalibrationError(f"{path}: no [cam_<n>] sections found (keys: {sorted(data)})")
     cameras = []

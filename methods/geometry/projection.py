@@ -24,7 +24,12 @@ import numpy as np
 from jaxtyping import Float
 
 __all__ = [
-    "RigArrays", "rodrigues", "project_points", "distort_normalized", "undistort_points", "pixels_to_normalized",
+    "RigArrays",
+    "rodrigues",
+    "project_points",
+    "distort_normalized",
+    "undistort_points",
+    "pixels_to_normalized",
 ]
 
 Array = Any

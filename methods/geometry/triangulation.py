@@ -49,9 +49,7 @@ def _dlt_rows(xy: Array, valid: Array, cams: RigArrays) -> Array:
     return rows * xp.astype(valid, rows.dtype)[..., None, None]
 
 
-def triangulate_dlt(
-    uv: Float[Array, "*B views 2"], cams: RigArrays, normalized: bool = False
-) -> Float[Array, "*B 3"]:
+def triangulate_dlt(uv: Float[Array, "*B views 2"], cams: RigArrays, normalized: bool = False) -> Float[Array, "*B 3"]:
     """All-view homogeneous DLT: the smallest right singular vector of the stacked rows.
 
     Args:
@@ -176,8 +174,9 @@ def triangulate_pairwise(
     # per view once. Pairs are then solved one at a time on (*B)-sized arrays, which stay in cache.
     r0, r1 = rows[..., 0, :], rows[..., 1, :]  # (*B, V, 4)
     entries = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2), (0, 3), (1, 3), (2, 3), (3, 3)]
-    per_view = [[r0[..., v, i] * r0[..., v, j] + r1[..., v, i] * r1[..., v, j] for i, j in entries]
-                for v in range(n_views)]
+    per_view = [
+        [r0[..., v, i] * r0[..., v, j] + r1[..., v, i] * r1[..., v, j] for i, j in entries] for v in range(n_views)
+    ]
     nan = float("nan")
     points = []
     for i, j in itertools.combinations(range(n_views), 2):

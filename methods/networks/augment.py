@@ -103,7 +103,8 @@ def photometric(images: Float[torch.Tensor, "N C H W"]) -> Float[torch.Tensor, "
     x = x * (1.0 - _coin(n, 0.5, dev).float().view(n, 1, 1, 1) * drop)
     for value in (1.0, 0.0):  # CoarseSalt, then CoarsePepper: p=0.01, size_percent U(0.05, 0.1)
         hit = _coin(n, 0.5, dev).float().view(n, 1, 1, 1) * coarse_mask(
-            n, h, w, 0.01, 0.05 + 0.05 * torch.rand(n, device=dev), 1, dev)
+            n, h, w, 0.01, 0.05 + 0.05 * torch.rand(n, device=dev), 1, dev
+        )
         x = x * (1.0 - hit) + value * hit
     x = _subset(x.clamp(0.0, 1.0), 0.1, lambda z, m: equalize(z))  # AllChannelsHistogramEqualization
     x = _subset(x, 0.1, lambda z, m: emboss(z, 0.5 * torch.rand(m, device=dev), 0.5 + torch.rand(m, device=dev)))

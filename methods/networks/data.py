@@ -56,8 +56,12 @@ def rig_arrays_or_nan(rig: CameraRig | None, n_views: int) -> dict[str, torch.Te
     (NaN when uncalibrated), plus ``has_rig``."""
     if rig is None:
         nan = float("nan")
-        arrays = (np.full((n_views, 3, 3), nan), np.full((n_views, 5), nan), np.full((n_views, 3), nan),
-                  np.full((n_views, 3), nan))
+        arrays = (
+            np.full((n_views, 3, 3), nan),
+            np.full((n_views, 5), nan),
+            np.full((n_views, 3), nan),
+            np.full((n_views, 3), nan),
+        )
     else:
         arrays = RigArrays.from_rig(rig)
     names = ("cam_K", "cam_dist", "cam_rvec", "cam_tvec")
@@ -117,9 +121,7 @@ class PoseDataset(torch.utils.data.Dataset):
             return self._cache[i]
         sample = self.samples[i]
         h, w = self.image_size
-        images = np.stack([
-            cv2.resize(np.asarray(im), (w, h), interpolation=cv2.INTER_AREA) for im in sample.images
-        ])
+        images = np.stack([cv2.resize(np.asarray(im), (w, h), interpolation=cv2.INTER_AREA) for im in sample.images])
         if self.cache_images:
             self._cache[i] = (images, sample)
         return images, sample
@@ -138,8 +140,9 @@ class PoseDataset(torch.utils.data.Dataset):
         net_from_view, full_from_view = self.frames(sample)
         net_from_full = net_from_view @ invert_affine(full_from_view)
         full_from_net = invert_affine(net_from_full)
-        labels_full = (np.einsum("vij,vkj->vki", full_from_view[:, :2, :2], sample.labels)
-                       + full_from_view[:, None, :2, 2])
+        labels_full = (
+            np.einsum("vij,vkj->vki", full_from_view[:, :2, :2], sample.labels) + full_from_view[:, None, :2, 2]
+        )
         rig = self.rig_for(int(i), sample.view_names)
         n_kp = len(sample.keypoint_names)
         points = np.full((n_kp, 3), np.nan)
@@ -154,15 +157,23 @@ class PoseDataset(torch.utils.data.Dataset):
             )
             a_net = compose_affine(net_from_full, a_full, full_from_net)
             h, w = self.image_size
-            images = np.stack([
-                cv2.warpAffine(im, a[:2], (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-                for im, a in zip(images, a_net)
-            ])
+            images = np.stack(
+                [
+                    cv2.warpAffine(
+                        im, a[:2], (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+                    )
+                    for im, a in zip(images, a_net)
+                ]
+            )
         keypoints = np.einsum("vij,vkj->vki", net_from_full[:, :2, :2], labels_full) + net_from_full[:, None, :2, 2]
         h, w = self.image_size
         with np.errstate(invalid="ignore"):
-            outside = ~((keypoints[..., 0] >= -0.5) & (keypoints[..., 0] <= w - 0.5)
-                        & (keypoints[..., 1] >= -0.5) & (keypoints[..., 1] <= h - 0.5))
+            outside = ~(
+                (keypoints[..., 0] >= -0.5)
+                & (keypoints[..., 0] <= w - 0.5)
+                & (keypoints[..., 1] >= -0.5)
+                & (keypoints[..., 1] <= h - 0.5)
+            )
         keypoints[outside] = np.nan
         if self.augment is not None and rig is not None:
             # ground truth of the 3D loss: the augmented 3D pose itself, where at least two views still see

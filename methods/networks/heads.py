@@ -67,7 +67,7 @@ class HeatmapHead(nn.Module):
         return self.final(self.upsample(features))
 
 
-def cell_centers(n: int, stride: int, device=None, dtype=torch.float32) -> Float[torch.Tensor, "n"]:
+def cell_centers(n: int, stride: int, device=None, dtype=torch.float32) -> Float[torch.Tensor, " n"]:
     """Network-pixel coordinates of the centers of ``n`` heatmap cells of stride ``stride``."""
     return torch.arange(n, device=device, dtype=dtype) * stride + (stride - 1) / 2.0
 

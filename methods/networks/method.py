@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal, Mapping
+from typing import Any, Literal
 
 __all__ = ["PatchMaskSpec", "ViewMaskSpec", "Augment3DSpec", "MethodSpec", "RECIPE_ITERATIONS"]
 
@@ -108,9 +109,9 @@ class MethodSpec:
         pm, vm = self.patch_mask, self.view_mask
         return dataclasses.replace(
             self,
-            patch_mask=None if pm is None else dataclasses.replace(
-                pm, start=round(pm.start * f), end=round(pm.end * f)
-            ),
+            patch_mask=None
+            if pm is None
+            else dataclasses.replace(pm, start=round(pm.start * f), end=round(pm.end * f)),
             view_mask=None if vm is None else ViewMaskSpec(round(vm.one_from * f), round(vm.two_from * f)),
         )
 

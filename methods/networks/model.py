@@ -8,8 +8,9 @@ with ``h = H / r``, ``w = W / r`` (r = heatmap stride, 4 by default). The networ
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import torch
 from jaxtyping import Float

@@ -19,9 +19,15 @@ from jaxtyping import Float
 from methods.contracts import MultiViewSample
 from methods.networks.data import PoseDataset, invert_affine, resize_matrix
 from methods.networks.module import PoseModule
+from methods.video import iter_video_frames
 
 __all__ = [
-    "Predictions", "predict_samples", "predict_videos", "predict_batches", "iter_video_batches", "stack_ensemble",
+    "Predictions",
+    "predict_samples",
+    "predict_videos",
+    "predict_batches",
+    "iter_video_batches",
+    "stack_ensemble",
 ]
 
 
@@ -62,16 +68,6 @@ def predict_samples(module: PoseModule, samples: Sequence[MultiViewSample], batc
     return predict_batches(module, iter(loader))
 
 
-def _read_frames(capture: cv2.VideoCapture, crop: tuple[int, int, int, int] | None) -> np.ndarray | None:
-    ok, frame = capture.read()
-    if not ok:
-        return None
-    if crop is not None:
-        y0, y1, x0, x1 = crop
-        frame = frame[y0:y1, x0:x1]
-    return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
-
-
 def iter_video_batches(
     paths: Sequence[str | Path],
     image_size: tuple[int, int],
@@ -90,34 +86,18 @@ def iter_video_batches(
 
     Stops at the shortest video.
     """
-    crops = list(view_crops) if view_crops is not None else [None] * len(paths)
-    captures = []
-    for p in paths:
-        cap = cv2.VideoCapture(str(p))
-        if not cap.isOpened():
-            raise FileNotFoundError(f"video {p}: cannot be opened")
-        captures.append(cap)
     h, w = image_size
     orig_from_net = None
     frames: list[np.ndarray] = []
-    count = 0
-    try:
-        while max_frames is None or count < max_frames:
-            views = [_read_frames(c, crop) for c, crop in zip(captures, crops)]
-            if any(v is None for v in views):
-                break
-            if orig_from_net is None:
-                orig_from_net = np.stack([invert_affine(resize_matrix(v.shape[:2], (h, w)))[:2] for v in views])
-            frames.append(np.stack([cv2.resize(v, (w, h), interpolation=cv2.INTER_AREA) for v in views]))
-            count += 1
-            if len(frames) == batch_size:
-                yield _video_batch(frames, orig_from_net)
-                frames = []
-        if frames:
+    for views in iter_video_frames(paths, max_frames, crops=view_crops):
+        if orig_from_net is None:
+            orig_from_net = np.stack([invert_affine(resize_matrix(v.shape[:2], (h, w)))[:2] for v in views])
+        frames.append(np.stack([cv2.resize(v, (w, h), interpolation=cv2.INTER_AREA) for v in views]))
+        if len(frames) == batch_size:
             yield _video_batch(frames, orig_from_net)
-    finally:
-        for c in captures:
-            c.release()
+            frames = []
+    if frames:
+        yield _video_batch(frames, orig_from_net)
 
 
 def _video_batch(frames: list[np.ndarray], orig_from_net: np.ndarray) -> dict[str, torch.Tensor]:

@@ -31,10 +31,15 @@ from methods.contracts import crop_to_full
 from methods.networks.data import invert_affine, resize_matrix
 from methods.networks.module import PoseModule
 from methods.networks.predict import Predictions, predict_batches, predict_videos
+from methods.video import iter_video_frames, video_frame_hw
 
 __all__ = [
-    "keypoint_boxes", "smooth_boxes", "detector_boxes", "crop_view", "iter_video_frames", "video_frame_hw",
-    "iter_crop_batches", "predict_videos_topdown",
+    "keypoint_boxes",
+    "smooth_boxes",
+    "detector_boxes",
+    "crop_view",
+    "iter_crop_batches",
+    "predict_videos_topdown",
 ]
 
 
@@ -153,18 +158,25 @@ def detector_boxes(
     """
     xy = np.asarray(xy, float)
     sizes = np.broadcast_to(np.asarray(min_size, float), (xy.shape[1],))
-    raw = keypoint_boxes(xy, confidence, margin=margin, min_size=sizes, min_confidence=min_confidence,
-                         min_keypoints=min_keypoints, quantiles=quantiles, center=center)
+    raw = keypoint_boxes(
+        xy,
+        confidence,
+        margin=margin,
+        min_size=sizes,
+        min_confidence=min_confidence,
+        min_keypoints=min_keypoints,
+        quantiles=quantiles,
+        center=center,
+    )
     for v in range(raw.shape[1]):
         if not np.isfinite(raw[:, v]).all(-1).any():
-            raw[:, v] = keypoint_boxes(xy[:, v], None, margin=margin, min_size=sizes[v], quantiles=quantiles,
-                                       center=center)
+            raw[:, v] = keypoint_boxes(
+                xy[:, v], None, margin=margin, min_size=sizes[v], quantiles=quantiles, center=center
+            )
     return smooth_boxes(raw, frame_hw, window)
 
 
-def crop_view(
-    frame: np.ndarray, box: Float[np.ndarray, "4"], crop_hw: tuple[int, int]
-) -> np.ndarray:
+def crop_view(frame: np.ndarray, box: Float[np.ndarray, "4"], crop_hw: tuple[int, int]) -> np.ndarray:
     """The ``crop_hw`` image of ``frame`` inside ``box = (x, y, h, w)``; pixels outside the frame are black.
 
     Crop pixel ``(i, j)`` samples the frame at ``(x + j w / W_crop, y + i h / H_crop)`` (the
@@ -184,47 +196,16 @@ def crop_view(
         x1, y1 = min(width, int(np.ceil(x + bw)) + pad), min(height, int(np.ceil(y + bh)) + pad)
         if x1 <= x0 or y1 <= y0:
             return np.zeros((ch, cw, frame.shape[2]), frame.dtype)
-        src = cv2.GaussianBlur(frame[y0:y1, x0:x1], (0, 0), sigmaX=sigma, sigmaY=sigma,
-                               borderType=cv2.BORDER_REPLICATE)
+        src = cv2.GaussianBlur(frame[y0:y1, x0:x1], (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REPLICATE)
     matrix = np.array([[sx, 0.0, x - x0], [0.0, sy, y - y0]])  # crop pixel -> source pixel
-    return cv2.warpAffine(src, matrix, (cw, ch), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-
-
-def video_frame_hw(paths: Sequence[str | Path]) -> list[tuple[int, int]]:
-    """(height, width) of each video's frames."""
-    out = []
-    for p in paths:
-        cap = cv2.VideoCapture(str(p))
-        try:
-            if not cap.isOpened():
-                raise FileNotFoundError(f"video {p}: cannot be opened")
-            out.append((int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)), int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))))
-        finally:
-            cap.release()
-    return out
-
-
-def iter_video_frames(paths: Sequence[str | Path], max_frames: int | None = None) -> Iterator[list[np.ndarray]]:
-    """RGB frames of V synchronized videos, one list of V ``(H, W, 3)`` arrays per instant (stops at the
-    shortest video or after ``max_frames``)."""
-    captures = []
-    try:
-        for p in paths:
-            cap = cv2.VideoCapture(str(p))
-            if not cap.isOpened():
-                raise FileNotFoundError(f"video {p}: cannot be opened")
-            captures.append(cap)
-        count = 0
-        while max_frames is None or count < max_frames:
-            reads = [c.read() for c in captures]
-            if not all(ok for ok, _ in reads):
-                return
-            yield [cv2.cvtColor(f, cv2.COLOR_BGR2RGB) for _, f in reads]
-            count += 1
-    finally:
-        for c in captures:
-            c.release()
+    return cv2.warpAffine(
+        src,
+        matrix,
+        (cw, ch),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    )
 
 
 def iter_crop_batches(
@@ -247,8 +228,10 @@ def iter_crop_batches(
         return {"images": images, "orig_from_net": torch.from_numpy(a)}
 
     for t, views in enumerate(iter_video_frames(paths, max_frames=len(boxes))):
-        crops = [cv2.resize(crop_view(f, boxes[t, v], crop_hw), (w, h), interpolation=cv2.INTER_AREA)
-                 for v, f in enumerate(views)]
+        crops = [
+            cv2.resize(crop_view(f, boxes[t, v], crop_hw), (w, h), interpolation=cv2.INTER_AREA)
+            for v, f in enumerate(views)
+        ]
         frames.append(np.stack(crops))
         if len(frames) == batch_size:
             yield batch()
@@ -294,12 +277,23 @@ def predict_videos_topdown(
     """
     n_views = pose_module.network_spec.n_views
     if len(paths) != n_views or detector_module.network_spec.n_views != n_views:
-        raise ValueError(f"pose network has {n_views} views, detector {detector_module.network_spec.n_views}, "
-                         f"got {len(paths)} videos")
+        raise ValueError(
+            f"pose network has {n_views} views, detector {detector_module.network_spec.n_views}, "
+            f"got {len(paths)} videos"
+        )
     detected = predict_videos(detector_module, paths, batch_size=batch_size, max_frames=max_frames)
-    boxes = detector_boxes(detected.xy, detected.confidence, video_frame_hw(paths), margin=box_margin,
-                           min_size=box_min_size, min_confidence=min_confidence, min_keypoints=min_keypoints,
-                           quantiles=quantiles, center=box_center, window=smooth_window)
+    boxes = detector_boxes(
+        detected.xy,
+        detected.confidence,
+        video_frame_hw(paths),
+        margin=box_margin,
+        min_size=box_min_size,
+        min_confidence=min_confidence,
+        min_keypoints=min_keypoints,
+        quantiles=quantiles,
+        center=box_center,
+        window=smooth_window,
+    )
     crop_hw = tuple(int(s) for s in (crop_hw or pose_module.network_spec.image_size))
     batches = iter_crop_batches(paths, boxes, crop_hw, pose_module.network_spec.image_size, batch_size)
     pred = predict_batches(pose_module, batches)

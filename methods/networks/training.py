@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 import torch
 
@@ -26,7 +27,12 @@ from methods.networks.model import NetworkSpec
 from methods.networks.module import PoseModule, Schedule
 
 __all__ = [
-    "TrainOptions", "TrainResult", "train_network", "load_module", "make_loader", "resolve_precision",
+    "TrainOptions",
+    "TrainResult",
+    "train_network",
+    "load_module",
+    "make_loader",
+    "resolve_precision",
     "CalibrationRequired",
 ]
 
@@ -120,8 +126,13 @@ def make_loader(
     """
     generator = torch.Generator().manual_seed(seed)
     return torch.utils.data.DataLoader(
-        dataset, batch_size=min(batch_size, max(1, len(dataset))), shuffle=shuffle, num_workers=workers,
-        persistent_workers=workers > 0, drop_last=shuffle and len(dataset) > batch_size, generator=generator,
+        dataset,
+        batch_size=min(batch_size, max(1, len(dataset))),
+        shuffle=shuffle,
+        num_workers=workers,
+        persistent_workers=workers > 0,
+        drop_last=shuffle and len(dataset) > batch_size,
+        generator=generator,
         pin_memory=torch.cuda.is_available(),
     )
 
@@ -171,9 +182,13 @@ def train_network(
     schedule = Schedule(lr=options.lr, heatmap_sigma=options.heatmap_sigma).scaled(options.iterations)
     scaled = method.scaled(options.iterations)
     network = NetworkSpec(
-        architecture=method.architecture, backbone=dict(backbone), n_views=len(first.view_names),
-        n_keypoints=len(first.keypoint_names), image_size=tuple(options.image_size),
-        heatmap_stride=options.heatmap_stride, head_channels=int(method.head_channels or options.head_channels),
+        architecture=method.architecture,
+        backbone=dict(backbone),
+        n_views=len(first.view_names),
+        n_keypoints=len(first.keypoint_names),
+        image_size=tuple(options.image_size),
+        heatmap_stride=options.heatmap_stride,
+        head_channels=int(method.head_channels or options.head_channels),
     )
     module = PoseModule(network.to_dict(), scaled.to_dict(), dataclasses.asdict(schedule))
     aug3d = scaled.augment_3d if rigs_train is not None else None
@@ -181,20 +196,35 @@ def train_network(
     val_set = PoseDataset(val_samples, options.image_size, rigs_val) if len(val_samples) else None
     has_val = val_set is not None
     checkpoint = ModelCheckpoint(
-        dirpath=out_dir, filename="best", monitor="val/loss" if has_val else None, mode="min",
-        save_top_k=1, save_last=True, enable_version_counter=False,
+        dirpath=out_dir,
+        filename="best",
+        monitor="val/loss" if has_val else None,
+        mode="min",
+        save_top_k=1,
+        save_last=True,
+        enable_version_counter=False,
     )
     accelerator = options.accelerator
     cpu = accelerator == "cpu" or (accelerator == "auto" and not torch.cuda.is_available())
     logger = CSVLogger(str(out_dir), name="", version="")
     val_every = max(1, min(options.val_every, options.iterations))
     trainer = L.Trainer(
-        max_steps=options.iterations, accelerator=accelerator, devices=options.devices, strategy=options.strategy,
-        precision=resolve_precision(options.precision, accelerator), deterministic=True if cpu else False,
-        callbacks=[checkpoint], logger=logger, enable_progress_bar=options.progress, enable_model_summary=False,
-        num_sanity_val_steps=0, check_val_every_n_epoch=None if has_val else 1,
-        val_check_interval=val_every if has_val else None, limit_val_batches=1.0 if has_val else 0,
-        log_every_n_steps=max(1, min(50, val_every)), benchmark=False,
+        max_steps=options.iterations,
+        accelerator=accelerator,
+        devices=options.devices,
+        strategy=options.strategy,
+        precision=resolve_precision(options.precision, accelerator),
+        deterministic=True if cpu else False,
+        callbacks=[checkpoint],
+        logger=logger,
+        enable_progress_bar=options.progress,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+        check_val_every_n_epoch=None if has_val else 1,
+        val_check_interval=val_every if has_val else None,
+        limit_val_batches=1.0 if has_val else 0,
+        log_every_n_steps=max(1, min(50, val_every)),
+        benchmark=False,
     )
     loaders = dict(train_dataloaders=make_loader(train_set, options.batch_size, True, options.num_workers, seed))
     if has_val:
@@ -232,5 +262,3 @@ def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> P
     module.load_state_dict(state)
     module.eval()
     return module
-
-

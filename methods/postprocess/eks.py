@@ -25,8 +25,9 @@ smoother, its linearization for the inflation) and this driver runs the same inf
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import partial
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp

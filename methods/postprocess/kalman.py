@@ -23,7 +23,8 @@ float64 (the package enables ``jax_enable_x64`` on import).
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -214,9 +215,7 @@ def rts_smoother(filtered: FilterPosterior, Q: Float[Array, "latent latent"]) ->
         return (sm_mean, sm_cov), (sm_mean, sm_cov)
 
     last = (filtered.filtered_means[-1], filtered.filtered_covs[-1])
-    _, (means, covs) = lax.scan(
-        step, last, (filtered.filtered_means[:-1], filtered.filtered_covs[:-1]), reverse=True
-    )
+    _, (means, covs) = lax.scan(step, last, (filtered.filtered_means[:-1], filtered.filtered_covs[:-1]), reverse=True)
     means = jnp.concatenate([means, last[0][None]], axis=0)
     covs = jnp.concatenate([covs, last[1][None]], axis=0)
     return SmootherPosterior(filtered.nll, means, covs)

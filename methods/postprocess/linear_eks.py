@@ -151,8 +151,14 @@ def linear_eks_model(stats: EnsembleStats, n_latent: int = 3, pca_quantile: floa
         return np.asarray(params.W).reshape(K, V, 2, n_latent)[None], np.asarray(params.mu).reshape(K, V, 2)[None]
 
     return EKSModel(
-        params=params, shared=None, nll=_nll, smooth=_smooth, s0=np.array([f[1] for f in fits]), s_unit=np.ones(K),
-        linearized=linearized, places_unseen=False,
+        params=params,
+        shared=None,
+        nll=_nll,
+        smooth=_smooth,
+        s0=np.array([f[1] for f in fits]),
+        s_unit=np.ones(K),
+        linearized=linearized,
+        places_unseen=False,
     )
 
 
@@ -210,5 +216,13 @@ def eks_linear(
     """
     stats = stats if stats is not None else ensemble_stats(preds, likelihood)
     model = linear_eks_model(stats, n_latent, pca_quantile)
-    return run_eks(stats, model, smooth_param=smooth_param, inflate=inflate, threshold=threshold,
-                   max_doublings=max_doublings, adam=adam, s_fit_frames=s_fit_frames)
+    return run_eks(
+        stats,
+        model,
+        smooth_param=smooth_param,
+        inflate=inflate,
+        threshold=threshold,
+        max_doublings=max_doublings,
+        adam=adam,
+        s_fit_frames=s_fit_frames,
+    )

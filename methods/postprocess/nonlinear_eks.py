@@ -146,7 +146,12 @@ def _ekf_nll(cams, model, obs, s):
 def _fast_ekf_nll(cams, model, obs, s):
     """The same NLL as `_ekf_nll`, by the information-form EKF of `kalman.extended_kalman_nll`."""
     return extended_kalman_nll(
-        model.m0, model.P0, s * model.E, partial(_project_scaled, cams, model), obs, partial(_jacobian_scaled, cams, model)
+        model.m0,
+        model.P0,
+        s * model.E,
+        partial(_project_scaled, cams, model),
+        obs,
+        partial(_jacobian_scaled, cams, model),
     )
 
 
@@ -202,8 +207,14 @@ def nonlinear_eks_model(stats: EnsembleStats, rig: CameraRig) -> EKSModel:
         return W, np.where(finite[..., None, None], np.asarray(mu), np.nan)
 
     return EKSModel(
-        params=model, shared=cams, nll=_fast_ekf_nll, smooth=_smooth, s0=np.ones(K),
-        s_unit=np.asarray(model.scale) ** 2, linearized=linearized, places_unseen=True,
+        params=model,
+        shared=cams,
+        nll=_fast_ekf_nll,
+        smooth=_smooth,
+        s0=np.ones(K),
+        s_unit=np.asarray(model.scale) ** 2,
+        linearized=linearized,
+        places_unseen=True,
     )
 
 
@@ -238,6 +249,14 @@ def eks_nonlinear(
     """
     stats = stats if stats is not None else ensemble_stats(preds, likelihood)
     model = nonlinear_eks_model(stats, rig)
-    result = run_eks(stats, model, smooth_param=smooth_param, inflate=inflate, threshold=threshold,
-                     max_doublings=max_doublings, adam=adam, s_fit_frames=s_fit_frames)
+    result = run_eks(
+        stats,
+        model,
+        smooth_param=smooth_param,
+        inflate=inflate,
+        threshold=threshold,
+        max_doublings=max_doublings,
+        adam=adam,
+        s_fit_frames=s_fit_frames,
+    )
     return result._replace(points3d=result.latent)

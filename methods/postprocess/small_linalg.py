@@ -53,6 +53,6 @@ def tri_inv_lower(chol: Float[Array, "... d d"]) -> Float[Array, "... d d"]:
     return _stack(X)
 
 
-def logdet_chol(chol: Float[Array, "... d d"]) -> Float[Array, "..."]:
+def logdet_chol(chol: Float[Array, "... d d"]) -> Float[Array, ...]:
     """``log det(L L^T)`` from the Cholesky factor."""
     return 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)), axis=-1)

@@ -7,7 +7,7 @@ coordinates last. Single-keypoint smoother arrays stack the views as ``obs = 2V`
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional
+from typing import NamedTuple
 
 from jaxtyping import Array, Bool, Float
 
@@ -130,8 +130,8 @@ class PostprocessResult(NamedTuple):
     ens_median: ViewArray
     ens_var: ViewArray
     inflated_fraction: Float[Array, " keypoints"]
-    s: Optional[Float[Array, " keypoints"]] = None
-    nll: Optional[Float[Array, " keypoints"]] = None
-    latent: Optional[Float[Array, "time keypoints latent"]] = None
-    latent_var: Optional[Float[Array, "time keypoints latent"]] = None
-    points3d: Optional[Float[Array, "time keypoints 3"]] = None
+    s: Float[Array, " keypoints"] | None = None
+    nll: Float[Array, " keypoints"] | None = None
+    latent: Float[Array, "time keypoints latent"] | None = None
+    latent_var: Float[Array, "time keypoints latent"] | None = None
+    points3d: Float[Array, "time keypoints 3"] | None = None

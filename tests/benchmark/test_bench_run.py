@@ -40,8 +40,18 @@ def _finished(results_dir: Path, experiment: str) -> int:
 
 
 def test_every_paper_figure_has_an_ablation():
-    expected = {"mvt", "masking", "backbones", "loss3d_weight", "aug3d", "data_scaling", "eks", "latent_dim",
-                "smoothing", "distillation"}
+    expected = {
+        "mvt",
+        "masking",
+        "backbones",
+        "loss3d_weight",
+        "aug3d",
+        "data_scaling",
+        "eks",
+        "latent_dim",
+        "smoothing",
+        "distillation",
+    }
     assert expected <= set(ABLATIONS)
 
 
@@ -112,8 +122,12 @@ def test_bench_figures_rerenders_from_tables_only(results_dir):
         _run("latent_dim", results_dir, "dataset=synth-mouse")
     for png in (results_dir / "figures").glob("*.png"):
         png.unlink()
-    out = subprocess.run([sys.executable, "-m", "benchmark.cli", "figures", f"results_dir={results_dir}"],
-                         capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-m", "benchmark.cli", "figures", f"results_dir={results_dir}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     rendered = {p.stem for p in (results_dir / "figures").glob("*.png")}
     assert rendered == {p.name for p in (results_dir / "tables").iterdir() if p.is_dir()}
@@ -139,8 +153,9 @@ def test_distillation_pseudo_labels_are_a_lightning_pose_dataset(results_dir):
         assert back.frame_ids == [f"labeled-data/video0/img{f:06d}.png" for f in frames]
         assert np.isfinite(back.labels).any() and back.calibrated
         variant = record["variant"]
-        picked = selection[(selection["selector"] == variant["selector"])
-                           & (selection["n_per_video"] == variant["n_per_video"])]
+        picked = selection[
+            (selection["selector"] == variant["selector"]) & (selection["n_per_video"] == variant["n_per_video"])
+        ]
         assert sorted(picked["frame"]) == frames
     # each picked frame's pseudo-label error is that frame's EKS error (the same video frame's truth)
     frames_table = pd.read_csv(results_dir / "tables" / "distillation" / "frames.csv")

@@ -71,8 +71,12 @@ def test_declared_keys_and_key_order_leave_the_key_alone(tmp_path):
     moved = dict(reversed(list(config.items())))
     moved["data_root"], moved["results_dir"] = str(tmp_path / "d"), str(tmp_path / "r")
     moved["dataset"] = {**config["dataset"], "root": str(tmp_path / "elsewhere")}
-    moved["train"] = {**config["train"], "progress": not config["train"]["progress"], "num_workers": 3,
-                      "accelerator": "gpu"}
+    moved["train"] = {
+        **config["train"],
+        "progress": not config["train"]["progress"],
+        "num_workers": 3,
+        "accelerator": "gpu",
+    }
     assert run_key(moved) == run_key(config)
     assert run_key(OmegaConf.create(config)) == run_key(config)  # nodes and plain dicts alike
 

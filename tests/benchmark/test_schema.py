@@ -22,8 +22,16 @@ def test_train_section_holds_train_options_fields_and_defaults():
     assert set(ours) - {f.name for f in dataclasses.fields(TrainOptions)} == set(HARNESS_TRAIN_KEYS)
 
 
-@pytest.mark.parametrize("override", ["train.iterations=abc", "train.iteration=5", "detector.side_scale=big",
-                                      "predict.videos=maybe", "n_train_clip=3.5"])
+@pytest.mark.parametrize(
+    "override",
+    [
+        "train.iterations=abc",
+        "train.iteration=5",
+        "detector.side_scale=big",
+        "predict.videos=maybe",
+        "n_train_clip=3.5",
+    ],
+)
 def test_bad_train_overrides_fail_when_composed(override):
     with pytest.raises(ConfigCompositionException):
         compose("train", ["profile=smoke", override])
@@ -41,7 +49,8 @@ def test_composed_values_are_typed_and_detector_defaults_come_from_the_schema():
     assert cfg.train.iterations == 7 and isinstance(cfg.train.lr, float)
     assert cfg.detector.iterations == 3
     assert {k: cfg.detector[k] for k in ("side", "side_scale", "center")} == {
-        k: getattr(DetectorSection(), k) for k in ("side", "side_scale", "center")}
+        k: getattr(DetectorSection(), k) for k in ("side", "side_scale", "center")
+    }
     options = train_options(dict(cfg.train) | {"image_size": [32, 64]})
     assert options.iterations == 7 and options.image_size == (32, 64)
 

@@ -41,7 +41,9 @@ def test_mirror_mouse_outputs_read_back_in_eks_format(mirror_out, capsys):
         assert table.column_order == EKS_COORDS
         median = np.median(np.stack([t.xy for t in members]), axis=0)
         np.testing.assert_allclose(table.extra["x_ens_median"], median[..., 0])
-        np.testing.assert_allclose(table.extra["y_ens_var"], np.maximum(np.var(np.stack([t.xy for t in members]), 0)[..., 1], 1e-2))
+        np.testing.assert_allclose(
+            table.extra["y_ens_var"], np.maximum(np.var(np.stack([t.xy for t in members]), 0)[..., 1], 1e-2)
+        )
         assert np.all(np.isfinite(table.xy)) and np.all(table.extra["x_posterior_var"] > 0)
         assert np.all(table.extra["x_posterior_var"] >= table.extra["x_ens_var"] * (1 - 1e-9))
         np.testing.assert_allclose(table.likelihood, np.mean(np.stack([t.likelihood for t in members]), 0))
@@ -58,9 +60,21 @@ def test_summary_names_keypoints_with_s_and_inflation(tmp_path, shared_data, cap
 def test_whole_command_runs_through_the_cli(tmp_path, shared_data):
     src = shared_data / "ensembles" / "mirror-mouse-separate"
     proc = subprocess.run(
-        [sys.executable, "-m", "benchmark.cli", "smooth", f"input_dir={src}", "views=[top,bot]",
-         f"out_dir={tmp_path}", "postprocess.inflate=false", "postprocess.smooth_param=20.0", "jax_cache_dir=null"],
-        capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "benchmark.cli",
+            "smooth",
+            f"input_dir={src}",
+            "views=[top,bot]",
+            f"out_dir={tmp_path}",
+            "postprocess.inflate=false",
+            "postprocess.smooth_param=20.0",
+            "jax_cache_dir=null",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "paw1LH" in proc.stdout
@@ -72,8 +86,12 @@ def write_member_csvs(folder: Path, preds: np.ndarray, views: list[str], keypoin
     M, T = preds.shape[:2]
     for m in range(M):
         for v, view in enumerate(views):
-            table = LabelTable(index=[str(t) for t in range(T)], keypoints=keypoints, xy=preds[m, :, v],
-                               likelihood=np.full((T, len(keypoints)), 0.9))
+            table = LabelTable(
+                index=[str(t) for t in range(T)],
+                keypoints=keypoints,
+                xy=preds[m, :, v],
+                likelihood=np.full((T, len(keypoints)), 0.9),
+            )
             write_lp_csv(folder / f"{stem.format(m=m)}_{view}.csv", table)
 
 
@@ -92,8 +110,15 @@ def calibrated_folder(tmp_path_factory):
 @pytest.mark.parametrize("method", ["anipose", "eks_nonlinear"])
 def test_calibrated_methods_write_3d(calibrated_folder, tmp_path, method):
     root, rig, points, uv = calibrated_folder
-    run([f"input_dir={root / 'preds'}", f"views=[{','.join(reversed(rig.names))}]", f"postprocess={method}",
-         f"calibration={root / 'calibration.toml'}", f"out_dir={tmp_path}"])
+    run(
+        [
+            f"input_dir={root / 'preds'}",
+            f"views=[{','.join(reversed(rig.names))}]",
+            f"postprocess={method}",
+            f"calibration={root / 'calibration.toml'}",
+            f"out_dir={tmp_path}",
+        ]
+    )
     table3d = read_lp_csv(tmp_path / "3d.csv")
     assert table3d.column_order == ("x", "y", "z", "x_var", "y_var", "z_var")
     xyz = np.concatenate([table3d.xy, table3d.extra["z"][..., None]], axis=-1)
@@ -110,8 +135,15 @@ def test_unpairable_inputs_give_clear_errors(calibrated_folder, tmp_path):
     with pytest.raises(SmoothInputError, match="calibration=<toml>"):
         run([*base, "postprocess=anipose"])
     with pytest.raises(SmoothInputError, match="match none of the views"):
-        run([f"input_dir={preds_dir}", "views=[top,bot]", f"out_dir={tmp_path}", "postprocess=eks_nonlinear",
-             f"calibration={root / 'calibration.toml'}"])
+        run(
+            [
+                f"input_dir={preds_dir}",
+                "views=[top,bot]",
+                f"out_dir={tmp_path}",
+                "postprocess=eks_nonlinear",
+                f"calibration={root / 'calibration.toml'}",
+            ]
+        )
     from benchmark.cli import main as cli_main
 
     with pytest.raises(SystemExit, match="unknown postprocess 'kalman'"):

@@ -26,8 +26,13 @@ def _datasets(cfg):
     from benchmark.synthetic.full_frames import DETECTOR_FRAMES
 
     ds = load_dataset(cfg.dataset)
-    frames_cfg = {"name": "synth-chickadee-full", "kind": "lightning_pose", "root": str(ds.root / DETECTOR_FRAMES),
-                  "views": list(ds.view_names), "calibrated": True}
+    frames_cfg = {
+        "name": "synth-chickadee-full",
+        "kind": "lightning_pose",
+        "root": str(ds.root / DETECTOR_FRAMES),
+        "views": list(ds.view_names),
+        "calibrated": True,
+    }
     return ds, load_dataset(frames_cfg)
 
 
@@ -101,12 +106,15 @@ def test_labeled_side_is_a_quantile_of_each_views_crop_sides():
     ds = SimpleNamespace(name="toy", view_names=["a", "b"], bboxes=boxes, test=object())  # a separate test set
     crop = {"synthetic": {"crop": {"margin": 0.2, "min_size": 12}}}
     np.testing.assert_allclose(box_min_sizes(ds, crop, {"side": "keypoints"}), [12.0, 12.0])
-    np.testing.assert_allclose(box_min_sizes(ds, crop, {"side": "labeled", "side_quantile": 0.5, "side_scale": 1.0}),
-                               [25.0, 40.0])  # medians; the missing row is skipped
-    np.testing.assert_allclose(box_min_sizes(ds, crop, {"side": "labeled", "side_quantile": 0.5, "side_scale": 2.0}),
-                               [50.0, 80.0])
-    np.testing.assert_allclose(box_min_sizes(ds, crop, {"side": "labeled", "side_quantile": 0.0, "side_scale": 0.5}),
-                               [12.0, 15.0])  # never below the crop rule's min_size
+    np.testing.assert_allclose(
+        box_min_sizes(ds, crop, {"side": "labeled", "side_quantile": 0.5, "side_scale": 1.0}), [25.0, 40.0]
+    )  # medians; the missing row is skipped
+    np.testing.assert_allclose(
+        box_min_sizes(ds, crop, {"side": "labeled", "side_quantile": 0.5, "side_scale": 2.0}), [50.0, 80.0]
+    )
+    np.testing.assert_allclose(
+        box_min_sizes(ds, crop, {"side": "labeled", "side_quantile": 0.0, "side_scale": 0.5}), [12.0, 15.0]
+    )  # never below the crop rule's min_size
     with pytest.raises(ValueError, match="side"):
         box_min_sizes(ds, crop, {"side": "box"})
     with pytest.raises(ValueError, match="no labeled boxes"):

@@ -24,8 +24,16 @@ SEEDS = [0, 1]
 
 def _metrics() -> pd.DataFrame:
     rng = np.random.default_rng(0)
-    base = {"ensemble member": 6.0, "EKS": 4.0, "distilled": 4.3, "distilled + triangulation": 4.1,
-            "random selection": 5.0, "median pseudo-labels": 5.2, "ResNet-50": 7.0, "ResNet-50 + Anipose": 6.5}
+    base = {
+        "ensemble member": 6.0,
+        "EKS": 4.0,
+        "distilled": 4.3,
+        "distilled + triangulation": 4.1,
+        "random selection": 5.0,
+        "median pseudo-labels": 5.2,
+        "ResNet-50": 7.0,
+        "ResNet-50 + Anipose": 6.5,
+    }
     rows = []
     for dataset in (SYNTH, REAL):
         for method, err in reversed(base.items()):  # not the figure's order: it must sort them
@@ -37,12 +45,34 @@ def _metrics() -> pd.DataFrame:
                 if dataset == SYNTH:
                     metrics.append("video_pixel_error")
                 for metric in metrics:
-                    rows.append(dict(method=method, dataset=dataset, seed=seed, n_train=100, view="all",
-                                     keypoint="all", metric=metric, value=err + rng.normal(0, 0.3),
-                                     git_sha="abc", config_hash="h"))
-                    rows.append(dict(method=method, dataset=dataset, seed=seed, n_train=100, view="top",
-                                     keypoint="nose", metric=metric, value=err + 1.0, git_sha="abc",
-                                     config_hash="h"))
+                    rows.append(
+                        dict(
+                            method=method,
+                            dataset=dataset,
+                            seed=seed,
+                            n_train=100,
+                            view="all",
+                            keypoint="all",
+                            metric=metric,
+                            value=err + rng.normal(0, 0.3),
+                            git_sha="abc",
+                            config_hash="h",
+                        )
+                    )
+                    rows.append(
+                        dict(
+                            method=method,
+                            dataset=dataset,
+                            seed=seed,
+                            n_train=100,
+                            view="top",
+                            keypoint="nose",
+                            metric=metric,
+                            value=err + 1.0,
+                            git_sha="abc",
+                            config_hash="h",
+                        )
+                    )
     return pd.DataFrame(rows)
 
 
@@ -55,9 +85,17 @@ def _curve() -> pd.DataFrame:
             for n in (10, 50, 200):
                 for seed in SEEDS:
                     for m, metric in enumerate(metrics):
-                        rows.append(dict(dataset=dataset, method=method, n_per_video=n, n_pseudo=4 * n,
-                                         seed=seed, metric=metric,
-                                         value=6.0 - np.log10(n) + 0.1 * seed - 0.3 * offset + 0.7 * m))
+                        rows.append(
+                            dict(
+                                dataset=dataset,
+                                method=method,
+                                n_per_video=n,
+                                n_pseudo=4 * n,
+                                seed=seed,
+                                metric=metric,
+                                value=6.0 - np.log10(n) + 0.1 * seed - 0.3 * offset + 0.7 * m,
+                            )
+                        )
     return pd.DataFrame(rows)
 
 
@@ -69,10 +107,18 @@ def _selection() -> pd.DataFrame:
             for n in (10, 50):
                 for session in ("s1", "s2"):
                     for k in range(n):
-                        rows.append(dict(dataset=dataset, selector=selector, n_per_video=n, session=session,
-                                         frame=int(rng.integers(0, 1000)), sigma2_max=rng.lognormal(1, 1),
-                                         cluster=k, true_error=rng.lognormal(0, 1) * scale
-                                         if dataset == SYNTH else np.nan))
+                        rows.append(
+                            dict(
+                                dataset=dataset,
+                                selector=selector,
+                                n_per_video=n,
+                                session=session,
+                                frame=int(rng.integers(0, 1000)),
+                                sigma2_max=rng.lognormal(1, 1),
+                                cluster=k,
+                                true_error=rng.lognormal(0, 1) * scale if dataset == SYNTH else np.nan,
+                            )
+                        )
     return pd.DataFrame(rows)
 
 
@@ -84,10 +130,18 @@ def _frames() -> pd.DataFrame:
             sigma = rng.lognormal(1, 1.5, 500)
             for frame, s2 in enumerate(sigma):
                 truth = dataset == SYNTH
-                rows.append(dict(dataset=dataset, session=session, frame=frame, sigma2_max_eks=s2,
-                                 sigma2_max_ensemble=s2 * 1.5,
-                                 error_eks=np.sqrt(s2) * rng.lognormal(0, 0.3) if truth else np.nan,
-                                 error_median=np.sqrt(s2) * 1.3 if truth else np.nan, kept=bool(s2 < 20)))
+                rows.append(
+                    dict(
+                        dataset=dataset,
+                        session=session,
+                        frame=frame,
+                        sigma2_max_eks=s2,
+                        sigma2_max_ensemble=s2 * 1.5,
+                        error_eks=np.sqrt(s2) * rng.lognormal(0, 0.3) if truth else np.nan,
+                        error_median=np.sqrt(s2) * 1.3 if truth else np.nan,
+                        kept=bool(s2 < 20),
+                    )
+                )
     return pd.DataFrame(rows)
 
 
@@ -149,15 +203,18 @@ def _titles(fig) -> set[str]:
 
 def _overall(metrics: pd.DataFrame, dataset: str, metric: str) -> pd.core.groupby.SeriesGroupBy:
     """The per-seed errors over all views and keypoints, grouped by method (the bars' source)."""
-    rows = metrics[(metrics["dataset"] == dataset) & (metrics["metric"] == metric) & (metrics["view"] == "all")
-                   & (metrics["keypoint"] == "all")]
+    rows = metrics[
+        (metrics["dataset"] == dataset)
+        & (metrics["metric"] == metric)
+        & (metrics["view"] == "all")
+        & (metrics["keypoint"] == "all")
+    ]
     return rows.groupby("method")["value"]
 
 
 def _dots(ax) -> np.ndarray:
     """y of every point of the Axes' scatter/strip collections."""
-    return np.concatenate([np.asarray(c.get_offsets())[:, 1] for c in ax.collections
-                           if isinstance(c, PathCollection)])
+    return np.concatenate([np.asarray(c.get_offsets())[:, 1] for c in ax.collections if isinstance(c, PathCollection)])
 
 
 @pytest.fixture
@@ -170,15 +227,27 @@ def plotted(tmp_path):
 
 def test_panels_per_dataset(plotted):
     fig, _ = plotted
-    assert _titles(fig) == {"(a) synthetic-mouse", "(b) synthetic-mouse", "(c) synthetic-mouse", "(d) synthetic-mouse",
-                            "(e) synthetic-mouse", "(a) chickadee", "(c) chickadee"}  # no ground truth: no (b), (d), (e)
+    assert _titles(fig) == {
+        "(a) synthetic-mouse",
+        "(b) synthetic-mouse",
+        "(c) synthetic-mouse",
+        "(d) synthetic-mouse",
+        "(e) synthetic-mouse",
+        "(a) chickadee",
+        "(c) chickadee",
+    }  # no ground truth: no (b), (d), (e)
     assert "video frames" in _panel(fig, "(a) synthetic-mouse").get_title()
     assert "labeled test frames" in _panel(fig, "(a) chickadee").get_title()  # falls back to the test frames
 
 
-@pytest.mark.parametrize("panel, dataset, metric", [("(a) synthetic-mouse", SYNTH, "video_pixel_error"),
-                                                     ("(b) synthetic-mouse", SYNTH, "pixel_error"),
-                                                     ("(a) chickadee", REAL, "pixel_error")])
+@pytest.mark.parametrize(
+    "panel, dataset, metric",
+    [
+        ("(a) synthetic-mouse", SYNTH, "video_pixel_error"),
+        ("(b) synthetic-mouse", SYNTH, "pixel_error"),
+        ("(a) chickadee", REAL, "pixel_error"),
+    ],
+)
 def test_bars_dots_and_error_bars_are_the_overall_errors(plotted, panel, dataset, metric):
     fig, tables = plotted
     ax = _panel(fig, panel)
@@ -192,8 +261,10 @@ def test_bars_dots_and_error_bars_are_the_overall_errors(plotted, panel, dataset
     np.testing.assert_allclose((high - low) / 2, errors.std()[order].fillna(0).to_numpy())
 
 
-@pytest.mark.parametrize("dataset, metric, refs", [(SYNTH, "video_pixel_error", ("ensemble member", "EKS")),
-                                                   (REAL, "pixel_error", ("ensemble member",))])
+@pytest.mark.parametrize(
+    "dataset, metric, refs",
+    [(SYNTH, "video_pixel_error", ("ensemble member", "EKS")), (REAL, "pixel_error", ("ensemble member",))],
+)
 def test_curve_is_the_mean_over_seeds_with_the_reference_means(plotted, dataset, metric, refs):
     fig, tables = plotted
     ax = _panel(fig, f"(c) {dataset}")
@@ -216,8 +287,11 @@ def test_selection_means_are_marked_per_selector_and_n_per_video(plotted):
     selection = tables["selection"][tables["selection"]["dataset"] == SYNTH]
     means = selection.groupby(["selector", "n_per_video"])["true_error"].mean()
     levels = sorted(selection["n_per_video"].unique())
-    expected = sorted((i + (j - (len(levels) - 1) / 2) * 0.8 / len(levels), means[(selector, level)])
-                      for i, selector in enumerate(distillation.SELECTORS) for j, level in enumerate(levels))
+    expected = sorted(
+        (i + (j - (len(levels) - 1) / 2) * 0.8 / len(levels), means[(selector, level)])
+        for i, selector in enumerate(distillation.SELECTORS)
+        for j, level in enumerate(levels)
+    )
     marked = sorted((line.get_xdata()[0], line.get_ydata()[0]) for line in ax.lines if line.get_marker() == "D")
     np.testing.assert_allclose(marked, expected)
     assert [t.get_text() for t in ax.get_xticklabels()] == distillation.SELECTORS

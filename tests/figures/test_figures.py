@@ -28,9 +28,17 @@ def _curves(methods, seeds=SEEDS) -> pd.DataFrame:
         for m, method in enumerate(methods):
             for seed in seeds:
                 for t, threshold in enumerate(THRESHOLDS):
-                    rows.append(dict(method=method, dataset=dataset, seed=seed, n_train=100, esd_threshold=threshold,
-                                     mean_error=3.0 + m + 2.0 * t + 0.3 * seed + 0.5 * d,
-                                     fraction_kept=(1.0 - 0.25 * t) * (1.0 + 0.02 * m) - 0.01 * seed))
+                    rows.append(
+                        dict(
+                            method=method,
+                            dataset=dataset,
+                            seed=seed,
+                            n_train=100,
+                            esd_threshold=threshold,
+                            mean_error=3.0 + m + 2.0 * t + 0.3 * seed + 0.5 * d,
+                            fraction_kept=(1.0 - 0.25 * t) * (1.0 + 0.02 * m) - 0.01 * seed,
+                        )
+                    )
     return pd.DataFrame(rows)
 
 
@@ -42,16 +50,35 @@ def _metrics(methods, n_trains=(100,), metric="pixel_error") -> pd.DataFrame:
             for n, n_train in enumerate(n_trains):
                 for seed in SEEDS:
                     value = 4.0 + m - 0.5 * n + 0.2 * seed + d
-                    for view, keypoint, v in (("all", "all", value), ("top", "nose", value + 5.0),
-                                              ("all", "nose", value + 7.0)):
-                        rows.append(dict(method=method, dataset=dataset, seed=seed, n_train=n_train, view=view,
-                                         keypoint=keypoint, metric=metric, value=v, git_sha="abc", config_hash="h"))
+                    for view, keypoint, v in (
+                        ("all", "all", value),
+                        ("top", "nose", value + 5.0),
+                        ("all", "nose", value + 7.0),
+                    ):
+                        rows.append(
+                            dict(
+                                method=method,
+                                dataset=dataset,
+                                seed=seed,
+                                n_train=n_train,
+                                view=view,
+                                keypoint=keypoint,
+                                metric=metric,
+                                value=v,
+                                git_sha="abc",
+                                config_hash="h",
+                            )
+                        )
     return pd.DataFrame(rows)
 
 
 def _overall(metrics: pd.DataFrame, dataset: str) -> pd.DataFrame:
-    return metrics[(metrics["dataset"] == dataset) & (metrics["metric"] == "pixel_error")
-                   & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
+    return metrics[
+        (metrics["dataset"] == dataset)
+        & (metrics["metric"] == "pixel_error")
+        & (metrics["view"] == "all")
+        & (metrics["keypoint"] == "all")
+    ]
 
 
 def _write(tmp_path, **tables) -> object:
@@ -96,13 +123,13 @@ def _assert_bars(ax, errors: pd.DataFrame, order: list[str]) -> None:
     """`bar_panel`: bar = mean over seeds per method in ``order``, one dot per seed."""
     assert [t.get_text() for t in ax.get_xticklabels()] == order
     np.testing.assert_allclose(_bar_heights(ax), errors.groupby("method")["value"].mean()[order].to_numpy())
-    dots = np.concatenate([np.asarray(c.get_offsets())[:, 1] for c in ax.collections
-                           if isinstance(c, PathCollection)])
+    dots = np.concatenate([np.asarray(c.get_offsets())[:, 1] for c in ax.collections if isinstance(c, PathCollection)])
     np.testing.assert_allclose(np.sort(dots), np.sort(errors["value"].to_numpy()))
 
 
-@pytest.mark.parametrize("name, title", [("mvt", "Multi-view transformer ablation"),
-                                         ("aug3d", "3D augmentation vs per-view augmentation")])
+@pytest.mark.parametrize(
+    "name, title", [("mvt", "Multi-view transformer ablation"), ("aug3d", "3D augmentation vs per-view augmentation")]
+)
 def test_mvt_and_aug3d_plot_the_curves_and_the_fraction_kept(plot, name, title):
     curves = _curves(["svt", "mvt", "mvt_pp"])
     fig = plot(name, curves=curves)
@@ -112,8 +139,12 @@ def test_mvt_and_aug3d_plot_the_curves_and_the_fraction_kept(plot, name, title):
         (top,) = [ax for ax in fig.axes if ax.get_title() == dataset]
         part = curves[curves["dataset"] == dataset]
         _assert_esd_curves(top, part)
-        (kept,) = [ax for ax in fig.axes if ax.get_ylabel() == "fraction kept"
-                   and ax.get_subplotspec().colspan.start == top.get_subplotspec().colspan.start]
+        (kept,) = [
+            ax
+            for ax in fig.axes
+            if ax.get_ylabel() == "fraction kept"
+            and ax.get_subplotspec().colspan.start == top.get_subplotspec().colspan.start
+        ]
         expected = part.groupby("esd_threshold")["fraction_kept"].mean()  # mean over methods and seeds
         np.testing.assert_allclose(_bar_heights(kept), expected.to_numpy())
         assert [t.get_text() for t in kept.get_xticklabels()] == [str(t) for t in expected.index]
@@ -147,9 +178,14 @@ def test_data_scaling_lines_are_the_mean_over_seeds_per_n_train(plot):
 
 def test_eks_curves_pool_the_members_and_bars_are_the_coverage(plot):
     curves = _curves(["member0", "member1", "median", "eks_linear"], seeds=(0,))
-    metrics = pd.concat([_metrics(["median", "eks_linear"]),
-                         _metrics(["median", "eks_linear"], metric="coverage_90").assign(
-                             value=lambda t: 0.5 + 0.1 * t["value"] / t["value"].max())])
+    metrics = pd.concat(
+        [
+            _metrics(["median", "eks_linear"]),
+            _metrics(["median", "eks_linear"], metric="coverage_90").assign(
+                value=lambda t: 0.5 + 0.1 * t["value"] / t["value"].max()
+            ),
+        ]
+    )
     fig = plot("eks", curves=curves, metrics=metrics)
     for dataset in DATASETS:
         (left,) = [ax for ax in fig.axes if ax.get_title().startswith(f"{dataset}:")]
@@ -169,8 +205,12 @@ def test_eks_curves_pool_the_members_and_bars_are_the_coverage(plot):
 
 
 def test_latent_dim_lines_are_the_mean_over_keypoints(plot):
-    rows = [dict(dataset=dataset, keypoint=f"kp{k}", n_components=n, variance_explained=1 - 0.5 ** (n + k + d))
-            for d, dataset in enumerate(DATASETS) for k in range(3) for n in range(1, 6)]
+    rows = [
+        dict(dataset=dataset, keypoint=f"kp{k}", n_components=n, variance_explained=1 - 0.5 ** (n + k + d))
+        for d, dataset in enumerate(DATASETS)
+        for k in range(3)
+        for n in range(1, 6)
+    ]
     table = pd.DataFrame(rows)
     fig = plot("latent_dim", variance=table)
     (ax,) = fig.axes
@@ -189,8 +229,9 @@ def test_loss3d_weight_points_sit_at_the_parsed_log_weight(plot):
     lines = {c.get_label(): c.lines[0] for c in ax.containers} | _lines(ax)  # errorbar: data line per dataset
     scatter = iter(c for c in ax.collections if isinstance(c, PathCollection))
     for dataset in DATASETS:
-        errors = _overall(metrics, dataset).assign(log_weight=lambda t: t["method"].map(
-            {m: w for m, w in zip(methods, (-1.0, 0.3, 1.5))}))
+        errors = _overall(metrics, dataset).assign(
+            log_weight=lambda t: t["method"].map({m: w for m, w in zip(methods, (-1.0, 0.3, 1.5))})
+        )
         stats = errors.groupby("log_weight")["value"].mean()
         np.testing.assert_allclose(np.asarray(lines[dataset].get_xdata(), float), stats.index.to_numpy())
         np.testing.assert_allclose(np.asarray(lines[dataset].get_ydata(), float), stats.to_numpy())
@@ -203,10 +244,19 @@ def test_loss3d_weight_points_sit_at_the_parsed_log_weight(plot):
 def test_masking_training_curves_and_bars(plot):
     order = ["mvt", "mvt_patchmask", "mvt_viewmask"]
     metrics = _metrics(order)
-    rows = [{"dataset": dataset, "method": method, "seed": seed, "step": step,
-             "train/heatmap_loss": (1 + m) / (1 + step) + 0.01 * seed + 0.1 * d}
-            for d, dataset in enumerate(DATASETS) for m, method in enumerate(order) for seed in SEEDS
-            for step in range(0, 50, 10)]
+    rows = [
+        {
+            "dataset": dataset,
+            "method": method,
+            "seed": seed,
+            "step": step,
+            "train/heatmap_loss": (1 + m) / (1 + step) + 0.01 * seed + 0.1 * d,
+        }
+        for d, dataset in enumerate(DATASETS)
+        for m, method in enumerate(order)
+        for seed in SEEDS
+        for step in range(0, 50, 10)
+    ]
     training = pd.DataFrame(rows)
     fig = plot("masking", metrics=metrics, training=training)
     curves_ax, bars_ax = fig.axes
@@ -216,8 +266,9 @@ def test_masking_training_curves_and_bars(plot):
         stats = part.groupby("step")["train/heatmap_loss"].mean()
         np.testing.assert_allclose(line.get_xdata(), stats.index.to_numpy())
         np.testing.assert_allclose(line.get_ydata(), stats.to_numpy())
-    overall = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == "all")
-                      & (metrics["keypoint"] == "all")]
+    overall = metrics[
+        (metrics["metric"] == "pixel_error") & (metrics["view"] == "all") & (metrics["keypoint"] == "all")
+    ]
     _assert_bars(bars_ax, overall, order)
 
 
@@ -243,7 +294,9 @@ def test_smoothing_nll_curves_relative_to_the_minimum_and_chosen_s(plot):
             base = min(curve["nll"].min(), best["nll"])
             np.testing.assert_allclose(line.get_xdata(), curve["log_s"].to_numpy())
             np.testing.assert_allclose(line.get_ydata(), curve["nll"].to_numpy() - base)
-            np.testing.assert_allclose([dot.get_xdata()[0], dot.get_ydata()[0]], [np.log(best["s"]), best["nll"] - base])
+            np.testing.assert_allclose(
+                [dot.get_xdata()[0], dot.get_ydata()[0]], [np.log(best["s"]), best["nll"] - base]
+            )
         np.testing.assert_allclose(_bar_heights(bars), pick["s"].to_numpy())
         assert [t.get_text() for t in bars.get_xticklabels()] == list(pick["keypoint"])
 

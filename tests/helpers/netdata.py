@@ -13,8 +13,14 @@ from tests.helpers.rigs import look_at_rvec
 COLORS = np.array([[255, 40, 40], [40, 255, 40], [40, 40, 255], [255, 255, 40], [255, 40, 255], [40, 255, 255]])
 
 
-def ring_rig(n_views: int = 3, size: tuple[int, int] = (64, 48), distance: float = 10.0, focal: float = 160.0,
-             dist: tuple = (0.0, 0.0, 0.0, 0.0, 0.0), seed: int = 0) -> CameraRig:
+def ring_rig(
+    n_views: int = 3,
+    size: tuple[int, int] = (64, 48),
+    distance: float = 10.0,
+    focal: float = 160.0,
+    dist: tuple = (0.0, 0.0, 0.0, 0.0, 0.0),
+    seed: int = 0,
+) -> CameraRig:
     """Cameras on a ring at ``distance`` looking at the origin; image ``size = (width, height)``."""
     rng = np.random.default_rng(seed)
     cams = []
@@ -43,13 +49,26 @@ def render(labels: np.ndarray, size: tuple[int, int], radius: int = 2) -> np.nda
     for v in range(labels.shape[0]):
         for k, (x, y) in enumerate(labels[v]):
             if np.isfinite(x) and np.isfinite(y):
-                cv2.circle(images[v], (int(round(x * 4)), int(round(y * 4))), radius * 4,
-                           COLORS[k % len(COLORS)].tolist(), -1, lineType=cv2.LINE_AA, shift=2)
+                cv2.circle(
+                    images[v],
+                    (int(round(x * 4)), int(round(y * 4))),
+                    radius * 4,
+                    COLORS[k % len(COLORS)].tolist(),
+                    -1,
+                    lineType=cv2.LINE_AA,
+                    shift=2,
+                )
     return images
 
 
-def samples(n: int = 12, n_views: int = 3, n_keypoints: int = 4, size: tuple[int, int] = (64, 48), seed: int = 0,
-            rig: CameraRig | None = None) -> tuple[list[MultiViewSample], CameraRig]:
+def samples(
+    n: int = 12,
+    n_views: int = 3,
+    n_keypoints: int = 4,
+    size: tuple[int, int] = (64, 48),
+    seed: int = 0,
+    rig: CameraRig | None = None,
+) -> tuple[list[MultiViewSample], CameraRig]:
     rig = rig or ring_rig(n_views, size, seed=seed)
     pts = poses(n, n_keypoints, seed=seed)
     out = []
@@ -58,8 +77,14 @@ def samples(n: int = 12, n_views: int = 3, n_keypoints: int = 4, size: tuple[int
         w, h = size
         outside = (labels[..., 0] < 0) | (labels[..., 0] > w - 1) | (labels[..., 1] < 0) | (labels[..., 1] > h - 1)
         labels[outside] = np.nan
-        out.append(MultiViewSample(
-            images=render(labels, size), labels=labels, view_names=tuple(rig.names),
-            keypoint_names=tuple(f"kp{k}" for k in range(n_keypoints)), frame_id=f"frame{i:03d}", points3d=pts[i],
-        ))
+        out.append(
+            MultiViewSample(
+                images=render(labels, size),
+                labels=labels,
+                view_names=tuple(rig.names),
+                keypoint_names=tuple(f"kp{k}" for k in range(n_keypoints)),
+                frame_id=f"frame{i:03d}",
+                points3d=pts[i],
+            )
+        )
     return out, rig

@@ -20,16 +20,20 @@ def look_at_rvec(center: np.ndarray, target: np.ndarray = np.zeros(3)) -> tuple[
     return rvec.ravel(), -rot @ center
 
 
-def ring_rig(n_cameras: int = 6, distortion: tuple = (0, 0, 0, 0, 0), radius: float = 4.0, focal: float = 600.0,
-             seed: int = 0) -> CameraRig:
+def ring_rig(
+    n_cameras: int = 6, distortion: tuple = (0, 0, 0, 0, 0), radius: float = 4.0, focal: float = 600.0, seed: int = 0
+) -> CameraRig:
     rng = np.random.default_rng(seed)
     cameras = []
     for i in range(n_cameras):
         angle = 2 * np.pi * i / n_cameras + rng.uniform(-0.2, 0.2)
         center = np.array([radius * np.cos(angle), radius * np.sin(angle), rng.uniform(-1.0, 1.5)])
         rvec, tvec = look_at_rvec(center)
-        matrix = [[focal * rng.uniform(0.9, 1.1), 0, 320 + rng.uniform(-10, 10)],
-                  [0, focal * rng.uniform(0.9, 1.1), 240 + rng.uniform(-10, 10)], [0, 0, 1]]
+        matrix = [
+            [focal * rng.uniform(0.9, 1.1), 0, 320 + rng.uniform(-10, 10)],
+            [0, focal * rng.uniform(0.9, 1.1), 240 + rng.uniform(-10, 10)],
+            [0, 0, 1],
+        ]
         dist = np.asarray(distortion, dtype=float) * rng.uniform(0.8, 1.2, size=5)
         cameras.append(Camera(f"cam{i}", (640, 480), matrix, dist, rvec, tvec))
     return CameraRig(tuple(cameras), {"adjusted": False})

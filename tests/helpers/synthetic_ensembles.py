@@ -76,13 +76,14 @@ def ring_rig(
     return CameraRig(tuple(cams))
 
 
-def smooth_trajectories(rng: np.random.Generator, n_frames: int, n_keypoints: int, extent: float,
-                        timescale: float = 40.0) -> np.ndarray:
+def smooth_trajectories(
+    rng: np.random.Generator, n_frames: int, n_keypoints: int, extent: float, timescale: float = 40.0
+) -> np.ndarray:
     """``(T, K, 3)`` smooth random paths within about ``extent`` of the origin (Gaussian-filtered noise)."""
     from scipy.ndimage import gaussian_filter1d
 
     raw = rng.normal(size=(n_frames + 8 * int(timescale), n_keypoints, 3))
-    path = gaussian_filter1d(raw, timescale, axis=0)[4 * int(timescale): 4 * int(timescale) + n_frames]
+    path = gaussian_filter1d(raw, timescale, axis=0)[4 * int(timescale) : 4 * int(timescale) + n_frames]
     return extent * path / path.std()
 
 

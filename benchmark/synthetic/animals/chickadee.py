@@ -60,15 +60,34 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
     radius = np.hypot(p["distance"], p["height"] - target[2])
     elevation = np.rad2deg(np.arctan2(p["height"] - target[2], p["distance"])) + rng.uniform(-3, 3, n)
     positions = ring_positions(target, radius, azimuth, elevation)
-    return aimed_cameras(cfg.views, positions, target, rng, distortion=cfg.distortion, jitter_default=0.15,
-                         aim_std=30.0, roll_deg=p["roll_deg"], size_wh=cfg.frame_size[::-1], extent=p["extent"])
+    return aimed_cameras(
+        cfg.views,
+        positions,
+        target,
+        rng,
+        distortion=cfg.distortion,
+        jitter_default=0.15,
+        aim_std=30.0,
+        roll_deg=p["roll_deg"],
+        size_wh=cfg.frame_size[::-1],
+        extent=p["extent"],
+    )
 
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
     """The room; its floor (the arena) has large tiles and smooth stains."""
-    return room_backdrop(rng, {**BACKGROUND, **cfg.background}, lo=(-2000.0, -2000.0, 0.0), hi=(2000.0, 2000.0, 2000.0),
-                         color=(0.85, 0.82, 0.76), wave_scale=0.012, tile_amp=0.08, tile_size=150.0,
-                         floor_half=ARENA, floor_gain=1.35)
+    return room_backdrop(
+        rng,
+        {**BACKGROUND, **cfg.background},
+        lo=(-2000.0, -2000.0, 0.0),
+        hi=(2000.0, 2000.0, 2000.0),
+        color=(0.85, 0.82, 0.76),
+        wave_scale=0.012,
+        tile_amp=0.08,
+        tile_size=150.0,
+        floor_half=ARENA,
+        floor_gain=1.35,
+    )
 
 
 def _trajectory(rng: np.random.Generator, n_frames: int, fps: float, m: dict):
@@ -125,9 +144,10 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
 
     b = SceneBuilder(T)
     b.ellipsoid(body_c, body_rot, BODY_AXES, GRAY, kind=0, amp=0.12, freq=1.5)
-    head_turn = 0.9 * np.tanh(smooth_noise(rng, T, 1, 0.6 * fps)[:, 0]) + 0.7 * fast_events(
-        rng, T, m["head_turn_rate_hz"] / fps, 0.12 * fps, 1
-    )[:, 0]
+    head_turn = (
+        0.9 * np.tanh(smooth_noise(rng, T, 1, 0.6 * fps)[:, 0])
+        + 0.7 * fast_events(rng, T, m["head_turn_rate_hz"] / fps, 0.12 * fps, 1)[:, 0]
+    )
     peck = np.abs(fast_events(rng, T, 0.3 / fps, 0.25 * fps, 1)[:, 0])
     head_rot = rot_z(yaw + head_turn) @ rot_y(0.2 * drift[:, 2] + 0.9 * np.minimum(peck, 1.0))
     neck = body_pt([28.0, 0.0, 12.0])

@@ -72,14 +72,32 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
     elevation = np.resize(np.asarray(p["elevation_deg"], dtype=float), n) + rng.uniform(-1, 1, n) * p["jitter_deg"] / 2
     target = np.asarray(p["target"], dtype=float)
     positions = ring_positions(target, p["distance"], azimuth, elevation)
-    return aimed_cameras(cfg.views, positions, target, rng, distortion=cfg.distortion, jitter_default=0.2,
-                         aim_std=0.1, roll_deg=p["roll_deg"], size_wh=cfg.frame_size[::-1], extent=p["extent"])
+    return aimed_cameras(
+        cfg.views,
+        positions,
+        target,
+        rng,
+        distortion=cfg.distortion,
+        jitter_default=0.2,
+        aim_std=0.1,
+        roll_deg=p["roll_deg"],
+        size_wh=cfg.frame_size[::-1],
+        extent=p["extent"],
+    )
 
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
     """A dim enclosure around the rig."""
-    return room_backdrop(rng, {**BACKGROUND, **cfg.background}, lo=(-40.0, -40.0, -30.0), hi=(40.0, 40.0, 40.0),
-                         color=(0.95, 1.0, 1.05), wave_scale=0.35, tile_amp=0.06, tile_size=7.0)
+    return room_backdrop(
+        rng,
+        {**BACKGROUND, **cfg.background},
+        lo=(-40.0, -40.0, -30.0),
+        hi=(40.0, 40.0, 40.0),
+        color=(0.95, 1.0, 1.05),
+        wave_scale=0.35,
+        tile_amp=0.06,
+        tile_size=7.0,
+    )
 
 
 def _ball_z(xy: np.ndarray, foot_radius: float) -> np.ndarray:

@@ -73,8 +73,16 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
     """A dark room (infrared-lit rigs look like this)."""
-    return room_backdrop(rng, {**BACKGROUND, **cfg.background}, lo=(-400.0, -400.0, -1500.0), hi=(400.0, 1500.0, 400.0),
-                         color=(1.0, 1.0, 1.0), wave_scale=0.03, tile_amp=0.12, tile_size=9.0)
+    return room_backdrop(
+        rng,
+        {**BACKGROUND, **cfg.background},
+        lo=(-400.0, -400.0, -1500.0),
+        hi=(400.0, 1500.0, 400.0),
+        color=(1.0, 1.0, 1.0),
+        wave_scale=0.03,
+        tile_amp=0.12,
+        tile_size=9.0,
+    )
 
 
 def _obstacle_x(rng: np.random.Generator, n_frames: int, fps: float, rate_hz: float) -> np.ndarray:

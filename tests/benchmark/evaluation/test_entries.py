@@ -13,8 +13,9 @@ VIEWS, KEYPOINTS = ["a", "b"], ["k0", "k1", "k2"]
 
 
 def _table(rng, method, seed, pred, truth, frames):
-    return entry_table(pred, truth, method=method, dataset="d", seed=seed, n_train=10, frames=frames,
-                       views=VIEWS, keypoints=KEYPOINTS)
+    return entry_table(
+        pred, truth, method=method, dataset="d", seed=seed, n_train=10, frames=frames, views=VIEWS, keypoints=KEYPOINTS
+    )
 
 
 def test_entry_table_rows_are_the_entries_in_order():
@@ -36,12 +37,14 @@ def test_pooled_esd_equals_ensemble_std_over_the_runs():
     preds = truth + rng.normal(scale=[[[[0.1]], [[2.0]]]], size=(3, 5, 2, 3, 2))  # view b harder
     preds[2, 0, 0, 0] = np.nan  # one run misses an entry: the others still pool
     frames = [f"f{i}" for i in range(5)]
-    tables = [_table(rng, method, seed, preds[i], truth, frames)
-              for i, (method, seed) in enumerate([("svt", 0), ("svt", 1), ("mvt", 0)])]
+    tables = [
+        _table(rng, method, seed, preds[i], truth, frames)
+        for i, (method, seed) in enumerate([("svt", 0), ("svt", 1), ("mvt", 0)])
+    ]
     entries = pd.concat(tables[::-1], ignore_index=True)  # any row order
     entries["esd"] = pooled_esd(entries)
     expected = ensemble_std(preds)
-    for table, got in zip(tables[::-1], np.split(entries["esd"].to_numpy(), 3)):
+    for got in np.split(entries["esd"].to_numpy(), 3):
         np.testing.assert_allclose(got, expected.ravel(), rtol=1e-12)
     assert np.nanmean(expected[:, 1]) > 5 * np.nanmean(expected[:, 0])
 

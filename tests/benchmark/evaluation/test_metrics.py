@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from benchmark.evaluation.metrics import (calibration_metrics, ensemble_std, error_vs_esd, pca_reprojection_error,
-                                          pixel_error, reprojection_error_2d)
+from benchmark.evaluation.metrics import (
+    calibration_metrics,
+    ensemble_std,
+    error_vs_esd,
+    pca_reprojection_error,
+    pixel_error,
+    reprojection_error_2d,
+)
 from tests.helpers.rigs import MILD, points_in_view, ring_rig
 
 

@@ -42,10 +42,16 @@ def rig_for(views, offset: float = 0.0, extra_camera: bool = True) -> CameraRig:
     names = list(reversed(views)) + (["camZ"] if extra_camera else [])  # file order != view order
     for i, name in enumerate(names):
         h, w = SIZES.get(name, (30, 30))
-        cams.append(Camera(
-            name=name, size=(w, h), matrix=[[100.0 + offset, 0, w / 2], [0, 100.0 + offset, h / 2], [0, 0, 1]],
-            dist=[0.01 * i, 0, 0, 0, 0], rvec=[0.0, 0.1 * i, 0.0], tvec=[0.0, 0.0, 5.0 + i],
-        ))
+        cams.append(
+            Camera(
+                name=name,
+                size=(w, h),
+                matrix=[[100.0 + offset, 0, w / 2], [0, 100.0 + offset, h / 2], [0, 0, 1]],
+                dist=[0.01 * i, 0, 0, 0, 0],
+                rvec=[0.0, 0.1 * i, 0.0],
+                tvec=[0.0, 0.0, 5.0 + i],
+            )
+        )
     return CameraRig(tuple(cams), {"note": "test"})
 
 
@@ -86,8 +92,18 @@ def make_layout(tmp_path):
     """``make_layout(**options) -> Layout`` writing a 2-view, 3-keypoint layout."""
 
     def make(
-        *, sessions=("s1", "s2"), n_per=3, n_new_per=0, calibration=None, bboxes=False,
-        ground_truth=False, videos=False, out_of_frame=True, visible=False, seed=0, name="toy",
+        *,
+        sessions=("s1", "s2"),
+        n_per=3,
+        n_new_per=0,
+        calibration=None,
+        bboxes=False,
+        ground_truth=False,
+        videos=False,
+        out_of_frame=True,
+        visible=False,
+        seed=0,
+        name="toy",
     ) -> Layout:
         rng = np.random.default_rng(seed)
         root = tmp_path / name
@@ -96,8 +112,13 @@ def make_layout(tmp_path):
         if out_of_frame:
             labels[1, 0, 2, 0] = SIZES[views[0]][1] + 5.0  # x beyond the width of view 0
         tables = [
-            LabelTable(index[v], list(KEYPOINTS), labels[:, j],
-                       visible=(np.isfinite(labels[:, j, :, 0]) if visible else None), scorer="tester")
+            LabelTable(
+                index[v],
+                list(KEYPOINTS),
+                labels[:, j],
+                visible=(np.isfinite(labels[:, j, :, 0]) if visible else None),
+                scorer="tester",
+            )
             for j, v in enumerate(views)
         ]
         out = Layout(root, views, KEYPOINTS, frames, sess_of, labels)
@@ -113,7 +134,10 @@ def make_layout(tmp_path):
         if ground_truth:
             out.points3d = rng.normal(size=(len(frames), len(KEYPOINTS), 3))
         write_labels(
-            root, views, tables, new_tables=new_tables,
+            root,
+            views,
+            tables,
+            new_tables=new_tables,
             bboxes=None if boxes is None else [boxes[:, j] for j in range(len(views))],
             points3d=out.points3d,
         )

@@ -12,8 +12,15 @@ import tomli_w
 from omegaconf import OmegaConf
 
 from benchmark.loaders import (
-    DATASET_KINDS, DatasetError, DatasetFileNotFoundError, LabelTable, load_dataset,
-    load_lightning_pose, read_lp_csv, write_labels, write_lp_csv,
+    DATASET_KINDS,
+    DatasetError,
+    DatasetFileNotFoundError,
+    LabelTable,
+    load_dataset,
+    load_lightning_pose,
+    read_lp_csv,
+    write_labels,
+    write_lp_csv,
 )
 from benchmark.loaders.paths import repo_root
 from methods.geometry import write_calibration
@@ -32,12 +39,11 @@ def test_loads_labels_images_and_frame_ids(make_layout, layout_helpers):
     expected[1, order.index(0), 2] = np.nan  # out-of-frame label -> NaN (both coordinates)
     np.testing.assert_array_equal(ds.labels, expected)
     assert np.isnan(ds.labels[0, order.index(0), 1]).all()  # unlabeled stays NaN
-    assert ds.videos == {s: {v: layout.root / "videos" / f"{s}_{v}.mp4" for v in ds.view_names}
-                         for s in ("s1", "s2")}
+    assert ds.videos == {s: {v: layout.root / "videos" / f"{s}_{v}.mp4" for v in ds.view_names} for s in ("s1", "s2")}
     sample = ds[4]
     assert sample.frame_id == "labeled-data/s2/img0001.png" and sample.session == "s2"
     assert sample.view_names == ("camA", "camB") and isinstance(sample.images, tuple)
-    for v, (img, name) in enumerate(zip(sample.images, sample.view_names)):
+    for img, name in zip(sample.images, sample.view_names):
         h, w = lh.SIZES[name]
         assert img.shape == (h, w, 3) and img.dtype == np.uint8
         val = lh.pixel_value(4, layout.views.index(name))
@@ -93,7 +99,7 @@ def test_per_session_calibrations(make_layout):
     assert ds.rigs["s1"]["camA"].matrix[0, 0] == 100.0 and ds.rigs["s2"]["camA"].matrix[0, 0] == 110.0
     assert ds.rig_for(4) is ds.rigs["s2"]
     with pytest.raises(DatasetError, match="one calibration per session"):
-        ds.rig
+        _ = ds.rig
 
 
 def test_load_dataset_resolves_every_config():
@@ -129,6 +135,7 @@ def test_load_dataset_reports_missing_real_data(tmp_path):
 
 # --- error paths (issue 2, item 7) ----------------------------------------------------------------
 
+
 def _rewrite(path, fn):
     table = read_lp_csv(path)
     write_lp_csv(path, fn(table))
@@ -156,8 +163,11 @@ def test_views_disagree_on_row_order(make_layout):
     layout = make_layout()
     csv = layout.root / "CollectedData_camB.csv"
     _rewrite(csv, lambda t: LabelTable(t.index[1::-1] + t.index[2:], t.keypoints, t.xy))
-    with pytest.raises(DatasetError, match=rf"{csv}: row 4 is 'labeled-data/s1_camB/img0001.png' but row 4 of "
-                                          r"CollectedData_camA.csv is 'labeled-data/s1_camA/img0000.png'"):
+    with pytest.raises(
+        DatasetError,
+        match=rf"{csv}: row 4 is 'labeled-data/s1_camB/img0001.png' but row 4 of "
+        r"CollectedData_camA.csv is 'labeled-data/s1_camA/img0000.png'",
+    ):
         load_lightning_pose(layout.root)
 
 
@@ -165,16 +175,21 @@ def test_views_disagree_on_keypoints(make_layout):
     layout = make_layout()
     csv = layout.root / "CollectedData_camB.csv"
     _rewrite(csv, lambda t: LabelTable(t.index, ["nose", "tail", "wing"], t.xy))
-    with pytest.raises(DatasetError, match=rf"{csv}: keypoints differ from CollectedData_camA.csv: "
-                                          r"missing \['paw'\], not in CollectedData_camA.csv: \['wing'\]"):
+    with pytest.raises(
+        DatasetError,
+        match=rf"{csv}: keypoints differ from CollectedData_camA.csv: "
+        r"missing \['paw'\], not in CollectedData_camA.csv: \['wing'\]",
+    ):
         load_lightning_pose(layout.root)
 
 
 def test_duplicate_rows(make_layout):
     layout = make_layout()
     for view in layout.views:
-        _rewrite(layout.root / f"CollectedData_{view}.csv",
-                 lambda t: LabelTable([t.index[0]] + t.index[:-1], t.keypoints, t.xy))
+        _rewrite(
+            layout.root / f"CollectedData_{view}.csv",
+            lambda t: LabelTable([t.index[0]] + t.index[:-1], t.keypoints, t.xy),
+        )
     with pytest.raises(DatasetError, match="rows 4 and 5 are the same frame"):
         load_lightning_pose(layout.root)
 
@@ -183,8 +198,10 @@ def test_missing_image(make_layout):
     layout = make_layout()
     (layout.root / "labeled-data" / "s2_camB" / "img0002.png").unlink()
     csv = layout.root / "CollectedData_camB.csv"
-    with pytest.raises(DatasetFileNotFoundError,
-                       match=rf"{csv}: 1 of 6 listed images are missing under .*'labeled-data/s2_camB/img0002.png'"):
+    with pytest.raises(
+        DatasetFileNotFoundError,
+        match=rf"{csv}: 1 of 6 listed images are missing under .*'labeled-data/s2_camB/img0002.png'",
+    ):
         load_lightning_pose(layout.root)
 
 
@@ -226,7 +243,9 @@ def test_partial_test_set_and_bboxes(make_layout):
         load_lightning_pose(layout.root)
     (layout.root / "bboxes_camB.csv").unlink()
     (layout.root / "CollectedData_camA_new.csv").unlink()
-    with pytest.raises(DatasetFileNotFoundError, match=r"_new CSV\) for some views but not \['CollectedData_camA_new.csv'\]"):
+    with pytest.raises(
+        DatasetFileNotFoundError, match=r"_new CSV\) for some views but not \['CollectedData_camA_new.csv'\]"
+    ):
         load_lightning_pose(layout.root)
 
 

@@ -52,13 +52,31 @@ def test_round_trip_is_byte_identical_on_real_labels(shared_data, tmp_path):
 def test_round_trip_keeps_eks_and_visible_columns_in_order(tmp_path):
     rng = np.random.default_rng(1)
     n, k = 6, 2
-    order = ("x", "y", "likelihood", "x_ens_median", "y_ens_median", "x_ens_var", "y_ens_var",
-             "x_posterior_var", "y_posterior_var", "visible")
+    order = (
+        "x",
+        "y",
+        "likelihood",
+        "x_ens_median",
+        "y_ens_median",
+        "x_ens_var",
+        "y_ens_var",
+        "x_posterior_var",
+        "y_posterior_var",
+        "visible",
+    )
     extra = {c: rng.normal(size=(n, k)) for c in order if c.startswith(("x_", "y_"))}
     xy = rng.normal(size=(n, k, 2)) * 1e3
     xy[2, 1] = np.nan
-    table = LabelTable([str(i) for i in range(n)], ["a", "b"], xy, likelihood=rng.uniform(size=(n, k)),
-                       visible=rng.uniform(size=(n, k)) > 0.5, extra=extra, scorer="eks", coords=order)
+    table = LabelTable(
+        [str(i) for i in range(n)],
+        ["a", "b"],
+        xy,
+        likelihood=rng.uniform(size=(n, k)),
+        visible=rng.uniform(size=(n, k)) > 0.5,
+        extra=extra,
+        scorer="eks",
+        coords=order,
+    )
     back = read_lp_csv(write_lp_csv(tmp_path / "eks.csv", table))
     assert back.column_order == order and back.keypoints == ["a", "b"] and back.scorer == "eks"
     np.testing.assert_array_equal(back.xy, xy)  # bit-exact, NaN kept
@@ -88,10 +106,15 @@ def test_three_column_index_is_joined(tmp_path):
         ("scorer,a,a\ncoords,x,y\nbodyparts,n,n\n0,1,2\n", "header row 2 must start with 'bodyparts'"),
         ("scorer,a,a\nbodyparts,n,m\ncoords,x,y\n0,1,2\n", "keypoint 'n' has a 'x' column but no 'y' column"),
         ("scorer,a,a,a\nbodyparts,n,n,m\ncoords,x,y,y\n0,1,2,3\n", "keypoint 'm' has a 'y' column but no 'x'"),
-        ("scorer,a,a\nbodyparts,n,n\ncoords,x,y\n0,1,abc\n", "non-numeric value 'abc' in row 4 (keypoint 'n', column 'y')"),
+        (
+            "scorer,a,a\nbodyparts,n,n\ncoords,x,y\n0,1,abc\n",
+            "non-numeric value 'abc' in row 4 (keypoint 'n', column 'y')",
+        ),
         ("scorer,a,a\nbodyparts,n,n\ncoords,x,y\n0,1,2,3\n", "row 4 has 4 cells but the header has 3"),
-        ("scorer,a,a,a,a,a\nbodyparts,n,n,n,m,m\ncoords,x,y,likelihood,x,y\n0,1,2,1,3,4\n",
-         "keypoint 'm' has columns ['x', 'y']"),
+        (
+            "scorer,a,a,a,a,a\nbodyparts,n,n,n,m,m\ncoords,x,y,likelihood,x,y\n0,1,2,1,3,4\n",
+            "keypoint 'm' has columns ['x', 'y']",
+        ),
         ("scorer,a,a,a\nbodyparts,n,n,n\ncoords,x,y,x\n0,1,2,3\n", "keypoint 'n' has column 'x' twice"),
         ("scorer,a,a,a\nbodyparts,n,n,n\ncoords,x,y,visible\n0,1,2,maybe\n", "visible value 'maybe'"),
     ],

@@ -46,7 +46,7 @@ def test_labels_match_raw_csv(mirror_ds, shared_data):
         for v, view in enumerate(["top", "bot"]):
             for k, kp in enumerate(KEYPOINTS):
                 col = header.index(f"{kp}_{view}")
-                x, y = (float(c) if c else np.nan for c in rows[r][col:col + 2])
+                x, y = (float(c) if c else np.nan for c in rows[r][col : col + 2])
                 expected = [x, y - (168 if view == "bot" else 0)]
                 if not np.isnan(expected[1]) and not 0 <= expected[1] <= (168 if view == "top" else 238):
                     expected = [np.nan, np.nan]

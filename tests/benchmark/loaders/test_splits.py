@@ -7,7 +7,7 @@ import random
 
 import pytest
 
-from benchmark.loaders import DatasetError, SPLIT_VERSION, load_lightning_pose, make_split, split_datasets
+from benchmark.loaders import SPLIT_VERSION, DatasetError, load_lightning_pose, make_split, split_datasets
 from benchmark.loaders.splits import select_test_ids, split_for_dataset
 
 IDS = [f"f{i:02d}" for i in range(20)]
@@ -20,11 +20,30 @@ def test_golden_lists_are_pinned():
     assert test == ["f16", "f09", "f02", "f05", "f13"]
     split = make_split(IDS, test, dataset_name="toy", dataset_version=1, seed=0, n_train="all")
     assert split.val == ["f14"]
-    assert split.train == ["f07", "f10", "f17", "f03", "f06", "f11", "f18", "f15", "f08", "f01",
-                           "f04", "f12", "f00", "f19"]
+    assert split.train == [
+        "f07",
+        "f10",
+        "f17",
+        "f03",
+        "f06",
+        "f11",
+        "f18",
+        "f15",
+        "f08",
+        "f01",
+        "f04",
+        "f12",
+        "f00",
+        "f19",
+    ]
     assert split.test == test
     assert make_split(IDS, test, dataset_name="toy", dataset_version=1, seed=1, n_train=5).train == [
-        "f18", "f06", "f17", "f15", "f10"]
+        "f18",
+        "f06",
+        "f17",
+        "f15",
+        "f10",
+    ]
 
 
 def test_order_is_sha256_of_name_version_seed_id():
@@ -61,8 +80,9 @@ def test_seeds_change_train_val_but_not_test():
 def test_nested_n_and_no_overlap():
     ids = [f"img{i:04d}" for i in range(700)]
     test = select_test_ids(ids, dataset_name="d", dataset_version=1, test_fraction=0.25)
-    splits = {n: make_split(ids, test, dataset_name="d", dataset_version=1, seed=5, n_train=n)
-              for n in (100, 200, 400, "all")}
+    splits = {
+        n: make_split(ids, test, dataset_name="d", dataset_version=1, seed=5, n_train=n) for n in (100, 200, 400, "all")
+    }
     assert splits[200].train[:100] == splits[100].train
     assert splits[400].train[:200] == splits[200].train
     assert splits["all"].train[:400] == splits[400].train

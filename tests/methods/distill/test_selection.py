@@ -8,8 +8,15 @@ import pytest
 from scipy.ndimage import gaussian_filter1d
 
 from methods.distill import (
-    default_n_keep, frame_uncertainty, geometric_consistency, kmeans_representatives, lowest_uncertainty,
-    pca_latent, pseudo_labels, random_frames, select_frames,
+    default_n_keep,
+    frame_uncertainty,
+    geometric_consistency,
+    kmeans_representatives,
+    lowest_uncertainty,
+    pca_latent,
+    pseudo_labels,
+    random_frames,
+    select_frames,
 )
 from tests.helpers.synthetic_ensembles import make_ensemble, simulated_truth
 
@@ -95,8 +102,9 @@ def test_selected_pseudo_labels_are_more_accurate_than_random_frames(sessions):
         frame_error = np.nanmean(np.linalg.norm(result.mean - uv, axis=-1), axis=(1, 2))
         labels = pseudo_labels(result, n_keep=default_n_keep(len(uv)), n_clusters=60, rig=truth.rig)
         assert np.allclose(labels.xy, result.mean[labels.frames])  # pseudo-labels are the EKS 2D means
-        random = [pseudo_labels(result, n_keep=0, n_clusters=60, rig=truth.rig, selector="random", seed=s)
-                  for s in range(20)]
+        random = [
+            pseudo_labels(result, n_keep=0, n_clusters=60, rig=truth.rig, selector="random", seed=s) for s in range(20)
+        ]
         picked.append(frame_error[labels.frames].mean())
         drawn.append(np.mean([frame_error[r.frames].mean() for r in random]))
         assert picked[-1] < drawn[-1]
@@ -129,6 +137,7 @@ def test_excluded_frames_are_never_picked(sessions):
     exclude = np.zeros(len(uv), bool)
     exclude[::2] = True  # e.g. instants that are already labeled rows
     for selector in ("kmeans", "random"):
-        labels = pseudo_labels(result, n_keep=default_n_keep(len(uv)), n_clusters=40, rig=truth.rig,
-                               selector=selector, exclude=exclude)
+        labels = pseudo_labels(
+            result, n_keep=default_n_keep(len(uv)), n_clusters=40, rig=truth.rig, selector=selector, exclude=exclude
+        )
         assert len(labels.frames) == 40 and not exclude[labels.frames].any()

@@ -82,8 +82,9 @@ def test_jax_projection_agrees_under_jit():
     uv = jax.jit(project_points)(pj, RigArrays.from_rig(rig, like=pj))
     np.testing.assert_allclose(np.asarray(uv), rig.project(points), atol=1e-9)
     xy = jax.jit(undistort_points)(uv, RigArrays.from_rig(rig, like=pj))
-    np.testing.assert_allclose(np.asarray(xy), undistort_points(rig.project(points), RigArrays.from_rig(rig)),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(xy), undistort_points(rig.project(points), RigArrays.from_rig(rig)), atol=1e-12
+    )
 
 
 def test_float32_input_keeps_float32():

@@ -7,8 +7,14 @@ import numpy as np
 import pytest
 import torch
 
-from methods.geometry import (RigArrays, nanmedian, reprojection_error, triangulate_dlt, triangulate_pairwise,
-                              undistort_points)
+from methods.geometry import (
+    RigArrays,
+    nanmedian,
+    reprojection_error,
+    triangulate_dlt,
+    triangulate_pairwise,
+    undistort_points,
+)
 from tests.helpers.rigs import MILD, STRONG, points_in_view, ring_rig
 
 TRIANGULATORS = {"dlt": triangulate_dlt, "pairwise": triangulate_pairwise}
@@ -41,8 +47,9 @@ def test_pairwise_matches_opencv_pairs_under_noise(kind):
         hom = cv2.triangulatePoints(proj[0], proj[1], xy[:, i].T, xy[:, j].T)
         expected = (hom[:3] / hom[3]).T
         assert _rel_error(per_pair[:, p], expected).max() < 1e-9
-        unrefined = triangulate_pairwise(uv[:, [i, j]], RigArrays.from_rig(rig.subset([f"cam{i}", f"cam{j}"])),
-                                         refine_steps=0)
+        unrefined = triangulate_pairwise(
+            uv[:, [i, j]], RigArrays.from_rig(rig.subset([f"cam{i}", f"cam{j}"])), refine_steps=0
+        )
         assert _rel_error(unrefined, expected).max() > 1e-6  # the refinement is what makes them equal
     np.testing.assert_allclose(triangulate_pairwise(uv, cams), np.median(per_pair, axis=1))
 
@@ -90,8 +97,7 @@ def test_torch_pairwise_triangulation_is_differentiable_and_agrees():
     ut = torch.tensor(uv, requires_grad=True)
     cams_t = RigArrays.from_rig(rig, like=ut)
     estimate = triangulate_pairwise(ut, cams_t)
-    np.testing.assert_allclose(estimate.detach().numpy(), triangulate_pairwise(uv, RigArrays.from_rig(rig)),
-                               atol=1e-10)
+    np.testing.assert_allclose(estimate.detach().numpy(), triangulate_pairwise(uv, RigArrays.from_rig(rig)), atol=1e-10)
     estimate.sum().backward()
     grad = ut.grad.numpy()
     assert np.isfinite(grad).all() and np.abs(grad).sum() > 0

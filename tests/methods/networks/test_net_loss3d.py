@@ -64,8 +64,9 @@ def test_nan_ground_truth_is_excluded_and_samples_without_rig_skipped():
     partial = triangulation_loss(noisy, truth2, cams)
     assert torch.isfinite(partial) and not torch.isclose(partial, full)
     only_second = triangulation_loss(noisy, truth, cams, has_rig=torch.tensor([False, True]))
-    np.testing.assert_allclose(float(only_second), float(triangulation_loss(noisy[1:], truth[1:],
-                               type(cams)(*(a[1:] for a in cams)))))
+    np.testing.assert_allclose(
+        float(only_second), float(triangulation_loss(noisy[1:], truth[1:], type(cams)(*(a[1:] for a in cams))))
+    )
     assert float(triangulation_loss(noisy, truth, cams, has_rig=torch.tensor([False, False]))) == 0.0
 
 

@@ -9,14 +9,27 @@ from methods.networks.method import MethodSpec, PatchMaskSpec, ViewMaskSpec
 PAPER = PatchMaskSpec()
 
 
-@pytest.mark.parametrize("step,ratio", [(0, 0.0), (699, 0.0), (700, 0.1), (2850, 0.3), (5000, 0.5), (9000, 0.5),
-                                        (700 + 4300 // 4, 0.2)])
+@pytest.mark.parametrize(
+    "step,ratio", [(0, 0.0), (699, 0.0), (700, 0.1), (2850, 0.3), (5000, 0.5), (9000, 0.5), (700 + 4300 // 4, 0.2)]
+)
 def test_patch_ratio_curriculum(step, ratio):
     assert patch_mask_ratio(step, PAPER) == pytest.approx(ratio, abs=1e-12)
 
 
-@pytest.mark.parametrize("step,n_views,count", [(0, 6, 0), (799, 6, 0), (800, 6, 1), (2899, 6, 1), (2900, 6, 2),
-                                                (4999, 6, 2), (2900, 2, 1), (5000, 2, 1), (5000, 3, 2)])
+@pytest.mark.parametrize(
+    "step,n_views,count",
+    [
+        (0, 6, 0),
+        (799, 6, 0),
+        (800, 6, 1),
+        (2899, 6, 1),
+        (2900, 6, 2),
+        (4999, 6, 2),
+        (2900, 2, 1),
+        (5000, 2, 1),
+        (5000, 3, 2),
+    ],
+)
 def test_view_mask_curriculum(step, n_views, count):
     assert views_to_mask(step, n_views, ViewMaskSpec()) == count
 

@@ -11,15 +11,33 @@ import pytest
 from benchmark.cli import compose, registered
 from benchmark.loaders.lp_csv import read_lp_csv
 
-TINY = ["dataset.image_size=[32,32]", "dataset.synthetic.n_labeled=12", "dataset.synthetic.n_test=3",
-        "dataset.synthetic.n_labeled_sessions=2", "dataset.synthetic.n_test_sessions=1",
-        "dataset.synthetic.session_frames=40", "dataset.synthetic.n_videos=1", "dataset.synthetic.video_frames=5",
-        "dataset.synthetic.supersample=1"]
+TINY = [
+    "dataset.image_size=[32,32]",
+    "dataset.synthetic.n_labeled=12",
+    "dataset.synthetic.n_test=3",
+    "dataset.synthetic.n_labeled_sessions=2",
+    "dataset.synthetic.n_test_sessions=1",
+    "dataset.synthetic.session_frames=40",
+    "dataset.synthetic.n_videos=1",
+    "dataset.synthetic.video_frames=5",
+    "dataset.synthetic.supersample=1",
+]
 
 
 def tiny_cfg(root: Path, dataset: str, method: str, *extra: str):
-    return compose("train", [f"dataset={dataset}", f"method={method}", "profile=smoke", f"data_root={root}",
-                             f"results_dir={root / 'results'}", "n_train=8", *TINY, *extra])
+    return compose(
+        "train",
+        [
+            f"dataset={dataset}",
+            f"method={method}",
+            "profile=smoke",
+            f"data_root={root}",
+            f"results_dir={root / 'results'}",
+            "n_train=8",
+            *TINY,
+            *extra,
+        ],
+    )
 
 
 @pytest.fixture(scope="module")
@@ -89,8 +107,12 @@ def test_method_trains_and_predicts_at_smoke(tiny_root, method):
     assert json.loads((run / "summary.json").read_text())["method"] == method
     views = list(cfg.dataset.views)
     h, w = cfg.dataset.image_size
-    for part, n in (("train", summary["n_train"]), ("val", summary["n_val"]), ("test", summary["n_test"]),
-                    ("video_video0", 5)):
+    for part, n in (
+        ("train", summary["n_train"]),
+        ("val", summary["n_val"]),
+        ("test", summary["n_test"]),
+        ("video_video0", 5),
+    ):
         for view in views:
             table = read_lp_csv(run / "predictions" / f"{part}_{view}.csv")
             assert table.xy.shape == (n, 30, 2) and table.likelihood.shape == (n, 30)

@@ -6,8 +6,11 @@ import torch
 from methods.networks import mvt, svt
 from methods.networks.model import NetworkSpec, PoseNetwork
 
-BACKBONE = {"name": "vit_small_patch16_224.dino", "pretrained": False,
-            "kwargs": {"embed_dim": 32, "depth": 2, "num_heads": 2}}
+BACKBONE = {
+    "name": "vit_small_patch16_224.dino",
+    "pretrained": False,
+    "kwargs": {"embed_dim": 32, "depth": 2, "num_heads": 2},
+}
 
 
 def network(arch, n_views=3):
@@ -42,8 +45,11 @@ def test_mvt_attends_across_views_svt_does_not():
     for arch, changes_view0 in (("mvt", True), ("svt", False)):
         net = network(arch)
         with torch.no_grad():
-            encode = (lambda z: mvt.encode_views(net.backbone, net.view_embed, z)) if arch == "mvt" else \
-                (lambda z: svt.encode_views(net.backbone, z))
+            encode = (
+                (lambda z: mvt.encode_views(net.backbone, net.view_embed, z))
+                if arch == "mvt"
+                else (lambda z: svt.encode_views(net.backbone, z))
+            )
             delta = (encode(x)[0] - encode(y)[0]).abs().max()
         assert (delta > 1e-3) == changes_view0
 

@@ -9,8 +9,11 @@ from methods.networks.mvt import make_method
 from methods.networks.training import CalibrationRequired
 from tests.helpers import netdata
 
-BACKBONE = {"name": "vit_small_patch16_224.dino", "pretrained": False,
-            "kwargs": {"embed_dim": 32, "depth": 1, "num_heads": 2, "patch_size": 8}}
+BACKBONE = {
+    "name": "vit_small_patch16_224.dino",
+    "pretrained": False,
+    "kwargs": {"embed_dim": 32, "depth": 1, "num_heads": 2, "patch_size": 8},
+}
 
 
 @pytest.fixture(scope="module")
@@ -20,15 +23,27 @@ def data():
 
 def run(data, tmp, method, iterations=6, seed=0):
     samples, rig = data
-    options = TrainOptions(iterations=iterations, batch_size=4, val_every=3, image_size=(32, 48), head_channels=8,
-                           progress=False, accelerator="cpu")
-    return train_network(method, BACKBONE, options, samples[:10], samples[10:12], tmp, seed=seed,
-                         rigs_train=rig, rigs_val=rig)
+    options = TrainOptions(
+        iterations=iterations,
+        batch_size=4,
+        val_every=3,
+        image_size=(32, 48),
+        head_channels=8,
+        progress=False,
+        accelerator="cpu",
+    )
+    return train_network(
+        method, BACKBONE, options, samples[:10], samples[10:12], tmp, seed=seed, rigs_train=rig, rigs_val=rig
+    )
 
 
 def test_deterministic_for_a_fixed_seed_and_checkpoint_reload_is_exact(data, tmp_path):
-    method = make_method("mvt_pp", patch_mask={"start": 0, "end": 5000, "ratio": [0.1, 0.5]},
-                         augment_3d={"scale": [0.8, 1.2], "translate": 0.25}, loss_3d_log_weight=0.3)
+    method = make_method(
+        "mvt_pp",
+        patch_mask={"start": 0, "end": 5000, "ratio": [0.1, 0.5]},
+        augment_3d={"scale": [0.8, 1.2], "translate": 0.25},
+        loss_3d_log_weight=0.3,
+    )
     a = run(data, tmp_path / "a", method)
     b = run(data, tmp_path / "b", method)
     c = run(data, tmp_path / "c", method, seed=1)
@@ -52,9 +67,11 @@ def test_backbone_frozen_for_the_scaled_warmup(data, tmp_path, monkeypatch):
     def record(self, batch, batch_idx):
         hook(self, batch, batch_idx)
         backbone = list(self.net.backbone.parameters())
-        weights[int(self.global_step)] = ([p.detach().clone() for p in backbone],
-                                          [p.detach().clone() for p in self.net.head.parameters()],
-                                          [p.requires_grad for p in backbone])
+        weights[int(self.global_step)] = (
+            [p.detach().clone() for p in backbone],
+            [p.detach().clone() for p in self.net.head.parameters()],
+            [p.requires_grad for p in backbone],
+        )
 
     monkeypatch.setattr(PoseModule, "on_train_batch_start", record)
     result = run(data, tmp_path, make_method("mvt"), iterations=25)
@@ -139,8 +156,9 @@ def test_predictions_map_back_to_original_pixels():
     from methods.networks.module import PoseModule, Schedule
 
     net_hw, stride, n_kp = (16, 24), 4, 3
-    spec = NetworkSpec("mvt", BACKBONE, n_views=2, n_keypoints=n_kp, image_size=net_hw, heatmap_stride=stride,
-                       head_channels=8)
+    spec = NetworkSpec(
+        "mvt", BACKBONE, n_views=2, n_keypoints=n_kp, image_size=net_hw, heatmap_stride=stride, head_channels=8
+    )
     module = PoseModule(spec.to_dict(), make_method("mvt").to_dict(), dataclasses.asdict(Schedule()))
     heatmap_hw = (net_hw[0] // stride, net_hw[1] // stride)
     module.net = PeakNetwork(n_kp, heatmap_hw)
@@ -149,8 +167,16 @@ def test_predictions_map_back_to_original_pixels():
     for i in range(5):
         box = np.array([[0.0, 0.0, *full_hw], [100.0 + 7 * i, 50.0 - 3 * i, 60.0, 40.0]])  # (x, y, h, w)
         images = tuple(np.full((*hw, 3), 20 * i + 10 * v + 5, np.uint8) for v, hw in enumerate((full_hw, crop_hw)))
-        samples.append(MultiViewSample(images=images, labels=np.full((2, n_kp, 2), np.nan), view_names=("a", "b"),
-                                       keypoint_names=("k0", "k1", "k2"), frame_id=f"f{i}", bboxes=box))
+        samples.append(
+            MultiViewSample(
+                images=images,
+                labels=np.full((2, n_kp, 2), np.nan),
+                view_names=("a", "b"),
+                keypoint_names=("k0", "k1", "k2"),
+                frame_id=f"f{i}",
+                bboxes=box,
+            )
+        )
         boxes.append(box)
 
     pred = predict_samples(module, samples, batch_size=2)

@@ -13,7 +13,11 @@ import torch
 from benchmark.loaders.boxes import crop_boxes
 from methods.contracts import full_to_crop
 from methods.networks.topdown import (
-    crop_view, detector_boxes, keypoint_boxes, predict_videos_topdown, smooth_boxes,
+    crop_view,
+    detector_boxes,
+    keypoint_boxes,
+    predict_videos_topdown,
+    smooth_boxes,
 )
 
 
@@ -70,18 +74,21 @@ def test_clumped_keypoints_get_the_labeled_side_centered_on_the_median_keypoint(
     np.testing.assert_allclose(box, [100.0 - 10.0, 50.0 - 10.0, 20.0, 20.0])  # median keypoint (100, 50)
     np.testing.assert_allclose(keypoint_boxes(clump, margin=0.2, min_size=20.0), [92.0, 42.0, 20.0, 20.0])  # (102, 52)
     stray = np.concatenate([clump, [[130.0, 58.0]]])  # a confident stray point widens the box, not its center
-    np.testing.assert_allclose(keypoint_boxes(stray, margin=0.2, min_size=20.0, center="median"),
-                               [100.5 - 21.0, 50.5 - 21.0, 42.0, 42.0])  # extent 30 -> side 42, median (100.5, 50.5)
+    np.testing.assert_allclose(
+        keypoint_boxes(stray, margin=0.2, min_size=20.0, center="median"), [100.5 - 21.0, 50.5 - 21.0, 42.0, 42.0]
+    )  # extent 30 -> side 42, median (100.5, 50.5)
     with pytest.raises(ValueError, match="center"):
         keypoint_boxes(clump, center="mean")
     # one least side per view (e.g. 2x each view's labeled median side), then filled, smoothed and rounded
     xy = np.tile(clump, (5, 2, 1, 1)) + np.array([[0.0, 0.0], [30.0, 0.0]])[None, :, None, :]
-    boxes = detector_boxes(xy, np.ones((5, 2, 5)), [(120, 240)] * 2, margin=0.2, min_size=[34.0, 40.0],
-                           center="median", window=3)
+    boxes = detector_boxes(
+        xy, np.ones((5, 2, 5)), [(120, 240)] * 2, margin=0.2, min_size=[34.0, 40.0], center="median", window=3
+    )
     np.testing.assert_array_equal(boxes[:, 0], np.tile([100.0 - 17, 50.0 - 17, 34.0, 34.0], (5, 1)))
     np.testing.assert_array_equal(boxes[:, 1], np.tile([130.0 - 20, 50.0 - 20, 40.0, 40.0], (5, 1)))
-    never = detector_boxes(xy, np.zeros((5, 2, 5)), [(120, 240)] * 2, min_size=[34.0, 40.0], center="median",
-                           window=1)  # never confident: all its keypoints, the view's own least side
+    never = detector_boxes(
+        xy, np.zeros((5, 2, 5)), [(120, 240)] * 2, min_size=[34.0, 40.0], center="median", window=1
+    )  # never confident: all its keypoints, the view's own least side
     np.testing.assert_array_equal(never, boxes)
 
 
@@ -132,8 +139,15 @@ def _blob_videos(tmp_path, centers: np.ndarray, hw=(60, 120)) -> list:
         for t in range(centers.shape[0]):
             frame = np.full((*hw, 3), 40, np.uint8)
             cx, cy = centers[t, v]
-            cv2.circle(frame, (int(round(cx * 16)), int(round(cy * 16))), 4 * 16, (255, 255, 255), -1,
-                       lineType=cv2.LINE_AA, shift=4)
+            cv2.circle(
+                frame,
+                (int(round(cx * 16)), int(round(cy * 16))),
+                4 * 16,
+                (255, 255, 255),
+                -1,
+                lineType=cv2.LINE_AA,
+                shift=4,
+            )
             writer.write(frame)
         writer.release()
         paths.append(path)
@@ -146,8 +160,9 @@ def test_topdown_returns_full_frame_coordinates(tmp_path):
     paths = _blob_videos(tmp_path, centers)
     detector = Centroid(2, 3, (30, 60))  # coarse: half resolution
     pose = Centroid(2, 3, (32, 32))
-    pred, boxes = predict_videos_topdown(detector, pose, paths, box_margin=0.2, box_min_size=24, crop_hw=(64, 64),
-                                         smooth_window=1, batch_size=3)
+    pred, boxes = predict_videos_topdown(
+        detector, pose, paths, box_margin=0.2, box_min_size=24, crop_hw=(64, 64), smooth_window=1, batch_size=3
+    )
     assert pred.xy.shape == (8, 2, 3, 2) and boxes.shape == (8, 2, 4)
     np.testing.assert_allclose(pred.xy, np.broadcast_to(centers[:, :, None], pred.xy.shape), atol=0.15)
     assert (boxes[..., 2] == 24).all() and (boxes[..., 3] == 24).all()

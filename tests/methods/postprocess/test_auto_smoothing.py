@@ -57,7 +57,7 @@ def test_adam_lands_at_the_grid_minimum(mirror_mouse, inflated_fit):
 def test_s_of_a_keypoint_does_not_depend_on_its_batch_mates(mirror_mouse, inflated_fit):
     preds, likes = mirror_mouse
     for k in (0, 3):
-        alone = pp.eks_linear(preds[..., k:k + 1, :], likes[..., k:k + 1], inflate=True)
+        alone = pp.eks_linear(preds[..., k : k + 1, :], likes[..., k : k + 1], inflate=True)
         assert alone.s[0] == pytest.approx(inflated_fit.s[k], rel=1e-6)
         np.testing.assert_allclose(alone.mean[:, :, 0], inflated_fit.mean[:, :, k], rtol=0, atol=1e-6)
     pair = pp.eks_linear(preds[..., [3, 1], :], likes[..., [3, 1]], inflate=True)

@@ -37,7 +37,7 @@ def dense_posterior(params: LGSSMParams, obs: Observations, s: float):
     cov_z = np.zeros((T * d, T * d))
     for a in range(T):
         for b in range(T):
-            cov_z[a * d:(a + 1) * d, b * d:(b + 1) * d] = params.P0 + min(a, b) * Q
+            cov_z[a * d : (a + 1) * d, b * d : (b + 1) * d] = params.P0 + min(a, b) * Q
     mean_z = np.tile(params.m0, T)
     H = np.kron(np.eye(T), params.W)  # (T n, T d)
     keep = obs.mask.ravel()
@@ -52,7 +52,7 @@ def dense_posterior(params: LGSSMParams, obs: Observations, s: float):
     _, logdet = np.linalg.slogdet(S)
     resid = y - mean_y
     nll = 0.5 * (len(y) * np.log(2 * np.pi) + logdet + resid @ np.linalg.solve(S, resid))
-    covs = np.stack([post_cov[t * d:(t + 1) * d, t * d:(t + 1) * d] for t in range(T)])
+    covs = np.stack([post_cov[t * d : (t + 1) * d, t * d : (t + 1) * d] for t in range(T)])
     return post_mean.reshape(T, d), covs, nll
 
 
@@ -97,13 +97,22 @@ def test_dynamax_lgssm_smoother_agrees():
     obs = obs._replace(y=np.where(np.abs(obs.y) > 1e5, 0.0, obs.y), r=np.where(np.isnan(obs.r), 1.0, obs.r))
     s = 0.4
     n, d = params.W.shape
-    dyn = make_lgssm_params(jnp.asarray(params.m0), jnp.asarray(params.P0), jnp.eye(d), s * jnp.asarray(params.E),
-                            jnp.asarray(params.W), jnp.eye(n), emissions_bias=jnp.asarray(params.mu))
+    dyn = make_lgssm_params(
+        jnp.asarray(params.m0),
+        jnp.asarray(params.P0),
+        jnp.eye(d),
+        s * jnp.asarray(params.E),
+        jnp.asarray(params.W),
+        jnp.eye(n),
+        emissions_bias=jnp.asarray(params.mu),
+    )
     dyn = dyn._replace(emissions=dyn.emissions._replace(cov=jnp.asarray(obs.r)[:, :, None] * jnp.eye(n)))
     ref = lgssm_smoother(dyn, jnp.asarray(obs.y))
     post = kalman_smoother(*as_jax(params, obs), s)
     # dynamax adds a 1e-9 diagonal boost in its solves, hence 1e-7 rather than 1e-10
-    np.testing.assert_allclose(post.smoothed_means, ref.smoothed_means, rtol=0, atol=1e-7 * np.abs(ref.smoothed_means).max())
+    np.testing.assert_allclose(
+        post.smoothed_means, ref.smoothed_means, rtol=0, atol=1e-7 * np.abs(ref.smoothed_means).max()
+    )
     np.testing.assert_allclose(post.smoothed_covs, ref.smoothed_covariances, rtol=0, atol=1e-7)
     assert float(post.nll) == pytest.approx(-float(ref.marginal_loglik), rel=1e-9)
 

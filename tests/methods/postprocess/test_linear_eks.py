@@ -21,8 +21,9 @@ T = 400
 def mouse(request):
     seed = request.param
     truth = simulated_truth("synth-mouse", seed, T, image_size=(128, 256))
-    ens = make_ensemble(truth.uv, np.random.default_rng(seed), noise_px=1.0, visible=truth.visible,
-                        outlier_rate=0.08, outlier_px=8.0)
+    ens = make_ensemble(
+        truth.uv, np.random.default_rng(seed), noise_px=1.0, visible=truth.visible, outlier_rate=0.08, outlier_px=8.0
+    )
     results = {
         "median": pp.ensemble_median(ens.preds, ens.likelihood),
         "eks": pp.eks_linear(ens.preds, ens.likelihood, inflate=False),

@@ -84,8 +84,16 @@ def chickadee():
     truth = simulated_truth("synth-chickadee", 0, 300)
     K = slice(0, 6)
     uv, vis, p3 = truth.uv[:, :, K], truth.visible[:, :, K], truth.points3d[:, K]
-    ens = make_ensemble(uv, np.random.default_rng(0), n_members=3, noise_px=1.0, visible=vis,
-                        outlier_rate=0.06, outlier_px=8.0, outlier_view=2)
+    ens = make_ensemble(
+        uv,
+        np.random.default_rng(0),
+        n_members=3,
+        noise_px=1.0,
+        visible=vis,
+        outlier_rate=0.06,
+        outlier_px=8.0,
+        outlier_view=2,
+    )
     return truth.rig, uv, p3, ens
 
 

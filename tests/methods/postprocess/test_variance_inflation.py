@@ -35,7 +35,9 @@ def test_distances_match_numpy_other_views():
     x, var, W, mu = linear_views(rng)
     xt, Dt = np.transpose(x, (0, 2, 1, 3)), np.transpose(var, (0, 2, 1, 3))
     valid = np.ones(xt.shape[:3], bool)
-    d2, ok = mahalanobis_per_view(xt, Dt, valid, np.broadcast_to(W, (20, 3, 4, 2, 3)), np.broadcast_to(mu, (20, 3, 4, 2)))
+    d2, ok = mahalanobis_per_view(
+        xt, Dt, valid, np.broadcast_to(W, (20, 3, 4, 2, 3)), np.broadcast_to(mu, (20, 3, 4, 2))
+    )
     assert np.all(ok)
     for t, k, v in [(0, 0, 0), (5, 2, 3), (19, 1, 1)]:
         assert float(d2[t, k, v]) == pytest.approx(numpy_distance(xt[t, k], Dt[t, k], W[0, k], mu[0, k], v), rel=1e-7)
@@ -46,7 +48,9 @@ def test_two_views_with_three_latents_use_the_all_views_posterior():
     x, var, W, mu = linear_views(rng, V=2)
     xt, Dt = np.transpose(x, (0, 2, 1, 3)), np.transpose(var, (0, 2, 1, 3))
     valid = np.ones(xt.shape[:3], bool)
-    d2, ok = mahalanobis_per_view(xt, Dt, valid, np.broadcast_to(W, (20, 3, 2, 2, 3)), np.broadcast_to(mu, (20, 3, 2, 2)))
+    d2, ok = mahalanobis_per_view(
+        xt, Dt, valid, np.broadcast_to(W, (20, 3, 2, 2, 3)), np.broadcast_to(mu, (20, 3, 2, 2))
+    )
     assert np.all(ok)
     want = numpy_distance(xt[3, 1], Dt[3, 1], W[0, 1], mu[0, 1], 0, use_all=True)
     assert float(d2[3, 1, 0]) == pytest.approx(want, rel=1e-7)
@@ -63,12 +67,16 @@ def test_only_the_confident_outlier_view_is_inflated_until_consistent():
     others = np.ones(res.n_doublings.shape, bool)
     others[bad] = False
     assert res.n_doublings[others].mean() < 0.1  # innocent views are (almost) never inflated
-    np.testing.assert_array_equal(res.var[~np.broadcast_to(others[..., None], var.shape)] /
-                                  var[~np.broadcast_to(others[..., None], var.shape)] > 1, True)
+    np.testing.assert_array_equal(
+        res.var[~np.broadcast_to(others[..., None], var.shape)] / var[~np.broadcast_to(others[..., None], var.shape)]
+        > 1,
+        True,
+    )
     # after inflation the outlier is consistent with the other views
     xt, Dt = np.transpose(x, (0, 2, 1, 3)), np.transpose(res.var, (0, 2, 1, 3))
-    d2, _ = mahalanobis_per_view(xt, Dt, np.ones(xt.shape[:3], bool), np.broadcast_to(W, (30, 2, 5, 2, 3)),
-                                 np.broadcast_to(mu, (30, 2, 5, 2)))
+    d2, _ = mahalanobis_per_view(
+        xt, Dt, np.ones(xt.shape[:3], bool), np.broadcast_to(W, (30, 2, 5, 2, 3)), np.broadcast_to(mu, (30, 2, 5, 2))
+    )
     assert np.all(np.asarray(d2)[10:14, 1, 3] <= 5.0)
     assert np.all(res.mahalanobis[bad] > 100)  # reported distance is the one before inflation
 
