@@ -1,7 +1,8 @@
 """`bench`: the suite's command line. Each verb composes a Hydra config and hands it to one function.
 
     bench list                                   registered names, grouped by kind
-    bench data make dataset=<name> [seed=0]      generate a synthetic dataset under data_root
+    bench data make dataset=<name> [seed=0] [--force]
+                                                 generate a synthetic dataset under data_root
     bench data show dataset=<name>               load a dataset and print its summary
     bench train method=<name> [dataset=...] [profile=smoke|cpu|paper] [seeds=[0,1,2]]
                                                  train a network method, predict labeled frames and videos
@@ -14,10 +15,14 @@
     bench perf                                   speed benchmarks
 
 Every verb accepts `data_root=` and `results_dir=` and any other `key=value` Hydra override.
+
+A mistake in what was given (a file, a key, a value) prints one line, `bench <verb>: <file or key>: <reason>`,
+and exits with status 2; `--debug` (anywhere) or `HYDRA_FULL_ERROR=1` shows the traceback instead.
 """
 
 from __future__ import annotations
 
+import difflib
 import importlib
 import os
 import sys
@@ -47,7 +52,7 @@ os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 
 def _cmd_list(args: list[str]) -> None:
     if args:
-        raise SystemExit(f"bench list takes no arguments, got {args}")
+        raise SystemExit(f"takes no arguments, got {args}")
     for kind, group in REGISTRY_GROUPS.items():
         names = registered(group)
         if names:
@@ -58,8 +63,9 @@ def _cmd_list(args: list[str]) -> None:
 
 def _cmd_data(args: list[str]) -> None:
     if not args or args[0] not in ("make", "show"):
-        raise SystemExit("usage: bench data make|show dataset=<name> [data_root=<dir>] [seed=<int>]")
-    action, overrides = args[0], args[1:]
+        raise SystemExit("usage: bench data make|show dataset=<name> [data_root=<dir>] [seed=<int>] [--force]")
+    action, overrides = args[0], [a for a in args[1:] if a != "--force"]
+    force = "--force" in args[1:]
     _check_choices(overrides, CHOICES["data"])
     cfg = compose("config", overrides)
     if action == "make":
@@ -68,9 +74,20 @@ def _cmd_data(args: list[str]) -> None:
                 f"dataset {cfg.dataset.name!r} is real data, not generated: lay it out as "
                 f"datasets/{cfg.dataset.name}/README.md describes (synthetic ones: {_synthetic_names()})"
             )
+        from benchmark.loaders.digest import check_synthetic_dataset
+        from benchmark.runs import dataset_lock, synthetic_seed
         from benchmark.synthetic import make_dataset
 
-        summary = make_dataset(cfg.dataset, Path(cfg.dataset.root), seed=int(cfg.seed), progress=True)
+        # `seed=` is the generation seed here; runs ask for `dataset.synthetic.seed` (0 when unset)
+        given = any(o.split("=", 1)[0] == "seed" for o in overrides)
+        seed = int(cfg.seed) if given else synthetic_seed(cfg.dataset)
+        root = Path(str(cfg.dataset.root)).expanduser().absolute()
+        with dataset_lock(root):
+            if root.exists() and not force:  # never replaces a dataset silently
+                check_synthetic_dataset(cfg.dataset, root, seed)
+                print(f"bench data make: {root} already holds this dataset (same config and seed); --force regenerates")
+                return
+            summary = make_dataset(cfg.dataset, root, seed=seed, progress=True)
         print(summary)
     else:
         from benchmark.loaders import load_dataset
@@ -85,8 +102,6 @@ def _synthetic_names() -> list[str]:
 
 def _check_choices(overrides: list[str], groups: tuple[str, ...]) -> None:
     """Refuse an unknown `group=<name>` with the closest registered names (before Hydra's longer error)."""
-    import difflib
-
     for item in overrides:
         key, _, value = item.partition("=")
         group = key.lstrip("+~")
@@ -97,21 +112,192 @@ def _check_choices(overrides: list[str], groups: tuple[str, ...]) -> None:
                 raise SystemExit(f"unknown {group} {value!r}; did you mean {close}?")
 
 
+class UserErrorExit(SystemExit):
+    """Exit status 2 after the one-line message went to stderr; ``str()`` is the message (for callers)."""
+
+    def __init__(self, message: str):
+        super().__init__(2)
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message
+
+
+def debug_requested(argv: list[str]) -> bool:
+    """``--debug`` anywhere in argv, or ``HYDRA_FULL_ERROR=1``: show tracebacks, do not shorten errors."""
+    return "--debug" in argv or os.environ.get("HYDRA_FULL_ERROR") == "1"
+
+
+def _one_line(text: str) -> str:
+    return " ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def _omegaconf_reason(err: Exception) -> str:
+    """An OmegaConf error's reason without its ``full_key:`` / ``object_type=`` detail lines."""
+    text = str(getattr(err, "msg", None) or err)
+    return _one_line(text.split("\n    full_key:")[0])
+
+
+def _unknown_key(override_key: str, err: Exception) -> str:
+    """``unknown key 'train.iteration'; did you mean 'train.iterations'?`` from the OmegaConf error that
+    refused it (it carries the node the key was looked up in)."""
+    full_key, key, parent = str(err.full_key or override_key), str(err.key or ""), err.parent_node
+    prefix = full_key[: len(full_key) - len(key)]
+    rest = override_key[len(full_key) :] if override_key.startswith(full_key) else ""
+    names = [str(k) for k in parent.keys()] if parent is not None and hasattr(parent, "keys") else []
+    close = difflib.get_close_matches(key, names, n=1, cutoff=0.6)
+    if close:
+        return f"unknown key {override_key!r}; did you mean {prefix + close[0] + rest!r}?"
+    where = f"keys of {prefix[:-1]}" if prefix else "top-level keys"
+    return f"unknown key {override_key!r} ({where}: {', '.join(names)})"
+
+
+def _composition_message(err: Exception) -> str:
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBaseException
+
+    text, cause = str(err), err.__cause__
+    first = text.splitlines()[0] if text else type(err).__name__
+    if first.startswith("Could not override '") and isinstance(cause, (ConfigAttributeError, ConfigKeyError)):
+        return _unknown_key(first.split("'")[1], cause)
+    override = first.removeprefix("Error merging override ").strip() if first.startswith("Error merging") else None
+    if isinstance(cause, OmegaConfBaseException):
+        reason = _omegaconf_reason(cause)
+        return f"{override}: {reason}" if override else f"{_one_line(text)}: {reason}"
+    return _one_line(text) + (f": {_one_line(str(cause))}" if cause is not None else "")
+
+
+def _parse_message(err: Exception, args: list[str]) -> str:
+    """Name the override Hydra could not parse (its message does not)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    for arg in args:
+        try:
+            parser.parse_override(arg)
+        except Exception as bad:  # any parse failure names this argument
+            return f"{arg}: {_one_line(str(bad)).split(' See https://')[0]} (Hydra override syntax: key=value)"
+    return _one_line(str(err))
+
+
+def _missing_config_message(err: Exception) -> str:
+    lines = [line.strip() for line in str(err).splitlines()]
+    options, inside = [], False
+    for line in lines:
+        if line.startswith("Available options"):
+            inside = True
+        elif line.startswith("Config search path"):
+            break
+        elif inside and line:
+            options.append(line)
+    return lines[0] + (f"; available: {', '.join(options)}" if options else "")
+
+
+def user_error_message(err: BaseException, args: list[str]) -> str | None:
+    """The one-line message of an error the user caused and can fix, or None for a bug (keep the traceback).
+
+    User errors: `methods.errors.BenchUserError` and its subclasses (label CSVs, prediction files,
+    calibration, datasets, post-processor settings), the networks' `CalibrationRequired` and
+    `BackboneWeightsError`, Hydra's composition, override-syntax and missing-config errors, OmegaConf's
+    validation, missing-value and interpolation errors, and `SystemExit` with a message.
+    """
+    from hydra.errors import (
+        ConfigCompositionException,
+        InstantiationException,
+        MissingConfigException,
+        OverrideParseException,
+    )
+    from omegaconf.errors import InterpolationResolutionError, MissingMandatoryValue, ValidationError
+
+    from methods.errors import BenchUserError
+
+    if isinstance(err, SystemExit):
+        return _one_line(err.code) if isinstance(err.code, str) and err.code.strip() else None
+    if isinstance(err, InstantiationException) and err.__cause__ is not None:
+        return user_error_message(err.__cause__, args)  # a factory that refused its settings
+    if isinstance(err, BenchUserError):
+        return _one_line(str(err))
+    if isinstance(err, MissingConfigException):
+        return _missing_config_message(err)
+    if isinstance(err, OverrideParseException):
+        return _parse_message(err, args)
+    if isinstance(err, ConfigCompositionException):
+        return _composition_message(err)
+    if isinstance(err, (ValidationError, MissingMandatoryValue, InterpolationResolutionError)):
+        full_key = getattr(err, "full_key", None)
+        reason = _omegaconf_reason(err)
+        return f"{full_key}: {reason}" if full_key and str(full_key) not in reason else reason
+    return None
+
+
 def main(argv: list[str] | None = None) -> None:
+    """`bench <verb> ...`. A user error (`user_error_message`) ends as one line on stderr and exit status 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    debug = debug_requested(argv)
+    argv = [a for a in argv if a != "--debug"]
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(__doc__)
         return
-    verb, args = argv[0], argv[1:]
+    try:
+        _dispatch(argv[0], argv[1:], debug)
+    except BrokenPipeError:  # `bench list | head`: the reader left; nothing to report
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        raise SystemExit(0) from None
+    except BaseException as err:
+        message = None if debug else user_error_message(err, argv[1:])
+        if message is None:
+            raise
+        print(f"bench {argv[0]}: {message}", file=sys.stderr)
+        raise UserErrorExit(message) from None
+
+
+class _HoldJobErrorLine:
+    """stderr, less the line Hydra writes before re-raising a failed job ("Error executing job with
+    overrides: [...]"): a user error is then one line; `_run` writes the held line back for a bug."""
+
+    PREFIX = "Error executing job with overrides:"
+
+    def __init__(self, stream):
+        self.stream, self.held = stream, ""
+
+    def write(self, text: str) -> int:
+        if text.startswith(self.PREFIX):
+            self.held += text
+            return len(text)
+        return self.stream.write(text)
+
+    def __getattr__(self, name: str):  # flush, isatty, fileno, encoding, ...: the real stream's
+        return getattr(self.stream, name)
+
+
+def _run(args: list[str], debug: bool) -> None:
+    """`bench run`: the Hydra app, told to raise what fails (HYDRA_FULL_ERROR) so `main` reports it."""
+    _check_choices(args, CHOICES["run"])
+    from benchmark.run import cli
+
+    previous, stderr = os.environ.get("HYDRA_FULL_ERROR"), sys.stderr
+    os.environ["HYDRA_FULL_ERROR"] = "1"
+    sys.stderr = held = _HoldJobErrorLine(stderr)
+    try:
+        cli(args)
+    except BaseException as err:
+        if held.held and (debug or user_error_message(err, args) is None):
+            stderr.write(held.held)  # a traceback follows: keep Hydra's note of which job failed
+        raise
+    finally:
+        sys.stderr = stderr
+        if previous is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = previous
+
+
+def _dispatch(verb: str, args: list[str], debug: bool = False) -> None:
     if verb == "list":
         _cmd_list(args)
     elif verb == "data":
         _cmd_data(args)
     elif verb == "run":
-        _check_choices(args, CHOICES["run"])
-        from benchmark.run import cli
-
-        cli(args)
+        _run(args, debug)
     elif verb in VERBS:
         config_name, target = VERBS[verb]
         module_name, function = target.split(":")

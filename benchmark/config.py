@@ -11,7 +11,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CONF_DIR", "REPO_ROOT", "REGISTRY_GROUPS", "compose", "registered", "register_resolvers", "to_plain"]
+__all__ = [
+    "CONF_DIR",
+    "REPO_ROOT",
+    "REGISTRY_GROUPS",
+    "compose",
+    "registered",
+    "register_resolvers",
+    "quiet_dependencies",
+    "to_plain",
+]
 
 CONF_DIR = Path(__file__).resolve().parent / "conf"
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -43,6 +52,34 @@ def register_resolvers() -> None:
     register_schemas()
 
 
+# Lightning's advertising and chatter (info lines on its rank-zero loggers); the suite's own messages stay.
+_LIGHTNING_CHATTER = ("💡 Tip:", "was configured so 100% of the batches")
+_RANK_ZERO_LOGGERS = (
+    "lightning.pytorch.utilities.rank_zero",
+    "lightning.fabric.utilities.rank_zero",
+    "lightning_utilities.core.rank_zero",
+)
+
+
+def _not_chatter(record) -> bool:
+    return not any(part in record.getMessage() for part in _LIGHTNING_CHATTER)
+
+
+def quiet_dependencies() -> None:
+    """Silence what dependencies print that is not about the run: Lightning's tips (litlogger, litmodels)
+    and the deprecation warnings raised from inside dependencies (those from this suite's own modules stay).
+    Progress bars and the suite's messages are untouched. Idempotent."""
+    import logging
+    import warnings
+
+    for name in _RANK_ZERO_LOGGERS:
+        logger = logging.getLogger(name)
+        if _not_chatter not in logger.filters:
+            logger.addFilter(_not_chatter)
+    for category in (DeprecationWarning, PendingDeprecationWarning, FutureWarning):
+        warnings.filterwarnings("ignore", category=category, module=r"(?!benchmark\.|methods\.|figures\.)")
+
+
 def compose(config_name: str, overrides: list[str]):
     """Compose `conf/<config_name>.yaml` with ``key=value`` Hydra overrides (Hydra's compose API).
 
@@ -53,6 +90,7 @@ def compose(config_name: str, overrides: list[str]):
     from hydra.core.global_hydra import GlobalHydra
 
     register_resolvers()
+    quiet_dependencies()
     if GlobalHydra.instance().is_initialized():
         return hydra_compose(config_name=config_name, overrides=list(overrides))
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):

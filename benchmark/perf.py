@@ -56,7 +56,7 @@ def _row(work, size, compile_s, run_s, target, s=None, nll=None, note=""):
 def _load_mirror(cfg: DictConfig):
     from benchmark.predictions import discover_files, load_ensemble
 
-    folder = Path(cfg.shared_data) / MIRROR
+    folder = Path(cfg.sample_data) / MIRROR
     preds, likes, _, _ = load_ensemble(discover_files(folder, ["top", "bot"]), ["top", "bot"])
     return folder, preds, likes
 
@@ -103,7 +103,7 @@ def smooth_command(cfg: DictConfig) -> list[dict]:
     cold (no compilation cache) and warm (compiled smoothers cached on disk by the previous run)."""
     import tempfile
 
-    folder = Path(cfg.shared_data) / MIRROR
+    folder = Path(cfg.sample_data) / MIRROR
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         cache = Path(tmp) / "jax-cache"

@@ -15,13 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
+from methods.errors import BenchUserError
 
 __all__ = ["PredictionFilesError", "discover_files", "load_ensemble", "run_prediction_files", "write_predictions"]
 
 SCORER = "mvpose-bench"
 
 
-class PredictionFilesError(ValueError):
+class PredictionFilesError(BenchUserError, ValueError):
     """The prediction CSVs (or their folder) cannot be paired with the requested views."""
 
 

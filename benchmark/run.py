@@ -20,7 +20,7 @@ from benchmark.config import CONF_DIR, register_resolvers
 
 __all__ = ["main", "hydra_main", "train_overrides", "cli"]
 
-_NOT_FOR_TRAINING = ("ablation", "seeds", "n_train", "hydra", "extra_backbones")
+_NOT_FOR_TRAINING = ("ablation", "seeds", "n_train", "hydra", "extra_backbones", "reuse")
 
 
 def train_overrides(task_overrides: list[str]) -> list[str]:
@@ -36,9 +36,11 @@ def train_overrides(task_overrides: list[str]) -> list[str]:
 
 def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, Any]:
     """Run one ablation. Returns ``{"runs": [...], "tables": path, "figures": [paths]}``."""
-    from benchmark.tracking import Tracker
+    from benchmark.tracking import REUSE_RULES, Tracker
 
     ablation = cfg.ablation
+    if cfg.get("reuse", "code") not in REUSE_RULES:
+        raise SystemExit(f"reuse={cfg.reuse!r}: expected one of {list(REUSE_RULES)}")
     tracker = Tracker(cfg.results_dir)
     runner = importlib.import_module(f"benchmark.ablations.{ablation.kind}")
     overrides = train_overrides(list(task_overrides or []))
@@ -56,7 +58,9 @@ def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, 
     figures = render_ablation(ablation.name, Path(cfg.results_dir))
     minutes = (time.perf_counter() - started) / 60
     print(
-        f"[bench run] {ablation.name}: {result.get('trained', 0)} trained, {result.get('reused', 0)} reused, "
+        f"[bench run] {ablation.name}: {result.get('trained', 0)} trained ({result.get('stale', 0)} of them stale: "
+        f"made by other code, redone), {result.get('reused', 0)} reused "
+        f"({result.get('other_code', 0)} made by other code, kept by reuse=any), "
         f"{minutes:.1f} min; tables in {tables_dir}; figures: {[str(f) for f in figures]}",
         flush=True,
     )

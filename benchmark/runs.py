@@ -4,7 +4,8 @@ predictions are written in. `bench train`, the top-down detector and the ablatio
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +14,8 @@ import numpy as np
 from benchmark.predictions import load_ensemble, run_prediction_files
 
 __all__ = [
+    "synthetic_seed",
+    "dataset_lock",
     "resolve_image_size",
     "run_dir_for",
     "load_or_make_dataset",
@@ -56,36 +59,54 @@ def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
     )
 
 
+def synthetic_seed(dataset_cfg: Any) -> int:
+    """The seed a synthetic dataset is generated with: ``dataset.synthetic.seed`` (0 when unset)."""
+    return int((dataset_cfg.get("synthetic") or {}).get("seed") or 0)
+
+
 def load_or_make_dataset(dataset_cfg: Any):
-    """Load the dataset; a synthetic one that is not on disk yet is generated first (seed 0)."""
+    """Load the dataset; a synthetic one is generated first when it is not on disk, and refused when the one
+    on disk was generated from another config or seed (`benchmark.loaders.digest.check_synthetic_dataset`)."""
     from benchmark.loaders import load_dataset
-    from benchmark.loaders.errors import DatasetFileNotFoundError
+    from benchmark.loaders.digest import check_synthetic_dataset
+    from benchmark.loaders.paths import resolve_path
 
-    try:
+    if dataset_cfg.get("kind") != "synthetic":
         return load_dataset(dataset_cfg)
-    except DatasetFileNotFoundError:
-        if dataset_cfg.get("kind") != "synthetic":
-            raise
-        from benchmark.synthetic import make_dataset
+    root = resolve_path(dataset_cfg.root)
+    if not root.exists():  # generated where the config points, relative to the working directory
+        root = Path(str(dataset_cfg.root)).expanduser().absolute()
+    with dataset_lock(root):  # one generator at a time; what a killed one left is removed first
+        if not root.exists():
+            from benchmark.synthetic import make_dataset
 
-        print(f"[bench train] dataset {dataset_cfg.name!r} not generated yet: generating it under {dataset_cfg.root}")
-        make_dataset(dataset_cfg, Path(dataset_cfg.root), seed=0, progress=True)
-        return load_dataset(dataset_cfg)
+            print(f"[bench train] dataset {dataset_cfg.name!r} not generated yet: generating it under {root}")
+            make_dataset(dataset_cfg, root, seed=synthetic_seed(dataset_cfg), progress=True)
+    check_synthetic_dataset(dataset_cfg, root, synthetic_seed(dataset_cfg))
+    return load_dataset(dataset_cfg)
+
+
+@contextlib.contextmanager
+def dataset_lock(root: Path) -> Iterator[None]:
+    """Hold ``<parent>/.<name>.lock`` while a synthetic dataset is generated (or found), and remove the
+    orphan ``.<name>.tmp-*`` folders a killed generation left behind."""
+    from filelock import FileLock
+
+    from methods.fsutil import remove_orphans
+
+    root.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(root.parent / f".{root.name}.lock"):
+        for orphan in remove_orphans(root):
+            print(f"[bench train] removed {orphan}, left by an interrupted dataset generation", flush=True)
+        yield
 
 
 def split_for_run(ds, cfg: Any, seed: int, n_train: Any):
-    """The seeded split of a run; ``n_train`` larger than the split is clipped to all (``n_train_clip``)."""
-    from benchmark.loaders.errors import DatasetError
+    """The seeded split of a run. ``n_train`` larger than the split holds is an error (`DatasetError`, naming
+    both counts), never a silent clip: ask for ``n_train=all`` to take every training frame."""
     from benchmark.loaders.splits import split_for_dataset
 
-    try:
-        return split_for_dataset(ds, cfg.dataset, seed, n_train)
-    except DatasetError:
-        if not cfg.get("n_train_clip", True) or n_train == "all":
-            raise
-        split = split_for_dataset(ds, cfg.dataset, seed, "all")
-        print(f"[bench train] n_train={n_train} > {len(split.train)} available training frames: using all")
-        return split
+    return split_for_dataset(ds, cfg.dataset, seed, n_train)
 
 
 def rigs_of(ds) -> list | None:

@@ -105,8 +105,9 @@ class RunSection:
 @dataclass
 class _Common:
     data_root: str = "datasets"
+    data_variant: str = ""  # a sub-folder of data_root for synthetic datasets ("smoke/" under profile=smoke)
     results_dir: str = "results"
-    shared_data: str = "${repo_root:}/../shared/data"
+    sample_data: str = "${repo_root:}/benchmark/sample_data"
 
 
 @dataclass
@@ -128,7 +129,6 @@ class TrainRoot(_RunCommon):
     seed: int = 0
     seeds: Optional[List[int]] = None
     n_train: Union[int, str] = 200
-    n_train_clip: bool = True
     run_dir: Optional[str] = None
     pseudo_labels: PseudoLabelsSection = field(default_factory=PseudoLabelsSection)
 
@@ -138,6 +138,7 @@ class RunRoot(_RunCommon):
     """``run.yaml`` (`bench run ablation=<name>`)."""
 
     ablation: Any = None
+    reuse: str = "code"  # code: reuse finished runs of the same config and code; any: whatever code made them
     seeds: Optional[List[int]] = None
     n_train: Optional[Any] = None
 

@@ -12,12 +12,27 @@ name as a ``.``/``_``/``-``-delimited token (``180607_004.train_frames=75.rng=0.
 of one member share the name with the view token removed. Output: ``<out_dir>/<view>.csv`` in EKS
 format (``x, y, likelihood, x_ens_median, y_ens_median, x_ens_var, y_ens_var, x_posterior_var,
 y_posterior_var``) and ``<out_dir>/3d.csv`` (``x, y, z`` and their posterior variances) where the
-method has a 3D estimate.
+method has a 3D estimate. An estimate the ensemble cannot support is written as NaN (empty cells) and
+named in the printed summary: a keypoint no member predicted in any frame and view, and, for methods
+without a 3D point to reproject (ensemble median, linear EKS), a view that never saw the keypoint.
+
+Every setting is checked before any output is made: the config (Hydra refuses unknown keys and wrong
+types), the post-processor's settings against the loaded ensemble (``postprocess.n_latent`` < 2V, a
+positive ``postprocess.smooth_param``), and ``out_dir`` (a folder, or a path one can be made at, with no
+folder where an output goes). The outputs are written into a temporary folder beside or inside
+``out_dir`` and moved into place only once all are written, so a failure leaves ``out_dir`` as it was.
+These are the tool's outputs: ``<view>.csv`` for the views given and ``3d.csv``; a ``3d.csv`` left by an
+earlier run of a 3D method is removed when this run writes none (it would sit beside outputs it does not
+belong to); other files in ``out_dir`` are never touched.
 """
 
 from __future__ import annotations
 
+import inspect
+import os
+import shutil
 import time
+import uuid
 import warnings
 from pathlib import Path
 
@@ -30,6 +45,9 @@ from benchmark.predictions import PredictionFilesError, discover_files, load_ens
 __all__ = [
     "main",
     "SmoothInputError",
+    "OUTPUT_3D",
+    "blank_unobserved",
+    "check_postprocessor",
     "enable_compilation_cache",
     "discover_files",
     "load_ensemble",
@@ -53,6 +71,7 @@ EKS_COORDS = (
 
 
 SmoothInputError = PredictionFilesError  # `bench smooth`'s bad-input error: the files, the calibration, the views
+OUTPUT_3D = "3d.csv"
 
 
 def _load_rig(cfg: DictConfig, views: list[str]):
@@ -107,6 +126,60 @@ def run_postprocessor(pp_cfg: DictConfig, preds: np.ndarray, likelihood: np.ndar
     return fn(preds, likelihood, rig) if calibrated else fn(preds, likelihood)
 
 
+def check_postprocessor(pp_cfg: DictConfig, n_views: int, n_keypoints: int) -> None:
+    """Refuse a ``postprocess.<setting>`` the function does not take or that is out of range for this
+    ensemble (`methods.postprocess.check_settings`), naming the config key, before anything is run.
+
+    Raises:
+        SmoothInputError: ``postprocess.<setting>=<value>: <rule>``.
+    """
+    from hydra.utils import instantiate
+
+    from methods.postprocess import PostprocessSettingError, check_settings
+
+    fn = instantiate(pp_cfg, _convert_="all")  # a functools.partial: the function and its settings
+    accepted = inspect.signature(fn.func).parameters
+    unknown = [k for k in fn.keywords if k not in accepted]
+    if unknown:
+        takes = [k for k, p in accepted.items() if p.default is not inspect.Parameter.empty and k != "stats"]
+        raise SmoothInputError(
+            f"postprocess.{unknown[0]}: not a setting of {postprocessor_name(pp_cfg)} (its settings: {takes})"
+        )
+    try:
+        check_settings(fn.keywords, n_views=n_views, n_keypoints=n_keypoints)
+    except PostprocessSettingError as err:
+        raise SmoothInputError(f"postprocess.{err}") from None
+
+
+def blank_unobserved(result, preds: np.ndarray):
+    """NaN where the ensemble gives the method nothing to estimate from, and what was blanked.
+
+    A keypoint no member predicted in any frame or view has no estimate anywhere (the smoothers would
+    report their prior: x = y = 0 with a variance of 1e6); a view that never saw a keypoint has one only
+    when the method has a 3D point to project into it (``points3d``).
+
+    Args:
+        result: the `PostprocessResult`.
+        preds: ``(M, T, V, K, 2)`` the ensemble.
+
+    Returns:
+        ``(result, never)``: the result with means and variances NaN there (``points3d`` and its variance
+        too for the keypoints never seen), and ``never`` ``(V, K)`` bool, True where a view never saw a keypoint.
+    """
+    never = ~np.any(np.all(np.isfinite(preds), axis=-1), axis=(0, 1))  # (V, K)
+    blank = np.broadcast_to(never.all(axis=0), never.shape) if result.points3d is not None else never
+    if not blank.any():
+        return result, never
+    keep = ~blank[None, :, :, None]
+    changes = {"mean": np.where(keep, result.mean, np.nan), "var": np.where(keep, result.var, np.nan)}
+    if result.points3d is not None:
+        gone = never.all(axis=0)[None, :, None]
+        changes["points3d"] = np.where(gone, np.nan, result.points3d)
+        if result.latent_var is not None and result.latent_var.shape == result.points3d.shape:
+            changes["latent_var"] = np.where(gone, np.nan, result.latent_var)
+    return result._replace(**changes), never
+
+
 def write_outputs(
     out_dir: Path,
     result,
@@ -157,11 +230,13 @@ def write_outputs(
             scorer=scorer,
             coords=("x", "y", "z", "x_var", "y_var", "z_var"),
         )
-        written.append(write_lp_csv(out_dir / "3d.csv", table))
+        written.append(write_lp_csv(out_dir / OUTPUT_3D, table))
     return written
 
 
-def _summary(result, keypoints: list[str], method: str, seconds: float, written: list[Path]) -> str:
+def _summary(
+    result, keypoints: list[str], method: str, seconds: float, written: list[Path], never=None, views=None
+) -> str:
     lines = [
         f"bench smooth: postprocess={method}, {result.mean.shape[0]} frames, {result.mean.shape[1]} views, "
         f"{len(keypoints)} keypoints, {seconds:.2f} s"
@@ -170,7 +245,18 @@ def _summary(result, keypoints: list[str], method: str, seconds: float, written:
     for k, name in enumerate(keypoints):
         s = "-" if result.s is None else f"{result.s[k]:.4g}"
         nll = "-" if result.nll is None else f"{result.nll[k]:.2f}"
+        if never is not None and never[:, k].all():
+            s = nll = "-"
         lines.append(f"  {name:<16}{s:>12}{nll:>14}{result.inflated_fraction[k]:>10.1%}")
+    if never is not None and never.any():
+        gone = [name for k, name in enumerate(keypoints) if never[:, k].all()]
+        if gone:
+            lines.append(f"  never predicted by any member in any view, written as NaN: {gone}")
+        if result.points3d is None:
+            for v, view in enumerate(views or []):
+                unseen = [name for k, name in enumerate(keypoints) if never[v, k] and not never[:, k].all()]
+                if unseen:
+                    lines.append(f"  never predicted in view {view!r}, written as NaN there: {unseen}")
     lines.append("  wrote " + ", ".join(str(p) for p in written))
     return "\n".join(lines)
 
@@ -189,24 +275,108 @@ def enable_compilation_cache(cache_dir: str | None) -> None:
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
+def _check_out_dir(out_dir: Path, input_dir: Path, names: list[str]) -> None:
+    """Refuse an ``out_dir`` the outputs cannot go to, before anything is computed."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise SmoothInputError(f"out_dir={out_dir}: is a file, not a folder")
+    if out_dir.is_dir() and input_dir.is_dir() and out_dir.resolve() == input_dir.resolve():
+        raise SmoothInputError(f"out_dir={out_dir}: is input_dir; the outputs would be read as members next time")
+    for name in names:
+        if (out_dir / name).is_dir():
+            raise SmoothInputError(f"out_dir={out_dir}: {name} is a folder where an output goes; remove it")
+    parent = out_dir
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise SmoothInputError(f"out_dir={out_dir}: {parent} is a file, not a folder")
+
+
+class _Staging:
+    """A temporary folder the outputs are written to; `commit` moves them into ``out_dir``, `discard`
+    removes it and any parent folders made for it, so a failure leaves nothing behind."""
+
+    def __init__(self, out_dir: Path):
+        self.out_dir, self.made = out_dir, []
+        base = out_dir if out_dir.is_dir() else out_dir.parent
+        missing = []
+        while not base.exists():
+            missing.append(base)
+            base = base.parent
+        try:
+            for folder in reversed(missing):
+                folder.mkdir()
+                self.made.append(folder)
+            base = out_dir if out_dir.is_dir() else out_dir.parent
+            self.path = base / f".{out_dir.name or 'out'}.smooth-tmp-{uuid.uuid4().hex[:12]}"
+            self.path.mkdir(mode=0o755)
+        except OSError as err:
+            self.path = None
+            self.discard()
+            raise SmoothInputError(f"out_dir={out_dir}: cannot be written ({err.strerror or err})") from None
+
+    def commit(self, written: list[Path]) -> list[Path]:
+        """Move the written files into ``out_dir`` (the whole folder at once when it is new), remove a stale
+        `OUTPUT_3D`, and check every output is in place. Returns the final paths."""
+        final = [self.out_dir / p.name for p in written]
+        if not self.out_dir.exists():
+            os.rename(self.path, self.out_dir)
+        else:
+            for path, target in zip(written, final):
+                os.replace(path, target)
+            stale = self.out_dir / OUTPUT_3D
+            if stale not in final and (stale.is_file() or stale.is_symlink()):
+                stale.unlink()
+            self.path.rmdir()
+        missing = [str(p) for p in final if not p.is_file()]
+        if missing:
+            raise SmoothInputError(f"out_dir={self.out_dir}: outputs missing after the move: {missing}")
+        return final
+
+    def discard(self) -> None:
+        if self.path is not None:
+            shutil.rmtree(self.path, ignore_errors=True)
+        for folder in reversed(self.made):
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+
+
 def main(cfg: DictConfig) -> None:
     """Entry point of `bench smooth` (see the module docstring)."""
     start = time.perf_counter()
     enable_compilation_cache(cfg.get("jax_cache_dir"))
     for key in ("input_dir", "views", "out_dir"):
         if OmegaConf.is_missing(cfg, key) or cfg.get(key) is None:
-            raise SmoothInputError(f"bench smooth needs {key}=... (see `bench --help`)")
+            raise SmoothInputError(f"{key}=... is required (see `bench --help`)")
     views = [str(cfg.views)] if isinstance(cfg.views, str) else [str(v) for v in cfg.views]
     if len(set(views)) != len(views) or not views:
         raise SmoothInputError(f"views must be distinct and non-empty, got {views}")
+    if OUTPUT_3D in {f"{v}.csv" for v in views}:
+        raise SmoothInputError(f"views: a view named '3d' would overwrite the 3D output {OUTPUT_3D}")
     name = postprocessor_name(cfg.postprocess)
+    input_dir, out_dir = Path(cfg.input_dir), Path(cfg.out_dir)
     rig = _load_rig(cfg, views) if cfg.get("calibration") else None
-    members = discover_files(Path(cfg.input_dir), views)
+    members = discover_files(input_dir, views)
     preds, likelihood, index, keypoints = load_ensemble(members, views)
-    result = run_postprocessor(cfg.postprocess, preds, likelihood, rig)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # frames where every member is NaN
-        valid = np.all(np.isfinite(preds), axis=-1)
-        mean_like = np.nanmean(np.where(valid, likelihood, np.nan), axis=0)
-    written = write_outputs(Path(cfg.out_dir), result, mean_like, index, keypoints, views, scorer=name)
-    print(_summary(result, keypoints, name, time.perf_counter() - start, written))
+    if preds.shape[1] == 0:
+        first = next(iter(members.values()))[views[0]]
+        raise SmoothInputError(f"{first}: no frames (a header without data rows); nothing to smooth")
+    check_postprocessor(cfg.postprocess, len(views), len(keypoints))
+    if needs_calibration(cfg.postprocess) and rig is None:
+        raise SmoothInputError(f"postprocess {name!r} needs calibration=<toml>")
+    _check_out_dir(out_dir, input_dir, [f"{v}.csv" for v in views] + [OUTPUT_3D])
+    staging = _Staging(out_dir)
+    try:
+        result = run_postprocessor(cfg.postprocess, preds, likelihood, rig)
+        result, never = blank_unobserved(result, preds)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # frames where every member is NaN
+            valid = np.all(np.isfinite(preds), axis=-1)
+            mean_like = np.nanmean(np.where(valid, likelihood, np.nan), axis=0)
+        written = write_outputs(staging.path, result, mean_like, index, keypoints, views, scorer=name)
+        written = staging.commit(written)
+    except BaseException:
+        staging.discard()
+        raise
+    print(_summary(result, keypoints, name, time.perf_counter() - start, written, never, views))

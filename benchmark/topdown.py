@@ -33,7 +33,7 @@ from benchmark.loaders.boxes import read_bboxes, write_bboxes
 from benchmark.predictions import write_predictions
 from benchmark.runs import resolve_image_size
 from benchmark.schema import train_options
-from benchmark.tracking import run_key
+from benchmark.tracking import keyed_run
 from methods.fsutil import atomic_dir
 
 __all__ = [
@@ -193,15 +193,23 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
         )
     hashed = dataclasses.asdict(options)
     hashed_settings = {k: v for k, v in settings.items() if k not in _BOX_ONLY}
-    key = run_key(
+    from omegaconf import OmegaConf
+
+    from benchmark.code_digest import target_module
+    from benchmark.loaders.digest import dataset_digest
+
+    # the key's code part: the training code and the detector method's module (a code change retrains it)
+    key = keyed_run(
         {
             "dataset": cfg.dataset,
+            "dataset_digest": dataset_digest(ds),
             "detector": hashed_settings,
             "train": hashed,
             "backbone": backbone,
             "method": method.to_dict(),
-        }
-    )
+        },
+        ("benchmark.topdown", target_module(OmegaConf.load(_CONF / "method" / f"{settings['method']}.yaml")._target_)),
+    ).full
     out = Path(cfg.results_dir) / "networks" / ds.name / "detector" / key
     best = out / "best.ckpt"
     if best.is_file():

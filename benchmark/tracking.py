@@ -12,11 +12,12 @@ import contextlib
 import hashlib
 import json
 import os
+import socket
 import subprocess
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import pandas as pd
 
@@ -25,7 +26,18 @@ from methods.fsutil import atomic_open
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 
-__all__ = ["Tracker", "config_hash", "run_key", "NOT_RESULT_KEYS", "git_sha", "write_table_atomic", "LONG_COLUMNS"]
+__all__ = [
+    "Tracker",
+    "RunKey",
+    "config_hash",
+    "run_key",
+    "keyed_run",
+    "NOT_RESULT_KEYS",
+    "REUSE_RULES",
+    "git_sha",
+    "write_table_atomic",
+    "LONG_COLUMNS",
+]
 
 LONG_COLUMNS = ["method", "dataset", "seed", "n_train", "view", "keypoint", "metric", "value"]
 _TABLE_ARTIFACT = "metrics_long.csv"
@@ -44,7 +56,7 @@ NOT_RESULT_KEYS = frozenset(
     {
         "data_root",
         "results_dir",
-        "shared_data",
+        "sample_data",
         "run_dir",
         "root",
         "input_dir",
@@ -78,6 +90,40 @@ def run_key(config: Any) -> str:
     return config_hash(_result_keys(to_plain(config)))
 
 
+class RunKey(NamedTuple):
+    """What a run is found by: its config (:func:`run_key`) and the code it ran (`benchmark.code_digest`).
+
+    Attributes:
+        config: the config part, 16 hex digits.
+        code: the code digest of ``roots`` without ``exclude``.
+        roots, exclude: the modules the code digest was taken over (recorded, so tables can tell whether a
+            run's code is still the current code).
+    """
+
+    config: str
+    code: str
+    roots: tuple[str, ...] = ()
+    exclude: tuple[str, ...] = ()
+
+    @property
+    def full(self) -> str:
+        """The ``config_hash`` tag: config and code together."""
+        return config_hash({"config": self.config, "code": self.code})
+
+
+def keyed_run(config: Any, roots: Sequence[str], exclude: Sequence[str] = ()) -> RunKey:
+    """The `RunKey` of a run: :func:`run_key` of its config and the digest of the code it depends on."""
+    from benchmark.code_digest import code_digest
+
+    return RunKey(run_key(config), code_digest(roots, exclude), tuple(roots), tuple(sorted(set(exclude))))
+
+
+# `reuse=code` (default): reuse a finished run only if config and code match; a run made by other code is
+# stale and redone. `reuse=any`: reuse a finished run with the same config whatever code made it (the tables
+# then mark its rows `code_current=False`).
+REUSE_RULES = ("code", "any")
+
+
 def git_sha(repo: Path | None = None) -> str:
     """The checkout's commit (with ``-dirty`` when the work tree has changes); ``unknown`` outside git."""
     repo = repo or Path(__file__).resolve().parents[1]
@@ -103,11 +149,28 @@ def write_table_atomic(frame: pd.DataFrame, path: Path) -> Path:
     return path
 
 
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
 class Tracker:
-    """Thin wrapper over `mlflow.MlflowClient` for the suite's run bookkeeping."""
+    """Thin wrapper over `mlflow.MlflowClient` for the suite's run bookkeeping.
+
+    Safe for several processes on one results folder (parallel `bench run`, Hydra multirun jobs): the store
+    is created under a file lock, each run key is claimed under its own lock (:meth:`claim`: the same key is
+    never run twice at once; the second waits and then finds the finished run), and runs left RUNNING by a
+    process of this machine that is gone are marked KILLED when a tracker opens the store.
+    """
 
     def __init__(self, results_dir: str | os.PathLike, tracking_uri: str | None = None):
         import mlflow
+        from filelock import FileLock
 
         self.results_dir = Path(results_dir)
         self.results_dir.mkdir(parents=True, exist_ok=True)
@@ -116,18 +179,54 @@ class Tracker:
             or os.environ.get("MLFLOW_TRACKING_URI")
             or (f"sqlite:///{(self.results_dir / 'mlflow.db').resolve()}")
         )
-        self.client = mlflow.MlflowClient(tracking_uri=self.tracking_uri)
+        with FileLock(self._lock_path("store")):  # a new SQLite store's schema migrations run once
+            self.client = mlflow.MlflowClient(tracking_uri=self.tracking_uri)
+            self.client.search_experiments(max_results=1)
+            self.killed = self.mark_dead_runs_killed()
+
+    def _lock_path(self, name: str) -> Path:
+        folder = self.results_dir / "locks"
+        folder.mkdir(parents=True, exist_ok=True)
+        return folder / f"{name}.lock"
+
+    @contextlib.contextmanager
+    def claim(self, key: str) -> Iterator[None]:
+        """Hold the lock of one run key (`RunKey.full`) while it is looked up and, if missing, run."""
+        from filelock import FileLock
+
+        with FileLock(self._lock_path(f"run-{key}")):
+            yield
+
+    def mark_dead_runs_killed(self) -> int:
+        """Runs left RUNNING by a process of this host that is gone: marked KILLED. Returns how many."""
+        experiments = [e.experiment_id for e in self.client.search_experiments()]
+        if not experiments:
+            return 0
+        count = 0
+        host = socket.gethostname()
+        for run in self.client.search_runs(experiments, "attributes.status = 'RUNNING'", max_results=50000):
+            tags = run.data.tags
+            if tags.get("host") == host and tags.get("pid", "").isdigit() and not _process_alive(int(tags["pid"])):
+                self.client.set_terminated(run.info.run_id, "KILLED")
+                count += 1
+        return count
 
     def experiment_id(self, name: str) -> str:
         experiment = self.client.get_experiment_by_name(name)
         if experiment is not None:
             return experiment.experiment_id
-        artifacts = (self.results_dir / "artifacts" / name).resolve()
-        location = artifacts.as_uri() if self.tracking_uri.startswith("sqlite") else None
-        return self.client.create_experiment(name, artifact_location=location)
+        from filelock import FileLock
 
-    def finished_run(self, experiment: str | None, key: str):
-        """The newest FINISHED run of `experiment` (None: of any experiment) whose ``config_hash`` is `key`."""
+        with FileLock(self._lock_path("experiments")):  # two processes creating the same experiment
+            experiment = self.client.get_experiment_by_name(name)
+            if experiment is not None:
+                return experiment.experiment_id
+            artifacts = (self.results_dir / "artifacts" / name).resolve()
+            location = artifacts.as_uri() if self.tracking_uri.startswith("sqlite") else None
+            return self.client.create_experiment(name, artifact_location=location)
+
+    def finished_run(self, experiment: str | None, key: str, tag: str = "config_hash"):
+        """The newest FINISHED run of `experiment` (None: of any experiment) whose ``tag`` is `key`."""
         ids = (
             [self.experiment_id(experiment)]
             if experiment is not None
@@ -137,11 +236,25 @@ class Tracker:
             return None
         runs = self.client.search_runs(
             ids,
-            filter_string=f"tags.config_hash = '{key}' and attributes.status = 'FINISHED'",
+            filter_string=f"tags.{tag} = '{key}' and attributes.status = 'FINISHED'",
             order_by=["attributes.start_time DESC"],
             max_results=1,
         )
         return runs[0] if runs else None
+
+    def lookup(self, experiment: str | None, key: RunKey, reuse: str = "code") -> tuple[Any, str]:
+        """The finished run to reuse for ``key`` and why: ``(run, "reused")``, ``(run, "other-code")`` (same
+        config, other code, ``reuse=any``), ``(None, "stale")`` (same config, other code: redo it) or
+        ``(None, "new")``."""
+        if reuse not in REUSE_RULES:
+            raise ValueError(f"reuse={reuse!r}: expected one of {list(REUSE_RULES)}")
+        run = self.finished_run(experiment, key.full)
+        if run is not None:
+            return run, "reused"
+        other = self.finished_run(experiment, key.config, tag="config_key")
+        if other is None:
+            return None, "new"
+        return (other, "other-code") if reuse == "any" else (None, "stale")
 
     def finished_runs(self, experiment: str) -> list:
         experiment_obj = self.client.get_experiment_by_name(experiment)
@@ -152,16 +265,22 @@ class Tracker:
         )
 
     @contextlib.contextmanager
-    def run(self, experiment: str, name: str, key: str, params: Mapping[str, Any]) -> Iterator[RunLog]:
-        """Open a run tagged with the config hash and git SHA; FINISHED only if the body completes.
+    def run(self, experiment: str, name: str, key: RunKey, params: Mapping[str, Any]) -> Iterator[RunLog]:
+        """Open a run tagged with its key (config and code) and the git SHA; FINISHED only if the body completes.
 
         An exception (or Ctrl-C) marks it FAILED / KILLED, so it is never reused as finished.
         """
-        run = self.client.create_run(
-            self.experiment_id(experiment),
-            run_name=name,
-            tags={"config_hash": key, "git_sha": git_sha(), "mlflow.runName": name},
-        )
+        tags = {
+            "config_hash": key.full,
+            "config_key": key.config,
+            "code_digest": key.code,
+            "code_modules": json.dumps({"roots": list(key.roots), "exclude": list(key.exclude)}),
+            "git_sha": git_sha(),
+            "mlflow.runName": name,
+            "host": socket.gethostname(),
+            "pid": str(os.getpid()),
+        }
+        run = self.client.create_run(self.experiment_id(experiment), run_name=name, tags=tags)
         run_id = run.info.run_id
         for item, value in params.items():
             self.client.log_param(run_id, item, str(value)[:6000])
@@ -187,6 +306,10 @@ class RunLog:
 
     def __init__(self, client, run_id: str):
         self.client, self.run_id = client, run_id
+
+    def params(self, values: Mapping[str, Any]) -> None:
+        for name, value in values.items():
+            self.client.log_param(self.run_id, name, str(value)[:6000])
 
     def metrics(self, values: Mapping[str, float], step: int | None = None) -> None:
         for name, value in values.items():

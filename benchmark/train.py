@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from benchmark.config import to_plain
+from benchmark.loaders.digest import dataset_digest
 from benchmark.predictions import write_predictions
 from benchmark.runs import (
     image_index,
@@ -106,6 +107,8 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         "backbone": backbone["name"],
         "seed": seed,
         "n_train": n_labeled,
+        "n_train_asked": cfg.n_train,
+        "dataset_digest": dataset_digest(ds),
         "n_pseudo": len(train) - n_labeled,
         "n_val": len(val),
         "n_test": len(test),

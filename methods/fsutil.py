@@ -25,7 +25,7 @@ from typing import IO
 
 import numpy as np
 
-__all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_text", "atomic_save_npz", "atomic_dir"]
+__all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_text", "atomic_save_npz", "atomic_dir", "remove_orphans"]
 
 FILE_MODE = 0o644
 DIR_MODE = 0o755
@@ -84,6 +84,22 @@ def atomic_save_npz(path: str | Path, **arrays: np.ndarray) -> Path:
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     return atomic_write_bytes(path, buf.getvalue())
+
+
+def remove_orphans(path: str | Path) -> list[Path]:
+    """Delete the temporary siblings ``.<name>.tmp-*`` a killed writer of ``path`` left behind.
+
+    Call it only while no other writer of ``path`` can be running (e.g. under the lock that guards the
+    writing). Returns what was removed."""
+    path = Path(path)
+    removed = []
+    for orphan in sorted(path.parent.glob(f".{path.name}.tmp-*")):
+        if orphan.is_dir() and not orphan.is_symlink():
+            shutil.rmtree(orphan, ignore_errors=True)
+        else:
+            orphan.unlink(missing_ok=True)
+        removed.append(orphan)
+    return removed
 
 
 @contextlib.contextmanager

@@ -1,11 +1,11 @@
-"""Shared fixtures: the repository root and the read-only real data beside it."""
+"""Shared fixtures: the repository root and the real sample data shipped with the package."""
 
 from pathlib import Path
 
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED_DATA = REPO_ROOT.parent / "shared" / "data"
+SAMPLE_DATA = REPO_ROOT / "benchmark" / "sample_data"  # the configs' `sample_data` (benchmark/sample_data/README.md)
 
 
 @pytest.fixture(scope="session")
@@ -14,7 +14,5 @@ def repo_root() -> Path:
 
 
 @pytest.fixture(scope="session")
-def shared_data() -> Path:
-    if not SHARED_DATA.is_dir():
-        pytest.fail(f"shared data not found at {SHARED_DATA}: the suite expects ../shared/data beside the repo")
-    return SHARED_DATA
+def sample_data() -> Path:
+    return SAMPLE_DATA

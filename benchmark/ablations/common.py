@@ -3,13 +3,20 @@ datasets an ablation covers."""
 
 from __future__ import annotations
 
+import contextlib
+import json
 import tempfile
+from collections import Counter
+from collections.abc import Iterator
 
 import pandas as pd
 
-from benchmark.tracking import Tracker
+from benchmark.tracking import RunKey, Tracker
 
 __all__ = [
+    "Tally",
+    "claim_run",
+    "code_current",
     "runs_for",
     "load_csv_artifact",
     "concat_artifacts",
@@ -18,6 +25,47 @@ __all__ = [
     "ablation_datasets",
     "log_csv",
 ]
+
+
+class Tally:
+    """How an ablation's runs went: trained (``new``), ``stale`` (a finished run of the same config was made by
+    other code: redone), ``reused`` and ``other-code`` (reused under ``reuse=any``)."""
+
+    def __init__(self):
+        self.counts: Counter = Counter()
+
+    def add(self, status: str) -> None:
+        self.counts[status] += 1
+
+    def as_dict(self) -> dict:
+        c = self.counts
+        return {"trained": c["new"] + c["stale"], "reused": c["reused"] + c["other-code"], "stale": c["stale"],
+                "other_code": c["other-code"]}  # fmt: skip
+
+
+@contextlib.contextmanager
+def claim_run(tracker: Tracker, experiment: str | None, key: RunKey, reuse: str, tally: Tally) -> Iterator[str | None]:
+    """Hold ``key``'s lock and yield the ``config_hash`` of the finished run to reuse, or None: then the body
+    runs it while the lock is held, so concurrent invocations never run the same key twice (the second waits,
+    then reuses). Counted in ``tally``; a stale run (same config, other code) is announced and redone, and
+    reused under ``reuse=any``."""
+    with tracker.claim(key.full):
+        run, status = tracker.lookup(experiment, key, reuse)
+        tally.add(status)
+        if status == "stale":
+            print("[bench run] stale: a finished run of this config was made by other code; redoing it", flush=True)
+        yield run.data.tags["config_hash"] if run is not None else None
+
+
+def code_current(run) -> bool | None:
+    """Whether a finished run's code digest is that of today's code (None: recorded without one)."""
+    from benchmark.code_digest import code_digest
+
+    recorded, modules = run.data.tags.get("code_digest"), run.data.tags.get("code_modules")
+    if not recorded or not modules:
+        return None
+    modules = json.loads(modules)
+    return code_digest(modules["roots"], modules["exclude"]) == recorded
 
 
 def runs_for(tracker: Tracker, keys: list[str]) -> list:
@@ -47,12 +95,17 @@ def concat_artifacts(tracker: Tracker, runs: list, name: str) -> pd.DataFrame:
 
 
 def write_long_table(tracker: Tracker, runs: list, path) -> None:
-    """The runs' long-format metrics tables, with each run's git SHA and config hash, written atomically."""
+    """The runs' long-format metrics tables, written atomically. Every row carries its run's git SHA, config
+    hash, code digest and whether that code is today's (``code_current``: False for rows a ``reuse=any``
+    invocation took from runs made by other code)."""
     from benchmark.tracking import write_table_atomic
 
     tables = [
         tracker.load_table(run).assign(
-            git_sha=run.data.tags.get("git_sha"), config_hash=run.data.tags.get("config_hash")
+            git_sha=run.data.tags.get("git_sha"),
+            config_hash=run.data.tags.get("config_hash"),
+            code_digest=run.data.tags.get("code_digest"),
+            code_current=code_current(run),
         )
         for run in runs
     ]

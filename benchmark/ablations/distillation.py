@@ -28,22 +28,23 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import log_csv, write_run_tables
+from benchmark.ablations.common import Tally, claim_run, log_csv, write_run_tables
 from benchmark.ablations.eks import postprocess_config
 from benchmark.ablations.ensemble import ensure_ensemble, member_predictions
 from benchmark.ablations.networks import RunSpec, execute_run
+from benchmark.code_digest import target_module
 from benchmark.config import compose
 from benchmark.evaluation.entries import entry_table, long_rows, video_truth
 from benchmark.runs import labels_in_original
 from benchmark.smooth import run_postprocessor
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, run_key
+from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, keyed_run
 
-__all__ = ["run", "write_tables", "Variant", "SCORING_VERSION"]
+__all__ = ["run", "write_tables", "Variant", "DISTILLATION_CODE"]
 
 TABLES = ("curve.csv", "selection.csv", "frames.csv")
-# Bump when the scoring below changes what the tables hold for the same inputs (it is part of the scoring
-# run's key, so older scoring runs are not reused).
-SCORING_VERSION = 2
+# The code the scoring run depends on besides its post-processors' modules (its key's code part: a change to
+# the scoring makes older scoring runs stale).
+DISTILLATION_CODE = ("benchmark.ablations.distillation",)
 
 
 @dataclass(frozen=True)
@@ -200,7 +201,9 @@ def _write_pseudo_set(root: Path, ds, picks: dict, variant: Variant, members: li
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     spec = cfg.ablation
-    ensemble = ensure_ensemble(cfg, overrides, tracker)
+    reuse = cfg.get("reuse", "code")
+    tally = Tally()
+    ensemble = ensure_ensemble(cfg, overrides, tracker, tally)
     ds = ensemble.dataset
     calibrated = ds.calibrated
     views = ds.view_names
@@ -231,7 +234,6 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     pseudo_root = Path(cfg.results_dir) / "distill" / ds.name
     kmeans_seed = int(spec.get("kmeans_seed", 0))
     picks, networks = {}, []  # variant -> picks; (label, variant, seed, key)
-    trained = reused = 0
     for variant in _variants(spec):
         picks[variant] = _picks(variant, results, spec, rigs, latent_dim, kmeans_seed, ds)
         folder, digest = _write_pseudo_set(pseudo_root, ds, picks[variant], variant, ensemble.keys)
@@ -248,32 +250,30 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                 f"pseudo_labels.root={folder}",
                 f"pseudo_labels.digest={digest}",
             )
-            key, was_reused = execute_run(
+            key = execute_run(
                 RunSpec(ensemble.method, seed, n_train, run_overrides, label),
                 compose("train", list(run_overrides)),
                 tracker,
                 spec.name,
-                reuse_any_experiment=True,
+                reuse,
+                tally,
             )
             networks.append((variant.label, variant, seed, key))
-            trained += not was_reused
-            reused += was_reused
     if (spec.get("baselines") or {}).get("resnet50", True):
         for seed in seeds[:1]:
             run_overrides = (*overrides, "method=resnet50", f"seed={seed}", f"n_train={n_train}")
             print(f"[bench run] ResNet-50 seed {seed}", flush=True)
-            key, was_reused = execute_run(
+            key = execute_run(
                 RunSpec("resnet50", seed, n_train, run_overrides, "ResNet-50"),
                 compose("train", list(run_overrides)),
                 tracker,
                 spec.name,
-                reuse_any_experiment=True,
+                reuse,
+                tally,
             )
             networks.append(("ResNet-50", None, seed, key))
-            trained += not was_reused
-            reused += was_reused
 
-    score_key = run_key(
+    score_key = keyed_run(
         {
             "members": ensemble.keys,
             "eks": eks_config,
@@ -284,36 +284,37 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             "n_per_video": int(spec.n_per_video),
             "curve": list(spec.get("curve") or []),
             "baselines": spec.get("baselines") or {},
-            "scoring_version": SCORING_VERSION,
-        }
+        },
+        DISTILLATION_CODE + tuple(target_module(c._target_) for c in (eks_config, median_config)),
     )
-    if tracker.finished_run(spec.name, score_key) is not None:
-        return {"runs": [score_key], "trained": trained, "reused": reused + 1}
-    params = {
-        "method": "distillation",
-        "dataset": ds.name,
-        "members": len(ensemble.keys),
-        "n_train": n_train,
-        "profile": cfg.get("profile_name"),
-        "postprocessor": eks_entry["postprocess"],
-        "n_per_video": int(spec.n_per_video),
-    }
-    with tracker.run(spec.name, f"distillation-{ds.name}", score_key, params) as log:
-        _score(
-            log,
-            tracker,
-            ds,
-            ensemble,
-            networks,
-            picks,
-            results,
-            results_eval,
-            rigs,
-            eval_sessions,
-            n_train,
-            int(spec.n_per_video),
-        )
-    return {"runs": [score_key], "trained": trained + 1, "reused": reused}
+    with claim_run(tracker, spec.name, score_key, reuse, tally) as found:
+        if found is not None:
+            return {"runs": [found], **tally.as_dict()}
+        params = {
+            "method": "distillation",
+            "dataset": ds.name,
+            "members": len(ensemble.keys),
+            "n_train": n_train,
+            "profile": cfg.get("profile_name"),
+            "postprocessor": eks_entry["postprocess"],
+            "n_per_video": int(spec.n_per_video),
+        }
+        with tracker.run(spec.name, f"distillation-{ds.name}", score_key, params) as log:
+            _score(
+                log,
+                tracker,
+                ds,
+                ensemble,
+                networks,
+                picks,
+                results,
+                results_eval,
+                rigs,
+                eval_sessions,
+                n_train,
+                int(spec.n_per_video),
+            )
+    return {"runs": [score_key.full], **tally.as_dict()}
 
 
 def _errors(label: str, ds, seed, n_train, frames, xy, truth) -> pd.DataFrame:

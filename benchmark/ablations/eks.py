@@ -13,15 +13,19 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import log_csv, write_run_tables
+from benchmark.ablations.common import Tally, claim_run, log_csv, write_run_tables
 from benchmark.ablations.ensemble import ensure_ensemble
+from benchmark.code_digest import target_module
 from benchmark.config import compose
 from benchmark.evaluation.entries import entry_table, long_rows, video_truth
 from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, esd_thresholds
 from benchmark.smooth import needs_calibration, run_postprocessor
-from benchmark.tracking import LONG_COLUMNS, Tracker, run_key
+from benchmark.tracking import LONG_COLUMNS, Tracker, keyed_run
 
-__all__ = ["run", "write_tables", "postprocess_config"]
+__all__ = ["run", "write_tables", "postprocess_config", "EKS_CODE"]
+
+# The code a post-processor run depends on besides the post-processor's own module: this scoring.
+EKS_CODE = ("benchmark.ablations.eks",)
 
 
 def postprocess_config(entry: dict, dataset_cfg):
@@ -37,7 +41,8 @@ def postprocess_config(entry: dict, dataset_cfg):
 
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
-    ensemble = ensure_ensemble(cfg, overrides, tracker)
+    tally = Tally()
+    ensemble = ensure_ensemble(cfg, overrides, tracker, tally)
     ds = ensemble.dataset
     if not any(video_truth(ds.root, s, 1) is not None for s in ensemble.sessions):
         print(
@@ -45,11 +50,10 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             "post-processors against the renderer's truth, so it needs a synthetic dataset",
             flush=True,
         )
-        return {"runs": [], "trained": 0, "reused": 0}
+        return {"runs": [], **tally.as_dict()}
     rig = ds.rig.subset(ds.view_names) if ds.calibrated else None
     entries = [{"label": f"member {i}", "member": i} for i in range(len(ensemble.keys))]
     entries += OmegaConf.to_container(cfg.ablation.postprocessors, resolve=True)
-    trained = reused = 0
     keys = []
     for i, entry in enumerate(entries, 1):
         pp = None if "member" in entry else postprocess_config(entry, ds.meta)
@@ -57,24 +61,24 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             print(f"[bench run] notice: {entry['label']} needs calibration; {ds.name} is uncalibrated, left out")
             continue
         entry["config"] = pp
-        key = run_key({"members": ensemble.keys, "label": entry["label"], "postprocess": pp})
-        keys.append(key)
-        if tracker.finished_run(cfg.ablation.name, key) is not None:
-            reused += 1
-            continue
-        print(f"[bench run] post-processor {i}/{len(entries)}: {entry['label']}", flush=True)
-        params = {
-            "method": entry["label"],
-            "dataset": ds.name,
-            "seed": 0,
-            "n_train": "ensemble",
-            "profile": cfg.get("profile_name"),
-            "members": len(ensemble.keys),
-        }
-        with tracker.run(cfg.ablation.name, f"{entry['label']}-{ds.name}", key, params) as log:
-            _score(entry, ensemble, rig, cfg, log)
-        trained += 1
-    return {"runs": keys, "trained": trained, "reused": reused}
+        code = [target_module(pp._target_)] if pp is not None else []
+        key = keyed_run({"members": ensemble.keys, "label": entry["label"], "postprocess": pp}, (*EKS_CODE, *code))
+        with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+            keys.append(found or key.full)
+            if found is not None:
+                continue
+            print(f"[bench run] post-processor {i}/{len(entries)}: {entry['label']}", flush=True)
+            params = {
+                "method": entry["label"],
+                "dataset": ds.name,
+                "seed": 0,
+                "n_train": "ensemble",
+                "profile": cfg.get("profile_name"),
+                "members": len(ensemble.keys),
+            }
+            with tracker.run(cfg.ablation.name, f"{entry['label']}-{ds.name}", key, params) as log:
+                _score(entry, ensemble, rig, cfg, log)
+    return {"runs": keys, **tally.as_dict()}
 
 
 def _score(entry, ensemble, rig, cfg, log) -> None:

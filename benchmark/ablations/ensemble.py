@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmark.ablations.common import Tally
 from benchmark.ablations.networks import execute_run, plan_runs
 from benchmark.config import compose
 from benchmark.predictions import load_ensemble
@@ -37,12 +38,14 @@ def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
     return xy[0], likelihood[0]
 
 
-def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker) -> Ensemble:
+def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker, tally: Tally | None = None) -> Ensemble:
     """Train or reuse the ablation's ensemble and load its video predictions.
 
     ``ablation.ensemble``: ``method`` (calibrated datasets), ``uncalibrated_method``, ``members``.
-    The members differ by seed (split and initialization), as in the paper's Appendix.
+    The members differ by seed (split and initialization), as in the paper's Appendix. ``tally`` counts how
+    the member runs went (trained, reused, stale).
     """
+    tally = tally if tally is not None else Tally()
     spec = cfg.ablation.ensemble
     calibrated = bool(cfg.dataset.get("calibrated"))
     method = spec.method if calibrated else spec.uncalibrated_method
@@ -51,10 +54,8 @@ def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker) -> Ensemble:
     keys = []
     for i, run in enumerate(plan_runs([method], seeds, [n_train], overrides), 1):
         print(f"[bench run] ensemble member {i}/{len(seeds)}: {method} seed {run.seed}", flush=True)
-        key, _ = execute_run(
-            run, compose("train", list(run.overrides)), tracker, cfg.ablation.name, reuse_any_experiment=True
-        )
-        keys.append(key)
+        train_cfg = compose("train", list(run.overrides))
+        keys.append(execute_run(run, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally))
     ds = load_or_make_dataset(cfg.dataset)
     sessions: dict[str, Any] = {}
     for session in sorted(ds.videos):

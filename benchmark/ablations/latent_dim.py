@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import ablation_datasets, log_csv, write_run_tables
-from benchmark.tracking import LONG_COLUMNS, Tracker, run_key
+from benchmark.ablations.common import Tally, ablation_datasets, claim_run, log_csv, write_run_tables
+from benchmark.tracking import LONG_COLUMNS, Tracker, keyed_run
 from methods.pca import fit_pca
 
 __all__ = ["variance_explained", "run", "write_tables"]
@@ -48,49 +48,51 @@ def _dataset_labels(dataset_cfg) -> tuple[np.ndarray, list[str]]:
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     datasets = ablation_datasets(cfg, overrides)
-    trained = reused = 0
+    tally = Tally()
     keys = []
     for i, dataset_cfg in enumerate(datasets, 1):
         name = str(dataset_cfg.name)
-        key = run_key({"ablation": "latent_dim", "dataset": dataset_cfg, "profile": cfg.get("profile_name")})
-        keys.append(key)
-        if tracker.finished_run(cfg.ablation.name, key) is not None:
-            reused += 1
-            continue
-        print(f"[bench run] {i}/{len(datasets)} PCA of {name}'s labeled poses", flush=True)
-        params = {"method": "pca", "dataset": name, "seed": 0, "n_train": "all", "profile": cfg.get("profile_name")}
-        with tracker.run(cfg.ablation.name, f"pca-{name}", key, params) as log:
-            labels, keypoints = _dataset_labels(dataset_cfg)
-            explained = variance_explained(labels)
-            rows = [
-                {"dataset": name, "keypoint": kp, "n_components": d + 1, "variance_explained": explained[k, d]}
-                for k, kp in enumerate(keypoints)
-                for d in range(explained.shape[1])
-            ]
-            table = pd.DataFrame(rows)
-            needed = [int(np.argmax(e >= 0.99)) + 1 if np.nanmax(e) >= 0.99 else np.nan for e in explained]
-            long = pd.DataFrame(
-                {
-                    "method": "pca",
-                    "dataset": name,
-                    "seed": 0,
-                    "n_train": len(labels),
-                    "view": "all",
-                    "keypoint": keypoints,
-                    "metric": "n_components_99",
-                    "value": needed,
-                }
-            )[LONG_COLUMNS]
-            log.metrics(
-                {
-                    f"variance_explained_d{d + 1}": float(np.nanmean(explained[:, d]))
-                    for d in range(min(6, explained.shape[1]))
-                }
-            )
-            log.table(long)
-            log_csv(log, table, "variance.csv")
-        trained += 1
-    return {"runs": keys, "trained": trained, "reused": reused}
+        key = keyed_run(
+            {"ablation": "latent_dim", "dataset": dataset_cfg, "profile": cfg.get("profile_name")},
+            ("benchmark.ablations.latent_dim",),
+        )
+        with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+            keys.append(found or key.full)
+            if found is not None:
+                continue
+            print(f"[bench run] {i}/{len(datasets)} PCA of {name}'s labeled poses", flush=True)
+            params = {"method": "pca", "dataset": name, "seed": 0, "n_train": "all", "profile": cfg.get("profile_name")}
+            with tracker.run(cfg.ablation.name, f"pca-{name}", key, params) as log:
+                labels, keypoints = _dataset_labels(dataset_cfg)
+                explained = variance_explained(labels)
+                rows = [
+                    {"dataset": name, "keypoint": kp, "n_components": d + 1, "variance_explained": explained[k, d]}
+                    for k, kp in enumerate(keypoints)
+                    for d in range(explained.shape[1])
+                ]
+                table = pd.DataFrame(rows)
+                needed = [int(np.argmax(e >= 0.99)) + 1 if np.nanmax(e) >= 0.99 else np.nan for e in explained]
+                long = pd.DataFrame(
+                    {
+                        "method": "pca",
+                        "dataset": name,
+                        "seed": 0,
+                        "n_train": len(labels),
+                        "view": "all",
+                        "keypoint": keypoints,
+                        "metric": "n_components_99",
+                        "value": needed,
+                    }
+                )[LONG_COLUMNS]
+                log.metrics(
+                    {
+                        f"variance_explained_d{d + 1}": float(np.nanmean(explained[:, d]))
+                        for d in range(min(6, explained.shape[1]))
+                    }
+                )
+                log.table(long)
+                log_csv(log, table, "variance.csv")
+    return {"runs": keys, **tally.as_dict()}
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:

@@ -16,9 +16,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import concat_artifacts, load_csv_artifact, log_csv, runs_for, write_long_table
+from benchmark.ablations.common import (
+    Tally,
+    claim_run,
+    concat_artifacts,
+    load_csv_artifact,
+    log_csv,
+    runs_for,
+    write_long_table,
+)
 from benchmark.evaluation.entries import entry_table, long_rows, pooled_esd, video_truth
-from benchmark.tracking import Tracker, run_key
+from benchmark.tracking import RunKey, Tracker, keyed_run
 
 __all__ = ["RunSpec", "plan_runs", "execute_run", "network_run_key"]
 
@@ -55,18 +63,44 @@ def plan_runs(
     return runs
 
 
-def network_run_key(train_cfg) -> tuple[str, dict]:
-    """The run key of a composed `train.yaml` config (`benchmark.tracking.run_key`) and the resolved config.
+# The code a network run depends on: training/prediction (`benchmark.train`), its scoring (this module) and
+# its method's module; the sibling methods' modules are left out (`method_modules`).
+NETWORK_CODE = ("benchmark.train", "benchmark.ablations.networks")
 
-    A pseudo-labeled run is keyed by the digest its folder records, whatever digest the command line claims.
+
+def method_modules() -> dict[str, str]:
+    """``{method name: module of its factory}`` over the registered methods (``conf/method``)."""
+    from omegaconf import OmegaConf
+
+    from benchmark.code_digest import target_module
+    from benchmark.config import CONF_DIR, registered
+
+    return {n: target_module(OmegaConf.load(CONF_DIR / "method" / f"{n}.yaml")._target_) for n in registered("method")}
+
+
+def network_run_key(train_cfg, ds=None) -> tuple[RunKey, dict]:
+    """The `RunKey` of a composed `train.yaml` config and the resolved config.
+
+    The config part covers the config (`benchmark.tracking.run_key`) and the content digest of the dataset
+    (`benchmark.loaders.digest.dataset_digest`; ``ds`` loaded when not given); a pseudo-labeled run is keyed by
+    the digest its folder records, whatever digest the command line claims. The code part covers
+    :data:`NETWORK_CODE` and the method's own module.
     """
     from omegaconf import OmegaConf
+
+    from benchmark.code_digest import target_module
+    from benchmark.loaders.digest import dataset_digest
+    from benchmark.runs import load_or_make_dataset
 
     resolved = OmegaConf.to_container(train_cfg, resolve=True)
     pseudo_root = (resolved.get("pseudo_labels") or {}).get("root")
     if pseudo_root:
         resolved["pseudo_labels"]["digest"] = _pseudo_digest(pseudo_root)
-    return run_key(resolved), resolved
+    ds = ds if ds is not None else load_or_make_dataset(train_cfg.dataset)
+    own = target_module(resolved["method"]["_target_"])
+    others = [m for m in method_modules().values() if m != own]
+    key = keyed_run({**resolved, "dataset_digest": dataset_digest(ds)}, (*NETWORK_CODE, own), others)
+    return key, resolved
 
 
 def _pseudo_digest(root) -> str:
@@ -85,22 +119,30 @@ def _pseudo_digest(root) -> str:
     return hashlib.sha256(b"".join(f.name.encode() + f.read_bytes() for f in files)).hexdigest()[:16]
 
 
-def execute_run(
-    spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reuse_any_experiment: bool = False
-) -> tuple[str, bool]:
-    """Train, predict and score one run unless a finished run with the same config hash exists
-    (in `experiment`, or in any experiment with `reuse_any_experiment`: ensembles are shared).
+def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reuse: str, tally: Tally) -> str:
+    """Train, predict and score one run unless a finished run with the same key exists in any experiment
+    (network runs are shared between ablations; ``reuse``: `benchmark.tracking.REUSE_RULES`).
 
     Returns:
-        (config hash, whether it was reused).
+        The ``config_hash`` of the run whose results stand for this one.
     """
+    from benchmark.runs import load_or_make_dataset
+
+    ds = load_or_make_dataset(train_cfg.dataset)
+    key, resolved = network_run_key(train_cfg, ds)
+    with claim_run(tracker, None, key, reuse, tally) as found:
+        if found is not None:
+            return found
+        _train_and_score(spec, train_cfg, tracker, experiment, key, resolved, ds)
+    return key.full
+
+
+def _train_and_score(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, key: RunKey, resolved, ds) -> None:
+    """One network run's body: train, predict, score the test frames (and videos with ground truth), log."""
     from benchmark.loaders.splits import split_datasets
-    from benchmark.runs import labels_in_original, load_or_make_dataset, load_run_predictions, split_for_run
+    from benchmark.runs import labels_in_original, load_run_predictions, split_for_run
     from benchmark.train import train_one
 
-    key, resolved = network_run_key(train_cfg)
-    if tracker.finished_run(None if reuse_any_experiment else experiment, key) is not None:
-        return key, True
     params = {
         "method": spec.name,
         "dataset": resolved["dataset"]["name"],
@@ -112,7 +154,7 @@ def execute_run(
     }
     with tracker.run(experiment, f"{spec.name}-{params['dataset']}-s{spec.seed}-n{spec.n_train}", key, params) as log:
         summary = train_one(train_cfg, spec.seed)
-        ds = load_or_make_dataset(train_cfg.dataset)
+        log.params({"n_train_used": summary["n_train"], "n_val": summary["n_val"], "n_test": summary["n_test"]})
         _, _, test = split_datasets(ds, split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train))
         pred, _ = load_run_predictions([summary["run_dir"]], "test", ds.view_names)
         entries = entry_table(
@@ -151,7 +193,6 @@ def execute_run(
         for extra in ("metrics.csv", "summary.json"):
             if (run_dir / extra).exists():
                 log.files([run_dir / extra])
-    return key, False
 
 
 def _reprojection_error(ds, pred: np.ndarray) -> np.ndarray | None:
@@ -252,7 +293,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
     seeds, sizes = _seeds_and_sizes(cfg)
     entries, common = _method_entries(cfg, overrides)
     plan = plan_runs(entries, seeds, sizes, common)
-    trained = reused = 0
+    tally = Tally()
     keys, skipped = [], set()
     started = time.perf_counter()
     for i, spec in enumerate(plan, 1):
@@ -271,11 +312,8 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
             f"(elapsed {(time.perf_counter() - started) / 60:.1f} min)",
             flush=True,
         )
-        key, was_reused = execute_run(spec, train_cfg, tracker, cfg.ablation.name, reuse_any_experiment=True)
-        keys.append(key)
-        reused += was_reused
-        trained += not was_reused
-    return {"runs": keys, "trained": trained, "reused": reused, "skipped": sorted(skipped)}
+        keys.append(execute_run(spec, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally))
+    return {"runs": keys, "skipped": sorted(skipped), **tally.as_dict()}
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> None:

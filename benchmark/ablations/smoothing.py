@@ -1,7 +1,7 @@
 """`ablation=smoothing` (Appendix "Automatic smoothing for mvEKS"): the filter's negative
 log-likelihood against the smoothing parameter s, per keypoint, with the s chosen by Adam on log s;
 and the chosen s per keypoint (how much each body part moves). Sources: the ablation's trained
-ensemble (first video session) and, by default, the real mirror-mouse ensemble in `shared_data`.
+ensemble (first video session) and, by default, the real mirror-mouse ensemble in `sample_data`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import log_csv, write_run_tables
-from benchmark.tracking import LONG_COLUMNS, Tracker, run_key
+from benchmark.ablations.common import Tally, claim_run, log_csv, write_run_tables
+from benchmark.tracking import LONG_COLUMNS, Tracker, keyed_run
 
 __all__ = ["nll_curve", "run", "write_tables"]
 
@@ -38,14 +38,14 @@ def nll_curve(preds, likelihood, n_latent: int, grid_width: float = 4.0, n_grid:
     return fit.s, fit.nll, rows
 
 
-def _sources(cfg, overrides, tracker):
+def _sources(cfg, overrides, tracker, tally):
     """(name, preds, likelihood, keypoints, latent_dim, key-material) for each source."""
     from benchmark.ablations.ensemble import ensure_ensemble
     from benchmark.predictions import discover_files, load_ensemble
 
     for source in OmegaConf.to_container(cfg.ablation.sources, resolve=True):
         if source["kind"] == "trained":
-            ens = ensure_ensemble(cfg, overrides, tracker)
+            ens = ensure_ensemble(cfg, overrides, tracker, tally)
             session = sorted(ens.sessions)[0]
             preds, lik = ens.sessions[session]
             yield (
@@ -70,56 +70,70 @@ def _sources(cfg, overrides, tracker):
                 lik,
                 list(keypoints),
                 int(source.get("latent_dim", 3)),
-                str(folder),
+                _files_digest(folder),  # the files' content, not where they sit
                 float(source.get("fps") or "nan"),
             )
 
 
+def _files_digest(folder: Path) -> str:
+    """A digest of a folder's prediction CSVs (names and bytes)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for path in sorted(folder.glob("*.csv")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
-    trained = reused = 0
+    tally = Tally()
     keys = []
-    for name, preds, lik, keypoints, n_latent, material, fps in _sources(cfg, overrides, tracker):
-        key = run_key({"ablation": "smoothing", "source": name, "material": material, "n_latent": n_latent})
-        keys.append(key)
-        if tracker.finished_run(cfg.ablation.name, key) is not None:
-            reused += 1
-            continue
-        print(f"[bench run] NLL versus s on {name} ({preds.shape[1]} frames, {len(keypoints)} keypoints)", flush=True)
-        params = {
-            "method": "eks_linear",
-            "dataset": name,
-            "seed": 0,
-            "n_train": "ensemble",
-            "profile": cfg.get("profile_name"),
-        }
-        with tracker.run(cfg.ablation.name, f"smoothing-{name}", key, params) as log:
-            s, nll, rows = nll_curve(preds, lik, n_latent)
-            grid = pd.DataFrame(rows).assign(source=name)
-            grid["keypoint"] = np.asarray(keypoints)[grid["keypoint"]]
-            chosen = pd.DataFrame({"source": name, "keypoint": keypoints, "s": s, "nll": nll, "fps": fps})
-            long = pd.concat(
-                [
-                    pd.DataFrame(
-                        {
-                            "method": "eks_linear",
-                            "dataset": name,
-                            "seed": 0,
-                            "n_train": 0,
-                            "view": "all",
-                            "keypoint": keypoints,
-                            "metric": metric,
-                            "value": values,
-                        }
-                    )
-                    for metric, values in (("smoothing_s", s), ("nll", nll))
-                ],
-                ignore_index=True,
+    for name, preds, lik, keypoints, n_latent, material, fps in _sources(cfg, overrides, tracker, tally):
+        key = keyed_run(
+            {"ablation": "smoothing", "source": name, "material": material, "n_latent": n_latent},
+            ("benchmark.ablations.smoothing", "methods.postprocess.linear_eks"),
+        )
+        with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+            keys.append(found or key.full)
+            if found is not None:
+                continue
+            print(
+                f"[bench run] NLL versus s on {name} ({preds.shape[1]} frames, {len(keypoints)} keypoints)", flush=True
             )
-            log.table(long[LONG_COLUMNS])
-            log_csv(log, grid, "nll_grid.csv")
-            log_csv(log, chosen, "chosen_s.csv")
-        trained += 1
-    return {"runs": keys, "trained": trained, "reused": reused}
+            params = {
+                "method": "eks_linear",
+                "dataset": name,
+                "seed": 0,
+                "n_train": "ensemble",
+                "profile": cfg.get("profile_name"),
+            }
+            with tracker.run(cfg.ablation.name, f"smoothing-{name}", key, params) as log:
+                s, nll, rows = nll_curve(preds, lik, n_latent)
+                grid = pd.DataFrame(rows).assign(source=name)
+                grid["keypoint"] = np.asarray(keypoints)[grid["keypoint"]]
+                chosen = pd.DataFrame({"source": name, "keypoint": keypoints, "s": s, "nll": nll, "fps": fps})
+                long = pd.concat(
+                    [
+                        pd.DataFrame(
+                            {
+                                "method": "eks_linear",
+                                "dataset": name,
+                                "seed": 0,
+                                "n_train": 0,
+                                "view": "all",
+                                "keypoint": keypoints,
+                                "metric": metric,
+                                "value": values,
+                            }
+                        )
+                        for metric, values in (("smoothing_s", s), ("nll", nll))
+                    ],
+                    ignore_index=True,
+                )
+                log.table(long[LONG_COLUMNS])
+                log_csv(log, grid, "nll_grid.csv")
+                log_csv(log, chosen, "chosen_s.csv")
+    return {"runs": keys, **tally.as_dict()}
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:

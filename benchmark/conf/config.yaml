@@ -4,6 +4,7 @@ defaults:
   - _self_
 
 data_root: datasets          # where datasets live (synthetic ones are generated here)
+data_variant: ""             # sub-folder for synthetic datasets: the smoke profile's go to <data_root>/smoke/
 results_dir: results         # MLflow store, tables, figures
-shared_data: ${repo_root:}/../shared/data   # the read-only real data beside the repository
+sample_data: ${repo_root:}/benchmark/sample_data   # the real sample data shipped with the package (read-only)
 seed: 0

@@ -11,4 +11,4 @@ network_threads: 1                 # torch CPU threads for the network timings (
 
 data_root: datasets
 results_dir: results
-shared_data: ${repo_root:}/../shared/data
+sample_data: ${repo_root:}/benchmark/sample_data   # real sample data shipped with the package

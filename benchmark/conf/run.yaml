@@ -13,6 +13,6 @@ defaults:
 
 data_root: datasets
 results_dir: results
-shared_data: ${repo_root:}/../shared/data
+sample_data: ${repo_root:}/benchmark/sample_data   # real sample data shipped with the package
 seeds: null          # null: the profile's run.seeds
 n_train: null        # null: the ablation's n_train list, else the profile's run.n_train

@@ -15,4 +15,4 @@ jax_cache_dir: ~/.cache/mvpose-bench/jax   # compiled smoothers kept between run
 
 data_root: datasets
 results_dir: results
-shared_data: ${repo_root:}/../shared/data
+sample_data: ${repo_root:}/benchmark/sample_data   # real sample data shipped with the package

@@ -11,11 +11,10 @@ defaults:
 
 data_root: datasets          # where datasets live (synthetic ones are generated here when missing)
 results_dir: results         # runs go to <results_dir>/networks/<dataset>/<method>/<backbone>/n<n_train>/seed<seed>[-pseudo-<digest>]
-shared_data: ${repo_root:}/../shared/data
+sample_data: ${repo_root:}/benchmark/sample_data   # real sample data shipped with the package
 seed: 0                      # seeds the split (train/val) and the model
 seeds: null                  # a list trains an ensemble, one member per seed (overrides `seed`)
-n_train: 200                 # labeled training frames (int or "all"); clipped to what the split has when `n_train_clip`
-n_train_clip: true
+n_train: ${run.n_train}       # labeled training frames (int or "all"; default: the profile's run.n_train); more than the split holds is an error
 run_dir: null                # explicit output folder (one seed only); null = the layout above
 # detector: (cropped datasets; paper Appendix A.3) and pseudo_labels: (distillation) take their defaults and
 # types from benchmark/schema.py (DetectorSection, PseudoLabelsSection): e.g. `detector.iterations=500`.

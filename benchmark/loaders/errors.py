@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from methods.errors import BenchUserError
+
 __all__ = ["DatasetError", "DatasetFileNotFoundError", "LabelCSVError", "file_error"]
 
 
-class DatasetError(ValueError):
+class DatasetError(BenchUserError, ValueError):
     """A dataset on disk is malformed: wrong header, views that disagree, bad calibration, ..."""
 
 

@@ -17,8 +17,10 @@ or several (DeepLabCut sometimes splits the image path over 3 columns); several 
 
 from __future__ import annotations
 
+import codecs
 import csv
 import io
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -192,81 +194,178 @@ def _parse_header(path: Path, rows: list[list[str]]):
     return n_idx, width, (scorers[0] if scorers else ""), columns, order
 
 
-def _to_float(path: Path, cells: np.ndarray, rows0: int, cols: np.ndarray, header: list[list[str]]) -> np.ndarray:
-    """Convert a (N, C) array of text cells to float, empty -> NaN; error names the first bad cell."""
-    filled = np.where(np.char.strip(cells) == "", "nan", cells)
+# A numeric cell: ASCII decimal digits, optional sign, point and exponent, or NaN spelled out; nothing else
+# (Python's float() also takes "1_000", non-ASCII digits and "inf", numpy's str arrays drop a trailing NUL).
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?[nN][aA][nN]")
+_NOT_NUMBER_CHAR = re.compile(r"[^0-9eE+\-.nNaA,]")  # a character no numeric cell holds ("," joins them)
+_BLANK = " \t"  # what a cell may carry around its number
+
+
+def _to_float(path: Path, texts: list[list[str]], lines: list[int], names: list[tuple[str, str]]) -> np.ndarray:
+    """Numbers of an ``(N, C)`` block of text cells (column c is ``names[c]`` = (keypoint, coord)); empty ->
+    NaN. A cell that is not a plain finite decimal number is refused, naming file, row and column."""
+    n, c = len(texts), len(names)
+    flat = [cell.strip(_BLANK) for row in texts for cell in row]
+    if not _NOT_NUMBER_CHAR.search(",".join(flat)):  # the fast path: one check, one numpy cast
+        try:
+            values = np.array([cell or "nan" for cell in flat], dtype=str).astype(np.float64).reshape(n, c)
+        except ValueError:
+            values = None
+        if values is not None and not np.isinf(values).any():
+            return values
+    out = np.empty(n * c)
+    for i, cell in enumerate(flat):  # the slow path: find the first bad cell and say what is wrong with it
+        if not cell:
+            out[i] = np.nan
+            continue
+        r, j = divmod(i, c)
+        where = f"in row {lines[r]} (keypoint {names[j][0]!r}, column {names[j][1]!r})"
+        if _NUMBER.fullmatch(cell):
+            out[i] = float(cell)
+            if not np.isinf(out[i]):
+                continue
+        elif cell.lower().lstrip("+-") not in ("inf", "infinity"):
+            raise file_error(
+                path,
+                f"non-numeric value {_show(texts[r][j])} {where}; expected a plain decimal number or an empty cell",
+                LabelCSVError,
+            )
+        raise file_error(path, f"value {_show(texts[r][j])} {where} is not a finite number", LabelCSVError)
+    return out.reshape(n, c)
+
+
+def _show(text: str, limit: int = 40) -> str:
+    """A cell for a message: its repr, shortened."""
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + f"... ({len(text)} characters)"
+
+
+_BOMS = (
+    (codecs.BOM_UTF32_LE, "utf-32"),
+    (codecs.BOM_UTF32_BE, "utf-32"),
+    (codecs.BOM_UTF16_LE, "utf-16"),
+    (codecs.BOM_UTF16_BE, "utf-16"),
+    (codecs.BOM_UTF8, "utf-8-sig"),
+)
+
+
+def _read_text(path: Path) -> str:
+    """The file as text: UTF-8, or UTF-8 / UTF-16 / UTF-32 with a byte-order mark; anything else is refused."""
+    if path.is_dir():
+        raise file_error(path, "is a folder, not a label CSV", LabelCSVError)
+    if not path.is_file():
+        raise file_error(path, "label CSV not found", DatasetFileNotFoundError)
     try:
-        return filled.astype(np.float64)
-    except ValueError:
-        for (r, c), text in np.ndenumerate(filled):
-            try:
-                float(text)
-            except ValueError:
-                j = cols[c]
-                raise file_error(
-                    path,
-                    f"non-numeric value {str(text)!r} in row {rows0 + r + 1} (keypoint {header[1][j]!r}, "
-                    f"column {header[2][j]!r})",
-                    LabelCSVError,
-                ) from None
-        raise
+        raw = path.read_bytes()
+    except OSError as err:
+        raise file_error(path, f"cannot be read ({err.strerror or err})", LabelCSVError) from None
+    encoding = next((codec for bom, codec in _BOMS if raw.startswith(bom)), "utf-8")
+    try:
+        text = raw.decode(encoding)
+    except UnicodeDecodeError as err:
+        raise file_error(
+            path,
+            f"not {encoding.upper().replace('-SIG', '')} text (byte 0x{raw[err.start]:02x} at offset {err.start}); "
+            "save it as UTF-8 (or UTF-16 with a byte-order mark)",
+            LabelCSVError,
+        ) from None
+    if text and text.count("\x00") * 4 >= len(text):  # every other byte NUL: UTF-16 that lost its mark
+        raise file_error(
+            path,
+            "is mostly NUL characters: UTF-16 or UTF-32 without a byte-order mark? save it as UTF-8",
+            LabelCSVError,
+        )
+    return text
+
+
+def _read_rows(path: Path) -> tuple[list[list[str]], list[int]]:
+    """The non-empty CSV records and the file line each ends on (what error messages call its row)."""
+    text = _read_text(path)
+    reader = csv.reader(io.StringIO(text, newline=""))
+    rows, lines = [], []
+    try:
+        for row in reader:
+            if any(c.strip() for c in row):
+                rows.append(row)
+                lines.append(reader.line_num)
+    except csv.Error as err:
+        where = f"row {reader.line_num}"
+        limit = csv.field_size_limit()
+        if "field larger than field limit" in str(err):
+            line = text.splitlines()[reader.line_num - 1] if reader.line_num else ""
+            long = [j for j, cell in enumerate(line.split(",")) if len(cell) > limit]
+            where += f", column {long[0] + 1}" if long else ""  # unquoted cells: the naive split finds it
+            raise file_error(path, f"{where}: a cell of more than {limit} characters", LabelCSVError) from None
+        raise file_error(path, f"{where} is not valid CSV ({err})", LabelCSVError) from None
+    return rows, lines
 
 
 def read_lp_csv(path: str | Path) -> LabelTable:
     """Read a Lightning Pose / DeepLabCut CSV.
 
     Args:
-        path: the CSV file.
+        path: the CSV file: UTF-8, or UTF-8 / UTF-16 / UTF-32 with a byte-order mark.
 
     Returns:
         The :class:`LabelTable` with every column of the file.
 
     Raises:
         DatasetFileNotFoundError: the file does not exist.
-        LabelCSVError: wrong header rows, ragged rows, a keypoint with x but no y, keypoints with
-            different column sets, or a non-numeric cell; the message names the file.
+        LabelCSVError: a folder or unreadable file, another encoding, invalid CSV (a cell over the csv
+            module's field limit), wrong header rows, ragged rows, a keypoint with x but no y, keypoints
+            with different column sets, a numeric cell that is not a plain finite decimal number (``inf``,
+            ``1e400``, ``1_000``, non-ASCII digits, control characters), a likelihood outside [0, 1] or a
+            visible cell other than True/False/1/0/empty. The message names the file, and the row (the
+            file's line number) and column where there is one.
     """
     path = Path(path)
-    if not path.is_file():
-        raise file_error(path, "label CSV not found", DatasetFileNotFoundError)
-    with open(path, newline="", encoding="utf-8-sig") as f:
-        rows = [r for r in csv.reader(f) if any(c.strip() for c in r)]
+    rows, lines = _read_rows(path)
     n_idx, width, scorer, columns, order = _parse_header(path, rows)
-    header, body = rows[:3], rows[3:]
-    for r, row in enumerate(body):
+    body, body_lines = rows[3:], lines[3:]
+    for row, line in zip(body, body_lines):
         if len(row) != width:
-            raise file_error(path, f"row {r + 4} has {len(row)} cells but the header has {width}", LabelCSVError)
-    cells = np.array([row[n_idx:] for row in body], dtype=str).reshape(len(body), width - n_idx)
+            raise file_error(path, f"row {line} has {len(row)} cells but the header has {width}", LabelCSVError)
     index = ["/".join(p.strip() for p in row[:n_idx] if p.strip()) for row in body]
     keypoints = list(columns)
     n, k = len(body), len(keypoints)
 
-    def gather(coord: str) -> np.ndarray:
-        cols = np.array([dict(columns[bp])[coord] - n_idx for bp in keypoints], dtype=int)
-        return _to_float(path, cells[:, cols], 3, cols + n_idx, header)
+    def cells(coord: str) -> list[list[str]]:
+        cols = [dict(columns[bp])[coord] for bp in keypoints]
+        return [[row[j] for j in cols] for row in body]
 
-    xy = np.stack([gather("x"), gather("y")], axis=-1) if n else np.zeros((0, k, 2))
+    def gather(coord: str) -> np.ndarray:
+        return _to_float(path, cells(coord), body_lines, [(bp, coord) for bp in keypoints]) if n else np.zeros((0, k))
+
+    xy = np.stack([gather("x"), gather("y")], axis=-1)
     likelihood = visible = None
     extra: dict[str, np.ndarray] = {}
     for coord in order or ():
         if coord in ("x", "y"):
             continue
         if coord == "visible":
-            cols = [dict(columns[bp])["visible"] - n_idx for bp in keypoints]
-            text = np.char.lower(np.char.strip(cells[:, cols])) if n else np.zeros((0, k), str)
-            bad = ~(np.isin(text, list(_TRUE)) | np.isin(text, list(_FALSE)))
-            if bad.any():
-                r, c = np.argwhere(bad)[0]
-                raise file_error(
-                    path,
-                    f"visible value {str(cells[r, cols[c]])!r} in row {r + 4} (keypoint {keypoints[c]!r}) "
-                    "is not one of True/False/1/0/empty",
-                    LabelCSVError,
-                )
-            visible = np.isin(text, list(_TRUE)).reshape(n, k)
+            visible = np.zeros((n, k), dtype=bool)
+            for r, row in enumerate(cells("visible")):
+                for c, cell in enumerate(row):
+                    text = cell.strip(_BLANK).lower()
+                    if text not in _TRUE and text not in _FALSE:
+                        raise file_error(
+                            path,
+                            f"visible value {_show(cell)} in row {body_lines[r]} (keypoint {keypoints[c]!r}) "
+                            "is not one of True/False/1/0/empty",
+                            LabelCSVError,
+                        )
+                    visible[r, c] = text in _TRUE
         else:
-            values = gather(coord) if n else np.zeros((0, k))
+            values = gather(coord)
             if coord == "likelihood":
+                outside = np.argwhere((values < 0) | (values > 1))  # NaN compares False: empty cells pass
+                if len(outside):
+                    r, c = outside[0]
+                    raise file_error(
+                        path,
+                        f"likelihood {float(values[r, c])!r} in row {body_lines[r]} (keypoint {keypoints[c]!r}) "
+                        "is outside [0, 1]",
+                        LabelCSVError,
+                    )
                 likelihood = values
             else:
                 extra[coord] = values

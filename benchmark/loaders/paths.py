@@ -1,9 +1,9 @@
 """Resolving dataset roots given in configs.
 
-Configs hold paths such as ``datasets/fly`` or ``../shared/data/mirror-mouse-example`` that are
-relative to the repository root. A relative path is resolved against the current directory
-first and the repository root second, taking the first that exists, so ``bench`` works from
-the repository root, from a subfolder, and from a Hydra run directory alike.
+Configs hold paths such as ``datasets/fly`` that are relative to the repository root. A relative
+path is resolved against the current directory first and the repository root second, taking the
+first that exists, so ``bench`` works from the repository root, from a subfolder, and from a Hydra
+run directory alike.
 """
 
 from __future__ import annotations

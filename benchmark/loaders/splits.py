@@ -106,7 +106,8 @@ def make_split(
         if n_train > len(train):
             raise DatasetError(
                 f"{dataset_name} v{dataset_version}: n_train={n_train} but only {len(train)} training frames "
-                f"are available ({len(pool) + len(test)} frames: {len(test)} test, {len(val)} val)"
+                f"are available ({len(pool) + len(test)} frames: {len(test)} test, {len(val)} val); "
+                f"ask for n_train=all or n_train<={len(train)}"
             )
         train = train[: int(n_train)]
     return Split(train=train, val=val, test=test)

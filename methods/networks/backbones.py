@@ -32,6 +32,8 @@ import torch
 from jaxtyping import Float
 from torch import nn
 
+from methods.errors import BenchUserError
+
 __all__ = ["BackboneSpec", "Backbone", "BackboneWeightsError", "build_backbone", "hub_reachable"]
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -39,7 +41,7 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 HUB_HOST = ("huggingface.co", 443)
 
 
-class BackboneWeightsError(RuntimeError):
+class BackboneWeightsError(BenchUserError, RuntimeError):
     """Pretrained weights were asked for but cannot be obtained (offline, no local file)."""
 
 

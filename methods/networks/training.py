@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 import torch
 
 from methods.contracts import MultiViewSample
+from methods.errors import BenchUserError
 from methods.geometry import CameraRig
 from methods.networks.data import PoseDataset
 from methods.networks.method import MethodSpec
@@ -37,7 +38,7 @@ __all__ = [
 ]
 
 
-class CalibrationRequired(ValueError):
+class CalibrationRequired(BenchUserError, ValueError):
     """A 3D method was asked to train on an uncalibrated dataset."""
 
 

@@ -10,6 +10,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from methods.postprocess.checks import PostprocessSettingError, check_settings  # noqa: E402
 from methods.postprocess.ensemble import ensemble_stats  # noqa: E402
 from methods.postprocess.inflation import inflate_variances, mahalanobis_per_view  # noqa: E402
 from methods.postprocess.kalman import kalman_filter, kalman_nll, kalman_smoother  # noqa: E402
@@ -36,8 +37,10 @@ __all__ = [
     "LGSSMParams",
     "Observations",
     "PostprocessResult",
+    "PostprocessSettingError",
     "SmootherPosterior",
     "anipose_triangulation",
+    "check_settings",
     "eks_nonlinear",
     "ensemble_median",
     "ensemble_stats",

@@ -28,6 +28,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from methods.pca import fit_pca
+from methods.postprocess.checks import check_settings
 from methods.postprocess.eks import (
     UNOBSERVED_VAR,
     EKSModel,
@@ -213,8 +214,16 @@ def eks_linear(
     Returns:
         `PostprocessResult` with means, posterior predictive variances, latents and per-keypoint
         s, NLL and inflated fraction.
+
+    Raises:
+        PostprocessSettingError: a setting of the wrong type or out of range (`checks.check_settings`),
+            before any fitting.
     """
     stats = stats if stats is not None else ensemble_stats(preds, likelihood)
+    _, V, K, _ = stats.median.shape
+    settings = dict(n_latent=n_latent, smooth_param=smooth_param, inflate=inflate, threshold=threshold)
+    settings |= dict(max_doublings=max_doublings, pca_quantile=pca_quantile, adam=adam, s_fit_frames=s_fit_frames)
+    check_settings(settings, n_views=V, n_keypoints=K)
     model = linear_eks_model(stats, n_latent, pca_quantile)
     return run_eks(
         stats,

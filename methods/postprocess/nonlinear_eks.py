@@ -44,6 +44,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from methods.geometry import CameraRig, RigArrays, project_points, triangulate_pairwise
+from methods.postprocess.checks import check_settings
 from methods.postprocess.eks import EKSModel, KeypointPosterior, run_eks
 from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.kalman import LOG_2PI, extended_kalman_nll
@@ -246,8 +247,15 @@ def eks_nonlinear(
 
     Returns:
         `PostprocessResult` with ``points3d`` (world units) and ``latent`` equal to it.
+
+    Raises:
+        PostprocessSettingError: a setting of the wrong type or out of range (`checks.check_settings`),
+            before any fitting.
     """
     stats = stats if stats is not None else ensemble_stats(preds, likelihood)
+    _, V, K, _ = stats.median.shape
+    settings = dict(smooth_param=smooth_param, inflate=inflate, threshold=threshold, max_doublings=max_doublings)
+    check_settings(settings | dict(adam=adam, s_fit_frames=s_fit_frames), n_views=V, n_keypoints=K)
     model = nonlinear_eks_model(stats, rig)
     result = run_eks(
         stats,

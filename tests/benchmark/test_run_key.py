@@ -87,9 +87,23 @@ def test_network_key_uses_the_pseudo_label_folders_own_digest(tmp_path):
     (folder / "pseudo_labels.json").write_text('{"digest": "abc123"}')
     claimed = compose("train", ["profile=smoke", f"pseudo_labels.root={folder}", "pseudo_labels.digest=wrong"])
     honest = compose("train", ["profile=smoke", f"pseudo_labels.root={folder}", "pseudo_labels.digest=abc123"])
-    assert network_run_key(claimed)[0] == network_run_key(honest)[0]
+    ds = _TinyDataset(tmp_path)
+    assert network_run_key(claimed, ds)[0] == network_run_key(honest, ds)[0]
     other = compose("train", ["profile=smoke"])
-    assert network_run_key(other)[0] != network_run_key(honest)[0]
+    assert network_run_key(other, ds)[0].config != network_run_key(honest, ds)[0].config
+
+
+class _TinyDataset:
+    """What `dataset_digest` reads of a dataset."""
+
+    def __init__(self, root):
+        import numpy as np
+
+        self.root, self.view_names, self.keypoint_names = root, ["a"], ["k"]
+        self.image_hw = np.full((3, 1, 2), 32)
+
+    def __len__(self):
+        return 3
 
 
 def test_every_post_processor_has_its_own_key():

@@ -29,7 +29,7 @@ def test_train_section_holds_train_options_fields_and_defaults():
         "train.iteration=5",
         "detector.side_scale=big",
         "predict.videos=maybe",
-        "n_train_clip=3.5",
+        "seed=abc",
     ],
 )
 def test_bad_train_overrides_fail_when_composed(override):

@@ -23,9 +23,9 @@ def run(args: list[str]):
 
 
 @pytest.fixture(scope="module")
-def mirror_out(tmp_path_factory, shared_data):
+def mirror_out(tmp_path_factory, sample_data):
     out = tmp_path_factory.mktemp("mirror")
-    src = shared_data / "ensembles" / "mirror-mouse-separate"
+    src = sample_data / "ensembles" / "mirror-mouse-separate"
     run([f"input_dir={src}", "views=[top,bot]", "postprocess=eks_linear", "postprocess.inflate=true", f"out_dir={out}"])
     return src, out
 
@@ -50,15 +50,15 @@ def test_mirror_mouse_outputs_read_back_in_eks_format(mirror_out, capsys):
         assert np.nanmean(np.abs(table.xy - median)) < 5.0  # smoothed, not moved elsewhere
 
 
-def test_summary_names_keypoints_with_s_and_inflation(tmp_path, shared_data, capsys):
-    src = shared_data / "ensembles" / "mirror-mouse-separate"
+def test_summary_names_keypoints_with_s_and_inflation(tmp_path, sample_data, capsys):
+    src = sample_data / "ensembles" / "mirror-mouse-separate"
     run([f"input_dir={src}", "views=[top,bot]", "postprocess=ensemble_median", f"out_dir={tmp_path}"])
     text = capsys.readouterr().out
     assert "postprocess=ensemble_median" in text and "paw3RF" in text and "inflated" in text
 
 
-def test_whole_command_runs_through_the_cli(tmp_path, shared_data):
-    src = shared_data / "ensembles" / "mirror-mouse-separate"
+def test_whole_command_runs_through_the_cli(tmp_path, sample_data):
+    src = sample_data / "ensembles" / "mirror-mouse-separate"
     proc = subprocess.run(
         [
             sys.executable,

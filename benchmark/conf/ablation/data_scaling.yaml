@@ -2,4 +2,4 @@
 name: data_scaling
 kind: networks
 methods: [svt, mvt, mvt_pp]
-n_train: [100, 200, 400]
+n_train: [100, 200, all]   # all: the whole train split (the paper: 400; synth-*: 380 at the default sizes)

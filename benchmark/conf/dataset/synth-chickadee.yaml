@@ -6,7 +6,7 @@
 name: synth-chickadee
 version: 1
 kind: synthetic
-root: ${data_root}/synth-chickadee
+root: ${data_root}/${data_variant}synth-chickadee    # data_variant: smoke/ under profile=smoke (its shrunken sets never shadow these)
 views: [cam1, cam2, cam3, cam4, cam5, cam6]
 keypoints: null            # the preset's 18: beak_tip, beak_base, head_top, ..., left_foot, right_foot
 calibrated: true

@@ -4,7 +4,7 @@
 name: synth-fly
 version: 1
 kind: synthetic
-root: ${data_root}/synth-fly
+root: ${data_root}/${data_variant}synth-fly    # data_variant: smoke/ under profile=smoke (its shrunken sets never shadow these)
 views: [Cam-A, Cam-B, Cam-C, Cam-D, Cam-E, Cam-F]
 keypoints: null            # all 30 of the preset: L1A..L1E, L2A.., L3A.., R1A.., R2A.., R3A..
 calibrated: true

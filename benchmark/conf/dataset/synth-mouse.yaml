@@ -6,7 +6,7 @@
 name: synth-mouse
 version: 1
 kind: synthetic
-root: ${data_root}/synth-mouse
+root: ${data_root}/${data_variant}synth-mouse    # data_variant: smoke/ under profile=smoke (its shrunken sets never shadow these)
 views: [top, bot]
 keypoints: null            # paw1LH, paw2LF, paw3RF, paw4RH, tailBase, tailMid, nose
 calibrated: false

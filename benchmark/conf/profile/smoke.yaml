@@ -30,6 +30,7 @@ predict:
 # full-size ones (under the results folder), so a smoke run never replaces a real-size dataset.
 run: {seeds: [0], n_train: 8}
 data_root: ${results_dir}/smoke-data
+data_variant: smoke/     # <data_root>/smoke/<name>: even with data_root= given, never a full-size dataset's folder
 dataset:
   synthetic: {n_labeled_sessions: 2, n_test_sessions: 1, n_labeled: 24, n_test: 6, session_frames: 200,
               n_videos: 1, video_frames: 40, supersample: 1}

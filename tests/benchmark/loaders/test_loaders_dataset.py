@@ -102,8 +102,8 @@ def test_per_session_calibrations(make_layout):
         _ = ds.rig
 
 
-def test_load_dataset_resolves_every_config():
-    root = OmegaConf.create({"data_root": "datasets", "shared_data": "../shared/data"})
+def test_load_dataset_resolves_every_config(sample_data):
+    root = OmegaConf.create({"data_root": "datasets", "data_variant": "", "sample_data": str(sample_data)})
     for path in sorted((repo_root() / "benchmark" / "conf" / "dataset").glob("*.yaml")):
         root.dataset = OmegaConf.load(path)
         cfg = OmegaConf.to_container(root.dataset, resolve=True)
@@ -117,8 +117,8 @@ def test_load_dataset_resolves_every_config():
             assert set(cfg["mirror"]) >= {"split_y", "views", "suffixes", "drop_prefix"}, path
 
 
-def test_load_dataset_reports_missing_real_data(tmp_path):
-    root = OmegaConf.create({"data_root": str(tmp_path), "shared_data": "../shared/data"})
+def test_load_dataset_reports_missing_real_data(tmp_path, sample_data):
+    root = OmegaConf.create({"data_root": str(tmp_path), "sample_data": str(sample_data)})
     for name in ("mouse", "fly", "chickadee"):
         root.dataset = OmegaConf.load(repo_root() / "benchmark" / "conf" / "dataset" / f"{name}.yaml")
         with pytest.raises(DatasetFileNotFoundError, match=rf"{tmp_path / name}: dataset folder not found"):

@@ -15,8 +15,8 @@ def _raw(path):
         return list(csv.reader(f))
 
 
-def test_reads_mirror_mouse_labels(shared_data):
-    path = shared_data / "mirror-mouse-example" / "CollectedData.csv"
+def test_reads_mirror_mouse_labels(sample_data):
+    path = sample_data / "mirror-mouse-example" / "CollectedData.csv"
     table = read_lp_csv(path)
     raw = _raw(path)
     assert len(table.index) == 90 and table.index[0] == "labeled-data/img01.png"
@@ -29,8 +29,8 @@ def test_reads_mirror_mouse_labels(shared_data):
     assert np.isnan(table.xy[0, table.keypoints.index("tailBase_top")]).all()
 
 
-def test_reads_ensemble_predictions(shared_data):
-    files = sorted((shared_data / "ensembles" / "mirror-mouse-separate").glob("*.csv"))
+def test_reads_ensemble_predictions(sample_data):
+    files = sorted((sample_data / "ensembles" / "mirror-mouse-separate").glob("*.csv"))
     assert len(files) == 10
     for path in files:
         table = read_lp_csv(path)
@@ -42,8 +42,8 @@ def test_reads_ensemble_predictions(shared_data):
         assert table.likelihood[250, 2] == float(row[9])
 
 
-def test_round_trip_is_byte_identical_on_real_labels(shared_data, tmp_path):
-    src = shared_data / "mirror-mouse-example" / "CollectedData.csv"
+def test_round_trip_is_byte_identical_on_real_labels(sample_data, tmp_path):
+    src = sample_data / "mirror-mouse-example" / "CollectedData.csv"
     out = write_lp_csv(tmp_path / "copy.csv", read_lp_csv(src))
     assert out.read_bytes() == src.read_bytes()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["copy.csv"]  # no temp files left

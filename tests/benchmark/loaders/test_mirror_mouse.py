@@ -17,14 +17,14 @@ KEYPOINTS = ["paw1LH", "paw2LF", "paw3RF", "paw4RH", "tailBase", "tailMid", "nos
 
 
 @pytest.fixture(scope="module")
-def mirror_ds():
-    root = OmegaConf.create({"data_root": "datasets", "shared_data": "../shared/data"})
+def mirror_ds(sample_data):
+    root = OmegaConf.create({"data_root": "datasets", "sample_data": str(sample_data)})
     root.dataset = OmegaConf.load(repo_root() / "benchmark" / "conf" / "dataset" / "mirror-mouse-example.yaml")
     return load_dataset(root.dataset)
 
 
-def _raw_rows(shared_data):
-    with open(shared_data / "mirror-mouse-example" / "CollectedData.csv", newline="") as f:
+def _raw_rows(sample_data):
+    with open(sample_data / "mirror-mouse-example" / "CollectedData.csv", newline="") as f:
         rows = list(csv.reader(f))
     header = rows[1]
     return header, rows[3:]
@@ -40,8 +40,8 @@ def test_shape_views_keypoints(mirror_ds):
     assert list(ds.videos) == ["test_vid"] and ds.videos["test_vid"]["top"].name == "test_vid.mp4"
 
 
-def test_labels_match_raw_csv(mirror_ds, shared_data):
-    header, rows = _raw_rows(shared_data)
+def test_labels_match_raw_csv(mirror_ds, sample_data):
+    header, rows = _raw_rows(sample_data)
     for r in (0, 17, 89):
         for v, view in enumerate(["top", "bot"]):
             for k, kp in enumerate(KEYPOINTS):
@@ -55,16 +55,16 @@ def test_labels_match_raw_csv(mirror_ds, shared_data):
     assert mirror_ds.labels[0, 1, 6, 1] == float(rows[0][col + 1]) - 168  # bot y = raw y - 168
 
 
-def test_images_are_the_bands_of_the_fused_frame(mirror_ds, shared_data):
-    raw = cv2.imread(str(shared_data / "mirror-mouse-example" / "labeled-data" / "img42.png"), cv2.IMREAD_GRAYSCALE)
+def test_images_are_the_bands_of_the_fused_frame(mirror_ds, sample_data):
+    raw = cv2.imread(str(sample_data / "mirror-mouse-example" / "labeled-data" / "img42.png"), cv2.IMREAD_GRAYSCALE)
     sample = mirror_ds[mirror_ds.index_of("labeled-data/img42.png")]
     for img, band in zip(sample.images, (raw[:168], raw[168:])):
         for c in range(3):
             np.testing.assert_array_equal(img[..., c], band)
 
 
-def test_out_of_band_labels_become_nan(tmp_path, shared_data):
-    src = shared_data / "mirror-mouse-example"
+def test_out_of_band_labels_become_nan(tmp_path, sample_data):
+    src = sample_data / "mirror-mouse-example"
     (tmp_path / "labeled-data").symlink_to(src / "labeled-data")
     text = (src / "CollectedData.csv").read_text().splitlines()
     cells = text[3].split(",")
@@ -76,8 +76,8 @@ def test_out_of_band_labels_become_nan(tmp_path, shared_data):
     assert np.isfinite(ds.labels[0, 1, KEYPOINTS.index("nose")]).all()
 
 
-def test_bad_mirror_config_names_csv(shared_data):
-    root = shared_data / "mirror-mouse-example"
+def test_bad_mirror_config_names_csv(sample_data):
+    root = sample_data / "mirror-mouse-example"
     with pytest.raises(DatasetError, match=r"CollectedData.csv: keypoints \['obs'\] are not labeled in every view"):
         load_mirror_fused(root, {"split_y": 168}, keypoints=["obs"])
     with pytest.raises(DatasetError, match="split_y"):

@@ -1,8 +1,6 @@
 """Automatic smoothing on the real mirror-mouse ensemble: Adam lands at the NLL minimum of a dense grid,
 a keypoint's s does not depend on its batch-mates, and fixed s (scalar or per keypoint) is honoured."""
 
-from pathlib import Path
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,16 +12,13 @@ from methods.postprocess.kalman import kalman_nll
 from methods.postprocess.linear_eks import observations, padded_length, prepare_linear
 from methods.postprocess.types import LGSSMParams, Observations
 
-MIRROR = Path(__file__).resolve().parents[3] / ".." / "shared" / "data" / "ensembles" / "mirror-mouse-separate"
-
 
 @pytest.fixture(scope="module")
-def mirror_mouse():
-    if not MIRROR.is_dir():
-        pytest.fail(f"shared ensemble data not found at {MIRROR}")
+def mirror_mouse(sample_data):
+    folder = sample_data / "ensembles" / "mirror-mouse-separate"
     preds, likes = [], []
     for m in range(5):
-        tables = [read_lp_csv(MIRROR / f"180607_004.train_frames=75.rng={m}.{v}.csv") for v in ("top", "bot")]
+        tables = [read_lp_csv(folder / f"180607_004.train_frames=75.rng={m}.{v}.csv") for v in ("top", "bot")]
         preds.append(np.stack([t.xy for t in tables], axis=1))
         likes.append(np.stack([t.likelihood for t in tables], axis=1))
     return np.stack(preds), np.stack(likes)  # (5, 501, 2, 4, 2), (5, 501, 2, 4)

@@ -1,0 +1,155 @@
+"""`bench`: a mistake in what the user gave prints one line naming the file or key and the reason and
+exits with status 2, through every verb (`bench run` goes through a Hydra app); `--debug` or
+``HYDRA_FULL_ERROR=1`` shows the traceback instead; a bug keeps its traceback."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import benchmark.smooth as smooth
+from benchmark.cli import main
+from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
+from benchmark.smooth import SmoothInputError
+
+
+@pytest.fixture(scope="module")
+def ensemble(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("ensemble")
+    rng = np.random.default_rng(0)
+    for m in range(2):
+        for view in ("top", "bot"):
+            table = LabelTable([str(t) for t in range(10)], ["nose", "paw"], 50 + rng.normal(size=(10, 2, 2)))
+            write_lp_csv(folder / f"model{m}_{view}.csv", table)
+    return folder
+
+
+def one_line_error(argv: list[str], capsys) -> str:
+    """Run `bench` in-process; assert exit status 2 and exactly one line on stderr; return it."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.endswith("\n"), err
+    assert err.startswith(f"bench {argv[0]}: ")
+    return err.removeprefix(f"bench {argv[0]}: ").rstrip("\n")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["postprocess.smooth_param=abc"], "postprocess.smooth_param=abc: must be null (choose s by Adam), a positive"),
+        (["postprocess.smooth_param=-1"], "postprocess.smooth_param=-1: s must be positive and finite"),
+        (["postprocess.smooth_param=0"], "postprocess.smooth_param=0: s must be positive and finite"),
+        (["postprocess.n_latent=0"], "postprocess.n_latent=0: the latent dimension d must be an integer >= 1"),
+        (["postprocess.n_latent=4"], "postprocess.n_latent=4: must satisfy 1 <= n_latent < 2V = 4 (2 views)"),
+        (
+            ["postprocess.smooth_parm=1"],
+            "unknown key 'postprocess.smooth_parm'; did you mean 'postprocess.smooth_param'?",
+        ),
+        (["outdir=x"], "unknown key 'outdir'; did you mean 'out_dir'?"),
+        (["postprocess=kalman"], "unknown postprocess 'kalman'; did you mean"),
+        (["postprocess=eks_nonlinear"], "postprocess 'eks_nonlinear' needs calibration=<toml>"),
+        (["postprocess.smooth_param=[1"], "postprocess.smooth_param=[1: no viable alternative at input '[1'"),
+    ],
+)
+def test_smooth_user_errors_are_one_line(ensemble, tmp_path, capsys, args, message):
+    base = ["smooth", f"input_dir={ensemble}", "views=[top,bot]", f"out_dir={tmp_path / 'out'}", "jax_cache_dir=null"]
+    line = one_line_error([*base, *args], capsys)
+    assert line.startswith(message), line
+    assert not (tmp_path / "out").exists()
+
+
+def test_smooth_file_errors_name_the_file(ensemble, tmp_path, capsys):
+    base = ["smooth", "views=[top,bot]", f"out_dir={tmp_path / 'out'}", "jax_cache_dir=null"]
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    for view in ("top", "bot"):
+        (bad / f"m_{view}.csv").write_bytes("scorer,a,a\nbodyparts,n\xe9,n\xe9\ncoords,x,y\n0,1,2\n".encode("latin-1"))
+    line = one_line_error([*base, f"input_dir={bad}"], capsys)
+    assert line.startswith(f"{bad / 'm_'}") and ": not UTF-8 text (byte 0xe9 at offset 22); save it as UTF-8" in line
+    line = one_line_error([*base, f"input_dir={ensemble}", "postprocess=anipose", f"calibration={tmp_path}"], capsys)
+    assert line == f"{tmp_path}: is a folder; calibration= takes the Anipose calibration TOML file"
+    line = one_line_error([*base, "input_dir=/nonexistent/dir"], capsys)
+    assert line == "/nonexistent/dir: input_dir is not a directory"
+    line = one_line_error(["smooth", "views=[top,bot]", "out_dir=x", "jax_cache_dir=null"], capsys)
+    assert line == "input_dir=... is required (see `bench --help`)"
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["train.iterations=abc"], "train.iterations=abc: Value 'abc' of type 'str' could not be converted to Integer"),
+        (["seeds=abc"], "seeds=abc: Invalid value assigned: str is not a ListConfig, list or tuple."),
+        (["train.iteration=5"], "unknown key 'train.iteration'; did you mean 'train.iterations'?"),
+        (["trian.iterations=5"], "unknown key 'trian.iterations'; did you mean 'train.iterations'?"),
+        (["dataset.nme=x"], "unknown key 'dataset.nme'; did you mean 'dataset.name'?"),
+        (["method=nope"], "unknown method 'nope'; did you mean"),
+        (["+backbone@other=nope"], "In 'train': Could not find 'backbone/nope'; available: resnet50,"),
+    ],
+)
+def test_train_user_errors_are_one_line_before_any_run(tmp_path, capsys, args, message):
+    line = one_line_error(["train", f"results_dir={tmp_path}", *args], capsys)
+    assert line.startswith(message), line
+    assert list(tmp_path.iterdir()) == []  # nothing made
+
+
+def test_other_verbs_one_line(capsys):
+    assert one_line_error(["list", "foo"], capsys) == "takes no arguments, got ['foo']"
+    assert one_line_error(["frob"], capsys).startswith("unknown verb 'frob'")
+
+
+def test_debug_and_hydra_full_error_show_the_exception(ensemble, tmp_path, monkeypatch, capsys):
+    args = ["smooth", f"input_dir={ensemble}", "views=[top,bot]", f"out_dir={tmp_path}", "postprocess.n_latent=4"]
+    with pytest.raises(SmoothInputError, match="postprocess.n_latent=4"):
+        main([*args, "--debug"])
+    with pytest.raises(SmoothInputError, match="postprocess.n_latent=4"):
+        main(["--debug", *args])  # anywhere in argv
+    monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
+    with pytest.raises(SmoothInputError, match="postprocess.n_latent=4"):
+        main(args)
+    assert capsys.readouterr().err == ""
+
+
+def test_a_bug_keeps_its_traceback(ensemble, tmp_path, monkeypatch):
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(smooth, "run_postprocessor", broken)
+    with pytest.raises(ZeroDivisionError, match="a bug"):
+        main(["smooth", f"input_dir={ensemble}", "views=[top,bot]", f"out_dir={tmp_path / 'o'}", "jax_cache_dir=null"])
+
+
+def _bench(args: list[str], **env) -> subprocess.CompletedProcess:
+    environ = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"} | env
+    return subprocess.run(
+        [sys.executable, "-m", "benchmark.cli", *args], capture_output=True, text=True, timeout=300, env=environ
+    )
+
+
+def test_bench_run_errors_are_one_line_through_the_hydra_app(tmp_path):
+    results = tmp_path / "results"
+    proc = _bench(["run", f"results_dir={results}", "train.iterations=abc", "seeds=[0]"])
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert proc.stderr == (
+        "bench run: train.iterations=abc: Value 'abc' of type 'str' could not be converted to Integer\n"
+    )
+    assert not results.exists()  # refused while composing: no run folder, no MLflow store
+    proc = _bench(["run", f"results_dir={results}", "train.iteration=5"])
+    assert (
+        proc.returncode == 2
+        and proc.stderr == "bench run: unknown key 'train.iteration'; did you mean 'train.iterations'?\n"
+    )
+    # a user error raised inside the job (no dataset there): Hydra's own "Error executing job" line is held back
+    args = ["run", "ablation=mvt", "dataset=fly", "profile=smoke", f"results_dir={results}", f"data_root={tmp_path}"]
+    proc = _bench(args)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = proc.stderr.splitlines()  # (MLflow may log its store's creation before)
+    assert lines[-1] == f"bench run: {tmp_path / 'fly'}: dataset folder not found"
+    assert "Traceback" not in proc.stderr and "Error executing job" not in proc.stderr
+    proc = _bench(args, HYDRA_FULL_ERROR="1")
+    assert proc.returncode == 1 and "Traceback" in proc.stderr and "Error executing job with overrides" in proc.stderr

@@ -1,0 +1,101 @@
+"""Never reuse what does not match: synthetic datasets checked against the asked config, smoke data kept
+apart, runs keyed by the code that made them (`reuse=any` to keep them anyway), n_train honoured."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pandas as pd
+import pytest
+
+import benchmark.code_digest as code_digest_module
+from benchmark.config import compose
+from benchmark.loaders.digest import DatasetMismatchError
+from benchmark.loaders.errors import DatasetError
+from benchmark.runs import load_or_make_dataset
+
+
+def _run(results_dir, *extra):
+    from benchmark.run import main
+
+    overrides = ["profile=smoke", f"results_dir={results_dir}", *extra]
+    return main(compose("run", overrides), overrides)
+
+
+def test_smoke_data_never_shadows_and_a_mismatched_dataset_is_refused(tmp_path):
+    data = tmp_path / "data"
+    _run(tmp_path / "results", "ablation=latent_dim", "dataset=synth-mouse", f"data_root={data}")
+    assert (data / "smoke" / "synth-mouse" / "dataset_summary.json").is_file()
+    assert not (data / "synth-mouse").exists()  # the full-size folder is untouched
+    # a full-size run pointed at a folder holding the shrunken set stops, naming what differs
+    shutil.copytree(data / "smoke" / "synth-mouse", data / "synth-mouse")
+    full = compose("train", [f"data_root={data}", "dataset=synth-mouse"])
+    with pytest.raises(DatasetMismatchError) as err:
+        load_or_make_dataset(full.dataset)
+    message = str(err.value)
+    assert "\n" not in message and str(data / "synth-mouse") in message
+    assert "n_labeled: on disk 24, asked 400" in message and "bench data make dataset=synth-mouse --force" in message
+    # another generation seed is another dataset too
+    smoke = compose("train", ["profile=smoke", f"data_root={data}", "dataset=synth-mouse"])
+    load_or_make_dataset(smoke.dataset)  # the matching one loads
+    other_seed = compose("train", ["profile=smoke", f"data_root={data}", "dataset=synth-mouse",
+                                   "+dataset.synthetic.seed=3"])  # fmt: skip
+    with pytest.raises(DatasetMismatchError, match="seed: on disk 0, asked 3"):
+        load_or_make_dataset(other_seed.dataset)
+
+
+def test_bench_data_make_refuses_to_replace_another_dataset_without_force(tmp_path, capsys):
+    """`bench data make` leaves a matching dataset alone and refuses to replace another without --force."""
+    from benchmark.cli import main
+
+    args = ["data", "make", "dataset=synth-mouse", f"data_root={tmp_path}", "dataset.synthetic.n_labeled=12",
+            "dataset.synthetic.n_test=4", "dataset.synthetic.n_videos=0", "dataset.synthetic.session_frames=60",
+            "dataset.synthetic.n_labeled_sessions=2", "dataset.synthetic.supersample=1"]  # fmt: skip
+    main(args)
+    record = json.loads((tmp_path / "synth-mouse" / "dataset_summary.json").read_text())
+    main(args)  # same config and seed: left as it is
+    assert "already holds this dataset" in capsys.readouterr().out
+    assert json.loads((tmp_path / "synth-mouse" / "dataset_summary.json").read_text()) == record
+    with pytest.raises(SystemExit) as err:  # one line on stderr, exit status 2
+        main([*args, "dataset.synthetic.n_labeled=16"])
+    assert err.value.code == 2
+    assert "n_labeled: on disk 12, asked 16" in capsys.readouterr().err
+    main([*args, "dataset.synthetic.n_labeled=16", "--force"])
+    assert json.loads((tmp_path / "synth-mouse" / "dataset_summary.json").read_text())["n_labeled"] == 16
+
+
+def test_a_code_change_retrains_that_methods_runs_and_reuses_the_others(tmp_path, monkeypatch):
+    results = tmp_path / "results"
+    extra = ("ablation=mvt", "ablation.methods=[svt,mvt]", "dataset=synth-mouse")
+    first = _run(results, *extra)
+    assert (first["trained"], first["reused"], first["stale"]) == (2, 0, 0)
+
+    real = code_digest_module._module_digest
+    monkeypatch.setattr(code_digest_module, "_module_digest",
+                        lambda name: real(name) + ("-edited" if name == "methods.networks.mvt" else ""))  # fmt: skip
+    second = _run(results, *extra)
+    assert (second["trained"], second["stale"], second["reused"]) == (1, 1, 1)  # mvt redone, svt reused
+    table = pd.read_csv(results / "tables" / "mvt" / "metrics.csv")
+    assert table["code_current"].all() and table["code_digest"].notna().all()
+    assert {"git_sha", "config_hash"} <= set(table.columns)
+
+    monkeypatch.setattr(code_digest_module, "_module_digest",
+                        lambda name: real(name) + ("-again" if name == "methods.networks.mvt" else ""))  # fmt: skip
+    kept = _run(results, *extra, "reuse=any")
+    assert (kept["trained"], kept["reused"], kept["other_code"]) == (0, 2, 1)
+    table = pd.read_csv(results / "tables" / "mvt" / "metrics.csv")
+    current = table.groupby("method")["code_current"].all()
+    assert not current["mvt"] and current["svt"]  # rows made by other code are marked
+
+
+def test_n_train_beyond_the_split_is_an_error_and_all_takes_every_frame(tmp_path):
+    from benchmark.train import train_one
+
+    base = ["profile=smoke", f"results_dir={tmp_path}", "method=svt", "predict.videos=false"]
+    with pytest.raises(DatasetError, match=r"n_train=500 but only \d+ training frames.*n_train=all"):
+        train_one(compose("train", [*base, "n_train=500"]), 0)
+    summary = train_one(compose("train", [*base, "n_train=all"]), 0)
+    written = json.loads((tmp_path / "networks" / "synth-fly" / "svt").glob("*/nall/seed0/summary.json")
+                         .__next__().read_text())  # fmt: skip
+    assert summary["n_train"] == written["n_train"] > 8 and summary["n_val"] >= 1
