@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from benchmark.config import to_plain
+from benchmark.evaluation.entries import mean_pose, pose_slopes
 from benchmark.loaders.digest import dataset_digest
 from benchmark.predictions import write_predictions
 from benchmark.runs import (
@@ -65,6 +66,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     split = split_for_run(ds, cfg, seed, n_train)
     train, val, test = split_datasets(ds, split)
     n_labeled = len(train)
+    mean = mean_pose(labels_in_original(train))  # the floor every result is read beside
     train = _with_pseudo_labels(train, ds, cfg)
     backbone = dict(to_plain(cfg.backbone))
     if method.extra.get("backbone"):  # e.g. resnet50: the method fixes its backbone's name
@@ -82,12 +84,15 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     batch = int(predict_cfg.get("batch_size", 16))
     pred_dir = out / "predictions"
     errors: dict[str, float] = {}
+    floor: dict[str, dict] = {}
     for name, part in (("train", train), ("val", val), ("test", test)):
         if not len(part):
             continue
         pred = predict_samples(module, part, batch_size=batch)
-        err = np.linalg.norm(pred.xy - labels_in_original(part), axis=-1)
+        truth = labels_in_original(part)
+        err = np.linalg.norm(pred.xy - truth, axis=-1)
         errors[name] = float(np.nanmean(err)) if np.isfinite(err).any() else float("nan")
+        floor[name] = _floor(pred.xy, truth, mean, errors[name], part.view_names)
         for v, view in enumerate(part.view_names):
             write_predictions(
                 pred_dir / f"{name}_{view}.csv",
@@ -118,12 +123,25 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         "seconds_per_step": result.seconds / max(1, result.steps),
         "total_seconds": time.perf_counter() - started,
         "pixel_error": errors,
+        "mean_pose": floor,
         **video,
         "checkpoint": str(result.best_checkpoint),
         "run_dir": str(out),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _floor(pred: np.ndarray, truth: np.ndarray, mean: np.ndarray, error: float, views) -> dict:
+    """The mean-pose floor of one split: its error on the same entries, our error over it, slopes per view."""
+    with np.errstate(all="ignore"):
+        floor_error = float(np.nanmean(np.linalg.norm(mean - truth, axis=-1)))
+    slopes = pose_slopes(pred, truth, mean)
+    return {
+        "mean_pose_error": floor_error,
+        "pose_ratio": error / floor_error if floor_error > 0 else float("nan"),
+        "pose_slope": {v: float(s) for v, s in zip(views, slopes)},
+    }
 
 
 def _with_pseudo_labels(train, ds, cfg: Any):
@@ -153,5 +171,13 @@ def main(cfg: Any) -> list[dict[str, Any]]:
             f"{summary['train_seconds']:.1f} s ({summary['seconds_per_step']:.3f} s/step); {errs}; "
             f"-> {summary['run_dir']}"
         )
+        test_floor = summary["mean_pose"].get("test")
+        if test_floor:
+            slopes = ", ".join(f"{v} {s:.2f}" for v, s in test_floor["pose_slope"].items())
+            verdict = "" if test_floor["pose_ratio"] <= 0.5 else "; warning: does not beat the mean pose by 2x"
+            print(
+                f"[bench train]   mean pose {test_floor['mean_pose_error']:.2f} px on the test frames; error / mean "
+                f"pose {test_floor['pose_ratio']:.2f}; slope per view {slopes}{verdict}"
+            )
         summaries.append(summary)
     return summaries

@@ -72,12 +72,17 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
     for metric in present:
         overall = metrics[(metrics["metric"] == metric) & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
         what = "test" if metric == "pixel_error" else "video (against the renderer's ground truth)"
+        prefix = "" if metric == "pixel_error" else "video_"
+        floors = {m: _overall(metrics, f"{prefix}{m}") for m in ("mean_pose_error", "pose_ratio", "pose_slope")}
         lines += [
             f"Mean {what} pixel error (px), mean ± s.d. over seeds; hardest bin: entries above "
-            "the highest e.s.d. threshold of the comparison.",
+            "the highest e.s.d. threshold of the comparison. Mean pose: the training labels' mean pose scored on "
+            "the same entries; error / mean pose below 0.5 beats it by 2x; slope: of (prediction − mean) on "
+            "(truth − mean), the smallest view's (1 tracks the pose, 0 does not). ⚠: not 2x better than the mean pose.",
             "",
-            "| method | dataset | n_train | seeds | all keypoints | hardest e.s.d. bin |",
-            "|---|---|---|---|---|---|",
+            "| method | dataset | n_train | seeds | all keypoints | hardest e.s.d. bin | mean pose | error / mean pose "
+            "| slope | |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for (method, dataset, n_train), part in overall.groupby(["method", "dataset", "n_train"], sort=False):
             values = part["value"].to_numpy()
@@ -89,12 +94,25 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
                 if len(sub):
                     top = sub[sub["esd_threshold"] == sub["esd_threshold"].max()]["mean_error"].to_numpy()
                     hard = _pm(top)
-            lines.append(f"| {method} | {dataset} | {n_train} | {len(values)} | {_pm(values)} | {hard} |")
+            floor = [_pm(f.get((method, dataset, n_train), [])) if f else "" for f in floors.values()]
+            ratio = floors["pose_ratio"].get((method, dataset, n_train)) if floors["pose_ratio"] else None
+            flag = "⚠" if ratio is not None and np.nanmean(ratio) > 0.5 else ""
+            lines.append(
+                f"| {method} | {dataset} | {n_train} | {len(values)} | {_pm(values)} | {hard} | "
+                + " | ".join(floor)
+                + f" | {flag} |"
+            )
         lines.append("")
     path = Path(out_dir) / f"{name}_summary.md"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines))
     return path
+
+
+def _overall(metrics: pd.DataFrame, metric: str) -> dict:
+    """``{(method, dataset, n_train): values over seeds}`` of a metric's overall rows (empty when absent)."""
+    rows = metrics[(metrics["metric"] == metric) & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
+    return {key: part["value"].to_numpy() for key, part in rows.groupby(["method", "dataset", "n_train"], sort=False)}
 
 
 def _pm(values: np.ndarray) -> str:

@@ -25,7 +25,16 @@ from benchmark.ablations.common import (
     runs_for,
     write_long_table,
 )
-from benchmark.evaluation.entries import entry_table, long_rows, pooled_esd, video_truth
+from benchmark.evaluation.entries import (
+    MEAN_POSE,
+    entry_table,
+    long_rows,
+    mean_pose,
+    pooled_esd,
+    pose_floor_rows,
+    video_truth,
+)
+from benchmark.evaluation.metrics import pixel_error
 from benchmark.tracking import RunKey, Tracker, keyed_run
 
 __all__ = ["RunSpec", "plan_runs", "execute_run", "network_run_key"]
@@ -155,7 +164,8 @@ def _train_and_score(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str
     with tracker.run(experiment, f"{spec.name}-{params['dataset']}-s{spec.seed}-n{spec.n_train}", key, params) as log:
         summary = train_one(train_cfg, spec.seed)
         log.params({"n_train_used": summary["n_train"], "n_val": summary["n_val"], "n_test": summary["n_test"]})
-        _, _, test = split_datasets(ds, split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train))
+        train, _, test = split_datasets(ds, split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train))
+        mean = mean_pose(labels_in_original(train))  # the floor: the training labels' mean pose
         pred, _ = load_run_predictions([summary["run_dir"]], "test", ds.view_names)
         entries = entry_table(
             pred[0],
@@ -168,7 +178,9 @@ def _train_and_score(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str
             views=ds.view_names,
             keypoints=ds.keypoint_names,
         )
-        table = long_rows(entries, "pixel_error")
+        truth = labels_in_original(test)
+        entries["mean_pose_error"] = pixel_error(np.broadcast_to(mean, truth.shape), truth).ravel()
+        table = pd.concat([long_rows(entries, "pixel_error"), pose_floor_rows(entries, pred[0], truth, mean)])
         reprojection = _reprojection_error(ds, pred[0])
         if reprojection is not None:
             entries["reprojection_error"] = reprojection.ravel()  # same (frame, view, keypoint) order
@@ -177,7 +189,11 @@ def _train_and_score(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str
             )
         video = _video_entries(spec, ds, summary)
         if video is not None:
-            table = pd.concat([table, long_rows(video, "video_pixel_error")], ignore_index=True)
+            video_entries, video_pred, video_truth_xy = video
+            video_floor = pose_floor_rows(video_entries, video_pred, video_truth_xy, mean, prefix="video_")
+            table = pd.concat([table, long_rows(video_entries, "video_pixel_error"), video_floor], ignore_index=True)
+        table = table.reset_index(drop=True)
+        _warn_below_floor(spec, table)
         log.metrics(
             {
                 "test_pixel_error": float(np.nanmean(entries["error"])),
@@ -210,11 +226,23 @@ def _reprojection_error(ds, pred: np.ndarray) -> np.ndarray | None:
     return pca_reprojection_error(pred, latent_dim) if latent_dim < 2 * len(ds.view_names) else None
 
 
-def _video_entries(spec: RunSpec, ds, summary) -> pd.DataFrame | None:
-    """Score video predictions against the renderer's ground truth (synthetic datasets only)."""
+def _warn_below_floor(spec: RunSpec, table: pd.DataFrame) -> None:
+    """Name a run that does not beat the mean pose by 2x on its test frames (its error is no pose estimate)."""
+    overall = table[(table["metric"] == "pose_ratio") & (table["view"] == "all")]["value"]
+    if len(overall) and np.isfinite(overall.iloc[0]) and overall.iloc[0] > 0.5:
+        print(
+            f"[bench run] warning: {spec.name} seed {spec.seed} does not beat the mean pose by 2x "
+            f"(error / mean-pose error = {overall.iloc[0]:.2f}): it is not estimating pose",
+            flush=True,
+        )
+
+
+def _video_entries(spec: RunSpec, ds, summary) -> tuple[pd.DataFrame, np.ndarray, np.ndarray] | None:
+    """Score video predictions against the renderer's ground truth (synthetic datasets only): the entries
+    and the stacked predictions and truth ``(T, V, K, 2)`` over the sessions."""
     from benchmark.runs import load_run_predictions
 
-    frames = []
+    frames, preds, truths = [], [], []
     for session in sorted(ds.videos):
         truth = video_truth(ds.root, session)
         pred_file = Path(summary["run_dir"]) / "predictions" / f"video_{session}_{ds.view_names[0]}.csv"
@@ -222,6 +250,8 @@ def _video_entries(spec: RunSpec, ds, summary) -> pd.DataFrame | None:
             continue
         pred, _ = load_run_predictions([summary["run_dir"]], f"video_{session}", ds.view_names)
         t = min(len(truth), pred.shape[1])
+        preds.append(pred[0, :t])
+        truths.append(truth[:t])
         frames.append(
             entry_table(
                 pred[0, :t],
@@ -235,7 +265,9 @@ def _video_entries(spec: RunSpec, ds, summary) -> pd.DataFrame | None:
                 keypoints=ds.keypoint_names,
             )
         )
-    return pd.concat(frames, ignore_index=True) if frames else None
+    if not frames:
+        return None
+    return pd.concat(frames, ignore_index=True), np.concatenate(preds), np.concatenate(truths)
 
 
 # --------------------------------------------------------------------------- the runner of `bench run`
@@ -341,6 +373,9 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
             )
             esd = by_seed.groupby(["frame", "view", "keypoint"])["esd"].first().reindex(wide.index)
             errors = {method: wide[method].to_numpy() for method in dict.fromkeys(by_seed["method"])}
+            if "mean_pose_error" in by_seed:  # the floor: one split per seed, so one mean pose for all methods
+                floor = by_seed.groupby(["frame", "view", "keypoint"])["mean_pose_error"].first()
+                errors[MEAN_POSE] = floor.reindex(wide.index).to_numpy()
             for row in error_vs_esd(errors, esd.to_numpy(), thresholds):
                 curves.append({"dataset": dataset, "n_train": n_train, "seed": seed, **row})
     write_table_atomic(pd.DataFrame(curves), tables_dir / "curves.csv")

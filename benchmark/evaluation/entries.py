@@ -23,6 +23,9 @@ from benchmark.evaluation.metrics import ensemble_std, pixel_error
 from benchmark.tracking import LONG_COLUMNS
 
 __all__ = [
+    "MEAN_POSE",
+    "pose_slopes",
+    "pose_floor_rows",
     "ENTRY_COLUMNS",
     "ENTRY_KEYS",
     "entry_table",
@@ -128,3 +131,55 @@ def mean_pose(train_labels: np.ndarray) -> np.ndarray:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return np.nanmean(np.asarray(train_labels, float), axis=0)
+
+
+MEAN_POSE = "mean pose"  # the trivial baseline's method name in curves and figures
+
+
+def pose_slopes(pred: np.ndarray, truth: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """Per view, the slope of ``pred - mean`` on ``truth - mean`` (least squares through the origin, x and y
+    pooled, entries with NaN left out): 1 tracks the pose, 0 predicts the mean pose whatever the animal does.
+
+    Args:
+        pred, truth: ``(N, V, K, 2)``; mean: ``(V, K, 2)`` (:func:`mean_pose` of the training labels).
+
+    Returns:
+        ``(V,)`` slopes (NaN for a view without finite entries).
+    """
+    dp, dt = np.asarray(pred, float) - mean, np.asarray(truth, float) - mean
+    ok = np.isfinite(dp) & np.isfinite(dt)
+    num = np.where(ok, dp * dt, 0.0).sum(axis=(0, 2, 3))
+    den = np.where(ok, dt * dt, 0.0).sum(axis=(0, 2, 3))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, num / den, np.nan)
+
+
+def pose_floor_rows(
+    entries: pd.DataFrame, pred: np.ndarray, truth: np.ndarray, mean: np.ndarray, prefix: str = ""
+) -> pd.DataFrame:
+    """The mean-pose floor beside a run's pixel error, as long rows: ``<prefix>mean_pose_error`` (the mean pose
+    scored on the same entries, per view/keypoint/overall), ``<prefix>pose_ratio`` (error / floor, per view and
+    overall: below 0.5 beats the floor by 2x) and ``<prefix>pose_slope`` (:func:`pose_slopes`, per view; the
+    overall row is the smallest view's).
+
+    Args:
+        entries: the run's :func:`entry_table` of ``pred`` against ``truth`` (its key columns are reused).
+    """
+    floor = entries.assign(error=pixel_error(np.broadcast_to(mean, np.shape(truth)), truth).ravel())
+    floor_rows = long_rows(floor, f"{prefix}mean_pose_error")
+    error_rows = long_rows(entries, "ratio")
+    by = ["method", "dataset", "seed", "n_train", "view", "keypoint"]
+    ratio = error_rows.merge(floor_rows[by + ["value"]], on=by, suffixes=("", "_floor"))
+    ratio = ratio[ratio["keypoint"] == "all"].assign(value=lambda t: t["value"] / t["value_floor"])
+    ratio = ratio.drop(columns="value_floor").assign(metric=f"{prefix}pose_ratio")
+    slopes = pose_slopes(pred, truth, mean)
+    first = entries.iloc[0]
+    keys = {k: first[k] for k in ("method", "dataset", "seed", "n_train")}
+    views = list(dict.fromkeys(entries["view"]))
+    slope = pd.DataFrame(
+        [{**keys, "view": v, "keypoint": "all", "metric": f"{prefix}pose_slope", "value": float(s)}
+         for v, s in zip(views, slopes)]
+        + [{**keys, "view": "all", "keypoint": "all", "metric": f"{prefix}pose_slope", "value": float(np.nanmin(slopes))
+            if np.isfinite(slopes).any() else np.nan}]
+    )  # fmt: skip
+    return pd.concat([floor_rows, ratio[LONG_COLUMNS], slope[LONG_COLUMNS]], ignore_index=True)

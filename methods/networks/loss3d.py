@@ -7,16 +7,19 @@ numpy, once per frame; after 3D augmentation it is the augmented 3D pose itself)
 predictions are triangulated for *every* camera pair p (differentiable, through the shared torch
 geometry), and
 
-    L_3D = mean_{b, k, p : X_bk finite} |X^p_bk - X_bk|^2 / (3 e_b^2)
+    L_3D = mean_{b, k, p : X_bk finite, both views of p labeled} |X^p_bk - X_bk|^2 / (3 e_b^2)
 
 with ``e_b`` the extent of sample b's ground-truth pose (its largest max - min over the axes). Dividing
 by the pose extent measures the error in units of the animal's size, so one weight (e^0.3 in the
 paper) suits rigs calibrated in mm or m alike. Keypoints whose ground truth is NaN (fewer than two
-labeled views, e.g. after augmentation moved them out of frame) are excluded; samples without a rig
-contribute nothing.
+labeled views, e.g. after augmentation moved them out of frame) are excluded, and so is every camera pair
+that holds a view whose label is NaN or outside the (augmented) frame: the paper excludes such points "from
+triangulation and loss computation". Samples without a rig contribute nothing.
 """
 
 from __future__ import annotations
+
+import itertools
 
 import torch
 from jaxtyping import Float
@@ -44,6 +47,7 @@ def triangulation_loss(
     truth: Float[torch.Tensor, "B K 3"],
     cams: RigArrays,
     has_rig: torch.Tensor | None = None,
+    view_valid: torch.Tensor | None = None,
 ) -> Float[torch.Tensor, ""]:
     """The extent-normalized pairwise 3D MSE above.
 
@@ -52,6 +56,8 @@ def triangulation_loss(
         truth: ground-truth 3D points (the labels' pairwise triangulation), NaN = excluded.
         cams: per-sample rigs ``(B, 1, V, ...)`` (:func:`rig_from_batch`), float64 recommended.
         has_rig: ``(B,)`` bool, samples without calibration are skipped.
+        view_valid: ``(B, V, K)`` bool, the views whose label of the keypoint is finite and inside the
+            (augmented) frame; a camera pair counts only where both of its views are valid (None: all pairs).
 
     Returns:
         A scalar; exactly 0 (still attached to the graph) when no keypoint has a finite ground truth.
@@ -64,11 +70,19 @@ def triangulation_loss(
         if not bool(keep.all()):
             pred_uv, truth = pred_uv[keep], truth[keep]
             cams = RigArrays(*(a[keep] for a in cams))
+            view_valid = view_valid[keep] if view_valid is not None else None
     truth = truth.to(dtype)
     # two inverse-iteration steps from the w = 1 solution already land on the homogeneous DLT point to
     # well below a pixel for noisy predictions; more steps cost time, not accuracy that matters here
     pairs = triangulate_pairwise(pred_uv.transpose(1, 2).to(dtype), cams, reduce=False, refine_steps=2)  # (B, K, P, 3)
-    finite = torch.isfinite(truth).all(-1)  # (B, K)
+    n_views = pred_uv.shape[1]
+    pair_views = torch.tensor(list(itertools.combinations(range(n_views), 2)), device=pred_uv.device)  # (P, 2)
+    if view_valid is None:
+        pair_ok = torch.ones(pairs.shape[:-1], dtype=torch.bool, device=pred_uv.device)  # (B, K, P)
+    else:
+        valid = view_valid.to(torch.bool).transpose(1, 2)  # (B, K, V)
+        pair_ok = valid[..., pair_views[:, 0]] & valid[..., pair_views[:, 1]]
+    finite = torch.isfinite(truth).all(-1) & pair_ok.any(-1)  # (B, K)
     filled = torch.where(finite[..., None], truth, torch.zeros_like(truth))
     high = filled.masked_fill(~finite[..., None], -torch.inf).amax(1)
     low = filled.masked_fill(~finite[..., None], torch.inf).amin(1)
@@ -77,7 +91,9 @@ def triangulation_loss(
     weight = (finite & ok_sample[:, None]).to(dtype)  # (B, K)
     scale = torch.where(ok_sample, extent, torch.ones_like(extent)) ** 2
     sq = (pairs - filled[:, :, None, :]) ** 2
-    per_point = sq.mean((-1, -2)) / scale[:, None]  # (B, K): mean over pairs and xyz
+    sq = torch.where(pair_ok[..., None], sq, torch.zeros_like(sq))  # a pair with an unlabeled view: no loss
+    n_pairs = pair_ok.sum(-1).clamp_min(1).to(dtype)
+    per_point = sq.mean(-1).sum(-1) / n_pairs / scale[:, None]  # (B, K): mean over the valid pairs and xyz
     per_point = torch.where(weight > 0, per_point, torch.zeros_like(per_point))
     total = per_point.sum() / weight.sum().clamp_min(1.0)
     return total.to(pred_uv.dtype)

@@ -114,7 +114,11 @@ class PoseModule(L.LightningModule):
             total = losses["heatmap"]
             if self.method.loss_3d_log_weight is not None:
                 losses["3d"] = triangulation_loss(
-                    decoded["xy"], batch["points3d"], rig_from_batch(batch), batch["has_rig"]
+                    decoded["xy"],
+                    batch["points3d"],
+                    rig_from_batch(batch),
+                    batch["has_rig"],
+                    view_valid=torch.isfinite(keypoints).all(-1),
                 )
                 total = total + self.method.loss_3d_weight * losses["3d"].float()
             losses["loss"] = total

@@ -70,6 +70,19 @@ def test_ablation_runs_renders_and_reuses(name, results_dir):
     assert _finished(results_dir, name) == count
     again = pd.read_csv(results_dir / "tables" / name / "metrics.csv")
     assert len(again) == len(metrics)
+    if compose("run", [f"ablation={name}"]).ablation.kind == "networks":  # every network result: the floor
+        for metric in ("mean_pose_error", "pose_ratio", "pose_slope"):
+            assert metric in set(metrics["metric"]), metric
+        ratio = metrics[(metrics["metric"] == "pose_ratio") & (metrics["view"] == "all")]
+        error = metrics[
+            (metrics["metric"] == "pixel_error") & (metrics["view"] == "all") & (metrics["keypoint"] == "all")
+        ]
+        floor = metrics[
+            (metrics["metric"] == "mean_pose_error") & (metrics["view"] == "all") & (metrics["keypoint"] == "all")
+        ]
+        np.testing.assert_allclose(ratio["value"].to_numpy(), error["value"].to_numpy() / floor["value"].to_numpy())
+        assert "mean pose" in set(pd.read_csv(results_dir / "tables" / name / "curves.csv")["method"])
+        assert "mean pose" in (results_dir / "figures" / f"{name}_summary.md").read_text()
     assert not again.duplicated(LONG_COLUMNS[:-1]).any()  # one value per (method, ..., keypoint, metric)
 
 

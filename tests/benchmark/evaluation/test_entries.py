@@ -78,3 +78,23 @@ def test_mean_pose_is_the_per_view_keypoint_mean_without_nan():
     np.testing.assert_allclose(mean[1, 2], labels[1:, 1, 2].mean(axis=0))
     np.testing.assert_allclose(mean[0, 0], labels[:, 0, 0].mean(axis=0))
     assert np.all(np.isnan(mean[0, 1]))
+
+
+def test_pose_slopes_and_floor_rows_against_a_known_shrinkage():
+    from benchmark.evaluation.entries import pose_floor_rows, pose_slopes
+
+    rng = np.random.default_rng(5)
+    truth = rng.normal(size=(40, 2, 3, 2)) * 5 + 20
+    mean = truth.mean(axis=0)
+    pred = mean + np.stack([0.5, 1.0])[None, :, None, None] * (truth - mean)  # view a half-tracks, view b tracks
+    np.testing.assert_allclose(pose_slopes(pred, truth, mean), [0.5, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(pose_slopes(np.broadcast_to(mean, truth.shape), truth, mean), [0.0, 0.0], atol=1e-12)
+    table = _table(rng, "m", 0, pred, truth, [str(i) for i in range(40)])
+    rows = pose_floor_rows(table, pred, truth, mean).set_index(["metric", "view", "keypoint"])["value"]
+    floor = np.linalg.norm(mean - truth, axis=-1)
+    np.testing.assert_allclose(rows[("mean_pose_error", "all", "all")], floor.mean())
+    np.testing.assert_allclose(rows[("mean_pose_error", "a", "k1")], floor[:, 0, 1].mean())
+    err = np.linalg.norm(pred - truth, axis=-1)
+    np.testing.assert_allclose(rows[("pose_ratio", "a", "all")], err[:, 0].mean() / floor[:, 0].mean())
+    np.testing.assert_allclose(rows[("pose_ratio", "b", "all")], 0.0, atol=1e-12)  # view b is exact
+    np.testing.assert_allclose(rows[("pose_slope", "all", "all")], 0.5)  # the smallest view's

@@ -78,3 +78,28 @@ def test_gradient_reaches_the_heatmaps():
     loss = triangulation_loss(xy.double(), truth, cams)
     loss.backward()
     assert torch.isfinite(logits.grad).all() and logits.grad.abs().sum() > 0
+
+
+def test_pairs_holding_an_unlabeled_view_are_left_out():
+    rig = netdata.ring_rig(4, size=(320, 240), focal=500.0, dist=(-0.05, 0.01, 0.0, 0.0, 0.0))
+    uv, truth, cams, _ = batch_of(rig, n=2, k=3, seed=3)
+    noisy = uv + torch.as_tensor(np.random.default_rng(1).normal(0, 1.5, uv.shape))
+    wild = noisy.clone()
+    wild[0, 3, 1] += 400.0  # view 3's prediction of keypoint 1 in sample 0 is far off ...
+    valid = torch.ones(2, 4, 3, dtype=torch.bool)
+    valid[0, 3, 1] = False  # ... but its label is missing there: pairs (0,3), (1,3), (2,3) do not count
+    assert float(triangulation_loss(wild, truth, cams)) > 10 * float(triangulation_loss(noisy, truth, cams))
+    masked = float(triangulation_loss(wild, truth, cams, view_valid=valid))
+    expected = []  # the oracle: per point, the mean over the pairs whose views are both labeled
+    for b in range(2):
+        extent = np.ptp(truth[b].numpy(), axis=0).max()
+        for k in range(3):
+            pairs = _opencv_pair_points(rig, wild[b, :, k].numpy())
+            keep = [
+                p for p, (i, j) in enumerate(itertools.combinations(range(4), 2)) if valid[b, i, k] and valid[b, j, k]
+            ]
+            expected.append(((pairs[keep] - truth[b, k].numpy()) ** 2).mean() / extent**2)
+    np.testing.assert_allclose(masked, np.mean(expected), rtol=1e-3)
+    none = torch.zeros_like(valid)
+    none[:, :1] = True  # one labeled view per point: no pair left, no loss
+    assert float(triangulation_loss(wild, truth, cams, view_valid=none)) == 0.0
