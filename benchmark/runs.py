@@ -76,12 +76,12 @@ def load_or_make_dataset(dataset_cfg: Any):
     root = resolve_path(dataset_cfg.root)
     if not root.exists():  # generated where the config points, relative to the working directory
         root = Path(str(dataset_cfg.root)).expanduser().absolute()
-    with dataset_lock(root):  # one generator at a time; what a killed one left is removed first
-        if not root.exists():
-            from benchmark.synthetic import make_dataset
+        with dataset_lock(root):  # one generator at a time; what a killed one left is removed first
+            if not root.exists():  # (another process may have made it while we waited)
+                from benchmark.synthetic import make_dataset
 
-            print(f"[bench train] dataset {dataset_cfg.name!r} not generated yet: generating it under {root}")
-            make_dataset(dataset_cfg, root, seed=synthetic_seed(dataset_cfg), progress=True)
+                print(f"[bench train] dataset {dataset_cfg.name!r} not generated yet: generating it under {root}")
+                make_dataset(dataset_cfg, root, seed=synthetic_seed(dataset_cfg), progress=True)
     check_synthetic_dataset(dataset_cfg, root, synthetic_seed(dataset_cfg))
     return load_dataset(dataset_cfg)
 

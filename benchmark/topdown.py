@@ -212,43 +212,54 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     ).full
     out = Path(cfg.results_dir) / "networks" / ds.name / "detector" / key
     best = out / "best.ckpt"
-    if best.is_file():
+    out.parent.mkdir(parents=True, exist_ok=True)
+    from filelock import FileLock
+
+    # one trainer per detector: a second run waits, then reuses it (never swaps the folder under a reader)
+    with FileLock(out.parent / f".{key}.lock"):
+        if best.is_file():
+            if progress:
+                print(f"[bench train] detector for {ds.name}: reusing {best}", flush=True)
+            return best
+        h, w = options.image_size
         if progress:
-            print(f"[bench train] detector for {ds.name}: reusing {best}", flush=True)
-        return best
-    h, w = options.image_size
-    if progress:
-        print(
-            f"[bench train] detector for {ds.name}: training {method.name} on {len(train_ids)} full frames "
-            f"({len(val_ids)} val) at {h}x{w} for {options.iterations} steps -> {out}",
-            flush=True,
-        )
-    with atomic_dir(out) as tmp:  # a copy another process finished meanwhile is swapped for this equal one
-        result = train_network(
-            method, backbone, options, frames.select(train_ids), frames.select(val_ids), tmp, seed=int(settings["seed"])
-        )
-        if result.best_checkpoint.name != "best.ckpt":  # no validation rows: the last state is the best
-            shutil.copy2(result.best_checkpoint, tmp / "best.ckpt")
-        info = {
-            "dataset": ds.name,
-            "config_hash": key,
-            "frames": str(frames.root),
-            "settings": settings,
-            "image_size": [h, w],
-            "n_train": len(train_ids),
-            "n_val": len(val_ids),
-            "steps": result.steps,
-            "train_seconds": result.seconds,
-            "val_pixel_error": _val_error(tmp / "best.ckpt", frames, val_ids),
-        }
-        (tmp / "detector.json").write_text(json.dumps(info, indent=2))
-    if progress:
-        err = info["val_pixel_error"]
-        print(
-            f"[bench train] detector for {ds.name}: {result.steps} steps in {result.seconds:.1f} s"
-            + ("" if err is None else f", val error {err:.2f} px (full frame)"),
-            flush=True,
-        )
+            print(
+                f"[bench train] detector for {ds.name}: training {method.name} on {len(train_ids)} full frames "
+                f"({len(val_ids)} val) at {h}x{w} for {options.iterations} steps -> {out}",
+                flush=True,
+            )
+        with atomic_dir(out) as tmp:  # a copy another process finished meanwhile is swapped for this equal one
+            result = train_network(
+                method,
+                backbone,
+                options,
+                frames.select(train_ids),
+                frames.select(val_ids),
+                tmp,
+                seed=int(settings["seed"]),
+            )
+            if result.best_checkpoint.name != "best.ckpt":  # no validation rows: the last state is the best
+                shutil.copy2(result.best_checkpoint, tmp / "best.ckpt")
+            info = {
+                "dataset": ds.name,
+                "config_hash": key,
+                "frames": str(frames.root),
+                "settings": settings,
+                "image_size": [h, w],
+                "n_train": len(train_ids),
+                "n_val": len(val_ids),
+                "steps": result.steps,
+                "train_seconds": result.seconds,
+                "val_pixel_error": _val_error(tmp / "best.ckpt", frames, val_ids),
+            }
+            (tmp / "detector.json").write_text(json.dumps(info, indent=2))
+        if progress:
+            err = info["val_pixel_error"]
+            print(
+                f"[bench train] detector for {ds.name}: {result.steps} steps in {result.seconds:.1f} s"
+                + ("" if err is None else f", val error {err:.2f} px (full frame)"),
+                flush=True,
+            )
     return best
 
 

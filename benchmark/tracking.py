@@ -307,6 +307,13 @@ class RunLog:
     def __init__(self, client, run_id: str):
         self.client, self.run_id = client, run_id
 
+    def csv(self, frame: pd.DataFrame, name: str) -> None:
+        """Log a DataFrame as the CSV artifact ``name``."""
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / name
+            frame.to_csv(path, index=False)
+            self.client.log_artifact(self.run_id, str(path))
+
     def params(self, values: Mapping[str, Any]) -> None:
         for name, value in values.items():
             self.client.log_param(self.run_id, name, str(value)[:6000])

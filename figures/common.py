@@ -78,7 +78,8 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
             f"Mean {what} pixel error (px), mean ± s.d. over seeds; hardest bin: entries above "
             "the highest e.s.d. threshold of the comparison. Mean pose: the training labels' mean pose scored on "
             "the same entries; error / mean pose below 0.5 beats it by 2x; slope: of (prediction − mean) on "
-            "(truth − mean), the smallest view's (1 tracks the pose, 0 does not). ⚠: not 2x better than the mean pose.",
+            "(truth − mean), the smallest view's (1 tracks the pose, 0 does not). ⚠: not 2x better than the mean pose; "
+            "†: from runs made by other code (kept by reuse=any).",
             "",
             "| method | dataset | n_train | seeds | all keypoints | hardest e.s.d. bin | mean pose | error / mean pose "
             "| slope | |",
@@ -97,6 +98,8 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
             floor = [_pm(f.get((method, dataset, n_train), [])) if f else "" for f in floors.values()]
             ratio = floors["pose_ratio"].get((method, dataset, n_train)) if floors["pose_ratio"] else None
             flag = "⚠" if ratio is not None and np.nanmean(ratio) > 0.5 else ""
+            if "code_current" in part and (part["code_current"].astype(str) == "False").any():
+                flag += " †"  # kept by reuse=any from runs made by other code
             lines.append(
                 f"| {method} | {dataset} | {n_train} | {len(values)} | {_pm(values)} | {hard} | "
                 + " | ".join(floor)

@@ -39,10 +39,9 @@ def variance_explained(labels: np.ndarray, max_dim: int | None = None) -> np.nda
     return out
 
 
-def _dataset_labels(dataset_cfg) -> tuple[np.ndarray, list[str]]:
-    from benchmark.runs import labels_in_original, load_or_make_dataset
+def _dataset_labels(ds) -> tuple[np.ndarray, list[str]]:
+    from benchmark.runs import labels_in_original
 
-    ds = load_or_make_dataset(dataset_cfg)
     return labels_in_original(ds), list(ds.keypoint_names)
 
 
@@ -51,9 +50,13 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     tally = Tally()
     keys = []
     for i, dataset_cfg in enumerate(datasets, 1):
+        from benchmark.loaders.digest import dataset_digest
+        from benchmark.runs import load_or_make_dataset
+
         name = str(dataset_cfg.name)
+        ds = load_or_make_dataset(dataset_cfg)
         key = keyed_run(
-            {"ablation": "latent_dim", "dataset": dataset_cfg, "profile": cfg.get("profile_name")},
+            {"ablation": "latent_dim", "dataset": dataset_cfg, "dataset_digest": dataset_digest(ds)},
             ("benchmark.ablations.latent_dim",),
         )
         with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
@@ -63,7 +66,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             print(f"[bench run] {i}/{len(datasets)} PCA of {name}'s labeled poses", flush=True)
             params = {"method": "pca", "dataset": name, "seed": 0, "n_train": "all", "profile": cfg.get("profile_name")}
             with tracker.run(cfg.ablation.name, f"pca-{name}", key, params) as log:
-                labels, keypoints = _dataset_labels(dataset_cfg)
+                labels, keypoints = _dataset_labels(ds)
                 explained = variance_explained(labels)
                 rows = [
                     {"dataset": name, "keypoint": kp, "n_components": d + 1, "variance_explained": explained[k, d]}

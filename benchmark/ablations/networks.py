@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from benchmark.ablations.common import (
@@ -21,20 +20,14 @@ from benchmark.ablations.common import (
     claim_run,
     concat_artifacts,
     load_csv_artifact,
-    log_csv,
     runs_for,
     write_long_table,
 )
 from benchmark.evaluation.entries import (
     MEAN_POSE,
-    entry_table,
-    long_rows,
-    mean_pose,
     pooled_esd,
-    pose_floor_rows,
-    video_truth,
 )
-from benchmark.evaluation.metrics import pixel_error
+from benchmark.evaluation.network_scoring import train_and_score
 from benchmark.tracking import RunKey, Tracker, keyed_run
 
 __all__ = ["RunSpec", "plan_runs", "execute_run", "network_run_key"]
@@ -72,9 +65,9 @@ def plan_runs(
     return runs
 
 
-# The code a network run depends on: training/prediction (`benchmark.train`), its scoring (this module) and
+# The code a network run depends on: training/prediction (`benchmark.train`), its scoring and
 # its method's module; the sibling methods' modules are left out (`method_modules`).
-NETWORK_CODE = ("benchmark.train", "benchmark.ablations.networks")
+NETWORK_CODE = ("benchmark.train", "benchmark.evaluation.network_scoring")
 
 
 def method_modules() -> dict[str, str]:
@@ -135,139 +128,23 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reu
     Returns:
         The ``config_hash`` of the run whose results stand for this one.
     """
-    from benchmark.runs import load_or_make_dataset
+    from filelock import FileLock
+
+    from benchmark.runs import load_or_make_dataset, run_dir_for, split_for_run
 
     ds = load_or_make_dataset(train_cfg.dataset)
+    split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train)  # a size the split cannot hold: refused before any run
     key, resolved = network_run_key(train_cfg, ds)
     with claim_run(tracker, None, key, reuse, tally) as found:
         if found is not None:
             return found
-        _train_and_score(spec, train_cfg, tracker, experiment, key, resolved, ds)
+        # runs of different keys can share a run folder (it names dataset, method, backbone, n_train, seed):
+        # the folder's lock keeps them from training into it at once (key lock first, then folder lock)
+        folder = run_dir_for(train_cfg, str(train_cfg.method.name), spec.seed)
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        with FileLock(folder.parent / f".{folder.name}.lock"):
+            train_and_score(spec, train_cfg, tracker, experiment, key, resolved, ds)
     return key.full
-
-
-def _train_and_score(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, key: RunKey, resolved, ds) -> None:
-    """One network run's body: train, predict, score the test frames (and videos with ground truth), log."""
-    from benchmark.loaders.splits import split_datasets
-    from benchmark.runs import labels_in_original, load_run_predictions, split_for_run
-    from benchmark.train import train_one
-
-    params = {
-        "method": spec.name,
-        "dataset": resolved["dataset"]["name"],
-        "seed": spec.seed,
-        "n_train": spec.n_train,
-        "backbone": resolved["backbone"]["name"],
-        "profile": resolved.get("profile_name"),
-        "overrides": " ".join(spec.overrides),
-    }
-    with tracker.run(experiment, f"{spec.name}-{params['dataset']}-s{spec.seed}-n{spec.n_train}", key, params) as log:
-        summary = train_one(train_cfg, spec.seed)
-        log.params({"n_train_used": summary["n_train"], "n_val": summary["n_val"], "n_test": summary["n_test"]})
-        train, _, test = split_datasets(ds, split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train))
-        mean = mean_pose(labels_in_original(train))  # the floor: the training labels' mean pose
-        pred, _ = load_run_predictions([summary["run_dir"]], "test", ds.view_names)
-        entries = entry_table(
-            pred[0],
-            labels_in_original(test),
-            method=spec.name,
-            dataset=ds.name,
-            seed=spec.seed,
-            n_train=summary["n_train"],
-            frames=test.frame_ids,
-            views=ds.view_names,
-            keypoints=ds.keypoint_names,
-        )
-        truth = labels_in_original(test)
-        entries["mean_pose_error"] = pixel_error(np.broadcast_to(mean, truth.shape), truth).ravel()
-        table = pd.concat([long_rows(entries, "pixel_error"), pose_floor_rows(entries, pred[0], truth, mean)])
-        reprojection = _reprojection_error(ds, pred[0])
-        if reprojection is not None:
-            entries["reprojection_error"] = reprojection.ravel()  # same (frame, view, keypoint) order
-            table = pd.concat(
-                [table, long_rows(entries, "reprojection_error", "reprojection_error")], ignore_index=True
-            )
-        video = _video_entries(spec, ds, summary)
-        if video is not None:
-            video_entries, video_pred, video_truth_xy = video
-            video_floor = pose_floor_rows(video_entries, video_pred, video_truth_xy, mean, prefix="video_")
-            table = pd.concat([table, long_rows(video_entries, "video_pixel_error"), video_floor], ignore_index=True)
-        table = table.reset_index(drop=True)
-        _warn_below_floor(spec, table)
-        log.metrics(
-            {
-                "test_pixel_error": float(np.nanmean(entries["error"])),
-                "train_seconds": summary["train_seconds"],
-                "seconds_per_step": summary["seconds_per_step"],
-                **{f"{k}_pixel_error": v for k, v in summary["pixel_error"].items()},
-            }
-        )
-        log.table(table)
-        log_csv(log, entries, "entries.csv")
-        run_dir = Path(summary["run_dir"])
-        log.files(sorted((run_dir / "predictions").glob("*.csv")), "predictions")
-        for extra in ("metrics.csv", "summary.json"):
-            if (run_dir / extra).exists():
-                log.files([run_dir / extra])
-
-
-def _reprojection_error(ds, pred: np.ndarray) -> np.ndarray | None:
-    """Cross-view consistency of predictions ``(N, V, K, 2)``: triangulate and reproject when calibrated
-    (one rig for the dataset), else reproject through a per-keypoint PCA of the dataset's latent dimension."""
-    from benchmark.evaluation.metrics import pca_reprojection_error, reprojection_error_2d
-
-    if ds.calibrated:
-        try:
-            rig = ds.rig.subset(ds.view_names)
-        except (ValueError, KeyError):  # per-session rigs that differ: no single rig to score with
-            return None
-        return reprojection_error_2d(pred, rig)[0]
-    latent_dim = int(ds.meta.get("latent_dim", 3))
-    return pca_reprojection_error(pred, latent_dim) if latent_dim < 2 * len(ds.view_names) else None
-
-
-def _warn_below_floor(spec: RunSpec, table: pd.DataFrame) -> None:
-    """Name a run that does not beat the mean pose by 2x on its test frames (its error is no pose estimate)."""
-    overall = table[(table["metric"] == "pose_ratio") & (table["view"] == "all")]["value"]
-    if len(overall) and np.isfinite(overall.iloc[0]) and overall.iloc[0] > 0.5:
-        print(
-            f"[bench run] warning: {spec.name} seed {spec.seed} does not beat the mean pose by 2x "
-            f"(error / mean-pose error = {overall.iloc[0]:.2f}): it is not estimating pose",
-            flush=True,
-        )
-
-
-def _video_entries(spec: RunSpec, ds, summary) -> tuple[pd.DataFrame, np.ndarray, np.ndarray] | None:
-    """Score video predictions against the renderer's ground truth (synthetic datasets only): the entries
-    and the stacked predictions and truth ``(T, V, K, 2)`` over the sessions."""
-    from benchmark.runs import load_run_predictions
-
-    frames, preds, truths = [], [], []
-    for session in sorted(ds.videos):
-        truth = video_truth(ds.root, session)
-        pred_file = Path(summary["run_dir"]) / "predictions" / f"video_{session}_{ds.view_names[0]}.csv"
-        if truth is None or not pred_file.exists():
-            continue
-        pred, _ = load_run_predictions([summary["run_dir"]], f"video_{session}", ds.view_names)
-        t = min(len(truth), pred.shape[1])
-        preds.append(pred[0, :t])
-        truths.append(truth[:t])
-        frames.append(
-            entry_table(
-                pred[0, :t],
-                truth[:t],
-                method=spec.name,
-                dataset=ds.name,
-                seed=spec.seed,
-                n_train=summary["n_train"],
-                frames=[f"{session}/{i}" for i in range(t)],
-                views=ds.view_names,
-                keypoints=ds.keypoint_names,
-            )
-        )
-    if not frames:
-        return None
-    return pd.concat(frames, ignore_index=True), np.concatenate(preds), np.concatenate(truths)
 
 
 # --------------------------------------------------------------------------- the runner of `bench run`
@@ -326,7 +203,8 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
     entries, common = _method_entries(cfg, overrides)
     plan = plan_runs(entries, seeds, sizes, common)
     tally = Tally()
-    keys, skipped = [], set()
+    keys, skipped, too_big = [], set(), set()
+    planned_sizes = cfg.get("n_train") is None  # the sizes come from the ablation (or profile), not the user
     started = time.perf_counter()
     for i, spec in enumerate(plan, 1):
         train_cfg = compose("train", list(spec.overrides))
@@ -339,6 +217,15 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
                 )
                 skipped.add(spec.name)
             continue
+        if planned_sizes and not _split_holds(train_cfg, spec):  # the ablation's own list, not the user's ask
+            if (spec.n_train, spec.seed) not in too_big:
+                print(
+                    f"[bench run] notice: n_train={spec.n_train} is more than {train_cfg.dataset.name}'s training "
+                    "split holds: left out of this ablation (ask n_train=all for every frame)",
+                    flush=True,
+                )
+                too_big.add((spec.n_train, spec.seed))
+            continue
         print(
             f"[bench run] {i}/{len(plan)} {spec.name} seed {spec.seed} n_train {spec.n_train} "
             f"(elapsed {(time.perf_counter() - started) / 60:.1f} min)",
@@ -346,6 +233,20 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
         )
         keys.append(execute_run(spec, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally))
     return {"runs": keys, "skipped": sorted(skipped), **tally.as_dict()}
+
+
+def _split_holds(train_cfg, spec: RunSpec) -> bool:
+    """Whether the run's split has ``n_train`` training frames (``all`` always fits)."""
+    from benchmark.loaders.errors import DatasetError
+    from benchmark.runs import load_or_make_dataset, split_for_run
+
+    try:
+        split_for_run(load_or_make_dataset(train_cfg.dataset), train_cfg, spec.seed, train_cfg.n_train)
+    except DatasetError as err:
+        if "training frames" in str(err):
+            return False
+        raise
+    return True
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> None:

@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from benchmark.config import to_plain
+from benchmark.loaders.errors import DatasetError
 
-__all__ = ["SynthConfig", "PRESETS", "preset_module", "parse_config", "keypoint_names", "rng_for"]
+__all__ = ["SynthConfigError", "SynthConfig", "PRESETS", "preset_module", "parse_config", "keypoint_names", "rng_for"]
 
 # (preset, version) -> module in benchmark.synthetic.animals; imported lazily.
 PRESETS: dict[tuple[str, int], str] = {
@@ -74,7 +75,7 @@ def _get(cfg: Any, key: str, default: Any = KeyError) -> Any:
     elif hasattr(cfg, key):
         return to_plain(getattr(cfg, key))
     if default is KeyError:
-        raise ValueError(f"synthetic dataset config lacks the key {key!r}")
+        raise SynthConfigError(f"synthetic dataset config lacks the key {key!r}")
     return default
 
 
@@ -84,17 +85,39 @@ _DEFAULTS = {f.name: f.default for f in dataclasses.fields(SynthConfig) if f.def
 def _positive_int(section: Mapping, key: str, name: str, minimum: int = 1, default: Any = None) -> int:
     value = section.get(key, _DEFAULTS.get(key) if default is None else default)
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"dataset {name!r}: synthetic.{key} must be an integer >= {minimum}, got {value!r}")
+        raise SynthConfigError(f"dataset {name!r}: synthetic.{key} must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
 def _size(value: Any, key: str, name: str) -> tuple[int, int]:
     if value is None or len(value) != 2 or any(int(v) < 8 for v in value):
-        raise ValueError(f"dataset {name!r}: {key} must be [height, width] with both >= 8, got {value!r}")
+        raise SynthConfigError(f"dataset {name!r}: {key} must be [height, width] with both >= 8, got {value!r}")
     return int(value[0]), int(value[1])
 
 
+class SynthConfigError(DatasetError, ValueError):
+    """A synthetic dataset config that cannot be rendered (the message names the dataset and the key)."""
+
+
 def parse_config(cfg: Any) -> SynthConfig:
+    """Read and check a synthetic dataset config (a mapping, DictConfig or object with attributes).
+
+    Raises:
+        SynthConfigError: naming the dataset and the bad key (unknown preset or version, view count that does
+            not match ``n_cameras``, sizes, counts, values that are not numbers).
+    """
+    try:
+        return _parse_config(cfg)
+    except SynthConfigError:
+        raise
+    except (TypeError, ValueError) as err:
+        name = cfg.get("name", "?") if isinstance(cfg, Mapping) or hasattr(cfg, "get") else "?"
+        raise SynthConfigError(
+            f"dataset {name!r}: a synthetic setting is not a number of the right kind ({err})"
+        ) from None
+
+
+def _parse_config(cfg: Any) -> SynthConfig:
     """Read and check a synthetic dataset config (a mapping, DictConfig or object with attributes).
 
     Raises:
@@ -104,18 +127,18 @@ def parse_config(cfg: Any) -> SynthConfig:
     name = str(_get(cfg, "name"))
     synth = _get(cfg, "synthetic", None)
     if not isinstance(synth, Mapping):
-        raise ValueError(f"dataset {name!r}: no 'synthetic:' section, so it is not a synthetic dataset config")
+        raise SynthConfigError(f"dataset {name!r}: no 'synthetic:' section, so it is not a synthetic dataset config")
     preset = str(synth.get("preset", ""))
     preset_version = _positive_int(synth, "preset_version", name, default=1)
     if (preset, preset_version) not in PRESETS:
         known = sorted(f"{p} v{v}" for p, v in PRESETS)
-        raise ValueError(
+        raise SynthConfigError(
             f"dataset {name!r}: unknown synthetic preset {preset!r} version {preset_version}; known: {known}"
         )
     views = tuple(str(v) for v in (_get(cfg, "views") or ()))
     n_cameras = _positive_int(synth, "n_cameras", name, default=len(views))
     if len(views) != n_cameras or len(set(views)) != len(views):
-        raise ValueError(
+        raise SynthConfigError(
             f"dataset {name!r}: views {list(views)} must be {n_cameras} distinct names (synthetic.n_cameras)"
         )
     keypoints = _get(cfg, "keypoints", None)
@@ -124,10 +147,10 @@ def parse_config(cfg: Any) -> SynthConfig:
     frame_size = _size(synth["frame_size"], "synthetic.frame_size", name) if cropped else image_size
     noise = float(synth.get("noise_std", _DEFAULTS["noise_std"]))
     if not 0.0 <= noise < 0.5:
-        raise ValueError(f"dataset {name!r}: synthetic.noise_std must be in [0, 0.5), got {noise}")
+        raise SynthConfigError(f"dataset {name!r}: synthetic.noise_std must be in [0, 0.5), got {noise}")
     fps = float(_get(cfg, "fps"))
     if fps <= 0:
-        raise ValueError(f"dataset {name!r}: fps must be positive, got {fps}")
+        raise SynthConfigError(f"dataset {name!r}: fps must be positive, got {fps}")
     parsed = SynthConfig(
         name=name,
         version=int(_get(cfg, "version", 1)),
@@ -160,13 +183,13 @@ def parse_config(cfg: Any) -> SynthConfig:
     if parsed.keypoints is not None:
         unknown = [k for k in parsed.keypoints if k not in module.KEYPOINTS]
         if unknown or len(set(parsed.keypoints)) != len(parsed.keypoints):
-            raise ValueError(
+            raise SynthConfigError(
                 f"dataset {name!r}: keypoints {unknown or list(parsed.keypoints)} are not distinct keypoints of "
                 f"preset {preset!r} (it has {module.KEYPOINTS})"
             )
     per_session = parsed.n_labeled / parsed.n_labeled_sessions
     if per_session > parsed.session_frames // 2:
-        raise ValueError(
+        raise SynthConfigError(
             f"dataset {name!r}: {parsed.n_labeled} labeled frames over {parsed.n_labeled_sessions} sessions need "
             f"synthetic.session_frames >= {int(2 * per_session)} (got {parsed.session_frames})"
         )
