@@ -12,6 +12,8 @@
                                                  re-render figures and summary tables from logged tables only
     bench smooth input_dir=... views=[...] postprocess=<name> out_dir=...
                                                  post-process ensemble prediction CSVs
+    bench compare-eks out_dir=... (input_dir=... views=[...] [calibration=...] [truth=...] | case=<name>)
+                                                 this suite's EKS beside the published EKS package, scored
     bench perf                                   speed benchmarks
 
 Every verb accepts `data_root=` and `results_dir=` and any other `key=value` Hydra override.
@@ -36,6 +38,7 @@ VERBS = {
     "figures": ("figures", "figures:main"),
     "smooth": ("smooth", "benchmark.smooth:main"),
     "perf": ("perf", "benchmark.perf:main"),
+    "compare-eks": ("compare_eks", "benchmark.compare_eks:main"),
 }
 # groups whose `group=<name>` choice each verb checks against the registry before composing
 CHOICES = {
@@ -45,6 +48,7 @@ CHOICES = {
     "figures": ("ablation",),
     "smooth": ("postprocess",),
     "perf": (),
+    "compare-eks": (),
 }
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
@@ -80,6 +84,8 @@ def _cmd_data(args: list[str]) -> None:
 
         # `seed=` is the generation seed here; runs ask for `dataset.synthetic.seed` (0 when unset)
         given = any(o.split("=", 1)[0] == "seed" for o in overrides)
+        if given and (isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int)):
+            raise SystemExit(f"seed={cfg.seed}: the generation seed must be an integer")
         seed = int(cfg.seed) if given else synthetic_seed(cfg.dataset)
         root = Path(str(cfg.dataset.root)).expanduser().absolute()
         with dataset_lock(root):

@@ -259,6 +259,21 @@ def networks(cfg: DictConfig) -> list[dict]:
     ]
 
 
+def device_throughput(cfg: DictConfig) -> list[dict]:
+    """MVT++ training at the paper sizes with bf16 autocast on ``device=cuda`` (a tiny size on ``device=cpu``):
+    step time, model-FLOPs utilisation and prediction fps (`benchmark.perf_device`)."""
+    from benchmark.perf_device import device_rows
+
+    if cfg.get("network_threads") and cfg.device == "cpu":
+        import torch
+
+        torch.set_num_threads(int(cfg.network_threads))
+    return [
+        _row(f"{r['work']} ({cfg.device})", r["size"], None, r["seconds_per_step"], None, note=r["note"])
+        for r in device_rows(str(cfg.device))
+    ]
+
+
 BENCHMARKS: dict[str, Callable[[DictConfig], list[dict]]] = {
     "linear_mirror_mouse": linear_mirror_mouse,
     "smooth_command": smooth_command,
@@ -266,6 +281,7 @@ BENCHMARKS: dict[str, Callable[[DictConfig], list[dict]]] = {
     "linear_long": linear_long,
     "pairwise_triangulation": pairwise_triangulation,
     "networks": networks,
+    "device_throughput": device_throughput,
 }
 
 

@@ -41,7 +41,7 @@ SIZES = {
 }
 
 
-def _profile(name: str) -> tuple[dict, dict]:
+def profile_settings(name: str) -> tuple[dict, dict]:
     """``(backbone, train)`` settings of a profile config (``benchmark/conf/profile/<name>.yaml``)."""
     from omegaconf import OmegaConf
 
@@ -54,7 +54,7 @@ def _profile(name: str) -> tuple[dict, dict]:
     return backbone, OmegaConf.to_container(cfg.train, resolve=True)
 
 
-def _samples(n: int, views: int, hw: tuple[int, int], keypoints: int, seed: int = 0):
+def synthetic_samples(n: int, views: int, hw: tuple[int, int], keypoints: int, seed: int = 0):
     """Random images with labels projected from a ring rig of ``views`` cameras around the origin."""
     import cv2
 
@@ -145,8 +145,19 @@ class _StepTimer:
         return float(np.min(np.diff(self.callback.starts)[warmup:]))
 
 
-def _train_step_time(
-    method_name: str, backbone: dict, train: dict, samples, rig, hw, batch: int, steps: int, warmup: int
+def train_step_time(
+    method_name: str,
+    backbone: dict,
+    train: dict,
+    samples,
+    rig,
+    hw,
+    batch: int,
+    steps: int,
+    warmup: int,
+    accelerator: str = "auto",
+    precision: str | None = None,
+    workers: int | None = None,
 ) -> tuple[float, Any]:
     import lightning as L
     from hydra.utils import instantiate
@@ -181,7 +192,7 @@ def _train_step_time(
     with tempfile.TemporaryDirectory() as tmp:
         trainer = L.Trainer(
             max_steps=iterations,
-            accelerator="auto",
+            accelerator=accelerator,
             devices=1,
             logger=False,
             enable_checkpointing=False,
@@ -189,13 +200,14 @@ def _train_step_time(
             enable_model_summary=False,
             callbacks=[timer.callback],
             default_root_dir=tmp,
-            precision="bf16-mixed" if torch.cuda.is_available() else "32-true",
+            precision=precision or ("bf16-mixed" if torch.cuda.is_available() else "32-true"),
         )
-        trainer.fit(module, train_dataloaders=make_loader(dataset, batch, True, 0, 0))
+        workers = options.num_workers if workers is None else workers  # the profile's loader workers
+        trainer.fit(module, train_dataloaders=make_loader(dataset, batch, True, workers, 0))
     return timer.per_step(warmup), module
 
 
-def _fps(module, samples, batch: int) -> float:
+def prediction_fps(module, samples, batch: int) -> float:
     from methods.networks.predict import predict_samples
 
     predict_samples(module, samples[:batch], batch_size=batch)  # warm-up
@@ -220,10 +232,10 @@ def benchmark_networks(
     rows = []
     for size in sizes:
         s = SIZES[size]
-        backbone, train = _profile(s["profile"])
+        backbone, train = profile_settings(s["profile"])
         n_steps = steps or (10 if s["profile"] == "cpu" else 2)
         hw, views = tuple(s["hw"]), s["views"]
-        samples, rig = _samples(max(2 * batch, 16), views, hw, s["keypoints"])
+        samples, rig = synthetic_samples(max(2 * batch, 16), views, hw, s["keypoints"])
         label = f"{views} views {hw[0]}x{hw[1]}, batch {batch}, {backbone['name']} {backbone.get('kwargs') or ''}"
         bare = {j: _bare(backbone, views, hw, batch, j, n_steps, warmup) for j in (True, False)}
         rows.append(
@@ -247,7 +259,7 @@ def benchmark_networks(
             }
         )
         for name in methods:
-            seconds, module = _train_step_time(name, backbone, train, samples, rig, hw, batch, n_steps, warmup)
+            seconds, module = train_step_time(name, backbone, train, samples, rig, hw, batch, n_steps, warmup)
             ref = bare[False] if name in ("svt", "resnet50") else bare[True]
             rows.append(
                 {
@@ -255,7 +267,7 @@ def benchmark_networks(
                     "work": f"{name} training step",
                     "setup": label,
                     "seconds_per_step": seconds,
-                    "fps": _fps(module, samples, batch),
+                    "fps": prediction_fps(module, samples, batch),
                     "ratio": seconds / ref,
                 }
             )

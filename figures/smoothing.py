@@ -1,5 +1,10 @@
 """Appendix figure "Automatic smoothing for mvEKS": (a) NLL of the filter versus log s for each
-keypoint, relative to its minimum, with the s chosen by Adam marked; (b) the chosen s per keypoint."""
+keypoint, relative to its minimum, with the s chosen by Adam marked; (b) the chosen s per keypoint.
+
+With the synthetic s study (``s_curve.csv``, ``s_rules.csv``; issue 15), one more row per (case,
+smoother): (c) the error against the truth versus a fixed s, with each rule's choice drawn at its
+(geometric-mean) s and its error; (d) the total NLL versus the same s. Both mark the error minimum
+(dashed) and the NLL minimum (dotted)."""
 
 from __future__ import annotations
 
@@ -7,19 +12,56 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 
 from figures.common import read_table, save
+
+RULE_MARKERS = {"paper": "s", "constant_r": "v", "heldout": "^", "lomo": "D", "cv_min": "*"}
+
+
+def _study_rows(axes, curve: pd.DataFrame, rules: pd.DataFrame) -> None:
+    """Rows (c)/(d) of the module docstring, one per (case, smoother)."""
+    pairs = list(dict.fromkeys(zip(curve["source"], curve["smoother"])))
+    for (source, smoother), (ax_err, ax_nll) in zip(pairs, axes, strict=True):
+        part = curve[(curve["source"] == source) & (curve["smoother"] == smoother)].sort_values("s")
+        picks = rules[(rules["source"] == source) & (rules["smoother"] == smoother)]
+        s_err, s_nll = part["s"].iloc[part["error"].argmin()], part["s"].iloc[part["nll"].argmin()]
+        ax_err.plot(part["s"], part["error"], color="k", lw=1.2, label="fixed s")
+        for _, pick in picks.iterrows():
+            marker = RULE_MARKERS.get(pick["rule"], "o")
+            ax_err.plot([pick["s"]], [pick["error"]], marker, ms=9, ls="none", label=f"{pick['rule']}")
+        ax_nll.plot(part["s"], part["nll"] - part["nll"].min(), color="k", lw=1.2)
+        for ax in (ax_err, ax_nll):
+            ax.axvline(s_err, color="tab:green", ls="--", lw=1, label="error minimum")
+            ax.axvline(s_nll, color="tab:red", ls=":", lw=1, label="NLL minimum")
+            ax.set_xscale("log")
+            ax.set_xlabel("s (fixed, all keypoints)")
+        ax_err.set_ylabel("error vs truth (px)")
+        ax_err.set_title(f"{source} {smoother}: error vs s (markers: each rule's s)")
+        ax_err.legend(fontsize=7)
+        ax_nll.set_yscale("symlog", linthresh=1.0)
+        ax_nll.set_ylim(bottom=0)
+        ax_nll.set_ylabel("NLL − minimum")
+        ax_nll.set_title(f"{source} {smoother}: NLL vs s")
 
 
 def plot(tables_dir: Path) -> Figure:
     """The figure, from the tidy tables in ``tables_dir`` (see the module docstring)."""
     grid = read_table(tables_dir, "nll_grid.csv")
     chosen = read_table(tables_dir, "chosen_s.csv")
-    if grid is None or chosen is None:
-        raise FileNotFoundError(f"{tables_dir}: nll_grid.csv and chosen_s.csv are needed")
-    sources = list(dict.fromkeys(grid["source"]))
-    fig, axes = plt.subplots(len(sources), 2, figsize=(11, 4 * len(sources)), squeeze=False)
+    curve = read_table(tables_dir, "s_curve.csv")
+    rules = read_table(tables_dir, "s_rules.csv")
+    study = curve is not None and rules is not None
+    if (grid is None or chosen is None) and not study:
+        raise FileNotFoundError(
+            f"{tables_dir}: nll_grid.csv and chosen_s.csv (or s_curve.csv and s_rules.csv) are needed"
+        )
+    sources = [] if grid is None or chosen is None else list(dict.fromkeys(grid["source"]))
+    n_study = len(set(zip(curve["source"], curve["smoother"]))) if study else 0
+    fig, axes = plt.subplots(len(sources) + n_study, 2, figsize=(11, 4 * (len(sources) + n_study)), squeeze=False)
+    if study:
+        _study_rows(axes[len(sources) :], curve, rules)
     for row, source in enumerate(sources):
         part, pick = grid[grid["source"] == source], chosen[chosen["source"] == source]
         ax = axes[row, 0]

@@ -2,6 +2,11 @@
 log-likelihood against the smoothing parameter s, per keypoint, with the s chosen by Adam on log s;
 and the chosen s per keypoint (how much each body part moves). Sources: the ablation's trained
 ensemble (first video session) and, by default, the real mirror-mouse ensemble in `sample_data`.
+
+Sources of kind ``synthetic`` are the s study against ground truth (issue 15): for each case of
+`benchmark.synthetic.ensembles.CASES` and each smoother (linear, nonlinear, with inflation), the
+error against the truth and the total NLL at one fixed s on a grid (``s_curve.csv``), and the s each
+rule of `methods.postprocess.s_rules` chooses with its error, coverage and time (``s_rules.csv``).
 """
 
 from __future__ import annotations
@@ -38,12 +43,117 @@ def nll_curve(preds, likelihood, n_latent: int, grid_width: float = 4.0, n_grid:
     return fit.s, fit.nll, rows
 
 
+SMOOTHERS = ("eks_linear", "eks_nonlinear")
+
+
+def _smoother(name: str, truth):
+    from methods import postprocess as pp
+
+    if name == "eks_linear":
+        return pp.eks_linear, {}
+    return pp.eks_nonlinear, {"rig": truth.rig}
+
+
+def s_study(case: str, n_frames: int, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5), seed=None):
+    """Error and NLL against a fixed s, and each rule's choice, on one synthetic case.
+
+    Args:
+        case: a name of `CASES`; n_frames: its length; seed: overrides its seed.
+        smoothers: names of `SMOOTHERS`; rules: names of `s_rules.S_RULES`.
+        offsets: the fixed-s grid, in log s relative to the geometric mean of the ``paper`` choice.
+
+    Returns:
+        ``(curve, picks)`` DataFrames: one row per (smoother, grid s) with ``error``, ``nll`` (summed
+        over keypoints) and ``coverage_90``; one row per (smoother, rule) with the geometric-mean s,
+        `scores` and ``time_s`` (the post-processor call, warm).
+    """
+    import time
+
+    from benchmark.synthetic.ensembles import network_like_case, scores
+
+    truth, ens = network_like_case(case, n_frames=n_frames, seed=seed)
+    curve, picks = [], []
+    for name in smoothers:
+        fn, extra = _smoother(name, truth)
+        for rule in dict.fromkeys(["paper", *rules]):  # paper first: the grid is centred on its s
+            fn(ens.preds, ens.likelihood, inflate=True, s_rule=rule, **extra)  # compile
+            start = time.perf_counter()
+            res = fn(ens.preds, ens.likelihood, inflate=True, s_rule=rule, **extra)
+            elapsed = time.perf_counter() - start
+            if rule == "paper":
+                center = float(np.exp(np.mean(np.log(res.s))))
+            row = {
+                "smoother": name,
+                "rule": rule,
+                "s": float(np.exp(np.mean(np.log(res.s)))),
+                "nll": float(res.nll.sum()),
+            }
+            picks.append(row | scores(res.mean, res.var, truth) | {"time_s": elapsed})
+        for offset in offsets:
+            res = fn(ens.preds, ens.likelihood, inflate=True, smooth_param=center * np.exp(offset), **extra)
+            sc = scores(res.mean, res.var, truth)
+            curve.append(
+                {
+                    "smoother": name,
+                    "s": center * np.exp(offset),
+                    "error": sc["error"],
+                    "nll": float(res.nll.sum()),
+                    "coverage_90": sc["coverage_90"],
+                }
+            )
+    curve, picks = pd.DataFrame(curve), pd.DataFrame(picks)
+    best = curve.loc[curve.groupby("smoother")["error"].idxmin()].set_index("smoother")
+    picks["best_fixed_s"] = picks["smoother"].map(best["s"])
+    picks["best_fixed_error"] = picks["smoother"].map(best["error"])
+    picks["error_ratio"] = picks["error"] / picks["best_fixed_error"]
+    return curve, picks
+
+
+def _synthetic_runs(cfg, source, tracker, tally, keys):
+    """One tracked run per synthetic case (`s_study`); profile=smoke: the first case, short, linear."""
+    from methods.postprocess.s_rules import DEFAULT_S_RULE, S_RULES
+
+    smoke = cfg.get("profile_name") == "smoke"
+    cases = list(source["cases"])[:1] if smoke else list(source["cases"])
+    n_frames = 150 if smoke else int(source.get("n_frames", 600))
+    smoothers = list(source.get("smoothers", SMOOTHERS))[:1] if smoke else list(source.get("smoothers", SMOOTHERS))
+    rules = list(dict.fromkeys([*source.get("rules", S_RULES), DEFAULT_S_RULE]))
+    for case in cases:
+        material = {"ablation": "smoothing", "source": "synthetic", "case": case, "n_frames": n_frames}
+        key = keyed_run(
+            material | {"smoothers": smoothers, "rules": rules},
+            ("benchmark.ablations.smoothing", "benchmark.synthetic.ensembles", "methods.postprocess"),
+        )
+        with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+            keys.append(found or key.full)
+            if found is not None:
+                continue
+            print(f"[bench run] s study on synthetic case {case} ({n_frames} frames)", flush=True)
+            params = {"method": "eks", "dataset": f"synthetic-{case}", "seed": 0, "n_train": "ensemble"}
+            with tracker.run(
+                cfg.ablation.name, f"smoothing-synthetic-{case}", key, params | {"profile": cfg.get("profile_name")}
+            ) as log:
+                curve, picks = s_study(case, n_frames, smoothers, rules)
+                curve.insert(0, "source", case)
+                picks.insert(0, "source", case)
+                # the long table holds the default rule (what the post-processors do); s_rules.csv all rules
+                metrics = ["error", "error_occluded", "error_visible", "p99", "coverage_90", "s", "time_s"]
+                default = picks[picks["rule"] == DEFAULT_S_RULE].rename(columns={"smoother": "method"})
+                long = default.melt(id_vars=["method"], value_vars=metrics, var_name="metric")
+                long = long.assign(dataset=f"synthetic-{case}", seed=0, n_train=0, view="all", keypoint="all")
+                log.table(long[LONG_COLUMNS])
+                log_csv(log, curve, "s_curve.csv")
+                log_csv(log, picks, "s_rules.csv")
+
+
 def _sources(cfg, overrides, tracker, tally):
     """(name, preds, likelihood, keypoints, latent_dim, key-material) for each source."""
     from benchmark.ablations.ensemble import ensure_ensemble
     from benchmark.predictions import discover_files, load_ensemble
 
     for source in OmegaConf.to_container(cfg.ablation.sources, resolve=True):
+        if source["kind"] == "synthetic":
+            continue  # `_synthetic_runs`
         if source["kind"] == "trained":
             ens = ensure_ensemble(cfg, overrides, tracker, tally)
             session = sorted(ens.sessions)[0]
@@ -70,7 +180,11 @@ def _sources(cfg, overrides, tracker, tally):
                 lik,
                 list(keypoints),
                 int(source.get("latent_dim", 3)),
-                _files_digest(folder),  # the files' content, not where they sit
+                {
+                    "files": _files_digest(folder),
+                    "views": list(source["views"]),
+                    "fps": source.get("fps"),
+                },  # not the path
                 float(source.get("fps") or "nan"),
             )
 
@@ -133,8 +247,20 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                 log.table(long[LONG_COLUMNS])
                 log_csv(log, grid, "nll_grid.csv")
                 log_csv(log, chosen, "chosen_s.csv")
+    for source in OmegaConf.to_container(cfg.ablation.sources, resolve=True):
+        if source["kind"] == "synthetic":
+            _synthetic_runs(cfg, source, tracker, tally, keys)
     return {"runs": keys, **tally.as_dict()}
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
-    write_run_tables(tracker, keys, tables_dir, ("nll_grid.csv", "chosen_s.csv"))
+    """metrics.csv, and each artifact stacked over the runs that logged it (the NLL-only sources log
+    ``nll_grid``/``chosen_s``, the synthetic cases ``s_curve``/``s_rules``)."""
+    from benchmark.ablations.common import load_csv_artifact
+    from benchmark.tracking import write_table_atomic
+
+    runs = write_run_tables(tracker, keys, tables_dir)
+    for name in ("nll_grid.csv", "chosen_s.csv", "s_curve.csv", "s_rules.csv"):
+        frames = [f for f in (load_csv_artifact(tracker, run, name, required=False) for run in runs) if f is not None]
+        if frames:
+            write_table_atomic(pd.concat(frames, ignore_index=True), tables_dir / name)

@@ -8,6 +8,7 @@ long_full_fit: true                # also time the 30,000-frame case with s fitt
 seed: 0
 network_sizes: [cpu]              # add paper-2x128x256, paper-6x256x256 for the paper's sizes (minutes on a CPU)
 network_threads: 1                 # torch CPU threads for the network timings (1: stable on a shared machine)
+device: cpu                        # device_throughput: cuda (paper sizes, bf16) or cpu (a tiny size, same code path)
 
 data_root: datasets
 results_dir: results

@@ -41,6 +41,7 @@ __all__ = [
     "occlusion_episodes",
     "pixel_error",
     "ring_rig",
+    "scores",
     "simulated_truth",
     "smooth_trajectories",
 ]
@@ -257,3 +258,27 @@ def pixel_error(mean: np.ndarray, uv: np.ndarray) -> float:
 def coverage(mean: np.ndarray, var: np.ndarray, uv: np.ndarray, z: float = 1.6448536269514722) -> float:
     """Fraction of coordinates whose true value lies inside the central interval ``mean +- z sqrt(var)``."""
     return float(np.mean(np.abs(mean - uv) <= z * np.sqrt(var)))
+
+
+Z_BY_LEVEL = {50: 0.6744897501960817, 90: 1.6448536269514722, 95: 1.959963984540054}
+
+
+def scores(mean: np.ndarray, var: np.ndarray | None, truth: Truth) -> dict[str, float]:
+    """Accuracy and calibration of a post-processor's ``mean``/``var (T, V, K, 2)`` against ``truth``.
+
+    Returns:
+        ``error`` (mean Euclidean px over every entry), ``error_occluded``, ``error_visible``,
+        ``p99`` (99th percentile of the Euclidean error) and, with ``var``, ``coverage_50/90/95``:
+        the fraction of coordinates inside the central interval of that level.
+    """
+    dist = np.linalg.norm(mean - truth.uv, axis=-1)
+    out = {
+        "error": float(np.nanmean(dist)),
+        "error_occluded": float(np.nanmean(dist[~truth.visible])) if (~truth.visible).any() else float("nan"),
+        "error_visible": float(np.nanmean(dist[truth.visible])),
+        "p99": float(np.nanpercentile(dist, 99)),
+    }
+    if var is not None:
+        for level, z in Z_BY_LEVEL.items():
+            out[f"coverage_{level}"] = coverage(mean, var, truth.uv, z)
+    return out

@@ -16,11 +16,20 @@ import array_api_compat
 import numpy as np
 from jaxtyping import Float
 
-from methods.geometry.projection import RigArrays, iterate, project_points, rodrigues, undistort_points
+from methods.geometry.projection import (
+    RigArrays,
+    device_kw,
+    iterate,
+    project_points,
+    rodrigues,
+    undistort_points,
+    undistorted_planes,
+)
 
 __all__ = ["triangulate_dlt", "triangulate_pairwise", "reprojection_error", "nanmedian"]
 
 Array = Any
+_CHUNK = 16384  # points per numpy block in `triangulate_pairwise`
 
 
 def _xp(*arrays: Array):
@@ -44,7 +53,7 @@ def _dlt_rows(xy: Array, valid: Array, cams: RigArrays) -> Array:
     Rows are not rescaled, as in OpenCV's `triangulatePoints` and Anipose, so the estimates equal theirs.
     """
     xp = _xp(xy, cams.rvec)
-    proj = xp.concat([rodrigues(cams.rvec), cams.tvec[..., :, None]], axis=-1)  # (V, 3, 4)
+    proj = xp.concat([rodrigues(cams.rvec), cams.tvec[..., :, None]], axis=-1)  # (..., V, 3, 4)
     rows = xy[..., :, None] * proj[..., 2:3, :] - proj[..., 0:2, :]  # (*B, V, 2, 4)
     return rows * xp.astype(valid, rows.dtype)[..., None, None]
 
@@ -72,49 +81,84 @@ def triangulate_dlt(uv: Float[Array, "*B views 2"], cams: RigArrays, normalized:
     return xp.where(enough[..., None], points, xp.full_like(points, float("nan")))
 
 
-def _symmetric_inverse(m00, m01, m02, m11, m12, m22):
-    """Entries (i00, i01, i02, i11, i12, i22) of the inverse of batched symmetric 3x3 matrices (adjugate / det).
+def _solve_pair(xp, m: list, refine_steps: int) -> Array:
+    """Homogeneous DLT point ``(3, *B)`` of one camera pair from the 10 entries of ``M = A^T A``.
 
-    Degenerate matrices (det = 0, e.g. masked-out pairs) get det = 1; callers NaN those results.
+    With ``M = [[N, n], [n^T, c]]`` and the eigenvector written ``(X, 1)``, ``M (X, 1) = lam (X, 1)`` reads
+    ``X(lam) = -(N - lam I)^-1 n`` and ``f(lam) = c - lam + n^T X(lam) = 0``. The smallest eigenvalue is
+    f's first root; f is concave and decreasing below N's smallest eigenvalue mu1 with
+    ``f'(lam) = -(1 + |X(lam)|^2)``, so Newton from ``lam = 0`` (the w = 1 least-squares point) steps once
+    to the Rayleigh quotient of ``(X0, 1)`` and then converges quadratically from above. Without noise
+    ``f(0) = 0`` and X0 is already exact. On ill-conditioned pairs a step can land next to or beyond mu1
+    (the pole of X(lam)), where Newton crawls or jumps to another eigenvalue's branch: a step with
+    ``det(N - lam I) <= 0`` or that more than doubles |X| (as ``|X|^2 <= 4 (1 + |X_prev|^2)``) is
+    rejected and the next one bisects towards it (a safeguarded Newton). Each step is one 3x3 solve.
     """
+    start, _ = _shifted_solve(xp, m, None)
+    state = (xp.zeros_like(m[9]), start, xp.full_like(m[9], float("inf")))
+    if not isinstance(m[9], np.ndarray) or refine_steps <= 2:
+        return xp.stack(iterate(lambda s: _newton_step(xp, m, s), state, refine_steps)[1], axis=0)
+    # numpy: after two steps (quadratic convergence), only the points whose second step still moved X by
+    # more than 1e-6 of |X| (the next step then moves it by ~1e-12), or was rejected, take further steps.
+    first = _newton_step(np, m, state)
+    lam, point, upper = _newton_step(np, m, first)
+    active = np.flatnonzero(_moved(point, first[1]) | (upper != first[2]))
+    point = [c.copy() for c in point]
+    for _ in range(refine_steps - 2):
+        if active.size == 0:
+            break
+        old = tuple(c[active] for c in point)
+        new = _newton_step(np, [c[active] for c in m], (lam[active], old, upper[active]))
+        moved = _moved(new[1], old) | (new[2] != upper[active])
+        lam[active], upper[active] = new[0], new[2]
+        for c, value in zip(point, new[1]):
+            c[active] = value
+        active = active[moved]
+    return np.stack(point, axis=0)
+
+
+def _moved(new: tuple, old: tuple) -> np.ndarray:
+    change = np.maximum(np.maximum(np.abs(new[0] - old[0]), np.abs(new[1] - old[1])), np.abs(new[2] - old[2]))
+    size = np.maximum(np.maximum(np.abs(new[0]), np.abs(new[1])), np.abs(new[2]))
+    return change > 1e-6 * size
+
+
+def _shifted_solve(xp, m: list, lam) -> tuple[tuple, Array]:
+    """``X(lam) = -(N - lam I)^-1 n`` by the adjugate (one reciprocal: a division costs two products) and
+    ``det(N - lam I)``; `lam` None is 0."""
+    n0, n1, n2 = m[6], m[7], m[8]
+    m00, m11, m22 = (m[0], m[3], m[5]) if lam is None else (m[0] - lam, m[3] - lam, m[5] - lam)
+    m01, m02, m12 = m[1], m[2], m[4]
     c00 = m11 * m22 - m12 * m12
     c01 = m02 * m12 - m01 * m22
     c02 = m01 * m12 - m02 * m11
     det = m00 * c00 + m01 * c01 + m02 * c02
-    xp = _xp(det)
-    det = xp.where(det == 0, xp.ones_like(det), det)
+    scale = -1.0 / xp.where(det == 0, xp.ones_like(det), det)  # degenerate (masked-out) pairs: NaN later
     c11 = m00 * m22 - m02 * m02
     c12 = m01 * m02 - m00 * m12
     c22 = m00 * m11 - m01 * m01
-    return tuple(c / det for c in (c00, c01, c02, c11, c12, c22))
+    point = (
+        (c00 * n0 + c01 * n1 + c02 * n2) * scale,
+        (c01 * n0 + c11 * n1 + c12 * n2) * scale,
+        (c02 * n0 + c12 * n1 + c22 * n2) * scale,
+    )
+    return point, det
 
 
-def _symmetric_apply(inv, x0, x1, x2):
-    i00, i01, i02, i11, i12, i22 = inv
-    return (i00 * x0 + i01 * x1 + i02 * x2, i01 * x0 + i11 * x1 + i12 * x2, i02 * x0 + i12 * x1 + i22 * x2)
-
-
-def _solve_pair(xp, m: list, refine_steps: int) -> Array:
-    """Homogeneous DLT point of one camera pair from the 10 entries of ``M = A^T A`` (see `triangulate_pairwise`)."""
-    inverse = _symmetric_inverse(*m[:6])
-    n0, n1, n2, last = m[6], m[7], m[8], m[9]
-    start = tuple(-c for c in _symmetric_apply(inverse, n0, n1, n2))
-    schur = last + n0 * start[0] + n1 * start[1] + n2 * start[2]
-
-    def refine(point):
-        step = _symmetric_apply(inverse, *point)
-        denominator = 1.0 - (n0 * step[0] + n1 * step[1] + n2 * step[2])
-        exact = denominator == 0  # noiseless to the last bit: X0 is already the DLT point
-        scale = xp.where(exact, xp.zeros_like(schur), schur / xp.where(exact, xp.ones_like(schur), denominator))
-        return tuple(s0 + scale * d for s0, d in zip(start, step))
-
-    concrete = isinstance(n0, np.ndarray)
-    size = max(float(np.nanmax(np.abs(c), initial=1.0)) for c in start) if concrete else 1.0
-
-    def converged(old, new):
-        return not max(np.nanmax(np.abs(a - b), initial=0.0) for a, b in zip(new, old)) > 1e-13 * size
-
-    return xp.stack(iterate(refine, start, refine_steps, converged), axis=-1)
+def _newton_step(xp, m: list, state: tuple) -> tuple:
+    """One safeguarded Newton step on ``f(lam)`` (see `_solve_pair`); state ``(lam, X, upper)``."""
+    lam, x, upper = state
+    residual = m[9] - lam + m[6] * x[0] + m[7] * x[1] + m[8] * x[2]
+    norm2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    step = lam + residual / (1.0 + norm2)
+    step = xp.where(step < upper, step, 0.5 * (lam + upper))
+    new, det = _shifted_solve(xp, m, step)
+    ok = (det > 0) & (new[0] * new[0] + new[1] * new[1] + new[2] * new[2] <= 4.0 * (1.0 + norm2))
+    return (
+        xp.where(ok, step, lam),
+        tuple(xp.where(ok, a, b) for a, b in zip(new, x)),
+        xp.where(ok, upper, step),
+    )
 
 
 def nanmedian(x: Array, axis: int = -1) -> Array:
@@ -124,6 +168,13 @@ def nanmedian(x: Array, axis: int = -1) -> Array:
     All-NaN slices give NaN.
     """
     xp = _xp(x)
+    if isinstance(x, np.ndarray) and x.shape[axis] > 0 and not np.isnan(x).any():
+        # numpy without NaN: one selection of the middle elements instead of a full sort
+        n = x.shape[axis]
+        kth = sorted({(n - 1) // 2, n // 2})
+        part = np.partition(x, kth, axis=axis)
+        lo, hi = np.take(part, (n - 1) // 2, axis=axis), np.take(part, n // 2, axis=axis)
+        return 0.5 * (lo + hi)
     finite = ~xp.isnan(x)
     count = xp.sum(xp.astype(finite, xp.int64), axis=axis, keepdims=True)
     ordered = xp.sort(xp.where(finite, x, xp.full_like(x, float("inf"))), axis=axis)
@@ -139,26 +190,28 @@ def triangulate_pairwise(
     cams: RigArrays,
     normalized: bool = False,
     reduce: bool = True,
-    refine_steps: int = 5,
+    refine_steps: int = 4,
 ) -> Float[Array, "*B 3"]:
     """Anipose-style triangulation: a linear DLT per camera pair, then the median over pairs.
 
     Each pair's homogeneous DLT (the smallest right singular vector of its four rows ``A = [A3 | a]``,
     as OpenCV's `triangulatePoints` and Anipose compute it) is found without an SVD, which would cost
     one LAPACK call per pair and point: the least-squares point with w = 1, ``X0 = -N^-1 n`` with
-    ``N = A3^T A3``, ``n = A3^T a``, starts inverse iteration on ``M = A^T A``; by the block inverse of M
-    each step is ``X <- X0 + s N^-1 X / (1 - n^T N^-1 X)`` with ``s = a^T a + n^T X0`` (the Schur
-    complement). Without noise s = 0 and X0 is exact; with noise the ratio of M's two smallest
-    eigenvalues is tiny and `refine_steps` steps reach the SVD answer to machine precision. All of it is
-    elementwise 3x3 algebra: 30,000 points x 15 pairs take milliseconds, and gradients are smooth (the
-    3D loss uses them). Pairs with a NaN view are NaN and drop out of the median.
+    ``N = A3^T A3``, ``n = A3^T a``, starts Newton's method on the secular equation of ``M = A^T A``'s
+    smallest eigenvalue (`_solve_pair`). Newton converges quadratically (inverse iteration, used before,
+    converges linearly at the ratio of M's two smallest eigenvalues, slow on ill-conditioned pairs): on
+    30,000 noisy synth-fly points x 15 pairs, 4 steps leave 0.004% of the pair points more than 1e-9
+    (relative) from the SVD answer, where 5 inverse-iteration steps left 0.8%, in half the time. All of
+    it is elementwise 3x3 algebra, and gradients are smooth (the 3D loss uses them). Pairs with a NaN
+    view are NaN and drop out of the median. numpy input runs in blocks of `_CHUNK` points, one
+    contiguous plane per quantity, and takes steps beyond the second only where X still moves.
 
     Args:
         uv: pixel coordinates (distorted), NaN where a view did not see the point.
         cams: the rig, in the views' order.
         normalized: True when `uv` already holds undistorted normalized coordinates.
         reduce: False returns every pair's point, ``(*B, n_pairs, 3)`` in `itertools.combinations` order.
-        refine_steps: inverse-iteration steps from the w = 1 solution to the homogeneous DLT (0: w = 1 only).
+        refine_steps: Newton steps from the w = 1 solution to the homogeneous DLT (0: w = 1 only).
 
     Returns:
         World points ``(*B, 3)``; NaN where no pair of valid views exists.
@@ -167,24 +220,63 @@ def triangulate_pairwise(
     n_views = uv.shape[-2]
     if n_views < 2:
         raise ValueError(f"triangulation needs at least 2 views, got {n_views}")
+    contiguous = isinstance(uv, np.ndarray)
+    if contiguous and uv.size // (2 * n_views) > _CHUNK:
+        # numpy: blocks of _CHUNK points keep each elementwise pass's planes in L2 (0.33 against 0.43 ns
+        # per element for 30,000-point planes, measured)
+        flat = uv.reshape(-1, n_views, 2)
+        out = [
+            triangulate_pairwise(flat[s : s + _CHUNK], cams, normalized, reduce, refine_steps)
+            for s in range(0, flat.shape[0], _CHUNK)
+        ]
+        return np.concatenate(out, axis=0).reshape(*uv.shape[:-2], *out[0].shape[1:])
     valid, uv = _finite_views(uv)
-    xy = uv if normalized else undistort_points(uv, cams)
-    rows = _dlt_rows(xy, valid, cams)
+    batch = uv.shape[:-2]
+    if contiguous:
+        # numpy: every quantity below is one contiguous (N,) plane per view, small enough to stay in cache,
+        # where an elementwise pass costs about half as much as on strided (*B,) slices.
+        uv = uv.reshape(-1, n_views, 2)
+        valid = np.ascontiguousarray(valid.reshape(-1, n_views).T)  # (V, N)
+        xy = [tuple(np.ascontiguousarray(uv[:, v, c]) for c in (0, 1)) for v in range(n_views)]
+        xy = xy if normalized else undistorted_planes(uv, cams)
+    else:
+        xy = uv if normalized else undistort_points(uv, cams)
+        xy = [(xy[..., v, 0], xy[..., v, 1]) for v in range(n_views)]
+        valid = [valid[..., v] for v in range(n_views)]
+    proj = xp.concat([rodrigues(cams.rvec), cams.tvec[..., :, None]], axis=-1)  # (..., V, 3, 4)
     # A pair's normal equations are the sum of its two views' (rows^T rows): form the 10 distinct entries
-    # per view once. Pairs are then solved one at a time on (*B)-sized arrays, which stay in cache.
-    r0, r1 = rows[..., 0, :], rows[..., 1, :]  # (*B, V, 4)
+    # per view once; rows are ``x P[2] - P[0]`` and ``y P[2] - P[1]``, zero for invalid views.
     entries = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2), (0, 3), (1, 3), (2, 3), (3, 3)]
-    per_view = [
-        [r0[..., v, i] * r0[..., v, j] + r1[..., v, i] * r1[..., v, j] for i, j in entries] for v in range(n_views)
-    ]
+    per_view = []
+    for v, (x, y) in enumerate(xy):
+        weight = xp.astype(valid[v], x.dtype)
+        r0 = [(x * proj[..., v, 2, i] - proj[..., v, 0, i]) * weight for i in range(4)]
+        r1 = [(y * proj[..., v, 2, i] - proj[..., v, 1, i]) * weight for i in range(4)]
+        per_view.append([r0[i] * r0[j] + r1[i] * r1[j] for i, j in entries])
+    pairs = list(itertools.combinations(range(n_views), 2))
     nan = float("nan")
-    points = []
-    for i, j in itertools.combinations(range(n_views), 2):
-        m = [a + b for a, b in zip(per_view[i], per_view[j])]
-        point = _solve_pair(xp, m, refine_steps)
-        pair_valid = (valid[..., i] & valid[..., j])[..., None]
-        points.append(xp.where(pair_valid, point, xp.full_like(point, nan)))
-    points = xp.stack(points, axis=-2)  # (*B, P, 3)
+    if contiguous:
+        # numpy: pairs one at a time on (N,) planes, which stay in cache
+        points = []
+        for i, j in pairs:
+            point = _solve_pair(xp, [a + b for a, b in zip(per_view[i], per_view[j])], refine_steps)  # (3, N)
+            points.append(xp.where(valid[i] & valid[j], point, xp.full_like(point, nan)))
+        points = xp.stack(points, axis=0)  # (P, 3, N)
+    else:
+        # torch / JAX: all pairs in one solve on (P, *B) arrays, P times fewer (small) kernels and autograd
+        # nodes than a loop over pairs
+        first, second = (xp.asarray([p[k] for p in pairs], **device_kw(xy[0][0])) for k in (0, 1))
+        per_view = xp.stack([xp.stack(e, axis=0) for e in per_view], axis=0)  # (V, 10, *B)
+        m = xp.take(per_view, first, axis=0) + xp.take(per_view, second, axis=0)  # (P, 10, *B)
+        point = _solve_pair(xp, [m[:, k] for k in range(10)], refine_steps)  # (3, P, *B)
+        valid = xp.stack(valid, axis=0)
+        pair_valid = xp.take(valid, first, axis=0) & xp.take(valid, second, axis=0)  # (P, *B)
+        points = xp.where(pair_valid[:, None], xp.permute_dims(point, (1, 0, *range(2, point.ndim))), nan)
+    if contiguous and reduce:
+        return np.ascontiguousarray(nanmedian(points, axis=0).T).reshape(*batch, 3)
+    points = xp.permute_dims(points, (*range(2, points.ndim), 0, 1))  # (*B, P, 3)
+    if contiguous:
+        points = np.ascontiguousarray(points).reshape(*batch, *points.shape[-2:])
     if not reduce:
         return points
     return nanmedian(points, axis=-2)

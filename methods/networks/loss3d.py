@@ -72,8 +72,8 @@ def triangulation_loss(
             cams = RigArrays(*(a[keep] for a in cams))
             view_valid = view_valid[keep] if view_valid is not None else None
     truth = truth.to(dtype)
-    # two inverse-iteration steps from the w = 1 solution already land on the homogeneous DLT point to
-    # well below a pixel for noisy predictions; more steps cost time, not accuracy that matters here
+    # two Newton steps from the w = 1 solution already land on the homogeneous DLT point to well below a
+    # pixel for noisy predictions (all pairs in one batched solve); more steps cost time, not accuracy here
     pairs = triangulate_pairwise(pred_uv.transpose(1, 2).to(dtype), cams, reduce=False, refine_steps=2)  # (B, K, P, 3)
     n_views = pred_uv.shape[1]
     pair_views = torch.tensor(list(itertools.combinations(range(n_views), 2)), device=pred_uv.device)  # (P, 2)

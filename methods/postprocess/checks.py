@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from methods.errors import BenchUserError
+from methods.postprocess.s_rules import S_RULES
 
 __all__ = ["PostprocessSettingError", "check_settings"]
 
@@ -78,7 +79,7 @@ def check_settings(settings: Mapping[str, Any], n_views: int | None = None, n_ke
 
     Args:
         settings: setting name -> value (``n_latent``, ``smooth_param``, ``inflate``, ``threshold``,
-            ``max_doublings``, ``pca_quantile``, ``s_fit_frames``, ``adam``).
+            ``max_doublings``, ``pca_quantile``, ``s_fit_frames``, ``adam``, ``s_rule``).
         n_views: V, when known: ``n_latent`` must satisfy ``1 <= d < 2V``.
         n_keypoints: K, when known: a list ``smooth_param`` has 1 or K values.
 
@@ -107,3 +108,5 @@ def check_settings(settings: Mapping[str, Any], n_views: int | None = None, n_ke
             raise PostprocessSettingError(name, value, "must be null (all frames) or an integer >= 1")
         elif name == "adam":
             _adam(value)
+        elif name == "s_rule" and value not in S_RULES:
+            raise PostprocessSettingError(name, value, f"must be one of {', '.join(S_RULES)}")

@@ -11,8 +11,9 @@ smoother, its linearization for the inflation) and this driver runs the same inf
 
 1. optionally inflate ``D_t`` where a view disagrees with the others (`inflation`), testing it
    against the model's per-view linear(ized) observation model;
-2. choose s per keypoint, by Adam on the filter's NLL over the first ``s_fit_frames`` frames
-   (`smoothing`), or take it fixed;
+2. choose s per keypoint over the first ``s_fit_frames`` frames by a rule of `s_rules` (``cv_min``,
+   the default: the smaller of the leave-one-member-out and held-out-frames choices; ``paper``:
+   Adam on the filter's NLL), or take it fixed;
 3. smooth every keypoint at its s over all frames (keypoints vmapped, frames padded to a coarse
    grid of lengths so nearby lengths share a compile);
 4. assemble the `PostprocessResult`: posterior predictive mean ``h(m^s_t)`` and variance
@@ -36,13 +37,12 @@ from jaxtyping import Array, Float
 
 from methods.postprocess.inflation import inflate_variances
 from methods.postprocess.smoothing import AdamConfig, fit_log_s
-from methods.postprocess.types import EnsembleStats, Observations, PostprocessResult
+from methods.postprocess.types import EnsembleStats, Observations
 
 __all__ = [
     "UNOBSERVED_VAR",
     "EKSModel",
     "KeypointPosterior",
-    "run_eks",
     "smoother_inputs",
     "fit_smoothing",
     "smooth_all",
@@ -51,6 +51,7 @@ __all__ = [
     "padded_length",
     "observations",
     "predictive_fill",
+    "fixed_log_s",
 ]
 
 UNOBSERVED_VAR = 1e6  # px², variance reported for a coordinate the ensemble never predicted
@@ -75,7 +76,7 @@ class KeypointPosterior(NamedTuple):
 
 
 class EKSModel(NamedTuple):
-    """One smoother's pieces, as `run_eks` uses them.
+    """One smoother's pieces, as `driver.run_eks` uses them.
 
     Attributes:
         params: per-keypoint parameters, a pytree whose leaves have the leading axis K.
@@ -206,63 +207,8 @@ def smoother_inputs(
     return stack_views(stats.median), stack_views(used_var), n_doublings
 
 
-def _fixed_log_s(smooth_param, s_unit: np.ndarray) -> Array:
+def fixed_log_s(smooth_param, s_unit: np.ndarray) -> Array:
     s = np.broadcast_to(np.asarray(smooth_param, dtype=np.float64), s_unit.shape)
     if not np.all(np.isfinite(s) & (s > 0)):
         raise ValueError(f"smooth_param must be positive and finite, got {smooth_param}")
     return jnp.asarray(np.log(s / s_unit))
-
-
-def run_eks(
-    stats: EnsembleStats,
-    model: EKSModel,
-    *,
-    smooth_param: float | np.ndarray | None,
-    inflate: bool,
-    threshold: float,
-    max_doublings: int,
-    adam: AdamConfig,
-    s_fit_frames: int | None,
-) -> PostprocessResult:
-    """Inflate, fit s, smooth and assemble the result (module docstring, steps 1-4); the public
-    smoothers own the settings' defaults.
-
-    Args:
-        stats: the ensemble's `ensemble_stats` (medians, variances).
-        model: the smoother's `EKSModel`.
-        smooth_param: None to choose s per keypoint by Adam, else a scalar or ``(K,)`` fixed s in the
-            reported units.
-        inflate, threshold, max_doublings: variance inflation and its settings (`inflation`).
-        adam: `AdamConfig` of the automatic smoothing.
-        s_fit_frames: s is fitted on the first this-many frames (None: all); smoothing uses all.
-
-    Returns:
-        `PostprocessResult` without ``points3d``.
-    """
-    T = stats.median.shape[0]
-    x, r, n_doublings = smoother_inputs(stats, model, inflate, threshold, max_doublings)
-    if smooth_param is None:
-        n_fit = T if s_fit_frames is None else min(T, int(s_fit_frames))
-        obs_fit = observations(x[:, :n_fit], r[:, :n_fit], padded_length(n_fit))
-        log_s0 = jnp.asarray(np.log(model.s0))
-        log_s, _ = fit_smoothing(model.nll, model.shared, model.params, obs_fit, log_s0, config=adam)
-    else:
-        log_s = _fixed_log_s(smooth_param, model.s_unit)
-    post = smooth_all(model.smooth, model.shared, model.params, observations(x, r, padded_length(T)), log_s)
-    mean, var, latent, latent_var = (np.asarray(a)[:, :T] for a in post[1:])
-    never = UNOBSERVED_VAR
-    if model.places_unseen:
-        any_view = np.max(np.where(np.isfinite(r), r, -np.inf), axis=(1, 2), keepdims=True)
-        never = np.where(np.isfinite(any_view), any_view, UNOBSERVED_VAR)
-    observed = np.all(np.isfinite(stats.median), axis=-1)  # (T, V, K)
-    return PostprocessResult(
-        mean=unstack_views(mean),
-        var=unstack_views(var + predictive_fill(r, never)),
-        ens_median=stats.median,
-        ens_var=stats.var,
-        inflated_fraction=(n_doublings > 0).sum(axis=(0, 1)) / np.maximum(observed.sum(axis=(0, 1)), 1),
-        s=np.exp(np.asarray(log_s)) * model.s_unit,
-        nll=np.asarray(post.nll),
-        latent=np.transpose(latent, (1, 0, 2)),
-        latent_var=np.transpose(latent_var, (1, 0, 2)),
-    )

@@ -18,7 +18,7 @@ Posterior predictive in every view: mean ``W m^s_t + mu`` and variance
 ``diag(W P^s_t W^T) + D_t`` (for an entry with no ensemble prediction, ``D_t`` is replaced by the
 largest ensemble variance that keypoint/coordinate shows elsewhere in the sequence).
 
-This module supplies the model (`linear_eks_model`); the shared driver `eks.run_eks` runs the inference.
+This module supplies the model (`linear_eks_model`); the shared driver `driver.run_eks` runs the inference.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from jaxtyping import Array, Float
 
 from methods.pca import fit_pca
 from methods.postprocess.checks import check_settings
+from methods.postprocess.driver import run_eks
 from methods.postprocess.eks import (
     UNOBSERVED_VAR,
     EKSModel,
@@ -36,7 +37,6 @@ from methods.postprocess.eks import (
     observations,
     padded_length,
     predictive_fill,
-    run_eks,
     smoother_inputs,
     stack_views,
     unstack_views,
@@ -194,6 +194,7 @@ def eks_linear(
     pca_quantile: float = 0.5,
     adam: AdamConfig = AdamConfig(),
     s_fit_frames: int | None = 10000,
+    s_rule: str = "cv_min",
     stats: EnsembleStats | None = None,
 ) -> PostprocessResult:
     """Run the linear mvEKS on an ensemble.
@@ -209,6 +210,10 @@ def eks_linear(
         pca_quantile: see `fit_linear_model`.
         adam: `AdamConfig` of the automatic smoothing.
         s_fit_frames: s is fitted on the first this-many frames (None: all); smoothing uses all.
+        s_rule: how s is chosen when ``smooth_param`` is None (`s_rules`): ``"cv_min"`` (the
+            smaller of the leave-one-member-out and held-out-frames choices, the default),
+            ``"paper"`` (Adam on the NLL with per-frame ``D_t``), ``"constant_r"``, ``"heldout"``
+            or ``"lomo"``.
         stats: precomputed `ensemble_stats` (else computed from ``preds``).
 
     Returns:
@@ -223,6 +228,7 @@ def eks_linear(
     _, V, K, _ = stats.median.shape
     settings = dict(n_latent=n_latent, smooth_param=smooth_param, inflate=inflate, threshold=threshold)
     settings |= dict(max_doublings=max_doublings, pca_quantile=pca_quantile, adam=adam, s_fit_frames=s_fit_frames)
+    settings |= dict(s_rule=s_rule)
     check_settings(settings, n_views=V, n_keypoints=K)
     model = linear_eks_model(stats, n_latent, pca_quantile)
     return run_eks(
@@ -234,4 +240,6 @@ def eks_linear(
         max_doublings=max_doublings,
         adam=adam,
         s_fit_frames=s_fit_frames,
+        s_rule=s_rule,
+        members=None if preds is None else (preds, likelihood),
     )

@@ -30,7 +30,7 @@ thousands of pixels and strong distortion neither overflow nor lose pixels.
   largest in any view if the view never saw it).
 * Variance inflation uses the projection linearized at the triangulated point (`inflation`).
 
-This module supplies the model (`nonlinear_eks_model`); the shared driver `eks.run_eks` runs the inference.
+This module supplies the model (`nonlinear_eks_model`); the shared driver `driver.run_eks` runs the inference.
 """
 
 from __future__ import annotations
@@ -45,7 +45,8 @@ from jaxtyping import Array, Float
 
 from methods.geometry import CameraRig, RigArrays, project_points, triangulate_pairwise
 from methods.postprocess.checks import check_settings
-from methods.postprocess.eks import EKSModel, KeypointPosterior, run_eks
+from methods.postprocess.driver import run_eks
+from methods.postprocess.eks import EKSModel, KeypointPosterior
 from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.kalman import LOG_2PI, extended_kalman_nll
 from methods.postprocess.projection_jacobian import projection_jacobian
@@ -230,6 +231,7 @@ def eks_nonlinear(
     max_doublings: int = 20,
     adam: AdamConfig = AdamConfig(),
     s_fit_frames: int | None = 10000,
+    s_rule: str = "cv_min",
     stats: EnsembleStats | None = None,
 ) -> PostprocessResult:
     """Run the nonlinear mvEKS on an ensemble from a calibrated rig.
@@ -243,6 +245,10 @@ def eks_nonlinear(
         threshold, max_doublings: inflation settings.
         adam: `AdamConfig` of the automatic smoothing.
         s_fit_frames: s is fitted on the first this-many frames (None: all); smoothing uses all.
+        s_rule: how s is chosen when ``smooth_param`` is None (`s_rules`): ``"cv_min"`` (the
+            smaller of the leave-one-member-out and held-out-frames choices, the default),
+            ``"paper"`` (Adam on the NLL with per-frame ``D_t``), ``"constant_r"``, ``"heldout"``
+            or ``"lomo"``.
         stats: precomputed `ensemble_stats`.
 
     Returns:
@@ -255,7 +261,7 @@ def eks_nonlinear(
     stats = stats if stats is not None else ensemble_stats(preds, likelihood)
     _, V, K, _ = stats.median.shape
     settings = dict(smooth_param=smooth_param, inflate=inflate, threshold=threshold, max_doublings=max_doublings)
-    check_settings(settings | dict(adam=adam, s_fit_frames=s_fit_frames), n_views=V, n_keypoints=K)
+    check_settings(settings | dict(adam=adam, s_fit_frames=s_fit_frames, s_rule=s_rule), n_views=V, n_keypoints=K)
     model = nonlinear_eks_model(stats, rig)
     result = run_eks(
         stats,
@@ -266,5 +272,7 @@ def eks_nonlinear(
         max_doublings=max_doublings,
         adam=adam,
         s_fit_frames=s_fit_frames,
+        s_rule=s_rule,
+        members=None if preds is None else (preds, likelihood),
     )
     return result._replace(points3d=result.latent)

@@ -8,7 +8,7 @@ import torch
 from methods.geometry import RigArrays, project_points, rodrigues, undistort_points, world_to_camera
 from tests.helpers.rigs import MILD, STRONG, points_in_view, ring_rig
 
-DISTORTIONS = {"none": (0, 0, 0, 0, 0), "mild": MILD, "strong": STRONG}
+DISTORTIONS = {"none": (0, 0, 0, 0, 0), "mild": MILD, "strong": STRONG, "radial": (-0.35, 0.15, 0.0, 0.0, -0.03)}
 
 
 @pytest.mark.parametrize("kind", DISTORTIONS)

@@ -18,7 +18,7 @@ from methods.geometry import (
 from tests.helpers.rigs import MILD, STRONG, points_in_view, ring_rig
 
 TRIANGULATORS = {"dlt": triangulate_dlt, "pairwise": triangulate_pairwise}
-DISTORTIONS = {"none": (0, 0, 0, 0, 0), "mild": MILD, "strong": STRONG}
+DISTORTIONS = {"none": (0, 0, 0, 0, 0), "mild": MILD, "strong": STRONG, "radial": (-0.35, 0.15, 0.0, 0.0, -0.03)}
 
 
 def _rel_error(estimate, truth):
@@ -131,3 +131,25 @@ def test_nanmedian_matches_numpy(n):
         expected = np.nanmedian(x, axis=-1)
     np.testing.assert_allclose(nanmedian(x, axis=-1), expected, equal_nan=True)
     np.testing.assert_allclose(nanmedian(torch.tensor(x), axis=-1).numpy(), expected, equal_nan=True)
+    clean = np.nan_to_num(x)  # numpy without NaN takes the selection (np.partition) path
+    np.testing.assert_array_equal(nanmedian(clean, axis=-1), np.median(clean, axis=-1))
+    np.testing.assert_array_equal(nanmedian(clean.T, axis=0), np.median(clean, axis=-1))
+
+
+def test_pairwise_matches_opencv_on_a_wide_noisy_rig():
+    """2 px noise on 2,000 points (30,000 pair points): the safeguarded Newton reaches OpenCV's SVD point for
+    all but ~0.06% of them (5 inverse-iteration steps, the earlier solver, missed 0.66%); the few left are
+    ill-conditioned pairs whose SVD point lies far from the truth."""
+    rig = ring_rig(6, MILD)
+    cams = RigArrays.from_rig(rig)
+    truth = points_in_view(2000)
+    uv = rig.project(truth) + np.random.default_rng(4).normal(size=(2000, 6, 2)) * 2.0
+    per_pair = triangulate_pairwise(uv, cams, reduce=False)
+    xy = undistort_points(uv, cams)
+    errors = []
+    for p, (i, j) in enumerate(itertools.combinations(range(6), 2)):
+        proj = [np.hstack([rig[k].rotation_matrix, rig[k].tvec[:, None]]) for k in (i, j)]
+        hom = cv2.triangulatePoints(proj[0], proj[1], xy[:, i].T, xy[:, j].T)
+        errors.append(_rel_error(per_pair[:, p], (hom[:3] / hom[3]).T))
+    errors = np.concatenate(errors)
+    assert np.mean(errors > 1e-9) < 2e-3 and np.median(errors) < 1e-12

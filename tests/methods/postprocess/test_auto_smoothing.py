@@ -1,5 +1,6 @@
-"""Automatic smoothing on the real mirror-mouse ensemble: Adam lands at the NLL minimum of a dense grid,
-a keypoint's s does not depend on its batch-mates, and fixed s (scalar or per keypoint) is honoured."""
+"""Automatic smoothing on the real mirror-mouse ensemble: with ``s_rule="paper"`` Adam lands at the NLL
+minimum of a dense grid; a keypoint's s does not depend on its batch-mates (either rule); fixed s
+(scalar or per keypoint) is honoured."""
 
 import jax
 import jax.numpy as jnp
@@ -26,7 +27,7 @@ def mirror_mouse(sample_data):
 
 @pytest.fixture(scope="module")
 def inflated_fit(mirror_mouse):
-    return pp.eks_linear(*mirror_mouse, inflate=True)
+    return pp.eks_linear(*mirror_mouse, inflate=True, s_rule="paper")
 
 
 def test_adam_lands_at_the_grid_minimum(mirror_mouse, inflated_fit):
@@ -52,11 +53,18 @@ def test_adam_lands_at_the_grid_minimum(mirror_mouse, inflated_fit):
 def test_s_of_a_keypoint_does_not_depend_on_its_batch_mates(mirror_mouse, inflated_fit):
     preds, likes = mirror_mouse
     for k in (0, 3):
-        alone = pp.eks_linear(preds[..., k : k + 1, :], likes[..., k : k + 1], inflate=True)
+        alone = pp.eks_linear(preds[..., k : k + 1, :], likes[..., k : k + 1], inflate=True, s_rule="paper")
         assert alone.s[0] == pytest.approx(inflated_fit.s[k], rel=1e-6)
         np.testing.assert_allclose(alone.mean[:, :, 0], inflated_fit.mean[:, :, k], rtol=0, atol=1e-6)
-    pair = pp.eks_linear(preds[..., [3, 1], :], likes[..., [3, 1]], inflate=True)
+    pair = pp.eks_linear(preds[..., [3, 1], :], likes[..., [3, 1]], inflate=True, s_rule="paper")
     np.testing.assert_allclose(pair.s, inflated_fit.s[[3, 1]], rtol=1e-6)
+
+
+def test_lomo_s_of_a_keypoint_does_not_depend_on_its_batch_mates(mirror_mouse):
+    preds, likes = mirror_mouse
+    full = pp.eks_linear(preds, likes, inflate=True, s_rule="lomo")
+    alone = pp.eks_linear(preds[..., 3:4, :], likes[..., 3:4], inflate=True, s_rule="lomo")
+    assert alone.s[0] == pytest.approx(full.s[3], rel=1e-6)
 
 
 def test_fixed_smoothing_parameter_scalar_and_per_keypoint(mirror_mouse):

@@ -1,0 +1,208 @@
+"""`bench compare-eks`: this suite's EKS post-processors beside the published EKS package, same files.
+
+    bench compare-eks input_dir=<dir> views=[cam0,cam1,...] out_dir=<dir> [calibration=<toml>] [truth=<dir>]
+    bench compare-eks case=<name> out_dir=<dir>          # a network-like synthetic case, written first
+
+Both sides run as whole commands in subprocesses, timed from start to exit (imports and compiles
+included): this suite's ``bench smooth`` (linear EKS, and nonlinear EKS where calibration is given,
+both with variance inflation; with the default s rule and with ``s_rule=paper``), and the package
+(``ensemble-kalman-smoother`` 4.6.2, through ``scripts/peer-eks.sh``, which builds its own venv). If
+the package's venv cannot be built, one line says so and this suite's side is still scored.
+
+``case=<name>`` (`benchmark.synthetic.ensembles.CASES`) writes ``<out_dir>/inputs/`` (one CSV per
+member and view, ``calibration.toml``) and ``<out_dir>/truth/`` (``<view>.csv``, true positions; the
+likelihood column is 1 where the keypoint is visible, 0 where occluded) and compares on them.
+
+Where ``truth`` is given, every output is scored (`benchmark.synthetic.ensembles.scores`): error
+overall, on occluded and on visible entries, p99, coverage of the 50/90/95% intervals, and the
+whole-command time. Written: ``<out_dir>/compare_eks.csv`` and ``.md`` (one row per implementation,
+smoother and rule) and ``compare_eks.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from omegaconf import DictConfig, OmegaConf
+
+from methods.errors import BenchUserError
+
+__all__ = ["main", "write_case", "read_eks_csv", "markdown_table", "CompareInputError"]
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PEER_SCRIPT = REPO_ROOT / "scripts" / "peer-eks.sh"
+
+
+class CompareInputError(BenchUserError, ValueError):
+    """What `bench compare-eks` was given cannot be compared."""
+
+
+def write_case(name: str, folder: Path, n_frames: int = 600) -> tuple[Path, list[str], Path, Path]:
+    """A `network_like_case` as files: ``(input_dir, views, calibration, truth_dir)`` under ``folder``."""
+    from benchmark.predictions import write_predictions
+    from benchmark.synthetic.ensembles import network_like_case
+    from methods.geometry import write_calibration
+
+    truth, ens = network_like_case(name, n_frames=n_frames)
+    views = list(truth.rig.names)
+    keypoints = [f"kp{k}" for k in range(truth.uv.shape[2])]
+    index = [f"frame{t:05d}" for t in range(truth.uv.shape[0])]
+    inputs, truth_dir = folder / "inputs", folder / "truth"
+    for path in (inputs, truth_dir):
+        path.mkdir(parents=True, exist_ok=True)
+    for m in range(ens.preds.shape[0]):
+        for v, view in enumerate(views):
+            write_predictions(
+                inputs / f"m{m}.{view}.csv", index, keypoints, ens.preds[m, :, v], ens.likelihood[m, :, v]
+            )
+    for v, view in enumerate(views):
+        write_predictions(
+            truth_dir / f"{view}.csv", index, keypoints, truth.uv[:, v], truth.visible[:, v].astype(float)
+        )
+    calibration = folder / "calibration.toml"
+    write_calibration(truth.rig, calibration)
+    return inputs, views, calibration, truth_dir
+
+
+def read_eks_csv(path: Path, keypoints: list[str]) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(mean (T, K, 2), var (T, K, 2) or None)`` from an EKS-format CSV (x, y, x/y_posterior_var)."""
+    frame = pd.read_csv(path, header=[0, 1, 2], index_col=0)
+    frame.columns = frame.columns.droplevel(0)
+    mean = np.stack([frame[(k, c)].to_numpy(float) for k in keypoints for c in ("x", "y")], -1)
+    mean = mean.reshape(len(frame), len(keypoints), 2)
+    if all((k, "x_posterior_var") in frame.columns for k in keypoints):
+        var = np.stack([frame[(k, f"{c}_posterior_var")].to_numpy(float) for k in keypoints for c in ("x", "y")], -1)
+        return mean, var.reshape(len(frame), len(keypoints), 2)
+    return mean, None
+
+
+def _timed(command: list[str]) -> tuple[float, subprocess.CompletedProcess]:
+    start = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)
+    return time.perf_counter() - start, done
+
+
+def _suite_runs(input_dir, views, calibration, out_dir, rules):
+    """This suite's ``bench smooth`` per (smoother, rule): ``(label, smoother, rule, folder, seconds)``."""
+    smoothers = ["eks_linear"] + (["eks_nonlinear"] if calibration else [])
+    for smoother in smoothers:
+        for rule in rules:
+            folder = out_dir / "suite" / f"{smoother}-{rule}"
+            command = [sys.executable, "-m", "benchmark.cli", "smooth", f"input_dir={input_dir}"]
+            command += [f"views=[{','.join(views)}]", f"postprocess={smoother}", f"out_dir={folder}"]
+            command += ["postprocess.inflate=true", f"postprocess.s_rule={rule}"]
+            command += [f"calibration={calibration}"] if calibration else []
+            seconds, done = _timed(command)
+            if done.returncode != 0:
+                raise RuntimeError(f"bench smooth failed ({smoother}, {rule}):\n{done.stderr[-2000:]}")
+            yield "suite", smoother, rule, {v: folder / f"{v}.csv" for v in views}, seconds
+
+
+def _peer_runs(input_dir, views, calibration, out_dir):
+    """The package's runs, or one line saying why there are none."""
+    seconds, done = _timed(["bash", str(PEER_SCRIPT), "python"])
+    if done.returncode != 0:
+        last = (done.stderr.strip().splitlines() or ["no output"])[-1]
+        print(f"[bench compare-eks] the EKS package could not be set up ({last}); scoring this suite only")
+        return
+    smoothers = [("eks_linear", None)] + ([("eks_nonlinear", calibration)] if calibration else [])
+    for smoother, calib in smoothers:
+        folder = out_dir / "package" / smoother
+        shutil.rmtree(folder, ignore_errors=True)
+        command = ["bash", str(PEER_SCRIPT), "run", str(input_dir), str(folder), "--views", *views]
+        command += ["--calibration", str(calib)] if calib else []
+        seconds, done = _timed(command)
+        if done.returncode != 0:
+            print(f"[bench compare-eks] the EKS package failed on {smoother}: {done.stderr.strip()[-300:]}")
+            continue
+        yield "package", smoother, "package", {v: folder / f"multicam_{v}_results.csv" for v in views}, seconds
+
+
+def _score(runs, views, truth_dir) -> pd.DataFrame:
+    from benchmark.loaders.lp_csv import read_lp_csv
+    from benchmark.synthetic.ensembles import Truth, scores
+
+    truth = None
+    if truth_dir is not None:
+        tables = [read_lp_csv(Path(truth_dir) / f"{v}.csv") for v in views]
+        uv = np.stack([t.xy for t in tables], axis=1)  # (T, V, K, 2)
+        visible = np.stack([t.likelihood for t in tables], axis=1) > 0.5
+        truth = Truth(None, None, uv, visible)
+        keypoints = list(tables[0].keypoints)
+    rows = []
+    for implementation, smoother, rule, files, seconds in runs:
+        row = {"implementation": implementation, "smoother": smoother, "rule": rule, "time_s": seconds}
+        if truth is not None:
+            outputs = [read_eks_csv(files[v], keypoints) for v in views]
+            mean = np.stack([o[0] for o in outputs], axis=1)
+            var = None if any(o[1] is None for o in outputs) else np.stack([o[1] for o in outputs], axis=1)
+            row |= scores(mean, var, truth)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def markdown_table(table: pd.DataFrame) -> str:
+    """A DataFrame as a GitHub markdown table, numbers to 3 decimals."""
+
+    def cell(v):
+        return f"{v:.3f}" if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
+    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in table.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def _figure(table: pd.DataFrame, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = table["implementation"] + "\n" + table["smoother"] + "\n" + table["rule"]
+    metrics = [m for m in ("error", "coverage_90", "time_s") if m in table]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 4.5), squeeze=False)
+    for ax, metric in zip(axes[0], metrics, strict=True):
+        colors = ["tab:orange" if i == "package" else "tab:blue" for i in table["implementation"]]
+        ax.bar(range(len(table)), table[metric], color=colors)
+        ax.set_xticks(range(len(table)), labels, fontsize=7)
+        ax.set_title(metric)
+        if metric == "coverage_90":
+            ax.axhspan(0.85, 0.95, color="tab:green", alpha=0.15)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(cfg: DictConfig) -> None:
+    """Entry point of `bench compare-eks` (see the module docstring)."""
+    if OmegaConf.is_missing(cfg, "out_dir") or not cfg.get("out_dir"):
+        raise CompareInputError("out_dir=... is required")
+    out_dir = Path(cfg.out_dir).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if cfg.get("case"):
+        input_dir, views, calibration, truth_dir = write_case(str(cfg.case), out_dir, int(cfg.n_frames))
+    else:
+        if not cfg.get("input_dir") or not cfg.get("views"):
+            raise CompareInputError("input_dir=... and views=[...] (or case=<name>) are required")
+        input_dir, views = Path(cfg.input_dir).resolve(), [str(v) for v in cfg.views]
+        calibration = Path(cfg.calibration).resolve() if cfg.get("calibration") else None
+        truth_dir = Path(cfg.truth).resolve() if cfg.get("truth") else None
+    from methods.postprocess.s_rules import DEFAULT_S_RULE
+
+    rules = list(dict.fromkeys([DEFAULT_S_RULE, "paper"]))
+    runs = list(_suite_runs(input_dir, views, calibration, out_dir, rules))
+    runs += list(_peer_runs(input_dir, views, calibration, out_dir))
+    table = _score(runs, views, truth_dir)
+    table.to_csv(out_dir / "compare_eks.csv", index=False)
+    (out_dir / "compare_eks.md").write_text(markdown_table(table))
+    _figure(table, out_dir / "compare_eks.png")
+    (out_dir / "compare_eks.json").write_text(json.dumps({"input_dir": str(input_dir), "views": views}))
+    print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    print(f"[bench compare-eks] wrote {out_dir / 'compare_eks.csv'}, .md and .png")
