@@ -89,7 +89,10 @@ def test_detector_is_trained_once_and_reused(trained, capsys):
     ds, _ = _datasets(cfg)
     again = train_or_reuse_detector(cfg, ds)
     assert str(again) == summary["detector_checkpoint"] and "reusing" in capsys.readouterr().out
-    assert len(list(again.parent.parent.iterdir())) == 1  # one detector, no leftover temporary folder
+    entries = sorted(p.name for p in again.parent.parent.iterdir())
+    assert entries == sorted(
+        [again.parent.name, f".{again.parent.name}.lock"]
+    )  # one detector (+ its lock), no temp folder
     from omegaconf import OmegaConf
 
     boxes_only = OmegaConf.merge(cfg, {"detector": {"side": "keypoints", "side_scale": 3.0, "center": "extent"}})
