@@ -30,7 +30,7 @@ import os
 import sys
 from pathlib import Path
 
-from benchmark.config import REGISTRY_GROUPS, compose, registered
+from benchmark.config import REGISTRY_GROUPS, compose, quiet_dependencies, registered
 
 # verb -> (root config, "module:function"); the config group folders are the registry (STYLE 1)
 VERBS = {
@@ -243,6 +243,7 @@ def main(argv: list[str] | None = None) -> None:
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(__doc__)
         return
+    quiet_dependencies()  # Lightning's tips and dependencies' deprecation warnings; the suite's own stay
     try:
         _dispatch(argv[0], argv[1:], debug)
     except BrokenPipeError:  # `bench list | head`: the reader left; nothing to report

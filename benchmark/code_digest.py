@@ -135,7 +135,7 @@ def module_closure(roots: Iterable[str], exclude: Iterable[str] = ()) -> list[st
 
 @functools.cache
 def _module_digest(name: str) -> str:
-    tree = _tree(name)
+    tree = ast.parse(_file(name).read_text(encoding="utf-8"))  # its own copy: docstrings are cut below
     for node in tree.body:
         if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "RESULT_VERSION" for t in node.targets):
             return f"version:{ast.literal_eval(node.value)}"

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from benchmark.config import to_plain
-from benchmark.evaluation.entries import mean_pose, pose_slopes
+from benchmark.evaluation.entries import floor_summary, mean_pose
 from benchmark.loaders.digest import dataset_digest
 from benchmark.predictions import write_predictions
 from benchmark.runs import (
@@ -92,7 +92,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         truth = labels_in_original(part)
         err = np.linalg.norm(pred.xy - truth, axis=-1)
         errors[name] = float(np.nanmean(err)) if np.isfinite(err).any() else float("nan")
-        floor[name] = _floor(pred.xy, truth, mean, errors[name], part.view_names)
+        floor[name] = floor_summary(pred.xy, truth, mean, part.view_names)
         for v, view in enumerate(part.view_names):
             write_predictions(
                 pred_dir / f"{name}_{view}.csv",
@@ -130,18 +130,6 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
-
-
-def _floor(pred: np.ndarray, truth: np.ndarray, mean: np.ndarray, error: float, views) -> dict:
-    """The mean-pose floor of one split: its error on the same entries, our error over it, slopes per view."""
-    with np.errstate(all="ignore"):
-        floor_error = float(np.nanmean(np.linalg.norm(mean - truth, axis=-1)))
-    slopes = pose_slopes(pred, truth, mean)
-    return {
-        "mean_pose_error": floor_error,
-        "pose_ratio": error / floor_error if floor_error > 0 else float("nan"),
-        "pose_slope": {v: float(s) for v, s in zip(views, slopes)},
-    }
 
 
 def _with_pseudo_labels(train, ds, cfg: Any):

@@ -257,6 +257,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                 spec.name,
                 reuse,
                 tally,
+                ds,
             )
             networks.append((variant.label, variant, seed, key))
     if (spec.get("baselines") or {}).get("resnet50", True):
@@ -270,6 +271,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                 spec.name,
                 reuse,
                 tally,
+                ds,
             )
             networks.append(("ResNet-50", None, seed, key))
 

@@ -51,12 +51,12 @@ def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker, tally: Tally | 
     method = spec.method if calibrated else spec.uncalibrated_method
     seeds = list(cfg.get("seeds") or range(int(spec.members)))
     n_train = cfg.get("n_train") or (cfg.get("run") or {}).get("n_train", 200)
+    ds = load_or_make_dataset(cfg.dataset)
     keys = []
     for i, run in enumerate(plan_runs([method], seeds, [n_train], overrides), 1):
         print(f"[bench run] ensemble member {i}/{len(seeds)}: {method} seed {run.seed}", flush=True)
         train_cfg = compose("train", list(run.overrides))
-        keys.append(execute_run(run, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally))
-    ds = load_or_make_dataset(cfg.dataset)
+        keys.append(execute_run(run, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally, ds))
     sessions: dict[str, Any] = {}
     for session in sorted(ds.videos):
         members = [member_predictions(tracker, k, f"video_{session}", ds.view_names) for k in keys]

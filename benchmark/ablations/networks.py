@@ -121,7 +121,7 @@ def _pseudo_digest(root) -> str:
     return hashlib.sha256(b"".join(f.name.encode() + f.read_bytes() for f in files)).hexdigest()[:16]
 
 
-def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reuse: str, tally: Tally) -> str:
+def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reuse: str, tally: Tally, ds=None) -> str:
     """Train, predict and score one run unless a finished run with the same key exists in any experiment
     (network runs are shared between ablations; ``reuse``: `benchmark.tracking.REUSE_RULES`).
 
@@ -132,7 +132,7 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reu
 
     from benchmark.runs import load_or_make_dataset, run_dir_for, split_for_run
 
-    ds = load_or_make_dataset(train_cfg.dataset)
+    ds = ds if ds is not None else load_or_make_dataset(train_cfg.dataset)  # callers pass it when they have it
     split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train)  # a size the split cannot hold: refused before any run
     key, resolved = network_run_key(train_cfg, ds)
     with claim_run(tracker, None, key, reuse, tally) as found:
@@ -204,6 +204,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
     plan = plan_runs(entries, seeds, sizes, common)
     tally = Tally()
     keys, skipped, too_big = [], set(), set()
+    datasets: dict[str, Any] = {}  # loaded once per dataset config, not once per run
     planned_sizes = cfg.get("n_train") is None  # the sizes come from the ablation (or profile), not the user
     started = time.perf_counter()
     for i, spec in enumerate(plan, 1):
@@ -217,7 +218,8 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
                 )
                 skipped.add(spec.name)
             continue
-        if planned_sizes and not _split_holds(train_cfg, spec):  # the ablation's own list, not the user's ask
+        ds = _dataset_of(train_cfg, datasets)
+        if planned_sizes and not _split_holds(train_cfg, spec, ds):  # the ablation's own list, not the user's ask
             if (spec.n_train, spec.seed) not in too_big:
                 print(
                     f"[bench run] notice: n_train={spec.n_train} is more than {train_cfg.dataset.name}'s training "
@@ -231,21 +233,32 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
             f"(elapsed {(time.perf_counter() - started) / 60:.1f} min)",
             flush=True,
         )
-        keys.append(execute_run(spec, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally))
+        keys.append(execute_run(spec, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally, ds))
     return {"runs": keys, "skipped": sorted(skipped), **tally.as_dict()}
 
 
-def _split_holds(train_cfg, spec: RunSpec) -> bool:
+def _dataset_of(train_cfg, loaded: dict[str, Any]):
+    """The run's dataset, loaded at its first use in this invocation."""
+    import json
+
+    from benchmark.config import to_plain
+    from benchmark.runs import load_or_make_dataset
+
+    key = json.dumps(to_plain(train_cfg.dataset), sort_keys=True, default=str)
+    if key not in loaded:
+        loaded[key] = load_or_make_dataset(train_cfg.dataset)
+    return loaded[key]
+
+
+def _split_holds(train_cfg, spec: RunSpec, ds) -> bool:
     """Whether the run's split has ``n_train`` training frames (``all`` always fits)."""
-    from benchmark.loaders.errors import DatasetError
-    from benchmark.runs import load_or_make_dataset, split_for_run
+    from benchmark.loaders.errors import SplitTooSmallError
+    from benchmark.runs import split_for_run
 
     try:
-        split_for_run(load_or_make_dataset(train_cfg.dataset), train_cfg, spec.seed, train_cfg.n_train)
-    except DatasetError as err:
-        if "training frames" in str(err):
-            return False
-        raise
+        split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train)
+    except SplitTooSmallError:
+        return False
     return True
 
 

@@ -26,6 +26,7 @@ __all__ = [
     "MEAN_POSE",
     "pose_slopes",
     "pose_floor_rows",
+    "floor_summary",
     "ENTRY_COLUMNS",
     "ENTRY_KEYS",
     "entry_table",
@@ -152,6 +153,22 @@ def pose_slopes(pred: np.ndarray, truth: np.ndarray, mean: np.ndarray) -> np.nda
     den = np.where(ok, dt * dt, 0.0).sum(axis=(0, 2, 3))
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(den > 0, num / den, np.nan)
+
+
+def floor_summary(pred: np.ndarray, truth: np.ndarray, mean: np.ndarray, views) -> dict:
+    """One split's floor as ``summary.json`` keeps it: ``mean_pose_error`` (the mean pose on the same entries),
+    ``pose_ratio`` (the prediction's error over it) and ``pose_slope`` per view (:func:`pose_slopes`)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # splits without a finite entry: NaN
+        error = float(np.nanmean(pixel_error(pred, truth)))
+        floor_error = float(np.nanmean(pixel_error(np.broadcast_to(mean, np.shape(truth)), truth)))
+    return {
+        "mean_pose_error": floor_error,
+        "pose_ratio": error / floor_error if floor_error > 0 else float("nan"),
+        "pose_slope": {v: float(s) for v, s in zip(views, pose_slopes(pred, truth, mean))},
+    }
 
 
 def pose_floor_rows(

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from methods.errors import BenchUserError
 
-__all__ = ["DatasetError", "DatasetFileNotFoundError", "LabelCSVError", "file_error"]
+__all__ = ["DatasetError", "DatasetFileNotFoundError", "LabelCSVError", "SplitTooSmallError", "file_error"]
 
 
 class DatasetError(BenchUserError, ValueError):
@@ -15,6 +15,10 @@ class DatasetError(BenchUserError, ValueError):
 
 class LabelCSVError(DatasetError):
     """A Lightning Pose / DeepLabCut label or prediction CSV cannot be read."""
+
+
+class SplitTooSmallError(DatasetError):
+    """``n_train`` asks for more training frames than the split holds."""
 
 
 class DatasetFileNotFoundError(DatasetError, FileNotFoundError):

@@ -20,7 +20,7 @@ import hashlib
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
-from benchmark.loaders.errors import DatasetError
+from benchmark.loaders.errors import DatasetError, SplitTooSmallError
 
 __all__ = ["SPLIT_VERSION", "Split", "make_split", "select_test_ids", "split_for_dataset", "split_datasets"]
 
@@ -104,7 +104,7 @@ def make_split(
         if int(n_train) != n_train or n_train < 1:
             raise DatasetError(f"{dataset_name}: n_train must be a positive integer or 'all', got {n_train!r}")
         if n_train > len(train):
-            raise DatasetError(
+            raise SplitTooSmallError(
                 f"{dataset_name} v{dataset_version}: n_train={n_train} but only {len(train)} training frames "
                 f"are available ({len(pool) + len(test)} frames: {len(test)} test, {len(val)} val); "
                 f"ask for n_train=all or n_train<={len(train)}"

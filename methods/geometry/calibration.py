@@ -32,7 +32,7 @@ from methods.errors import BenchUserError
 from methods.fsutil import atomic_open
 from methods.geometry.camera import Camera, CameraRig
 
-__all__ = ["CalibrationError", "read_calibration", "write_calibration"]
+__all__ = ["CalibrationError", "calibration_data", "read_calibration", "write_calibration"]
 
 _REQUIRED = ("name", "size", "matrix", "distortions", "rotation", "translation")
 _SECTION = re.compile(r"^cam_([0-9]+)$")
@@ -168,9 +168,9 @@ def read_calibration(path: str | os.PathLike, views: list[str] | None = None) ->
         raise CalibrationError(f"{path}: {err.args[0]}") from None
 
 
-def write_calibration(rig: CameraRig, path: str | os.PathLike) -> None:
-    """Write a rig as an Anipose calibration TOML, atomically (temporary file, then rename)."""
-    path = Path(path)
+def calibration_data(rig: CameraRig) -> dict:
+    """A rig as the Anipose TOML's tables: ``cam_<i>`` (name, size, matrix, distortions, rotation,
+    translation) in rig order, and ``metadata``."""
     data = {
         f"cam_{i}": {
             "name": cam.name,
@@ -183,5 +183,10 @@ def write_calibration(rig: CameraRig, path: str | os.PathLike) -> None:
         for i, cam in enumerate(rig)
     }
     data["metadata"] = dict(rig.metadata)
-    with atomic_open(path, "wb") as handle:
-        tomli_w.dump(data, handle)
+    return data
+
+
+def write_calibration(rig: CameraRig, path: str | os.PathLike) -> None:
+    """Write a rig as an Anipose calibration TOML, atomically (temporary file, then rename)."""
+    with atomic_open(Path(path), "wb") as handle:
+        tomli_w.dump(calibration_data(rig), handle)

@@ -226,20 +226,8 @@ def eks_linear(
     """
     stats = stats if stats is not None else ensemble_stats(preds, likelihood)
     _, V, K, _ = stats.median.shape
-    settings = dict(n_latent=n_latent, smooth_param=smooth_param, inflate=inflate, threshold=threshold)
-    settings |= dict(max_doublings=max_doublings, pca_quantile=pca_quantile, adam=adam, s_fit_frames=s_fit_frames)
-    settings |= dict(s_rule=s_rule)
-    check_settings(settings, n_views=V, n_keypoints=K)
+    driver = dict(smooth_param=smooth_param, inflate=inflate, threshold=threshold, max_doublings=max_doublings)
+    driver |= dict(adam=adam, s_fit_frames=s_fit_frames, s_rule=s_rule)
+    check_settings(driver | dict(n_latent=n_latent, pca_quantile=pca_quantile), n_views=V, n_keypoints=K)
     model = linear_eks_model(stats, n_latent, pca_quantile)
-    return run_eks(
-        stats,
-        model,
-        smooth_param=smooth_param,
-        inflate=inflate,
-        threshold=threshold,
-        max_doublings=max_doublings,
-        adam=adam,
-        s_fit_frames=s_fit_frames,
-        s_rule=s_rule,
-        members=None if preds is None else (preds, likelihood),
-    )
+    return run_eks(stats, model, **driver, members=None if preds is None else (preds, likelihood))

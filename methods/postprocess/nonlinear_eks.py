@@ -260,19 +260,9 @@ def eks_nonlinear(
     """
     stats = stats if stats is not None else ensemble_stats(preds, likelihood)
     _, V, K, _ = stats.median.shape
-    settings = dict(smooth_param=smooth_param, inflate=inflate, threshold=threshold, max_doublings=max_doublings)
-    check_settings(settings | dict(adam=adam, s_fit_frames=s_fit_frames, s_rule=s_rule), n_views=V, n_keypoints=K)
+    driver = dict(smooth_param=smooth_param, inflate=inflate, threshold=threshold, max_doublings=max_doublings)
+    driver |= dict(adam=adam, s_fit_frames=s_fit_frames, s_rule=s_rule)
+    check_settings(driver, n_views=V, n_keypoints=K)
     model = nonlinear_eks_model(stats, rig)
-    result = run_eks(
-        stats,
-        model,
-        smooth_param=smooth_param,
-        inflate=inflate,
-        threshold=threshold,
-        max_doublings=max_doublings,
-        adam=adam,
-        s_fit_frames=s_fit_frames,
-        s_rule=s_rule,
-        members=None if preds is None else (preds, likelihood),
-    )
+    result = run_eks(stats, model, **driver, members=None if preds is None else (preds, likelihood))
     return result._replace(points3d=result.latent)

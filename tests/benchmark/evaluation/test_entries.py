@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from benchmark.evaluation.entries import entry_table, long_rows, mean_pose, pooled_esd, video_truth
 from benchmark.evaluation.metrics import ensemble_std
@@ -98,3 +99,17 @@ def test_pose_slopes_and_floor_rows_against_a_known_shrinkage():
     np.testing.assert_allclose(rows[("pose_ratio", "a", "all")], err[:, 0].mean() / floor[:, 0].mean())
     np.testing.assert_allclose(rows[("pose_ratio", "b", "all")], 0.0, atol=1e-12)  # view b is exact
     np.testing.assert_allclose(rows[("pose_slope", "all", "all")], 0.5)  # the smallest view's
+
+
+def test_floor_summary_matches_the_rows():
+    from benchmark.evaluation.entries import floor_summary
+
+    rng = np.random.default_rng(6)
+    truth = rng.normal(size=(30, 2, 3, 2)) * 4
+    mean = truth.mean(axis=0)
+    pred = mean + 0.25 * (truth - mean)
+    summary = floor_summary(pred, truth, mean, VIEWS)
+    floor = np.linalg.norm(mean - truth, axis=-1).mean()
+    np.testing.assert_allclose(summary["mean_pose_error"], floor)
+    np.testing.assert_allclose(summary["pose_ratio"], np.linalg.norm(pred - truth, axis=-1).mean() / floor)
+    assert summary["pose_slope"] == pytest.approx({"a": 0.25, "b": 0.25})

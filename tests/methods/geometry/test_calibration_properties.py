@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from methods.geometry import CalibrationError, CameraRig, read_calibration
+from methods.geometry.calibration import calibration_data
 from tests.helpers.rigs import STRONG, ring_rig
 
 PROPERTY = settings(
@@ -33,19 +34,7 @@ KEYS = ("name", "size", "matrix", "distortions", "rotation", "translation")
 
 
 def _valid_data() -> dict:
-    data = {
-        f"cam_{i}": {
-            "name": cam.name,
-            "size": list(cam.size),
-            "matrix": cam.matrix.tolist(),
-            "distortions": cam.dist.tolist(),
-            "rotation": cam.rvec.tolist(),
-            "translation": cam.tvec.tolist(),
-        }
-        for i, cam in enumerate(RIG)
-    }
-    data["metadata"] = {"adjusted": False}
-    return data
+    return {**calibration_data(RIG), "metadata": {"adjusted": False}}
 
 
 def _read(folder: Path, data: bytes):
