@@ -26,7 +26,9 @@ __all__ = ["SynthConfigError", "SynthConfig", "PRESETS", "preset_module", "parse
 # (preset, version) -> module in benchmark.synthetic.animals; imported lazily.
 PRESETS: dict[tuple[str, int], str] = {
     ("mouse", 1): "benchmark.synthetic.animals.mouse",
+    ("mouse", 2): "benchmark.synthetic.animals.mouse_v2",
     ("fly", 1): "benchmark.synthetic.animals.fly",
+    ("fly", 2): "benchmark.synthetic.animals.fly_v2",
     ("chickadee", 1): "benchmark.synthetic.animals.chickadee",
 }
 

@@ -153,6 +153,21 @@ class SceneBuilder:
             raise ValueError(f"keypoint {name!r} added twice")
         self._kps[name] = (self._time(position, (3,)), radius, tuple(owners))
 
+    def move(self, rotation: Float[np.ndarray, "T 3 3"], translation: Float[np.ndarray, "T 3"], about) -> None:
+        """Move everything added so far rigidly: ``x -> R_t (x - about) + about + translation_t``.
+
+        Props added afterwards (a treadmill, a ball) stay where they are; the keypoints move with the body.
+        """
+        about = np.asarray(about, dtype=np.float64)
+        rotation, translation = self._time(rotation, (3, 3)), self._time(translation, (3,))
+
+        def point(x: np.ndarray) -> np.ndarray:
+            return np.einsum("tij,tj->ti", rotation, x - about) + about + translation
+
+        self._caps = [(point(a), point(b), r) for a, b, r in self._caps]
+        self._ells = [(point(c), rotation @ rot, axes, kind) for c, rot, axes, kind in self._ells]
+        self._kps = {name: (point(x), r, owners) for name, (x, r, owners) in self._kps.items()}
+
     @property
     def keypoint_names(self) -> list[str]:
         return list(self._kps)

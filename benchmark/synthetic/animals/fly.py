@@ -64,9 +64,9 @@ RIG_DEFAULTS = {
 MOTION_DEFAULTS = {"freq_hz": [6.0, 12.0], "stride": 0.7, "lift": 0.35, "flick_rate_hz": 0.4, "flick_amp": 0.35}
 
 
-def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
+def make_rig(cfg: SynthConfig, rng: np.random.Generator, defaults: dict = RIG_DEFAULTS) -> list:
     """Cameras on a ring around the fly at alternating elevations, with mild per-camera distortion."""
-    p = {**RIG_DEFAULTS, **cfg.rig}
+    p = {**defaults, **cfg.rig}
     n = cfg.n_views
     azimuth = p["azimuth_offset_deg"] + 360.0 * np.arange(n) / n + rng.uniform(-1, 1, n) * p["jitter_deg"]
     elevation = np.resize(np.asarray(p["elevation_deg"], dtype=float), n) + rng.uniform(-1, 1, n) * p["jitter_deg"] / 2
@@ -107,9 +107,20 @@ def _ball_z(xy: np.ndarray, foot_radius: float) -> np.ndarray:
 
 def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Scene:
     """Primitives and keypoints of one session of ``n_frames`` frames."""
-    m = {**MOTION_DEFAULTS, **cfg.motion}
+    return build_scene(cfg, rng, n_frames, MOTION_DEFAULTS, arcs=False)
+
+
+def build_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int, defaults: dict, arcs: bool) -> Scene:
+    """The fly of one session; ``arcs`` (version 2) swings each foot on an arc about its coxa.
+
+    Version 1 moves each foot back and forth along x by ``stride`` (scaled by the walking speed, so a
+    resting fly keeps its rest pose). Version 2 swings it through ``sweep_deg`` about the coxa root with a
+    reach that grows and shrinks through the step, keeps the phase a stopped fly had (legs freeze mid-step
+    instead of returning to one rest pose) and rubs the front legs with ``groom_amp``.
+    """
+    m = {**defaults, **cfg.motion}
     fps, T = cfg.fps, n_frames
-    walk = activity_gate(rng, T, mean_bout=1.0 * fps, p_active=0.65, ramp=0.08 * fps)
+    walk = activity_gate(rng, T, mean_bout=1.0 * fps, p_active=float(m.get("p_walk", 0.65)), ramp=0.08 * fps)
     groom = activity_gate(rng, T, mean_bout=0.8 * fps, p_active=0.35, ramp=0.06 * fps) * (1 - walk)
     speed = walk * (0.6 + 0.4 / (1 + np.exp(-smooth_noise(rng, T, 1, 0.4 * fps)[:, 0])))
     phase = gait_phase(rng, T, fps, tuple(m["freq_hz"]), speed=np.maximum(speed, 0.05))
@@ -149,17 +160,23 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
         root = surface_point(np.broadcast_to(THORAX[0], (T, 3)), eye3, THORAX[1], (cx, cy * side, cz))
         phi = phase + group
         rest = np.array([FOOT_REST[num][0], FOOT_REST[num][1] * side])
-        stride = m["stride"] * speed
-        foot_xy = np.stack([rest[0] + 0.5 * stride * np.cos(phi), rest[1] + 0.15 * turn * np.cos(phi) * side], axis=-1)
+        if arcs:
+            foot_xy = _arc_foot(root[:, :2], rest, phi, side, np.deg2rad(m["sweep_deg"][num - 1]), turn, walk)
+        else:
+            stride = m["stride"] * speed
+            foot_xy = np.stack(
+                [rest[0] + 0.5 * stride * np.cos(phi), rest[1] + 0.15 * turn * np.cos(phi) * side], axis=-1
+            )
         foot_xy += 0.08 * smooth_noise(rng, T, 2, 0.3 * fps)
-        lift = m["lift"] * speed * np.maximum(0.0, -np.sin(phi)) ** 2
+        lift = m["lift"] * (walk if arcs else speed) * np.maximum(0.0, -np.sin(phi)) ** 2
         foot = np.concatenate([foot_xy, (_ball_z(foot_xy, RADII[3]) + lift)[:, None]], axis=-1)
         if num == 1:
+            amp = float(m.get("groom_amp", 1.0))
             groom_pos = np.stack(
                 [
-                    1.45 + 0.1 * np.sin(rub),
-                    0.12 * side + 0.1 * np.sin(rub + 1.0) * side,
-                    0.05 + 0.12 * np.cos(rub),
+                    1.45 + 0.1 * amp * np.sin(rub),
+                    0.12 * side + 0.1 * amp * np.sin(rub + 1.0) * side,
+                    0.05 + 0.12 * amp * np.cos(rub),
                 ],
                 axis=-1,
             )
@@ -184,3 +201,13 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
         for letter, pos, radius, own in zip("ABCDE", joints, JOINT_RADII, owners):
             b.keypoint(f"{leg}{letter}", pos, radius, own)
     return b.build(cfg.keypoints or KEYPOINTS)
+
+
+def _arc_foot(root_xy, rest, phi, side: float, sweep: float, turn, walk) -> np.ndarray:
+    """Foot (x, y) on an arc about the coxa root: angle ``rest + sweep cos(phi)`` (forward at cos = 1), reach
+    ``|rest - root| (1 + 0.15 sin(phi))``; the sweep shrinks to 60% at rest, so a stopped leg stays mid-step."""
+    offset = rest - root_xy
+    reach = np.linalg.norm(offset, axis=-1) * (1.0 + 0.15 * np.sin(phi))
+    amplitude = sweep * (0.6 + 0.4 * walk) * (1.0 + 0.3 * turn * side)
+    angle = np.arctan2(offset[:, 1], offset[:, 0]) - side * amplitude * np.cos(phi)
+    return root_xy + reach[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=-1)

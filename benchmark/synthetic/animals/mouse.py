@@ -100,7 +100,17 @@ def _obstacle_x(rng: np.random.Generator, n_frames: int, fps: float, rate_hz: fl
 
 def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Scene:
     """Primitives and keypoints of one session of ``n_frames`` frames."""
-    m = {**MOTION_DEFAULTS, **cfg.motion}
+    return build_scene(cfg, rng, n_frames, MOTION_DEFAULTS, roam=False)
+
+
+def build_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int, defaults: dict, roam: bool) -> Scene:
+    """The mouse of one session; with ``roam`` (version 2) the whole mouse also moves along the treadmill.
+
+    Roaming: the body, head, legs and tail move together by a slow forward/backward drift along the belt
+    (std ``roam_mm``) with a little sideways drift (``roam_side_mm``) and turn about the vertical through
+    the body's middle (std ``turn_deg``); the treadmill rim and the obstacle bar stay put.
+    """
+    m = {**defaults, **cfg.motion}
     fps, T = cfg.fps, n_frames
     run = activity_gate(rng, T, mean_bout=1.5 * fps, p_active=0.8, ramp=0.15 * fps)
     speed = 0.15 + 0.85 * run
@@ -163,9 +173,16 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
     b.keypoint("tailBase", base, 2.6, tail[:1])
     b.keypoint("tailMid", points[n_seg // 2], 1.8, tail[n_seg // 2 - 1 : n_seg // 2 + 1])
 
-    # the treadmill rim between the side camera (at -y) and the mouse; holes along it
-    b.ellipsoid([-20.0, -27.0, -2.5], np.eye(3), (230.0, 2.5, 5.5), (0.55, 0.55, 0.58), kind=1, amp=0.35, freq=60.0)
     obstacle_x = _obstacle_x(rng, T, fps, m["obstacle_rate_hz"])
+    if roam:
+        drift = smooth_noise(rng, T, 3, 1.2 * fps)
+        turn = np.deg2rad(m["turn_deg"]) * np.tanh(drift[:, 2])
+        shift = np.stack([m["roam_mm"] * drift[:, 0], m["roam_side_mm"] * drift[:, 1], np.zeros(T)], axis=-1)
+        b.move(rot_z(turn), shift, about=[0.0, 0.0, 0.0])
+
+    # the treadmill rim between the side camera (at -y) and the mouse; holes along it
+    rim_top = float(m.get("rim_top", 3.0))
+    b.ellipsoid([-20.0, -27.0, rim_top - 5.5], np.eye(3), (230.0, 2.5, 5.5), (0.55, 0.55, 0.58), kind=1, amp=0.35, freq=60.0)
     bar_a = np.stack([obstacle_x, np.full(T, -24.0), np.full(T, 4.0)], axis=-1)
     b.capsule(bar_a, bar_a + [0.0, 55.0, 0.0], 2.0, (0.85, 0.85, 0.8))
     return b.build(cfg.keypoints or KEYPOINTS)
