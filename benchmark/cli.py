@@ -6,6 +6,8 @@
     bench data show dataset=<name>               load a dataset and print its summary
     bench train method=<name> [dataset=...] [profile=smoke|cpu|paper] [seeds=[0,1,2]]
                                                  train a network method, predict labeled frames and videos
+    bench pretrain [profile=cpu] [backbone=...] [pretrain.objective=supervised|mae]
+                                                 pretrain the profile's small ViT on a rendered corpus (cached)
     bench run ablation=<name> [profile=...] [dataset=...] [--multirun ...]
                                                  one paper figure's ablation end to end (MLflow, tables, figure)
     bench figures [ablation=<name>] [results_dir=results]
@@ -35,6 +37,7 @@ from benchmark.config import REGISTRY_GROUPS, compose, quiet_dependencies, regis
 # verb -> (root config, "module:function"); the config group folders are the registry (STYLE 1)
 VERBS = {
     "train": ("train", "benchmark.train:main"),
+    "pretrain": ("train", "benchmark.pretrain:main"),
     "figures": ("figures", "figures:main"),
     "smooth": ("smooth", "benchmark.smooth:main"),
     "perf": ("perf", "benchmark.perf:main"),
@@ -45,6 +48,7 @@ CHOICES = {
     "data": ("dataset",),
     "run": ("dataset", "ablation", "profile", "backbone"),
     "train": ("dataset", "method", "profile", "backbone"),
+    "pretrain": ("profile", "backbone"),
     "figures": ("ablation",),
     "smooth": ("postprocess",),
     "perf": (),

@@ -18,6 +18,7 @@ __all__ = [
     "dataset_lock",
     "resolve_image_size",
     "run_dir_for",
+    "backbone_tag",
     "load_or_make_dataset",
     "split_for_run",
     "rigs_of",
@@ -49,7 +50,7 @@ def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
     or ``cfg.run_dir`` when given."""
     if cfg.get("run_dir"):
         return Path(cfg.run_dir)
-    backbone = str(cfg.backbone.name).replace("/", "_")
+    backbone = str(cfg.backbone.name).replace("/", "_") + backbone_tag(cfg)
     pseudo = cfg.get("pseudo_labels") or {}
     leaf = f"seed{seed}" + (
         f"-pseudo-{pseudo.get('digest') or Path(str(pseudo['root'])).name}" if pseudo.get("root") else ""
@@ -57,6 +58,20 @@ def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
     return (
         Path(cfg.results_dir) / "networks" / str(cfg.dataset.name) / method_name / backbone / f"n{cfg.n_train}" / leaf
     )
+
+
+def backbone_tag(cfg: Any) -> str:
+    """What a run's backbone starts from, as a folder-name suffix: ``-random`` (``pretrained=false``),
+    ``-<weights file stem>``, ``-pretrain-<objective>`` for `bench pretrain` weights, ``""`` for the hub."""
+    backbone = cfg.backbone
+    if not backbone.get("pretrained", True):
+        return "-random"
+    weights = backbone.get("weights")
+    if not weights:
+        return ""
+    if str(weights) == "bench-pretrain":
+        return f"-pretrain-{(cfg.get('pretrain') or {}).get('objective', 'supervised')}"
+    return "-" + Path(str(weights)).stem
 
 
 def synthetic_seed(dataset_cfg: Any) -> int:

@@ -20,6 +20,7 @@ __all__ = [
     "PredictSection",
     "PseudoLabelsSection",
     "RunSection",
+    "PretrainSection",
     "TrainRoot",
     "RunRoot",
     "SmoothRoot",
@@ -103,6 +104,25 @@ class RunSection:
 
 
 @dataclass
+class PretrainSection:
+    """``pretrain:``: how `bench pretrain` makes a backbone (`benchmark.pretrain`; `backbone.weights=bench-pretrain`
+    loads it). Corpora: each dataset in ``datasets`` rendered at each of ``seeds`` (dataset seeds no benchmark
+    split uses: other rigs, sessions and lighting), ``n_frames`` labeled instants each, every view."""
+
+    objective: str = "supervised"  # supervised (multi-corpus heatmaps) | mae (masked autoencoding)
+    datasets: List[str] = field(default_factory=lambda: ["synth-fly", "synth-mouse", "synth-chickadee"])
+    seeds: List[int] = field(default_factory=lambda: [1000])
+    n_frames: int = 1000
+    iterations: int = 3000
+    batch_size: int = 64
+    lr: float = 1e-3
+    weight_decay: float = 0.05
+    mask_ratio: float = 0.75
+    seed: int = 0
+    cache_dir: str = "${results_dir}/pretrained"
+
+
+@dataclass
 class _Common:
     data_root: str = "datasets"
     data_variant: str = ""  # a sub-folder of data_root for synthetic datasets ("smoke/" under profile=smoke)
@@ -119,6 +139,7 @@ class _RunCommon(_Common):
     detector: DetectorSection = field(default_factory=DetectorSection)
     predict: PredictSection = field(default_factory=PredictSection)
     run: RunSection = field(default_factory=RunSection)
+    pretrain: PretrainSection = field(default_factory=PretrainSection)
 
 
 @dataclass

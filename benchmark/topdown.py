@@ -31,6 +31,7 @@ from benchmark.config import to_plain
 from benchmark.evaluation.entries import video_truth_path
 from benchmark.loaders.boxes import read_bboxes, write_bboxes
 from benchmark.predictions import write_predictions
+from benchmark.pretrain import resolve_backbone
 from benchmark.runs import resolve_image_size
 from benchmark.schema import train_options
 from benchmark.tracking import keyed_run
@@ -206,6 +207,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
             "detector": hashed_settings,
             "train": hashed,
             "backbone": backbone,
+            "pretrain": to_plain(cfg.get("pretrain")),
             "method": method.to_dict(),
         },
         ("benchmark.topdown", target_module(OmegaConf.load(_CONF / "method" / f"{settings['method']}.yaml")._target_)),
@@ -231,7 +233,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
         with atomic_dir(out) as tmp:  # a copy another process finished meanwhile is swapped for this equal one
             result = train_network(
                 method,
-                backbone,
+                resolve_backbone(cfg, backbone),
                 options,
                 frames.select(train_ids),
                 frames.select(val_ids),

@@ -62,6 +62,7 @@ NOT_RESULT_KEYS = frozenset(
         "input_dir",
         "out_dir",
         "jax_cache_dir",
+        "cache_dir",
         "hydra",
         "progress",
         "num_workers",

@@ -31,8 +31,10 @@ import numpy as np
 
 from benchmark.config import to_plain
 from benchmark.evaluation.entries import floor_summary, mean_pose
+from benchmark.evaluation.learning import plateau_step, validation_curve
 from benchmark.loaders.digest import dataset_digest
 from benchmark.predictions import write_predictions
+from benchmark.pretrain import backbone_init, resolve_backbone
 from benchmark.runs import (
     image_index,
     labels_in_original,
@@ -76,6 +78,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     options.image_size = resolve_image_size(train_cfg, cfg.dataset.get("image_size"), train.image_hw[0, 0])
     out = run_dir_for(cfg, method.name, seed)
     started = time.perf_counter()
+    backbone = resolve_backbone(cfg, backbone)
     result = train_network(
         method, backbone, options, train, val, out, seed=seed, rigs_train=rigs_of(train), rigs_val=rigs_of(val)
     )
@@ -101,6 +104,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
                 pred.xy[:, v],
                 pred.confidence[:, v],
             )
+    curve = validation_curve(result.metrics)
     video: dict[str, Any] = {"video_frames": 0}
     if predict_cfg.get("videos", True):  # cropped datasets: top-down through the cached detector
         video = predict_dataset_videos(
@@ -110,6 +114,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         "dataset": ds.name,
         "method": method.name,
         "backbone": backbone["name"],
+        "backbone_init": backbone_init(backbone),
         "seed": seed,
         "n_train": n_labeled,
         "n_train_asked": cfg.n_train,
@@ -123,6 +128,8 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         "seconds_per_step": result.seconds / max(1, result.steps),
         "total_seconds": time.perf_counter() - started,
         "pixel_error": errors,
+        "val_curve": curve,
+        "val_plateau_step": plateau_step(curve),
         "mean_pose": floor,
         **video,
         "checkpoint": str(result.best_checkpoint),
@@ -159,6 +166,13 @@ def main(cfg: Any) -> list[dict[str, Any]]:
             f"{summary['train_seconds']:.1f} s ({summary['seconds_per_step']:.3f} s/step); {errs}; "
             f"-> {summary['run_dir']}"
         )
+        if summary["val_plateau_step"] is not None:
+            curve = dict(summary["val_curve"])
+            print(
+                f"[bench train]   validation error {curve[min(curve)]:.2f} px at step {min(curve)} -> "
+                f"{min(curve.values()):.2f} px best; flat (within 10% of its fall) from step "
+                f"{summary['val_plateau_step']} of {summary['iterations']}"
+            )
         test_floor = summary["mean_pose"].get("test")
         if test_floor:
             slopes = ", ".join(f"{v} {s:.2f}" for v, s in test_floor["pose_slope"].items())

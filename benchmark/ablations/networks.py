@@ -151,8 +151,9 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reu
 
 
 def _needs_calibration(train_cfg) -> bool:
-    method = train_cfg.method
-    return method.get("augment_3d") is not None or method.get("loss_3d_log_weight") is not None
+    from hydra.utils import instantiate
+
+    return bool(instantiate(train_cfg.method, _convert_="all").needs_calibration)
 
 
 def _seeds_and_sizes(cfg) -> tuple[list[int], list[Any]]:
@@ -169,10 +170,13 @@ def _seeds_and_sizes(cfg) -> tuple[list[int], list[Any]]:
 
 
 def _method_entries(cfg, overrides: list[str]) -> tuple[list[Any], list[str]]:
-    """The ablation's method entries; `backbones` also adds the user's ``backbone=`` as one more entry."""
+    """The ablation's method entries (``methods_by_profile.<profile>`` when the ablation lists the run's
+    profile there, else ``methods``); `backbones` also adds the user's ``backbone=`` as one more entry."""
     from omegaconf import OmegaConf
 
-    entries = OmegaConf.to_container(cfg.ablation.methods, resolve=True)
+    by_profile = cfg.ablation.get("methods_by_profile") or {}
+    chosen = by_profile.get(cfg.get("profile_name")) if cfg.get("profile_name") else None
+    entries = OmegaConf.to_container(chosen if chosen is not None else cfg.ablation.methods, resolve=True)
     if not cfg.ablation.get("user_backbone_is_entry"):
         return entries, overrides
 

@@ -34,7 +34,7 @@ from torch import nn
 
 from methods.errors import BenchUserError
 
-__all__ = ["BackboneSpec", "Backbone", "BackboneWeightsError", "build_backbone", "hub_reachable"]
+__all__ = ["BackboneSpec", "Backbone", "BackboneWeightsError", "build_backbone", "hub_reachable", "registered_as_vit"]
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -174,7 +174,7 @@ def _create_timm(spec: BackboneSpec, image_size: tuple[int, int]) -> nn.Module:
         close = difflib.get_close_matches(spec.name.split(".")[0], timm.list_models(), n=3)
         raise ValueError(f"backbone {spec.name!r} is not a timm model; closest timm names: {close}")
     kwargs = dict(spec.kwargs)
-    if spec.vit_only_kwargs and not _registered_as_vit(spec.name):
+    if spec.vit_only_kwargs and not registered_as_vit(spec.name):
         kwargs = {}
     if spec.resnet_kwargs and _entry_module(spec.name) == "timm.models.resnet":
         kwargs.update(spec.resnet_kwargs)
@@ -203,7 +203,7 @@ def _entry_module(name: str) -> str:
     return timm.models.model_entrypoint(name.split(".")[0]).__module__
 
 
-def _registered_as_vit(name: str) -> bool:
+def registered_as_vit(name: str) -> bool:
     """Whether timm builds ``name`` with its ``VisionTransformer`` class (without building it)."""
     return _entry_module(name) == "timm.models.vision_transformer"
 

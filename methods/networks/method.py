@@ -69,6 +69,9 @@ class MethodSpec:
         photometric_augment: the Appendix's photometric set, per view.
         patch_mask, view_mask: masking curricula (None = off).
         augment_3d: 3D augmentation (None = off); needs calibration.
+        augment_3d_if_calibrated: the 3D augmentation runs where the data is calibrated and is left out where
+            it is not, so the method also trains on uncalibrated data (MVT and MVT + patch masking: paper
+            Appendix C gives calibrated multi-view models the 3D augmentation, uncalibrated ones none).
         loss_3d_log_weight: log of the 3D loss weight (paper: 0.3, i.e. weight e^0.3); None = no 3D loss.
         head_channels: width of the heatmap head's upsampling blocks (None = the profile's).
     """
@@ -80,6 +83,7 @@ class MethodSpec:
     patch_mask: PatchMaskSpec | None = None
     view_mask: ViewMaskSpec | None = None
     augment_3d: Augment3DSpec | None = None
+    augment_3d_if_calibrated: bool = False
     loss_3d_log_weight: float | None = None
     head_channels: int | None = None
     extra: dict[str, Any] = field(default_factory=dict)
@@ -89,7 +93,7 @@ class MethodSpec:
             raise ValueError(f"method {self.name!r}: architecture must be 'svt' or 'mvt', got {self.architecture!r}")
         if self.architecture == "svt" and (self.patch_mask or self.view_mask):
             raise ValueError(f"method {self.name!r}: masking needs the multi-view architecture (mvt)")
-        if self.geometric_augment and self.needs_calibration:
+        if self.geometric_augment and (self.augment_3d is not None or self.loss_3d_log_weight is not None):
             raise ValueError(
                 f"method {self.name!r}: per-view geometric augmentation breaks the cross-view geometry that the "
                 f"3D augmentation and 3D loss rely on; turn one of them off"
@@ -97,7 +101,9 @@ class MethodSpec:
 
     @property
     def needs_calibration(self) -> bool:
-        return self.augment_3d is not None or self.loss_3d_log_weight is not None
+        return (
+            self.augment_3d is not None and not self.augment_3d_if_calibrated
+        ) or self.loss_3d_log_weight is not None
 
     @property
     def loss_3d_weight(self) -> float:

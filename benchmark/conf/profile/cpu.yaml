@@ -20,8 +20,17 @@ train:
   num_workers: 0
   progress: true
 backbone:
-  pretrained: false
+  pretrained: true
+  weights: bench-pretrain    # `bench pretrain`'s file for this backbone (built on first use); backbone.pretrained=false: random init
   kwargs: {embed_dim: 128, depth: 4, num_heads: 4, patch_size: 8}
+# `bench pretrain` (benchmark/pretrain.py): the corpus and schedule of the CPU profile's own pretrained ViT
+pretrain:
+  objective: supervised
+  datasets: [synth-fly, synth-mouse, synth-chickadee]
+  seeds: [1000]
+  n_frames: 1000
+  iterations: 2500
+  batch_size: 32
 predict:
   batch_size: 32
   videos: true

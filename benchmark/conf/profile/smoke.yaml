@@ -22,6 +22,7 @@ backbone:
   pretrained: false
   kwargs: {embed_dim: 64, depth: 2, num_heads: 2}
   resnet_kwargs: {layers: [1, 1, 1, 1], channels: [16, 32, 64, 128]}   # a tiny ResNet for the resnet50 method
+pretrain: {n_frames: 8, iterations: 4, batch_size: 4}   # `bench pretrain profile=smoke`: seconds
 predict:
   batch_size: 8
   videos: true

@@ -182,7 +182,9 @@ def build_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int, defau
 
     # the treadmill rim between the side camera (at -y) and the mouse; holes along it
     rim_top = float(m.get("rim_top", 3.0))
-    b.ellipsoid([-20.0, -27.0, rim_top - 5.5], np.eye(3), (230.0, 2.5, 5.5), (0.55, 0.55, 0.58), kind=1, amp=0.35, freq=60.0)
+    b.ellipsoid(
+        [-20.0, -27.0, rim_top - 5.5], np.eye(3), (230.0, 2.5, 5.5), (0.55, 0.55, 0.58), kind=1, amp=0.35, freq=60.0
+    )
     bar_a = np.stack([obstacle_x, np.full(T, -24.0), np.full(T, 4.0)], axis=-1)
     b.capsule(bar_a, bar_a + [0.0, 55.0, 0.0], 2.0, (0.85, 0.85, 0.8))
     return b.build(cfg.keypoints or KEYPOINTS)

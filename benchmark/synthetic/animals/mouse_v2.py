@@ -4,9 +4,10 @@ also walks along the belt and turns its body.
 What changed from version 1, and why (issue 12): in version 1 the head stayed at one place and the body
 swayed by about 2 mm, so predicting the average pose scored 6% of the image's short side. Here the whole
 mouse drifts along the treadmill (std 14 mm) and sideways (std 3 mm) and turns about the vertical
-(tanh-limited, up to 20°), slowly (a 1.2 s timescale), while the rim and the obstacle stay put. The rim stands 2 mm higher (its top
-at 5 mm), so stance paws still hide behind it from the side camera often enough for the occlusion rule
-(22-24% of keypoint-views occluded in one view and visible in the other, over seeds 0-2).
+(tanh-limited, up to 20°), slowly (a 1.2 s timescale), while the rim and the obstacle stay put. The
+rim stands 2 mm higher (its top at 5 mm), so stance paws still hide behind it from the side camera often
+enough for the occlusion rule (21-24% of keypoint-views occluded in one view and visible in the other,
+over seeds 0-2; the side camera's 2° jitter alone moved it between 7% and 20% with the version-1 rim).
 """
 
 from __future__ import annotations

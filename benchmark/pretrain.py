@@ -1,0 +1,309 @@
+"""`bench pretrain`: make the profile's small backbone pretrained, once, and cache it by what made it.
+
+    bench pretrain [profile=cpu] [backbone=...] [pretrain.objective=supervised|mae] [pretrain.iterations=...]
+
+The corpus (``pretrain.datasets`` x ``pretrain.seeds``) is rendered by the synthetic presets at dataset
+seeds no benchmark split uses, so its rigs, sessions and lighting are not the benchmark's (the benchmark's
+datasets are generated with ``dataset.synthetic.seed``, 0 by default). Every view of every labeled instant
+is one corpus image, at the size the profile's networks see that dataset. `methods.networks.pretrain`
+trains the backbone; the result is
+
+    <pretrain.cache_dir>/<backbone>-<objective>-<key>/backbone.safetensors   timm state dict (safetensors)
+    <pretrain.cache_dir>/<backbone>-<objective>-<key>/provenance.json        corpus, steps, losses, config hash
+
+where ``key`` hashes the backbone (name, size arguments), the ``pretrain:`` section (without the cache
+folder), each corpus dataset's config and the code that makes it. The same request reuses the file; a run
+with ``backbone.weights=bench-pretrain`` (profile=cpu's default) builds it on first use
+(`resolve_backbone`). ``backbone.pretrained=false`` is the random-init arm.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmark.config import compose, to_plain
+from benchmark.tracking import config_hash
+from methods.errors import BenchUserError
+
+__all__ = [
+    "BENCH_PRETRAIN",
+    "PretrainConfigError",
+    "pretrain_key",
+    "pretrained_dir",
+    "ensure_pretrained",
+    "resolve_backbone",
+    "backbone_init",
+    "corpus_config",
+    "main",
+]
+
+BENCH_PRETRAIN = "bench-pretrain"  # the backbone.weights value that means "this suite's pretrained file"
+WEIGHTS_FILE = "backbone.safetensors"
+PROVENANCE_FILE = "provenance.json"
+_CODE_ROOTS = ("benchmark.pretrain", "methods.networks.pretrain", "benchmark.synthetic.writer")
+
+
+class PretrainConfigError(BenchUserError, ValueError):
+    """A ``pretrain:`` section or backbone that cannot be pretrained here (the message names the key)."""
+
+
+def _code() -> str:
+    from benchmark.code_digest import code_digest
+
+    return code_digest(_CODE_ROOTS)
+
+
+def corpus_config(cfg: Any, name: str, seed: int) -> dict[str, Any]:
+    """The dataset config of one corpus: dataset ``name`` under the run's profile, with ``pretrain.n_frames``
+    labeled instants over enough sessions, no test split, no videos, rendered at dataset seed ``seed``."""
+    overrides = [f"dataset={name}", f"data_root={cfg.data_root}", f"results_dir={cfg.results_dir}"]
+    if cfg.get("profile_name"):
+        overrides.append(f"profile={cfg.profile_name}")
+    dataset = dict(to_plain(compose("train", overrides).dataset))
+    if dataset.get("kind") != "synthetic":
+        raise PretrainConfigError(f"pretrain.datasets: {name!r} is not a synthetic dataset; the corpus is rendered")
+    n = int(cfg.pretrain.n_frames)
+    synth = dict(dataset["synthetic"])
+    sessions = max(2, min(24, n // 50))
+    frames = max(int(synth.get("session_frames", 1000)), 2 * -(-n // sessions))
+    synth.update(
+        n_labeled=n,
+        n_labeled_sessions=sessions,
+        n_test=0,
+        n_test_sessions=1,
+        n_videos=0,
+        session_frames=frames,
+        seed=int(seed),
+    )
+    dataset["synthetic"] = synth
+    return dataset
+
+
+def _request(cfg: Any) -> dict[str, Any]:
+    """Everything the pretrained file depends on."""
+    backbone = dict(to_plain(cfg.backbone))
+    section = {k: v for k, v in dict(to_plain(cfg.pretrain)).items() if k != "cache_dir"}
+    corpora = []
+    for name in section["datasets"]:
+        for seed in section["seeds"]:
+            corpus = corpus_config(cfg, str(name), int(seed))
+            corpora.append({k: v for k, v in corpus.items() if k != "root"})
+    return {
+        "backbone": {"name": backbone["name"], "kwargs": backbone.get("kwargs") or {}},
+        "pretrain": section,
+        "corpora": corpora,
+        "image_sizes": [list(_input_size(cfg, c)) for c in corpora],
+        "code": _code(),
+    }
+
+
+def _input_size(cfg: Any, dataset: dict[str, Any]) -> tuple[int, int]:
+    from benchmark.runs import resolve_image_size
+
+    hw = tuple(dataset["image_size"])
+    return resolve_image_size(dict(to_plain(cfg.train)), hw, hw)
+
+
+def pretrain_key(cfg: Any) -> str:
+    """The cache key of the pretrained backbone a config asks for (16 hex digits)."""
+    return config_hash(_request(cfg))
+
+
+def pretrained_dir(cfg: Any) -> Path:
+    """``<cache_dir>/<backbone>-<objective>-<key>``."""
+    name = str(cfg.backbone.name).replace("/", "_")
+    return Path(str(cfg.pretrain.cache_dir)) / f"{name}-{cfg.pretrain.objective}-{pretrain_key(cfg)}"
+
+
+def _check(cfg: Any) -> None:
+    from methods.networks.backbones import registered_as_vit
+
+    section = cfg.pretrain
+    if str(section.objective) not in ("supervised", "mae"):
+        raise PretrainConfigError(f"pretrain.objective: {section.objective!r} is not one of supervised, mae")
+    if not section.datasets or not section.seeds:
+        raise PretrainConfigError("pretrain.datasets and pretrain.seeds must each name at least one")
+    if int(section.n_frames) < 1 or int(section.iterations) < 1 or int(section.batch_size) < 1:
+        raise PretrainConfigError("pretrain.n_frames, pretrain.iterations and pretrain.batch_size must be >= 1")
+    if not registered_as_vit(str(cfg.backbone.name)):
+        raise PretrainConfigError(
+            f"backbone.name: {cfg.backbone.name!r} is not a timm VisionTransformer; bench pretrain makes ViTs"
+        )
+    for seed in section.seeds:
+        if int(seed) < 100:
+            raise PretrainConfigError(
+                f"pretrain.seeds: {seed} is a benchmark dataset seed (0-99 are kept for benchmark data); "
+                f"use seeds >= 100 so the corpus stays apart from every benchmark split"
+            )
+
+
+def _corpus(cfg: Any, name: str, seed: int, progress: bool):
+    """Render (or reuse) one corpus dataset and return it as a `methods.networks.pretrain.Corpus`."""
+    import cv2
+
+    from benchmark.loaders import load_dataset
+    from benchmark.loaders.digest import DatasetMismatchError, check_synthetic_dataset
+    from benchmark.runs import dataset_lock
+    from benchmark.synthetic import make_dataset
+    from methods.networks.data import resize_matrix
+    from methods.networks.pretrain import Corpus
+
+    dataset = corpus_config(cfg, name, seed)
+    key = config_hash({k: v for k, v in dataset.items() if k != "root"})
+    root = Path(str(cfg.pretrain.cache_dir)) / "corpora" / f"{name}-seed{seed}-{key}"
+    dataset["root"] = str(root)
+    with dataset_lock(root):
+        try:
+            check_synthetic_dataset(dataset, root, seed)
+        except DatasetMismatchError:
+            make_dataset(dataset, root, seed=seed, progress=progress)
+    ds = load_dataset(dataset)
+    size = _input_size(cfg, dataset)
+    images, keypoints = [], []
+    for sample in ds:
+        for v in range(len(sample.view_names)):
+            image = sample.images[v]
+            m = resize_matrix(image.shape[:2], size)
+            images.append(cv2.resize(image, size[::-1], interpolation=cv2.INTER_AREA))
+            xy = sample.labels[v]
+            keypoints.append(xy * m[[0, 1], [0, 1]] + m[:2, 2])
+    return Corpus(f"{name}@seed{seed}", np.stack(images), np.stack(keypoints).astype(np.float32))
+
+
+def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
+    """The pretrained weights file a config asks for, built first when the cache lacks it.
+
+    Raises:
+        PretrainConfigError: a bad ``pretrain:`` section or a backbone that is not a ViT.
+    """
+    from filelock import FileLock
+    from safetensors.torch import save_file
+
+    from benchmark.synthetic.presets import SynthConfigError
+    from methods.fsutil import atomic_dir
+    from methods.networks.backbones import BackboneSpec
+    from methods.networks.pretrain import PretrainOptions, describe, pretrain_backbone
+
+    _check(cfg)
+    try:
+        out = pretrained_dir(cfg)
+    except SynthConfigError as err:
+        raise PretrainConfigError(f"pretrain.datasets: {err}") from None
+    weights = out / WEIGHTS_FILE
+    if weights.is_file():
+        return weights
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(out.parent / f".{out.name}.lock"):
+        if weights.is_file():
+            return weights
+        started = time.perf_counter()
+        section = dict(to_plain(cfg.pretrain))
+        print(
+            f"[bench pretrain] {out.name}: rendering the corpus ({section['datasets']} at seeds {section['seeds']})",
+            flush=True,
+        )
+        corpora = [_corpus(cfg, str(n), int(s), progress) for n in section["datasets"] for s in section["seeds"]]
+        render_seconds = time.perf_counter() - started
+        for c in corpora:
+            print(f"[bench pretrain]   {c.name}: {len(c.images)} images of {c.images.shape[1]}x{c.images.shape[2]}")
+        train = dict(to_plain(cfg.train))
+        options = PretrainOptions(
+            objective=section["objective"],
+            iterations=int(section["iterations"]),
+            batch_size=int(section["batch_size"]),
+            lr=float(section["lr"]),
+            weight_decay=float(section["weight_decay"]),
+            heatmap_stride=int(train.get("heatmap_stride", 4)),
+            heatmap_sigma=float(train.get("heatmap_sigma", 1.25)),
+            mask_ratio=float(section["mask_ratio"]),
+            log_every=max(1, int(section["iterations"]) // 20),
+        )
+        spec = BackboneSpec.from_config({**dict(to_plain(cfg.backbone)), "pretrained": False, "weights": None})
+        show = bool(progress and train.get("progress", True))
+
+        def report(step: int, corpus: str, loss: float) -> None:
+            if show:
+                print(f"[bench pretrain]   step {step}/{options.iterations} {corpus}: loss {loss:.4g}", flush=True)
+
+        result = pretrain_backbone(spec, corpora, options, seed=int(section["seed"]), progress=report)
+        request = _request(cfg)
+        provenance = {
+            "key": pretrain_key(cfg),
+            "objective": options.objective,
+            "backbone": request["backbone"],
+            "pretrain": request["pretrain"],
+            "corpora": [
+                {
+                    "name": c.name,
+                    "images": int(len(c.images)),
+                    "size_hw": list(c.images.shape[1:3]),
+                    "keypoints": int(c.keypoints.shape[1]),
+                }
+                for c in corpora
+            ],
+            "code": request["code"],
+            "render_seconds": round(render_seconds, 1),
+            "train": describe(result),
+            "loss_log": [{"step": s, "corpus": n, "loss": v} for s, n, v in result.log],
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        }
+        with atomic_dir(out) as tmp:
+            save_file(result.state_dict, str(tmp / WEIGHTS_FILE), metadata={"key": provenance["key"]})
+            (tmp / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=2))
+        total = time.perf_counter() - started
+        losses = ", ".join(f"{k} {v:.4g}" for k, v in result.final_loss.items())
+        print(
+            f"[bench pretrain] {out.name}: {options.iterations} steps in {result.seconds:.0f} s (corpus "
+            f"{render_seconds:.0f} s, total {total:.0f} s); final loss {losses} -> {weights}",
+            flush=True,
+        )
+    return weights
+
+
+def resolve_backbone(cfg: Any, backbone: dict[str, Any]) -> dict[str, Any]:
+    """The backbone config a run builds: ``weights=bench-pretrain`` becomes this suite's pretrained file (made
+    on first use) for a ViT, random init for any other model (e.g. the resnet50 method's own backbone);
+    ``pretrained=false`` drops any weights (the random-init arm)."""
+    from methods.networks.backbones import registered_as_vit
+
+    backbone = dict(backbone)
+    if not backbone.get("pretrained", True):
+        backbone["weights"] = None
+        return backbone
+    if backbone.get("weights") != BENCH_PRETRAIN:
+        return backbone
+    if not registered_as_vit(str(backbone["name"])):
+        return {**backbone, "pretrained": False, "weights": None}
+    from omegaconf import OmegaConf
+
+    asked = OmegaConf.merge(cfg, {"backbone": {k: v for k, v in backbone.items() if k in ("name", "kwargs")}})
+    return {**backbone, "weights": str(ensure_pretrained(asked))}
+
+
+def backbone_init(backbone: dict[str, Any]) -> str:
+    """What a (resolved) backbone starts from, for summaries: ``random init``, ``timm hub`` or the weights
+    file (a `bench pretrain` file is named by its folder: ``<backbone>-<objective>-<key>``)."""
+    if not backbone.get("pretrained", True):
+        return "random init"
+    weights = backbone.get("weights")
+    if not weights:
+        return "timm hub"
+    path = Path(str(weights))
+    return path.parent.name if path.name == WEIGHTS_FILE else str(path)
+
+
+def main(cfg: Any) -> Path:
+    """Entry point of `bench pretrain` (composed from ``benchmark/conf/train.yaml``)."""
+    weights = ensure_pretrained(cfg)
+    provenance = json.loads((weights.parent / PROVENANCE_FILE).read_text())
+    print(
+        f"[bench pretrain] {weights} ({provenance['objective']}, {provenance['train']['n_parameters']} parameters, "
+        f"{sum(c['images'] for c in provenance['corpora'])} corpus images); use it with "
+        f"backbone.weights={BENCH_PRETRAIN} (profile=cpu's default)"
+    )
+    return weights

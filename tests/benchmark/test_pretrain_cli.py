@@ -1,0 +1,73 @@
+"""`bench pretrain` and `backbone.weights=bench-pretrain`: built once and reused by its key, refused with one
+line when asked for something it cannot make, and loaded by the runs that ask for it."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from benchmark.cli import main
+from benchmark.config import compose
+from benchmark.pretrain import BENCH_PRETRAIN, pretrained_dir, resolve_backbone
+from benchmark.runs import backbone_tag
+
+SMOKE = ["profile=smoke", "pretrain.datasets=[synth-fly,synth-mouse]"]
+
+
+def _cfg(tmp_path, *extra):
+    return compose("train", [*SMOKE, f"results_dir={tmp_path}", *extra])
+
+
+def test_built_once_then_reused_and_keyed_by_what_made_it(tmp_path, capsys):
+    main(["pretrain", *SMOKE, f"results_dir={tmp_path}"])
+    out = capsys.readouterr().out
+    weights = pretrained_dir(_cfg(tmp_path)) / "backbone.safetensors"
+    assert weights.is_file() and "steps in" in out
+    provenance = json.loads((weights.parent / "provenance.json").read_text())
+    assert [c["name"] for c in provenance["corpora"]] == ["synth-fly@seed1000", "synth-mouse@seed1000"]
+    assert provenance["corpora"][0]["images"] == 8 * 6 and provenance["pretrain"]["iterations"] == 4
+    assert provenance["key"] in weights.parent.name
+    stamp = weights.stat().st_mtime_ns
+    main(["pretrain", *SMOKE, f"results_dir={tmp_path}"])
+    assert "steps in" not in capsys.readouterr().out and weights.stat().st_mtime_ns == stamp  # reused
+    assert pretrained_dir(_cfg(tmp_path, "pretrain.iterations=5")) != weights.parent
+    assert pretrained_dir(_cfg(tmp_path, "pretrain.seeds=[1001]")) != weights.parent
+    assert pretrained_dir(_cfg(tmp_path, "pretrain.objective=mae")) != weights.parent
+    assert pretrained_dir(_cfg(tmp_path, "pretrain.cache_dir=/elsewhere")).name == weights.parent.name
+
+    # a run asking for it loads exactly this file
+    cfg = _cfg(tmp_path, "backbone.pretrained=true", f"backbone.weights={BENCH_PRETRAIN}")
+    resolved = resolve_backbone(cfg, dict(cfg.backbone))
+    assert resolved["weights"] == str(weights)
+    from methods.networks.backbones import build_backbone
+
+    state = build_backbone(resolved, (32, 32)).model.state_dict()
+    for key, value in load_file(str(weights)).items():
+        torch.testing.assert_close(state[key], value)
+    assert backbone_tag(cfg) == "-pretrain-supervised"
+    # the random-init arm and non-ViT models never load it
+    assert resolve_backbone(cfg, {**dict(cfg.backbone), "pretrained": False})["weights"] is None
+    resnet = resolve_backbone(cfg, {**dict(cfg.backbone), "name": "resnet50"})
+    assert resnet["weights"] is None and resnet["pretrained"] is False
+    assert backbone_tag(_cfg(tmp_path, "backbone.pretrained=false")) == "-random"
+
+
+@pytest.mark.parametrize(
+    ("override", "needle"),
+    [
+        ("pretrain.seeds=[0]", "pretrain.seeds: 0 is a benchmark dataset seed"),
+        ("pretrain.objective=simclr", "pretrain.objective: 'simclr' is not one of"),
+        ("backbone.name=resnet50", "backbone.name: 'resnet50' is not a timm VisionTransformer"),
+        ("pretrain.datasets=[mirror-mouse-example]", "pretrain.datasets: 'mirror-mouse-example' is not a synthetic"),
+    ],
+)
+def test_what_it_cannot_make_is_one_line_and_exit_2(tmp_path, capsys, override, needle):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["pretrain", *SMOKE, f"results_dir={tmp_path}", override])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err, err
+    assert not (tmp_path / "pretrained").exists() or not any((tmp_path / "pretrained").glob("*/backbone.safetensors"))

@@ -1,0 +1,91 @@
+"""Backbone pretraining (`methods.networks.pretrain`): both objectives learn, the weights load through timm."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from methods.networks.backbones import Backbone, BackboneSpec
+from methods.networks.pretrain import Corpus, PretrainOptions, patchify, pretrain_backbone, sine_positions
+
+TINY = {"embed_dim": 32, "depth": 2, "num_heads": 2, "patch_size": 8}
+
+
+def blob_corpus(name: str, n: int, hw: tuple[int, int], n_kp: int, seed: int) -> Corpus:
+    """Bright discs on a dark background at random positions: the keypoints are the discs' centres."""
+    rng = np.random.default_rng(seed)
+    h, w = hw
+    yy, xx = np.mgrid[0:h, 0:w]
+    images = np.full((n, h, w, 3), 20, np.uint8)
+    keypoints = np.stack([rng.uniform(6, w - 7, (n, n_kp)), rng.uniform(6, h - 7, (n, n_kp))], axis=-1)
+    for i in range(n):
+        for k in range(n_kp):
+            disc = (xx - keypoints[i, k, 0]) ** 2 + (yy - keypoints[i, k, 1]) ** 2 <= 9
+            images[i, disc, k % 3] = 230
+    return Corpus(name, images, keypoints.astype(np.float32))
+
+
+def testpatchify_matches_a_loop_and_the_sine_code_is_distinct_per_cell():
+    images = torch.arange(2 * 3 * 16 * 24, dtype=torch.float32).reshape(2, 3, 16, 24)
+    patches = patchify(images, 8)
+    assert patches.shape == (2, 6, 8 * 8 * 3)
+    for r in range(2):
+        for c in range(3):
+            block = images[1, :, r * 8 : (r + 1) * 8, c * 8 : (c + 1) * 8].permute(1, 2, 0).reshape(-1)
+            torch.testing.assert_close(patches[1, r * 3 + c], block)
+    code = sine_positions((4, 5), 32, "cpu")
+    assert code.shape == (20, 32)
+    assert torch.cdist(code, code).fill_diagonal_(1.0).min() > 1e-3
+
+
+@pytest.mark.parametrize("objective", ["supervised", "mae"])
+def test_the_loss_falls_on_two_corpora_of_different_sizes(objective):
+    torch.set_num_threads(1)
+    corpora = [blob_corpus("a", 64, (32, 32), 2, 0), blob_corpus("b", 64, (32, 48), 3, 1)]
+    options = PretrainOptions(
+        objective=objective, iterations=160, batch_size=16, lr=2e-3, head_channels=16, log_every=1
+    )
+    result = pretrain_backbone(BackboneSpec("vit_small_patch16_224", False, None, TINY), corpora, options, seed=0)
+    for name in ("a", "b"):
+        losses = [v for _, n, v in result.log if n == name]
+        first, last = np.mean(losses[:10]), np.mean(losses[-10:])
+        assert last < 0.8 * first, (objective, name, first, last)
+    assert set(result.final_loss) == {"a", "b"}
+
+
+def test_the_saved_weights_load_through_timm_at_another_size(tmp_path):
+    from safetensors.torch import save_file
+
+    corpora = [blob_corpus("a", 16, (32, 32), 2, 0)]
+    options = PretrainOptions(iterations=3, batch_size=4, head_channels=16)
+    spec = BackboneSpec("vit_small_patch16_224", False, None, TINY)
+    result = pretrain_backbone(spec, corpora, options, seed=0)
+    path = tmp_path / "backbone.safetensors"
+    save_file(result.state_dict, str(path))
+    loaded = Backbone(BackboneSpec("vit_small_patch16_224", True, str(path), TINY), (32, 64))
+    state = loaded.model.state_dict()
+    for key, value in result.state_dict.items():
+        if key == "pos_embed":  # resampled by timm from the 4x4 grid to 4x8
+            assert state[key].shape[1] == 1 + 4 * 8
+            continue
+        torch.testing.assert_close(state[key], value)
+    random = Backbone(BackboneSpec("vit_small_patch16_224", False, None, TINY), (32, 64))
+    assert not torch.allclose(random.model.state_dict()["blocks.0.attn.qkv.weight"], state["blocks.0.attn.qkv.weight"])
+
+
+def test_bad_inputs_are_refused():
+    with pytest.raises(ValueError, match="objective"):
+        PretrainOptions(objective="simclr")
+    with pytest.raises(ValueError, match="patch size"):
+        pretrain_backbone(
+            BackboneSpec("vit_small_patch16_224", False, None, TINY),
+            [blob_corpus("odd", 4, (30, 32), 1, 0)],
+            PretrainOptions(iterations=1),
+        )
+    with pytest.raises(ValueError, match="VisionTransformer"):
+        pretrain_backbone(
+            BackboneSpec("resnet18", False, None, {}),
+            [blob_corpus("a", 4, (32, 32), 1, 0)],
+            PretrainOptions(iterations=1),
+        )
