@@ -104,7 +104,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
                 pred.xy[:, v],
                 pred.confidence[:, v],
             )
-    curve = validation_curve(result.metrics)
+    curve = validation_curve(result.metrics_csv)
     video: dict[str, Any] = {"video_frames": 0}
     if predict_cfg.get("videos", True):  # cropped datasets: top-down through the cached detector
         video = predict_dataset_videos(

@@ -52,10 +52,14 @@ def two_link_ik(
     len1: float,
     len2: float,
     bend: Float[np.ndarray, "T 3"],
+    memory: float = 0.0,
 ) -> Float[np.ndarray, "T 3"]:
     """Middle joint of a two-segment limb from its root to its tip (law of cosines).
 
-    The middle joint lies in the plane of ``tip - root`` and ``bend``, on the ``bend`` side. Near full
+    The middle joint lies in the plane of ``tip - root`` and ``bend``, on the ``bend`` side. With ``memory``
+    > 0 the bend direction of frame t is ``bend[t] + memory * w[t-1]`` (``w``: the previous frame's unit
+    direction of the joint off the root-tip line), so the joint stays on its side instead of flipping when
+    ``tip - root`` passes through ``bend``. Near full
     extension the root-tip distance is capped smoothly below the limb's length (so a tip out of reach is
     pulled in along the root-tip line, without a kink in the motion).
 
@@ -68,8 +72,15 @@ def two_link_ik(
     hi, width = (len1 + len2) * 0.995, 0.02 * (len1 + len2)
     dist = hi - width * np.logaddexp(0.0, (hi - dist) / width)  # smooth cap below full extension
     dist = np.maximum(dist, abs(len1 - len2) * 1.01 + 1e-9)
-    w = bend - np.sum(bend * u, axis=-1, keepdims=True) * u
-    w = unit(w)
+    if memory > 0:
+        w = np.empty_like(u)
+        prev = np.zeros(3)
+        for t in range(len(u)):
+            hint = bend[t] + memory * prev
+            prev = unit(hint - np.dot(hint, u[t]) * u[t])
+            w[t] = prev
+    else:
+        w = unit(bend - np.sum(bend * u, axis=-1, keepdims=True) * u)
     cos_a = np.clip((len1**2 + dist**2 - len2**2) / (2 * len1 * dist), -1.0, 1.0)
     sin_a = np.sqrt(1.0 - cos_a**2)
     return root + len1 * (cos_a * u + sin_a * w)

@@ -192,7 +192,7 @@ def build_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int, defau
         tarsus_top = soft_min_distance(coxa, foot + tarsus, 0.5 * (l_fem + l_tib), 0.05)
         foot = tarsus_top - tarsus
         bend = np.array([0.0, 0.6 * side, 1.0]) if num == 1 else 0.3 * outward + np.array([0.0, 0.0, 1.0])
-        knee = two_link_ik(coxa, tarsus_top, l_fem, l_tib, np.broadcast_to(bend, (T, 3)))
+        knee = two_link_ik(coxa, tarsus_top, l_fem, l_tib, np.broadcast_to(bend, (T, 3)), memory=5.0 if arcs else 0.0)
         tarsus_top = knee + l_tib * unit(tarsus_top - knee)  # where the tibia really ends when out of reach
         foot = tarsus_top + l_tar * unit(foot - tarsus_top)
         joints = [root, coxa, knee, tarsus_top, foot]

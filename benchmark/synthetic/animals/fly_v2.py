@@ -5,7 +5,9 @@ What changed from version 1, and why (issue 12): in version 1 the legs moved abo
 cameras framed a 3.9 mm field, so predicting the average pose scored 2.5% of the image side and no network
 had to look at the image. Here each foot swings on an arc about its coxa (half-arcs of 65° front, 55° middle, 50° hind,
 reach changing through the step; feet lift 0.7 mm), a stopped fly keeps its legs mid-step, front-leg
-grooming rubs 2.5x wider, the fly walks 85% of the time and the cameras frame 2.9 mm.
+grooming rubs 2.5x wider, the fly walks 85% of the time and the cameras frame 2.9 mm. The knees keep
+their side of the leg from frame to frame (`two_link_ik`'s ``memory``): with the wider sweeps, the femur-tibia
+line passes through version 1's bend direction, where the knee would flip within a frame.
 """
 
 from __future__ import annotations
@@ -27,7 +29,6 @@ MOTION_DEFAULTS = {
     "lift": 0.7,
     "groom_amp": 2.5,
     "p_walk": 0.85,
-    "flick_amp": 0.45,
 }
 
 

@@ -55,7 +55,7 @@ def test_layout_is_complete_and_the_loader_reads_it_back(made, preset_name):
         assert ok and frame.shape[:2] == (frame_h, frame_w)
     record = json.loads((root / "dataset_summary.json").read_text())
     assert record["occluded_visible_elsewhere"] == summary.occluded_visible_elsewhere
-    assert record["preset_version"] == 1 and record["seed"] == 5
+    assert record["preset_version"] == syn.preset_version and record["seed"] == 5
     text = str(summary)
     assert "occluded in a view but visible" in text and preset_name in text and " s" in text
 

@@ -63,6 +63,7 @@ def test_keypoints_move_smoothly_with_occasional_fast_moves(name):
     # a random walk: ~1.4)
     ratio = np.sqrt((accel[:, moving] ** 2).sum(-1).mean(0)) / np.sqrt((step[:, moving] ** 2).sum(-1).mean(0))
     assert ratio.max() < 0.6, dict(zip(np.array(sim.keypoint_names)[moving], ratio.round(2)))
-    # occasional fast moves: the fastest frames are much faster than typical ones
+    # occasional fast moves: the fastest frames are much faster than typical ones (version 1: > 10x; the
+    # version-2 fly and mouse move all the time, which raises the typical speed to 6-8x below the fastest)
     s = speed[:, moving]
-    assert np.percentile(s, 99.9) > 10 * np.median(s)
+    assert np.percentile(s, 99.9) > 5 * np.median(s)

@@ -86,7 +86,9 @@ def test_every_method_config_instantiates_its_method(path):
         for field, value in (raw.get(key) or {}).items():
             got = getattr(spec, field)
             assert (list(got) if isinstance(got, tuple) else got) == value, (key, field)
-    assert method.needs_calibration == ("augment_3d" in raw or "loss_3d_log_weight" in raw)
+    # a method whose 3D augmentation applies only where the dataset is calibrated runs on every dataset
+    needs_rig = ("augment_3d" in raw and not raw.get("augment_3d_if_calibrated")) or "loss_3d_log_weight" in raw
+    assert method.needs_calibration == needs_rig
     if "loss_3d_log_weight" in raw:
         assert method.loss_3d_weight == pytest.approx(math.exp(raw["loss_3d_log_weight"]))
     else:
