@@ -84,6 +84,9 @@ def corpus_config(cfg: Any, name: str, seed: int) -> dict[str, Any]:
     return dataset
 
 
+HEAD_SETTINGS = ("heatmap_stride", "heatmap_sigma", "heatmap_logit_scale")  # train.* the supervised heads use
+
+
 def _request(cfg: Any) -> dict[str, Any]:
     """Everything the pretrained file depends on."""
     backbone = dict(to_plain(cfg.backbone))
@@ -98,6 +101,7 @@ def _request(cfg: Any) -> dict[str, Any]:
         "pretrain": section,
         "corpora": corpora,
         "image_sizes": [list(_input_size(cfg, c)) for c in corpora],
+        "heads": {k: to_plain(cfg.train).get(k) for k in HEAD_SETTINGS},
         "code": _code(),
     }
 
@@ -220,6 +224,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
             weight_decay=float(section["weight_decay"]),
             heatmap_stride=int(train.get("heatmap_stride", 4)),
             heatmap_sigma=float(train.get("heatmap_sigma", 1.25)),
+            heatmap_logit_scale=float(train.get("heatmap_logit_scale", 10.0)),
             mask_ratio=float(section["mask_ratio"]),
             log_every=max(1, int(section["iterations"]) // 20),
         )

@@ -40,6 +40,7 @@ class TrainSection:
     head_channels: int = 256
     heatmap_stride: int = 4
     heatmap_sigma: float = 1.25
+    heatmap_logit_scale: float = 10.0
     accelerator: str = "auto"
     precision: str = "auto"
     num_workers: int = 0

@@ -34,9 +34,22 @@ class HeatmapHead(nn.Module):
         in_stride: feature stride (16 for ViT-/16, 32 for ResNet-50).
         out_stride: heatmap stride (4 by default): ``n_up = log2(in_stride / out_stride)``.
         channels: width of the upsampling blocks.
+        logit_scale: fixed factor on the 1x1 convolution's output (the inverse temperature of the spatial
+            softmax). With the decoder's small init (std 0.001) and Adam's bounded steps, the logits at scale 1
+            need hundreds of steps to grow sharp enough for a peak, and a soft argmax over a flat map sits near
+            the image centre: on 8 synth-fly frames at profile=cpu, 100 steps reach 8.3 px at scale 1 and
+            2.9 px at scale 10 (issue 12).
     """
 
-    def __init__(self, in_channels: int, n_keypoints: int, in_stride: int, out_stride: int = 4, channels: int = 256):
+    def __init__(
+        self,
+        in_channels: int,
+        n_keypoints: int,
+        in_stride: int,
+        out_stride: int = 4,
+        channels: int = 256,
+        logit_scale: float = 1.0,
+    ):
         super().__init__()
         ratio = in_stride / out_stride
         n_up = int(round(math.log2(ratio))) if ratio >= 1 else -1
@@ -56,6 +69,7 @@ class HeatmapHead(nn.Module):
         self.upsample = nn.Sequential(*layers)
         self.final = nn.Conv2d(width, n_keypoints, kernel_size=1)
         self.out_stride = out_stride
+        self.logit_scale = float(logit_scale)
         for m in self.modules():
             if isinstance(m, nn.ConvTranspose2d):
                 nn.init.normal_(m.weight, std=0.001)
@@ -64,7 +78,8 @@ class HeatmapHead(nn.Module):
                 nn.init.zeros_(m.bias)
 
     def forward(self, features: Float[torch.Tensor, "N C h w"]) -> Float[torch.Tensor, "N K H4 W4"]:
-        return self.final(self.upsample(features))
+        logits = self.final(self.upsample(features))
+        return logits * self.logit_scale if self.logit_scale != 1.0 else logits
 
 
 def cell_centers(n: int, stride: int, device=None, dtype=torch.float32) -> Float[torch.Tensor, " n"]:

@@ -34,6 +34,7 @@ class NetworkSpec:
         image_size: network input ``(H, W)``.
         heatmap_stride: output stride r of the heatmaps.
         head_channels: width of the head's upsampling blocks.
+        logit_scale: the head's fixed factor on its logits (`HeatmapHead`); 1 for checkpoints made before it.
     """
 
     architecture: str
@@ -43,6 +44,7 @@ class NetworkSpec:
     image_size: tuple[int, int]
     heatmap_stride: int = 4
     head_channels: int = 256
+    logit_scale: float = 1.0
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -72,7 +74,12 @@ class PoseNetwork(nn.Module):
             self.view_embed = nn.Parameter(torch.zeros(spec.n_views, self.backbone.channels))
             nn.init.trunc_normal_(self.view_embed, std=0.02)
         self.head = HeatmapHead(
-            self.backbone.channels, spec.n_keypoints, self.backbone.stride, spec.heatmap_stride, spec.head_channels
+            self.backbone.channels,
+            spec.n_keypoints,
+            self.backbone.stride,
+            spec.heatmap_stride,
+            spec.head_channels,
+            logit_scale=spec.logit_scale,
         )
 
     @property

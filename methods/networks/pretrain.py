@@ -79,7 +79,8 @@ class PretrainOptions:
         batch_size: images per batch.
         lr: AdamW peak learning rate (linear warm-up over the first 5%, cosine decay to 5% of it).
         weight_decay: AdamW weight decay.
-        heatmap_stride, heatmap_sigma, head_channels: the supervised heads (as in the pose networks).
+        heatmap_stride, heatmap_sigma, head_channels, heatmap_logit_scale: the supervised heads (as in the pose
+            networks).
         mask_ratio: share of patches dropped (``mae``).
         decoder_dim: width of the MAE decoder block.
         log_every: steps between loss records.
@@ -93,6 +94,7 @@ class PretrainOptions:
     heatmap_stride: int = 4
     heatmap_sigma: float = 1.25
     head_channels: int = 64
+    heatmap_logit_scale: float = 10.0
     mask_ratio: float = 0.75
     decoder_dim: int = 64
     log_every: int = 50
@@ -243,7 +245,12 @@ def pretrain_backbone(
     if options.objective == "supervised":
         heads = nn.ModuleList(
             HeatmapHead(
-                backbone.channels, c.keypoints.shape[1], backbone.stride, options.heatmap_stride, options.head_channels
+                backbone.channels,
+                c.keypoints.shape[1],
+                backbone.stride,
+                options.heatmap_stride,
+                options.head_channels,
+                logit_scale=options.heatmap_logit_scale,
             )
             for c in corpora
         )

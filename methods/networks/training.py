@@ -52,6 +52,7 @@ class TrainOptions:
         val_every: validate every this many iterations.
         image_size: network input ``(H, W)`` for every view.
         head_channels, heatmap_stride, heatmap_sigma: head width, heatmap stride, target width (cells).
+        heatmap_logit_scale: the head's fixed factor on its logits (see `HeatmapHead`).
         accelerator: ``auto`` | ``cpu`` | ``cuda``; precision ``auto`` = mixed on CUDA, fp32 on CPU.
         num_workers: data loader workers.
         progress: show Lightning's progress bar.
@@ -65,6 +66,7 @@ class TrainOptions:
     head_channels: int = 256
     heatmap_stride: int = 4
     heatmap_sigma: float = 1.25
+    heatmap_logit_scale: float = 10.0
     accelerator: str = "auto"
     precision: str = "auto"
     num_workers: int = 0
@@ -190,6 +192,7 @@ def train_network(
         image_size=tuple(options.image_size),
         heatmap_stride=options.heatmap_stride,
         head_channels=int(method.head_channels or options.head_channels),
+        logit_scale=float(options.heatmap_logit_scale),
     )
     module = PoseModule(network.to_dict(), scaled.to_dict(), dataclasses.asdict(schedule))
     aug3d = scaled.augment_3d if rigs_train is not None else None
