@@ -94,6 +94,11 @@ def _cases(tmp: Path) -> dict[str, tuple[dict[str, str], list[str], list[Path]]]
             ["[bench train] mvt seed 0"],
             [results / "networks" / "synth-mouse" / "mvt"],
         ),
+        "pretrain": (
+            {"pretrain.objective": "mae", **smoke},
+            ["[bench pretrain]", "backbone.safetensors"],
+            [results / "pretrained"],
+        ),
         "run": (
             {"ablation": ABLATION, "dataset": "synth-mouse", "seeds": "[0]", **smoke},
             ["mirror-mouse ensemble", f"[bench run] {ABLATION}:"],
@@ -131,7 +136,7 @@ def _verb(command: str) -> str:
 
 def test_readme_has_a_commands_table():
     verbs = [_verb(c) for c in COMMANDS]
-    assert {"list", "data make", "data show", "train", "run", "figures", "smooth", "perf"} <= set(verbs), verbs
+    assert {"list", "data make", "data show", "train", "pretrain", "run", "figures", "smooth", "perf"} <= set(verbs)
 
 
 @pytest.fixture(scope="module")
