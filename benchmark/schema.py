@@ -46,6 +46,7 @@ class TrainSection:
     num_workers: int = 0
     progress: bool = True
     lr: float = 1e-3
+    lr_milestones: List[float] = field(default_factory=lambda: [0.4, 0.6, 0.8])  # lr halves there (x iterations)
     devices: Union[int, str] = 1
     strategy: str = "auto"
     image_size: Optional[List[int]] = None  # (H, W); null: the dataset's size shrunk to max_view_pixels

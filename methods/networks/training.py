@@ -23,7 +23,7 @@ from methods.contracts import MultiViewSample
 from methods.errors import BenchUserError
 from methods.geometry import CameraRig
 from methods.networks.data import PoseDataset
-from methods.networks.method import MethodSpec
+from methods.networks.method import RECIPE_ITERATIONS, MethodSpec
 from methods.networks.model import NetworkSpec
 from methods.networks.module import PoseModule, Schedule
 
@@ -57,6 +57,8 @@ class TrainOptions:
         num_workers: data loader workers.
         progress: show Lightning's progress bar.
         lr: Adam learning rate.
+        lr_milestones: where the learning rate halves, as fractions of ``iterations`` (the paper: 2000, 3000
+            and 4000 of 5000); empty: constant.
     """
 
     iterations: int = 5000
@@ -72,6 +74,7 @@ class TrainOptions:
     num_workers: int = 0
     progress: bool = True
     lr: float = 1e-3
+    lr_milestones: tuple[float, ...] = (0.4, 0.6, 0.8)
     devices: int | str = 1  # Lightning devices; with strategy="ddp" one training spans several GPUs
     strategy: str = "auto"
 
@@ -91,6 +94,11 @@ class TrainOptions:
             values.pop("image_size", None)
         else:
             values["image_size"] = tuple(int(s) for s in values["image_size"])
+        if "lr_milestones" in values:
+            values["lr_milestones"] = tuple(float(f) for f in values["lr_milestones"] or ())
+            if any(not 0.0 < f < 1.0 for f in values["lr_milestones"]):
+                milestones = list(values["lr_milestones"])
+                raise ValueError(f"train.lr_milestones: {milestones} must lie strictly between 0 and 1")
         return cls(**values)
 
 
@@ -140,6 +148,14 @@ def make_loader(
     )
 
 
+def schedule_for(options: TrainOptions) -> Schedule:
+    """The optimization schedule of ``options``: the paper's recipe (halvings, backbone freeze) scaled to
+    ``options.iterations``, with the halvings at ``options.lr_milestones``."""
+    milestones = [round(f * RECIPE_ITERATIONS) for f in options.lr_milestones]
+    schedule = Schedule(lr=options.lr, milestones=milestones, heatmap_sigma=options.heatmap_sigma)
+    return schedule.scaled(options.iterations)
+
+
 def train_network(
     method: MethodSpec,
     backbone: dict[str, Any],
@@ -182,7 +198,7 @@ def train_network(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     L.seed_everything(seed, workers=True, verbose=False)
-    schedule = Schedule(lr=options.lr, heatmap_sigma=options.heatmap_sigma).scaled(options.iterations)
+    schedule = schedule_for(options)
     scaled = method.scaled(options.iterations)
     network = NetworkSpec(
         architecture=method.architecture,

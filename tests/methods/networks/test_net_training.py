@@ -6,7 +6,7 @@ import torch
 
 from methods.networks import TrainOptions, load_module, predict_samples, train_network
 from methods.networks.mvt import make_method
-from methods.networks.training import CalibrationRequired
+from methods.networks.training import CalibrationRequired, schedule_for
 from tests.helpers import netdata
 
 BACKBONE = {
@@ -210,3 +210,15 @@ def test_dataset_keypoints_map_back_to_the_labels(data):
     kp = item["keypoints"].numpy()
     back = np.einsum("vij,vkj->vki", a[:, :, :2], kp) + a[:, None, :, 2]
     np.testing.assert_allclose(back, samples[0].labels, atol=1e-4)
+
+
+def test_schedule_halves_at_the_milestone_fractions_of_the_iterations():
+    paper = schedule_for(TrainOptions(iterations=5000))
+    assert paper.milestones == [2000, 3000, 4000] and paper.freeze_backbone == 400  # the paper's recipe
+    short = schedule_for(TrainOptions(iterations=300))
+    assert short.milestones == [120, 180, 240] and short.freeze_backbone == 24
+    late = schedule_for(TrainOptions.from_config({"iterations": 300, "lr_milestones": [0.75]}))
+    assert late.milestones == [225]
+    assert schedule_for(TrainOptions.from_config({"iterations": 300, "lr_milestones": []})).milestones == []
+    with pytest.raises(ValueError, match="lr_milestones"):
+        TrainOptions.from_config({"lr_milestones": [1.5]})
