@@ -1,13 +1,16 @@
 # @package _global_
-# profile=cpu: a laptop CPU. Random-init small ViT (patch 8, width 128, depth 4: 0.8M parameters),
-# views of at most 64x128 pixels (synth-fly: 6 views of 64x64), batch 8 instances. Sized by
-# measurement on the 2-core reference machine (see README / issue 4 report): one MVT on synth-fly
-# trains in about a minute. Schedules and curricula: the paper's recipe scaled to `train.iterations`.
+# profile=cpu: a laptop CPU. A small ViT (patch 8, width 128, depth 4: 0.8M parameters) pretrained here by
+# `bench pretrain` (about 6 min on 2 cores, once), views of at most 64x128 pixels (synth-fly: 6 views of
+# 64x64), batch 8 instances. One MVT on synth-fly: about 0.3 s a step on the 2-core reference machine, so
+# about 8 min for a `bench train`. Schedules and curricula: the paper's recipe scaled to `train.iterations`.
 profile_name: cpu
 train:
-  iterations: 300
+  # 1500 steps, from MVT's validation curve on v2 synth-fly (seed 0, pretrained here, paper-shaped halvings at
+  # 0.4/0.6/0.8): 8.1 px at step 100, a mean-pose plateau near 6.5 px until ~600, then 3.9 px at 1000 and
+  # 2.84 px at 1500 (flat within 10% of its fall from 1300). At 300 steps every network scores the mean pose.
+  iterations: 1500
   batch_size: 8
-  val_every: 50
+  val_every: 100
   image_size: null
   max_view_pixels: 8192
   size_multiple: 32
