@@ -262,7 +262,7 @@ def pretrain_backbone(
     keypoints_t = [torch.from_numpy(c.keypoints.astype(np.float32)) for c in corpora]
     log: list[tuple[int, str, float]] = []
     recent: dict[str, list[float]] = {c.name: [] for c in corpora}
-    tail_from = int(0.9 * options.iterations)
+    tail_from = max(0, min(int(0.9 * options.iterations), options.iterations - len(corpora)))  # >= 1 step each
     backbone.train()
     heads.train()
     start = time.perf_counter()

@@ -18,6 +18,10 @@ from benchmark.tracking import LONG_COLUMNS
 ABLATIONS = registered("ablation")
 # The smoke datasets hold 24 labeled frames: data_scaling's 100/200/400 would all clip to the same count.
 # The smoke videos are predicted for 6 frames: distillation picks 3 per video (and 2 for its curve).
+# The default run covers one ablation of each kind (networks: mvt; eks; distillation; smoothing); the other
+# networks-kind ablations run the same code path with other method lists and are marked slow (-m slow).
+DEFAULT_RUN = {"mvt", "eks", "distillation", "smoothing"}
+CASES = [name if name in DEFAULT_RUN else pytest.param(name, marks=pytest.mark.slow) for name in ABLATIONS]
 EXTRA = {"data_scaling": ("n_train=[4,8]",), "distillation": ("ablation.n_per_video=3", "ablation.curve=[2]")}
 
 
@@ -55,7 +59,7 @@ def test_every_paper_figure_has_an_ablation():
     assert expected <= set(ABLATIONS)
 
 
-@pytest.mark.parametrize("name", ABLATIONS)
+@pytest.mark.parametrize("name", CASES)
 def test_ablation_runs_renders_and_reuses(name, results_dir):
     first = _run(name, results_dir, *EXTRA.get(name, ()))
     assert first["trained"] + first["reused"] > 0  # runs shared with an earlier ablation are reused

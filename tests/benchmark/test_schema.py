@@ -18,7 +18,10 @@ def test_train_section_holds_train_options_fields_and_defaults():
     for f in dataclasses.fields(TrainOptions):
         assert f.name in ours, f.name
         if f.name != "image_size":  # the harness resolves the size itself (null: from the dataset)
-            assert ours[f.name].default == f.default, f.name
+            mine = ours[f.name]
+            default = mine.default_factory() if mine.default is dataclasses.MISSING else mine.default
+            theirs = list(f.default) if isinstance(f.default, tuple) else f.default  # YAML lists, tuple fields
+            assert default == theirs, f.name
     assert set(ours) - {f.name for f in dataclasses.fields(TrainOptions)} == set(HARNESS_TRAIN_KEYS)
 
 

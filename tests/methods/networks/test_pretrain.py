@@ -52,6 +52,11 @@ def test_the_loss_falls_on_two_corpora_of_different_sizes(objective):
         first, last = np.mean(losses[:10]), np.mean(losses[-10:])
         assert last < 0.8 * first, (objective, name, first, last)
     assert set(result.final_loss) == {"a", "b"}
+    assert all(np.isfinite(v) for v in result.final_loss.values())
+    # even a run shorter than its tail has a final loss for every corpus
+    few = PretrainOptions(objective=objective, iterations=3, batch_size=4, head_channels=16)
+    short = pretrain_backbone(BackboneSpec("vit_small_patch16_224", False, None, TINY), corpora, few, seed=0)
+    assert all(np.isfinite(v) for v in short.final_loss.values()), short.final_loss
 
 
 def test_the_saved_weights_load_through_timm_at_another_size(tmp_path):
