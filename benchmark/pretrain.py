@@ -87,6 +87,12 @@ def corpus_config(cfg: Any, name: str, seed: int) -> dict[str, Any]:
 HEAD_SETTINGS = ("heatmap_stride", "heatmap_sigma", "heatmap_logit_scale")  # train.* the supervised heads use
 
 
+def _head_settings(cfg: Any) -> dict[str, Any]:
+    """The ``train:`` settings the supervised pretraining heads share with the pose networks."""
+    train = to_plain(cfg.train)
+    return {k: train[k] for k in HEAD_SETTINGS}
+
+
 def _request(cfg: Any) -> dict[str, Any]:
     """Everything the pretrained file depends on."""
     backbone = dict(to_plain(cfg.backbone))
@@ -101,7 +107,7 @@ def _request(cfg: Any) -> dict[str, Any]:
         "pretrain": section,
         "corpora": corpora,
         "image_sizes": [list(_input_size(cfg, c)) for c in corpora],
-        "heads": {k: to_plain(cfg.train).get(k) for k in HEAD_SETTINGS},
+        "heads": _head_settings(cfg),
         "code": _code(),
     }
 
@@ -222,9 +228,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
             batch_size=int(section["batch_size"]),
             lr=float(section["lr"]),
             weight_decay=float(section["weight_decay"]),
-            heatmap_stride=int(train.get("heatmap_stride", 4)),
-            heatmap_sigma=float(train.get("heatmap_sigma", 1.25)),
-            heatmap_logit_scale=float(train.get("heatmap_logit_scale", 10.0)),
+            **_head_settings(cfg),
             mask_ratio=float(section["mask_ratio"]),
             log_every=max(1, int(section["iterations"]) // 20),
         )

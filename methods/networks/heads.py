@@ -78,8 +78,7 @@ class HeatmapHead(nn.Module):
                 nn.init.zeros_(m.bias)
 
     def forward(self, features: Float[torch.Tensor, "N C h w"]) -> Float[torch.Tensor, "N K H4 W4"]:
-        logits = self.final(self.upsample(features))
-        return logits * self.logit_scale if self.logit_scale != 1.0 else logits
+        return self.final(self.upsample(features)) * self.logit_scale
 
 
 def cell_centers(n: int, stride: int, device=None, dtype=torch.float32) -> Float[torch.Tensor, " n"]:

@@ -56,3 +56,17 @@ def test_head_upsamples_to_the_heatmap_stride(in_stride):
     head = HeatmapHead(7, 5, in_stride, 4, channels=8)
     grid = torch.rand(2, 7, 64 // in_stride, 96 // in_stride)
     assert head(grid).shape == (2, 5, 16, 24)
+
+
+def test_logit_scale_multiplies_the_logits_and_old_specs_load_at_scale_one():
+    from methods.networks.model import NetworkSpec
+
+    torch.manual_seed(0)
+    plain = HeatmapHead(8, 3, in_stride=8, out_stride=4, channels=4)
+    scaled = HeatmapHead(8, 3, in_stride=8, out_stride=4, channels=4, logit_scale=10.0)
+    scaled.load_state_dict(plain.state_dict())  # the factor is not a weight: same parameters, same state
+    plain.eval(), scaled.eval()
+    features = torch.randn(2, 8, 4, 4)
+    torch.testing.assert_close(scaled(features), 10.0 * plain(features))
+    old = {"architecture": "mvt", "backbone": {}, "n_views": 2, "n_keypoints": 3, "image_size": [32, 32]}
+    assert NetworkSpec.from_dict(old).logit_scale == 1.0  # a checkpoint made before the factor
