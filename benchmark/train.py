@@ -57,6 +57,8 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     from benchmark.topdown import predict_dataset_videos
     from methods.networks import CalibrationRequired, load_module, predict_samples, train_network
 
+    train_cfg = dict(to_plain(cfg.train))
+    options = train_options(train_cfg)  # a bad training option is refused before any data is made
     method = instantiate(cfg.method, _convert_="all")
     ds = load_or_make_dataset(cfg.dataset)
     if method.needs_calibration and not ds.calibrated:
@@ -73,8 +75,6 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     backbone = dict(to_plain(cfg.backbone))
     if method.extra.get("backbone"):  # e.g. resnet50: the method fixes its backbone's name
         backbone.update(method.extra["backbone"])
-    train_cfg = dict(to_plain(cfg.train))
-    options = train_options(train_cfg)
     options.image_size = resolve_image_size(train_cfg, cfg.dataset.get("image_size"), train.image_hw[0, 0])
     out = run_dir_for(cfg, method.name, seed)
     started = time.perf_counter()

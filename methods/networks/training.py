@@ -42,6 +42,10 @@ class CalibrationRequired(BenchUserError, ValueError):
     """A 3D method was asked to train on an uncalibrated dataset."""
 
 
+class TrainOptionsError(BenchUserError, ValueError):
+    """A training option that does not exist or holds a value it cannot take."""
+
+
 @dataclass
 class TrainOptions:
     """How long and on what (the profile's numbers).
@@ -88,7 +92,7 @@ class TrainOptions:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(dict(cfg)) - names)
         if unknown:
-            raise ValueError(f"unknown training options {unknown}; known: {sorted(names)}")
+            raise TrainOptionsError(f"unknown training options {unknown}; known: {sorted(names)}")
         values = dict(cfg)
         if values.get("image_size") is None:
             values.pop("image_size", None)
@@ -98,7 +102,7 @@ class TrainOptions:
             values["lr_milestones"] = tuple(float(f) for f in values["lr_milestones"] or ())
             if any(not 0.0 < f < 1.0 for f in values["lr_milestones"]):
                 milestones = list(values["lr_milestones"])
-                raise ValueError(f"train.lr_milestones: {milestones} must lie strictly between 0 and 1")
+                raise TrainOptionsError(f"train.lr_milestones: {milestones} must lie strictly between 0 and 1")
         return cls(**values)
 
 

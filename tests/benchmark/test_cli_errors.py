@@ -153,3 +153,18 @@ def test_bench_run_errors_are_one_line_through_the_hydra_app(tmp_path):
     assert "Traceback" not in proc.stderr and "Error executing job" not in proc.stderr
     proc = _bench(args, HYDRA_FULL_ERROR="1")
     assert proc.returncode == 1 and "Traceback" in proc.stderr and "Error executing job with overrides" in proc.stderr
+
+
+def test_a_bad_training_option_is_one_line_before_any_data_is_made(tmp_path, monkeypatch):
+    import benchmark.train as train
+    from benchmark.cli import compose, user_error_message
+
+    def no_data(*args, **kwargs):
+        raise AssertionError("the dataset was loaded or made before the training options were checked")
+
+    monkeypatch.setattr(train, "load_or_make_dataset", no_data)
+    cfg = compose("train", ["profile=smoke", "train.lr_milestones=[0.5,1.5]", f"results_dir={tmp_path}"])
+    with pytest.raises(Exception) as caught:
+        train.main(cfg)
+    assert user_error_message(caught.value, []) == "train.lr_milestones: [0.5, 1.5] must lie strictly between 0 and 1"
+    assert not any(tmp_path.iterdir())  # nothing written
