@@ -182,7 +182,8 @@ def _corpus(cfg: Any, name: str, seed: int, progress: bool):
             images.append(cv2.resize(image, size[::-1], interpolation=cv2.INTER_AREA))
             xy = sample.labels[v]
             keypoints.append(xy * m[[0, 1], [0, 1]] + m[:2, 2])
-    return Corpus(f"{name}@seed{seed}", np.stack(images), np.stack(keypoints).astype(np.float32))
+    images, keypoints = np.stack(images), np.stack(keypoints).astype(np.float32)
+    return Corpus(f"{name}@seed{seed}", images, keypoints, views=len(ds.view_names))
 
 
 def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
@@ -230,6 +231,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
             weight_decay=float(section["weight_decay"]),
             **_head_settings(cfg),
             mask_ratio=float(section["mask_ratio"]),
+            multiview_fraction=float(section["multiview_fraction"]),
             log_every=max(1, int(section["iterations"]) // 20),
         )
         spec = BackboneSpec.from_config({**dict(to_plain(cfg.backbone)), "pretrained": False, "weights": None})

@@ -120,6 +120,10 @@ class PretrainSection:
     lr: float = 1e-3
     weight_decay: float = 0.05
     mask_ratio: float = 0.75
+    # supervised: share of the steps on a multi-view corpus that encode an instant's views jointly, as the MVT
+    # does. 0 (single images, like the paper's ImageNet pretraining): at 0.5, MVT on v2 synth-fly at 600 steps
+    # went 6.21 -> 5.94 px and SVT 4.05 -> 4.28 px (seed 0), no clear gain (issue 12).
+    multiview_fraction: float = 0.0
     seed: int = 0
     cache_dir: str = "${results_dir}/pretrained"
 

@@ -85,5 +85,11 @@ def plot(tables_dir: Path) -> Figure:
 
 
 def render(tables_dir: Path, out_dir: Path) -> list[Path]:
-    """smoothing.png and smoothing.pdf in ``out_dir``."""
-    return save(plot(tables_dir), out_dir, "smoothing")
+    """smoothing.png and smoothing.pdf in ``out_dir``; smoothing_inflation (`figures.inflation`: the real
+    ensemble's traces and Mahalanobis panels) when the run wrote its panel tables."""
+    from figures import inflation
+
+    paths = save(plot(tables_dir), out_dir, "smoothing")
+    if read_table(tables_dir, "panel_traces.csv") is not None:
+        paths += inflation.render(tables_dir, out_dir, "smoothing_inflation")
+    return paths

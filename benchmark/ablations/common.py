@@ -22,6 +22,7 @@ __all__ = [
     "concat_artifacts",
     "write_long_table",
     "write_run_tables",
+    "write_panel_tables",
     "ablation_datasets",
     "log_csv",
 ]
@@ -123,6 +124,23 @@ def write_run_tables(tracker: Tracker, keys: list[str], tables_dir, artifacts: t
         for name in artifacts:
             write_table_atomic(concat_artifacts(tracker, runs, name), tables_dir / name)
     return runs
+
+
+PANEL_TABLES = ("panel_traces.csv", "panel_frames.csv")  # `benchmark.ablations.panels`
+
+
+def write_panel_tables(tracker: Tracker, keys: list[str], tables_dir) -> list[str]:
+    """The qualitative panels' tables (`benchmark.ablations.panels`) of the finished panel runs among ``keys``
+    (the runs whose ``method`` param is ``panels``); returns the other keys."""
+    from benchmark.ablations.panels import PANEL_METHOD
+    from benchmark.tracking import write_table_atomic
+
+    runs = [r for r in runs_for(tracker, keys) if r.data.params.get("method") == PANEL_METHOD]
+    if runs:
+        for name in PANEL_TABLES:
+            write_table_atomic(concat_artifacts(tracker, runs, name), tables_dir / name)
+    panels = {r.data.tags["config_hash"] for r in runs}
+    return [k for k in keys if k not in panels]
 
 
 def log_csv(log, frame: pd.DataFrame, name: str) -> None:

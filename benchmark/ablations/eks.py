@@ -13,11 +13,12 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import Tally, claim_run, log_csv, write_run_tables
+from benchmark.ablations.common import Tally, claim_run, log_csv, write_panel_tables, write_run_tables
 from benchmark.ablations.ensemble import ensure_ensemble
+from benchmark.ablations.panels import PANEL_METHOD, panel_tables
 from benchmark.code_digest import target_module
 from benchmark.config import compose
-from benchmark.evaluation.entries import entry_table, long_rows, video_truth
+from benchmark.evaluation.entries import entry_table, long_rows, video_truth, video_visibility
 from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, esd_thresholds
 from benchmark.smooth import needs_calibration, run_postprocessor
 from benchmark.tracking import LONG_COLUMNS, Tracker, keyed_run
@@ -78,7 +79,44 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             }
             with tracker.run(cfg.ablation.name, f"{entry['label']}-{ds.name}", key, params) as log:
                 _score(entry, ensemble, rig, cfg, log)
+    keys.append(_panels(ensemble, cfg, tracker, tally))
     return {"runs": keys, **tally.as_dict()}
+
+
+def _panels(ensemble, cfg, tracker: Tracker, tally: Tally) -> str:
+    """The run that logs the qualitative panels' tables (`benchmark.ablations.panels`) for the first video
+    session with ground truth; returns its config hash."""
+    ds = ensemble.dataset
+    pp = postprocess_config({"postprocess": "eks_linear"}, ds.meta)
+    session = next(s for s in ensemble.sessions if video_truth(ds.root, s, 1) is not None)
+    config = {"members": ensemble.keys, "label": PANEL_METHOD, "postprocess": pp, "session": session}
+    key = keyed_run(config, (*EKS_CODE, "benchmark.ablations.panels", target_module(pp._target_)))
+    with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+        if found is not None:
+            return found
+        print(f"[bench run] panel tables: {session} (median, mvEKS with and without inflation)", flush=True)
+        preds, likelihood = ensemble.sessions[session]
+        truth = video_truth(ds.root, session, preds.shape[1])
+        visible = video_visibility(ds.root, session, len(truth))
+        preds, likelihood = preds[:, : len(truth)], likelihood[:, : len(truth)]
+        tables = panel_tables(
+            preds,
+            likelihood,
+            postprocess=pp,
+            dataset=ds.name,
+            session=session,
+            view_names=ds.view_names,
+            keypoint_names=ds.keypoint_names,
+            truth=truth,
+            visible=visible,
+            threshold=float(pp.threshold),
+            videos={v: str(p) for v, p in ds.videos.get(session, {}).items()},
+        )
+        params = {"method": PANEL_METHOD, "dataset": ds.name, "seed": 0, "n_train": "ensemble", "session": session}
+        with tracker.run(cfg.ablation.name, f"{PANEL_METHOD}-{ds.name}", key, params) as log:
+            for name, table in tables.items():
+                log_csv(log, table, f"{name}.csv")
+    return key.full
 
 
 def _score(entry, ensemble, rig, cfg, log) -> None:
@@ -150,5 +188,6 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
-    # the post-processor runs only (the ensemble members are network runs of their own ablations)
-    write_run_tables(tracker, keys, tables_dir, ("curves.csv",))
+    """``metrics.csv`` and ``curves.csv`` of the post-processor runs (the ensemble members are network runs of
+    their own ablations) and the panel tables of the panel runs."""
+    write_run_tables(tracker, write_panel_tables(tracker, keys, tables_dir), tables_dir, ("curves.csv",))

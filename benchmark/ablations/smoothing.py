@@ -250,16 +250,55 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     for source in OmegaConf.to_container(cfg.ablation.sources, resolve=True):
         if source["kind"] == "synthetic":
             _synthetic_runs(cfg, source, tracker, tally, keys)
+        elif source["kind"] == "files" and source.get("panel_keypoint") and Path(source["dir"]).is_dir():
+            keys.append(_panel_run(cfg, source, tracker, tally))
     return {"runs": keys, **tally.as_dict()}
+
+
+def _panel_run(cfg, source: dict, tracker: Tracker, tally: Tally) -> str:
+    """The qualitative panels' tables (`benchmark.ablations.panels`) of a real ensemble: traces of
+    ``panel_keypoint`` (the paper's paw1LH on the mirror-mouse data) and the distance-based example rules."""
+    from benchmark.ablations.eks import postprocess_config
+    from benchmark.ablations.panels import PANEL_METHOD, panel_tables
+    from benchmark.predictions import discover_files, load_ensemble
+
+    folder, views = Path(source["dir"]), list(source["views"])
+    pp = postprocess_config({"postprocess": "eks_linear"}, {"latent_dim": int(source.get("latent_dim", 3))})
+    material = {"files": _files_digest(folder), "views": views, "keypoint": source["panel_keypoint"]}
+    key = keyed_run(
+        {"ablation": "smoothing", "source": source["name"], "panel": material, "postprocess": pp},
+        ("benchmark.ablations.smoothing", "benchmark.ablations.panels", "methods.postprocess.linear_eks"),
+    )
+    with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+        if found is not None:
+            return found
+        print(f"[bench run] panel tables: {source['name']}, {source['panel_keypoint']}", flush=True)
+        preds, lik, _, keypoints = load_ensemble(discover_files(folder, views), views)[:4]
+        tables = panel_tables(
+            preds,
+            lik,
+            postprocess=pp,
+            dataset=source["name"],
+            session="video",
+            view_names=views,
+            keypoint_names=list(keypoints),
+            keypoint=source["panel_keypoint"],
+            threshold=float(pp.threshold),
+        )
+        params = {"method": PANEL_METHOD, "dataset": source["name"], "seed": 0, "n_train": "ensemble"}
+        with tracker.run(cfg.ablation.name, f"{PANEL_METHOD}-{source['name']}", key, params) as log:
+            for name, table in tables.items():
+                log_csv(log, table, f"{name}.csv")
+    return key.full
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     """metrics.csv, and each artifact stacked over the runs that logged it (the NLL-only sources log
     ``nll_grid``/``chosen_s``, the synthetic cases ``s_curve``/``s_rules``)."""
-    from benchmark.ablations.common import load_csv_artifact
+    from benchmark.ablations.common import load_csv_artifact, write_panel_tables
     from benchmark.tracking import write_table_atomic
 
-    runs = write_run_tables(tracker, keys, tables_dir)
+    runs = write_run_tables(tracker, write_panel_tables(tracker, keys, tables_dir), tables_dir)
     for name in ("nll_grid.csv", "chosen_s.csv", "s_curve.csv", "s_rules.csv"):
         frames = [f for f in (load_csv_artifact(tracker, run, name, required=False) for run in runs) if f is not None]
         if frames:

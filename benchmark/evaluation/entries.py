@@ -34,6 +34,7 @@ __all__ = [
     "pooled_esd",
     "video_truth",
     "video_truth_path",
+    "video_visibility",
     "mean_pose",
 ]
 
@@ -54,6 +55,17 @@ def video_truth(root: str | Path, session: str, n_frames: int | None = None) -> 
     with np.load(path) as gt:
         uv = np.asarray(gt["uv"], float)
     return uv if n_frames is None else uv[:n_frames]
+
+
+def video_visibility(root: str | Path, session: str, n_frames: int | None = None) -> np.ndarray | None:
+    """The renderer's visibility ``(T, V, K)`` of a video session (not occluded and inside the frame); None
+    for real data."""
+    path = video_truth_path(root, session)
+    if not path.exists():
+        return None
+    with np.load(path) as gt:
+        seen = np.asarray(gt["visible"], bool) & np.asarray(gt["in_frame"], bool)
+    return seen if n_frames is None else seen[:n_frames]
 
 
 def entry_table(

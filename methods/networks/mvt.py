@@ -54,5 +54,6 @@ def encode_views(
     sequence = torch.cat([prefix.reshape(b, v, -1, d)[:, 0], tokens.reshape(b, v * n, d)], dim=1)
     n_prefix = prefix.shape[1]
     encoded = backbone.encode(sequence)[:, n_prefix:]  # (B, V*N, D)
-    h, w = backbone.grid_size
+    h = images.shape[-2] // backbone.patch_size  # this batch's own grid (a dynamic-size ViT takes any size)
+    w = n // h
     return encoded.reshape(b * v, n, d).transpose(1, 2).reshape(b * v, d, h, w)

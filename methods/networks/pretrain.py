@@ -4,9 +4,16 @@ The paper fine-tunes a backbone pretrained on millions of images (ImageNet, MAE 
 cannot download or afford one, so the CPU profile makes its own from a large rendered corpus kept apart from
 every benchmark split (other dataset seeds, hence other rigs, sessions and lighting). Two objectives:
 
-* ``supervised``: single-view heatmap regression of every corpus's keypoints, one light `HeatmapHead` per
-  corpus on the shared backbone (the corpora's keypoint sets differ), with the geometric and photometric
-  augmentation of the single-view models; only the backbone is kept.
+* ``supervised``: heatmap regression of every corpus's keypoints, one light `HeatmapHead` per corpus on the
+  shared backbone (the corpora's keypoint sets differ), with the geometric and photometric augmentation of
+  the single-view models; only the backbone is kept. A share ``multiview_fraction`` of the steps on
+  multi-view corpora encodes all views of each instant as one token sequence, as the multi-view transformer
+  does (`methods.networks.mvt.encode_views`, with a view embedding per corpus that is not kept), the rest
+  encodes each image on its own as the single-view models do; so one file serves both architectures.
+  (Why it exists: fine-tuned from a backbone pretrained on single views, the MVT sits on the mean pose for
+  hundreds of steps on v2 synth-fly while the single-view model leaves it; with attention kept within each
+  view it leaves sooner (600 steps: 5.25 px against 6.21 joint, SVT 4.05). Pretraining with half the steps
+  joint did not close the gap (MVT 5.94, SVT 4.28 px), so the profiles keep 0; issue 12.)
 * ``mae``: masked autoencoding (He et al. 2022, the family of the paper's ViT-B/16 MAE): a random
   ``mask_ratio`` of every image's patches is dropped, the encoder sees the rest, a one-block decoder
   predicts the per-patch-normalized pixels of the dropped ones; the loss is their MSE.
@@ -33,6 +40,7 @@ from torch import nn
 from methods.networks import augment
 from methods.networks.backbones import Backbone, BackboneSpec
 from methods.networks.heads import HeatmapHead, gaussian_targets, heatmap_loss, soft_argmax
+from methods.networks.mvt import encode_views
 
 __all__ = [
     "Corpus",
@@ -56,17 +64,22 @@ class Corpus:
         name: where it comes from (e.g. ``synth-fly@seed1000``).
         images: ``(N, H, W, 3)`` uint8.
         keypoints: ``(N, K, 2)`` pixel coordinates in those images, NaN = not visible (unused by ``mae``).
+        views: images per instant: images ``i * views ... (i + 1) * views - 1`` are the views of instant ``i``
+            (1: unrelated single images).
     """
 
     name: str
     images: UInt8[np.ndarray, "N H W 3"]
     keypoints: Float[np.ndarray, "N K 2"]
+    views: int = 1
 
     def __post_init__(self) -> None:
         if self.images.ndim != 4 or self.images.shape[-1] != 3 or self.images.dtype != np.uint8:
             raise ValueError(f"corpus {self.name!r}: images must be (N, H, W, 3) uint8, got {self.images.shape}")
         if self.keypoints.shape[:1] != self.images.shape[:1] or self.keypoints.shape[-1] != 2:
             raise ValueError(f"corpus {self.name!r}: keypoints {self.keypoints.shape} do not match the images")
+        if self.views < 1 or len(self.images) % self.views:
+            raise ValueError(f"corpus {self.name!r}: {len(self.images)} images are not instants of {self.views} views")
 
 
 @dataclasses.dataclass
@@ -81,6 +94,8 @@ class PretrainOptions:
         weight_decay: AdamW weight decay.
         heatmap_stride, heatmap_sigma, head_channels, heatmap_logit_scale: the supervised heads (as in the pose
             networks).
+        multiview_fraction: share of the ``supervised`` steps on a multi-view corpus that encode all views of an
+            instant as one sequence (``batch_size // views`` instants, at least one).
         mask_ratio: share of patches dropped (``mae``).
         decoder_dim: width of the MAE decoder block.
         log_every: steps between loss records.
@@ -95,6 +110,7 @@ class PretrainOptions:
     heatmap_sigma: float = 1.25
     head_channels: int = 64
     heatmap_logit_scale: float = 10.0
+    multiview_fraction: float = 0.0
     mask_ratio: float = 0.75
     decoder_dim: int = 64
     log_every: int = 50
@@ -106,6 +122,8 @@ class PretrainOptions:
             raise ValueError("pretrain.iterations and pretrain.batch_size must be >= 1")
         if not 0.0 < self.mask_ratio < 1.0:
             raise ValueError(f"pretrain.mask_ratio must be in (0, 1), got {self.mask_ratio}")
+        if not 0.0 <= self.multiview_fraction <= 1.0:
+            raise ValueError(f"pretrain.multiview_fraction must be in [0, 1], got {self.multiview_fraction}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -189,12 +207,25 @@ def _mae_loss(backbone: Backbone, decoder: _MAEDecoder, images: torch.Tensor, ra
 
 
 def _supervised_loss(
-    backbone: Backbone, head: HeatmapHead, images: torch.Tensor, keypoints: torch.Tensor, sigma: float
+    backbone: Backbone,
+    head: HeatmapHead,
+    images: torch.Tensor,
+    keypoints: torch.Tensor,
+    sigma: float,
+    view_embed: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    prefix, patches = backbone.embed(backbone.normalize(images))
-    tokens = backbone.encode(torch.cat([prefix, patches], dim=1))[:, prefix.shape[1] :]
+    """Heatmap loss of images ``(N, 3, H, W)``; with ``view_embed (V, D)`` the N images are N / V instants of V
+    views (instant-major) encoded jointly, as the multi-view transformer does."""
     grid = (images.shape[-2] // backbone.patch_size, images.shape[-1] // backbone.patch_size)
-    logits = head(tokens.transpose(1, 2).reshape(images.shape[0], -1, *grid))  # this batch's own grid
+    if view_embed is None:
+        prefix, patches = backbone.embed(backbone.normalize(images))
+        tokens = backbone.encode(torch.cat([prefix, patches], dim=1))[:, prefix.shape[1] :]
+        features = tokens.transpose(1, 2).reshape(images.shape[0], -1, *grid)  # this batch's own grid
+    else:
+        views = view_embed.shape[0]
+        joint = images.reshape(images.shape[0] // views, views, *images.shape[1:])
+        features = encode_views(backbone, view_embed, joint)
+    logits = head(features)
     _, _, prob = soft_argmax(logits, head.out_stride)
     target, valid = gaussian_targets(keypoints, logits.shape[-2:], head.out_stride, sigma)
     return heatmap_loss(prob, target, valid)
@@ -256,7 +287,10 @@ def pretrain_backbone(
         )
     else:
         heads = nn.ModuleList([_MAEDecoder(backbone.channels, options.decoder_dim, backbone.patch_size)])
-    params = list(backbone.parameters()) + list(heads.parameters())
+    view_embeds = nn.ParameterList(nn.Parameter(torch.zeros(c.views, backbone.channels)) for c in corpora)
+    for embed in view_embeds:
+        nn.init.trunc_normal_(embed, std=0.02)
+    params = list(backbone.parameters()) + list(heads.parameters()) + list(view_embeds.parameters())
     optimizer = torch.optim.AdamW(params, lr=options.lr, weight_decay=options.weight_decay)
     images_t = [torch.from_numpy(c.images).permute(0, 3, 1, 2) for c in corpora]
     keypoints_t = [torch.from_numpy(c.keypoints.astype(np.float32)) for c in corpora]
@@ -268,7 +302,13 @@ def pretrain_backbone(
     start = time.perf_counter()
     for step in range(options.iterations):
         c = step % len(corpora)
-        idx = torch.from_numpy(rng.integers(0, len(corpora[c].images), options.batch_size))
+        views = corpora[c].views
+        joint = options.objective == "supervised" and views > 1 and rng.random() < options.multiview_fraction
+        if joint:  # whole instants, views contiguous
+            instants = rng.integers(0, len(corpora[c].images) // views, max(1, options.batch_size // views))
+            idx = torch.from_numpy((instants[:, None] * views + np.arange(views)).reshape(-1))
+        else:
+            idx = torch.from_numpy(rng.integers(0, len(corpora[c].images), options.batch_size))
         images = images_t[c][idx].float() / 255.0
         keypoints = keypoints_t[c][idx]
         for group in optimizer.param_groups:
@@ -276,7 +316,8 @@ def pretrain_backbone(
         if options.objective == "supervised":
             images, keypoints = augment.geometric(images, keypoints)
             images = augment.photometric(images)
-            loss = _supervised_loss(backbone, heads[c], images, keypoints, options.heatmap_sigma)
+            embed = view_embeds[c] if joint else None
+            loss = _supervised_loss(backbone, heads[c], images, keypoints, options.heatmap_sigma, embed)
         else:
             loss = _mae_loss(backbone, heads[0], images, options.mask_ratio)
         optimizer.zero_grad(set_to_none=True)

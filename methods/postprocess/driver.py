@@ -55,7 +55,7 @@ def run_eks(
         `PostprocessResult` without ``points3d``.
     """
     T = stats.median.shape[0]
-    x, r, n_doublings = smoother_inputs(stats, model, inflate, threshold, max_doublings)
+    x, r, n_doublings, mahalanobis = smoother_inputs(stats, model, inflate, threshold, max_doublings)
     if smooth_param is None:
         n_fit = T if s_fit_frames is None else min(T, int(s_fit_frames))
         settings = dict(inflate=inflate, threshold=threshold, max_doublings=max_doublings, adam=adam, n_fit=n_fit)
@@ -79,4 +79,6 @@ def run_eks(
         nll=np.asarray(post.nll),
         latent=np.transpose(latent, (1, 0, 2)),
         latent_var=np.transpose(latent_var, (1, 0, 2)),
+        n_doublings=n_doublings,
+        mahalanobis=mahalanobis,
     )

@@ -189,22 +189,25 @@ def smooth_all(
 
 def smoother_inputs(
     stats: EnsembleStats, model: EKSModel, inflate: bool, threshold: float, max_doublings: int
-) -> tuple[Float[np.ndarray, "keypoints time obs"], Float[np.ndarray, "keypoints time obs"], np.ndarray]:
+) -> tuple[Float[np.ndarray, "keypoints time obs"], Float[np.ndarray, "keypoints time obs"], np.ndarray, np.ndarray]:
     """The observations the smoother sees: medians and (optionally inflated) variances.
 
     The settings have no defaults here: the public smoothers (`eks_linear`, `eks_nonlinear`) own them.
 
     Returns:
-        ``(x, r, n_doublings)``: stacked medians and variances ``(K, T, 2V)`` and the doublings
-        ``(T, V, K)`` of the inflation (zeros without it).
+        ``(x, r, n_doublings, mahalanobis)``: stacked medians and variances ``(K, T, 2V)``, the doublings
+        ``(T, V, K)`` of the inflation (zeros without it) and each entry's squared Mahalanobis distance to the
+        other views' prediction before inflation ``(T, V, K)`` (NaN without inflation or where it cannot be
+        computed).
     """
     T, V, K, _ = stats.median.shape
-    used_var, n_doublings = stats.var, np.zeros((T, V, K))
+    used_var, n_doublings, d2 = stats.var, np.zeros((T, V, K)), np.full((T, V, K), np.nan)
     if inflate:
         W, mu = model.linearized()
         infl = inflate_variances(stats.median, stats.var, W, mu, threshold=threshold, max_doublings=max_doublings)
         used_var, n_doublings = infl.var, infl.n_doublings
-    return stack_views(stats.median), stack_views(used_var), n_doublings
+        d2 = np.where(infl.mahalanobis > 0, infl.mahalanobis, np.nan)
+    return stack_views(stats.median), stack_views(used_var), n_doublings, d2
 
 
 def fixed_log_s(smooth_param, s_unit: np.ndarray) -> Array:

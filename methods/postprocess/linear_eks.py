@@ -178,7 +178,7 @@ def prepare_linear(
         ``(K,)``, medians and (inflated) variances ``(K, T, 2V)`` and doublings ``(T, V, K)``.
     """
     model = linear_eks_model(stats, n_latent, pca_quantile)
-    x, r, n_doublings = smoother_inputs(stats, model, inflate, threshold, max_doublings)
+    x, r, n_doublings, _ = smoother_inputs(stats, model, inflate, threshold, max_doublings)
     return model.params, model.s0, x, r, n_doublings
 
 

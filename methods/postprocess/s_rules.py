@@ -157,7 +157,7 @@ def choose_log_s(
             rest = np.delete(preds[:, :n_fit], m, axis=0)
             rest_lik = None if lik is None else np.delete(lik[:, :n_fit], m, axis=0)
             stats_m = ensemble_stats(rest, rest_lik)
-            xm, rm, _ = smoother_inputs(stats_m, _truncated(model, n_fit), inflate, threshold, max_doublings)
+            xm, rm, _, _ = smoother_inputs(stats_m, _truncated(model, n_fit), inflate, threshold, max_doublings)
             xs.append(xm)
             rs.append(rm)
             targets.append(stack_views(preds[m, :n_fit]))

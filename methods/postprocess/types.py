@@ -123,6 +123,9 @@ class PostprocessResult(NamedTuple):
         latent: ``(T, K, d)`` latent means (PCA space or 3D world), or None.
         latent_var: ``(T, K, d)`` marginal latent variances, or None.
         points3d: ``(T, K, 3)`` 3D means in world units where there is a calibration, or None.
+        n_doublings: ``(T, V, K)`` how often the inflation doubled each entry's variance (EKS), or None.
+        mahalanobis: ``(T, V, K)`` squared Mahalanobis distance of each entry to the other views' prediction
+            before inflation (EKS with inflation; NaN where it cannot be computed), or None.
     """
 
     mean: ViewArray
@@ -135,3 +138,5 @@ class PostprocessResult(NamedTuple):
     latent: Float[Array, "time keypoints latent"] | None = None
     latent_var: Float[Array, "time keypoints latent"] | None = None
     points3d: Float[Array, "time keypoints 3"] | None = None
+    n_doublings: Float[Array, "time views keypoints"] | None = None
+    mahalanobis: Float[Array, "time views keypoints"] | None = None

@@ -10,6 +10,7 @@ kind: smoothing
 ensemble: {method: mvt_pp, uncalibrated_method: mvt, members: 3}
 sources:
   - {kind: trained}
-  - {kind: files, name: mirror-mouse ensemble, dir: "${sample_data}/ensembles/mirror-mouse-separate", views: [top, bot], fps: 250}
+  - {kind: files, name: mirror-mouse ensemble, dir: "${sample_data}/ensembles/mirror-mouse-separate", views: [top, bot], fps: 250,
+     panel_keypoint: paw1LH}   # traces + Mahalanobis panels of this keypoint (the paper's), figures/inflation.py
   - {kind: synthetic, cases: [tune, heldout-seed, heldout-rig, heldout-mix], n_frames: 600,
      smoothers: [eks_linear, eks_nonlinear], rules: [paper, constant_r, heldout, lomo, cv_min]}

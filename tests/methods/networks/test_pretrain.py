@@ -94,3 +94,51 @@ def test_bad_inputs_are_refused():
             [blob_corpus("a", 4, (32, 32), 1, 0)],
             PretrainOptions(iterations=1),
         )
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.5, 1.0])
+def test_joint_steps_encode_whole_instants_in_their_share(monkeypatch, fraction):
+    """A joint step hands `encode_views` the views of whole instants in view order; single-view corpora and
+    ``multiview_fraction=0`` never take that path; the share of joint steps follows the fraction."""
+    import methods.networks.pretrain as pretrain
+
+    n_instants, views = 10, 3
+    images = np.zeros((n_instants * views, 32, 48, 3), np.uint8)
+    for i in range(n_instants):
+        for v in range(views):
+            images[i * views + v, 0, 0] = (i, v, 7)  # instant and view written into one pixel
+    keypoints = np.full((n_instants * views, 2, 2), 16.0, np.float32)
+    corpora = [Corpus("joint", images, keypoints, views=views), blob_corpus("single", 12, (32, 32), 2, 0)]
+    seen: list[torch.Tensor] = []
+    original = pretrain.encode_views
+
+    def spy(backbone, view_embed, batch):
+        seen.append(batch.detach().clone())
+        assert view_embed.shape == (views, backbone.channels)
+        return original(backbone, view_embed, batch)
+
+    monkeypatch.setattr(pretrain, "encode_views", spy)
+    monkeypatch.setattr(pretrain.augment, "geometric", lambda im, kp: (im, kp))  # keep the marker pixel in place
+    monkeypatch.setattr(pretrain.augment, "photometric", lambda im: im)
+    options = PretrainOptions(iterations=40, batch_size=7, head_channels=8, multiview_fraction=fraction)
+    pretrain_backbone(BackboneSpec("vit_small_patch16_224", False, None, TINY), corpora, options, seed=0)
+    joint_steps = 20  # every other step is on the joint corpus
+    if fraction == 0.0:
+        assert not seen
+    elif fraction == 1.0:
+        assert len(seen) == joint_steps
+    else:
+        assert 0.2 * joint_steps <= len(seen) <= 0.8 * joint_steps
+    for batch in seen:
+        assert batch.shape == (7 // views, views, 3, 32, 48)
+        marker = torch.round(batch[:, :, :, 0, 0] * 255)  # (instants, views, rgb)
+        assert torch.all(marker[:, :, 2] == 7)
+        assert torch.all(marker[:, :, 1] == torch.arange(views))  # view order kept
+        assert torch.all(marker[:, :, 0] == marker[:, :1, 0])  # one instant per row
+
+
+def test_a_corpus_must_hold_whole_instants():
+    with pytest.raises(ValueError, match="instants of 4 views"):
+        Corpus("x", np.zeros((6, 8, 8, 3), np.uint8), np.zeros((6, 1, 2), np.float32), views=4)
+    with pytest.raises(ValueError, match="multiview_fraction"):
+        PretrainOptions(multiview_fraction=1.5)

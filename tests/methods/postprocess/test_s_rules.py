@@ -58,7 +58,7 @@ def test_paper_rule_is_the_adam_search_on_the_per_frame_nll():
     truth, ens = network_like_case("tune", n_frames=200, n_keypoints=3)
     stats = pp.ensemble_stats(ens.preds, ens.likelihood)
     model = linear_eks_model(stats)
-    x, r, _ = smoother_inputs(stats, model, True, 5.0, 20)
+    x, r, _, _ = smoother_inputs(stats, model, True, 5.0, 20)
     obs = observations(x, r, padded_length(x.shape[1]))
     log_s, _ = fit_smoothing(model.nll, model.shared, model.params, obs, jnp.asarray(np.log(model.s0)))
     res = pp.eks_linear(ens.preds, ens.likelihood, inflate=True, s_rule="paper")
