@@ -48,12 +48,14 @@ def plot(tables_dir: Path) -> Figure:
 
 def render(tables_dir: Path, out_dir: Path) -> list[Path]:
     """eks.png and eks.pdf in ``out_dir``, and the qualitative panels when the run wrote their tables
-    (eks_inflation: `figures.inflation`; eks_frames: `figures.frames`)."""
-    from figures import frames, inflation
+    (eks_inflation: `figures.inflation`; eks_frames: `figures.frames`; eks_s_traces: `figures.s_traces`)."""
+    from figures import frames, inflation, s_traces
 
     paths = save(plot(tables_dir), out_dir, "eks")
     if read_table(tables_dir, "panel_traces.csv") is not None:
         paths += inflation.render(tables_dir, out_dir, "eks_inflation")
     if read_table(tables_dir, "panel_frames.csv") is not None:
         paths += frames.render(tables_dir, out_dir, "eks_frames")
+    if read_table(tables_dir, "panel_s_traces.csv") is not None:
+        paths += s_traces.render(tables_dir, out_dir, "eks_s_traces")
     return paths

@@ -86,10 +86,13 @@ def plot(tables_dir: Path) -> Figure:
 
 def render(tables_dir: Path, out_dir: Path) -> list[Path]:
     """smoothing.png and smoothing.pdf in ``out_dir``; smoothing_inflation (`figures.inflation`: the real
-    ensemble's traces and Mahalanobis panels) when the run wrote its panel tables."""
-    from figures import inflation
+    ensemble's traces and Mahalanobis panels) and smoothing_s_traces (`figures.s_traces`: Fig. 3b) when the run
+    wrote its panel tables."""
+    from figures import inflation, s_traces
 
     paths = save(plot(tables_dir), out_dir, "smoothing")
     if read_table(tables_dir, "panel_traces.csv") is not None:
         paths += inflation.render(tables_dir, out_dir, "smoothing_inflation")
+    if read_table(tables_dir, "panel_s_traces.csv") is not None:
+        paths += s_traces.render(tables_dir, out_dir, "smoothing_s_traces")
     return paths

@@ -126,7 +126,7 @@ def write_run_tables(tracker: Tracker, keys: list[str], tables_dir, artifacts: t
     return runs
 
 
-PANEL_TABLES = ("panel_traces.csv", "panel_frames.csv")  # `benchmark.ablations.panels`
+PANEL_TABLES = ("panel_traces.csv", "panel_frames.csv", "panel_s_traces.csv")  # `benchmark.ablations.panels`
 
 
 def write_panel_tables(tracker: Tracker, keys: list[str], tables_dir) -> list[str]:

@@ -20,6 +20,9 @@ paper's Appendix "variance inflation resolves cross-view inconsistencies"). Then
     median (with truth), else the largest distance.
 
   Each row names its rule and the numbers that chose it (``rule``, ``score``).
+- **Smoothing traces** (``panel_s_traces.csv``, paper Fig. 3b): that keypoint from mvEKS + inflation at the
+  chosen s and at that s divided by ``OVERSMOOTH`` (s is the random walk's step variance: a smaller s
+  smooths more), beside the ensemble median, every frame and view.
 - **Occlusion stretch** (``strip`` rows of ``panel_frames.csv``): the longest run of frames where the keypoint
   is hidden in one view (the renderer's visibility), else where its distance exceeds the threshold; five
   frames spread over it, for a frame strip.
@@ -32,11 +35,12 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-__all__ = ["PANEL_METHOD", "TRACE_METHODS", "panel_tables", "longest_run"]
+__all__ = ["PANEL_METHOD", "TRACE_METHODS", "OVERSMOOTH", "panel_tables", "longest_run"]
 
 PANEL_METHOD = "panels"  # the `method` param of the run that logs these tables
 TRACE_METHODS = ("ensemble median", "mvEKS", "mvEKS + inflation")
 STRIP_FRAMES = 5
+OVERSMOOTH = 1.0e4  # the oversmoothed trace of Fig. 3b: the chosen s divided by this
 
 
 def longest_run(mask: np.ndarray) -> tuple[int, int] | None:
@@ -160,7 +164,29 @@ def panel_tables(
                     "video": str((videos or {}).get(view_names[v], "")),
                 }
             )
-    return {"panel_traces": traces, "panel_frames": pd.DataFrame(rows)}
+    over = inflated.copy()
+    over.smooth_param = [float(v) for v in np.asarray(infl.s) / OVERSMOOTH]
+    smoothed = run_postprocessor(over, preds, likelihood)
+    s_traces = pd.concat(
+        [
+            pd.DataFrame(
+                {
+                    **{c: shared[c] for c in ("dataset", "session", "frame", "view", "keypoint", "truth_x", "truth_y")},
+                    "method": label,
+                    "s": s_value,
+                    "x": result[:, :, k, 0].ravel(),
+                    "y": result[:, :, k, 1].ravel(),
+                }
+            )
+            for label, s_value, result in (
+                ("ensemble median", np.nan, base.ens_median),
+                ("chosen s", float(infl.s[k]), infl.mean),
+                (f"chosen s / {OVERSMOOTH:g}", float(infl.s[k]) / OVERSMOOTH, smoothed.mean),
+            )
+        ],
+        ignore_index=True,
+    )
+    return {"panel_traces": traces, "panel_frames": pd.DataFrame(rows), "panel_s_traces": s_traces}
 
 
 def _error(xy: np.ndarray, truth: np.ndarray) -> np.ndarray:

@@ -303,7 +303,12 @@ def pretrain_backbone(
     for step in range(options.iterations):
         c = step % len(corpora)
         views = corpora[c].views
-        joint = options.objective == "supervised" and views > 1 and rng.random() < options.multiview_fraction
+        joint = (  # (no draw at fraction 0: the batches stay those of a single-view run)
+            options.objective == "supervised"
+            and views > 1
+            and options.multiview_fraction > 0
+            and rng.random() < options.multiview_fraction
+        )
         if joint:  # whole instants, views contiguous
             instants = rng.integers(0, len(corpora[c].images) // views, max(1, options.batch_size // views))
             idx = torch.from_numpy((instants[:, None] * views + np.arange(views)).reshape(-1))

@@ -147,7 +147,11 @@ def test_bench_figures_rerenders_from_tables_only(results_dir):
     )
     assert out.returncode == 0, out.stderr
     rendered = {p.stem for p in (results_dir / "figures").glob("*.png")}
-    assert rendered == {p.name for p in (results_dir / "tables").iterdir() if p.is_dir()}
+    ablations = {p.name for p in (results_dir / "tables").iterdir() if p.is_dir()}
+    assert ablations <= rendered  # each ablation's figure, plus its qualitative panels (<ablation>_<panel>)
+    assert all(any(stem.startswith(f"{a}_") for a in ablations) for stem in rendered - ablations), rendered
+    for name in ("eks", "smoothing") if {"eks", "smoothing"} <= ablations else ():
+        assert {f"{name}_inflation", f"{name}_s_traces"} <= rendered
 
 
 def test_distillation_pseudo_labels_are_a_lightning_pose_dataset(results_dir):

@@ -178,3 +178,41 @@ def test_real_data_rules_use_the_distance_and_a_named_keypoint(case):
 def test_tables_are_plain_frames(case):
     *_, tables = case
     assert all(isinstance(t, pd.DataFrame) and len(t) for t in tables.values())
+
+
+def test_s_traces_are_the_smoother_at_the_chosen_and_the_oversmoothed_s(case, tmp_path):
+    from benchmark.ablations.panels import OVERSMOOTH
+    from figures import s_traces
+
+    truth, ens, pp, views, keypoints, tables = case
+    table = tables["panel_s_traces"]
+    k = keypoints.index(table["keypoint"].iloc[0])
+    inflated = pp.copy()
+    inflated.inflate = True
+    chosen = run_postprocessor(inflated, ens.preds, ens.likelihood)
+    over = inflated.copy()
+    over.smooth_param = [float(v) for v in chosen.s / OVERSMOOTH]
+    smoothed = run_postprocessor(over, ens.preds, ens.likelihood)
+    T, V = truth.uv.shape[:2]
+    for label, result, s_value in (
+        ("chosen s", chosen, chosen.s[k]),
+        (f"chosen s / {OVERSMOOTH:g}", smoothed, chosen.s[k] / OVERSMOOTH),
+    ):
+        rows = table[table["method"] == label].sort_values(["frame", "view"])
+        np.testing.assert_allclose(rows["x"].to_numpy().reshape(T, V), result.mean[:, :, k, 0])
+        assert np.allclose(rows["s"], s_value)
+    # oversmoothing moves the trace away from the truth
+    err = {m: np.nanmean(np.hypot(g["x"] - g["truth_x"], g["y"] - g["truth_y"])) for m, g in table.groupby("method")}
+    assert err[f"chosen s / {OVERSMOOTH:g}"] > err["chosen s"]
+    table.to_csv(tmp_path / "panel_s_traces.csv", index=False)
+    fig = s_traces.plot(tmp_path)
+    assert len(fig.axes) == V
+    ax = fig.axes[0]
+    part = table[table["view"] == views[0]]
+    for line in ax.get_lines():
+        label = line.get_label()
+        if label == "truth":
+            continue
+        method = label if label == "ensemble median" else label.split(", ", 1)[1].rsplit(" (s", 1)[0]
+        expected = part[part["method"] == method].sort_values("frame")["x"].to_numpy()
+        np.testing.assert_allclose(line.get_ydata(), expected)
