@@ -18,5 +18,11 @@ def plot(tables_dir: Path) -> Figure:
 
 
 def render(tables_dir: Path, out_dir: Path) -> list[Path]:
-    """aug3d.png and aug3d.pdf in ``out_dir``."""
-    return save(plot(tables_dir), out_dir, "aug3d")
+    """aug3d.png and aug3d.pdf in ``out_dir``, and aug3d_examples (`figures.aug_examples`) when the run wrote
+    the examples."""
+    from figures import aug_examples
+
+    paths = save(plot(tables_dir), out_dir, "aug3d")
+    if aug_examples.available(tables_dir):
+        paths += aug_examples.render(tables_dir, out_dir, "aug3d_examples")
+    return paths

@@ -1,6 +1,6 @@
 """Paper Fig. 3b: one keypoint's x coordinate from mvEKS + inflation at the s its rule chose and at a much
-smaller s (oversmoothed: s is the random walk's step variance, and the fast steps of a paw are cut), beside the ensemble median, in each view; the
-truth as a thin black line where it exists.
+smaller s (oversmoothed: s is the random walk's step variance, and the fast steps of a paw are cut), beside
+the ensemble median, in each view; the truth as a thin black line where it exists.
 
 Reads ``panel_s_traces.csv`` (`benchmark.ablations.panels`); draws, never computes a model.
 """

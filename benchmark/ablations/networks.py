@@ -305,3 +305,7 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
     ]
     if training:
         write_table_atomic(pd.concat(training, ignore_index=True), tables_dir / "training.csv")
+    if cfg.ablation.name == "aug3d":  # the Appendix's example 3D augmentations, beside the tables
+        from benchmark.ablations.aug_examples import write_examples
+
+        write_examples(cfg, tables_dir)
