@@ -32,5 +32,11 @@ def plot(tables_dir: Path, title: str = TITLE) -> Figure:
 
 
 def render(tables_dir: Path, out_dir: Path, stem: str = "mvt", title: str = TITLE) -> list[Path]:
-    """``<stem>.png`` and ``<stem>.pdf`` in ``out_dir``."""
-    return save(plot(tables_dir, title), out_dir, stem)
+    """``<stem>.png`` and ``<stem>.pdf`` in ``out_dir``, and ``<stem>_views`` (Fig. 2a-b,
+    `figures.view_traces`) when the run wrote its tables."""
+    from figures import view_traces
+
+    paths = save(plot(tables_dir, title), out_dir, stem)
+    if view_traces.available(tables_dir):
+        paths += view_traces.render(tables_dir, out_dir, f"{stem}_views")
+    return paths

@@ -25,6 +25,7 @@ __all__ = [
     "write_panel_tables",
     "ablation_datasets",
     "log_csv",
+    "member_predictions",
 ]
 
 
@@ -141,6 +142,20 @@ def write_panel_tables(tracker: Tracker, keys: list[str], tables_dir) -> list[st
             write_table_atomic(concat_artifacts(tracker, runs, name), tables_dir / name)
     panels = {r.data.tags["config_hash"] for r in runs}
     return [k for k in keys if k not in panels]
+
+
+def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
+    """A finished network run's predictions of ``part`` (``test``, ``video_<session>``, ...) from its
+    MLflow artifacts: ``(N, V, K, 2)`` coordinates and ``(N, V, K)`` likelihoods."""
+    run = tracker.finished_run(None, key)
+    from benchmark.predictions import load_ensemble
+
+    with tempfile.TemporaryDirectory() as tmp:
+        files = {
+            v: tracker.client.download_artifacts(run.info.run_id, f"predictions/{part}_{v}.csv", tmp) for v in views
+        }
+        xy, likelihood, _, _ = load_ensemble({key: files}, views, rows_by_view=True)
+    return xy[0], likelihood[0]
 
 
 def log_csv(log, frame: pd.DataFrame, name: str) -> None:

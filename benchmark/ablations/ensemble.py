@@ -4,15 +4,13 @@ predictions read back from the runs' MLflow artifacts."""
 
 from __future__ import annotations
 
-import tempfile
 from typing import Any
 
 import numpy as np
 
-from benchmark.ablations.common import Tally
+from benchmark.ablations.common import Tally, member_predictions
 from benchmark.ablations.networks import execute_run, plan_runs
 from benchmark.config import compose
-from benchmark.predictions import load_ensemble
 from benchmark.runs import load_or_make_dataset
 from benchmark.tracking import Tracker
 
@@ -24,18 +22,6 @@ class Ensemble:
 
     def __init__(self, method: str, keys: list[str], dataset, sessions: dict[str, tuple[np.ndarray, np.ndarray]]):
         self.method, self.keys, self.dataset, self.sessions = method, keys, dataset, sessions
-
-
-def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
-    """A finished network run's predictions of ``part`` (``test``, ``video_<session>``, ...) from its
-    MLflow artifacts: ``(N, V, K, 2)`` coordinates and ``(N, V, K)`` likelihoods."""
-    run = tracker.finished_run(None, key)
-    with tempfile.TemporaryDirectory() as tmp:
-        files = {
-            v: tracker.client.download_artifacts(run.info.run_id, f"predictions/{part}_{v}.csv", tmp) for v in views
-        }
-        xy, likelihood, _, _ = load_ensemble({key: files}, views, rows_by_view=True)
-    return xy[0], likelihood[0]
 
 
 def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker, tally: Tally | None = None) -> Ensemble:

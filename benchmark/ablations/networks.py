@@ -305,6 +305,10 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
     ]
     if training:
         write_table_atomic(pd.concat(training, ignore_index=True), tables_dir / "training.csv")
+    if cfg.ablation.name == "mvt":  # Fig. 2a-b: SVT and MVT++ on a video, beside the tables
+        from benchmark.ablations.view_traces import write_view_traces
+
+        write_view_traces(cfg, tracker, runs, tables_dir)
     if cfg.ablation.name == "aug3d":  # the Appendix's example 3D augmentations, beside the tables
         from benchmark.ablations.aug_examples import write_examples
 

@@ -1,0 +1,161 @@
+"""The tables behind paper Fig. 2a-b (issue 16), written beside a network ablation's tables: the single-view
+model (SVT) and the multi-view one (MVT++, else MVT) of the lowest seed, on the dataset's first video session.
+
+- ``view_traces.csv``: every frame and view of one keypoint from both models, with the truth where it exists.
+  The keypoint: with truth, the one whose SVT error is largest on average; else the one where the two models
+  disagree most (the ``rule`` column says which).
+- ``view_reprojection.csv``: per frame and model, the mean over views and keypoints of the 3D reprojection
+  error (triangulate and reproject through the calibration; uncalibrated: through a per-keypoint PCA of the
+  dataset's latent dimension, `benchmark.evaluation.network_scoring.reprojection_error`).
+- ``view_frames.csv``: the frame where SVT's reprojection error is largest, every view and keypoint of both
+  models with the truth and the view's video file, for the "one instance in every view" row.
+
+`figures/view_traces.py` draws them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["SINGLE", "MULTI", "pick_runs", "view_trace_tables", "write_view_traces"]
+
+SINGLE = "svt"
+MULTI = ("mvt_pp", "mvt")  # the first present is drawn
+
+
+def pick_runs(runs) -> dict[str, object]:
+    """``{method: run}`` of SVT and the first multi-view method present, at the lowest seed of the first
+    n_train; empty when either is missing."""
+    by = {}
+    for run in runs:
+        p = run.data.params
+        by.setdefault((p.get("method"), str(p.get("n_train"))), []).append(run)
+    n_trains = [n for (m, n) in by if m == SINGLE]
+    for n in n_trains:
+        multi = next((m for m in MULTI if (m, n) in by), None)
+        if multi is not None:
+            lowest = {m: min(by[(m, n)], key=lambda r: int(r.data.params.get("seed", 0))) for m in (SINGLE, multi)}
+            return lowest
+    return {}
+
+
+def view_trace_tables(
+    ds, preds: dict[str, np.ndarray], session: str, truth: np.ndarray | None, in_frame: np.ndarray | None = None
+) -> dict:
+    """The three tables from each model's video predictions ``(T, V, K, 2)``; ``in_frame (T, V, K)``: where the
+    truth lies inside the image (the keypoint rule scores only those entries)."""
+    import warnings
+
+    from benchmark.evaluation.network_scoring import reprojection_error
+
+    (single, xy_s), (multi, xy_m) = preds.items()
+    T = int(min(len(xy_s), len(xy_m), len(truth) if truth is not None else len(xy_s)))
+    xy_s, xy_m = xy_s[:T], xy_m[:T]
+    truth = truth[:T] if truth is not None else None
+    if truth is not None:
+        err = np.linalg.norm(xy_s - truth, axis=-1)
+        if in_frame is not None:
+            err = np.where(in_frame[:T], err, np.nan)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a keypoint never in frame: NaN, never chosen
+            score = np.nanmean(err, axis=(0, 1))
+        rule = f"largest mean {single} error against the truth, in-frame entries (px)"
+    else:
+        score = np.nanmean(np.linalg.norm(xy_s - xy_m, axis=-1), axis=(0, 1))
+        rule = f"largest mean distance between {single} and {multi} (px)"
+    k = int(np.argmax(np.nan_to_num(score, nan=-np.inf)))
+    views, keypoints = list(ds.view_names), list(ds.keypoint_names)
+    frame, view = np.meshgrid(np.arange(T), np.arange(len(views)), indexing="ij")
+    traces = pd.concat(
+        [
+            pd.DataFrame(
+                {
+                    "dataset": ds.name,
+                    "session": session,
+                    "method": method,
+                    "frame": frame.ravel(),
+                    "view": np.asarray(views)[view.ravel()],
+                    "keypoint": keypoints[k],
+                    "x": xy[:, :, k, 0].ravel(),
+                    "y": xy[:, :, k, 1].ravel(),
+                    "truth_x": truth[:, :, k, 0].ravel() if truth is not None else np.nan,
+                    "truth_y": truth[:, :, k, 1].ravel() if truth is not None else np.nan,
+                    "rule": rule,
+                    "score": float(score[k]),
+                }
+            )
+            for method, xy in ((single, xy_s), (multi, xy_m))
+        ],
+        ignore_index=True,
+    )
+    reproj, per_frame = [], {}
+    for method, xy in ((single, xy_s), (multi, xy_m)):
+        err = reprojection_error(ds, xy)
+        per_frame[method] = np.nanmean(err, axis=(1, 2)) if err is not None else np.full(T, np.nan)
+        reproj.append(pd.DataFrame({"dataset": ds.name, "session": session, "method": method,
+                                    "frame": np.arange(T), "reprojection_error": per_frame[method]}))  # fmt: skip
+    worst = per_frame[single]
+    t = int(np.nanargmax(worst)) if np.isfinite(worst).any() else 0
+    videos = ds.videos.get(session, {})
+    rows = []
+    for method, xy in ((single, xy_s), (multi, xy_m)):
+        for v, name in enumerate(views):
+            for j, kp in enumerate(keypoints):
+                rows.append(
+                    {
+                        "dataset": ds.name,
+                        "session": session,
+                        "method": method,
+                        "frame": t,
+                        "view": name,
+                        "keypoint": kp,
+                        "x": xy[t, v, j, 0],
+                        "y": xy[t, v, j, 1],
+                        "truth_x": truth[t, v, j, 0] if truth is not None else np.nan,
+                        "truth_y": truth[t, v, j, 1] if truth is not None else np.nan,
+                        "video": str(videos.get(name, "")),
+                        "rule": f"largest mean {single} reprojection error (px)",
+                        "score": float(worst[t]),
+                    }
+                )
+    return {
+        "view_traces": traces,
+        "view_reprojection": pd.concat(reproj, ignore_index=True),
+        "view_frames": pd.DataFrame(rows),
+    }
+
+
+def write_view_traces(cfg, tracker, runs, tables_dir: Path) -> list[Path]:
+    """Write the tables for the ablation's dataset (nothing without SVT and a multi-view run, or videos)."""
+    from benchmark.ablations.common import member_predictions
+    from benchmark.evaluation.entries import video_truth, video_truth_path
+    from benchmark.runs import load_or_make_dataset
+    from benchmark.tracking import write_table_atomic
+
+    ds = load_or_make_dataset(cfg.dataset)
+    chosen = pick_runs([r for r in runs if r.data.params.get("dataset") == ds.name])
+    if not chosen:
+        return []
+    sessions = sorted(ds.videos)
+    if not sessions:
+        return []
+    session = sessions[0]
+    preds = {
+        m: member_predictions(tracker, r.data.tags["config_hash"], f"video_{session}", list(ds.view_names))[0]
+        for m, r in chosen.items()
+    }
+    truth = video_truth(ds.root, session)
+    in_frame = None
+    if truth is not None:
+        with np.load(video_truth_path(ds.root, session)) as gt:
+            in_frame = np.asarray(gt["in_frame"], bool)
+    tables = view_trace_tables(ds, preds, session, truth, in_frame)
+    paths = []
+    for name, table in tables.items():
+        path = Path(tables_dir) / f"{name}.csv"
+        write_table_atomic(table, path)
+        paths.append(path)
+    return paths
