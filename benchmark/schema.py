@@ -41,6 +41,7 @@ class TrainSection:
     heatmap_stride: int = 4
     heatmap_sigma: float = 1.25
     heatmap_logit_scale: float = 10.0
+    heatmap_decode_window: Optional[int] = 2  # soft argmax over (2r+1)^2 cells around the peak; null: whole map
     accelerator: str = "auto"
     precision: str = "auto"
     num_workers: int = 0

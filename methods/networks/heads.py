@@ -6,7 +6,8 @@ is ``c_j = j r + (r - 1) / 2``.
 
 Heatmap model (Lightning Pose style): the head gives logits ``L``; the spatial softmax
 ``P = softmax_{h,w}(L)`` is a distribution over cells; the keypoint estimate is its expectation
-``x = sum_j P_j c_j`` (soft argmax, differentiable, used by the 3D loss) and the loss is
+``x = sum_j P_j c_j`` (soft argmax, differentiable, used by the 3D loss), optionally over a window of cells
+around the most likely one (`soft_argmax`'s ``window``), and the loss is
 ``sum_j (P_j - T_j)^2`` against a Gaussian target ``T`` normalized to sum 1, averaged over labeled
 (sample, view, keypoint) entries.
 """
@@ -87,24 +88,47 @@ def cell_centers(n: int, stride: int, device=None, dtype=torch.float32) -> Float
 
 
 def soft_argmax(
-    logits: Float[torch.Tensor, "*B h w"], stride: int
+    logits: Float[torch.Tensor, "*B h w"], stride: int, window: int | None = None
 ) -> tuple[Float[torch.Tensor, "*B 2"], Float[torch.Tensor, "*B"], Float[torch.Tensor, "*B h w"]]:
     """Expected (x, y) under the spatial softmax, and a confidence in [0, 1].
+
+    Args:
+        logits: heatmap logits.
+        stride: heatmap stride (cell centres in network pixels).
+        window: None: the expectation over the whole map (the paper's soft argmax). An integer r: over the
+            (2r + 1)^2 cells around the most likely cell only (the softmax renormalized there; still
+            differentiable). The whole map's tail mass pulls every estimate towards the image centre, so
+            predictions shrink towards the mean pose: on v2 synth-fly at profile=cpu (SVT, 600 steps, seed 0)
+            r = 2 took the validation error from 4.23 to 3.56 px and the per-view slopes from 0.45-0.52 to
+            0.64-0.75 (r = 1: 3.81, r = 3: 3.63, r = 4: 3.79 px; chosen on validation; issue 12).
 
     The confidence is the probability mass of the 3x3 cells around the most likely cell: near 1 for a
     sharp single peak, low for a flat or multi-modal map.
 
     Returns:
         ``(xy, confidence, P)``: network-pixel coordinates ``(*B, 2)``, confidence ``(*B,)`` and the
-        softmax heatmap ``(*B, h, w)``.
+        softmax heatmap ``(*B, h, w)`` over the whole map.
     """
     h, w = logits.shape[-2:]
     lead = logits.shape[:-2]
-    prob = torch.softmax(logits.reshape(*lead, h * w).float(), dim=-1).reshape(*lead, h, w)
+    flat = logits.reshape(*lead, h * w).float()
+    prob = torch.softmax(flat, dim=-1).reshape(*lead, h, w)
     xs = cell_centers(w, stride, logits.device)
     ys = cell_centers(h, stride, logits.device)
-    x = (prob.sum(-2) * xs).sum(-1)
-    y = (prob.sum(-1) * ys).sum(-1)
+    weights = prob
+    if window is not None:
+        # the first most likely cell, found without argmax (whose pick among equal values is not guaranteed)
+        index = torch.arange(h * w, device=logits.device).expand_as(flat)
+        best = flat.amax(-1, keepdim=True)
+        peak = torch.where(flat == best, index, torch.full_like(index, h * w)).amin(-1).clamp_max(h * w - 1)
+        py, px = (peak // w)[..., None, None], (peak % w)[..., None, None]
+        near = ((torch.arange(h, device=logits.device)[:, None] - py).abs() <= window) & (
+            (torch.arange(w, device=logits.device)[None, :] - px).abs() <= window
+        )
+        local = torch.where(near.reshape(*lead, h * w), flat, torch.full_like(flat, float("-inf")))
+        weights = torch.softmax(local, dim=-1).reshape(*lead, h, w)
+    x = (weights.sum(-2) * xs).sum(-1)
+    y = (weights.sum(-1) * ys).sum(-1)
     local = F.avg_pool2d(prob.reshape(-1, 1, h, w), 3, stride=1, padding=1, count_include_pad=True) * 9.0
     confidence = local.reshape(*lead, h * w).amax(-1).clamp(0.0, 1.0)
     return torch.stack([x, y], dim=-1), confidence, prob

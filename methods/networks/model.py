@@ -35,6 +35,8 @@ class NetworkSpec:
         heatmap_stride: output stride r of the heatmaps.
         head_channels: width of the head's upsampling blocks.
         logit_scale: the head's fixed factor on its logits (`HeatmapHead`); 1 for checkpoints made before it.
+        decode_window: the soft argmax's window radius in heatmap cells (`heads.soft_argmax`); None: the whole
+            map (the paper's rule; checkpoints made before it).
     """
 
     architecture: str
@@ -45,6 +47,7 @@ class NetworkSpec:
     heatmap_stride: int = 4
     head_channels: int = 256
     logit_scale: float = 1.0
+    decode_window: int | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:

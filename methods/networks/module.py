@@ -75,7 +75,9 @@ class PoseModule(L.LightningModule):
     def decode(self, logits: torch.Tensor, orig_from_net: torch.Tensor) -> dict[str, torch.Tensor]:
         """Soft argmax in original pixels ``xy (B, V, K, 2)``, ``confidence (B, V, K)``, network px."""
         with torch.autocast(self.device.type, enabled=False):
-            xy_net, confidence, prob = soft_argmax(logits.float(), self.network_spec.heatmap_stride)
+            xy_net, confidence, prob = soft_argmax(
+                logits.float(), self.network_spec.heatmap_stride, self.network_spec.decode_window
+            )
             xy = to_original(xy_net.double(), orig_from_net)
         return {"xy": xy, "xy_net": xy_net, "confidence": confidence, "prob": prob}
 

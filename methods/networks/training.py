@@ -57,6 +57,8 @@ class TrainOptions:
         image_size: network input ``(H, W)`` for every view.
         head_channels, heatmap_stride, heatmap_sigma: head width, heatmap stride, target width (cells).
         heatmap_logit_scale: the head's fixed factor on its logits (see `HeatmapHead`).
+        heatmap_decode_window: the soft argmax's window radius in heatmap cells (`heads.soft_argmax`); None:
+            the whole map (the paper's rule).
         accelerator: ``auto`` | ``cpu`` | ``cuda``; precision ``auto`` = mixed on CUDA, fp32 on CPU.
         num_workers: data loader workers.
         progress: show Lightning's progress bar.
@@ -73,6 +75,7 @@ class TrainOptions:
     heatmap_stride: int = 4
     heatmap_sigma: float = 1.25
     heatmap_logit_scale: float = 10.0
+    heatmap_decode_window: int | None = 2
     accelerator: str = "auto"
     precision: str = "auto"
     num_workers: int = 0
@@ -103,6 +106,9 @@ class TrainOptions:
             if any(not 0.0 < f < 1.0 for f in values["lr_milestones"]):
                 milestones = list(values["lr_milestones"])
                 raise TrainOptionsError(f"train.lr_milestones: {milestones} must lie strictly between 0 and 1")
+        window = values.get("heatmap_decode_window")
+        if window is not None and (not isinstance(window, int) or window < 0):
+            raise TrainOptionsError(f"train.heatmap_decode_window: {window!r} must be null or a whole number >= 0")
         return cls(**values)
 
 
@@ -213,6 +219,7 @@ def train_network(
         heatmap_stride=options.heatmap_stride,
         head_channels=int(method.head_channels or options.head_channels),
         logit_scale=float(options.heatmap_logit_scale),
+        decode_window=None if options.heatmap_decode_window is None else int(options.heatmap_decode_window),
     )
     module = PoseModule(network.to_dict(), scaled.to_dict(), dataclasses.asdict(schedule))
     aug3d = scaled.augment_3d if rigs_train is not None else None
@@ -260,6 +267,9 @@ def train_network(
         trainer.fit(module, **loaders)
     seconds = time.perf_counter() - start
     last = out_dir / "last.ckpt"
+    # the final state, always: Lightning's save_last keeps the state of the last *saved* checkpoint, which at the
+    # final validation is not rewritten when that validation did not improve (found with 6-step runs)
+    trainer.save_checkpoint(last)
     best = out_dir / "best.ckpt"
     if not best.exists() or not has_val:
         best = last

@@ -70,3 +70,52 @@ def test_logit_scale_multiplies_the_logits_and_old_specs_load_at_scale_one():
     torch.testing.assert_close(scaled(features), 10.0 * plain(features))
     old = {"architecture": "mvt", "backbone": {}, "n_views": 2, "n_keypoints": 3, "image_size": [32, 32]}
     assert NetworkSpec.from_dict(old).logit_scale == 1.0  # a checkpoint made before the factor
+
+
+def test_windowed_soft_argmax_removes_the_tail_pull_towards_the_centre():
+    """A sharp peak at a known sub-cell position plus a flat tail over a 16x16 map: the whole-map expectation
+    is pulled towards the map centre by the tail's mass (its shift matches the closed form), the windowed one
+    is the peak's own local mean; gradients reach only the window's logits."""
+    from methods.networks.heads import cell_centers, soft_argmax
+
+    h = w = 16
+    stride = 4
+    centres = cell_centers(w, stride)
+    logits = torch.full((h, w), 0.0)
+    # peak: cells (3, 2) and (3, 3) in (row, col), equal weight -> x between their centres
+    logits[3, 2] = logits[3, 3] = 6.0
+    logits.requires_grad_(True)
+    full, _, prob = soft_argmax(logits, stride)
+    local, _, _ = soft_argmax(logits, stride, window=2)
+    peak_x, peak_y = (centres[2] + centres[3]) / 2, centres[3]
+    # the whole-map expectation: peak mass m at the peak, 1 - m spread evenly over the other cells
+    p = prob.detach()
+    m = float(2 * p[3, 2])
+    expected_x = float((p.sum(0) * centres).sum())
+    assert abs(float(full[0]) - expected_x) < 1e-4 and m < 0.9
+    assert float(full[0]) > peak_x + 1.0  # pulled right, towards the centre at 31.5
+    window_cells = torch.zeros(h, w, dtype=torch.bool)
+    window_cells[1:6, 0:5] = True  # rows 3 +- 2, cols 2 +- 2 around the first maximum (col 2)
+    wp = torch.softmax(torch.where(window_cells, logits.detach(), torch.tensor(-float("inf"))).reshape(-1), 0)
+    wp = wp.reshape(h, w)
+    torch.testing.assert_close(local[0], (wp.sum(0) * centres).sum())
+    torch.testing.assert_close(local[1], (wp.sum(1) * centres).sum())
+    assert abs(float(local[0]) - float(peak_x)) < abs(float(full[0]) - float(peak_x)) / 3
+    assert abs(float(local[1]) - float(peak_y)) < 1.5
+    local.sum().backward()
+    grad = logits.grad
+    assert torch.count_nonzero(grad[~window_cells]) == 0 and torch.count_nonzero(grad[window_cells]) > 0
+
+
+def test_decode_window_is_a_network_setting_and_old_specs_decode_the_whole_map():
+    from methods.networks import TrainOptions
+    from methods.networks.model import NetworkSpec
+    from methods.networks.training import TrainOptionsError
+
+    assert TrainOptions().heatmap_decode_window == 2
+    spec = NetworkSpec.from_dict({"architecture": "svt", "backbone": {"name": "x"}, "n_views": 1, "n_keypoints": 1,
+                                  "image_size": [32, 32]})  # fmt: skip
+    assert spec.decode_window is None
+    with pytest.raises(TrainOptionsError, match="heatmap_decode_window"):
+        TrainOptions.from_config({"heatmap_decode_window": -1})
+    assert TrainOptions.from_config({"heatmap_decode_window": None}).heatmap_decode_window is None
