@@ -41,11 +41,11 @@ def write_examples(cfg, tables_dir: Path, n: int = 2, seed: int = 0) -> list[Pat
     from methods.fsutil import atomic_save_npz, atomic_write_text
     from methods.networks.method import Augment3DSpec
 
-    train_cfg = compose("train", [f"dataset={cfg.dataset.name}", *_profile(cfg)])
     ds = load_or_make_dataset(cfg.dataset)
     if not ds.calibrated or not len(ds):
         return []
-    method = instantiate(compose("train", ["method=mvt_3d", *_profile(cfg)]).method, _convert_="all")
+    train_cfg = compose("train", ["method=mvt_3d", f"dataset={cfg.dataset.name}", *_profile(cfg)])
+    method = instantiate(train_cfg.method, _convert_="all")
     spec = method.augment_3d if isinstance(method.augment_3d, Augment3DSpec) else Augment3DSpec()
     samples = [ds[0]]
     size = resolve_image_size(dict(to_plain(train_cfg.train)), cfg.dataset.get("image_size"), ds[0].image_hw[0])

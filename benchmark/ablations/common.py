@@ -147,9 +147,9 @@ def write_panel_tables(tracker: Tracker, keys: list[str], tables_dir) -> list[st
 def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
     """A finished network run's predictions of ``part`` (``test``, ``video_<session>``, ...) from its
     MLflow artifacts: ``(N, V, K, 2)`` coordinates and ``(N, V, K)`` likelihoods."""
-    run = tracker.finished_run(None, key)
     from benchmark.predictions import load_ensemble
 
+    run = tracker.finished_run(None, key)
     with tempfile.TemporaryDirectory() as tmp:
         files = {
             v: tracker.client.download_artifacts(run.info.run_id, f"predictions/{part}_{v}.csv", tmp) for v in views

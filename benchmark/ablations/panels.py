@@ -35,6 +35,8 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from benchmark.evaluation.metrics import pixel_error
+
 __all__ = ["PANEL_METHOD", "TRACE_METHODS", "OVERSMOOTH", "panel_tables", "longest_run"]
 
 PANEL_METHOD = "panels"  # the `method` param of the run that logs these tables
@@ -79,7 +81,7 @@ def panel_tables(
     threshold: float = 5.0,
     videos: dict[str, str] | None = None,
 ) -> dict[str, pd.DataFrame]:
-    """``panel_traces`` and ``panel_frames`` of one session (module docstring).
+    """``panel_traces``, ``panel_frames`` and ``panel_s_traces`` of one session (module docstring).
 
     Args:
         preds, likelihood: the ensemble ``(M, T, V, K, 2)`` and ``(M, T, V, K)``.
@@ -189,10 +191,6 @@ def panel_tables(
     return {"panel_traces": traces, "panel_frames": pd.DataFrame(rows), "panel_s_traces": s_traces}
 
 
-def _error(xy: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(xy - truth, axis=-1)
-
-
 def _choose_frames(series, d2, doublings, truth) -> list[tuple[str, int, int, str, float]]:
     """``(case, frame, view, rule, score)`` of the agree / corrected / confident-wrong examples."""
     median, median_var = series[TRACE_METHODS[0]]
@@ -207,7 +205,7 @@ def _choose_frames(series, d2, doublings, truth) -> list[tuple[str, int, int, st
     inflated = doublings > 0
     if inflated.any():
         if truth is not None:
-            drop = np.where(inflated, _error(median, truth) - _error(fixed, truth), -np.inf)
+            drop = np.where(inflated, pixel_error(median, truth) - pixel_error(fixed, truth), -np.inf)
             rule = "inflated entry with the largest error drop, median to mvEKS + inflation (px)"
         else:
             drop = np.where(inflated, d2, -np.inf)
@@ -219,7 +217,7 @@ def _choose_frames(series, d2, doublings, truth) -> list[tuple[str, int, int, st
     if np.isfinite(sd).any():
         confident = sd <= np.nanquantile(sd, 0.25)
         if truth is not None:
-            wrong = np.where(confident, _error(median, truth), -np.inf)
+            wrong = np.where(confident, pixel_error(median, truth), -np.inf)
             rule = "largest median error (px) among entries with ensemble s.d. in the lowest quarter"
         else:
             wrong = np.where(confident, d2, -np.inf)

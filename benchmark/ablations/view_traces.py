@@ -49,6 +49,7 @@ def view_trace_tables(
     truth lies inside the image (the keypoint rule scores only those entries)."""
     import warnings
 
+    from benchmark.evaluation.metrics import pixel_error
     from benchmark.evaluation.network_scoring import reprojection_error
 
     (single, xy_s), (multi, xy_m) = preds.items()
@@ -56,7 +57,7 @@ def view_trace_tables(
     xy_s, xy_m = xy_s[:T], xy_m[:T]
     truth = truth[:T] if truth is not None else None
     if truth is not None:
-        err = np.linalg.norm(xy_s - truth, axis=-1)
+        err = pixel_error(xy_s, truth)
         if in_frame is not None:
             err = np.where(in_frame[:T], err, np.nan)
         with warnings.catch_warnings():
@@ -64,7 +65,7 @@ def view_trace_tables(
             score = np.nanmean(err, axis=(0, 1))
         rule = f"largest mean {single} error against the truth, in-frame entries (px)"
     else:
-        score = np.nanmean(np.linalg.norm(xy_s - xy_m, axis=-1), axis=(0, 1))
+        score = np.nanmean(pixel_error(xy_s, xy_m), axis=(0, 1))
         rule = f"largest mean distance between {single} and {multi} (px)"
     k = int(np.argmax(np.nan_to_num(score, nan=-np.inf)))
     views, keypoints = list(ds.view_names), list(ds.keypoint_names)
@@ -131,7 +132,7 @@ def view_trace_tables(
 def write_view_traces(cfg, tracker, runs, tables_dir: Path) -> list[Path]:
     """Write the tables for the ablation's dataset (nothing without SVT and a multi-view run, or videos)."""
     from benchmark.ablations.common import member_predictions
-    from benchmark.evaluation.entries import video_truth, video_truth_path
+    from benchmark.evaluation.entries import video_truth, video_visibility
     from benchmark.runs import load_or_make_dataset
     from benchmark.tracking import write_table_atomic
 
@@ -148,10 +149,7 @@ def write_view_traces(cfg, tracker, runs, tables_dir: Path) -> list[Path]:
         for m, r in chosen.items()
     }
     truth = video_truth(ds.root, session)
-    in_frame = None
-    if truth is not None:
-        with np.load(video_truth_path(ds.root, session)) as gt:
-            in_frame = np.asarray(gt["in_frame"], bool)
+    in_frame = video_visibility(ds.root, session, in_frame_only=True)
     tables = view_trace_tables(ds, preds, session, truth, in_frame)
     paths = []
     for name, table in tables.items():

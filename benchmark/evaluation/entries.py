@@ -57,14 +57,18 @@ def video_truth(root: str | Path, session: str, n_frames: int | None = None) -> 
     return uv if n_frames is None else uv[:n_frames]
 
 
-def video_visibility(root: str | Path, session: str, n_frames: int | None = None) -> np.ndarray | None:
-    """The renderer's visibility ``(T, V, K)`` of a video session (not occluded and inside the frame); None
-    for real data."""
+def video_visibility(
+    root: str | Path, session: str, n_frames: int | None = None, in_frame_only: bool = False
+) -> np.ndarray | None:
+    """The renderer's visibility ``(T, V, K)`` of a video session (not occluded and inside the frame; with
+    ``in_frame_only``, inside the frame whether occluded or not); None for real data."""
     path = video_truth_path(root, session)
     if not path.exists():
         return None
     with np.load(path) as gt:
-        seen = np.asarray(gt["visible"], bool) & np.asarray(gt["in_frame"], bool)
+        seen = np.asarray(gt["in_frame"], bool)
+        if not in_frame_only:
+            seen = seen & np.asarray(gt["visible"], bool)
     return seen if n_frames is None else seen[:n_frames]
 
 

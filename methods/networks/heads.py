@@ -117,10 +117,7 @@ def soft_argmax(
     ys = cell_centers(h, stride, logits.device)
     weights = prob
     if window is not None:
-        # the first most likely cell, found without argmax (whose pick among equal values is not guaranteed)
-        index = torch.arange(h * w, device=logits.device).expand_as(flat)
-        best = flat.amax(-1, keepdim=True)
-        peak = torch.where(flat == best, index, torch.full_like(index, h * w)).amin(-1).clamp_max(h * w - 1)
+        peak = flat.argmax(-1)  # the first most likely cell
         py, px = (peak // w)[..., None, None], (peak % w)[..., None, None]
         near = ((torch.arange(h, device=logits.device)[:, None] - py).abs() <= window) & (
             (torch.arange(w, device=logits.device)[None, :] - px).abs() <= window
