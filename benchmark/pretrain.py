@@ -152,6 +152,27 @@ def _check(cfg: Any) -> None:
             )
 
 
+def _options(cfg: Any):
+    """The `PretrainOptions` of the ``pretrain:`` section; a value they refuse is a `PretrainConfigError`."""
+    from methods.networks.pretrain import PretrainOptions
+
+    section = dict(to_plain(cfg.pretrain))
+    try:
+        return PretrainOptions(
+            objective=section["objective"],
+            iterations=int(section["iterations"]),
+            batch_size=int(section["batch_size"]),
+            lr=float(section["lr"]),
+            weight_decay=float(section["weight_decay"]),
+            **_head_settings(cfg),
+            mask_ratio=float(section["mask_ratio"]),
+            multiview_fraction=float(section["multiview_fraction"]),
+            log_every=max(1, int(section["iterations"]) // 20),
+        )
+    except ValueError as err:
+        raise PretrainConfigError(str(err)) from None
+
+
 def _corpus(cfg: Any, name: str, seed: int, progress: bool):
     """Render (or reuse) one corpus dataset and return it as a `methods.networks.pretrain.Corpus`."""
     import cv2
@@ -198,9 +219,10 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
     from benchmark.synthetic.presets import SynthConfigError
     from methods.fsutil import atomic_dir
     from methods.networks.backbones import BackboneSpec
-    from methods.networks.pretrain import PretrainOptions, describe, pretrain_backbone
+    from methods.networks.pretrain import describe, pretrain_backbone
 
     _check(cfg)
+    options = _options(cfg)
     try:
         out = pretrained_dir(cfg)
     except SynthConfigError as err:
@@ -223,17 +245,6 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
         for c in corpora:
             print(f"[bench pretrain]   {c.name}: {len(c.images)} images of {c.images.shape[1]}x{c.images.shape[2]}")
         train = dict(to_plain(cfg.train))
-        options = PretrainOptions(
-            objective=section["objective"],
-            iterations=int(section["iterations"]),
-            batch_size=int(section["batch_size"]),
-            lr=float(section["lr"]),
-            weight_decay=float(section["weight_decay"]),
-            **_head_settings(cfg),
-            mask_ratio=float(section["mask_ratio"]),
-            multiview_fraction=float(section["multiview_fraction"]),
-            log_every=max(1, int(section["iterations"]) // 20),
-        )
         spec = BackboneSpec.from_config({**dict(to_plain(cfg.backbone)), "pretrained": False, "weights": None})
         show = bool(progress and train.get("progress", True))
 

@@ -62,6 +62,8 @@ def test_built_once_then_reused_and_keyed_by_what_made_it(tmp_path, capsys):
         ("pretrain.objective=simclr", "pretrain.objective: 'simclr' is not one of"),
         ("backbone.name=resnet50", "backbone.name: 'resnet50' is not a timm VisionTransformer"),
         ("pretrain.datasets=[mirror-mouse-example]", "pretrain.datasets: 'mirror-mouse-example' is not a synthetic"),
+        ("pretrain.multiview_fraction=2", "pretrain.multiview_fraction must be in [0, 1], got 2.0"),
+        ("pretrain.mask_ratio=1.5", "pretrain.mask_ratio must be in (0, 1), got 1.5"),
     ],
 )
 def test_what_it_cannot_make_is_one_line_and_exit_2(tmp_path, capsys, override, needle):
