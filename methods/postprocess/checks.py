@@ -79,7 +79,7 @@ def check_settings(settings: Mapping[str, Any], n_views: int | None = None, n_ke
 
     Args:
         settings: setting name -> value (``n_latent``, ``smooth_param``, ``inflate``, ``threshold``,
-            ``max_doublings``, ``pca_quantile``, ``s_fit_frames``, ``adam``, ``s_rule``).
+            ``max_doublings``, ``pca_quantile``, ``s_fit_frames``, ``adam``, ``s_rule``, ``model_misfit``).
         n_views: V, when known: ``n_latent`` must satisfy ``1 <= d < 2V``.
         n_keypoints: K, when known: a list ``smooth_param`` has 1 or K values.
 
@@ -96,7 +96,7 @@ def check_settings(settings: Mapping[str, Any], n_views: int | None = None, n_ke
                 )
         elif name == "smooth_param":
             _smooth_param(value, n_keypoints)
-        elif name == "inflate" and not isinstance(value, (bool, np.bool_)):
+        elif name in ("inflate", "model_misfit") and not isinstance(value, (bool, np.bool_)):
             raise PostprocessSettingError(name, value, "must be true or false")
         elif name == "threshold" and not (_is_real(value) and value > 0):
             raise PostprocessSettingError(name, value, "the squared-Mahalanobis threshold must be a positive number")

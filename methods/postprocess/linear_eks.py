@@ -15,8 +15,13 @@ Per keypoint, with the 2V observations of a frame stacked as ``x_t = [x_1, y_1, 
 * ``s``: fixed (scalar or per keypoint) or chosen by Adam on the filter's NLL (`smoothing`).
 
 Posterior predictive in every view: mean ``W m^s_t + mu`` and variance
-``diag(W P^s_t W^T) + D_t`` (for an entry with no ensemble prediction, ``D_t`` is replaced by the
-largest ensemble variance that keypoint/coordinate shows elsewhere in the sequence).
+``diag(W P^s_t W^T) + D_t + M_t`` (for an entry with no ensemble prediction, ``D_t`` is replaced by the
+largest ensemble variance that keypoint/coordinate shows elsewhere in the sequence). ``M_t`` is the
+model's misfit (`misfit_variance`, setting ``model_misfit``; off: the paper's ``diag(W P W^T) + D_t``):
+the smoothed mean lies in the d-dimensional PCA subspace, the truth does not (perspective and lens
+distortion bend the views' joint image of a 3D point), so the error carries the truth's component off
+the subspace, which no term of the paper's variance holds. It is estimated per frame and entry from the
+median's own off-subspace residual, less what the ensemble variance explains there.
 
 This module supplies the model (`linear_eks_model`); the shared driver `driver.run_eks` runs the inference.
 """
@@ -48,6 +53,7 @@ from methods.postprocess.types import EnsembleStats, LGSSMParams, Observations, 
 
 __all__ = [
     "fit_linear_model",
+    "misfit_variance",
     "eks_linear",
     "linear_eks_model",
     "prepare_linear",
@@ -120,6 +126,36 @@ def fit_linear_model(
     P0 = spread + (np.trace(spread) / d * 1e-3 + 1e-6) * np.eye(d)
     params = LGSSMParams(m0=np.zeros(d), P0=P0, E=E, W=W, mu=mu)
     return params, float(scale)
+
+
+def misfit_variance(
+    x: Float[np.ndarray, "keypoints time obs"],
+    var: Float[np.ndarray, "keypoints time obs"],
+    W: Float[np.ndarray, "keypoints obs latent"],
+    mu: Float[np.ndarray, "keypoints obs"],
+) -> Float[np.ndarray, "keypoints time obs"]:
+    """Per-frame variance ``M_t`` of the truth's component off each keypoint's PCA subspace.
+
+    With ``P = I - W W^T`` (the loadings are orthonormal) and the median ``x_t = truth_t + e_t``,
+    ``e_t ~ N(0, D_t)``: ``E[(P (x_t - mu))_n^2] = (P (truth_t - mu))_n^2 + (P D_t P^T)_nn``, so
+    ``M_t,n = max((P (x_t - mu))_n^2 - (P D_t P^T)_nn, 0)``. A frame with a missing entry has no
+    residual; it takes the entry's median ``M`` over the complete frames (0 if there are none).
+
+    Args:
+        x: ``(K, T, 2V)`` ensemble medians, NaN where missing.
+        var: ``(K, T, 2V)`` the variances the smoother sees.
+        W, mu: ``(K, 2V, d)`` loadings and ``(K, 2V)`` offsets of `fit_linear_model`.
+    """
+    n = x.shape[-1]
+    proj = np.eye(n) - np.einsum("kni,kmi->knm", W, W)  # (K, 2V, 2V)
+    complete = np.all(np.isfinite(x) & np.isfinite(var), axis=-1)  # (K, T)
+    resid = np.einsum("knm,ktm->ktn", proj, np.where(complete[..., None], x - mu[:, None], 0.0))
+    noise = np.einsum("knm,ktm,knm->ktn", proj, np.where(complete[..., None], var, 0.0), proj)
+    misfit = np.maximum(resid**2 - noise, 0.0)
+    fill = np.zeros(x.shape[0::2])
+    for k in np.nonzero(complete.any(axis=1))[0]:
+        fill[k] = np.median(misfit[k, complete[k]], axis=0)
+    return np.where(complete[..., None], misfit, fill[:, None])
 
 
 def _nll(_, params: LGSSMParams, obs: Observations, s: Float[Array, ""]) -> Float[Array, ""]:
@@ -195,6 +231,7 @@ def eks_linear(
     adam: AdamConfig = AdamConfig(),
     s_fit_frames: int | None = 10000,
     s_rule: str = "cv_min",
+    model_misfit: bool = True,
     stats: EnsembleStats | None = None,
 ) -> PostprocessResult:
     """Run the linear mvEKS on an ensemble.
@@ -214,6 +251,8 @@ def eks_linear(
             smaller of the leave-one-member-out and held-out-frames choices, the default),
             ``"paper"`` (Adam on the NLL with per-frame ``D_t``), ``"constant_r"``, ``"heldout"``
             or ``"lomo"``.
+        model_misfit: add the PCA model's misfit ``M_t`` (`misfit_variance`) to the posterior
+            predictive variance (the default); False: the paper's ``diag(W P W^T) + D_t``.
         stats: precomputed `ensemble_stats` (else computed from ``preds``).
 
     Returns:
@@ -228,6 +267,12 @@ def eks_linear(
     _, V, K, _ = stats.median.shape
     driver = dict(smooth_param=smooth_param, inflate=inflate, threshold=threshold, max_doublings=max_doublings)
     driver |= dict(adam=adam, s_fit_frames=s_fit_frames, s_rule=s_rule)
-    check_settings(driver | dict(n_latent=n_latent, pca_quantile=pca_quantile), n_views=V, n_keypoints=K)
+    own = dict(n_latent=n_latent, pca_quantile=pca_quantile, model_misfit=model_misfit)
+    check_settings(driver | own, n_views=V, n_keypoints=K)
     model = linear_eks_model(stats, n_latent, pca_quantile)
-    return run_eks(stats, model, **driver, members=None if preds is None else (preds, likelihood))
+    result = run_eks(stats, model, **driver, members=None if preds is None else (preds, likelihood))
+    if not model_misfit:
+        return result
+    x, r, _, _ = smoother_inputs(stats, model, inflate, threshold, max_doublings)
+    W, mu = np.asarray(model.params.W), np.asarray(model.params.mu)
+    return result._replace(var=result.var + unstack_views(misfit_variance(x, r, W, mu)))

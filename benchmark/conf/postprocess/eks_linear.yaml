@@ -11,4 +11,5 @@ s_fit_frames: 10000       # s is fitted on the first this-many frames (null: all
 s_rule: cv_min            # how s is chosen (methods/postprocess/s_rules.py): cv_min (default), paper (Adam on the NLL), constant_r, heldout, lomo
 adam: {_target_: methods.postprocess.AdamConfig, lr: 0.25, max_iter: 300, tol: 1.0e-3}
 n_latent: 3               # latent dimension d, 1 <= d < 2V (6 for chickadee-like data)
+model_misfit: true        # add the PCA model's misfit to the predictive variance (false: the paper's diag(W P W^T) + D_t)
 pca_quantile: 0.5         # fraction of complete frames, lowest ensemble variance first, used for PCA

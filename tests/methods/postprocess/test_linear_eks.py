@@ -28,9 +28,12 @@ def mouse(request):
         "median": pp.ensemble_median(ens.preds, ens.likelihood),
         "eks": pp.eks_linear(ens.preds, ens.likelihood, inflate=False),
         "eks_inflated": pp.eks_linear(ens.preds, ens.likelihood, inflate=True),
-        # the coverage test's pair: the paper's s (the default rule's s already covers ~90% uninflated)
-        "eks_paper": pp.eks_linear(ens.preds, ens.likelihood, inflate=False, s_rule="paper"),
-        "eks_inflated_paper": pp.eks_linear(ens.preds, ens.likelihood, inflate=True, s_rule="paper"),
+        # the coverage test's pair: the paper's s and predictive variance (the default rule's s and the
+        # misfit term already cover ~90% uninflated)
+        "eks_paper": pp.eks_linear(ens.preds, ens.likelihood, inflate=False, s_rule="paper", model_misfit=False),
+        "eks_inflated_paper": pp.eks_linear(
+            ens.preds, ens.likelihood, inflate=True, s_rule="paper", model_misfit=False
+        ),
     }
     return truth, ens, results
 
@@ -130,3 +133,43 @@ def test_padding_buckets_are_coarse():
     assert padded_length(501) == 512 and padded_length(30000) == 30720
     assert all(padded_length(n) >= n and padded_length(n) <= n * 1.125 + 64 for n in range(1, 5000, 37))
     assert stack_views(np.arange(24.0).reshape(1, 3, 4, 2)).shape == (4, 1, 6)
+
+
+def test_misfit_variance_is_the_truths_off_subspace_part():
+    """Oracle: a truth that leaves a known subspace by a known amount, observed with known noise."""
+    from methods.postprocess.linear_eks import misfit_variance
+
+    rng = np.random.default_rng(0)
+    n, d, Tn = 8, 3, 20000
+    W = np.linalg.qr(rng.normal(size=(n, d)))[0]
+    mu = rng.normal(size=n) * 10
+    off = np.eye(n) - W @ W.T
+    bend = (off @ rng.normal(size=(n, Tn))).T * 3.0  # the truth's part off the subspace, per frame
+    truth = mu + rng.normal(size=(Tn, d)) @ W.T * 20 + bend
+    exact = misfit_variance(truth[None], np.zeros((1, Tn, n)), W[None], mu[None])[0]
+    np.testing.assert_allclose(exact, bend**2, atol=1e-9)
+    # with noise of known variance the estimate is unbiased where the bend dominates the noise
+    var = np.full((Tn, n), 0.05)
+    x = truth + rng.normal(size=(Tn, n)) * np.sqrt(var)
+    noisy = misfit_variance(x[None], var[None], W[None], mu[None])[0]
+    big = bend**2 > 1.0
+    assert abs(noisy[big].mean() / (bend[big] ** 2).mean() - 1) < 0.02
+    # a frame with a missing entry takes each entry's median over the complete frames
+    x[5, 2] = np.nan
+    filled = misfit_variance(x[None], var[None], W[None], mu[None])[0]
+    np.testing.assert_allclose(filled[5], np.median(np.delete(noisy, 5, axis=0), axis=0))
+
+
+def test_misfit_term_brings_90_percent_coverage_into_range_on_a_distorted_rig():
+    """A strongly distorted 4-camera rig bends the views' joint image of a 3D point away from any 3-D
+    PCA subspace: the paper's predictive variance undercovers; with the misfit term it is near 90%."""
+    from benchmark.synthetic.ensembles import network_like_case
+
+    truth, ens = network_like_case("heldout-seed", n_frames=300)
+    common = dict(inflate=True, smooth_param=0.2)
+    paper = pp.eks_linear(ens.preds, ens.likelihood, model_misfit=False, **common)
+    ours = pp.eks_linear(ens.preds, ens.likelihood, **common)
+    np.testing.assert_array_equal(ours.mean, paper.mean)
+    assert np.all(ours.var >= paper.var)
+    assert coverage(paper.mean, paper.var, truth.uv) < 0.85
+    assert 0.85 <= coverage(ours.mean, ours.var, truth.uv) <= 0.95
