@@ -7,6 +7,9 @@ Sources of kind ``synthetic`` are the s study against ground truth (issue 15): f
 `benchmark.synthetic.ensembles.CASES` and each smoother (linear, nonlinear, with inflation), the
 error against the truth and the total NLL at one fixed s on a grid (``s_curve.csv``), and the s each
 rule of `methods.postprocess.s_rules` chooses with its error, coverage and time (``s_rules.csv``).
+The ``trained`` source gets the same study on its first video session where the dataset has the
+renderer's ground truth (``s_study: false`` in the source turns it off): the trained ensemble's own
+errors, not the generator's.
 """
 
 from __future__ import annotations
@@ -54,11 +57,13 @@ def _smoother(name: str, truth):
     return pp.eks_nonlinear, {"rig": truth.rig}
 
 
-def s_study(case: str, n_frames: int, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5), seed=None):
-    """Error and NLL against a fixed s, and each rule's choice, on one synthetic case.
+def s_study(truth, ens, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5)):
+    """Error and NLL against a fixed s, and each rule's choice, on one ensemble with ground truth.
 
     Args:
-        case: a name of `CASES`; n_frames: its length; seed: overrides its seed.
+        truth: a `benchmark.synthetic.ensembles.Truth` (``uv``, ``visible``; ``rig`` for the nonlinear
+            smoother): a synthetic case's, or a trained ensemble's video ground truth.
+        ens: its ensemble (``preds``, ``likelihood``).
         smoothers: names of `SMOOTHERS`; rules: names of `s_rules.S_RULES`.
         offsets: the fixed-s grid, in log s relative to the geometric mean of the ``paper`` choice.
 
@@ -69,9 +74,8 @@ def s_study(case: str, n_frames: int, smoothers, rules, offsets=np.arange(-7.0, 
     """
     import time
 
-    from benchmark.synthetic.ensembles import network_like_case, scores
+    from benchmark.synthetic.ensembles import scores
 
-    truth, ens = network_like_case(case, n_frames=n_frames, seed=seed)
     curve, picks = [], []
     for name in smoothers:
         fn, extra = _smoother(name, truth)
@@ -111,6 +115,7 @@ def s_study(case: str, n_frames: int, smoothers, rules, offsets=np.arange(-7.0, 
 
 def _synthetic_runs(cfg, source, tracker, tally, keys):
     """One tracked run per synthetic case (`s_study`); profile=smoke: the first case, short, linear."""
+    from benchmark.synthetic.ensembles import network_like_case
     from methods.postprocess.s_rules import DEFAULT_S_RULE, S_RULES
 
     smoke = cfg.get("profile_name") == "smoke"
@@ -133,17 +138,64 @@ def _synthetic_runs(cfg, source, tracker, tally, keys):
             with tracker.run(
                 cfg.ablation.name, f"smoothing-synthetic-{case}", key, params | {"profile": cfg.get("profile_name")}
             ) as log:
-                curve, picks = s_study(case, n_frames, smoothers, rules)
-                curve.insert(0, "source", case)
-                picks.insert(0, "source", case)
-                # the long table holds the default rule (what the post-processors do); s_rules.csv all rules
-                metrics = ["error", "error_occluded", "error_visible", "p99", "coverage_90", "s", "time_s"]
-                default = picks[picks["rule"] == DEFAULT_S_RULE].rename(columns={"smoother": "method"})
-                long = default.melt(id_vars=["method"], value_vars=metrics, var_name="metric")
-                long = long.assign(dataset=f"synthetic-{case}", seed=0, n_train=0, view="all", keypoint="all")
-                log.table(long[LONG_COLUMNS])
-                log_csv(log, curve, "s_curve.csv")
-                log_csv(log, picks, "s_rules.csv")
+                curve, picks = s_study(*network_like_case(case, n_frames=n_frames), smoothers, rules)
+                _log_study(log, case, f"synthetic-{case}", curve, picks)
+
+
+def _log_study(log, source: str, dataset: str, curve: pd.DataFrame, picks: pd.DataFrame) -> None:
+    """``s_curve.csv``, ``s_rules.csv`` and the long table (the default rule: what the post-processors do)."""
+    from methods.postprocess.s_rules import DEFAULT_S_RULE
+
+    curve.insert(0, "source", source)
+    picks.insert(0, "source", source)
+    metrics = ["error", "error_occluded", "error_visible", "p99", "coverage_90", "s", "time_s"]
+    default = picks[picks["rule"] == DEFAULT_S_RULE].rename(columns={"smoother": "method"})
+    long = default.melt(id_vars=["method"], value_vars=metrics, var_name="metric")
+    long = long.assign(dataset=dataset, seed=0, n_train=0, view="all", keypoint="all")
+    log.table(long[LONG_COLUMNS])
+    log_csv(log, curve, "s_curve.csv")
+    log_csv(log, picks, "s_rules.csv")
+
+
+def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
+    """The s study on the trained ensemble's first video session with ground truth (synthetic data):
+    linear, and nonlinear where the dataset is calibrated; skipped with a notice on real data."""
+    from benchmark.ablations.ensemble import ensure_ensemble
+    from benchmark.evaluation.entries import video_truth, video_visibility
+    from benchmark.synthetic.ensembles import Ensemble, Truth
+    from methods.postprocess.s_rules import DEFAULT_S_RULE, S_RULES
+
+    ens = ensure_ensemble(cfg, overrides, tracker, tally)
+    ds = ens.dataset
+    session = next((s for s in sorted(ens.sessions) if video_truth(ds.root, s, 1) is not None), None)
+    if session is None:
+        print(f"[bench run] notice: {ds.name} has no video ground truth; no s study on the trained ensemble")
+        return
+    smoothers = ["eks_linear"] + (["eks_nonlinear"] if ds.calibrated else [])
+    rules = list(dict.fromkeys([*S_RULES, DEFAULT_S_RULE]))
+    if cfg.get("profile_name") == "smoke":
+        smoothers, rules = smoothers[:1], [DEFAULT_S_RULE]
+    name = f"trained {ds.name} {ens.method} ({session})"
+    material = {"ablation": "smoothing", "source": "trained-truth", "members": ens.keys, "session": session}
+    key = keyed_run(
+        material | {"smoothers": smoothers, "rules": rules},
+        ("benchmark.ablations.smoothing", "benchmark.synthetic.ensembles", "methods.postprocess"),
+    )
+    with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+        keys.append(found or key.full)
+        if found is not None:
+            return
+        preds, likelihood = ens.sessions[session]
+        uv = video_truth(ds.root, session, preds.shape[1])
+        visible = video_visibility(ds.root, session, len(uv))
+        rig = ds.rig.subset(ds.view_names) if ds.calibrated else None
+        truth = Truth(rig, None, uv, visible)
+        members = Ensemble(preds[:, : len(uv)], likelihood[:, : len(uv)], np.zeros(visible.shape, bool))
+        print(f"[bench run] s study on the trained ensemble: {name} ({len(uv)} frames)", flush=True)
+        params = {"method": "eks", "dataset": ds.name, "seed": 0, "n_train": "ensemble", "session": session}
+        with tracker.run(cfg.ablation.name, f"smoothing-trained-{ds.name}", key, params) as log:
+            curve, picks = s_study(truth, members, smoothers, rules)
+            _log_study(log, name, ds.name, curve, picks)
 
 
 def _sources(cfg, overrides, tracker, tally):
@@ -250,6 +302,8 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     for source in OmegaConf.to_container(cfg.ablation.sources, resolve=True):
         if source["kind"] == "synthetic":
             _synthetic_runs(cfg, source, tracker, tally, keys)
+        elif source["kind"] == "trained" and source.get("s_study", True):
+            _trained_study(cfg, overrides, tracker, tally, keys)
         elif source["kind"] == "files" and source.get("panel_keypoint") and Path(source["dir"]).is_dir():
             keys.append(_panel_run(cfg, source, tracker, tally))
     return {"runs": keys, **tally.as_dict()}

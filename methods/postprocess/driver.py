@@ -69,9 +69,12 @@ def run_eks(
         any_view = np.max(np.where(np.isfinite(r), r, -np.inf), axis=(1, 2), keepdims=True)
         never = np.where(np.isfinite(any_view), any_view, UNOBSERVED_VAR)
     observed = np.all(np.isfinite(stats.median), axis=-1)  # (T, V, K)
+    var = var + predictive_fill(r, never)
+    if model.model_error is not None:
+        var = var + model.model_error(x, r)
     return PostprocessResult(
         mean=unstack_views(mean),
-        var=unstack_views(var + predictive_fill(r, never)),
+        var=unstack_views(var),
         ens_median=stats.median,
         ens_var=stats.var,
         inflated_fraction=(n_doublings > 0).sum(axis=(0, 1)) / np.maximum(observed.sum(axis=(0, 1)), 1),

@@ -17,8 +17,9 @@ smoother, its linearization for the inflation) and this driver runs the same inf
 3. smooth every keypoint at its s over all frames (keypoints vmapped, frames padded to a coarse
    grid of lengths so nearby lengths share a compile);
 4. assemble the `PostprocessResult`: posterior predictive mean ``h(m^s_t)`` and variance
-   ``diag(H P^s_t H^T) + D_t`` per view, latents, s, NLL and the inflated fraction. An entry with
-   no ensemble prediction takes its largest ``D`` over the sequence; a coordinate never predicted
+   ``diag(H P^s_t H^T) + D_t`` (plus the model's ``model_error``, if it has one) per view, latents, s,
+   NLL and the inflated fraction. An entry with no ensemble prediction takes its largest ``D`` over the
+   sequence; a coordinate never predicted
    takes `UNOBSERVED_VAR`, or, when the latent still places it (a 3D point projects into every
    camera), the keypoint's largest ``D`` in any view.
 """
@@ -90,6 +91,9 @@ class EKSModel(NamedTuple):
             per-view linear(ized) observation model the inflation tests views against; called only
             when inflating.
         places_unseen: the latent places a view that never saw the keypoint (see module docstring).
+        model_error: ``model_error(x, r) -> (K, T, 2V)``, a variance the model's own approximation adds to
+            the posterior predictive (the linear model's misfit), from the observations the smoother saw;
+            None: nothing added.
     """
 
     params: Any
@@ -100,6 +104,7 @@ class EKSModel(NamedTuple):
     s_unit: Float[np.ndarray, " keypoints"]
     linearized: Callable[[], tuple[np.ndarray, np.ndarray]]
     places_unseen: bool
+    model_error: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
 
 
 def padded_length(n_frames: int) -> int:

@@ -270,9 +270,7 @@ def eks_linear(
     own = dict(n_latent=n_latent, pca_quantile=pca_quantile, model_misfit=model_misfit)
     check_settings(driver | own, n_views=V, n_keypoints=K)
     model = linear_eks_model(stats, n_latent, pca_quantile)
-    result = run_eks(stats, model, **driver, members=None if preds is None else (preds, likelihood))
-    if not model_misfit:
-        return result
-    x, r, _, _ = smoother_inputs(stats, model, inflate, threshold, max_doublings)
-    W, mu = np.asarray(model.params.W), np.asarray(model.params.mu)
-    return result._replace(var=result.var + unstack_views(misfit_variance(x, r, W, mu)))
+    if model_misfit:
+        W, mu = np.asarray(model.params.W), np.asarray(model.params.mu)
+        model = model._replace(model_error=lambda x, r: misfit_variance(x, r, W, mu))
+    return run_eks(stats, model, **driver, members=None if preds is None else (preds, likelihood))

@@ -30,13 +30,13 @@ two cross-validation rules on each.
 
 The cross-validation rules search a grid in log s around the model's starting s (coarse steps of 1,
 then steps of 0.25 around the best), each grid point one vmapped smoother run over keypoints and
-folds (or members).
+folds (or members); ``cv_min`` searches both rules' grids side by side, the 5 held-out folds and the
+M left-out members in the same runs, so it costs one search, not two.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -82,28 +82,57 @@ def _grid_search(score: Callable[[np.ndarray], np.ndarray], log_s0: np.ndarray) 
     return best_of(coarse[None] + FINE[:, None])
 
 
-def _cv_score(model: EKSModel, x: np.ndarray, r: np.ndarray, targets: np.ndarray, n_frames: int):
-    """``score(log_s)`` of the cross-validation rules.
+def _cv_score(model: EKSModel, x: np.ndarray, r: np.ndarray, targets: np.ndarray, group: np.ndarray, n_frames: int):
+    """``score(log_s (G*K,)) -> (G*K,)`` of the cross-validation rules, G of them searched side by side.
 
     Args:
         model: the smoother's `EKSModel` (parameters with leading axis K).
         x, r: ``(B, K, T, 2V)`` the observations of each of B folds (or members); NaN where unseen.
         targets: ``(B, K, T, 2V)`` what each fold's smoothed mean should predict; NaN where not scored.
+        group: ``(B,)`` which rule each fold belongs to (``0 .. G-1``): fold b is smoothed at
+            ``log_s[group[b] * K + k]`` and its score summed into that entry.
         n_frames: padded length.
     """
     B, K = x.shape[:2]
+    G = int(group.max()) + 1
     params = jax.tree.map(lambda a: jnp.concatenate([a] * B), model.params)
     obs = observations(x.reshape(B * K, *x.shape[2:]), r.reshape(B * K, *r.shape[2:]), n_frames)
     T = x.shape[2]
     scored = np.isfinite(targets)
     tgt = np.where(scored, targets, 0.0)
+    index = (group[:, None] * K + np.arange(K)[None]).ravel()  # (B*K,) into log_s
 
     def score(log_s: np.ndarray) -> np.ndarray:
-        post = smooth_all(model.smooth, model.shared, params, obs, jnp.asarray(np.tile(log_s, B)))
+        post = smooth_all(model.smooth, model.shared, params, obs, jnp.asarray(log_s[index]))
         mean = np.asarray(post.mean)[:, :T].reshape(x.shape)
-        return np.sum(np.where(scored, (mean - tgt) ** 2, 0.0), axis=(0, 2, 3))
+        per_fold = np.sum(np.where(scored, (mean - tgt) ** 2, 0.0), axis=(2, 3))  # (B, K)
+        return np.stack([per_fold[group == g].sum(axis=0) for g in range(G)]).ravel()
 
     return score
+
+
+def _heldout_folds(x: np.ndarray, r: np.ndarray):
+    """``(x, r, targets)`` of the held-out-frames rule: every `N_FOLDS`-th frame held out in turn."""
+    held = (np.arange(x.shape[1])[None, :] % N_FOLDS) == np.arange(N_FOLDS)[:, None]  # (F, T)
+    hold = held[:, None, :, None]
+    xs = np.where(hold, np.nan, x[None])
+    return xs, np.broadcast_to(r, xs.shape), np.where(hold, x[None], np.nan)
+
+
+def _lomo_folds(model: EKSModel, members, n_fit: int, inflate: bool, threshold: float, max_doublings: int):
+    """``(x, r, targets)`` of the leave-one-member-out rule: each member left out in turn."""
+    preds, lik = members
+    xs, rs, targets = [], [], []
+    for m in range(preds.shape[0]):
+        rest = np.delete(preds[:, :n_fit], m, axis=0)
+        rest_lik = None if lik is None else np.delete(lik[:, :n_fit], m, axis=0)
+        xm, rm, _, _ = smoother_inputs(
+            ensemble_stats(rest, rest_lik), _truncated(model, n_fit), inflate, threshold, max_doublings
+        )
+        xs.append(xm)
+        rs.append(rm)
+        targets.append(stack_views(preds[m, :n_fit]))
+    return np.stack(xs), np.stack(rs), np.stack(targets)
 
 
 def choose_log_s(
@@ -131,40 +160,35 @@ def choose_log_s(
         adam: `AdamConfig` of the likelihood rules.
         n_fit: s is chosen on the first this-many frames.
     """
-    if rule == "cv_min":
-        pick = partial(choose_log_s, model=model, x=x, r=r, members=members, inflate=inflate, adam=adam, n_fit=n_fit)
-        pick = partial(pick, threshold=threshold, max_doublings=max_doublings)
-        return jnp.minimum(pick("heldout"), pick("lomo"))
+    if rule not in S_RULES:
+        raise ValueError(f"s_rule must be one of {S_RULES}, got {rule!r}")
+    K = x.shape[0]
     log_s0 = np.log(model.s0)
     x, r = x[:, :n_fit], r[:, :n_fit]
     n_frames = padded_length(n_fit)
-    if rule == "lomo" and (members is None or members[0].shape[0] < 2):
+    can_leave_out = members is not None and members[0].shape[0] >= 2
+    if rule == "lomo" and not can_leave_out:
         rule = "paper"
-    if rule in ("paper", "constant_r"):
+    if rule in ("paper", "constant_r") or (rule == "cv_min" and not can_leave_out):
         obs = observations(x, _constant_r(r) if rule == "constant_r" else r, n_frames)
         log_s, _ = fit_smoothing(model.nll, model.shared, model.params, obs, jnp.asarray(log_s0), config=adam)
-        return log_s
-    if rule == "heldout":
-        held = (np.arange(n_fit)[None, :] % N_FOLDS) == np.arange(N_FOLDS)[:, None]  # (F, T)
-        hold = held[:, None, :, None]
-        xs = np.where(hold, np.nan, x[None])
-        targets = np.where(hold, x[None], np.nan)
-        score = _cv_score(model, xs, np.broadcast_to(r, xs.shape), targets, n_frames)
-    elif rule == "lomo":
-        preds, lik = members
-        xs, rs, targets = [], [], []
-        for m in range(preds.shape[0]):
-            rest = np.delete(preds[:, :n_fit], m, axis=0)
-            rest_lik = None if lik is None else np.delete(lik[:, :n_fit], m, axis=0)
-            stats_m = ensemble_stats(rest, rest_lik)
-            xm, rm, _, _ = smoother_inputs(stats_m, _truncated(model, n_fit), inflate, threshold, max_doublings)
-            xs.append(xm)
-            rs.append(rm)
-            targets.append(stack_views(preds[m, :n_fit]))
-        score = _cv_score(model, np.stack(xs), np.stack(rs), np.stack(targets), n_frames)
+        if rule != "cv_min":
+            return log_s
+        folds, groups = [_heldout_folds(x, r)], [0]  # cv_min without members: heldout beside paper
+        paper = np.asarray(log_s)
     else:
-        raise ValueError(f"s_rule must be one of {S_RULES}, got {rule!r}")
-    return jnp.asarray(_grid_search(score, log_s0))
+        leave_out = (model, members, n_fit, inflate, threshold, max_doublings)
+        folds = {"heldout": [_heldout_folds(x, r)], "lomo": [_lomo_folds(*leave_out)]}.get(rule)
+        folds = folds or [_heldout_folds(x, r), _lomo_folds(*leave_out)]  # cv_min: both, searched side by side
+        groups = list(range(len(folds)))
+        paper = None
+    xs, rs, targets = (np.concatenate([f[i] for f in folds]) for i in range(3))
+    group = np.concatenate([np.full(len(f[0]), g) for f, g in zip(folds, groups)])
+    score = _cv_score(model, xs, rs, targets, group, n_frames)
+    best = _grid_search(score, np.tile(log_s0, len(folds))).reshape(len(folds), K)
+    if paper is not None:
+        best = np.concatenate([best, paper[None]])
+    return jnp.asarray(best.min(axis=0))
 
 
 def _truncated(model: EKSModel, n_fit: int) -> EKSModel:
