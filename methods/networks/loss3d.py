@@ -15,6 +15,14 @@ paper) suits rigs calibrated in mm or m alike. Keypoints whose ground truth is N
 labeled views, e.g. after augmentation moved them out of frame) are excluded, and so is every camera pair
 that holds a view whose label is NaN or outside the (augmented) frame: the paper excludes such points "from
 triangulation and loss computation". Samples without a rig contribute nothing.
+
+``cap`` (the method's ``loss_3d_cap``) truncates the quadratic per camera pair: a pair whose squared
+error exceeds ``cap`` extents² adds ``cap`` and no gradient. Without it (the paper's rule) a pair of
+nearly parallel rays, or one view's grossly wrong peak, gives a 3D error of many pose extents whose gradient
+outweighs the heatmap loss's whatever the weight (Adam normalizes the step, so the weight does not tame a
+dominant term): at profile=cpu, MVT + 3D loss then leaves the pose (val error 8.5 px at step 100 for MVT,
+16 px with the 3D loss at weight e^0.3, 10 px at e^-6, and 22-27 px from step 500 at any weight). With the
+cap at 0.05 the validation curve follows MVT's.
 """
 
 from __future__ import annotations
@@ -48,6 +56,7 @@ def triangulation_loss(
     cams: RigArrays,
     has_rig: torch.Tensor | None = None,
     view_valid: torch.Tensor | None = None,
+    cap: float | None = None,
 ) -> Float[torch.Tensor, ""]:
     """The extent-normalized pairwise 3D MSE above.
 
@@ -58,6 +67,7 @@ def triangulation_loss(
         has_rig: ``(B,)`` bool, samples without calibration are skipped.
         view_valid: ``(B, V, K)`` bool, the views whose label of the keypoint is finite and inside the
             (augmented) frame; a camera pair counts only where both of its views are valid (None: all pairs).
+        cap: truncate each pair's normalized squared error here (no gradient above); None: no cap.
 
     Returns:
         A scalar; exactly 0 (still attached to the graph) when no keypoint has a finite ground truth.
@@ -93,7 +103,10 @@ def triangulation_loss(
     sq = (pairs - filled[:, :, None, :]) ** 2
     sq = torch.where(pair_ok[..., None], sq, torch.zeros_like(sq))  # a pair with an unlabeled view: no loss
     n_pairs = pair_ok.sum(-1).clamp_min(1).to(dtype)
-    per_point = sq.mean(-1).sum(-1) / n_pairs / scale[:, None]  # (B, K): mean over the valid pairs and xyz
+    per_pair = sq.mean(-1) / scale[:, None, None]  # (B, K, P): mean over xyz, in pose extents²
+    if cap is not None:
+        per_pair = torch.where(per_pair <= cap, per_pair, torch.full_like(per_pair, float(cap)))
+    per_point = per_pair.sum(-1) / n_pairs  # (B, K): mean over the valid pairs
     per_point = torch.where(weight > 0, per_point, torch.zeros_like(per_point))
     total = per_point.sum() / weight.sum().clamp_min(1.0)
     return total.to(pred_uv.dtype)

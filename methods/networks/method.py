@@ -73,6 +73,8 @@ class MethodSpec:
             it is not, so the method also trains on uncalibrated data (MVT and MVT + patch masking: paper
             Appendix C gives calibrated multi-view models the 3D augmentation, uncalibrated ones none).
         loss_3d_log_weight: log of the 3D loss weight (paper: 0.3, i.e. weight e^0.3); None = no 3D loss.
+        loss_3d_cap: a camera pair's squared 3D error (in pose extents², `loss3d.triangulation_loss`) above
+            which the pair adds this constant and no gradient; None = the paper's plain mean (no cap).
         head_channels: width of the heatmap head's upsampling blocks (None = the profile's).
     """
 
@@ -85,6 +87,7 @@ class MethodSpec:
     augment_3d: Augment3DSpec | None = None
     augment_3d_if_calibrated: bool = False
     loss_3d_log_weight: float | None = None
+    loss_3d_cap: float | None = None
     head_channels: int | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 

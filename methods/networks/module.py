@@ -121,6 +121,7 @@ class PoseModule(L.LightningModule):
                     rig_from_batch(batch),
                     batch["has_rig"],
                     view_valid=torch.isfinite(keypoints).all(-1),
+                    cap=self.method.loss_3d_cap,
                 )
                 total = total + self.method.loss_3d_weight * losses["3d"].float()
             losses["loss"] = total

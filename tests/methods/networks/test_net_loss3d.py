@@ -103,3 +103,30 @@ def test_pairs_holding_an_unlabeled_view_are_left_out():
     none = torch.zeros_like(valid)
     none[:, :1] = True  # one labeled view per point: no pair left, no loss
     assert float(triangulation_loss(wild, truth, cams, view_valid=none)) == 0.0
+
+
+def test_cap_truncates_each_pair_and_stops_its_gradient():
+    """One view grossly wrong on one keypoint: its pairs pass the cap and add exactly ``cap`` with no
+    gradient; every other pair keeps its plain squared error (OpenCV pairwise oracle) and its gradient."""
+    rig = netdata.ring_rig(4, size=(320, 240), focal=500.0, dist=(-0.05, 0.01, 0.0, 0.0, 0.0))
+    uv, truth, cams, _ = batch_of(rig, n=1, k=3, seed=3)
+    noisy = uv + torch.as_tensor(np.random.default_rng(1).normal(0, 0.5, uv.shape))
+    noisy[0, 0, 0] += torch.tensor([80.0, -60.0], dtype=noisy.dtype)  # view 0, keypoint 0 far off
+    scale = np.ptp(truth[0].numpy(), axis=0).max() ** 2
+    per_pair = np.stack(
+        [
+            ((_opencv_pair_points(rig, noisy[0, :, k].numpy()) - truth[0, k].numpy()) ** 2).mean(-1) / scale
+            for k in range(3)
+        ]
+    )  # (K, P)
+    bad = np.zeros_like(per_pair, dtype=bool)
+    bad[0] = [0 in p for p in itertools.combinations(range(4), 2)]
+    cap = float(per_pair[~bad].max() * 2)
+    assert np.all(per_pair[bad] > cap)
+    pred = noisy.clone().requires_grad_(True)
+    loss = triangulation_loss(pred, truth, cams, cap=cap)
+    np.testing.assert_allclose(float(loss), np.where(bad, cap, per_pair).mean(), rtol=1e-3)
+    loss.backward()
+    assert float(pred.grad[0, 0, 0].abs().sum()) == 0.0  # every pair holding view 0 of keypoint 0 is capped
+    assert float(pred.grad[0, 1:, 0].abs().sum()) > 0 and float(pred.grad[0, :, 1:].abs().sum()) > 0
+    np.testing.assert_allclose(float(triangulation_loss(noisy, truth, cams)), per_pair.mean(), rtol=1e-3)
