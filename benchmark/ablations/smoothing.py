@@ -125,21 +125,38 @@ def _synthetic_runs(cfg, source, tracker, tally, keys):
     rules = list(dict.fromkeys([*source.get("rules", S_RULES), DEFAULT_S_RULE]))
     for case in cases:
         material = {"ablation": "smoothing", "source": "synthetic", "case": case, "n_frames": n_frames}
-        key = keyed_run(
+        params = {"method": "eks", "dataset": f"synthetic-{case}", "seed": 0, "n_train": "ensemble"}
+        _study_run(
+            cfg,
+            tracker,
+            tally,
+            keys,
             material | {"smoothers": smoothers, "rules": rules},
-            ("benchmark.ablations.smoothing", "benchmark.synthetic.ensembles", "methods.postprocess"),
+            run_name=f"smoothing-synthetic-{case}",
+            params=params,
+            label=f"synthetic case {case}",
+            source=case,
+            dataset=f"synthetic-{case}",
+            make=lambda case=case: network_like_case(case, n_frames=n_frames),
+            smoothers=smoothers,
+            rules=rules,
         )
-        with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
-            keys.append(found or key.full)
-            if found is not None:
-                continue
-            print(f"[bench run] s study on synthetic case {case} ({n_frames} frames)", flush=True)
-            params = {"method": "eks", "dataset": f"synthetic-{case}", "seed": 0, "n_train": "ensemble"}
-            with tracker.run(
-                cfg.ablation.name, f"smoothing-synthetic-{case}", key, params | {"profile": cfg.get("profile_name")}
-            ) as log:
-                curve, picks = s_study(*network_like_case(case, n_frames=n_frames), smoothers, rules)
-                _log_study(log, case, f"synthetic-{case}", curve, picks)
+
+
+def _study_run(
+    cfg, tracker, tally, keys, material, *, run_name, params, label, source, dataset, make, smoothers, rules
+):
+    """One tracked s-study run (`s_study` on ``make() -> (truth, ensemble)``), reused by its key when found."""
+    key = keyed_run(material, ("benchmark.ablations.smoothing", "benchmark.synthetic.ensembles", "methods.postprocess"))
+    with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+        keys.append(found or key.full)
+        if found is not None:
+            return
+        truth, ens = make()
+        print(f"[bench run] s study on {label} ({truth.uv.shape[0]} frames)", flush=True)
+        with tracker.run(cfg.ablation.name, run_name, key, params | {"profile": cfg.get("profile_name")}) as log:
+            curve, picks = s_study(truth, ens, smoothers, rules)
+            _log_study(log, source, dataset, curve, picks)
 
 
 def _log_study(log, source: str, dataset: str, curve: pd.DataFrame, picks: pd.DataFrame) -> None:
@@ -177,25 +194,31 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
         smoothers, rules = smoothers[:1], [DEFAULT_S_RULE]
     name = f"trained {ds.name} {ens.method} ({session})"
     material = {"ablation": "smoothing", "source": "trained-truth", "members": ens.keys, "session": session}
-    key = keyed_run(
-        material | {"smoothers": smoothers, "rules": rules},
-        ("benchmark.ablations.smoothing", "benchmark.synthetic.ensembles", "methods.postprocess"),
-    )
-    with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
-        keys.append(found or key.full)
-        if found is not None:
-            return
+
+    def make():
         preds, likelihood = ens.sessions[session]
         uv = video_truth(ds.root, session, preds.shape[1])
         visible = video_visibility(ds.root, session, len(uv))
         rig = ds.rig.subset(ds.view_names) if ds.calibrated else None
-        truth = Truth(rig, None, uv, visible)
         members = Ensemble(preds[:, : len(uv)], likelihood[:, : len(uv)], np.zeros(visible.shape, bool))
-        print(f"[bench run] s study on the trained ensemble: {name} ({len(uv)} frames)", flush=True)
-        params = {"method": "eks", "dataset": ds.name, "seed": 0, "n_train": "ensemble", "session": session}
-        with tracker.run(cfg.ablation.name, f"smoothing-trained-{ds.name}", key, params) as log:
-            curve, picks = s_study(truth, members, smoothers, rules)
-            _log_study(log, name, ds.name, curve, picks)
+        return Truth(rig, None, uv, visible), members
+
+    params = {"method": "eks", "dataset": ds.name, "seed": 0, "n_train": "ensemble", "session": session}
+    _study_run(
+        cfg,
+        tracker,
+        tally,
+        keys,
+        material | {"smoothers": smoothers, "rules": rules},
+        run_name=f"smoothing-trained-{ds.name}",
+        params=params,
+        label=f"the trained ensemble: {name}",
+        source=name,
+        dataset=ds.name,
+        make=make,
+        smoothers=smoothers,
+        rules=rules,
+    )
 
 
 def _sources(cfg, overrides, tracker, tally):

@@ -169,26 +169,27 @@ def choose_log_s(
     can_leave_out = members is not None and members[0].shape[0] >= 2
     if rule == "lomo" and not can_leave_out:
         rule = "paper"
-    if rule in ("paper", "constant_r") or (rule == "cv_min" and not can_leave_out):
-        obs = observations(x, _constant_r(r) if rule == "constant_r" else r, n_frames)
-        log_s, _ = fit_smoothing(model.nll, model.shared, model.params, obs, jnp.asarray(log_s0), config=adam)
-        if rule != "cv_min":
-            return log_s
-        folds, groups = [_heldout_folds(x, r)], [0]  # cv_min without members: heldout beside paper
-        paper = np.asarray(log_s)
-    else:
-        leave_out = (model, members, n_fit, inflate, threshold, max_doublings)
-        folds = {"heldout": [_heldout_folds(x, r)], "lomo": [_lomo_folds(*leave_out)]}.get(rule)
-        folds = folds or [_heldout_folds(x, r), _lomo_folds(*leave_out)]  # cv_min: both, searched side by side
-        groups = list(range(len(folds)))
-        paper = None
+    if rule in ("paper", "constant_r"):
+        return _likelihood_log_s(model, x, _constant_r(r) if rule == "constant_r" else r, n_frames, log_s0, adam)
+    folds = []  # each rule's (x, r, targets), searched side by side
+    if rule in ("heldout", "cv_min"):
+        folds.append(_heldout_folds(x, r))
+    if rule in ("lomo", "cv_min") and can_leave_out:
+        folds.append(_lomo_folds(model, members, n_fit, inflate, threshold, max_doublings))
     xs, rs, targets = (np.concatenate([f[i] for f in folds]) for i in range(3))
-    group = np.concatenate([np.full(len(f[0]), g) for f, g in zip(folds, groups)])
+    group = np.concatenate([np.full(len(f[0]), g) for g, f in enumerate(folds)])
     score = _cv_score(model, xs, rs, targets, group, n_frames)
     best = _grid_search(score, np.tile(log_s0, len(folds))).reshape(len(folds), K)
-    if paper is not None:
-        best = np.concatenate([best, paper[None]])
+    if rule == "cv_min" and not can_leave_out:  # nothing to leave out: heldout beside paper
+        best = np.concatenate([best, np.asarray(_likelihood_log_s(model, x, r, n_frames, log_s0, adam))[None]])
     return jnp.asarray(best.min(axis=0))
+
+
+def _likelihood_log_s(model: EKSModel, x, r, n_frames: int, log_s0: np.ndarray, adam: AdamConfig) -> jax.Array:
+    """Adam on the filter's NLL of the observations ``x, r`` (the likelihood rules)."""
+    obs = observations(x, r, n_frames)
+    log_s, _ = fit_smoothing(model.nll, model.shared, model.params, obs, jnp.asarray(log_s0), config=adam)
+    return log_s
 
 
 def _truncated(model: EKSModel, n_fit: int) -> EKSModel:
