@@ -53,9 +53,10 @@ class TrainSection:
     image_size: Optional[List[int]] = None  # (H, W); null: the dataset's size shrunk to max_view_pixels
     max_view_pixels: Optional[int] = None  # at most this many pixels per view (null: no limit)
     size_multiple: int = 32  # sides rounded to a multiple (ViT patch, ResNet stride, heatmap stride)
+    loss_3d_log_weight: float = 0.3  # the 3D loss's log weight of mvt_3d and mvt_pp (their method.loss_3d_log_weight)
 
 
-HARNESS_TRAIN_KEYS = ("max_view_pixels", "size_multiple")
+HARNESS_TRAIN_KEYS = ("max_view_pixels", "size_multiple", "loss_3d_log_weight")
 
 
 def train_options(train: dict):

@@ -9,6 +9,12 @@ train:
   # 0.4/0.6/0.8): 8.1 px at step 100, a mean-pose plateau near 6.5 px until ~600, then 3.9 px at 1000 and
   # 2.84 px at 1500 (flat within 10% of its fall from 1300). At 300 steps every network scores the mean pose.
   iterations: 1500
+  # the 3D loss's log weight (mvt_3d, mvt_pp; the paper's 0.3 is `train.loss_3d_log_weight=0.3`), from MVT + 3D
+  # loss's validation curve (seed 0): at 0.3 it learns slowly (5.05 px at step 1000, best 4.29; test 3.83 px,
+  # 0.59x the mean pose, slopes 0.64-0.76), at -2.0 it follows MVT (3.41 px at 1000, best 2.55 against MVT's
+  # 2.53; test 2.33 px, 0.36x, slopes 0.89-0.93). The 3D term's gradient outweighs the heatmap loss's, and
+  # Adam's normalization lets the larger term set the step
+  loss_3d_log_weight: -2.0
   batch_size: 8
   val_every: 100
   image_size: null

@@ -71,7 +71,8 @@ def test_every_method_config_instantiates_its_method(path):
     from methods.networks.method import MethodSpec
 
     raw = OmegaConf.to_container(OmegaConf.load(path))
-    method = instantiate(compose("train", [f"method={path.stem}"]).method, _convert_="all")
+    cfg = compose("train", [f"method={path.stem}"])
+    method = instantiate(cfg.method, _convert_="all")
     assert isinstance(method, MethodSpec)
     assert method.name == raw["name"] == path.stem
     module, factory = raw["_target_"].rsplit(".", 1)
@@ -90,7 +91,10 @@ def test_every_method_config_instantiates_its_method(path):
     needs_rig = ("augment_3d" in raw and not raw.get("augment_3d_if_calibrated")) or "loss_3d_log_weight" in raw
     assert method.needs_calibration == needs_rig
     if "loss_3d_log_weight" in raw:
-        assert method.loss_3d_weight == pytest.approx(math.exp(raw["loss_3d_log_weight"]))
+        # a 3D-loss method takes the profile's weight (train.loss_3d_log_weight) unless it names its own
+        weight = raw["loss_3d_log_weight"]
+        expected = cfg.train.loss_3d_log_weight if weight == "${train.loss_3d_log_weight}" else weight
+        assert method.loss_3d_weight == pytest.approx(math.exp(expected))
     else:
         assert method.loss_3d_log_weight is None and method.loss_3d_weight == 0.0
     assert method.extra.get("backbone") == raw.get("backbone")  # a method that fixes its backbone (resnet50)
@@ -144,3 +148,17 @@ def test_seeds_make_an_ensemble(tiny_root):
     xy, likelihood = load_run_predictions([s["run_dir"] for s in summaries], "test", list(cfg.dataset.views))
     assert xy.shape == (2, summaries[0]["n_test"], 6, 30, 2) and likelihood.shape == xy.shape[:-1]
     assert not np.array_equal(xy[0], xy[1])  # different seeds, different members
+
+
+@pytest.mark.parametrize("name", ["mvt_3d", "mvt_pp"])
+def test_the_3d_loss_weight_is_the_profiles_and_an_override_wins(name):
+    from hydra.utils import instantiate
+
+    weights = {p: instantiate(compose("train", [f"method={name}", f"profile={p}"]).method).loss_3d_log_weight
+               for p in ("paper", "cpu", "smoke")}  # fmt: skip
+    assert weights == {"paper": 0.3, "cpu": -2.0, "smoke": 0.3}
+    own = compose("train", [f"method={name}", "profile=cpu", "method.loss_3d_log_weight=1.0"])
+    assert instantiate(own.method).loss_3d_log_weight == 1.0
+    other = compose("train", [f"method={name}", "profile=cpu", "train.loss_3d_log_weight=0.3"])
+    assert instantiate(other.method).loss_3d_log_weight == 0.3
+    assert compose("train", ["method=mvt", "profile=cpu"]).method.get("loss_3d_log_weight") is None
