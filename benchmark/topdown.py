@@ -147,7 +147,9 @@ def load_detector_frames(ds, dataset_cfg: Any, progress: bool = True):
     )
 
 
-def _method(name: str):
+def _method(name: str, train: Any):
+    """The detector's method config, its interpolations (e.g. ``${train.loss_3d_log_weight}``) read from the
+    run's ``train:`` section."""
     from hydra.utils import instantiate
     from omegaconf import OmegaConf
 
@@ -155,7 +157,8 @@ def _method(name: str):
     if not path.is_file():
         known = sorted(p.stem for p in path.parent.glob("*.yaml"))
         raise ValueError(f"detector.method={name!r}: no {path}; registered methods: {known}")
-    return instantiate(OmegaConf.load(path), _convert_="all")
+    node = OmegaConf.create({"train": to_plain(train), "method": OmegaConf.load(path)})
+    return instantiate(node.method, _convert_="all")
 
 
 def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
@@ -175,7 +178,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
 
     settings = detector_settings(cfg)
     frames = load_detector_frames(ds, cfg.dataset, progress)
-    method = _method(str(settings["method"]))
+    method = _method(str(settings["method"]), cfg.train)
     backbone = dict(to_plain(cfg.backbone))
     if method.extra.get("backbone"):
         backbone.update(method.extra["backbone"])

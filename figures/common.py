@@ -106,10 +106,31 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
                 + f" | {flag} |"
             )
         lines.append("")
+    lines += _claims_lines(read_table(tables_dir, "claims.csv"))
     path = Path(out_dir) / f"{name}_summary.md"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines))
     return path
+
+
+def _claims_lines(claims: pd.DataFrame | None) -> list[str]:
+    """The paired differences of ``claims.csv`` (`benchmark.ablations.networks.claims_table`) as a table."""
+    if claims is None or not len(claims):
+        return []
+    lines = [
+        "Paired test-error differences by seed (method − baseline, px; negative: the method is better), mean with "
+        "its 95% t interval over the paired seeds (none with one seed).",
+        "",
+        "| method − baseline | dataset | n_train | seeds | difference | 95% interval | per seed |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in claims.itertuples():
+        interval = f"[{row.ci_low:+.2f}, {row.ci_high:+.2f}]" if np.isfinite(row.ci_low) else "n/a"
+        lines.append(
+            f"| {row.method} − {row.baseline} | {row.dataset} | {row.n_train} | {row.seeds} | {row.mean_diff:+.2f} "
+            f"| {interval} | {str(row.diffs).replace(';', ', ')} |"
+        )
+    return lines + [""]
 
 
 def _overall(metrics: pd.DataFrame, metric: str) -> dict:

@@ -30,7 +30,7 @@ from benchmark.evaluation.entries import (
 from benchmark.evaluation.network_scoring import train_and_score
 from benchmark.tracking import RunKey, Tracker, keyed_run
 
-__all__ = ["RunSpec", "plan_runs", "execute_run", "network_run_key"]
+__all__ = ["RunSpec", "plan_runs", "execute_run", "network_run_key", "claims_table"]
 
 
 @dataclass(frozen=True)
@@ -266,11 +266,26 @@ def _split_holds(train_cfg, spec: RunSpec, ds) -> bool:
     return True
 
 
+def claims_table(cfg, metrics: pd.DataFrame) -> pd.DataFrame:
+    """The paired test-error differences by seed of the ablation's ``claims`` (``[method, baseline]`` pairs
+    of the tables' method names; default: every method against the first), with 95% t intervals
+    (`benchmark.evaluation.metrics.paired_differences`)."""
+    from benchmark.evaluation.metrics import paired_differences
+
+    rows = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
+    claims = cfg.ablation.get("claims")
+    if claims is None:
+        names = list(dict.fromkeys(rows["method"]))
+        claims = [(m, names[0]) for m in names[1:]]
+    return paired_differences(rows, [(str(m), str(b)) for m, b in claims])
+
+
 def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> None:
     """Rebuild the ablation's tables from the finished runs of this invocation (`keys`).
 
-    Writes ``metrics.csv`` (long format), ``entries.csv`` (per test entry, with the e.s.d. pooled over
-    every model and seed of the same dataset and n_train) and ``curves.csv`` (error versus e.s.d.).
+    Writes ``metrics.csv`` (long format), ``claims.csv`` (`claims_table`), ``entries.csv`` (per test entry,
+    with the e.s.d. pooled over every model and seed of the same dataset and n_train) and ``curves.csv``
+    (error versus e.s.d.).
     """
     from benchmark.evaluation.metrics import error_vs_esd, esd_thresholds
     from benchmark.tracking import write_table_atomic
@@ -279,6 +294,11 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
     if not runs:
         return
     write_long_table(tracker, runs, tables_dir / "metrics.csv")
+    claims = claims_table(cfg, pd.read_csv(tables_dir / "metrics.csv"))
+    if len(claims):
+        write_table_atomic(claims, tables_dir / "claims.csv")
+    else:
+        (tables_dir / "claims.csv").unlink(missing_ok=True)
     entries = concat_artifacts(tracker, runs, "entries.csv")
     entries["esd"] = pooled_esd(entries)
     write_table_atomic(entries, tables_dir / "entries.csv")

@@ -9,6 +9,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+import pandas as pd
 from jaxtyping import Float
 from scipy import stats
 
@@ -23,6 +24,7 @@ __all__ = [
     "reprojection_error_2d",
     "pca_reprojection_error",
     "calibration_metrics",
+    "paired_differences",
     "COVERAGE_LEVELS",
 ]
 
@@ -152,3 +154,47 @@ def calibration_metrics(
     err = np.sqrt(np.sum(diff[valid] ** 2, axis=-1))
     out["spearman_std_error"] = float(stats.spearmanr(std, err).statistic) if valid.sum() > 2 else float("nan")
     return out
+
+
+def paired_differences(per_run: pd.DataFrame, pairs: Sequence[tuple[str, str]], level: float = 0.95) -> pd.DataFrame:
+    """Paired differences by seed, ``method - baseline``, with a t interval over the seeds.
+
+    Args:
+        per_run: one row per run with columns ``method, dataset, n_train, seed, value`` (e.g. the test error).
+        pairs: ``(method, baseline)`` claims; a negative difference says the method's value is lower.
+        level: the interval's coverage.
+
+    Returns:
+        One row per (pair, dataset, n_train) where both ran on a common seed: ``method, baseline, dataset,
+        n_train, seeds`` (how many paired), ``mean_diff, sd_diff, ci_low, ci_high`` (NaN bounds with one seed),
+        ``diffs`` (the per-seed differences, ``;``-joined, by seed).
+    """
+    rows = []
+    value = per_run.groupby(["method", "dataset", "n_train", "seed"])["value"].mean()
+    for method, baseline in pairs:
+        if method not in value.index.get_level_values(0) or baseline not in value.index.get_level_values(0):
+            continue
+        a, b = value.xs(method, level="method"), value.xs(baseline, level="method")
+        joined = pd.concat({"a": a, "b": b}, axis=1).dropna()
+        for (dataset, n_train), part in joined.groupby(level=["dataset", "n_train"]):
+            diff = (part["a"] - part["b"]).sort_index(level="seed").to_numpy(float)
+            n = len(diff)
+            mean = float(diff.mean())
+            sd = float(diff.std(ddof=1)) if n > 1 else float("nan")
+            half = float(stats.t.ppf(0.5 + level / 2, n - 1) * sd / np.sqrt(n)) if n > 1 else float("nan")
+            rows.append(
+                {
+                    "method": method,
+                    "baseline": baseline,
+                    "dataset": dataset,
+                    "n_train": n_train,
+                    "seeds": n,
+                    "mean_diff": mean,
+                    "sd_diff": sd,
+                    "ci_low": mean - half,
+                    "ci_high": mean + half,
+                    "diffs": ";".join(f"{d:.4g}" for d in diff),
+                }
+            )
+    columns = ["method", "baseline", "dataset", "n_train", "seeds", "mean_diff", "sd_diff", "ci_low", "ci_high"]
+    return pd.DataFrame(rows, columns=[*columns, "diffs"])

@@ -100,12 +100,15 @@ def reprojection_error(ds, pred: np.ndarray) -> np.ndarray | None:
 
 
 def warn_below_floor(spec, table: pd.DataFrame) -> None:
-    """Name a run that does not beat the mean pose by 2x on its test frames (its error is no pose estimate)."""
+    """Name a run that does not beat the mean pose by 2x on its test frames, with its smallest per-view slope
+    (near 0: it predicts the average pose; near 1: it tracks the pose, but coarsely)."""
     overall = table[(table["metric"] == "pose_ratio") & (table["view"] == "all")]["value"]
     if len(overall) and np.isfinite(overall.iloc[0]) and overall.iloc[0] > 0.5:
+        slopes = table[(table["metric"] == "pose_slope") & (table["view"] != "all")]["value"].to_numpy(float)
+        slope = f", smallest per-view slope {np.nanmin(slopes):.2f}" if np.isfinite(slopes).any() else ""
         print(
             f"[bench run] warning: {spec.name} seed {spec.seed} does not beat the mean pose by 2x "
-            f"(error / mean-pose error = {overall.iloc[0]:.2f}): it is not estimating pose",
+            f"(error / mean-pose error = {overall.iloc[0]:.2f}{slope}): its numbers say little about the method",
             flush=True,
         )
 

@@ -87,6 +87,16 @@ def test_ablation_runs_renders_and_reuses(name, results_dir):
         np.testing.assert_allclose(ratio["value"].to_numpy(), error["value"].to_numpy() / floor["value"].to_numpy())
         assert "mean pose" in set(pd.read_csv(results_dir / "tables" / name / "curves.csv")["method"])
         assert "mean pose" in (results_dir / "figures" / f"{name}_summary.md").read_text()
+        if name == "mvt":  # the paper's claims: paired differences by seed of the overall test errors
+            claims = pd.read_csv(results_dir / "tables" / name / "claims.csv")
+            assert list(zip(claims["method"], claims["baseline"])) == [
+                ("mvt", "svt"), ("mvt_patchmask", "mvt"), ("mvt_3d", "mvt"), ("mvt_pp", "mvt"), ("mvt_pp", "svt")
+            ]  # fmt: skip
+            by = error.groupby(["method", "seed"])["value"].mean()
+            for row in claims.itertuples():
+                diff = (by[row.method] - by[row.baseline]).dropna()
+                assert row.seeds == len(diff) and row.mean_diff == pytest.approx(diff.mean())
+            assert "method − baseline" in (results_dir / "figures" / f"{name}_summary.md").read_text()
     assert not again.duplicated(LONG_COLUMNS[:-1]).any()  # one value per (method, ..., keypoint, metric)
 
 

@@ -8,3 +8,4 @@ methods:
   - {name: mvt_3d, label: per-view augmentation,
      overrides: [method.loss_3d_log_weight=null, method.augment_3d=null, +method.geometric_augment=true]}
 n_train: null
+claims: [[3D augmentation, per-view augmentation]]   # paired test-error difference by seed (claims.csv)

@@ -113,3 +113,19 @@ def test_floor_summary_matches_the_rows():
     np.testing.assert_allclose(summary["mean_pose_error"], floor)
     np.testing.assert_allclose(summary["pose_ratio"], np.linalg.norm(pred - truth, axis=-1).mean() / floor)
     assert summary["pose_slope"] == pytest.approx({"a": 0.25, "b": 0.25})
+
+
+@pytest.mark.parametrize("ratio, warned", [(0.53, True), (0.34, False)])
+def test_the_floor_warning_names_the_run_its_ratio_and_smallest_slope(ratio, warned, capsys):
+    from types import SimpleNamespace
+
+    from benchmark.evaluation.network_scoring import warn_below_floor
+
+    rows = [("all", "pose_ratio", ratio), ("Cam-A", "pose_slope", 0.87), ("Cam-B", "pose_slope", 0.80)]
+    table = pd.DataFrame([{"view": v, "keypoint": "all", "metric": m, "value": x} for v, m, x in rows])
+    warn_below_floor(SimpleNamespace(name="mvt_patchmask", seed=0), table)
+    out = capsys.readouterr().out
+    if warned:
+        assert "mvt_patchmask seed 0" in out and f"= {ratio:.2f}" in out and "smallest per-view slope 0.80" in out
+    else:
+        assert out == ""

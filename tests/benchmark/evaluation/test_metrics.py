@@ -1,12 +1,15 @@
 """Evaluators against hand-computed values and a known rig."""
 
 import numpy as np
+import pandas as pd
 import pytest
+from scipy import stats
 
 from benchmark.evaluation.metrics import (
     calibration_metrics,
     ensemble_std,
     error_vs_esd,
+    paired_differences,
     pca_reprojection_error,
     pixel_error,
     reprojection_error_2d,
@@ -76,3 +79,34 @@ def test_calibration_of_a_calibrated_gaussian():
     assert out["spearman_std_error"] > 0.4
     over = calibration_metrics(preds, (sigma / 3) ** 2, labels)  # overconfident: covers far less
     assert over["coverage_90"] < 0.5
+
+
+def _runs(values: dict[str, list[float]], seeds=(0, 1, 2), dataset="synth-fly"):
+    return pd.DataFrame(
+        [
+            {"method": m, "dataset": dataset, "n_train": 200, "seed": s, "value": v}
+            for m, vs in values.items()
+            for s, v in zip(seeds, vs)
+        ]
+    )
+
+
+def test_paired_differences_match_scipys_paired_t_interval():
+    a, b = [2.26, 2.24, 2.31], [1.72, 1.80, 1.69]
+    out = paired_differences(_runs({"mvt": a, "svt": b}), [("mvt", "svt")])
+    assert len(out) == 1
+    row = out.iloc[0]
+    oracle = stats.ttest_rel(a, b).confidence_interval(0.95)
+    assert row.seeds == 3 and row.mean_diff == pytest.approx(np.mean(np.subtract(a, b)))
+    assert (row.ci_low, row.ci_high) == pytest.approx((oracle.low, oracle.high))
+    assert row.diffs == ";".join(f"{d:.4g}" for d in np.subtract(a, b))
+
+
+def test_paired_differences_pair_only_common_seeds_and_skip_absent_methods():
+    runs = pd.concat([_runs({"mvt": [3.0, 2.0, 1.0]}), _runs({"svt": [1.0, 1.5]}, seeds=(1, 2))])
+    out = paired_differences(runs, [("mvt", "svt"), ("mvt_pp", "mvt")])
+    assert list(out["method"]) == ["mvt"]  # mvt_pp never ran
+    row = out.iloc[0]
+    assert row.seeds == 2 and row.mean_diff == pytest.approx(((2.0 - 1.0) + (1.0 - 1.5)) / 2)
+    one = paired_differences(_runs({"mvt": [2.0], "svt": [1.5]}, seeds=(0,)), [("mvt", "svt")]).iloc[0]
+    assert one.seeds == 1 and one.mean_diff == pytest.approx(0.5) and np.isnan(one.ci_low) and np.isnan(one.ci_high)
