@@ -96,10 +96,10 @@ def concat_artifacts(tracker: Tracker, runs: list, name: str) -> pd.DataFrame:
     return pd.concat([load_csv_artifact(tracker, run, name) for run in runs], ignore_index=True)
 
 
-def write_long_table(tracker: Tracker, runs: list, path) -> None:
-    """The runs' long-format metrics tables, written atomically. Every row carries its run's git SHA, config
-    hash, code digest and whether that code is today's (``code_current``: False for rows a ``reuse=any``
-    invocation took from runs made by other code)."""
+def write_long_table(tracker: Tracker, runs: list, path) -> pd.DataFrame:
+    """The runs' long-format metrics tables, written atomically and returned. Every row carries its run's git
+    SHA, config hash, code digest and whether that code is today's (``code_current``: False for rows a
+    ``reuse=any`` invocation took from runs made by other code)."""
     from benchmark.tracking import write_table_atomic
 
     tables = [
@@ -111,7 +111,9 @@ def write_long_table(tracker: Tracker, runs: list, path) -> None:
         )
         for run in runs
     ]
-    write_table_atomic(pd.concat(tables, ignore_index=True), path)
+    table = pd.concat(tables, ignore_index=True)
+    write_table_atomic(table, path)
+    return table
 
 
 def write_run_tables(tracker: Tracker, keys: list[str], tables_dir, artifacts: tuple[str, ...] = ()) -> list:

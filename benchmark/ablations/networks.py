@@ -293,8 +293,7 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
     runs = runs_for(tracker, keys)
     if not runs:
         return
-    write_long_table(tracker, runs, tables_dir / "metrics.csv")
-    claims = claims_table(cfg, pd.read_csv(tables_dir / "metrics.csv"))
+    claims = claims_table(cfg, write_long_table(tracker, runs, tables_dir / "metrics.csv"))
     if len(claims):
         write_table_atomic(claims, tables_dir / "claims.csv")
     else:

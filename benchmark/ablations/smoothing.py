@@ -131,23 +131,24 @@ def _synthetic_runs(cfg, source, tracker, tally, keys):
             tracker,
             tally,
             keys,
-            material | {"smoothers": smoothers, "rules": rules},
+            material,
             run_name=f"smoothing-synthetic-{case}",
             params=params,
             label=f"synthetic case {case}",
             source=case,
-            dataset=f"synthetic-{case}",
             make=lambda case=case: network_like_case(case, n_frames=n_frames),
             smoothers=smoothers,
             rules=rules,
         )
 
 
-def _study_run(
-    cfg, tracker, tally, keys, material, *, run_name, params, label, source, dataset, make, smoothers, rules
-):
-    """One tracked s-study run (`s_study` on ``make() -> (truth, ensemble)``), reused by its key when found."""
-    key = keyed_run(material, ("benchmark.ablations.smoothing", "benchmark.synthetic.ensembles", "methods.postprocess"))
+def _study_run(cfg, tracker, tally, keys, material, *, run_name, params, label, source, make, smoothers, rules):
+    """One tracked s-study run (`s_study` on ``make() -> (truth, ensemble)``), reused by its key when found: the
+    key holds ``material`` with the smoothers and rules; the tables name ``params["dataset"]``."""
+    key = keyed_run(
+        material | {"smoothers": smoothers, "rules": rules},
+        ("benchmark.ablations.smoothing", "benchmark.synthetic.ensembles", "methods.postprocess"),
+    )
     with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
         keys.append(found or key.full)
         if found is not None:
@@ -156,7 +157,7 @@ def _study_run(
         print(f"[bench run] s study on {label} ({truth.uv.shape[0]} frames)", flush=True)
         with tracker.run(cfg.ablation.name, run_name, key, params | {"profile": cfg.get("profile_name")}) as log:
             curve, picks = s_study(truth, ens, smoothers, rules)
-            _log_study(log, source, dataset, curve, picks)
+            _log_study(log, source, params["dataset"], curve, picks)
 
 
 def _log_study(log, source: str, dataset: str, curve: pd.DataFrame, picks: pd.DataFrame) -> None:
@@ -209,12 +210,11 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
         tracker,
         tally,
         keys,
-        material | {"smoothers": smoothers, "rules": rules},
+        material,
         run_name=f"smoothing-trained-{ds.name}",
         params=params,
         label=f"the trained ensemble: {name}",
         source=name,
-        dataset=ds.name,
         make=make,
         smoothers=smoothers,
         rules=rules,
