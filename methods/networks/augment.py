@@ -23,12 +23,13 @@ becomes NaN. Images are float in [0, 1], ``(N, 3, H, W)``; keypoints ``(N, K, 2)
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from jaxtyping import Float
 
-__all__ = ["photometric", "geometric", "emboss", "coarse_mask", "outside_to_nan"]
+__all__ = ["Warp", "photometric", "geometric", "geometric_with_warp", "emboss", "coarse_mask", "outside_to_nan"]
 
 
 def _coin(n: int, p: float, device) -> torch.Tensor:
@@ -144,10 +145,11 @@ def _affine_matrices(n: int, h: int, w: int, device) -> torch.Tensor:
 
 def _elastic(
     images: torch.Tensor, keypoints: torch.Tensor, p: float = 0.5, alpha_max: float = 10.0, sigma: float = 5.0
-) -> tuple[torch.Tensor, torch.Tensor]:
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
     """imgaug's ElasticTransformation: displacement ``alpha * G_sigma * U(-1, 1)`` pixels per axis.
 
-    ``out(q) = in(q + d(q))``, so a keypoint at ``x`` moves to ``x - d(x)`` (first order in d).
+    ``out(q) = in(q + d(q))``, so a keypoint at ``x`` moves to ``x - d(x)`` (first order in d). Returns the
+    images, the keypoints and the field ``d`` ``(n, 2, h, w)`` (None when no image drew one).
     """
     from kornia.filters import gaussian_blur2d
 
@@ -155,7 +157,7 @@ def _elastic(
     dev = images.device
     alpha = alpha_max * torch.rand(n, device=dev) * _coin(n, p, dev).float()
     if not bool((alpha > 0).any()):
-        return images, keypoints
+        return images, keypoints, None
     ksize = int(2 * math.ceil(3 * sigma) + 1)
     noise = torch.rand(n, 2, h, w, device=dev) * 2.0 - 1.0
     disp = gaussian_blur2d(noise, (ksize, ksize), (sigma, sigma), border_type="constant") * alpha.view(n, 1, 1, 1)
@@ -164,23 +166,54 @@ def _elastic(
     src_y = ys[None].float() + disp[:, 1]
     grid = torch.stack([2.0 * src_x / (w - 1) - 1.0, 2.0 * src_y / (h - 1) - 1.0], dim=-1)
     warped = F.grid_sample(images, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
-    finite = torch.isfinite(keypoints).all(-1, keepdim=True)
-    kp = torch.where(finite, keypoints, torch.zeros_like(keypoints))
-    at = torch.stack([2.0 * kp[..., 0] / (w - 1) - 1.0, 2.0 * kp[..., 1] / (h - 1) - 1.0], dim=-1)
-    d = F.grid_sample(disp, at[:, :, None, :], mode="bilinear", align_corners=True)[..., 0].transpose(1, 2)
-    moved = torch.where(finite, kp - d, keypoints)
-    return warped, moved
+    return warped, keypoints - _sample_field(disp, keypoints), disp
 
 
-def geometric(
+def _sample_field(field: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """A ``(n, 2, h, w)`` field read bilinearly at ``(n, K, 2)`` pixel points (zeros outside); NaN stays NaN."""
+    h, w = field.shape[-2:]
+    finite = torch.isfinite(points).all(-1, keepdim=True)
+    at = torch.where(finite, points, torch.zeros_like(points)).to(field.dtype)
+    at = torch.stack([2.0 * at[..., 0] / (w - 1) - 1.0, 2.0 * at[..., 1] / (h - 1) - 1.0], dim=-1)
+    d = F.grid_sample(field, at[:, :, None, :], mode="bilinear", align_corners=True)[..., 0].transpose(1, 2)
+    return torch.where(finite, d.to(points.dtype), torch.full_like(points, float("nan")))
+
+
+@dataclass(frozen=True)
+class Warp:
+    """What :func:`geometric_with_warp` did to each image: the affine ``affine @ [x, 1]`` (output <- input
+    pixels), then the elastic field (the output at ``q`` shows the affine-warped image at ``q + d(q)``)."""
+
+    affine: Float[torch.Tensor, "N 2 3"]
+    displacement: Float[torch.Tensor, "N 2 H W"] | None
+
+    def to_source(self, points: Float[torch.Tensor, "N K 2"]) -> Float[torch.Tensor, "N K 2"]:
+        """Points of the warped images -> the same image content's pixels before the warp (exact up to the
+        bilinear reading of the elastic field; differentiable in the points)."""
+        q = points if self.displacement is None else points + _sample_field(self.displacement, points)
+        a = self.affine.to(q.dtype)
+        return torch.einsum("nij,nkj->nki", torch.linalg.inv(a[:, :, :2]), q - a[:, None, :, 2])
+
+
+def geometric_with_warp(
     images: Float[torch.Tensor, "N C H W"], keypoints: Float[torch.Tensor, "N K 2"]
-) -> tuple[Float[torch.Tensor, "N C H W"], Float[torch.Tensor, "N K 2"]]:
-    """Per-image rotation, crop-and-pad and elastic warp; keypoints follow, and NaN when they leave."""
+) -> tuple[Float[torch.Tensor, "N C H W"], Float[torch.Tensor, "N K 2"], Warp]:
+    """Per-image rotation, crop-and-pad and elastic warp; keypoints follow, and NaN when they leave. The
+    :class:`Warp` maps the network's points on the warped images back (the 3D loss of per-view-augmented
+    multi-view models: a view's warp changes its camera, so its points are triangulated where they were)."""
     from kornia.geometry.transform import warp_affine
 
     n, _, h, w = images.shape
     m = _affine_matrices(n, h, w, images.device)
     warped = warp_affine(images, m, (h, w), mode="bilinear", padding_mode="zeros", align_corners=True)
     kp = torch.einsum("nij,nkj->nki", m[:, :, :2], keypoints) + m[:, None, :, 2]
-    warped, kp = _elastic(warped, kp)
-    return warped, outside_to_nan(kp, (h, w))
+    warped, kp, displacement = _elastic(warped, kp)
+    return warped, outside_to_nan(kp, (h, w)), Warp(m, displacement)
+
+
+def geometric(
+    images: Float[torch.Tensor, "N C H W"], keypoints: Float[torch.Tensor, "N K 2"]
+) -> tuple[Float[torch.Tensor, "N C H W"], Float[torch.Tensor, "N K 2"]]:
+    """Per-image rotation, crop-and-pad and elastic warp; keypoints follow, and NaN when they leave."""
+    warped, kp, _ = geometric_with_warp(images, keypoints)
+    return warped, kp

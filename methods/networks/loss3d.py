@@ -16,6 +16,10 @@ labeled views, e.g. after augmentation moved them out of frame) are excluded, an
 that holds a view whose label is NaN or outside the (augmented) frame: the paper excludes such points "from
 triangulation and loss computation". Samples without a rig contribute nothing.
 
+Under per-view geometric augmentation (``calibrated_augment=per_view``) each view's image was warped on its
+own, which the rig's camera models do not express; the module maps each view's predictions back through its
+warp (`augment.Warp.to_source`) before they are triangulated here against the un-augmented labels' 3D pose.
+
 ``cap`` (the method's ``loss_3d_cap``) truncates the quadratic per camera pair: a pair whose squared
 error exceeds ``cap`` extents² adds ``cap`` and no gradient. Without it (the paper's rule) a pair of
 nearly parallel rays, or one view's grossly wrong peak, gives a 3D error of many pose extents whose gradient

@@ -72,6 +72,10 @@ class MethodSpec:
         augment_3d_if_calibrated: the 3D augmentation runs where the data is calibrated and is left out where
             it is not, so the method also trains on uncalibrated data (MVT and MVT + patch masking: paper
             Appendix C gives calibrated multi-view models the 3D augmentation, uncalibrated ones none).
+        calibrated_augment: how a method with ``augment_3d`` augments calibrated data: ``3d``, the 3D
+            augmentation (the paper's rule), or ``per_view``, the per-view geometric augmentation in its place,
+            the 3D loss then triangulating each view's predictions mapped back through that view's warp
+            (profile=cpu, measured on v2 synth-fly: README and ``benchmark/conf/profile/cpu.yaml``).
         loss_3d_log_weight: log of the 3D loss weight (paper: 0.3, i.e. weight e^0.3); None = no 3D loss.
         loss_3d_cap: a camera pair's squared 3D error (in pose extents², `loss3d.triangulation_loss`) above
             which the pair adds this constant and no gradient; None = the paper's plain mean (no cap).
@@ -86,6 +90,7 @@ class MethodSpec:
     view_mask: ViewMaskSpec | None = None
     augment_3d: Augment3DSpec | None = None
     augment_3d_if_calibrated: bool = False
+    calibrated_augment: Literal["3d", "per_view"] = "3d"
     loss_3d_log_weight: float | None = None
     loss_3d_cap: float | None = None
     head_channels: int | None = None
@@ -96,10 +101,14 @@ class MethodSpec:
             raise ValueError(f"method {self.name!r}: architecture must be 'svt' or 'mvt', got {self.architecture!r}")
         if self.architecture == "svt" and (self.patch_mask or self.view_mask):
             raise ValueError(f"method {self.name!r}: masking needs the multi-view architecture (mvt)")
-        if self.geometric_augment and (self.augment_3d is not None or self.loss_3d_log_weight is not None):
+        if self.calibrated_augment not in ("3d", "per_view"):
             raise ValueError(
-                f"method {self.name!r}: per-view geometric augmentation breaks the cross-view geometry that the "
-                f"3D augmentation and 3D loss rely on; turn one of them off"
+                f"method {self.name!r}: calibrated_augment must be '3d' or 'per_view', got {self.calibrated_augment!r}"
+            )
+        if self.geometric_augment and self.augment_3d is not None:
+            raise ValueError(
+                f"method {self.name!r}: per-view geometric augmentation and the 3D augmentation both warp the views; "
+                f"turn one of them off (calibrated_augment chooses between them)"
             )
 
     @property
@@ -107,6 +116,19 @@ class MethodSpec:
         return (
             self.augment_3d is not None and not self.augment_3d_if_calibrated
         ) or self.loss_3d_log_weight is not None
+
+    def for_data(self, calibrated: bool) -> MethodSpec:
+        """The spec that trains on calibrated (or uncalibrated) data: an optional 3D augmentation
+        (``augment_3d_if_calibrated``) is dropped where there is no calibration; with
+        ``calibrated_augment="per_view"`` the 3D augmentation gives way to the per-view geometric one where
+        there is (the 3D loss then triangulates each view's points mapped back through its warp)."""
+        if self.augment_3d is None:
+            return self
+        if not calibrated:
+            return dataclasses.replace(self, augment_3d=None) if self.augment_3d_if_calibrated else self
+        if self.calibrated_augment == "per_view":
+            return dataclasses.replace(self, augment_3d=None, geometric_augment=True)
+        return self
 
     @property
     def loss_3d_weight(self) -> float:

@@ -3,10 +3,12 @@ augmentation, masking, heatmap and 3D-loss modules.
 
 Training step (paper Appendix "Pose estimation training"):
     images (B, V, 3, H, W) uint8 -> [0, 1]
-    -> per-view geometric augmentation (single-view methods) -> per-view photometric augmentation
+    -> per-view geometric augmentation (single-view methods; multi-view ones with
+       ``calibrated_augment=per_view`` on calibrated data) -> per-view photometric augmentation
     -> patch masking / view masking (curricula of the global step) -> network -> logits (B, V, K, h, w)
     loss = heatmap MSE (softmax heatmaps vs Gaussian targets)
-         + e^{log w} * 3D loss (soft-argmax -> original pixels -> pairwise triangulation)  [3D methods]
+         + e^{log w} * 3D loss (soft-argmax -> back through the view's geometric warp, if any -> original
+           pixels -> pairwise triangulation)  [3D methods]
 Adam, lr 1e-3 halved at the (scaled) milestones 2000 / 3000 / 4000; the backbone is frozen for the
 first (scaled) 400 iterations. Validation: no augmentation or masking; ``val/loss`` (the same
 objective) picks the best checkpoint, ``val/pixel_error`` is logged in original pixels.
@@ -87,13 +89,15 @@ class PoseModule(L.LightningModule):
         return {"xy": out["xy"], "confidence": out["confidence"]}
 
     # --- training ------------------------------------------------------------------------------------
-    def _augment(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    def _augment(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, augment.Warp | None]:
+        """Augmented images and labels, and the per-view geometric warp (None without one) as ``(B*V, ...)``."""
         images = batch["images"].float() / 255.0
         keypoints = batch["keypoints"].float()
         b, v, c, h, w = images.shape
         flat, kp = images.reshape(b * v, c, h, w), keypoints.reshape(b * v, *keypoints.shape[2:])
+        warp = None
         if self.method.geometric_augment:
-            flat, kp = augment.geometric(flat, kp)
+            flat, kp, warp = augment.geometric_with_warp(flat, kp)
         if self.method.photometric_augment:
             flat = augment.photometric(flat)
         images, keypoints = flat.reshape(b, v, c, h, w), kp.reshape(keypoints.shape)
@@ -104,9 +108,17 @@ class PoseModule(L.LightningModule):
         n_views = masking.views_to_mask(step, v, self.method.view_mask)
         if n_views > 0:
             images, _ = masking.mask_views(images, n_views)
-        return images, keypoints
+        return images, keypoints, warp
 
-    def _losses(self, logits: torch.Tensor, keypoints: torch.Tensor, batch: dict[str, torch.Tensor]) -> dict:
+    def _losses(
+        self,
+        logits: torch.Tensor,
+        keypoints: torch.Tensor,
+        batch: dict[str, torch.Tensor],
+        warp: augment.Warp | None = None,
+    ) -> dict:
+        """Heatmap loss (and the 3D loss); ``warp``: the per-view augmentation's, whose inverse takes the
+        predictions back to the frames the cameras saw before they are triangulated."""
         decoded = self.decode(logits, batch["orig_from_net"])
         with torch.autocast(self.device.type, enabled=False):
             target, valid = gaussian_targets(
@@ -115,8 +127,13 @@ class PoseModule(L.LightningModule):
             losses = {"heatmap": heatmap_loss(decoded["prob"], target, valid)}
             total = losses["heatmap"]
             if self.method.loss_3d_log_weight is not None:
+                xy = decoded["xy"]
+                if warp is not None:
+                    xy_net = decoded["xy_net"]
+                    unwarped = warp.to_source(xy_net.reshape(-1, *xy_net.shape[2:])).reshape(xy_net.shape)
+                    xy = to_original(unwarped.double(), batch["orig_from_net"])
                 losses["3d"] = triangulation_loss(
-                    decoded["xy"],
+                    xy,
                     batch["points3d"],
                     rig_from_batch(batch),
                     batch["has_rig"],
@@ -138,8 +155,8 @@ class PoseModule(L.LightningModule):
         self._set_backbone_frozen(self.global_step < self.schedule.freeze_backbone)
 
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
-        images, keypoints = self._augment(batch)
-        losses = self._losses(self(images), keypoints, batch)
+        images, keypoints, warp = self._augment(batch)
+        losses = self._losses(self(images), keypoints, batch, warp)
         n = images.shape[0]
         self.log("train/loss", losses["loss"], batch_size=n, prog_bar=True)
         self.log("train/heatmap_loss", losses["heatmap"], batch_size=n)

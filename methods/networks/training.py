@@ -209,7 +209,7 @@ def train_network(
     out_dir.mkdir(parents=True, exist_ok=True)
     L.seed_everything(seed, workers=True, verbose=False)
     schedule = schedule_for(options)
-    scaled = method.scaled(options.iterations)
+    scaled = method.scaled(options.iterations).for_data(calibrated=rigs_train is not None)
     network = NetworkSpec(
         architecture=method.architecture,
         backbone=dict(backbone),

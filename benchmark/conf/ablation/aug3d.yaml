@@ -4,8 +4,8 @@
 name: aug3d
 kind: networks
 methods:
-  - {name: mvt_3d, label: 3D augmentation, overrides: [method.loss_3d_log_weight=null]}
+  - {name: mvt_3d, label: 3D augmentation, overrides: [method.loss_3d_log_weight=null, method.calibrated_augment=3d]}
   - {name: mvt_3d, label: per-view augmentation,
-     overrides: [method.loss_3d_log_weight=null, method.augment_3d=null, +method.geometric_augment=true]}
+     overrides: [method.loss_3d_log_weight=null, method.calibrated_augment=per_view]}
 n_train: null
 claims: [[3D augmentation, per-view augmentation]]   # paired test-error difference by seed (claims.csv)

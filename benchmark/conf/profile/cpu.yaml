@@ -15,6 +15,12 @@ train:
   # 2.53; test 2.33 px, 0.36x, slopes 0.89-0.93). The 3D term's gradient outweighs the heatmap loss's, and
   # Adam's normalization lets the larger term set the step
   loss_3d_log_weight: -2.0
+  # multi-view models on calibrated data: the per-view geometric augmentation in place of the paper's 3D
+  # augmentation (`train.mvt_calibrated_augment=3d`; the 3D loss un-warps each view's points). MVT on v2
+  # synth-fly, validation px at step 1500 by seed 0/1/2: per-view 1.76 / 1.79 / 1.47 against the 3D
+  # augmentation's 2.53 / 2.32 / 2.17 (test 1.71 / 1.66 / 1.64 against 2.26 / 2.24 / 2.23); with it MVT leaves the
+  # mean-pose plateau by step 300 (val 4.9 px) instead of ~600 (6.6-7.3 px at 300)
+  mvt_calibrated_augment: per_view
   batch_size: 8
   val_every: 100
   image_size: null

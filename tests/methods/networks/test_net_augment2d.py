@@ -1,10 +1,11 @@
 """Per-view 2D augmentation: keypoints follow the pixels; photometric ops keep shape, range and rates."""
 
+import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from methods.networks.augment import coarse_mask, emboss, geometric, outside_to_nan, photometric
+from methods.networks.augment import coarse_mask, emboss, geometric, geometric_with_warp, outside_to_nan, photometric
 
 
 def test_geometric_keypoints_follow_the_pixels():
@@ -23,6 +24,30 @@ def test_geometric_keypoints_follow_the_pixels():
     moved_any = (moved[ok, 0] - keypoints[ok, 0]).norm(dim=-1) > 1.0
     assert moved_any.sum() > 5  # the augmentation does move things
     assert (centroid[ok] - moved[ok, 0]).abs().max() < 0.2
+
+
+def test_the_warp_maps_the_warped_images_points_back():
+    """``Warp.to_source`` inverts the affine exactly and the elastic field to first order: a point found on
+    the warped image maps back to where that content was, and the labels' images return to the labels."""
+    torch.manual_seed(1)
+    n, h, w = 256, 64, 64
+    keypoints = torch.rand(n, 5, 2) * torch.tensor([w - 1.0, h - 1.0])
+    images = torch.rand(n, 1, h, w)
+    _, moved, warp = geometric_with_warp(images, keypoints)
+    assert warp.displacement is not None and warp.affine.shape == (n, 2, 3)
+    ok = torch.isfinite(moved).all(-1)
+    back = warp.to_source(moved)
+    assert torch.isnan(back[~ok]).all() and ok.float().mean() > 0.7
+    err = (back[ok] - keypoints[ok]).norm(dim=-1)
+    assert (moved[ok] - keypoints[ok]).norm(dim=-1).max() > 5  # the warps do move the points
+    assert float(err.median()) < 0.05 and float(err.max()) < 0.5  # the elastic label move is first order
+    # the affine alone (an oracle: OpenCV's inverse of the same 2x3 matrix) is exact
+    bare = type(warp)(warp.affine, None)
+    no_elastic = torch.einsum("nij,nkj->nki", warp.affine[:, :, :2], keypoints) + warp.affine[:, None, :, 2]
+    inverse = torch.from_numpy(np.stack([cv2.invertAffineTransform(m) for m in warp.affine.double().numpy()]))
+    expected = torch.einsum("nij,nkj->nki", inverse[:, :, :2], no_elastic.double()) + inverse[:, None, :, 2]
+    torch.testing.assert_close(bare.to_source(no_elastic).double(), expected, atol=1e-3, rtol=0)
+    torch.testing.assert_close(expected.float(), keypoints, atol=1e-3, rtol=0)
 
 
 def test_outside_to_nan():
@@ -146,7 +171,8 @@ def test_photometric_augmentation_in_the_training_step_moves_no_label():
     keypoints = torch.rand(4, 2, 3, 2) * 40
     keypoints[0, 1, 2] = float("nan")
     batch = {"images": torch.full((4, 2, 3, 48, 48), 128, dtype=torch.uint8), "keypoints": keypoints.clone()}
-    augmented, moved = PoseModule._augment(stub, batch)
+    augmented, moved, warp = PoseModule._augment(stub, batch)
+    assert warp is None
     torch.testing.assert_close(moved, keypoints, rtol=0, atol=0, equal_nan=True)
     assert augmented.shape == (4, 2, 3, 48, 48) and not torch.equal(augmented, batch["images"].float() / 255)
 

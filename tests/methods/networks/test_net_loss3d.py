@@ -130,3 +130,24 @@ def test_cap_truncates_each_pair_and_stops_its_gradient():
     assert float(pred.grad[0, 0, 0].abs().sum()) == 0.0  # every pair holding view 0 of keypoint 0 is capped
     assert float(pred.grad[0, 1:, 0].abs().sum()) > 0 and float(pred.grad[0, :, 1:].abs().sum()) > 0
     np.testing.assert_allclose(float(triangulation_loss(noisy, truth, cams)), per_pair.mean(), rtol=1e-3)
+
+
+def test_per_view_warped_predictions_are_triangulated_where_the_cameras_saw_them():
+    """With per-view geometric augmentation the labels move with each view's own warp: triangulated as they
+    are, they disagree between views; mapped back through the warp (what the module does before the 3D
+    loss), the exact labels score ~0 again."""
+    from methods.networks.augment import geometric_with_warp
+
+    torch.manual_seed(0)
+    rig = netdata.ring_rig(4, size=(96, 64), focal=160.0)
+    uv, truth, cams, _ = batch_of(rig, n=16, k=5)
+    b, v, k, _ = uv.shape
+    images = torch.rand(b * v, 1, 64, 96)
+    _, moved, warp = geometric_with_warp(images, uv.float().reshape(b * v, k, 2))
+    valid = torch.isfinite(moved).all(-1).reshape(b, v, k)
+    assert valid.float().mean() > 0.7
+    as_seen = torch.where(valid[..., None], moved.reshape(b, v, k, 2), uv.float()).double()
+    back = torch.where(valid[..., None], warp.to_source(moved).reshape(b, v, k, 2), uv.float()).double()
+    raw = float(triangulation_loss(as_seen, truth, cams, view_valid=valid))
+    unwarped = float(triangulation_loss(back, truth, cams, view_valid=valid))
+    assert raw > 1e-3 and unwarped < 1e-3 * raw

@@ -1,12 +1,14 @@
 """Every registered method config trains a few smoke iterations on a tiny synthetic dataset through
 `bench train`'s main, predicts labeled frames and videos, and writes well-formed Lightning Pose CSVs."""
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from benchmark.cli import compose, registered
 from benchmark.loaders.lp_csv import read_lp_csv
@@ -148,6 +150,48 @@ def test_seeds_make_an_ensemble(tiny_root):
     xy, likelihood = load_run_predictions([s["run_dir"] for s in summaries], "test", list(cfg.dataset.views))
     assert xy.shape == (2, summaries[0]["n_test"], 6, 30, 2) and likelihood.shape == xy.shape[:-1]
     assert not np.array_equal(xy[0], xy[1])  # different seeds, different members
+
+
+@pytest.mark.parametrize("name", ["mvt", "mvt_patchmask", "mvt_3d", "mvt_pp"])
+def test_mvt_augmentation_follows_the_calibration_and_the_profile(name):
+    from hydra.utils import instantiate
+
+    profiles = ("paper", "cpu", "smoke")
+    specs = {p: instantiate(compose("train", [f"method={name}", f"profile={p}"]).method) for p in profiles}
+    assert {p: s.calibrated_augment for p, s in specs.items()} == {"paper": "3d", "cpu": "per_view", "smoke": "3d"}
+    paper, cpu = specs["paper"], specs["cpu"]
+    # the paper's rule: the 3D augmentation where the data are calibrated
+    assert paper.for_data(calibrated=True) == paper and paper.augment_3d is not None
+    # uncalibrated: MVT and MVT + patch masking drop it (no geometric augmentation); the 3D-loss methods keep
+    # their spec, and training refuses the data (test_3d_methods_refuse_an_uncalibrated_dataset)
+    for spec in (paper, cpu):
+        bare = spec.for_data(calibrated=False)
+        assert bare == spec if spec.needs_calibration else (bare.augment_3d is None and not bare.geometric_augment)
+    # per_view: the per-view geometric augmentation in the 3D augmentation's place, on calibrated data
+    on_rig = cpu.for_data(calibrated=True)
+    assert on_rig.augment_3d is None and on_rig.geometric_augment
+    assert on_rig.loss_3d_log_weight == cpu.loss_3d_log_weight  # the 3D loss stays (it un-warps the views)
+    assert dataclasses.replace(on_rig, augment_3d=paper.augment_3d, geometric_augment=False) == cpu
+    with pytest.raises(ValueError, match="calibrated_augment"):
+        dataclasses.replace(cpu, calibrated_augment="2d")
+    with pytest.raises(ValueError, match="both warp"):
+        dataclasses.replace(cpu, geometric_augment=True)
+
+
+def test_training_runs_the_resolved_augmentation(tiny_root):
+    """What the trained module holds (its checkpoint's hparams) is the spec resolved for the dataset."""
+    from benchmark.train import main
+
+    def trained(dataset, *overrides, method="mvt"):
+        (summary,) = main(tiny_cfg(tiny_root, dataset, method, "predict.videos=false", *overrides))
+        hparams = yaml.safe_load((Path(summary["run_dir"]) / "hparams.yaml").read_text())["method"]
+        shutil.rmtree(summary["run_dir"])
+        return hparams["augment_3d"] is not None, hparams["geometric_augment"]
+
+    assert trained("synth-fly") == (True, False)
+    assert trained("synth-fly", "train.mvt_calibrated_augment=per_view") == (False, True)
+    assert trained("synth-mouse", "train.mvt_calibrated_augment=per_view") == (False, False)
+    assert trained("synth-fly", "train.mvt_calibrated_augment=per_view", method="mvt_pp") == (False, True)
 
 
 @pytest.mark.parametrize("name", ["mvt_3d", "mvt_pp"])
