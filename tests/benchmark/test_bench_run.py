@@ -160,8 +160,14 @@ def test_bench_figures_rerenders_from_tables_only(results_dir):
     ablations = {p.name for p in (results_dir / "tables").iterdir() if p.is_dir()}
     assert ablations <= rendered  # each ablation's figure, plus its qualitative panels (<ablation>_<panel>)
     assert all(any(stem.startswith(f"{a}_") for a in ablations) for stem in rendered - ablations), rendered
-    for name in ("eks", "smoothing") if {"eks", "smoothing"} <= ablations else ():
-        assert {f"{name}_inflation", f"{name}_s_traces"} <= rendered
+    panels = {  # the qualitative panels (issue: Fig. 2a-b, 3b, 3c-e and the appendix's) each ablation draws
+        "mvt": {"mvt_views"},
+        "eks": {"eks_inflation", "eks_s_traces", "eks_frames"},
+        "smoothing": {"smoothing_inflation", "smoothing_s_traces"},
+        "aug3d": {"aug3d_examples"},
+    }
+    for name in ablations & set(panels):
+        assert panels[name] <= rendered, (name, sorted(rendered))
 
 
 def test_distillation_pseudo_labels_are_a_lightning_pose_dataset(results_dir):

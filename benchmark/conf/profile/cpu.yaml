@@ -1,8 +1,8 @@
 # @package _global_
 # profile=cpu: a laptop CPU. A small ViT (patch 8, width 128, depth 4: 0.8M parameters) pretrained here by
-# `bench pretrain` (about 6 min on 2 cores, once), views of at most 64x128 pixels (synth-fly: 6 views of
-# 64x64), batch 8 instances. One MVT on synth-fly: about 0.3 s a step on the 2-core reference machine, so
-# about 8 min for a `bench train`. Schedules and curricula: the paper's recipe scaled to `train.iterations`.
+# `bench pretrain` (about 9 min on 2 cores, once), views of at most 64x128 pixels (synth-fly: 6 views of
+# 64x64), batch 8 instances. One MVT on synth-fly: 0.30-0.36 s a step on the 2-core reference machines, so
+# 8-9.5 min for a `bench train` with its video predictions. Schedules and curricula: the paper's recipe scaled to `train.iterations`.
 profile_name: cpu
 train:
   # 1500 steps, from MVT's validation curve on v2 synth-fly (seed 0, pretrained here, paper-shaped halvings at
