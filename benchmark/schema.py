@@ -54,7 +54,7 @@ class TrainSection:
     max_view_pixels: Optional[int] = None  # at most this many pixels per view (null: no limit)
     size_multiple: int = 32  # sides rounded to a multiple (ViT patch, ResNet stride, heatmap stride)
     loss_3d_log_weight: float = 0.3  # the 3D loss's log weight of mvt_3d and mvt_pp (their method.loss_3d_log_weight)
-    mvt_calibrated_augment: str = "3d"  # MVT and MVT + patch masking on calibrated data: 3d (paper) or per_view
+    mvt_calibrated_augment: str = "3d"  # every multi-view model on calibrated data: 3d (paper) or per_view
 
 
 HARNESS_TRAIN_KEYS = ("max_view_pixels", "size_multiple", "loss_3d_log_weight", "mvt_calibrated_augment")

@@ -14,7 +14,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-__all__ = ["PatchMaskSpec", "ViewMaskSpec", "Augment3DSpec", "MethodSpec", "RECIPE_ITERATIONS"]
+from methods.errors import BenchUserError
+
+__all__ = ["MethodSettingError", "PatchMaskSpec", "ViewMaskSpec", "Augment3DSpec", "MethodSpec", "RECIPE_ITERATIONS"]
+
+
+class MethodSettingError(BenchUserError, ValueError):
+    """A method setting out of range (a bad `method.*` or `train.mvt_calibrated_augment` override)."""
+
 
 RECIPE_ITERATIONS = 5000
 
@@ -54,7 +61,7 @@ class Augment3DSpec:
 
     def __post_init__(self) -> None:
         if self.labels not in ("affine", "reprojected"):
-            raise ValueError(f"augment_3d.labels must be 'affine' or 'reprojected', got {self.labels!r}")
+            raise MethodSettingError(f"augment_3d.labels must be 'affine' or 'reprojected', got {self.labels!r}")
 
 
 @dataclass(frozen=True)
@@ -98,15 +105,18 @@ class MethodSpec:
 
     def __post_init__(self) -> None:
         if self.architecture not in ("svt", "mvt"):
-            raise ValueError(f"method {self.name!r}: architecture must be 'svt' or 'mvt', got {self.architecture!r}")
+            raise MethodSettingError(
+                f"method {self.name!r}: architecture must be 'svt' or 'mvt', got {self.architecture!r}"
+            )
         if self.architecture == "svt" and (self.patch_mask or self.view_mask):
-            raise ValueError(f"method {self.name!r}: masking needs the multi-view architecture (mvt)")
+            raise MethodSettingError(f"method {self.name!r}: masking needs the multi-view architecture (mvt)")
         if self.calibrated_augment not in ("3d", "per_view"):
-            raise ValueError(
-                f"method {self.name!r}: calibrated_augment must be '3d' or 'per_view', got {self.calibrated_augment!r}"
+            raise MethodSettingError(
+                f"method {self.name!r}: calibrated_augment (train.mvt_calibrated_augment) must be '3d' or "
+                f"'per_view', got {self.calibrated_augment!r}"
             )
         if self.geometric_augment and self.augment_3d is not None:
-            raise ValueError(
+            raise MethodSettingError(
                 f"method {self.name!r}: per-view geometric augmentation and the 3D augmentation both warp the views; "
                 f"turn one of them off (calibrated_augment chooses between them)"
             )

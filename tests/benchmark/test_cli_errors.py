@@ -90,6 +90,10 @@ def test_smooth_file_errors_name_the_file(ensemble, tmp_path, capsys):
         (["dataset.nme=x"], "unknown key 'dataset.nme'; did you mean 'dataset.name'?"),
         (["method=nope"], "unknown method 'nope'; did you mean"),
         (["+backbone@other=nope"], "In 'train': Could not find 'backbone/nope'; available: resnet50,"),
+        (
+            ["method=mvt", "train.mvt_calibrated_augment=foo"],
+            "method 'mvt': calibrated_augment (train.mvt_calibrated_augment) must be '3d' or 'per_view', got 'foo'",
+        ),
     ],
 )
 def test_train_user_errors_are_one_line_before_any_run(tmp_path, capsys, args, message):
