@@ -181,6 +181,8 @@ class SmoothRoot(_Common):
     views: List[str] = field(default_factory=lambda: ["???"])
     out_dir: str = "???"
     calibration: Optional[str] = None
+    heldout_dir: Optional[str] = None  # members' predictions on labelled frames none trained on: variance calibration
+    heldout_labels: Optional[str] = None  # those frames' labels: CollectedData_<view>.csv per view
     jax_cache_dir: Optional[str] = "~/.cache/mvpose-bench/jax"
     postprocess: Any = None
 

@@ -2,6 +2,7 @@
 
     bench smooth input_dir=<dir> views=[top,bot] postprocess=<ensemble_median|eks_linear|eks_nonlinear|anipose>
                  out_dir=<dir> [calibration=<toml>] [postprocess.inflate=false] [postprocess.smooth_param=<float>]
+                 [heldout_dir=<dir> heldout_labels=<dir>]
 
 The post-processors are the config group ``benchmark/conf/postprocess/`` (``bench list``): each file's
 ``_target_`` names the function, its other keys are that function's settings. Whether one needs
@@ -15,6 +16,12 @@ y_posterior_var``) and ``<out_dir>/3d.csv`` (``x, y, z`` and their posterior var
 method has a 3D estimate. An estimate the ensemble cannot support is written as NaN (empty cells) and
 named in the printed summary: a keypoint no member predicted in any frame and view, and, for methods
 without a 3D point to reproject (ensemble median, linear EKS), a view that never saw the keypoint.
+
+With ``heldout_dir`` (the same members' CSVs, named as in ``input_dir``, on labelled frames none of them
+trained on) and ``heldout_labels`` (a folder with those frames' ``CollectedData_<view>.csv``, rows named as
+in the prediction files), every posterior variance written is multiplied by the one factor that makes the
+ensemble's 90% interval hold 90% of those labelled entries (`methods.postprocess.calibration`): members
+trained on the same labels share their errors, and their spread alone is too small. The means are unchanged.
 
 Every setting is checked before any output is made: the config (Hydra refuses unknown keys and wrong
 types), the post-processor's settings against the loaded ensemble (``postprocess.n_latent`` < 2V, a
@@ -49,6 +56,7 @@ __all__ = [
     "blank_unobserved",
     "check_postprocessor",
     "enable_compilation_cache",
+    "heldout_variance_scale",
     "discover_files",
     "load_ensemble",
     "postprocessor_name",
@@ -86,6 +94,43 @@ def _load_rig(cfg: DictConfig, views: list[str]):
     if missing:
         raise SmoothInputError(f"{path}: no camera for views {missing} (calibration cameras: {rig.names})")
     return rig.subset(views)
+
+
+def heldout_variance_scale(heldout_dir: Path, labels_dir: Path, views: list[str], keypoints: list[str]) -> tuple:
+    """The variance multiplier ``(K,)`` fitted on the members' predictions in ``heldout_dir`` against the labels
+    in ``labels_dir`` (`methods.postprocess.calibration.fit_variance_scale`), and how many frames it used.
+
+    Raises:
+        SmoothInputError: unpairable files, a label file or row that is missing, too few labelled entries.
+    """
+    from benchmark.loaders.lp_csv import read_lp_csv
+    from methods.postprocess.calibration import CalibrationDataError, fit_variance_scale
+
+    preds, likelihood, _, names = load_ensemble(discover_files(heldout_dir, views), views, rows_by_view=True)
+    index = {v: read_lp_csv(p).index for v, p in next(iter(discover_files(heldout_dir, views).values())).items()}
+    order = [names.index(k) if k in names else None for k in keypoints]
+    if None in order:
+        missing = [k for k, o in zip(keypoints, order) if o is None]
+        raise SmoothInputError(f"{heldout_dir}: no predictions of keypoints {missing}")
+    preds, likelihood = preds[..., order, :], likelihood[..., order]
+    truth = np.full(preds.shape[1:], np.nan)
+    for v, view in enumerate(views):
+        path = labels_dir / f"CollectedData_{view}.csv"
+        if not path.is_file():
+            raise SmoothInputError(f"{path}: no such label file (heldout_labels needs CollectedData_<view>.csv)")
+        table = read_lp_csv(path)
+        rows = {name: i for i, name in enumerate(table.index)}
+        absent = [r for r in index[view] if r not in rows]
+        if absent:
+            raise SmoothInputError(f"{path}: no label row {absent[0]!r} ({len(absent)} predicted frames unlabelled)")
+        columns = {k: i for i, k in enumerate(table.keypoints)}
+        for k, name in enumerate(keypoints):
+            if name in columns:
+                truth[:, v, k] = table.xy[[rows[r] for r in index[view]], columns[name]]
+    try:
+        return fit_variance_scale(preds, truth, likelihood), preds.shape[1]
+    except CalibrationDataError as err:
+        raise SmoothInputError(f"{heldout_dir}: {err}") from None
 
 
 def postprocessor_name(pp_cfg: DictConfig) -> str:
@@ -365,10 +410,21 @@ def main(cfg: DictConfig) -> None:
     check_postprocessor(cfg.postprocess, len(views), len(keypoints))
     if needs_calibration(cfg.postprocess) and rig is None:
         raise SmoothInputError(f"postprocess {name!r} needs calibration=<toml>")
+    scale = None
+    if (cfg.get("heldout_dir") is None) != (cfg.get("heldout_labels") is None):
+        raise SmoothInputError("heldout_dir and heldout_labels go together: give both or neither")
+    if cfg.get("heldout_dir") is not None:
+        scale, n_heldout = heldout_variance_scale(
+            Path(cfg.heldout_dir), Path(cfg.heldout_labels), views, list(keypoints)
+        )
     _check_out_dir(out_dir, input_dir, [f"{v}.csv" for v in views] + [OUTPUT_3D])
     staging = _Staging(out_dir)
     try:
         result = run_postprocessor(cfg.postprocess, preds, likelihood, rig)
+        if scale is not None:
+            from methods.postprocess.calibration import scale_variance
+
+            result = scale_variance(result, scale)
         result, never = blank_unobserved(result, preds)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # frames where every member is NaN
@@ -380,3 +436,7 @@ def main(cfg: DictConfig) -> None:
         staging.discard()
         raise
     print(_summary(result, keypoints, name, time.perf_counter() - start, written, never, views))
+    if scale is not None:
+        print(
+            f"  posterior variances x {scale[0]:.4g}: the 90% interval fitted on {n_heldout} held-out labelled frames"
+        )

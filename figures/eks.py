@@ -1,13 +1,15 @@
 """Fig. 3f and the calibrated post-processor figure: video pixel error versus ensemble std dev for
 the individual members (mean over members), the ensemble median, linear / nonlinear EKS with and
 without variance inflation and Anipose-style triangulation; right: 90% coverage of each method's
-posterior predictive intervals (a calibrated method sits on the dashed line)."""
+posterior predictive intervals (a calibrated method sits on the dashed line), as the post-processor gives
+them and, where the run fitted one, after the variance calibration on held-out labelled frames."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
 from matplotlib.figure import Figure
 
 from figures.common import esd_curve_panel, method_order, read_table, save
@@ -31,11 +33,21 @@ def plot(tables_dir: Path) -> Figure:
         part = curves[curves["dataset"] == dataset]
         esd_curve_panel(axes[row, 0], part, method_order(part), f"{dataset}: video frames vs ground truth")
         axes[row, 0].legend(frameon=False, fontsize=8)
-        cover = metrics[(metrics["dataset"] == dataset) & (metrics["metric"] == "coverage_90")]
+        here = metrics[metrics["dataset"] == dataset]
+        cover = here[here["metric"] == "coverage_90"].groupby("method", sort=False)["value"].mean()
+        calibrated = here[here["metric"] == "calibrated_coverage_90"].groupby("method", sort=False)["value"].mean()
         ax = axes[row, 1]
         if len(cover):
-            cover = cover.groupby("method", sort=False)["value"].mean()
-            ax.barh(cover.index, cover.to_numpy(), color="tab:green", alpha=0.7)
+            y = np.arange(len(cover))
+            height = 0.4 if len(calibrated) else 0.8
+            ax.barh(y, cover.to_numpy(), height, color="tab:green", alpha=0.7, label="as given")
+            if len(calibrated):
+                values = calibrated.reindex(cover.index).to_numpy()
+                ax.barh(
+                    y + height, values, height, color="tab:purple", alpha=0.7, label="calibrated on held-out labels"
+                )
+                ax.legend(frameon=False, fontsize=8, loc="lower right")
+            ax.set_yticks(y + (height / 2 if len(calibrated) else 0), cover.index)
             ax.axvline(0.9, color="k", ls="--", lw=1)
             ax.set_xlim(0, 1)
             ax.set_xlabel("coverage of the 90% posterior predictive interval")

@@ -53,6 +53,8 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
         )
         return {"runs": [], **tally.as_dict()}
     rig = ds.rig.subset(ds.view_names) if ds.calibrated else None
+    scale, why = ensemble.variance_scale(tracker)
+    print(f"[bench run] variance calibration: {why}", flush=True)
     entries = [{"label": f"member {i}", "member": i} for i in range(len(ensemble.keys))]
     entries += OmegaConf.to_container(cfg.ablation.postprocessors, resolve=True)
     keys = []
@@ -63,7 +65,10 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             continue
         entry["config"] = pp
         code = [target_module(pp._target_)] if pp is not None else []
-        key = keyed_run({"members": ensemble.keys, "label": entry["label"], "postprocess": pp}, (*EKS_CODE, *code))
+        config = {"members": ensemble.keys, "label": entry["label"], "postprocess": pp}
+        if pp is not None:
+            config["variance_scale"] = None if scale is None else [round(float(v), 6) for v in scale]
+        key = keyed_run(config, (*EKS_CODE, *code))
         with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
             keys.append(found or key.full)
             if found is not None:
@@ -78,7 +83,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                 "members": len(ensemble.keys),
             }
             with tracker.run(cfg.ablation.name, f"{entry['label']}-{ds.name}", key, params) as log:
-                _score(entry, ensemble, rig, cfg, log)
+                _score(entry, ensemble, rig, cfg, log, scale)
     keys.append(_panels(ensemble, cfg, tracker, tally))
     return {"runs": keys, **tally.as_dict()}
 
@@ -119,7 +124,9 @@ def _panels(ensemble, cfg, tracker: Tracker, tally: Tally) -> str:
     return key.full
 
 
-def _score(entry, ensemble, rig, cfg, log) -> None:
+def _score(entry, ensemble, rig, cfg, log, scale=None) -> None:
+    """Score one entry on every video session with truth; with ``scale`` (the held-out variance calibration,
+    `benchmark.ablations.ensemble.heldout_variance_scale`) also the ``calibrated_`` coverage of its intervals."""
     ds = ensemble.dataset
     frames, curves, calib, seconds = [], [], [], 0.0
     for session, (preds, likelihood) in ensemble.sessions.items():
@@ -150,7 +157,11 @@ def _score(entry, ensemble, rig, cfg, log) -> None:
             )
         )
         if var is not None:
-            calib.append(calibration_metrics(mean, var, truth))
+            row = calibration_metrics(mean, var, truth)
+            if scale is not None:
+                scaled = calibration_metrics(mean, var * scale[None, None, :, None], truth)
+                row |= {f"calibrated_{k}": v for k, v in scaled.items() if k != "n_entries"}
+            calib.append(row)
     table = pd.concat(frames, ignore_index=True)
     esd = table["esd"].to_numpy()
     for row in error_vs_esd({entry["label"]: table["error"].to_numpy()}, esd, esd_thresholds(esd)):

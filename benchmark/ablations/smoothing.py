@@ -57,7 +57,7 @@ def _smoother(name: str, truth):
     return pp.eks_nonlinear, {"rig": truth.rig}
 
 
-def s_study(truth, ens, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5)):
+def s_study(truth, ens, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5), variance_scale=None):
     """Error and NLL against a fixed s, and each rule's choice, on one ensemble with ground truth.
 
     Args:
@@ -66,6 +66,9 @@ def s_study(truth, ens, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5)):
         ens: its ensemble (``preds``, ``likelihood``).
         smoothers: names of `SMOOTHERS`; rules: names of `s_rules.S_RULES`.
         offsets: the fixed-s grid, in log s relative to the geometric mean of the ``paper`` choice.
+        variance_scale: ``(K,)`` multipliers of the variance fitted on held-out labelled frames
+            (`benchmark.ablations.ensemble.heldout_variance_scale`), or None: each rule's row then also has
+            ``coverage_50/90/95_calibrated``, its coverage with the scaled variance.
 
     Returns:
         ``(curve, picks)`` DataFrames: one row per (smoother, grid s) with ``error``, ``nll`` (summed
@@ -75,6 +78,7 @@ def s_study(truth, ens, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5)):
     import time
 
     from benchmark.synthetic.ensembles import scores
+    from methods.postprocess.calibration import scale_variance
 
     curve, picks = [], []
     for name in smoothers:
@@ -92,7 +96,11 @@ def s_study(truth, ens, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5)):
                 "s": float(np.exp(np.mean(np.log(res.s)))),
                 "nll": float(res.nll.sum()),
             }
-            picks.append(row | scores(res.mean, res.var, truth) | {"time_s": elapsed})
+            row |= scores(res.mean, res.var, truth) | {"time_s": elapsed}
+            if variance_scale is not None:
+                calibrated = scores(res.mean, scale_variance(res, variance_scale).var, truth)
+                row |= {f"{k}_calibrated": v for k, v in calibrated.items() if k.startswith("coverage")}
+            picks.append(row)
         for offset in offsets:
             res = fn(ens.preds, ens.likelihood, inflate=True, smooth_param=center * np.exp(offset), **extra)
             sc = scores(res.mean, res.var, truth)
@@ -142,7 +150,9 @@ def _synthetic_runs(cfg, source, tracker, tally, keys):
         )
 
 
-def _study_run(cfg, tracker, tally, keys, material, *, run_name, params, label, source, make, smoothers, rules):
+def _study_run(
+    cfg, tracker, tally, keys, material, *, run_name, params, label, source, make, smoothers, rules, variance_scale=None
+):
     """One tracked s-study run (`s_study` on ``make() -> (truth, ensemble)``), reused by its key when found: the
     key holds ``material`` with the smoothers and rules; the tables name ``params["dataset"]``."""
     key = keyed_run(
@@ -156,7 +166,7 @@ def _study_run(cfg, tracker, tally, keys, material, *, run_name, params, label, 
         truth, ens = make()
         print(f"[bench run] s study on {label} ({truth.uv.shape[0]} frames)", flush=True)
         with tracker.run(cfg.ablation.name, run_name, key, params | {"profile": cfg.get("profile_name")}) as log:
-            curve, picks = s_study(truth, ens, smoothers, rules)
+            curve, picks = s_study(truth, ens, smoothers, rules, variance_scale=variance_scale)
             _log_study(log, source, params["dataset"], curve, picks)
 
 
@@ -166,7 +176,17 @@ def _log_study(log, source: str, dataset: str, curve: pd.DataFrame, picks: pd.Da
 
     curve.insert(0, "source", source)
     picks.insert(0, "source", source)
-    metrics = ["error", "error_occluded", "error_visible", "p99", "coverage_90", "s", "time_s"]
+    metrics = [
+        "error",
+        "error_occluded",
+        "error_visible",
+        "p99",
+        "coverage_90",
+        "coverage_90_calibrated",
+        "s",
+        "time_s",
+    ]
+    metrics = [m for m in metrics if m in picks]
     default = picks[picks["rule"] == DEFAULT_S_RULE].rename(columns={"smoother": "method"})
     long = default.melt(id_vars=["method"], value_vars=metrics, var_name="metric")
     long = long.assign(dataset=dataset, seed=0, n_train=0, view="all", keypoint="all")
@@ -194,7 +214,15 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
     if cfg.get("profile_name") == "smoke":
         smoothers, rules = smoothers[:1], [DEFAULT_S_RULE]
     name = f"trained {ds.name} {ens.method} ({session})"
-    material = {"ablation": "smoothing", "source": "trained-truth", "members": ens.keys, "session": session}
+    scale, why = ens.variance_scale(tracker)
+    print(f"[bench run] variance calibration of the trained ensemble: {why}", flush=True)
+    material = {
+        "ablation": "smoothing",
+        "source": "trained-truth",
+        "members": ens.keys,
+        "session": session,
+        "variance_scale": None if scale is None else [round(float(v), 6) for v in scale],
+    }
 
     def make():
         preds, likelihood = ens.sessions[session]
@@ -218,6 +246,7 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
         make=make,
         smoothers=smoothers,
         rules=rules,
+        variance_scale=scale,
     )
 
 

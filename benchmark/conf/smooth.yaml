@@ -1,6 +1,7 @@
 # `bench smooth`: post-process an ensemble's prediction CSVs (one file per member and view).
 #   bench smooth input_dir=<dir> views=[top,bot] postprocess=eks_linear out_dir=<dir>
 #                [calibration=<toml>] [postprocess.inflate=false] [postprocess.smooth_param=<float>]
+#                [heldout_dir=<dir> heldout_labels=<dir>]
 # The post-processor and its settings: the config group conf/postprocess/ (`bench list`).
 defaults:
   - smooth_schema   # types (benchmark/schema.py)
@@ -11,6 +12,9 @@ input_dir: ???
 views: ???
 out_dir: ???
 calibration: null         # Anipose calibration TOML; required by eks_nonlinear and anipose
+heldout_dir: null         # the members' CSVs (named as in input_dir) on labelled frames no member trained on:
+heldout_labels: null      #   with their labels (CollectedData_<view>.csv), the posterior variance is scaled so
+                          #   the 90% interval holds 90% of those entries (methods/postprocess/calibration.py)
 jax_cache_dir: ~/.cache/mvpose-bench/jax   # compiled smoothers kept between runs (null: off)
 
 data_root: datasets

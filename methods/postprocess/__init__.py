@@ -10,6 +10,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from methods.postprocess.calibration import CalibrationDataError, fit_variance_scale, scale_variance  # noqa: E402
 from methods.postprocess.checks import PostprocessSettingError, check_settings  # noqa: E402
 from methods.postprocess.ensemble import ensemble_stats  # noqa: E402
 from methods.postprocess.inflation import inflate_variances, mahalanobis_per_view  # noqa: E402
@@ -31,6 +32,7 @@ from methods.postprocess.types import (  # noqa: E402
 
 __all__ = [
     "AdamConfig",
+    "CalibrationDataError",
     "EnsembleStats",
     "FilterPosterior",
     "InflationResult",
@@ -47,6 +49,8 @@ __all__ = [
     "projection_jacobian",
     "fit_linear_model",
     "fit_log_s",
+    "fit_variance_scale",
+    "scale_variance",
     "inflate_variances",
     "kalman_filter",
     "kalman_nll",

@@ -97,6 +97,16 @@ def test_ablation_runs_renders_and_reuses(name, results_dir):
                 diff = (by[row.method] - by[row.baseline]).dropna()
                 assert row.seeds == len(diff) and row.mean_diff == pytest.approx(diff.mean())
             assert "method − baseline" in (results_dir / "figures" / f"{name}_summary.md").read_text()
+    if name == "eks":  # every post-processor's intervals, as given and calibrated on held-out labelled frames
+        for metric in ("coverage_90", "calibrated_coverage_90"):
+            values = metrics[metrics["metric"] == metric].set_index("method")["value"]
+            assert {"ensemble median", "linear EKS + inflation"} <= set(values.index) and values.between(0, 1).all(), (
+                metric
+            )
+    if name == "smoothing":
+        picks = pd.read_csv(results_dir / "tables" / name / "s_rules.csv")
+        trained = picks[picks["source"].str.startswith("trained")]
+        assert len(trained) and trained["coverage_90_calibrated"].between(0, 1).all()
     assert not again.duplicated(LONG_COLUMNS[:-1]).any()  # one value per (method, ..., keypoint, metric)
 
 

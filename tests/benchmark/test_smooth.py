@@ -199,3 +199,38 @@ def test_perf_prints_its_table(tmp_path, capsys):
     assert (tmp_path / "perf" / "perf.csv").read_text().startswith("work,size,compile_s,run_s,target_s")
     with pytest.raises(SystemExit, match="unknown benchmarks"):
         perf.main(compose("perf", ["benchmarks=[nope]"]))
+
+
+def test_heldout_labels_scale_the_posterior_variance(calibrated_folder, tmp_path, capsys):
+    """Two members at median ± 0.5 px whose median errs by N(0, 2²) per coordinate on the held-out frames:
+    the ensemble's intervals are 4x too narrow, so every written posterior variance is multiplied by 16."""
+    root, rig, _, _ = calibrated_folder
+    rng = np.random.default_rng(7)
+    truth = rng.uniform(0, 500, size=(3000, len(rig.names), 2, 2))
+    median = truth + rng.normal(0, 2.0, size=truth.shape)
+    sign = rng.choice([-1.0, 1.0], size=truth.shape)
+    write_member_csvs(
+        tmp_path / "heldout", np.stack([median + 0.5 * sign, median - 0.5 * sign]), rig.names, ["nose", "tail"]
+    )
+    labels = tmp_path / "labels"
+    labels.mkdir()
+    for v, view in enumerate(rig.names):
+        table = LabelTable(index=[str(t) for t in range(len(truth))], keypoints=["tail", "nose"], xy=truth[:, v, ::-1])
+        write_lp_csv(labels / f"CollectedData_{view}.csv", table)
+    common = [f"input_dir={root / 'preds'}", f"views=[{','.join(rig.names)}]", "postprocess=ensemble_median"]
+    run([*common, f"out_dir={tmp_path / 'plain'}"])
+    run([*common, f"out_dir={tmp_path / 'scaled'}", f"heldout_dir={tmp_path / 'heldout'}", f"heldout_labels={labels}"])
+    out = capsys.readouterr().out
+    factor = float(out.split("posterior variances x ")[1].split(":")[0])
+    assert factor == pytest.approx(16.0, rel=0.05)
+    for view in rig.names:
+        plain, scaled = (read_lp_csv(tmp_path / d / f"{view}.csv") for d in ("plain", "scaled"))
+        np.testing.assert_allclose(scaled.xy, plain.xy)
+        for c in ("x_posterior_var", "y_posterior_var"):
+            np.testing.assert_allclose(scaled.extra[c], plain.extra[c] * factor, rtol=2e-3)  # the factor as printed: 4 digits
+    with pytest.raises(SmoothInputError, match="go together"):
+        run([*common, f"out_dir={tmp_path / 'x'}", f"heldout_dir={tmp_path / 'heldout'}"])
+    (labels / f"CollectedData_{rig.names[1]}.csv").unlink()
+    with pytest.raises(SmoothInputError, match=f"CollectedData_{rig.names[1]}.csv: no such label file"):
+        run([*common, f"out_dir={tmp_path / 'x'}", f"heldout_dir={tmp_path / 'heldout'}", f"heldout_labels={labels}"])
+    assert not (tmp_path / "x").exists()
