@@ -1,4 +1,4 @@
-"""Which labelled frames the ensemble's variance calibration may use: none a member trained on, none of the test split."""
+"""Which labelled frames the variance calibration may use: none a member trained on, none of the test split."""
 
 from types import SimpleNamespace
 

@@ -226,8 +226,8 @@ def test_heldout_labels_scale_the_posterior_variance(calibrated_folder, tmp_path
     for view in rig.names:
         plain, scaled = (read_lp_csv(tmp_path / d / f"{view}.csv") for d in ("plain", "scaled"))
         np.testing.assert_allclose(scaled.xy, plain.xy)
-        for c in ("x_posterior_var", "y_posterior_var"):
-            np.testing.assert_allclose(scaled.extra[c], plain.extra[c] * factor, rtol=2e-3)  # the factor as printed: 4 digits
+        for c in ("x_posterior_var", "y_posterior_var"):  # the factor as printed has 4 digits
+            np.testing.assert_allclose(scaled.extra[c], plain.extra[c] * factor, rtol=2e-3)
     with pytest.raises(SmoothInputError, match="go together"):
         run([*common, f"out_dir={tmp_path / 'x'}", f"heldout_dir={tmp_path / 'heldout'}"])
     (labels / f"CollectedData_{rig.names[1]}.csv").unlink()
