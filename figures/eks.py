@@ -46,7 +46,7 @@ def plot(tables_dir: Path) -> Figure:
                 ax.barh(
                     y + height, values, height, color="tab:purple", alpha=0.7, label="calibrated on held-out labels"
                 )
-                ax.legend(frameon=False, fontsize=8, loc="lower right")
+                ax.legend(frameon=False, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2)
             ax.set_yticks(y + (height / 2 if len(calibrated) else 0), cover.index)
             ax.axvline(0.9, color="k", ls="--", lw=1)
             ax.set_xlim(0, 1)

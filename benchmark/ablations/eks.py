@@ -160,7 +160,7 @@ def _score(entry, ensemble, rig, cfg, log, scale=None) -> None:
             row = calibration_metrics(mean, var, truth)
             if scale is not None:
                 scaled = calibration_metrics(mean, var * scale[None, None, :, None], truth)
-                row |= {f"calibrated_{k}": v for k, v in scaled.items() if k != "n_entries"}
+                row |= {f"calibrated_{k}": v for k, v in scaled.items() if k.startswith("coverage")}
             calib.append(row)
     table = pd.concat(frames, ignore_index=True)
     esd = table["esd"].to_numpy()
