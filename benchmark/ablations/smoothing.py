@@ -67,7 +67,7 @@ def s_study(truth, ens, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5), va
         smoothers: names of `SMOOTHERS`; rules: names of `s_rules.S_RULES`.
         offsets: the fixed-s grid, in log s relative to the geometric mean of the ``paper`` choice.
         variance_scale: ``(K,)`` multipliers of the variance fitted on held-out labelled frames
-            (`benchmark.ablations.ensemble.heldout_variance_scale`), or None: each rule's row then also has
+            (`benchmark.ablations.ensemble.heldout_variance_scale`) or None; with it each rule's row also has
             ``coverage_50/90/95_calibrated``, its coverage with the scaled variance.
 
     Returns:
