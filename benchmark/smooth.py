@@ -106,8 +106,10 @@ def heldout_variance_scale(heldout_dir: Path, labels_dir: Path, views: list[str]
     from benchmark.loaders.lp_csv import read_lp_csv
     from methods.postprocess.calibration import CalibrationDataError, fit_variance_scale
 
-    preds, likelihood, _, names = load_ensemble(discover_files(heldout_dir, views), views, rows_by_view=True)
-    index = {v: read_lp_csv(p).index for v, p in next(iter(discover_files(heldout_dir, views).values())).items()}
+    members = discover_files(heldout_dir, views)
+    preds, likelihood, _, names = load_ensemble(members, views, rows_by_view=True)
+    # each view's rows (load_ensemble returns the first view's; the members agree on them within a view)
+    index = {v: read_lp_csv(p).index for v, p in next(iter(members.values())).items()}
     order = [names.index(k) if k in names else None for k in keypoints]
     if None in order:
         missing = [k for k, o in zip(keypoints, order) if o is None]

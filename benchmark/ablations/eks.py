@@ -14,7 +14,7 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from benchmark.ablations.common import Tally, claim_run, log_csv, write_panel_tables, write_run_tables
-from benchmark.ablations.ensemble import ensure_ensemble
+from benchmark.ablations.ensemble import ensure_ensemble, scale_key
 from benchmark.ablations.panels import PANEL_METHOD, panel_tables
 from benchmark.code_digest import target_module
 from benchmark.config import compose
@@ -67,7 +67,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
         code = [target_module(pp._target_)] if pp is not None else []
         config = {"members": ensemble.keys, "label": entry["label"], "postprocess": pp}
         if pp is not None:
-            config["variance_scale"] = None if scale is None else [round(float(v), 6) for v in scale]
+            config["variance_scale"] = scale_key(scale)
         key = keyed_run(config, (*EKS_CODE, *code))
         with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
             keys.append(found or key.full)
@@ -127,6 +127,8 @@ def _panels(ensemble, cfg, tracker: Tracker, tally: Tally) -> str:
 def _score(entry, ensemble, rig, cfg, log, scale=None) -> None:
     """Score one entry on every video session with truth; with ``scale`` (the held-out variance calibration,
     `benchmark.ablations.ensemble.heldout_variance_scale`) also the ``calibrated_`` coverage of its intervals."""
+    from methods.postprocess.calibration import scale_variance
+
     ds = ensemble.dataset
     frames, curves, calib, seconds = [], [], [], 0.0
     for session, (preds, likelihood) in ensemble.sessions.items():
@@ -136,6 +138,7 @@ def _score(entry, ensemble, rig, cfg, log, scale=None) -> None:
         preds, likelihood = preds[:, : len(truth)], likelihood[:, : len(truth)]
         esd = ensemble_std(preds)
         started = time.perf_counter()
+        result = None
         if "member" in entry:
             mean, var = preds[entry["member"]], None
         else:
@@ -159,7 +162,7 @@ def _score(entry, ensemble, rig, cfg, log, scale=None) -> None:
         if var is not None:
             row = calibration_metrics(mean, var, truth)
             if scale is not None:
-                scaled = calibration_metrics(mean, var * scale[None, None, :, None], truth)
+                scaled = calibration_metrics(mean, scale_variance(result, scale).var, truth)
                 row |= {f"calibrated_{k}": v for k, v in scaled.items() if k.startswith("coverage")}
             calib.append(row)
     table = pd.concat(frames, ignore_index=True)

@@ -16,7 +16,14 @@ from benchmark.config import compose
 from benchmark.runs import load_or_make_dataset, split_for_run
 from benchmark.tracking import Tracker
 
-__all__ = ["Ensemble", "ensure_ensemble", "heldout_frames", "heldout_variance_scale", "member_predictions"]
+__all__ = [
+    "Ensemble",
+    "ensure_ensemble",
+    "heldout_frames",
+    "heldout_variance_scale",
+    "member_predictions",
+    "scale_key",
+]
 
 
 class Ensemble:
@@ -76,6 +83,11 @@ def heldout_frames(ds, train_ids: list[list[str]], test_ids: set[str]) -> list[s
     """The labelled frames of ``ds`` outside ``test_ids`` that no member trained on, in dataset order."""
     seen = {f for ids in train_ids for f in ids}
     return [f for f in ds.frame_ids if f not in seen and f not in test_ids]
+
+
+def scale_key(scale: np.ndarray | None) -> list[float] | None:
+    """The variance multiplier as it enters a post-processor run's key (rounded, so float noise keeps a run)."""
+    return None if scale is None else [round(float(v), 6) for v in scale]
 
 
 def _member_checkpoint(tracker: Tracker, key: str) -> Path | None:

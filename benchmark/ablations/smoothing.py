@@ -198,7 +198,7 @@ def _log_study(log, source: str, dataset: str, curve: pd.DataFrame, picks: pd.Da
 def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
     """The s study on the trained ensemble's first video session with ground truth (synthetic data):
     linear, and nonlinear where the dataset is calibrated; skipped with a notice on real data."""
-    from benchmark.ablations.ensemble import ensure_ensemble
+    from benchmark.ablations.ensemble import ensure_ensemble, scale_key
     from benchmark.evaluation.entries import video_truth, video_visibility
     from benchmark.synthetic.ensembles import Ensemble, Truth
     from methods.postprocess.s_rules import DEFAULT_S_RULE, S_RULES
@@ -221,7 +221,7 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
         "source": "trained-truth",
         "members": ens.keys,
         "session": session,
-        "variance_scale": None if scale is None else [round(float(v), 6) for v in scale],
+        "variance_scale": scale_key(scale),
     }
 
     def make():
