@@ -8,6 +8,11 @@ included): this suite's ``bench smooth`` (linear EKS, and nonlinear EKS where ca
 both with variance inflation; with the default s rule and with ``s_rule=paper``), and the package
 (``ensemble-kalman-smoother`` 4.6.2, through ``scripts/peer-eks.sh``, which builds its own venv). If
 the package's venv cannot be built, one line says so and this suite's side is still scored.
+Each of this suite's commands runs twice on a JAX compile cache of its own that starts empty:
+``time_cold_s`` is the first run (every smoother compiled, as on a new machine or new shapes),
+``time_s`` the second (compiled smoothers read from the cache); ``cold: false`` runs it once, on the
+user's cache. The package keeps no compile cache, so its one run is both. ``speedup`` and
+``speedup_cold`` are the package's time over this suite's, per smoother.
 
 ``case=<name>`` (`benchmark.synthetic.ensembles.CASES`) writes ``<out_dir>/inputs/`` (one CSV per
 member and view, ``calibration.toml``) and ``<out_dir>/truth/`` (``<view>.csv``, true positions; the
@@ -89,8 +94,11 @@ def _timed(command: list[str]) -> tuple[float, subprocess.CompletedProcess]:
     return time.perf_counter() - start, done
 
 
-def _suite_runs(input_dir, views, calibration, out_dir, rules):
-    """This suite's ``bench smooth`` per (smoother, rule): ``(label, smoother, rule, folder, seconds)``."""
+def _suite_runs(input_dir, views, calibration, out_dir, rules, cold: bool = True):
+    """This suite's ``bench smooth`` per (smoother, rule): ``(label, smoother, rule, folder, seconds,
+    cold seconds or NaN)``; with ``cold``, twice on a compile cache that starts empty (module docstring)."""
+    import tempfile
+
     smoothers = ["eks_linear"] + (["eks_nonlinear"] if calibration else [])
     for smoother in smoothers:
         for rule in rules:
@@ -99,10 +107,15 @@ def _suite_runs(input_dir, views, calibration, out_dir, rules):
             command += [f"views=[{','.join(views)}]", f"postprocess={smoother}", f"out_dir={folder}"]
             command += ["postprocess.inflate=true", f"postprocess.s_rule={rule}"]
             command += [f"calibration={calibration}"] if calibration else []
-            seconds, done = _timed(command)
-            if done.returncode != 0:
-                raise RuntimeError(f"bench smooth failed ({smoother}, {rule}):\n{done.stderr[-2000:]}")
-            yield "suite", smoother, rule, {v: folder / f"{v}.csv" for v in views}, seconds
+            with tempfile.TemporaryDirectory(prefix="jax-cache-") as cache:
+                times = []
+                for _ in range(2 if cold else 1):
+                    seconds, done = _timed(command + ([f"jax_cache_dir={cache}"] if cold else []))
+                    if done.returncode != 0:
+                        raise RuntimeError(f"bench smooth failed ({smoother}, {rule}):\n{done.stderr[-2000:]}")
+                    times.append(seconds)
+            cold_s = times[0] if cold else float("nan")
+            yield "suite", smoother, rule, {v: folder / f"{v}.csv" for v in views}, times[-1], cold_s
 
 
 def _peer_runs(input_dir, views, calibration, out_dir):
@@ -122,7 +135,8 @@ def _peer_runs(input_dir, views, calibration, out_dir):
         if done.returncode != 0:
             print(f"[bench compare-eks] the EKS package failed on {smoother}: {done.stderr.strip()[-300:]}")
             continue
-        yield "package", smoother, "package", {v: folder / f"multicam_{v}_results.csv" for v in views}, seconds
+        files = {v: folder / f"multicam_{v}_results.csv" for v in views}
+        yield "package", smoother, "package", files, seconds, seconds
 
 
 def _score(runs, views, truth_dir) -> pd.DataFrame:
@@ -137,15 +151,21 @@ def _score(runs, views, truth_dir) -> pd.DataFrame:
         truth = Truth(None, None, uv, visible)
         keypoints = list(tables[0].keypoints)
     rows = []
-    for implementation, smoother, rule, files, seconds in runs:
+    for implementation, smoother, rule, files, seconds, cold_s in runs:
         row = {"implementation": implementation, "smoother": smoother, "rule": rule, "time_s": seconds}
+        row["time_cold_s"] = cold_s
         if truth is not None:
             outputs = [read_eks_csv(files[v], keypoints) for v in views]
             mean = np.stack([o[0] for o in outputs], axis=1)
             var = None if any(o[1] is None for o in outputs) else np.stack([o[1] for o in outputs], axis=1)
             row |= scores(mean, var, truth)
         rows.append(row)
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    package = table[table["implementation"] == "package"].set_index("smoother")["time_s"]
+    reference = table["smoother"].map(package)  # NaN where the package did not run
+    table["speedup"] = reference / table["time_s"]
+    table["speedup_cold"] = reference / table["time_cold_s"]
+    return table
 
 
 def markdown_table(table: pd.DataFrame) -> str:
@@ -197,7 +217,7 @@ def main(cfg: DictConfig) -> None:
     from methods.postprocess.s_rules import DEFAULT_S_RULE
 
     rules = list(dict.fromkeys([DEFAULT_S_RULE, "paper"]))
-    runs = list(_suite_runs(input_dir, views, calibration, out_dir, rules))
+    runs = list(_suite_runs(input_dir, views, calibration, out_dir, rules, cold=bool(cfg.get("cold", True))))
     runs += list(_peer_runs(input_dir, views, calibration, out_dir))
     table = _score(runs, views, truth_dir)
     table.to_csv(out_dir / "compare_eks.csv", index=False)

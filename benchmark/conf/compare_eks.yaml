@@ -9,6 +9,7 @@ calibration: null         # Anipose calibration TOML: adds the nonlinear EKS
 truth: null               # folder of <view>.csv true positions (likelihood 1 visible, 0 occluded)
 case: null                # a name of benchmark.synthetic.ensembles.CASES, written under out_dir first
 n_frames: 600             # frames of a case
+cold: true                # time this suite's commands on an empty compile cache first (time_cold_s)
 
 data_root: datasets
 results_dir: results

@@ -208,7 +208,9 @@ def _to_float(path: Path, texts: list[list[str]], lines: list[int], names: list[
     flat = [cell.strip(_BLANK) for row in texts for cell in row]
     if not _NOT_NUMBER_CHAR.search(",".join(flat)):  # the fast path: one check, one numpy cast
         try:
-            values = np.array([cell or "nan" for cell in flat], dtype=str).astype(np.float64).reshape(n, c)
+            # float() per cell, not a numpy str cast (5x slower): the check above leaves no "_", "inf" or
+            # non-ASCII digit for float() to accept, and anything else it refuses goes to the slow path
+            values = np.array([float(cell) if cell else np.nan for cell in flat], dtype=np.float64).reshape(n, c)
         except ValueError:
             values = None
         if values is not None and not np.isinf(values).any():

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import numpy as np
 from jaxtyping import Float
-from scipy import stats
 
 from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.types import PostprocessResult
@@ -60,7 +59,7 @@ def fit_variance_scale(
         raise CalibrationDataError(f"level must be in (0, 1), got {level}")
     ens = ensemble_stats(preds, likelihood)
     maha = np.sum((ens.median - truth) ** 2 / ens.var, axis=-1)  # (N, V, K); NaN where unlabelled or missing
-    target = stats.chi2.ppf(level, df=2)
+    target = -2.0 * np.log1p(-level)  # chi2_2.ppf(level) in closed form: scipy.stats costs 0.5 s to import
     n_kp = truth.shape[2]
     finite = np.isfinite(maha)
     if finite.sum() < min_entries:

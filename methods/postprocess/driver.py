@@ -13,7 +13,7 @@ from methods.postprocess.eks import (
     observations,
     padded_length,
     predictive_fill,
-    smooth_all,
+    smooth_at_batch,
     smoother_inputs,
     unstack_views,
 )
@@ -59,10 +59,10 @@ def run_eks(
     if smooth_param is None:
         n_fit = T if s_fit_frames is None else min(T, int(s_fit_frames))
         settings = dict(inflate=inflate, threshold=threshold, max_doublings=max_doublings, adam=adam, n_fit=n_fit)
-        log_s = choose_log_s(s_rule, model=model, x=x, r=r, members=members, **settings)
+        log_s, batch = choose_log_s(s_rule, model=model, x=x, r=r, members=members, **settings)
     else:
-        log_s = fixed_log_s(smooth_param, model.s_unit)
-    post = smooth_all(model.smooth, model.shared, model.params, observations(x, r, padded_length(T)), log_s)
+        log_s, batch = fixed_log_s(smooth_param, model.s_unit), None
+    post = smooth_at_batch(model, observations(x, r, padded_length(T)), log_s, batch)
     mean, var, latent, latent_var = (np.asarray(a)[:, :T] for a in post[1:])
     never = UNOBSERVED_VAR
     if model.places_unseen:

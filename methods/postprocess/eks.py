@@ -47,6 +47,8 @@ __all__ = [
     "smoother_inputs",
     "fit_smoothing",
     "smooth_all",
+    "smooth_at_batch",
+    "tiled",
     "stack_views",
     "unstack_views",
     "padded_length",
@@ -136,9 +138,9 @@ def observations(x: np.ndarray, r: np.ndarray, n_frames: int) -> Observations:
     pad = ((0, 0), (0, n_frames - T), (0, 0))
     mask = np.isfinite(x) & np.isfinite(r)
     return Observations(
-        y=jnp.asarray(np.pad(np.where(mask, x, 0.0), pad)),
-        r=jnp.asarray(np.pad(np.where(mask, r, 1.0), pad, constant_values=1.0)),
-        mask=jnp.asarray(np.pad(mask, pad)),
+        y=jax.device_put(np.pad(np.where(mask, x, 0.0), pad)),  # device_put: jnp.asarray compiles per shape
+        r=jax.device_put(np.pad(np.where(mask, r, 1.0), pad, constant_values=1.0)),
+        mask=jax.device_put(np.pad(mask, pad)),
     )
 
 
@@ -192,6 +194,26 @@ def smooth_all(
     return jax.vmap(lambda p, o, ls: smooth(shared, p, o, jnp.exp(ls)))(params, obs, log_s)
 
 
+def smooth_at_batch(
+    model: EKSModel, obs: Observations, log_s: Float[Array, " keypoints"], batch: tuple[int, int] | None
+) -> KeypointPosterior:
+    """`smooth_all` of the K keypoints, run as a batch of ``batch = (rows, frames)`` when the frames agree
+    (the keypoints tiled ``rows / K`` times, the first K rows returned), so the final smoothing reuses the
+    compile of the s search's batch: one XLA compile instead of two (0.7-1.3 s of a cold command, issue 15),
+    for a few tens of ms of extra compute."""
+    K, n_frames = obs.y.shape[:2]
+    if batch is None or batch[1] != n_frames or batch[0] % K or batch[0] == K:
+        return smooth_all(model.smooth, model.shared, model.params, obs, log_s)
+    reps = batch[0] // K
+    post = smooth_all(model.smooth, model.shared, tiled(model.params, reps), tiled(obs, reps), tiled(log_s, reps))
+    return jax.tree.map(lambda a: np.asarray(a)[:K], post)
+
+
+def tiled(tree: Any, reps: int) -> Any:
+    """Every leaf repeated ``reps`` times along its leading axis (NumPy: no compile per shape)."""
+    return jax.tree.map(lambda a: np.concatenate([np.asarray(a)] * reps), tree)
+
+
 def smoother_inputs(
     stats: EnsembleStats, model: EKSModel, inflate: bool, threshold: float, max_doublings: int
 ) -> tuple[Float[np.ndarray, "keypoints time obs"], Float[np.ndarray, "keypoints time obs"], np.ndarray, np.ndarray]:
@@ -219,4 +241,4 @@ def fixed_log_s(smooth_param, s_unit: np.ndarray) -> Array:
     s = np.broadcast_to(np.asarray(smooth_param, dtype=np.float64), s_unit.shape)
     if not np.all(np.isfinite(s) & (s > 0)):
         raise ValueError(f"smooth_param must be positive and finite, got {smooth_param}")
-    return jnp.asarray(np.log(s / s_unit))
+    return jax.device_put(np.log(s / s_unit))

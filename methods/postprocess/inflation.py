@@ -27,27 +27,25 @@ The published EKS package instead predicts a view from all views including itsel
 
 from __future__ import annotations
 
-from functools import partial
-
-import jax
-import jax.numpy as jnp
 import numpy as np
-from jax import lax
-from jaxtyping import Array, Float
+from jaxtyping import Float
 
 from methods.postprocess import small_linalg as sl
 from methods.postprocess.types import InflationResult
 
 __all__ = ["inflate_variances", "mahalanobis_per_view"]
 
+# NumPy, not JAX: the loop runs a handful of rounds of batched 2 x 2 / d x d algebra once per command,
+# where XLA's compile of the while loop (0.55 s cold) cost more than the whole computation (issue 15).
+
 
 def mahalanobis_per_view(
-    x: Float[Array, "time keypoints views 2"],
-    D: Float[Array, "time keypoints views 2"],
-    valid: Array,
-    W: Float[Array, "time keypoints views 2 latent"],
-    mu: Float[Array, "time keypoints views 2"],
-) -> tuple[Float[Array, "time keypoints views"], Array]:
+    x: Float[np.ndarray, "time keypoints views 2"],
+    D: Float[np.ndarray, "time keypoints views 2"],
+    valid: np.ndarray,
+    W: Float[np.ndarray, "time keypoints views 2 latent"],
+    mu: Float[np.ndarray, "time keypoints views 2"],
+) -> tuple[Float[np.ndarray, "time keypoints views"], np.ndarray]:
     """Squared Mahalanobis distance of each view against its prediction from the other views.
 
     Args:
@@ -59,94 +57,90 @@ def mahalanobis_per_view(
     Returns:
         ``(d2, ok)``: distances ``(T, K, V)`` and whether each could be computed (enough views).
     """
-    d2, ok, _, _, _ = _distances(x, D, valid, W, mu)
+    d2, ok, _, _, _ = _distances(
+        *(np.asarray(a, dtype=float) for a in (x, D)),
+        np.asarray(valid, bool),
+        np.asarray(W, dtype=float),
+        np.asarray(mu, dtype=float),
+    )
     return d2, ok
 
 
 def _distances(x, D, valid, W, mu):
     """`mahalanobis_per_view` plus what a view's own doubling needs: whether its prediction came from
     the other views only, its residual ``x - x_hat`` and ``G = W^v B W^v^T``."""
-    d = W.shape[-1]
-    n_views = x.shape[-2]
-    prec = jnp.where(valid[..., None], 1.0 / jnp.where(valid[..., None], D, 1.0), 0.0)
-    resid = jnp.where(valid[..., None], x - mu, 0.0)
-    lam_v = jnp.einsum("...vci,...vc,...vcj->...vij", W, prec, W)
-    eta_v = jnp.einsum("...vci,...vc->...vi", W, prec * resid)
-    others = 1.0 - jnp.eye(n_views, dtype=x.dtype)
-    lam_o = jnp.einsum("vu,...uij->...vij", others, lam_v)
-    eta_o = jnp.einsum("vu,...ui->...vi", others, eta_v)
-    n_valid = jnp.sum(valid, axis=-1, keepdims=True)
+    d, n_views = W.shape[-1], x.shape[-2]
+    Wt = np.swapaxes(W, -1, -2)
+    prec = np.where(valid[..., None], 1.0 / np.where(valid[..., None], D, 1.0), 0.0)
+    resid = np.where(valid[..., None], x - mu, 0.0)
+    lam_v = Wt @ (prec[..., None] * W)  # (..., V, d, d): each view's information
+    eta_v = (Wt @ (prec * resid)[..., None])[..., 0]
+    lam_all, eta_all = lam_v.sum(axis=-3, keepdims=True), eta_v.sum(axis=-2, keepdims=True)
+    n_valid = np.sum(valid, axis=-1, keepdims=True)
     others_ok = 2 * (n_valid - valid) >= d
-    all_ok = jnp.broadcast_to(2 * n_valid >= d, valid.shape)
-    lam_all = jnp.broadcast_to(jnp.sum(lam_v, axis=-3, keepdims=True), lam_v.shape)
-    eta_all = jnp.broadcast_to(jnp.sum(eta_v, axis=-2, keepdims=True), eta_v.shape)
-    lam = jnp.where(others_ok[..., None, None], lam_o, lam_all)
-    eta = jnp.where(others_ok[..., None], eta_o, eta_all)
-    eye = jnp.eye(d, dtype=x.dtype)
-    ridge = 1e-12 * jnp.trace(lam, axis1=-2, axis2=-1)[..., None, None] / d + 1e-300
-    inv_chol = sl.tri_inv_lower(sl.cholesky(lam + ridge * eye))
-    B = jnp.einsum("...ki,...kj->...ij", inv_chol, inv_chol)  # (L L^T)^{-1} = L^{-T} L^{-1}
-    z = jnp.einsum("...ij,...j->...i", B, eta)
-    xhat = jnp.einsum("...ci,...i->...c", W, z) + mu
-    G = jnp.einsum("...ci,...ij,...ej->...ce", W, B, W)
-    r = x - xhat
-    ok = valid & (others_ok | all_ok)
-    d2 = jnp.where(ok, _quad2(G, D, r), 0.0)
+    all_ok = np.broadcast_to(2 * n_valid >= d, valid.shape)
+    others = np.array([[u for u in range(n_views) if u != v] for v in range(n_views)]).reshape(n_views, -1)
+    # summed over the other views (not all minus own: a confident view would cancel the others' digits)
+    lam_o, eta_o = lam_v[..., others, :, :].sum(axis=-3), eta_v[..., others, :].sum(axis=-2)
+    lam = np.where(others_ok[..., None, None], lam_o, lam_all)  # the other views, or all of them
+    eta = np.where(others_ok[..., None], eta_o, eta_all)
+    ridge = 1e-12 * np.trace(lam, axis1=-2, axis2=-1)[..., None, None] / d + 1e-300
+    with np.errstate(all="ignore"):  # entries without enough views overflow; they are masked by ``ok``
+        inv_chol = sl.tri_inv_lower(sl.cholesky(lam + ridge * np.eye(d)))
+        B = np.swapaxes(inv_chol, -1, -2) @ inv_chol  # (L L^T)^{-1} = L^{-T} L^{-1}
+        xhat = (W @ (B @ eta[..., None]))[..., 0] + mu
+        G = W @ B @ Wt
+        r = x - xhat
+        ok = valid & (others_ok | all_ok)
+        d2 = np.where(ok, _quad2(G, D, r), 0.0)
     return d2, ok, others_ok, r, G
 
 
-def _quad2(G: Array, D: Array, r: Array) -> Array:
+def _quad2(G: np.ndarray, D: np.ndarray, r: np.ndarray) -> np.ndarray:
     """``r^T (G + diag(D))^{-1} r`` for 2 x 2 blocks, elementwise over leading axes."""
     q00, q11, q01 = G[..., 0, 0] + D[..., 0], G[..., 1, 1] + D[..., 1], G[..., 0, 1]
     det = q00 * q11 - q01 * q01
     quad = q11 * r[..., 0] ** 2 - 2.0 * q01 * r[..., 0] * r[..., 1] + q00 * r[..., 1] ** 2
-    return quad / jnp.where(det > 0, det, 1.0)
+    return quad / np.where(det > 0, det, 1.0)
 
 
-@partial(jax.jit, static_argnames=("max_doublings",))
-def _inflate(x, D, valid, W, mu, threshold, max_doublings: int):
-    """Doubling loop. Each round handles, per (frame, keypoint), the most inconsistent view still
-    over the threshold: it is doubled until its distance is at or below the threshold (closed form
-    when its prediction comes from the other views, whose B does not depend on its own variance;
-    one doubling per round when the all-views B is used), then every distance is recomputed.
-    With two views both are scaled together, which scales every distance by 1/2 per doubling."""
+def _inflate(x, D, valid, W, mu, threshold: float, max_doublings: int):
+    """Doubling loop over ``(N, V, ...)`` rows (one per frame and keypoint). Each round handles, per row,
+    the most inconsistent view still over the threshold: it is doubled until its distance is at or below
+    the threshold (closed form when its prediction comes from the other views, whose B does not depend
+    on its own variance; one doubling per round when the all-views B is used), then the row's distances
+    are recomputed. With two views both are scaled together, which scales every distance by 1/2 per
+    doubling. Rows are independent, so a round recomputes only the rows still over the threshold."""
     n_views = x.shape[-2]
-    powers = 2.0 ** jnp.arange(max_doublings + 1, dtype=x.dtype)
-
-    def evaluate(D, n):
-        d2, ok, others_ok, r, G = _distances(x, D, valid, W, mu)
-        return d2, ok & (d2 > threshold) & (n < max_doublings), others_ok, r, G
-
-    def cond(state):
-        _, _, _, done, rounds = state
-        return ~done & (rounds < n_views * max_doublings + 2)
-
-    def body(state):
-        # evaluate, then double; a round that finds nothing over the threshold ends the loop
-        D, n, d2_first, _, rounds = state
-        d2, flag, others_ok, r, G = evaluate(D, n)
-        d2_first = jnp.where(rounds == 0, d2, d2_first)
-        room = max_doublings - n
-        any_flag = jnp.any(flag, axis=-1, keepdims=True)
+    powers = 2.0 ** np.arange(max_doublings + 1, dtype=float)
+    D = D.copy()
+    n = np.zeros(valid.shape, np.int64)
+    d2, ok, others_ok, r, G = _distances(x, D, valid, W, mu)
+    d2_first = d2
+    rows = np.arange(len(x))  # the rows whose distances d2, ok, ... are
+    for _ in range(n_views * max_doublings + 2):
+        flag = ok & (d2 > threshold) & (n[rows] < max_doublings)
+        live = np.any(flag, axis=-1)
+        if not live.any():
+            break
+        rows, flag, d2, others_ok, r, G = rows[live], flag[live], d2[live], others_ok[live], r[live], G[live]
+        room = max_doublings - n[rows]
         if n_views == 2:
-            worst = jnp.max(jnp.where(flag, d2, 0.0), axis=-1, keepdims=True)
-            need = jnp.ceil(jnp.log2(jnp.maximum(worst, threshold) / threshold)).astype(n.dtype)
-            steps = jnp.where(any_flag & valid, jnp.clip(jnp.maximum(need, 1), 0, room), 0)
+            worst = np.max(np.where(flag, d2, 0.0), axis=-1, keepdims=True)
+            need = np.ceil(np.log2(np.maximum(worst, threshold) / threshold)).astype(n.dtype)
+            steps = np.where(valid[rows], np.clip(np.maximum(need, 1), 0, room), 0)
         else:
-            worst = jnp.argmax(jnp.where(flag, d2, -jnp.inf), axis=-1)
-            pick = (jnp.arange(n_views) == worst[..., None]) & any_flag
+            worst = np.argmax(np.where(flag, d2, -np.inf), axis=-1)
+            pick = np.arange(n_views) == worst[..., None]
             # distance of this view after j more doublings, j = 0..max_doublings (others fixed)
-            d2_j = _quad2(G[..., None, :, :], D[..., None, :] * powers[:, None], r[..., None, :])
-            below = (d2_j <= threshold) | (jnp.arange(max_doublings + 1) >= room[..., None])
-            need = jnp.argmax(below, axis=-1).astype(n.dtype)
-            steps = jnp.where(pick, jnp.where(others_ok, jnp.maximum(need, 1), 1), 0)
-            steps = jnp.clip(steps, 0, room)
-        D = D * (2.0 ** steps.astype(D.dtype))[..., None]
-        return D, n + steps, d2_first, ~jnp.any(flag), rounds + 1
-
-    n0 = jnp.zeros(valid.shape, jnp.int32)
-    init = (D, n0, jnp.zeros(valid.shape, D.dtype), jnp.zeros((), bool), jnp.zeros((), jnp.int32))
-    D, n, d2_first, _, _ = lax.while_loop(cond, body, init)
+            d2_j = _quad2(G[..., None, :, :], D[rows][..., None, :] * powers[:, None], r[..., None, :])
+            below = (d2_j <= threshold) | (np.arange(max_doublings + 1) >= room[..., None])
+            need = np.argmax(below, axis=-1).astype(n.dtype)
+            steps = np.where(pick, np.where(others_ok, np.maximum(need, 1), 1), 0)
+            steps = np.clip(steps, 0, room)
+        D[rows] *= (2.0 ** steps.astype(float))[..., None]
+        n[rows] += steps
+        d2, ok, others_ok, r, G = _distances(x[rows], D[rows], valid[rows], W[rows], mu[rows])
     return D, n, d2_first
 
 
@@ -183,15 +177,17 @@ def inflate_variances(
     valid = valid & np.broadcast_to(row_ok, valid.shape)
     W = np.broadcast_to(np.where(np.isfinite(W), W, 0.0), (T, K, V, 2, W.shape[-1]))
     mu = np.broadcast_to(np.where(np.isfinite(mu), mu, 0.0), (T, K, V, 2))
+    rows = lambda a: np.reshape(a, (T * K, *a.shape[2:]))  # noqa: E731  (frame, keypoint) rows
     Dv, n, d2 = _inflate(
-        jnp.asarray(np.where(valid[..., None], x, 0.0)),
-        jnp.asarray(np.where(valid[..., None], D, 1.0)),
-        jnp.asarray(valid),
-        jnp.asarray(W),
-        jnp.asarray(mu),
+        rows(np.where(valid[..., None], x, 0.0)),
+        rows(np.where(valid[..., None], D, 1.0)),
+        rows(valid),
+        rows(W),
+        rows(mu),
         float(threshold),
         max_doublings=int(max_doublings),
     )
+    Dv, n, d2 = (np.reshape(a, (T, K, *a.shape[1:])) for a in (Dv, n, d2))
     Dv = np.where(valid[..., None], np.asarray(Dv), D)
     return InflationResult(
         var=np.transpose(Dv, (0, 2, 1, 3)),

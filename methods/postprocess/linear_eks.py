@@ -28,6 +28,7 @@ This module supplies the model (`linear_eks_model`); the shared driver `driver.r
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -182,7 +183,7 @@ def linear_eks_model(stats: EnsembleStats, n_latent: int = 3, pca_quantile: floa
         raise ValueError(f"linear EKS: n_latent={n_latent} needs more than {n_latent / 2:g} views, got {V}")
     x, var = stack_views(stats.median), stack_views(stats.var)
     fits = [fit_linear_model(x[k], var[k], n_latent, pca_quantile) for k in range(K)]
-    params = LGSSMParams(*(jnp.asarray(np.stack(f)) for f in zip(*(f[0] for f in fits))))
+    params = LGSSMParams(*(jax.device_put(np.stack(f)) for f in zip(*(f[0] for f in fits))))
 
     def linearized():  # the PCA rows of each view, the same at every frame
         return np.asarray(params.W).reshape(K, V, 2, n_latent)[None], np.asarray(params.mu).reshape(K, V, 2)[None]

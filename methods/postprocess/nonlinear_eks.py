@@ -196,15 +196,15 @@ def nonlinear_eks_model(stats: EnsembleStats, rig: CameraRig) -> EKSModel:
     if len(rig) != V:
         raise ValueError(f"nonlinear EKS: the rig has {len(rig)} cameras for {V} views ({rig.names})")
     cams_np = RigArrays.from_rig(rig)
-    cams = RigArrays(*(jnp.asarray(a, dtype=jnp.float64) for a in cams_np))
+    cams = RigArrays(*(jax.device_put(np.asarray(a, dtype=np.float64)) for a in cams_np))
     tri = triangulate_pairwise(np.swapaxes(stats.median, 1, 2), cams_np)  # (T, K, V, 2) -> (T, K, 3)
     finite = np.isfinite(tri).all(-1)
     fallback = np.median(tri[finite], axis=0) if finite.any() else np.zeros(3)
     models = [fit_nonlinear_model(tri[:, k], fallback) for k in range(K)]
-    model = NonlinearModel(*(jnp.asarray(np.stack(f), dtype=jnp.float64) for f in zip(*models)))
+    model = NonlinearModel(*(jax.device_put(np.stack(f).astype(np.float64)) for f in zip(*models)))
 
     def linearized():  # the projection linearized at each frame's triangulated point
-        W, mu = linearize_projection(cams, jnp.asarray(np.where(finite[..., None], tri, 0.0)))
+        W, mu = linearize_projection(cams, jax.device_put(np.where(finite[..., None], tri, 0.0)))
         W = np.where(finite[..., None, None, None], np.asarray(W), np.nan)
         return W, np.where(finite[..., None, None], np.asarray(mu), np.nan)
 

@@ -37,9 +37,9 @@ M left-out members in the same runs, so it costs one search, not two.
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from methods.postprocess.eks import (
@@ -50,6 +50,7 @@ from methods.postprocess.eks import (
     smooth_all,
     smoother_inputs,
     stack_views,
+    tiled,
 )
 from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.smoothing import AdamConfig
@@ -74,12 +75,25 @@ def _grid_search(score: Callable[[np.ndarray], np.ndarray], log_s0: np.ndarray) 
     """Per keypoint, the log s of the lowest ``score(log_s (K,)) -> (K,)`` on a coarse then a fine grid."""
 
     def best_of(offsets_per_k):  # (G, K) log s values
-        scores = np.stack([score(ls) for ls in offsets_per_k])
+        scores = np.stack(_map_two_threads(score, offsets_per_k))
         scores = np.where(np.isfinite(scores), scores, np.inf)
         return offsets_per_k[np.argmin(scores, axis=0), np.arange(len(log_s0))]
 
     coarse = best_of(log_s0[None] + COARSE[:, None])
     return best_of(coarse[None] + FINE[:, None])
+
+
+def _map_two_threads(fn: Callable, items) -> list:
+    """``[fn(item) for item in items]`` on two threads after the first item (which compiles alone).
+
+    One XLA CPU run of the smoother keeps one core busy, and JAX releases the GIL while it runs, so two
+    grid points at once use both cores of a small machine: 1.35x on the 20-point search (2 cores)."""
+    items = list(items)
+    if len(items) < 3:
+        return [fn(item) for item in items]
+    first = fn(items[0])
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return [first, *pool.map(fn, items[1:])]
 
 
 def _cv_score(model: EKSModel, x: np.ndarray, r: np.ndarray, targets: np.ndarray, group: np.ndarray, n_frames: int):
@@ -95,7 +109,7 @@ def _cv_score(model: EKSModel, x: np.ndarray, r: np.ndarray, targets: np.ndarray
     """
     B, K = x.shape[:2]
     G = int(group.max()) + 1
-    params = jax.tree.map(lambda a: jnp.concatenate([a] * B), model.params)
+    params = tiled(model.params, B)
     obs = observations(x.reshape(B * K, *x.shape[2:]), r.reshape(B * K, *r.shape[2:]), n_frames)
     T = x.shape[2]
     scored = np.isfinite(targets)
@@ -103,7 +117,7 @@ def _cv_score(model: EKSModel, x: np.ndarray, r: np.ndarray, targets: np.ndarray
     index = (group[:, None] * K + np.arange(K)[None]).ravel()  # (B*K,) into log_s
 
     def score(log_s: np.ndarray) -> np.ndarray:
-        post = smooth_all(model.smooth, model.shared, params, obs, jnp.asarray(log_s[index]))
+        post = smooth_all(model.smooth, model.shared, params, obs, jax.device_put(log_s[index]))
         mean = np.asarray(post.mean)[:, :T].reshape(x.shape)
         per_fold = np.sum(np.where(scored, (mean - tgt) ** 2, 0.0), axis=(2, 3))  # (B, K)
         return np.stack([per_fold[group == g].sum(axis=0) for g in range(G)]).ravel()
@@ -147,8 +161,10 @@ def choose_log_s(
     max_doublings: int,
     adam: AdamConfig,
     n_fit: int,
-) -> jax.Array:
-    """log s per keypoint, in the model's units, by ``rule`` (module docstring).
+) -> tuple[jax.Array, tuple[int, int] | None]:
+    """log s per keypoint, in the model's units, by ``rule`` (module docstring), and the
+    ``(rows, padded frames)`` of the batch the search ran `smooth_all` on (None for the likelihood
+    rules), so the final smoothing can reuse that compile (`eks.smooth_at_batch`).
 
     Args:
         rule: one of `S_RULES`.
@@ -170,7 +186,7 @@ def choose_log_s(
     if rule == "lomo" and not can_leave_out:
         rule = "paper"
     if rule in ("paper", "constant_r"):
-        return _likelihood_log_s(model, x, _constant_r(r) if rule == "constant_r" else r, n_frames, log_s0, adam)
+        return _likelihood_log_s(model, x, _constant_r(r) if rule == "constant_r" else r, n_frames, log_s0, adam), None
     folds = []  # each rule's (x, r, targets), searched side by side
     if rule in ("heldout", "cv_min"):
         folds.append(_heldout_folds(x, r))
@@ -182,13 +198,13 @@ def choose_log_s(
     best = _grid_search(score, np.tile(log_s0, len(folds))).reshape(len(folds), K)
     if rule == "cv_min" and not can_leave_out:  # nothing to leave out: heldout beside paper
         best = np.concatenate([best, np.asarray(_likelihood_log_s(model, x, r, n_frames, log_s0, adam))[None]])
-    return jnp.asarray(best.min(axis=0))
+    return jax.device_put(best.min(axis=0)), (len(xs) * K, n_frames)
 
 
 def _likelihood_log_s(model: EKSModel, x, r, n_frames: int, log_s0: np.ndarray, adam: AdamConfig) -> jax.Array:
     """Adam on the filter's NLL of the observations ``x, r`` (the likelihood rules)."""
     obs = observations(x, r, n_frames)
-    log_s, _ = fit_smoothing(model.nll, model.shared, model.params, obs, jnp.asarray(log_s0), config=adam)
+    log_s, _ = fit_smoothing(model.nll, model.shared, model.params, obs, jax.device_put(log_s0), config=adam)
     return log_s
 
 

@@ -3,15 +3,21 @@
 Inside a ``lax.scan`` step, LAPACK calls on 3 x 3 matrices are dominated by call overhead on the
 CPU. Written as explicit scalar arithmetic over the (static) matrix size, the whole step fuses into
 a few XLA loops, which is several times faster. Matrices are ``(..., d, d)`` arrays; the batch
-dimensions (keypoints under ``vmap``) ride along elementwise.
+dimensions (keypoints under ``vmap``) ride along elementwise. NumPy arrays stay NumPy (the variance
+inflation runs on the host), anything else goes through ``jax.numpy``.
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 __all__ = ["cholesky", "tri_inv_lower", "logdet_chol"]
+
+
+def _xp(a):
+    return np if isinstance(a, np.ndarray | np.generic) else jnp
 
 
 def _entries(a: Array) -> list[list[Array]]:
@@ -20,13 +26,14 @@ def _entries(a: Array) -> list[list[Array]]:
 
 
 def _stack(rows: list[list[Array]]) -> Array:
-    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
+    xp = _xp(rows[0][0])
+    return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
 def _unpack(a: Array) -> tuple[int, list[list[Array]], Array, list[list[Array]]]:
     """``(d, entries of a, a zero entry, a d x d result of zero entries to fill)``."""
     entries = _entries(a)
-    zero = jnp.zeros_like(entries[0][0])
+    zero = _xp(a).zeros_like(entries[0][0])
     return len(entries), entries, zero, [[zero] * len(entries) for _ in entries]
 
 
@@ -35,7 +42,7 @@ def cholesky(a: Float[Array, "... d d"]) -> Float[Array, "... d d"]:
     d, A, zero, L = _unpack(a)
     for j in range(d):
         diag = A[j][j] - sum((L[j][k] * L[j][k] for k in range(j)), zero)
-        L[j][j] = jnp.sqrt(diag)
+        L[j][j] = _xp(a).sqrt(diag)
         inv = 1.0 / L[j][j]
         for i in range(j + 1, d):
             L[i][j] = (A[i][j] - sum((L[i][k] * L[j][k] for k in range(j)), zero)) * inv

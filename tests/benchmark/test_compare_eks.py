@@ -24,6 +24,7 @@ def test_compare_scores_the_suite_when_the_package_is_missing(tmp_path, monkeypa
     assert np.all(table["error"] < median_error)
     assert np.all(table["error_occluded"] > table["error_visible"])
     assert np.all((table["coverage_50"] < table["coverage_90"]) & (table["coverage_90"] < table["coverage_95"]))
-    assert np.all(table["time_s"] > 0)
+    assert np.all(table["time_s"] > 0) and np.all(table["time_cold_s"] > 0)
+    assert table["speedup"].isna().all()  # no package run to divide by
     for name in ("compare_eks.md", "compare_eks.png"):
         assert (tmp_path / "out" / name).stat().st_size > 100
