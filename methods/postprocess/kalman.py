@@ -41,6 +41,7 @@ __all__ = [
     "rts_smoother",
     "observation_terms",
     "extended_kalman_nll",
+    "extended_kalman_smoother",
 ]
 
 LOG_2PI = 1.8378770664093453
@@ -120,6 +121,32 @@ def _update(pred_mean: Array, pred_cov: Array, terms: ObsTerms) -> tuple[Array, 
     return _condition(pred_mean, pred_cov, lam, h, quad, const)
 
 
+def _extended_filter_scan(
+    m0: Array, P0: Array, Q: Array, emission: Callable[[Array], Array], obs: Observations, jacobian, keep: bool
+):
+    """First-order EKF over the frames (see `extended_kalman_nll`); with ``keep``, the per-frame
+    filtered and predicted moments too."""
+    jacobian = jax.jacfwd(emission) if jacobian is None else jacobian
+
+    def step(carry, frame):
+        nll, pred_mean, pred_cov = carry
+        y, r, mask = frame
+        pred_y, H = emission(pred_mean), jacobian(pred_mean)
+        prec = jnp.where(mask, 1.0 / jnp.where(mask, r, 1.0), 0.0)
+        e = jnp.where(mask, y - pred_y, 0.0)
+        lam = jnp.einsum("ni,n,nj->ij", H, prec, H)
+        h = H.T @ (prec * e)
+        const = jnp.sum(jnp.where(mask, LOG_2PI + jnp.log(jnp.where(mask, r, 1.0)), 0.0))
+        mean, cov, nll_t = _condition(pred_mean, pred_cov, lam, h, jnp.sum(prec * e * e), const)
+        next_mean, next_cov = _predict(mean, cov, Q)
+        out = (mean, cov, pred_mean, pred_cov) if keep else None
+        return (nll + nll_t, next_mean, next_cov), out
+
+    init = (jnp.zeros((), m0.dtype), m0, P0)
+    (nll, _, _), outs = lax.scan(step, init, (obs.y, obs.r, obs.mask))
+    return nll, outs
+
+
 def extended_kalman_nll(
     m0: Float[Array, " latent"],
     P0: Float[Array, "latent latent"],
@@ -143,24 +170,25 @@ def extended_kalman_nll(
         obs: ``(T, 2V)`` observations with variances and mask.
         jacobian: ``dh/dz``, ``(d,) -> (2V, d)``; ``jax.jacfwd(emission)`` when None.
     """
-    jacobian = jax.jacfwd(emission) if jacobian is None else jacobian
+    return _extended_filter_scan(m0, P0, Q, emission, obs, jacobian, keep=False)[0]
 
-    def step(carry, frame):
-        nll, pred_mean, pred_cov = carry
-        y, r, mask = frame
-        pred_y, H = emission(pred_mean), jacobian(pred_mean)
-        prec = jnp.where(mask, 1.0 / jnp.where(mask, r, 1.0), 0.0)
-        e = jnp.where(mask, y - pred_y, 0.0)
-        lam = jnp.einsum("ni,n,nj->ij", H, prec, H)
-        h = H.T @ (prec * e)
-        const = jnp.sum(jnp.where(mask, LOG_2PI + jnp.log(jnp.where(mask, r, 1.0)), 0.0))
-        mean, cov, nll_t = _condition(pred_mean, pred_cov, lam, h, jnp.sum(prec * e * e), const)
-        next_mean, next_cov = _predict(mean, cov, Q)
-        return (nll + nll_t, next_mean, next_cov), None
 
-    init = (jnp.zeros((), m0.dtype), m0, P0)
-    (nll, _, _), _ = lax.scan(step, init, (obs.y, obs.r, obs.mask))
-    return nll
+def extended_kalman_smoother(
+    m0: Float[Array, " latent"],
+    P0: Float[Array, "latent latent"],
+    Q: Float[Array, "latent latent"],
+    emission: Callable[[Array], Array],
+    obs: Observations,
+    jacobian: Callable[[Array], Array] | None = None,
+) -> SmootherPosterior:
+    """The EKF of `extended_kalman_nll`, then the RTS recursion (`rts_smoother`).
+
+    The dynamics are the identity, so dynamax's `extended_kalman_smoother` (which linearizes the
+    dynamics at the filtered means) reduces to the linear RTS recursion on the EKF's moments: the same
+    smoothed moments (tested), without importing dynamax and TFP (1.2 s of every nonlinear command).
+    """
+    nll, (means, covs, pred_means, pred_covs) = _extended_filter_scan(m0, P0, Q, emission, obs, jacobian, keep=True)
+    return rts_smoother(FilterPosterior(nll, means, covs, pred_means, pred_covs), Q)
 
 
 def _filter_scan(params: LGSSMParams, obs: Observations, s: Array, keep: bool):

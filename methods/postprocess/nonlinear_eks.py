@@ -6,7 +6,10 @@ shared `methods.geometry.project_points` in JAX):
 
     p_t ~ N(p_{t-1}, s E),        x_t^v ~ N(f_v(p_t), D_t^v),
 
-inferred with dynamax's `extended_kalman_filter` / `extended_kalman_smoother`. For conditioning
+inferred with the first-order extended Kalman filter and the RTS smoother in information form
+(`kalman.extended_kalman_smoother`, held to dynamax's `extended_kalman_filter` /
+`extended_kalman_smoother` by the tests: importing dynamax and TFP costs 1.2 s, a tenth of a whole
+nonlinear command, and the identity dynamics make its smoother the linear RTS). For conditioning
 the latent is centred and scaled, ``p = c + a z`` (``c`` the median triangulated point, ``a`` the
 RMS per-frame step of the triangulated trajectory), so filter covariances stay near 1 whatever
 the world unit or focal length; everything is float64, so rigs with focal lengths of tens of
@@ -21,9 +24,9 @@ thousands of pixels and strong distortion neither overflow nor lose pixels.
   closed-form camera Jacobian (`projection_jacobian`): it equals dynamax's value to 1e-9 (tested)
   at a sixth of the cost, which matters over a hundred-odd Adam steps. Reported s is in world
   units² per frame.
-* A missing entry gets an emission that ignores the state (``h`` returns a constant there, with
-  unit variance), which is exact: it contributes no information and a known constant to the
-  log-likelihood, removed from the reported NLL.
+* A missing entry contributes no information (it drops out of the information-form update); the
+  dynamax reference gives it an emission that ignores the state (a constant, with unit variance),
+  which is the same, and removes that constant from the reported NLL.
 * Posterior predictive of view v: mean ``f_v(p^s_t)``, variance ``diag(J_v P^s_t J_v^T) + D_t^v``
   with that view's own ensemble variance (the published EKS adds camera 0's to every view); a
   missing entry uses that entry's largest ensemble variance over the sequence (the keypoint's
@@ -48,7 +51,7 @@ from methods.postprocess.checks import check_settings
 from methods.postprocess.driver import run_eks
 from methods.postprocess.eks import EKSModel, KeypointPosterior
 from methods.postprocess.ensemble import ensemble_stats
-from methods.postprocess.kalman import LOG_2PI, extended_kalman_nll
+from methods.postprocess.kalman import LOG_2PI, extended_kalman_nll, extended_kalman_smoother
 from methods.postprocess.projection_jacobian import projection_jacobian
 from methods.postprocess.smoothing import AdamConfig
 from methods.postprocess.types import EnsembleStats, Observations, PostprocessResult
@@ -158,8 +161,31 @@ def _fast_ekf_nll(cams, model, obs, s):
 
 
 def _smooth(cams: RigArrays, model: NonlinearModel, obs: Observations, s: Array) -> KeypointPosterior:
-    """dynamax's extended Kalman smoother on one keypoint; the projection and its Jacobian at the
-    smoothed point give the predictive mean and ``diag(J P^s_t J^T)``; the latent is in world units."""
+    """The extended Kalman smoother on one keypoint (`kalman.extended_kalman_smoother`, equal to
+    dynamax's, `_dynamax_smooth`); the projection and its Jacobian at the smoothed point give the
+    predictive mean and ``diag(J P^s_t J^T)``; the latent is in world units."""
+    post = extended_kalman_smoother(
+        model.m0,
+        model.P0,
+        s * model.E,
+        partial(_project_scaled, cams, model),
+        obs,
+        partial(_jacobian_scaled, cams, model),
+    )
+    return _posterior(cams, model, post.nll, post.smoothed_means, post.smoothed_covs)
+
+
+def _posterior(cams, model, nll, means, covs) -> KeypointPosterior:
+    proj = jax.vmap(lambda z: _project_scaled(cams, model, z))(means)
+    jac = jax.vmap(partial(_jacobian_scaled, cams, model))(means)
+    var = jnp.einsum("tni,tij,tnj->tn", jac, covs, jac)
+    points = model.center + model.scale * means
+    points_var = model.scale**2 * jnp.diagonal(covs, axis1=-2, axis2=-1)
+    return KeypointPosterior(nll, proj, var, points, points_var)
+
+
+def _dynamax_smooth(cams: RigArrays, model: NonlinearModel, obs: Observations, s: Array) -> KeypointPosterior:
+    """`_smooth` by dynamax's extended Kalman filter and smoother: the reference the tests hold it to."""
     nlgssm = _dynamax()
     params, inputs = _ekf_params(cams, model, obs, s)
     filt = nlgssm.extended_kalman_filter(
@@ -167,12 +193,7 @@ def _smooth(cams: RigArrays, model: NonlinearModel, obs: Observations, s: Array)
     )
     post = nlgssm.extended_kalman_smoother(params, obs.y, filtered_posterior=filt, inputs=inputs)
     nll = -post.marginal_loglik - 0.5 * LOG_2PI * jnp.sum(~obs.mask)
-    proj = jax.vmap(lambda z: _project_scaled(cams, model, z))(post.smoothed_means)
-    jac = jax.vmap(partial(_jacobian_scaled, cams, model))(post.smoothed_means)
-    var = jnp.einsum("tni,tij,tnj->tn", jac, post.smoothed_covariances, jac)
-    points = model.center + model.scale * post.smoothed_means
-    points_var = model.scale**2 * jnp.diagonal(post.smoothed_covariances, axis1=-2, axis2=-1)
-    return KeypointPosterior(nll, proj, var, points, points_var)
+    return _posterior(cams, model, nll, post.smoothed_means, post.smoothed_covariances)
 
 
 @jax.jit

@@ -62,6 +62,29 @@ def test_information_form_ekf_nll_equals_dynamax_ekf():
             assert fast == pytest.approx(ref, rel=1e-9)
 
 
+def test_information_form_smoother_equals_dynamax_smoother():
+    rng = np.random.default_rng(4)
+    rig = ring_rig(3, distortion=STRONG, seed=4)
+    _, _, ens = small_problem(rig, rng, T=80)
+    preds = ens.preds.copy()
+    preds[:, 20:26, 0, 1] = np.nan
+    stats = pp.ensemble_stats(preds)
+    cams = jax_cams(rig)
+    tri = triangulate_pairwise(np.swapaxes(stats.median, 1, 2), RigArrays.from_rig(rig))
+    obs = observations(stack_views(stats.median), stack_views(stats.var), 80)
+    ours, ref = jax.jit(ne._smooth), jax.jit(ne._dynamax_smooth)
+    for k in range(2):
+        model = ne.NonlinearModel(*(jnp.asarray(a) for a in ne.fit_nonlinear_model(tri[:, k], np.zeros(3))))
+        o = type(obs)(*(a[k] for a in obs))
+        for s in (0.5, 3.0):
+            got, want = ours(cams, model, o, s), ref(cams, model, o, s)
+            assert float(got.nll) == pytest.approx(float(want.nll), rel=1e-9)
+            np.testing.assert_allclose(got.latent, want.latent, rtol=0, atol=1e-9 * float(np.abs(want.latent).max()))
+            np.testing.assert_allclose(got.latent_var, want.latent_var, rtol=1e-6)
+            np.testing.assert_allclose(got.mean, want.mean, rtol=0, atol=1e-7)  # px
+            np.testing.assert_allclose(got.var, want.var, rtol=1e-6)
+
+
 def test_extreme_focal_length_and_distortion_stay_finite_and_accurate():
     rng = np.random.default_rng(2)
     rig = ring_rig(4, seed=2, **EXTREME)
