@@ -13,7 +13,8 @@ from methods.postprocess.eks import (
     observations,
     padded_length,
     predictive_fill,
-    smooth_at_batch,
+    rows_per_call,
+    smooth_rows,
     smoother_inputs,
     unstack_views,
 )
@@ -62,7 +63,10 @@ def run_eks(
         log_s, batch = choose_log_s(s_rule, model=model, x=x, r=r, members=members, **settings)
     else:
         log_s, batch = fixed_log_s(smooth_param, model.s_unit), None
-    post = smooth_at_batch(model, observations(x, r, padded_length(T)), log_s, batch)
+    n_frames = padded_length(T)
+    # the s search's call shape when it ran on these frames, so its compile serves here too
+    per_call = batch[0] if batch is not None and batch[1] == n_frames else rows_per_call(len(model.s0))
+    post = smooth_rows(model, model.params, observations(x, r, n_frames), np.asarray(log_s), per_call)
     mean, var, latent, latent_var = (np.asarray(a)[:, :T] for a in post[1:])
     never = UNOBSERVED_VAR
     if model.places_unseen:

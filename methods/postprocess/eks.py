@@ -47,8 +47,9 @@ __all__ = [
     "smoother_inputs",
     "fit_smoothing",
     "smooth_all",
-    "smooth_at_batch",
-    "tiled",
+    "smooth_rows",
+    "rows_per_call",
+    "ROWS_PER_CALL",
     "stack_views",
     "unstack_views",
     "padded_length",
@@ -194,24 +195,34 @@ def smooth_all(
     return jax.vmap(lambda p, o, ls: smooth(shared, p, o, jnp.exp(ls)))(params, obs, log_s)
 
 
-def smooth_at_batch(
-    model: EKSModel, obs: Observations, log_s: Float[Array, " keypoints"], batch: tuple[int, int] | None
+ROWS_PER_CALL = 128  # the smoother's per-row cost is flat up to 128 rows and 2.5x at 256 (2-core CPU)
+
+
+def rows_per_call(n_rows: int) -> int:
+    """Rows of each `smooth_rows` call for ``n_rows`` rows: equal calls of at most `ROWS_PER_CALL`."""
+    n_calls = -(-n_rows // ROWS_PER_CALL)
+    return -(-n_rows // n_calls)
+
+
+def smooth_rows(
+    model: EKSModel, params: Any, obs: Observations, log_s: Float[np.ndarray, " rows"], per_call: int
 ) -> KeypointPosterior:
-    """`smooth_all` of the K keypoints, run as a batch of ``batch = (rows, frames)`` when the frames agree
-    (the keypoints tiled ``rows / K`` times, the first K rows returned), so the final smoothing reuses the
-    compile of the s search's batch: one XLA compile instead of two (0.7-1.3 s of a cold command, issue 15),
-    for a few tens of ms of extra compute."""
-    K, n_frames = obs.y.shape[:2]
-    if batch is None or batch[1] != n_frames or batch[0] % K or batch[0] == K:
-        return smooth_all(model.smooth, model.shared, model.params, obs, log_s)
-    reps = batch[0] // K
-    post = smooth_all(model.smooth, model.shared, tiled(model.params, reps), tiled(obs, reps), tiled(log_s, reps))
-    return jax.tree.map(lambda a: np.asarray(a)[:K], post)
+    """`smooth_all` of any number of rows (keypoints, folds x keypoints, ...) in calls of ``per_call`` rows.
 
-
-def tiled(tree: Any, reps: int) -> Any:
-    """Every leaf repeated ``reps`` times along its leading axis (NumPy: no compile per shape)."""
-    return jax.tree.map(lambda a: np.concatenate([np.asarray(a)] * reps), tree)
+    One shape per call whatever the row count, so the s search and the final smoothing share one XLA
+    compile (the keypoints are repeated to fill a call); large batches are split, where one big call
+    runs out of cache (see `ROWS_PER_CALL`). Returns NumPy arrays with the leading axis ``rows``.
+    """
+    n = len(log_s)
+    n_calls = -(-n // per_call)
+    order = np.arange(n_calls * per_call) % n  # every row once, the last call filled with repeats
+    leaves = (params, obs, np.asarray(log_s))
+    outs = []
+    for c in range(n_calls):
+        idx = order[c * per_call : (c + 1) * per_call]
+        p, o, ls = jax.tree.map(lambda a, idx=idx: np.asarray(a)[idx], leaves)
+        outs.append(smooth_all(model.smooth, model.shared, p, o, ls))
+    return jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a])[:n], *outs)
 
 
 def smoother_inputs(

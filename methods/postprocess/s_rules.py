@@ -47,10 +47,10 @@ from methods.postprocess.eks import (
     fit_smoothing,
     observations,
     padded_length,
-    smooth_all,
+    rows_per_call,
+    smooth_rows,
     smoother_inputs,
     stack_views,
-    tiled,
 )
 from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.smoothing import AdamConfig
@@ -97,7 +97,8 @@ def _map_two_threads(fn: Callable, items) -> list:
 
 
 def _cv_score(model: EKSModel, x: np.ndarray, r: np.ndarray, targets: np.ndarray, group: np.ndarray, n_frames: int):
-    """``score(log_s (G*K,)) -> (G*K,)`` of the cross-validation rules, G of them searched side by side.
+    """``(score, rows per call)``: ``score(log_s (G*K,)) -> (G*K,)`` of the cross-validation rules, G of
+    them searched side by side, and the rows of each smoother call it makes (`eks.smooth_rows`).
 
     Args:
         model: the smoother's `EKSModel` (parameters with leading axis K).
@@ -109,20 +110,22 @@ def _cv_score(model: EKSModel, x: np.ndarray, r: np.ndarray, targets: np.ndarray
     """
     B, K = x.shape[:2]
     G = int(group.max()) + 1
-    params = tiled(model.params, B)
+    order = np.arange(B * K) % K  # fold b, keypoint k is row b * K + k
+    params = jax.tree.map(lambda a: np.asarray(a)[order], model.params)
     obs = observations(x.reshape(B * K, *x.shape[2:]), r.reshape(B * K, *r.shape[2:]), n_frames)
+    per_call = rows_per_call(B * K)
     T = x.shape[2]
     scored = np.isfinite(targets)
     tgt = np.where(scored, targets, 0.0)
     index = (group[:, None] * K + np.arange(K)[None]).ravel()  # (B*K,) into log_s
 
     def score(log_s: np.ndarray) -> np.ndarray:
-        post = smooth_all(model.smooth, model.shared, params, obs, jax.device_put(log_s[index]))
-        mean = np.asarray(post.mean)[:, :T].reshape(x.shape)
+        post = smooth_rows(model, params, obs, log_s[index], per_call)
+        mean = post.mean[:, :T].reshape(x.shape)
         per_fold = np.sum(np.where(scored, (mean - tgt) ** 2, 0.0), axis=(2, 3))  # (B, K)
         return np.stack([per_fold[group == g].sum(axis=0) for g in range(G)]).ravel()
 
-    return score
+    return score, per_call
 
 
 def _heldout_folds(x: np.ndarray, r: np.ndarray):
@@ -163,8 +166,8 @@ def choose_log_s(
     n_fit: int,
 ) -> tuple[jax.Array, tuple[int, int] | None]:
     """log s per keypoint, in the model's units, by ``rule`` (module docstring), and the
-    ``(rows, padded frames)`` of the batch the search ran `smooth_all` on (None for the likelihood
-    rules), so the final smoothing can reuse that compile (`eks.smooth_at_batch`).
+    ``(rows per call, padded frames)`` the search ran the smoother at (None for the likelihood rules),
+    so the final smoothing can reuse that compile (`eks.smooth_rows`).
 
     Args:
         rule: one of `S_RULES`.
@@ -194,11 +197,11 @@ def choose_log_s(
         folds.append(_lomo_folds(model, members, n_fit, inflate, threshold, max_doublings))
     xs, rs, targets = (np.concatenate([f[i] for f in folds]) for i in range(3))
     group = np.concatenate([np.full(len(f[0]), g) for g, f in enumerate(folds)])
-    score = _cv_score(model, xs, rs, targets, group, n_frames)
+    score, per_call = _cv_score(model, xs, rs, targets, group, n_frames)
     best = _grid_search(score, np.tile(log_s0, len(folds))).reshape(len(folds), K)
     if rule == "cv_min" and not can_leave_out:  # nothing to leave out: heldout beside paper
         best = np.concatenate([best, np.asarray(_likelihood_log_s(model, x, r, n_frames, log_s0, adam))[None]])
-    return jax.device_put(best.min(axis=0)), (len(xs) * K, n_frames)
+    return jax.device_put(best.min(axis=0)), (per_call, n_frames)
 
 
 def _likelihood_log_s(model: EKSModel, x, r, n_frames: int, log_s0: np.ndarray, adam: AdamConfig) -> jax.Array:
