@@ -14,8 +14,9 @@ smoother, its linearization for the inflation) and this driver runs the same inf
 2. choose s per keypoint over the first ``s_fit_frames`` frames by a rule of `s_rules` (``cv_min``,
    the default: the smaller of the leave-one-member-out and held-out-frames choices; ``paper``:
    Adam on the filter's NLL), or take it fixed;
-3. smooth every keypoint at its s over all frames (keypoints vmapped, frames padded to a coarse
-   grid of lengths so nearby lengths share a compile);
+3. smooth every keypoint at its s over all frames (keypoints vmapped in calls of one row count, the s
+   search's, so both share one compile; frames padded to a coarse grid of lengths so nearby lengths
+   share a compile too);
 4. assemble the `PostprocessResult`: posterior predictive mean ``h(m^s_t)`` and variance
    ``diag(H P^s_t H^T) + D_t`` (plus the model's ``model_error``, if it has one) per view, latents, s,
    NLL and the inflated fraction. An entry with no ensemble prediction takes its largest ``D`` over the
