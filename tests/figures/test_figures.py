@@ -222,23 +222,51 @@ def test_latent_dim_lines_are_the_mean_over_keypoints(plot):
 
 
 def test_loss3d_weight_points_sit_at_the_parsed_log_weight(plot):
-    methods = ["mvt_3d_w-1.0", "mvt_3d_w0.3", "mvt_3d_w1.5"]
+    methods = ["mvt_3d_w-1.0", "mvt_3d_w0.3", "log w = 1.5", "no 3D loss (MVT)"]
+    weights = {"mvt_3d_w-1.0": -1.0, "mvt_3d_w0.3": 0.3, "log w = 1.5": 1.5}
     metrics = _metrics(methods)
-    fig = plot("loss3d_weight", metrics=metrics)
-    (ax,) = fig.axes
+    training = pd.DataFrame(
+        [
+            {"dataset": dataset, "method": method, "seed": seed, "step": step, "val/pixel_error": v}
+            for d, dataset in enumerate(DATASETS)
+            for m, method in enumerate(methods)
+            for seed in SEEDS
+            for step in (100, 200, 300)
+            for v in [10.0 / step + m + 0.1 * seed + d]
+        ]
+        + [{"dataset": "synth-fly", "method": methods[0], "seed": 0, "step": 300, "train/loss": 0.5}]  # no val/
+    )
+    fig = plot("loss3d_weight", metrics=metrics, training=training)
+    curves_ax, ax = fig.axes
     lines = {c.get_label(): c.lines[0] for c in ax.containers} | _lines(ax)  # errorbar: data line per dataset
     scatter = iter(c for c in ax.collections if isinstance(c, PathCollection))
     for dataset in DATASETS:
-        errors = _overall(metrics, dataset).assign(
-            log_weight=lambda t: t["method"].map({m: w for m, w in zip(methods, (-1.0, 0.3, 1.5))})
-        )
+        overall = _overall(metrics, dataset)
+        errors = overall[overall["method"].isin(weights)].assign(log_weight=lambda t: t["method"].map(weights))
         stats = errors.groupby("log_weight")["value"].mean()
         np.testing.assert_allclose(np.asarray(lines[dataset].get_xdata(), float), stats.index.to_numpy())
         np.testing.assert_allclose(np.asarray(lines[dataset].get_ydata(), float), stats.to_numpy())
         points = np.asarray(next(scatter).get_offsets())
         expected = errors[["log_weight", "value"]].to_numpy()
         np.testing.assert_allclose(points[np.lexsort(points.T[::-1])], expected[np.lexsort(expected.T[::-1])])
+        # validation at the last step (300), mean over seeds, at each swept weight
+        last = training[(training["dataset"] == dataset) & (training["step"] == 300)].dropna(subset=["val/pixel_error"])
+        last = last[last["method"].isin(weights)].assign(log_weight=lambda t: t["method"].map(weights))
+        vstats = last.groupby("log_weight")["val/pixel_error"].mean()
+        val_line = lines[f"{dataset} validation (last step)"]
+        np.testing.assert_allclose(val_line.get_xdata(), vstats.index.to_numpy())
+        np.testing.assert_allclose(val_line.get_ydata(), vstats.to_numpy())
+        # the method without a weight is a horizontal reference at its mean test error
+        reference = lines[f"no 3D loss (MVT) test ({dataset})"]
+        np.testing.assert_allclose(reference.get_ydata(), overall[overall["method"] == methods[-1]]["value"].mean())
     np.testing.assert_allclose(lines["paper default (0.3)"].get_xdata(), 0.3)
+    curves = _lines(curves_ax)
+    for (dataset, method), part in training.dropna(subset=["val/pixel_error"]).groupby(["dataset", "method"]):
+        line = curves[f"{method} ({dataset})"]  # several datasets: the label names both
+        stats = part.groupby("step")["val/pixel_error"].mean()
+        np.testing.assert_allclose(line.get_xdata(), stats.index.to_numpy())
+        np.testing.assert_allclose(line.get_ydata(), stats.to_numpy())
+    assert curves[f"no 3D loss (MVT) ({DATASETS[0]})"].get_linestyle() == "--"
 
 
 def test_masking_training_curves_and_bars(plot):
