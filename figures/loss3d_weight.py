@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.ticker import ScalarFormatter
 
 from figures.common import overall_errors, read_table, save
 
@@ -58,6 +59,8 @@ def plot(tables_dir: Path) -> Figure:
             style = {"color": colours[w]} if w is not None else {"color": "k", "ls": "--"}
             curves_ax.plot(curve.index, curve.to_numpy(), label=f"{method} ({dataset})" if several else method, **style)
         curves_ax.set_yscale("log")
+        curves_ax.yaxis.set_major_formatter(ScalarFormatter())
+        curves_ax.yaxis.set_minor_formatter(ScalarFormatter())
         curves_ax.set_xlabel("iteration")
         curves_ax.set_ylabel("validation pixel error (px)")
         curves_ax.set_title("validation curves (mean over seeds)")
@@ -70,7 +73,12 @@ def plot(tables_dir: Path) -> Figure:
     for dataset, part in sweep.groupby("dataset", sort=False):
         stats = part.groupby("log_weight")["value"].agg(["mean", "std"]).reset_index()
         ax.errorbar(
-            stats["log_weight"], stats["mean"], yerr=stats["std"].fillna(0), marker="o", capsize=3, label=dataset
+            stats["log_weight"],
+            stats["mean"],
+            yerr=stats["std"].fillna(0),
+            marker="o",
+            capsize=3,
+            label=f"{dataset} test",
         )
         ax.scatter(part["log_weight"], part["value"], color="k", s=8, zorder=3)
         val = validation[(validation["dataset"] == dataset)].dropna(subset=["log_weight"])
@@ -82,7 +90,7 @@ def plot(tables_dir: Path) -> Figure:
     ax.axvline(0.3, color="0.6", ls="--", lw=1, label="paper default (0.3)")
     floor = metrics[(metrics["metric"] == "mean_pose_error") & (metrics["view"] == "all")]
     floor = floor[floor["keypoint"] == "all"]["value"] if "keypoint" in floor else floor["value"]
-    ax.set_title("test error" + (f" (mean pose {floor.mean():.2f} px)" if len(floor) else ""))
+    ax.set_title("test and final validation error" + (f" (mean pose {floor.mean():.2f} px)" if len(floor) else ""))
     ax.set_xlabel("log weight of the 3D loss")
     ax.set_ylabel("pixel error (px)")
     ax.legend(frameon=False, fontsize="small")

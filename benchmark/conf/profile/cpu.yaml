@@ -13,7 +13,9 @@ train:
   # loss's validation curve (seed 0): at 0.3 it learns slowly (5.05 px at step 1000, best 4.29; test 3.83 px,
   # 0.59x the mean pose, slopes 0.64-0.76), at -2.0 it follows MVT (3.41 px at 1000, best 2.55 against MVT's
   # 2.53; test 2.33 px, 0.36x, slopes 0.89-0.93). The 3D term's gradient outweighs the heatmap loss's, and
-  # Adam's normalization lets the larger term set the step
+  # Adam's normalization lets the larger term set the step. Re-swept with the per-view augmentation
+  # (`ablation=loss3d_weight`, seed 0, README): validation at 1500 rises with the weight (-2: 1.75, -1: 1.87,
+  # 0.3: 2.20, 1: 3.61, 2: 5.52 px) and none beats MVT without the loss (1.69); -2 is the largest within 5% of it
   loss_3d_log_weight: -2.0
   # multi-view models on calibrated data: the per-view geometric augmentation in place of the paper's 3D
   # augmentation (`train.mvt_calibrated_augment=3d`; the 3D loss un-warps each view's points). MVT on v2
