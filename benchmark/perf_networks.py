@@ -42,13 +42,15 @@ SIZES = {
 
 
 def profile_settings(name: str) -> tuple[dict, dict]:
-    """``(backbone, train)`` settings of a profile config (``benchmark/conf/profile/<name>.yaml``)."""
+    """``(backbone, train)`` settings of a profile config (``benchmark/conf/profile/<name>.yaml``), the backbone
+    at random init: a step costs the same whatever the weights, and timing must not build or fetch any
+    (profile=cpu's ``weights: bench-pretrain`` names a file `bench train` makes on first use)."""
     from omegaconf import OmegaConf
 
     from benchmark.config import compose
 
     cfg = compose("train", [f"profile={name}"])
-    backbone = OmegaConf.to_container(cfg.backbone, resolve=True)
+    backbone = {**OmegaConf.to_container(cfg.backbone, resolve=True), "pretrained": False, "weights": None}
     if name == "paper":
         backbone = {**backbone, **PAPER_BACKBONE}
     return backbone, OmegaConf.to_container(cfg.train, resolve=True)
