@@ -153,6 +153,14 @@ def overall_errors(metrics: pd.DataFrame, metric: str = "pixel_error") -> pd.Dat
     return rows[["method", "dataset", "seed", "n_train", "value"]]
 
 
+def mean_curves(training: pd.DataFrame, column: str):
+    """``(dataset, method, label, curve)`` per (dataset, method) of a ``training.csv`` column: the mean over
+    seeds by step; the label names the dataset too when the table holds several."""
+    several = training["dataset"].nunique() > 1
+    for (dataset, method), part in training.dropna(subset=[column]).groupby(["dataset", "method"], sort=False):
+        yield dataset, method, f"{method} ({dataset})" if several else method, part.groupby("step")[column].mean()
+
+
 def bar_panel(ax, errors: pd.DataFrame, order: list[str], title: str) -> None:
     """Mean pixel error per method, one dot per seed."""
     import seaborn as sns

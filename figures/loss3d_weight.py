@@ -17,7 +17,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.ticker import ScalarFormatter
 
-from figures.common import overall_errors, read_table, save
+from figures.common import mean_curves, overall_errors, read_table, save
 
 VAL = "val/pixel_error"
 
@@ -52,12 +52,10 @@ def plot(tables_dir: Path) -> Figure:
     if training is not None and VAL in training.columns:
         swept = sorted({w for w in map(log_weight, training["method"].unique()) if w is not None})
         colours = dict(zip(swept, plt.cm.viridis(np.linspace(0, 0.9, max(len(swept), 1)))))
-        several = training["dataset"].nunique() > 1
-        for (dataset, method), part in training.dropna(subset=[VAL]).groupby(["dataset", "method"], sort=False):
-            curve = part.groupby("step")[VAL].mean()  # mean over seeds
+        for _, method, label, curve in mean_curves(training, VAL):
             w = log_weight(method)
             style = {"color": colours[w]} if w is not None else {"color": "k", "ls": "--"}
-            curves_ax.plot(curve.index, curve.to_numpy(), label=f"{method} ({dataset})" if several else method, **style)
+            curves_ax.plot(curve.index, curve.to_numpy(), label=label, **style)
         curves_ax.set_yscale("log")
         curves_ax.yaxis.set_major_formatter(ScalarFormatter())
         curves_ax.yaxis.set_minor_formatter(ScalarFormatter())
@@ -81,15 +79,14 @@ def plot(tables_dir: Path) -> Figure:
             label=f"{dataset} test",
         )
         ax.scatter(part["log_weight"], part["value"], color="k", s=8, zorder=3)
-        val = validation[(validation["dataset"] == dataset)].dropna(subset=["log_weight"])
+        val = validation[validation["dataset"] == dataset].dropna(subset=["log_weight"])
         if len(val):
             vstats = val.groupby("log_weight")["value"].mean()
             ax.plot(vstats.index, vstats.to_numpy(), "s:", mfc="none", label=f"{dataset} validation (last step)")
     for (dataset, method), part in errors[errors["log_weight"].isna()].groupby(["dataset", "method"], sort=False):
         ax.axhline(part["value"].mean(), color="k", ls="--", lw=1, label=f"{method} test ({dataset})")
     ax.axvline(0.3, color="0.6", ls="--", lw=1, label="paper default (0.3)")
-    floor = metrics[(metrics["metric"] == "mean_pose_error") & (metrics["view"] == "all")]
-    floor = floor[floor["keypoint"] == "all"]["value"] if "keypoint" in floor else floor["value"]
+    floor = overall_errors(metrics, "mean_pose_error")["value"]
     ax.set_title("test and final validation error" + (f" (mean pose {floor.mean():.2f} px)" if len(floor) else ""))
     ax.set_xlabel("log weight of the 3D loss")
     ax.set_ylabel("pixel error (px)")

@@ -8,7 +8,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
-from figures.common import bar_panel, method_order, overall_errors, read_table, save
+from figures.common import bar_panel, mean_curves, method_order, overall_errors, read_table, save
 
 
 def plot(tables_dir: Path) -> Figure:
@@ -24,11 +24,8 @@ def plot(tables_dir: Path) -> Figure:
         (c for c in ("train/heatmap_loss", "train/loss") if training is not None and c in training.columns), None
     )
     if loss is not None:
-        step = "step"
-        several = training["dataset"].nunique() > 1
-        for (dataset, method), part in training.dropna(subset=[loss]).groupby(["dataset", "method"], sort=False):
-            curve = part.groupby(step)[loss].mean()  # mean over seeds
-            axes[0].plot(curve.index, curve.to_numpy(), label=f"{method} ({dataset})" if several else method)
+        for _, _, label, curve in mean_curves(training, loss):
+            axes[0].plot(curve.index, curve.to_numpy(), label=label)
         axes[0].set_yscale("log")
         axes[0].set_xlabel("iteration")
         axes[0].set_ylabel("heatmap MSE loss (train)")
