@@ -39,7 +39,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from methods.errors import BenchUserError
 
-__all__ = ["main", "write_case", "read_eks_csv", "markdown_table", "CompareInputError"]
+__all__ = ["main", "compare", "write_case", "read_eks_csv", "markdown_table", "CompareInputError"]
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PEER_SCRIPT = REPO_ROOT / "scripts" / "peer-eks.sh"
@@ -168,6 +168,27 @@ def _score(runs, views, truth_dir) -> pd.DataFrame:
     return table
 
 
+def compare(
+    input_dir: Path,
+    views: list[str],
+    calibration: Path | None,
+    out_dir: Path,
+    truth_dir: Path | None = None,
+    rules: list[str] | None = None,
+    cold: bool = True,
+) -> pd.DataFrame:
+    """This suite's ``bench smooth`` (per smoother and s rule) and the package's command on the same files,
+    timed as whole commands and scored where ``truth_dir`` is given: one row per implementation, smoother
+    and rule, with ``time_s``, ``time_cold_s``, ``speedup`` and ``speedup_cold`` (the module docstring).
+    ``rules`` None: the default s rule only. `bench perf`'s ``package_speedup`` rows come from here."""
+    from methods.postprocess.s_rules import DEFAULT_S_RULE
+
+    rules = list(rules or [DEFAULT_S_RULE])
+    runs = list(_suite_runs(input_dir, views, calibration, out_dir, rules, cold=cold))
+    runs += list(_peer_runs(input_dir, views, calibration, out_dir))
+    return _score(runs, views, truth_dir)
+
+
 def markdown_table(table: pd.DataFrame) -> str:
     """A DataFrame as a GitHub markdown table, numbers to 3 decimals."""
 
@@ -216,10 +237,8 @@ def main(cfg: DictConfig) -> None:
         truth_dir = Path(cfg.truth).resolve() if cfg.get("truth") else None
     from methods.postprocess.s_rules import DEFAULT_S_RULE
 
-    rules = list(dict.fromkeys([DEFAULT_S_RULE, "paper"]))
-    runs = list(_suite_runs(input_dir, views, calibration, out_dir, rules, cold=bool(cfg.get("cold", True))))
-    runs += list(_peer_runs(input_dir, views, calibration, out_dir))
-    table = _score(runs, views, truth_dir)
+    rules = list(dict.fromkeys([DEFAULT_S_RULE, *[str(r) for r in (cfg.get("rules") or ["paper"])]]))
+    table = compare(input_dir, views, calibration, out_dir, truth_dir, rules, cold=bool(cfg.get("cold", True)))
     table.to_csv(out_dir / "compare_eks.csv", index=False)
     (out_dir / "compare_eks.md").write_text(markdown_table(table))
     _figure(table, out_dir / "compare_eks.png")

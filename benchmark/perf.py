@@ -274,6 +274,51 @@ def device_throughput(cfg: DictConfig) -> list[dict]:
     ]
 
 
+def package_speedup(cfg: DictConfig) -> list[dict]:
+    """This suite's `bench smooth` beside the EKS package's command on the same files, both whole commands
+    (`benchmark.compare_eks.compare`, default s rule, with inflation): the linear mvEKS on the mirror-mouse
+    ensemble and the nonlinear mvEKS on the telephoto case (`case=extreme`: 3 cameras at f = 1e5 px,
+    12 keypoints, 3 members, 500 frames). Targets: >= 5x the package (warm and cold compile cache), and
+    <= 10 s for the nonlinear command. Without the package's venv (`scripts/peer-eks.sh setup`) the rows
+    say so and give this suite's times only."""
+    import tempfile
+
+    from benchmark.compare_eks import compare, write_case
+
+    def one(table, key):  # the row of (implementation, smoother), None where it did not run
+        return table.loc[[key]].iloc[0] if key in table.index else None
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="perf-compare-") as tmp:
+        cases = [
+            ("eks_linear", "mirror-mouse (5m x 501f x 2v x 4kp)", Path(cfg.sample_data) / MIRROR, ["top", "bot"], None),
+        ]
+        inputs, views, calibration, _ = write_case("extreme", Path(tmp) / "extreme", int(cfg.extreme_frames))
+        cases.append(("eks_nonlinear", f"extreme (3m x {cfg.extreme_frames}f x 3v x 12kp)", inputs, views, calibration))
+        for smoother, size, input_dir, views, calibration in cases:
+            out = Path(tmp) / f"out-{smoother}"
+            table = compare(input_dir, views, calibration, out, cold=True).set_index(["implementation", "smoother"])
+            suite, package = one(table, ("suite", smoother)), one(table, ("package", smoother))
+            if package is None:
+                note = f"cold {suite['time_cold_s']:.2f} s; EKS package not available (scripts/peer-eks.sh setup)"
+            else:
+                note = (
+                    f"cold {suite['time_cold_s']:.2f} s; package {package['time_s']:.2f} s: "
+                    f"{suite['speedup']:.1f}x warm, {suite['speedup_cold']:.1f}x cold (target >= 5x)"
+                )
+            rows.append(
+                _row(
+                    f"bench smooth {smoother} inflate=true vs the EKS package (whole commands)",
+                    size,
+                    float("nan"),
+                    float(suite["time_s"]),
+                    10.0 if smoother == "eks_nonlinear" else None,
+                    note=note,
+                )
+            )
+    return rows
+
+
 BENCHMARKS: dict[str, Callable[[DictConfig], list[dict]]] = {
     "linear_mirror_mouse": linear_mirror_mouse,
     "smooth_command": smooth_command,
@@ -282,6 +327,7 @@ BENCHMARKS: dict[str, Callable[[DictConfig], list[dict]]] = {
     "pairwise_triangulation": pairwise_triangulation,
     "networks": networks,
     "device_throughput": device_throughput,
+    "package_speedup": package_speedup,
 }
 
 

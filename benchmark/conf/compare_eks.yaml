@@ -10,6 +10,7 @@ truth: null               # folder of <view>.csv true positions (likelihood 1 vi
 case: null                # a name of benchmark.synthetic.ensembles.CASES, written under out_dir first
 n_frames: 600             # frames of a case
 cold: true                # time this suite's commands on an empty compile cache first (time_cold_s)
+rules: [paper]            # s rules run beside the default one (`postprocess.s_rule`); []: the default only
 
 data_root: datasets
 results_dir: results

@@ -32,6 +32,7 @@ from methods.geometry import Camera, CameraRig
 
 __all__ = [
     "CASES",
+    "CASE_KEYPOINTS",
     "Ensemble",
     "Truth",
     "coverage",
@@ -217,6 +218,11 @@ RIGS = {
     "ring4-distorted": dict(n_cameras=4, focal=900.0, distortion=(-0.25, 0.08, 0.0, 0.0, 0.0)),
     "ring3": dict(n_cameras=3, focal=700.0),
     "ring5-wide": dict(n_cameras=5, focal=500.0, distortion=(-0.15, 0.02, 0.001, -0.001, 0.0), radius=2.5),
+    # telephoto cameras like the real rigs that break float32 (issue 13's speed case): f = 1e5 px, so the
+    # 0.1-unit motion spans thousands of pixels
+    "ring3-telephoto": dict(
+        n_cameras=3, focal=1.0e5, size=(40000, 32000), distortion=(-0.3, 0.1, 0.0, 0.0, 0.0), radius=3.0
+    ),
 }
 CASES = {
     # name: (rig, mix, seed, role)
@@ -224,22 +230,28 @@ CASES = {
     "heldout-seed": ("ring4-distorted", "occluded-bias", 7, "heldout"),
     "heldout-rig": ("ring3", "network", 3, "heldout"),
     "heldout-mix": ("ring5-wide", "fast-bias", 11, "heldout"),
+    # issue 13's speed case (3 cameras, 12 keypoints, 3 members, 500 frames: `bench compare-eks case=extreme
+    # n_frames=500`); not one of the smoothing study's accuracy cases
+    "extreme": ("ring3-telephoto", "network", 5, "speed"),
 }
+CASE_KEYPOINTS = {"extreme": 12}  # keypoints of a case, where not `network_like_case`'s default 8
 
 
 def network_like_case(
     name: str = "tune",
     n_frames: int = 600,
-    n_keypoints: int = 8,
+    n_keypoints: int | None = None,
     n_members: int = 3,
     noise_px: float = 0.5,
     occluded_rate: float = 0.2,
     seed: int | None = None,
 ) -> tuple[Truth, Ensemble]:
     """One named case of `CASES`: its rig, smooth 3D paths projected, occlusion episodes, and an
-    ensemble with its error mix (``seed`` overrides the case's seed)."""
+    ensemble with its error mix (``seed`` overrides the case's seed; ``n_keypoints`` None: the case's,
+    `CASE_KEYPOINTS`, else 8)."""
     rig_name, mix, case_seed, _ = CASES[name]
     seed = case_seed if seed is None else seed
+    n_keypoints = CASE_KEYPOINTS.get(name, 8) if n_keypoints is None else n_keypoints
     rng = np.random.default_rng(seed)
     rig = ring_rig(**RIGS[rig_name], seed=seed)
     points = smooth_trajectories(rng, n_frames, n_keypoints, extent=0.1, timescale=15.0)

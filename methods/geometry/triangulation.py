@@ -126,6 +126,8 @@ def _moved(new: tuple, old: tuple) -> np.ndarray:
 def _shifted_solve(xp, m: list, lam) -> tuple[tuple, Array]:
     """``X(lam) = -(N - lam I)^-1 n`` by the adjugate (one reciprocal: a division costs two products) and
     ``det(N - lam I)``; `lam` None is 0."""
+    if isinstance(m[9], np.ndarray):
+        return _shifted_solve_numpy(m, lam)
     n0, n1, n2 = m[6], m[7], m[8]
     m00, m11, m22 = (m[0], m[3], m[5]) if lam is None else (m[0] - lam, m[3] - lam, m[5] - lam)
     m01, m02, m12 = m[1], m[2], m[4]
@@ -145,15 +147,51 @@ def _shifted_solve(xp, m: list, lam) -> tuple[tuple, Array]:
     return point, det
 
 
+def _shifted_solve_numpy(m: list, lam) -> tuple[tuple, np.ndarray]:
+    """`_shifted_solve` on numpy planes, the same operations in the same order (bit-identical results)
+    written in place into one scratch plane: each product lands in an existing buffer instead of a new
+    allocation, ~8% of the pairwise triangulation's time."""
+    n0, n1, n2 = m[6], m[7], m[8]
+    m00, m11, m22 = (m[0], m[3], m[5]) if lam is None else (m[0] - lam, m[3] - lam, m[5] - lam)
+    m01, m02, m12 = m[1], m[2], m[4]
+    tmp = np.empty_like(m00)
+
+    def minor(a, b, c, d):  # a * b - c * d
+        out = np.multiply(a, b)
+        out -= np.multiply(c, d, out=tmp)
+        return out
+
+    def dot(a, b, c, x, y, z):  # a * x + b * y + c * z
+        out = np.multiply(a, x)
+        out += np.multiply(b, y, out=tmp)
+        out += np.multiply(c, z, out=tmp)
+        return out
+
+    c00, c01, c02 = minor(m11, m22, m12, m12), minor(m02, m12, m01, m22), minor(m01, m12, m02, m11)
+    det = dot(m00, m01, m02, c00, c01, c02)
+    scale = np.divide(-1.0, np.where(det == 0, 1.0, det) if not det.all() else det)
+    c11, c12, c22 = minor(m00, m22, m02, m02), minor(m01, m02, m00, m12), minor(m00, m11, m01, m01)
+    point = []
+    for row in ((c00, c01, c02), (c01, c11, c12), (c02, c12, c22)):
+        out = dot(*row, n0, n1, n2)
+        out *= scale
+        point.append(out)
+    return tuple(point), det
+
+
 def _newton_step(xp, m: list, state: tuple) -> tuple:
     """One safeguarded Newton step on ``f(lam)`` (see `_solve_pair`); state ``(lam, X, upper)``."""
     lam, x, upper = state
     residual = m[9] - lam + m[6] * x[0] + m[7] * x[1] + m[8] * x[2]
     norm2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
     step = lam + residual / (1.0 + norm2)
-    step = xp.where(step < upper, step, 0.5 * (lam + upper))
+    below = step < upper
+    if not (isinstance(below, np.ndarray) and below.all()):
+        step = xp.where(below, step, 0.5 * (lam + upper))
     new, det = _shifted_solve(xp, m, step)
     ok = (det > 0) & (new[0] * new[0] + new[1] * new[1] + new[2] * new[2] <= 4.0 * (1.0 + norm2))
+    if isinstance(ok, np.ndarray) and ok.all():
+        return step, new, upper  # numpy, every step accepted: no selection passes
     return (
         xp.where(ok, step, lam),
         tuple(xp.where(ok, a, b) for a, b in zip(new, x)),
@@ -249,9 +287,11 @@ def triangulate_pairwise(
     entries = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2), (0, 3), (1, 3), (2, 3), (3, 3)]
     per_view = []
     for v, (x, y) in enumerate(xy):
-        weight = xp.astype(valid[v], x.dtype)
-        r0 = [(x * proj[..., v, 2, i] - proj[..., v, 0, i]) * weight for i in range(4)]
-        r1 = [(y * proj[..., v, 2, i] - proj[..., v, 1, i]) * weight for i in range(4)]
+        r0 = [x * proj[..., v, 2, i] - proj[..., v, 0, i] for i in range(4)]
+        r1 = [y * proj[..., v, 2, i] - proj[..., v, 1, i] for i in range(4)]
+        if not (contiguous and valid[v].all()):  # numpy with every point seen: nothing to zero
+            weight = xp.astype(valid[v], x.dtype)
+            r0, r1 = [r * weight for r in r0], [r * weight for r in r1]
         per_view.append([r0[i] * r0[j] + r1[i] * r1[j] for i, j in entries])
     pairs = list(itertools.combinations(range(n_views), 2))
     nan = float("nan")

@@ -28,3 +28,35 @@ def test_compare_scores_the_suite_when_the_package_is_missing(tmp_path, monkeypa
     assert table["speedup"].isna().all()  # no package run to divide by
     for name in ("compare_eks.md", "compare_eks.png"):
         assert (tmp_path / "out" / name).stat().st_size > 100
+
+
+def test_extreme_case_is_a_telephoto_rig_the_nonlinear_smoother_handles():
+    """`case=extreme` (issue 13's speed case): 3 cameras at f = 1e5 px, 12 keypoints, 3 members; its motion
+    spans thousands of pixels and the nonlinear mvEKS stays finite, in float64, and beats the median."""
+    import methods.postprocess as pp
+
+    truth, ens = network_like_case("extreme", n_frames=150)
+    assert truth.uv.shape == (150, 3, 12, 2) and ens.preds.shape == (3, 150, 3, 12, 2)
+    focal = [cam.matrix[0, 0] for cam in truth.rig.cameras]
+    assert min(focal) > 9e4 and np.ptp(truth.uv, axis=(0, 2)).min() > 1000
+    res = pp.eks_nonlinear(ens.preds, ens.likelihood, truth.rig, inflate=True)
+    assert res.mean.dtype == np.float64 and np.all(np.isfinite(res.mean)) and np.all(np.isfinite(res.var))
+    median_error = np.nanmean(np.linalg.norm(np.median(ens.preds, axis=0) - truth.uv, axis=-1))
+    assert np.nanmean(np.linalg.norm(res.mean - truth.uv, axis=-1)) < 0.8 * median_error
+
+
+def test_perf_package_rows_time_both_commands_and_say_when_the_package_is_missing(tmp_path, monkeypatch):
+    """`bench perf`'s package_speedup: one row per smoother (mirror-mouse linear, the extreme case nonlinear)
+    with this suite's warm time, its cold time in the note, the 10 s target on the nonlinear command, and
+    one clause saying the package could not run."""
+    import benchmark.perf as perf
+    from benchmark.config import compose
+
+    monkeypatch.setattr(compare, "PEER_SCRIPT", tmp_path / "missing-peer-eks.sh")
+    rows = perf.package_speedup(compose("perf", ["extreme_frames=60"]))
+    assert [r["work"].split()[2] for r in rows] == ["eks_linear", "eks_nonlinear"]
+    assert all(r["run_s"] > 0 and "EKS package not available" in r["note"] for r in rows)
+    assert rows[0]["target_s"] is None and rows[1]["target_s"] == 10.0
+    assert "60f x 3v x 12kp" in rows[1]["size"]
+    cold = [float(r["note"].split()[1]) for r in rows]
+    assert all(c > 0 for c in cold)
