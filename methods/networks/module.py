@@ -171,9 +171,11 @@ class PoseModule(L.LightningModule):
         err = torch.linalg.vector_norm(losses["decoded"]["xy"] - true, dim=-1)
         finite = torch.isfinite(err)
         n = keypoints.shape[0]
-        self.log("val/loss", losses["loss"], batch_size=n, prog_bar=True)
+        # sync_dist: under DDP every rank sees the same validation loss, so the best checkpoint is chosen on all
+        # of the validation data (one device: no cost)
+        self.log("val/loss", losses["loss"], batch_size=n, prog_bar=True, sync_dist=True)
         if bool(finite.any()):
-            self.log("val/pixel_error", err[finite].mean(), batch_size=int(finite.sum()))
+            self.log("val/pixel_error", err[finite].mean(), batch_size=int(finite.sum()), sync_dist=True)
 
     def configure_optimizers(self):
         optimizer = torch.optim.Adam(self.parameters(), lr=self.schedule.lr)

@@ -11,6 +11,7 @@ best ``val/loss`` checkpoint kept (``best.ckpt``) beside the last (``last.ckpt``
 from __future__ import annotations
 
 import dataclasses
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -35,7 +36,15 @@ __all__ = [
     "make_loader",
     "resolve_precision",
     "CalibrationRequired",
+    "DDP_JOB_ENV",
+    "ddp_child_job",
+    "run_ddp_child",
 ]
+
+# Lightning's `strategy="ddp"` starts ranks 1..N-1 by re-running the command line (its subprocess launcher)
+# with LOCAL_RANK set. `train_network` writes its inputs to a file named by this variable before `fit`, and
+# a command that starts as such a rank (`ddp_child_job`) runs only this training (`run_ddp_child`).
+DDP_JOB_ENV = "MVPOSE_DDP_JOB"
 
 
 class CalibrationRequired(BenchUserError, ValueError):
@@ -260,11 +269,23 @@ def train_network(
     loaders = dict(train_dataloaders=make_loader(train_set, options.batch_size, True, options.num_workers, seed))
     if has_val:
         loaders["val_dataloaders"] = make_loader(val_set, options.batch_size, False, options.num_workers, seed)
+    job = None
+    if _relaunches_command(options, trainer):
+        job = out_dir.parent / f".{out_dir.name}.ddp_job.pt"  # beside out_dir: Lightning wants that one empty
+        inputs = dict(method=method, backbone=dict(backbone), options=options, train_samples=list(train_samples))
+        inputs |= dict(val_samples=list(val_samples), out_dir=str(out_dir), seed=seed)
+        torch.save(inputs | dict(rigs_train=rigs_train, rigs_val=rigs_val), job)
+        os.environ[DDP_JOB_ENV] = str(job)  # the ranks Lightning starts inherit the environment
     start = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", ".*does not have many workers.*")
-        warnings.filterwarnings("ignore", ".*number of training batches.*")
-        trainer.fit(module, **loaders)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", ".*does not have many workers.*")
+            warnings.filterwarnings("ignore", ".*number of training batches.*")
+            trainer.fit(module, **loaders)
+    finally:
+        if job is not None:
+            os.environ.pop(DDP_JOB_ENV, None)
+            job.unlink(missing_ok=True)
     seconds = time.perf_counter() - start
     last = out_dir / "last.ckpt"
     # the final state, always: Lightning's save_last keeps the state of the last *saved* checkpoint, which at the
@@ -276,6 +297,29 @@ def train_network(
     metrics = out_dir / "metrics.csv"
     module.eval()
     return TrainResult(best, last, metrics if metrics.exists() else None, seconds, int(trainer.global_step), module)
+
+
+def _relaunches_command(options: TrainOptions, trainer) -> bool:
+    """Whether ``fit`` will start the other ranks by re-running the command line: a DDP strategy started
+    by Lightning's subprocess launcher (``ddp``; not ``ddp_fork`` / ``ddp_spawn`` / ``ddp_notebook``), more
+    than one process, and this process the launching one."""
+    name = str(options.strategy)
+    popen = name.startswith("ddp") and not any(m in name for m in ("fork", "spawn", "notebook"))
+    return popen and trainer.world_size > 1 and "LOCAL_RANK" not in os.environ
+
+
+def ddp_child_job() -> Path | None:
+    """The job file when this process is a DDP rank > 0 that Lightning started by re-running the command
+    (`DDP_JOB_ENV` and ``LOCAL_RANK`` set); None otherwise."""
+    job = os.environ.get(DDP_JOB_ENV)
+    return Path(job) if job and os.environ.get("LOCAL_RANK", "0") != "0" else None
+
+
+def run_ddp_child(job: Path) -> None:
+    """Run this rank's part of the training the launching process described in ``job`` (the same inputs,
+    so the same model, data and schedule; Lightning joins the ranks and rank 0 writes every file)."""
+    inputs = torch.load(job, weights_only=False)
+    train_network(**inputs)
 
 
 def load_module(path: str | Path, map_location: str | torch.device = "cpu") -> PoseModule:

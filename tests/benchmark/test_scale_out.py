@@ -2,10 +2,10 @@
 path, on this machine) ends with the same finished runs as a serial multirun; Lightning DDP with two CPU
 processes (gloo) gives one finished run.
 
-DDP runs as ``train.strategy=ddp_fork``: plain ``ddp`` re-executes the command line in each extra rank
-(Lightning's script launcher), which `bench run` does not support yet (the re-executed command lacks the
-verb, and a second rank would run the whole pipeline); ``ddp_spawn`` fails to start its workers under
-`bench`'s wrapped stderr ("bad value(s) in fds_to_keep")."""
+Plain ``ddp`` (Lightning's subprocess launcher, the one that works with CUDA) re-runs the command line in
+each extra rank: `train_network` hands those ranks its inputs through a job file, and the command, started
+as such a rank, runs only that training. ``ddp_fork`` is tested too; ``ddp_spawn`` fails to start its
+workers under `bench`'s wrapped stderr ("bad value(s) in fds_to_keep")."""
 
 from __future__ import annotations
 
@@ -58,16 +58,23 @@ def test_submitit_multirun_finishes_the_same_runs_as_a_serial_one(tmp_path):
     assert _finished(tmp_path / "submitit") == serial
 
 
-def test_ddp_two_cpu_processes_give_one_finished_run(tmp_path):
+@pytest.mark.parametrize("strategy", ["ddp", "ddp_fork"])
+def test_ddp_two_cpu_processes_give_one_finished_run(tmp_path, strategy):
     import torch.distributed as dist
 
     if not dist.is_available() or not dist.is_gloo_available():
         pytest.skip("torch.distributed with gloo is not available here")
-    _bench_run(
+    proc = _bench_run(
         *SMOKE,
         f"results_dir={tmp_path}",
-        "train.strategy=ddp_fork",
+        f"data_root={tmp_path / 'data'}",
+        f"train.strategy={strategy}",
         "train.devices=2",
         "train.accelerator=cpu",
     )
+    assert "Starting with 2 processes" in proc.stdout + proc.stderr
     assert len(_finished(tmp_path)) == 1
+    run_dir = next((tmp_path / "networks").glob("*/svt/*/*/seed0"))
+    assert {"best.ckpt", "last.ckpt", "metrics.csv"} <= {p.name for p in run_dir.iterdir()}
+    assert not list((tmp_path / "networks").rglob("*ddp_job*"))  # the hand-off file is gone
+    assert proc.stdout.count("[bench run] mvt: 1 trained") == 1  # the second rank ran no pipeline of its own
