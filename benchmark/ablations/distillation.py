@@ -229,7 +229,9 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     results_eval = {s: results["eks"][s] for s in eval_sessions}
     results = {k: {s: r for s, r in v.items() if s in pseudo_sessions} for k, v in results.items()}
 
-    seeds = [int(s) for s in (cfg.get("seeds") or (cfg.get("run") or {}).get("seeds") or [0])]
+    # the distilled model's seeds: `ablation.distilled_seeds`, else the run's (which also pick the members)
+    given = spec.get("distilled_seeds") or cfg.get("seeds") or (cfg.get("run") or {}).get("seeds") or [0]
+    seeds = [int(s) for s in given]
     n_train = cfg.get("n_train") or (cfg.get("run") or {}).get("n_train", 200)
     pseudo_root = Path(cfg.results_dir) / "distill" / ds.name
     kmeans_seed = int(spec.get("kmeans_seed", 0))

@@ -29,7 +29,11 @@ from methods.geometry.projection import (
 __all__ = ["triangulate_dlt", "triangulate_pairwise", "reprojection_error", "nanmedian"]
 
 Array = Any
-_CHUNK = 16384  # points per numpy block in `triangulate_pairwise`
+# most points per numpy block in `triangulate_pairwise`: a 15,000-point float64 plane (117 KiB) stays under
+# glibc's 128 KiB mmap threshold, so the block's many temporaries come from the heap; at 16,384 points (the
+# threshold exactly) the same 30,000 x 6 triangulation took 0.092 s instead of 0.078 s after the EKS
+# benchmarks had allocated large arrays (one `bench perf` process, 2-core CPU)
+_CHUNK = 15000
 
 
 def _xp(*arrays: Array):
@@ -241,7 +245,7 @@ def triangulate_pairwise(
     30,000 noisy synth-fly points x 15 pairs, 4 steps leave 0.004% of the pair points more than 1e-9
     (relative) from the SVD answer, where 5 inverse-iteration steps left 0.8%, in half the time. All of
     it is elementwise 3x3 algebra, and gradients are smooth (the 3D loss uses them). Pairs with a NaN
-    view are NaN and drop out of the median. numpy input runs in blocks of `_CHUNK` points, one
+    view are NaN and drop out of the median. numpy input runs in equal blocks of at most `_CHUNK` points, one
     contiguous plane per quantity, and takes steps beyond the second only where X still moves.
 
     Args:
@@ -260,12 +264,14 @@ def triangulate_pairwise(
         raise ValueError(f"triangulation needs at least 2 views, got {n_views}")
     contiguous = isinstance(uv, np.ndarray)
     if contiguous and uv.size // (2 * n_views) > _CHUNK:
-        # numpy: blocks of _CHUNK points keep each elementwise pass's planes in L2 (0.33 against 0.43 ns
-        # per element for 30,000-point planes, measured)
+        # numpy: equal blocks of at most _CHUNK points keep each elementwise pass's planes in L2 (0.33 against
+        # 0.43 ns per element for 30,000-point planes, measured) and every block's temporaries the same size
         flat = uv.reshape(-1, n_views, 2)
+        n_blocks = -(-flat.shape[0] // _CHUNK)
+        size = -(-flat.shape[0] // n_blocks)
         out = [
-            triangulate_pairwise(flat[s : s + _CHUNK], cams, normalized, reduce, refine_steps)
-            for s in range(0, flat.shape[0], _CHUNK)
+            triangulate_pairwise(flat[s : s + size], cams, normalized, reduce, refine_steps)
+            for s in range(0, flat.shape[0], size)
         ]
         return np.concatenate(out, axis=0).reshape(*uv.shape[:-2], *out[0].shape[1:])
     valid, uv = _finite_views(uv)

@@ -14,6 +14,7 @@ n_keep: null               # or a fixed N_f per video
 n_per_video: 100           # N_v: k-means clusters = pseudo-labeled frames per video
 curve: [25, 50, 200]       # more N_v values for the error-vs-pseudo-labels curve (first seed only)
 kmeans_seed: 0
+distilled_seeds: null     # seeds of the distilled model (null: `seeds=`, else the profile's run.seeds); the members' seeds are `seeds=` or 0..members-1
 pseudo_videos: null        # video sessions to pseudo-label; null: all but the held-out one(s)
 eval_videos: null          # video sessions scored against ground truth; null: the last session
 baselines: {random: true, median: true, resnet50: true}

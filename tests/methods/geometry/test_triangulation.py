@@ -153,3 +153,19 @@ def test_pairwise_matches_opencv_on_a_wide_noisy_rig():
         errors.append(_rel_error(per_pair[:, p], (hom[:3] / hom[3]).T))
     errors = np.concatenate(errors)
     assert np.mean(errors > 1e-9) < 2e-3 and np.median(errors) < 1e-12
+
+
+def test_numpy_blocks_give_the_points_of_one_call_per_point_group():
+    """Above `_CHUNK` points numpy input runs in equal blocks (31,001 points: three of 10,334 or fewer); every
+    point, NaN views included, gets exactly what a small call on its own group gives, in input order."""
+    rig = ring_rig(5, MILD)
+    cams = RigArrays.from_rig(rig)
+    rng = np.random.default_rng(4)
+    uv = rig.project(points_in_view(31001, seed=3)) + rng.normal(0, 0.5, size=(31001, 5, 2))
+    uv[rng.uniform(size=(31001, 5)) < 0.2] = np.nan
+    whole = triangulate_pairwise(uv, cams)
+    pieces = np.concatenate([triangulate_pairwise(uv[s : s + 997], cams) for s in range(0, 31001, 997)])
+    np.testing.assert_array_equal(whole, pieces)
+    per_pair = triangulate_pairwise(uv, cams, reduce=False)
+    assert per_pair.shape == (31001, 10, 3)
+    np.testing.assert_array_equal(per_pair[:997], triangulate_pairwise(uv[:997], cams, reduce=False))
