@@ -7,7 +7,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -23,6 +23,8 @@ __all__ = [
     "split_for_run",
     "rigs_of",
     "labels_in_original",
+    "MeanPose",
+    "mean_pose_of",
     "image_index",
     "load_run_predictions",
 ]
@@ -138,6 +140,39 @@ def labels_in_original(ds) -> np.ndarray:
     if ds.bboxes is None:
         return ds.labels
     return crop_to_full(ds.labels, ds.bboxes[:, :, None, :], ds.image_hw[:, :, None, :])
+
+
+class MeanPose(NamedTuple):
+    """The trivial baseline every network result is read beside: the training labels' per-view, per-keypoint
+    mean pose, predicted for every frame. On a cropped dataset (labeled crops with their boxes) the network
+    is given each frame's box, so the baseline is given it too: the mean position as a fraction of the box,
+    placed in each frame's own box. A full-frame mean there would be beaten by the box alone (synth-chickadee:
+    44.8 px against SVT's 0.40 px, a 0.009x "ratio" that said nothing about the pose)."""
+
+    mean: np.ndarray  # (V, K, 2): full-frame pixels, or (x / W, y / H) in the crop when in_box
+    in_box: bool
+
+    def predict(self, ds) -> np.ndarray:
+        """``(N, V, K, 2)`` for the frames of ``ds``, in the frame its predictions are written in."""
+        if not self.in_box:
+            return np.broadcast_to(self.mean, (len(ds.labels), *self.mean.shape))
+        return self.in_boxes(ds.bboxes)
+
+    def in_boxes(self, boxes: np.ndarray) -> np.ndarray:
+        """``(N, V, K, 2)`` full-frame pixels in boxes ``(N, V, 4)`` ``(x, y, h, w)`` (video frames' boxes)."""
+        box = np.asarray(boxes, float)[:, :, None, :]
+        frac = self.mean if self.in_box else np.full_like(self.mean, np.nan)
+        return np.stack([box[..., 0] + frac[..., 0] * box[..., 3], box[..., 1] + frac[..., 1] * box[..., 2]], -1)
+
+
+def mean_pose_of(train) -> MeanPose:
+    """The :class:`MeanPose` of a training split (NaN labels left out)."""
+    from benchmark.evaluation.entries import mean_pose
+
+    if train.bboxes is None:
+        return MeanPose(mean_pose(train.labels), False)
+    size = np.asarray(train.image_hw, float)[:, :, None, ::-1]  # (N, V, 1, (W, H))
+    return MeanPose(mean_pose(np.asarray(train.labels, float) / size), True)
 
 
 def image_index(ds, view: int) -> list[str]:

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from benchmark.config import to_plain
-from benchmark.evaluation.entries import floor_summary, mean_pose
+from benchmark.evaluation.entries import floor_summary
 from benchmark.evaluation.learning import plateau_step, validation_curve
 from benchmark.loaders.digest import dataset_digest
 from benchmark.predictions import write_predictions
@@ -39,6 +39,7 @@ from benchmark.runs import (
     image_index,
     labels_in_original,
     load_or_make_dataset,
+    mean_pose_of,
     resolve_image_size,
     rigs_of,
     run_dir_for,
@@ -70,7 +71,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     split = split_for_run(ds, cfg, seed, n_train)
     train, val, test = split_datasets(ds, split)
     n_labeled = len(train)
-    mean = mean_pose(labels_in_original(train))  # the floor every result is read beside
+    mean = mean_pose_of(train)  # the floor every result is read beside
     train = _with_pseudo_labels(train, ds, cfg)
     backbone = dict(to_plain(cfg.backbone))
     if method.extra.get("backbone"):  # e.g. resnet50: the method fixes its backbone's name
@@ -95,7 +96,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         truth = labels_in_original(part)
         err = np.linalg.norm(pred.xy - truth, axis=-1)
         errors[name] = float(np.nanmean(err)) if np.isfinite(err).any() else float("nan")
-        floor[name] = floor_summary(pred.xy, truth, mean, part.view_names)
+        floor[name] = floor_summary(pred.xy, truth, mean.predict(part), part.view_names)
         for v, view in enumerate(part.view_names):
             write_predictions(
                 pred_dir / f"{name}_{view}.csv",

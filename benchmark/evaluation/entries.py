@@ -158,7 +158,9 @@ def pose_slopes(pred: np.ndarray, truth: np.ndarray, mean: np.ndarray) -> np.nda
     pooled, entries with NaN left out): 1 tracks the pose, 0 predicts the mean pose whatever the animal does.
 
     Args:
-        pred, truth: ``(N, V, K, 2)``; mean: ``(V, K, 2)`` (:func:`mean_pose` of the training labels).
+        pred, truth: ``(N, V, K, 2)``; mean: ``(V, K, 2)`` (:func:`mean_pose` of the training labels), or
+            the baseline per frame ``(N, V, K, 2)`` (`benchmark.runs.MeanPose.predict`: in each frame's box
+            on cropped data).
 
     Returns:
         ``(V,)`` slopes (NaN for a view without finite entries).

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmark.evaluation.entries import entry_table, long_rows, mean_pose, pose_floor_rows, video_truth
+from benchmark.evaluation.entries import entry_table, long_rows, pose_floor_rows, video_truth
 from benchmark.evaluation.metrics import pixel_error
 from benchmark.tracking import RunKey, Tracker
 
@@ -22,7 +22,7 @@ __all__ = ["train_and_score", "reprojection_error", "warn_below_floor", "video_e
 def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, key: RunKey, resolved, ds) -> None:
     """One network run's body: train, predict, score the test frames (and videos with ground truth), log."""
     from benchmark.loaders.splits import split_datasets
-    from benchmark.runs import labels_in_original, load_run_predictions, split_for_run
+    from benchmark.runs import labels_in_original, load_run_predictions, mean_pose_of, split_for_run
     from benchmark.train import train_one
 
     params = {
@@ -38,7 +38,7 @@ def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, key: Run
         summary = train_one(train_cfg, spec.seed)
         log.params({"n_train_used": summary["n_train"], "n_val": summary["n_val"], "n_test": summary["n_test"]})
         train, _, test = split_datasets(ds, split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train))
-        mean = mean_pose(labels_in_original(train))  # the floor: the training labels' mean pose
+        mean = mean_pose_of(train)  # the floor: the training labels' mean pose (in each frame's box when cropped)
         pred, _ = load_run_predictions([summary["run_dir"]], "test", ds.view_names)
         entries = entry_table(
             pred[0],
@@ -51,19 +51,19 @@ def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, key: Run
             views=ds.view_names,
             keypoints=ds.keypoint_names,
         )
-        truth = labels_in_original(test)
-        entries["mean_pose_error"] = pixel_error(np.broadcast_to(mean, truth.shape), truth).ravel()
-        table = pd.concat([long_rows(entries, "pixel_error"), pose_floor_rows(entries, pred[0], truth, mean)])
+        truth, floor = labels_in_original(test), mean.predict(test)
+        entries["mean_pose_error"] = pixel_error(floor, truth).ravel()
+        table = pd.concat([long_rows(entries, "pixel_error"), pose_floor_rows(entries, pred[0], truth, floor)])
         reprojection = reprojection_error(ds, pred[0])
         if reprojection is not None:
             entries["reprojection_error"] = reprojection.ravel()  # same (frame, view, keypoint) order
             table = pd.concat(
                 [table, long_rows(entries, "reprojection_error", "reprojection_error")], ignore_index=True
             )
-        video = video_entries(spec, ds, summary)
+        video = video_entries(spec, ds, summary, mean)
         if video is not None:
-            on_video, video_pred, video_truth_xy = video
-            video_floor = pose_floor_rows(on_video, video_pred, video_truth_xy, mean, prefix="video_")
+            on_video, video_pred, video_truth_xy, video_mean = video
+            video_floor = pose_floor_rows(on_video, video_pred, video_truth_xy, video_mean, prefix="video_")
             table = pd.concat([table, long_rows(on_video, "video_pixel_error"), video_floor], ignore_index=True)
         table = table.reset_index(drop=True)
         warn_below_floor(spec, table)
@@ -113,12 +113,14 @@ def warn_below_floor(spec, table: pd.DataFrame) -> None:
         )
 
 
-def video_entries(spec, ds, summary) -> tuple[pd.DataFrame, np.ndarray, np.ndarray] | None:
-    """Score video predictions against the renderer's ground truth (synthetic datasets only): the entries
-    and the stacked predictions and truth ``(T, V, K, 2)`` over the sessions."""
+def video_entries(spec, ds, summary, mean=None) -> tuple[pd.DataFrame, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Score video predictions against the renderer's ground truth (synthetic datasets only): the entries, the
+    stacked predictions and truth ``(T, V, K, 2)`` over the sessions, and the mean-pose baseline on the same
+    frames (a `MeanPose`'s, in the boxes the top-down run cut each frame at when cropped; NaN without one)."""
     from benchmark.runs import load_run_predictions
+    from benchmark.topdown import read_video_boxes
 
-    frames, preds, truths = [], [], []
+    frames, preds, truths, floors = [], [], [], []
     for session in sorted(ds.videos):
         truth = video_truth(ds.root, session)
         pred_file = Path(summary["run_dir"]) / "predictions" / f"video_{session}_{ds.view_names[0]}.csv"
@@ -128,6 +130,12 @@ def video_entries(spec, ds, summary) -> tuple[pd.DataFrame, np.ndarray, np.ndarr
         t = min(len(truth), pred.shape[1])
         preds.append(pred[0, :t])
         truths.append(truth[:t])
+        if mean is None:
+            floors.append(np.full_like(truth[:t], np.nan))
+        elif mean.in_box:
+            floors.append(mean.in_boxes(read_video_boxes(summary["run_dir"], session, ds.view_names)[:t]))
+        else:
+            floors.append(np.broadcast_to(mean.mean, truth[:t].shape))
         frames.append(
             entry_table(
                 pred[0, :t],
@@ -143,4 +151,4 @@ def video_entries(spec, ds, summary) -> tuple[pd.DataFrame, np.ndarray, np.ndarr
         )
     if not frames:
         return None
-    return pd.concat(frames, ignore_index=True), np.concatenate(preds), np.concatenate(truths)
+    return pd.concat(frames, ignore_index=True), np.concatenate(preds), np.concatenate(truths), np.concatenate(floors)

@@ -110,6 +110,27 @@ def test_ablation_runs_renders_and_reuses(name, results_dir):
     assert not again.duplicated(LONG_COLUMNS[:-1]).any()  # one value per (method, ..., keypoint, metric)
 
 
+def test_cropped_dataset_floor_is_the_mean_pose_in_each_frames_box(results_dir):
+    """synth-chickadee (labeled crops, full-frame videos through the detector's boxes): the mean-pose floor is
+    the training mean as a fraction of the box, in each frame's box, on labeled frames and videos alike. A
+    4-step smoke network scores about that floor (a full-frame mean would put every network at ~0.1x)."""
+    from benchmark.loaders.splits import split_datasets
+    from benchmark.runs import labels_in_original, load_or_make_dataset, mean_pose_of, split_for_run
+
+    _run("mvt", results_dir, "dataset=synth-chickadee", "ablation.methods=[svt]")
+    table = pd.read_csv(results_dir / "tables" / "mvt" / "metrics.csv")
+    rows = table[(table["dataset"] == "synth-chickadee") & (table["view"] == "all") & (table["keypoint"] == "all")]
+    value = rows.set_index("metric")["value"]
+    cfg = compose("train", ["profile=smoke", "dataset=synth-chickadee", "method=svt", f"results_dir={results_dir}"])
+    ds = load_or_make_dataset(cfg.dataset)
+    train, _, test = split_datasets(ds, split_for_run(ds, cfg, 0, cfg.n_train))
+    truth = labels_in_original(test)
+    in_box = np.nanmean(np.linalg.norm(mean_pose_of(train).predict(test) - truth, axis=-1))
+    full_frame = np.nanmean(np.linalg.norm(np.nanmean(labels_in_original(train), axis=0) - truth, axis=-1))
+    assert value["mean_pose_error"] == pytest.approx(in_box) and in_box < 0.5 * full_frame
+    assert 0.5 < value["pose_ratio"] < 2.0 and 0.5 < value["video_pose_ratio"] < 2.0
+
+
 def test_uncalibrated_dataset_leaves_out_3d_methods(results_dir, capsys):
     result = _run("mvt", results_dir, "dataset=synth-mouse")
     assert set(result["skipped"]) == {"mvt_3d", "mvt_pp"}

@@ -129,3 +129,31 @@ def test_the_floor_warning_names_the_run_its_ratio_and_smallest_slope(ratio, war
         assert "mvt_patchmask seed 0" in out and f"= {ratio:.2f}" in out and "smallest per-view slope 0.80" in out
     else:
         assert out == ""
+
+
+def test_mean_pose_of_a_cropped_split_sits_in_each_frames_box():
+    """Cropped data: the floor is the mean position as a fraction of the box, placed in every frame's own box
+    (equal to `crop_to_full` of the crop-pixel mean when all crops have one size); a bird that moves around
+    the arena with a fixed pose inside its box scores 0 px against it, where the full-frame mean is far off.
+    Uncropped data: the plain per-view, per-keypoint mean, broadcast."""
+    from types import SimpleNamespace
+
+    from benchmark.runs import labels_in_original, mean_pose_of
+    from methods.contracts import crop_to_full
+
+    rng = np.random.default_rng(0)
+    n, v, k = 40, 3, 5
+    pose = rng.uniform(10, 54, size=(1, v, k, 2))  # crop pixels of a 64x64 crop, the same every frame
+    boxes = np.concatenate([rng.uniform(0, 900, size=(n, v, 2)), np.full((n, v, 2), 128.0)], axis=-1)
+    split = SimpleNamespace(labels=np.repeat(pose, n, axis=0), bboxes=boxes, image_hw=np.full((n, v, 2), 64.0))
+    split.labels[0, 1, 2] = np.nan  # left out of the mean
+    floor = mean_pose_of(split)
+    assert floor.in_box
+    full = labels_in_original(split)
+    np.testing.assert_allclose(floor.predict(split), crop_to_full(pose, boxes[:, :, None], split.image_hw[:, :, None]))
+    assert np.nanmax(np.abs(floor.predict(split) - full)) < 1e-9
+    assert np.nanmean(np.linalg.norm(mean_pose(full) - full, axis=-1)) > 100  # the full-frame mean: far off
+    video_boxes = boxes[:7] + np.array([3.0, -2.0, 0.0, 0.0])  # the same boxes moved by (3, -2) px
+    np.testing.assert_allclose(floor.in_boxes(video_boxes), floor.predict(split)[:7] + np.array([3.0, -2.0]))
+    plain = SimpleNamespace(labels=full, bboxes=None, image_hw=None)
+    np.testing.assert_array_equal(mean_pose_of(plain).predict(plain), np.broadcast_to(mean_pose(full), full.shape))
