@@ -20,6 +20,7 @@ pseudo-label source; with a single video both roles fall on it (a notice says so
 
 from __future__ import annotations
 
+import functools
 import re
 import warnings
 from dataclasses import dataclass
@@ -34,7 +35,7 @@ from benchmark.ablations.ensemble import ensure_ensemble, member_predictions
 from benchmark.ablations.networks import RunSpec, execute_run
 from benchmark.code_digest import target_module
 from benchmark.config import compose
-from benchmark.evaluation.entries import entry_table, long_rows, video_truth
+from benchmark.evaluation.entries import entry_table, long_rows, pose_floor_rows, video_truth
 from benchmark.runs import labels_in_original
 from benchmark.smooth import run_postprocessor
 from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, keyed_run
@@ -303,9 +304,11 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             "postprocessor": eks_entry["postprocess"],
             "n_per_video": int(spec.n_per_video),
         }
+        floors = functools.cache(lambda seed: _mean_pose(cfg, ds, seed, n_train))
         with tracker.run(spec.name, f"distillation-{ds.name}", score_key, params) as log:
             _score(
                 log,
+                floors,
                 tracker,
                 ds,
                 ensemble,
@@ -335,9 +338,35 @@ def _errors(label: str, ds, seed, n_train, frames, xy, truth) -> pd.DataFrame:
     )
 
 
+def _mean_pose(cfg, ds, seed: int, n_train):
+    """The `MeanPose` floor of the training split of ``seed`` (the split the member of that seed, and the
+    distilled models at it, were trained on)."""
+    from benchmark.loaders.splits import split_datasets
+    from benchmark.runs import mean_pose_of, split_for_run
+
+    return mean_pose_of(split_datasets(ds, split_for_run(ds, cfg, seed, n_train))[0])
+
+
 def _score(
-    log, tracker, ds, ensemble, networks, picks, results, results_eval, rigs, eval_sessions, n_train, n_default
+    log,
+    floors,
+    tracker,
+    ds,
+    ensemble,
+    networks,
+    picks,
+    results,
+    results_eval,
+    rigs,
+    eval_sessions,
+    n_train,
+    n_default,
 ) -> None:
+    """Score every method on the held-out videos and the fixed labeled test frames, each beside the mean-pose
+    floor of its seed's training split (``floors(seed)``, a `MeanPose`): ``mean_pose_error``, ``pose_ratio``
+    and ``pose_slope`` rows (``video_`` ones on the videos; none on a cropped dataset's videos, whose boxes
+    come from a detector run)."""
+    floor_rows = []
     from methods.distill import geometric_consistency
 
     video, test = [], []  # per-entry error frames for video_pixel_error / pixel_error
@@ -350,10 +379,12 @@ def _score(
             flush=True,
         )
     test_set = _test_set(ds)
+    floors_seen = []  # the floor rows of the latest `score` call (kept by `add`)
 
     def score(label, seed, key=None, xy_video=None, consistent=False) -> tuple[list, list]:
         """Per-entry errors of one method on the held-out videos and (networks) the labeled test frames."""
         on_video, on_test = [], []
+        floors_seen.clear()
         for session, truth in truths.items():
             xy = (
                 xy_video[session]
@@ -366,6 +397,10 @@ def _score(
             on_video.append(
                 _errors(label, ds, seed, n_train, [f"{session}/{i}" for i in range(len(xy))], xy, truth[: len(xy)])
             )
+            floor = floors(seed)
+            if not floor.in_box:
+                mean = np.broadcast_to(floor.mean, xy.shape)
+                floors_seen.append(pose_floor_rows(on_video[-1], xy, truth[: len(xy)], mean, prefix="video_"))
         if key is not None and test_set is not None:
             frames, labels, row_rigs = test_set
             xy = member_predictions(tracker, key, "test", ds.view_names)[0]
@@ -375,11 +410,13 @@ def _score(
                     rows = [i for i, r in enumerate(row_rigs) if r is rig]
                     xy[rows] = geometric_consistency(xy[rows], rig)
             on_test.append(_errors(label, ds, seed, n_train, frames, xy, labels))
+            floors_seen.append(pose_floor_rows(on_test[-1], xy, labels, floors(seed).predict(_fixed_test(ds))))
         return on_video, on_test
 
     def add(*args, **kwargs) -> tuple[list, list]:
         on_video, on_test = score(*args, **kwargs)
         video.extend(on_video), test.extend(on_test)
+        floor_rows.extend(floors_seen)
         return on_video, on_test
 
     for seed, key in zip(_member_seeds(tracker, ensemble.keys), ensemble.keys):
@@ -414,7 +451,7 @@ def _score(
         for metric, parts in (("video_pixel_error", video), ("pixel_error", test))
         if parts
     ]
-    long = pd.concat(tables, ignore_index=True)
+    long = pd.concat(tables + floor_rows, ignore_index=True)
     log.table(long[LONG_COLUMNS])
     overall = long[(long["view"] == "all") & (long["keypoint"] == "all")]
     means = overall.groupby(["metric", "method"])["value"].mean()

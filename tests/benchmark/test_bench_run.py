@@ -201,25 +201,6 @@ def test_bench_figures_rerenders_from_tables_only(results_dir):
         assert panels[name] <= rendered, (name, sorted(rendered))
 
 
-def test_distilled_seeds_set_the_distilled_models_seeds_only(results_dir):
-    """``ablation.distilled_seeds`` sets the seeds of the distilled model (and of the retrained baselines, at
-    its first seed, for paired differences); the ensemble members stay those of the run's seeds, reused."""
-    if not (results_dir / "tables" / "distillation").is_dir():
-        _run("distillation", results_dir, *EXTRA["distillation"])
-    before = pd.read_csv(results_dir / "tables" / "distillation" / "metrics.csv")
-    lean = ("ablation.curve=[]", "ablation.baselines.median=false", "ablation.baselines.resnet50=false")
-    out = _run("distillation", results_dir, "ablation.n_per_video=3", *lean, "ablation.distilled_seeds=[7]")
-    metrics = pd.read_csv(results_dir / "tables" / "distillation" / "metrics.csv")
-    retrained = metrics[~metrics["method"].str.contains("member") & (metrics["seed"].astype(str) != "")]
-    networks = retrained.dropna(subset=["seed"])
-    trained = networks[networks["seed"].astype(float) == 7]
-    assert out["trained"] == trained[["method", "seed"]].drop_duplicates().shape[0] > 0
-    assert set(metrics.loc[metrics["method"] == "distilled", "seed"].astype(float)) == {7.0}
-    members = sorted(metrics.loc[metrics["method"].str.contains("member"), "seed"].astype(float).unique())
-    assert members == sorted(before.loc[before["method"].str.contains("member"), "seed"].astype(float).unique())
-    assert out["reused"] >= len(members) > 0
-
-
 def test_distillation_pseudo_labels_are_a_lightning_pose_dataset(results_dir):
     """The smoke distillation's pseudo-label sets: LP folders the loader reads, holding the selected frames."""
     import json
@@ -248,3 +229,22 @@ def test_distillation_pseudo_labels_are_a_lightning_pose_dataset(results_dir):
     frames_table = pd.read_csv(results_dir / "tables" / "distillation" / "frames.csv")
     eks = selection[selection["selector"] == "EKS k-means"].merge(frames_table, on=["dataset", "session", "frame"])
     assert len(eks) and np.allclose(eks["true_error"], eks["error_eks"], rtol=1e-9)
+
+
+def test_distilled_seeds_set_the_distilled_models_seeds_only(results_dir):
+    """``ablation.distilled_seeds`` sets the seeds of the distilled model (and of the retrained baselines, at
+    its first seed, for paired differences); the ensemble members stay those of the run's seeds, reused."""
+    if not (results_dir / "tables" / "distillation").is_dir():
+        _run("distillation", results_dir, *EXTRA["distillation"])
+    before = pd.read_csv(results_dir / "tables" / "distillation" / "metrics.csv")
+    lean = ("ablation.curve=[]", "ablation.baselines.median=false", "ablation.baselines.resnet50=false")
+    out = _run("distillation", results_dir, "ablation.n_per_video=3", *lean, "ablation.distilled_seeds=[7]")
+    metrics = pd.read_csv(results_dir / "tables" / "distillation" / "metrics.csv")
+    retrained = metrics[~metrics["method"].str.contains("member") & (metrics["seed"].astype(str) != "")]
+    networks = retrained.dropna(subset=["seed"])
+    trained = networks[networks["seed"].astype(float) == 7]
+    assert out["trained"] == trained[["method", "seed"]].drop_duplicates().shape[0] > 0
+    assert set(metrics.loc[metrics["method"] == "distilled", "seed"].astype(float)) == {7.0}
+    members = sorted(metrics.loc[metrics["method"].str.contains("member"), "seed"].astype(float).unique())
+    assert members == sorted(before.loc[before["method"].str.contains("member"), "seed"].astype(float).unique())
+    assert out["reused"] >= len(members) > 0

@@ -3,6 +3,7 @@ side is still run as whole commands and scored against the truth written with th
 
 import numpy as np
 import pandas as pd
+import pytest
 from omegaconf import OmegaConf
 
 import benchmark.compare_eks as compare
@@ -45,6 +46,7 @@ def test_extreme_case_is_a_telephoto_rig_the_nonlinear_smoother_handles():
     assert np.nanmean(np.linalg.norm(res.mean - truth.uv, axis=-1)) < 0.8 * median_error
 
 
+@pytest.mark.slow  # four whole `bench smooth` commands, two of them nonlinear on a cold cache (~40 s)
 def test_perf_package_rows_time_both_commands_and_say_when_the_package_is_missing(tmp_path, monkeypatch):
     """`bench perf`'s package_speedup: one row per smoother (mirror-mouse linear, the extreme case nonlinear)
     with this suite's warm time, its cold time in the note, the 10 s target on the nonlinear command, and
