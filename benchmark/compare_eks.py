@@ -39,7 +39,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from methods.errors import BenchUserError
 
-__all__ = ["main", "compare", "write_case", "read_eks_csv", "markdown_table", "CompareInputError"]
+__all__ = ["main", "compare", "peer_venv", "write_case", "read_eks_csv", "markdown_table", "CompareInputError"]
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PEER_SCRIPT = REPO_ROOT / "scripts" / "peer-eks.sh"
@@ -118,8 +118,20 @@ def _suite_runs(input_dir, views, calibration, out_dir, rules, cold: bool = True
             yield "suite", smoother, rule, {v: folder / f"{v}.csv" for v in views}, times[-1], cold_s
 
 
-def _peer_runs(input_dir, views, calibration, out_dir):
-    """The package's runs, or one line saying why there are none."""
+def peer_venv() -> Path:
+    """Where `scripts/peer-eks.sh` keeps the package's venv (``PEER_EKS_VENV``, else the XDG cache)."""
+    import os
+
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return Path(os.environ.get("PEER_EKS_VENV") or cache / "mvpose-bench" / "peer-eks")
+
+
+def _peer_runs(input_dir, views, calibration, out_dir, build: bool = True):
+    """The package's runs, or one line saying why there are none; ``build`` False never builds its venv
+    (no download), so an absent one means no package runs."""
+    if not build and not (peer_venv() / "bin" / "python").exists():
+        print(f"[bench compare-eks] the EKS package's venv is not built ({peer_venv()}); scripts/peer-eks.sh setup")
+        return
     seconds, done = _timed(["bash", str(PEER_SCRIPT), "python"])
     if done.returncode != 0:
         last = (done.stderr.strip().splitlines() or ["no output"])[-1]
@@ -176,16 +188,18 @@ def compare(
     truth_dir: Path | None = None,
     rules: list[str] | None = None,
     cold: bool = True,
+    build_peer: bool = True,
 ) -> pd.DataFrame:
     """This suite's ``bench smooth`` (per smoother and s rule) and the package's command on the same files,
     timed as whole commands and scored where ``truth_dir`` is given: one row per implementation, smoother
     and rule, with ``time_s``, ``time_cold_s``, ``speedup`` and ``speedup_cold`` (the module docstring).
-    ``rules`` None: the default s rule only. `bench perf`'s ``package_speedup`` rows come from here."""
+    ``rules`` None: the default s rule only; ``build_peer`` False uses the package's venv only if it is
+    already built (`bench perf`'s ``package_speedup`` rows come from here that way: nothing is downloaded)."""
     from methods.postprocess.s_rules import DEFAULT_S_RULE
 
     rules = list(rules or [DEFAULT_S_RULE])
     runs = list(_suite_runs(input_dir, views, calibration, out_dir, rules, cold=cold))
-    runs += list(_peer_runs(input_dir, views, calibration, out_dir))
+    runs += list(_peer_runs(input_dir, views, calibration, out_dir, build=build_peer))
     return _score(runs, views, truth_dir)
 
 

@@ -279,8 +279,8 @@ def package_speedup(cfg: DictConfig) -> list[dict]:
     (`benchmark.compare_eks.compare`, default s rule, with inflation): the linear mvEKS on the mirror-mouse
     ensemble and the nonlinear mvEKS on the telephoto case (`case=extreme`: 3 cameras at f = 1e5 px,
     12 keypoints, 3 members, 500 frames). Targets: >= 5x the package (warm and cold compile cache), and
-    <= 10 s for the nonlinear command. Without the package's venv (`scripts/peer-eks.sh setup`) the rows
-    say so and give this suite's times only."""
+    <= 10 s for the nonlinear command. Without the package's venv (`scripts/peer-eks.sh setup`; never built
+    here, so nothing is downloaded) the rows say so and give this suite's times only."""
     import tempfile
 
     from benchmark.compare_eks import compare, write_case
@@ -297,7 +297,8 @@ def package_speedup(cfg: DictConfig) -> list[dict]:
         cases.append(("eks_nonlinear", f"extreme (3m x {cfg.extreme_frames}f x 3v x 12kp)", inputs, views, calibration))
         for smoother, size, input_dir, views, calibration in cases:
             out = Path(tmp) / f"out-{smoother}"
-            table = compare(input_dir, views, calibration, out, cold=True).set_index(["implementation", "smoother"])
+            table = compare(input_dir, views, calibration, out, cold=True, build_peer=False)
+            table = table.set_index(["implementation", "smoother"])
             suite, package = one(table, ("suite", smoother)), one(table, ("package", smoother))
             if package is None:
                 note = f"cold {suite['time_cold_s']:.2f} s; EKS package not available (scripts/peer-eks.sh setup)"

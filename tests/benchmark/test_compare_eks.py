@@ -62,3 +62,17 @@ def test_perf_package_rows_time_both_commands_and_say_when_the_package_is_missin
     assert "60f x 3v x 12kp" in rows[1]["size"]
     cold = [float(r["note"].split()[1]) for r in rows]
     assert all(c > 0 for c in cold)
+
+
+def test_package_runs_without_building_never_start_the_peer_script(tmp_path, monkeypatch, capsys):
+    """`bench perf`'s rows use the package only where its venv is built already: nothing is downloaded."""
+    marker = tmp_path / "ran"
+    script = tmp_path / "peer.sh"
+    script.write_text(f"touch {marker}\nexit 1\n")
+    monkeypatch.setattr(compare, "PEER_SCRIPT", script)
+    monkeypatch.setenv("PEER_EKS_VENV", str(tmp_path / "no-venv"))
+    assert compare.peer_venv() == tmp_path / "no-venv"
+    assert list(compare._peer_runs(tmp_path, ["a", "b"], None, tmp_path / "out", build=False)) == []
+    assert not marker.exists() and "venv is not built" in capsys.readouterr().out
+    assert list(compare._peer_runs(tmp_path, ["a", "b"], None, tmp_path / "out", build=True)) == []
+    assert marker.exists()  # building allowed: the script is started (and here fails, reported in one line)
