@@ -242,13 +242,14 @@ def user_error_message(err: BaseException, args: list[str]) -> str | None:
 def main(argv: list[str] | None = None) -> None:
     """`bench <verb> ...`. A user error (`user_error_message`) ends as one line on stderr and exit status 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if os.environ.get("MVPOSE_DDP_JOB") and os.environ.get("LOCAL_RANK", "0") != "0":
-        # a DDP rank that Lightning started by re-running this command: only its share of the training
+    if os.environ.get("MVPOSE_DDP_JOB"):  # `methods.networks.training.DDP_JOB_ENV` (checked before torch loads)
         from methods.networks.training import ddp_child_job, run_ddp_child
 
-        quiet_dependencies()
-        run_ddp_child(ddp_child_job())
-        return
+        job = ddp_child_job()
+        if job is not None:  # a DDP rank that Lightning started by re-running this command: only its training
+            quiet_dependencies()
+            run_ddp_child(job)
+            return
     debug = debug_requested(argv)
     argv = [a for a in argv if a != "--debug"]
     if not argv or argv[0] in ("-h", "--help", "help"):

@@ -290,11 +290,11 @@ def package_speedup(cfg: DictConfig) -> list[dict]:
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="perf-compare-") as tmp:
+        inputs, views, calibration, _ = write_case("extreme", Path(tmp) / "extreme", int(cfg.extreme_frames))
         cases = [
             ("eks_linear", "mirror-mouse (5m x 501f x 2v x 4kp)", Path(cfg.sample_data) / MIRROR, ["top", "bot"], None),
+            ("eks_nonlinear", f"extreme (3m x {cfg.extreme_frames}f x 3v x 12kp)", inputs, views, calibration),
         ]
-        inputs, views, calibration, _ = write_case("extreme", Path(tmp) / "extreme", int(cfg.extreme_frames))
-        cases.append(("eks_nonlinear", f"extreme (3m x {cfg.extreme_frames}f x 3v x 12kp)", inputs, views, calibration))
         for smoother, size, input_dir, views, calibration in cases:
             out = Path(tmp) / f"out-{smoother}"
             table = compare(input_dir, views, calibration, out, cold=True, build_peer=False)

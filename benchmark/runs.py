@@ -154,14 +154,17 @@ class MeanPose(NamedTuple):
 
     def predict(self, ds) -> np.ndarray:
         """``(N, V, K, 2)`` for the frames of ``ds``, in the frame its predictions are written in."""
-        if not self.in_box:
-            return np.broadcast_to(self.mean, (len(ds.labels), *self.mean.shape))
-        return self.in_boxes(ds.bboxes)
+        return self.for_frames(len(ds.labels), ds.bboxes)
 
-    def in_boxes(self, boxes: np.ndarray) -> np.ndarray:
-        """``(N, V, K, 2)`` full-frame pixels in boxes ``(N, V, 4)`` ``(x, y, h, w)`` (video frames' boxes)."""
-        box = np.asarray(boxes, float)[:, :, None, :]
-        frac = self.mean if self.in_box else np.full_like(self.mean, np.nan)
+    def for_frames(self, n_frames: int, boxes: np.ndarray | None = None) -> np.ndarray:
+        """``(N, V, K, 2)`` for ``n_frames`` frames: the mean itself, or, when ``in_box``, placed in each frame's
+        box (``boxes`` ``(>= N, V, 4)`` ``(x, y, h, w)`` in full-frame pixels: labeled frames' or video frames')."""
+        if not self.in_box:
+            return np.broadcast_to(self.mean, (n_frames, *self.mean.shape))
+        if boxes is None:
+            raise ValueError("the mean pose of a cropped dataset needs each frame's box")
+        box = np.asarray(boxes, float)[:n_frames, :, None, :]
+        frac = self.mean
         return np.stack([box[..., 0] + frac[..., 0] * box[..., 3], box[..., 1] + frac[..., 1] * box[..., 2]], -1)
 
 

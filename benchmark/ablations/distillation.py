@@ -366,7 +366,6 @@ def _score(
     floor of its seed's training split (``floors(seed)``, a `MeanPose`): ``mean_pose_error``, ``pose_ratio``
     and ``pose_slope`` rows (``video_`` ones on the videos; none on a cropped dataset's videos, whose boxes
     come from a detector run)."""
-    floor_rows = []
     from methods.distill import geometric_consistency
 
     video, test = [], []  # per-entry error frames for video_pixel_error / pixel_error
@@ -378,13 +377,14 @@ def _score(
             "test frames only (EKS needs video context, so it has no test-frame score)",
             flush=True,
         )
-    test_set = _test_set(ds)
-    floors_seen = []  # the floor rows of the latest `score` call (kept by `add`)
+    fixed_test = _fixed_test(ds)
+    test_set = _test_set(fixed_test, ds.view_names)
+    floor_rows = []  # the floor rows of every method `add` keeps
 
-    def score(label, seed, key=None, xy_video=None, consistent=False) -> tuple[list, list]:
-        """Per-entry errors of one method on the held-out videos and (networks) the labeled test frames."""
-        on_video, on_test = [], []
-        floors_seen.clear()
+    def score(label, seed, key=None, xy_video=None, consistent=False) -> tuple[list, list, list]:
+        """Per-entry errors of one method on the held-out videos and (networks) the labeled test frames, and
+        the floor rows of both."""
+        on_video, on_test, floor = [], [], []
         for session, truth in truths.items():
             xy = (
                 xy_video[session]
@@ -397,10 +397,9 @@ def _score(
             on_video.append(
                 _errors(label, ds, seed, n_train, [f"{session}/{i}" for i in range(len(xy))], xy, truth[: len(xy)])
             )
-            floor = floors(seed)
-            if not floor.in_box:
-                mean = np.broadcast_to(floor.mean, xy.shape)
-                floors_seen.append(pose_floor_rows(on_video[-1], xy, truth[: len(xy)], mean, prefix="video_"))
+            if not floors(seed).in_box:
+                mean = floors(seed).for_frames(len(xy))
+                floor.append(pose_floor_rows(on_video[-1], xy, truth[: len(xy)], mean, prefix="video_"))
         if key is not None and test_set is not None:
             frames, labels, row_rigs = test_set
             xy = member_predictions(tracker, key, "test", ds.view_names)[0]
@@ -410,14 +409,13 @@ def _score(
                     rows = [i for i, r in enumerate(row_rigs) if r is rig]
                     xy[rows] = geometric_consistency(xy[rows], rig)
             on_test.append(_errors(label, ds, seed, n_train, frames, xy, labels))
-            floors_seen.append(pose_floor_rows(on_test[-1], xy, labels, floors(seed).predict(_fixed_test(ds))))
-        return on_video, on_test
+            floor.append(pose_floor_rows(on_test[-1], xy, labels, floors(seed).predict(fixed_test)))
+        return on_video, on_test, floor
 
-    def add(*args, **kwargs) -> tuple[list, list]:
-        on_video, on_test = score(*args, **kwargs)
-        video.extend(on_video), test.extend(on_test)
-        floor_rows.extend(floors_seen)
-        return on_video, on_test
+    def add(*args, **kwargs) -> tuple[list, list, list]:
+        on_video, on_test, floor = score(*args, **kwargs)
+        video.extend(on_video), test.extend(on_test), floor_rows.extend(floor)
+        return on_video, on_test, floor
 
     for seed, key in zip(_member_seeds(tracker, ensemble.keys), ensemble.keys):
         add("ensemble member", seed, key)
@@ -429,7 +427,7 @@ def _score(
         tri_label = "distilled + triangulation" if label == "distilled" else "ResNet-50 + Anipose"
         default = variant is None or variant.n_per_video == n_default
         for name, consistent in ((label, False), (tri_label, True))[: 1 + triangulate]:
-            on_video, on_test = (add if default else score)(name, seed, key, consistent=consistent)
+            on_video, on_test, _ = (add if default else score)(name, seed, key, consistent=consistent)
             if label != "distilled" or seed != first_seed:  # the curve: one seed at every N_v
                 continue
             n_pseudo = sum(len(p.frames) for p in picks[variant].values())
@@ -469,14 +467,14 @@ def _member_seeds(tracker, keys) -> list[int]:
     return [int(tracker.finished_run(None, k).data.params.get("seed", i)) for i, k in enumerate(keys)]
 
 
-def _test_set(ds):
-    """Frame ids, labels (original pixels) and per-row rigs (None uncalibrated) of the fixed test set, or None."""
-    test = _fixed_test(ds)
+def _test_set(test, view_names):
+    """Frame ids, labels (original pixels) and per-row rigs (None uncalibrated) of the fixed test split
+    (`_fixed_test`), or None when it is empty."""
     if not len(test):
         return None
     rigs, subsets = None, {}
     if test.calibrated:  # one subset object per calibration, so rows group by identity
-        rigs = [subsets.setdefault(id(r), r.subset(ds.view_names)) for r in map(test.rig_for, range(len(test)))]
+        rigs = [subsets.setdefault(id(r), r.subset(view_names)) for r in map(test.rig_for, range(len(test)))]
     return test.frame_ids, labels_in_original(test), rigs
 
 

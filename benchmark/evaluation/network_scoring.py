@@ -113,10 +113,10 @@ def warn_below_floor(spec, table: pd.DataFrame) -> None:
         )
 
 
-def video_entries(spec, ds, summary, mean=None) -> tuple[pd.DataFrame, np.ndarray, np.ndarray, np.ndarray] | None:
+def video_entries(spec, ds, summary, mean) -> tuple[pd.DataFrame, np.ndarray, np.ndarray, np.ndarray] | None:
     """Score video predictions against the renderer's ground truth (synthetic datasets only): the entries, the
-    stacked predictions and truth ``(T, V, K, 2)`` over the sessions, and the mean-pose baseline on the same
-    frames (a `MeanPose`'s, in the boxes the top-down run cut each frame at when cropped; NaN without one)."""
+    stacked predictions and truth ``(T, V, K, 2)`` over the sessions, and the `MeanPose` ``mean`` on the same
+    frames (in the boxes the top-down run cut each frame at when cropped)."""
     from benchmark.runs import load_run_predictions
     from benchmark.topdown import read_video_boxes
 
@@ -130,12 +130,8 @@ def video_entries(spec, ds, summary, mean=None) -> tuple[pd.DataFrame, np.ndarra
         t = min(len(truth), pred.shape[1])
         preds.append(pred[0, :t])
         truths.append(truth[:t])
-        if mean is None:
-            floors.append(np.full_like(truth[:t], np.nan))
-        elif mean.in_box:
-            floors.append(mean.in_boxes(read_video_boxes(summary["run_dir"], session, ds.view_names)[:t]))
-        else:
-            floors.append(np.broadcast_to(mean.mean, truth[:t].shape))
+        boxes = read_video_boxes(summary["run_dir"], session, ds.view_names) if mean.in_box else None
+        floors.append(mean.for_frames(t, boxes))
         frames.append(
             entry_table(
                 pred[0, :t],

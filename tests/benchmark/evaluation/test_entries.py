@@ -154,6 +154,6 @@ def test_mean_pose_of_a_cropped_split_sits_in_each_frames_box():
     assert np.nanmax(np.abs(floor.predict(split) - full)) < 1e-9
     assert np.nanmean(np.linalg.norm(mean_pose(full) - full, axis=-1)) > 100  # the full-frame mean: far off
     video_boxes = boxes[:7] + np.array([3.0, -2.0, 0.0, 0.0])  # the same boxes moved by (3, -2) px
-    np.testing.assert_allclose(floor.in_boxes(video_boxes), floor.predict(split)[:7] + np.array([3.0, -2.0]))
+    np.testing.assert_allclose(floor.for_frames(7, video_boxes), floor.predict(split)[:7] + np.array([3.0, -2.0]))
     plain = SimpleNamespace(labels=full, bboxes=None, image_hw=None)
     np.testing.assert_array_equal(mean_pose_of(plain).predict(plain), np.broadcast_to(mean_pose(full), full.shape))
