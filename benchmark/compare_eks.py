@@ -239,6 +239,19 @@ def main(cfg: DictConfig) -> None:
     """Entry point of `bench compare-eks` (see the module docstring)."""
     if OmegaConf.is_missing(cfg, "out_dir") or not cfg.get("out_dir"):
         raise CompareInputError("out_dir=... is required")
+    from methods.postprocess.s_rules import DEFAULT_S_RULE, S_RULES
+
+    given = [str(r) for r in (cfg.get("rules") if cfg.get("rules") is not None else ["paper"])]
+    unknown = [r for r in given if r not in S_RULES]
+    if unknown:
+        raise CompareInputError(f"rules={unknown}: not s rules (the rules: {list(S_RULES)})")
+    rules = list(dict.fromkeys([DEFAULT_S_RULE, *given]))
+    if cfg.get("case"):
+        from benchmark.synthetic.ensembles import CASES
+
+        if str(cfg.case) not in CASES:
+            raise CompareInputError(f"case={cfg.case}: not a case (the cases: {list(CASES)})")
+
     out_dir = Path(cfg.out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     if cfg.get("case"):
@@ -249,9 +262,6 @@ def main(cfg: DictConfig) -> None:
         input_dir, views = Path(cfg.input_dir).resolve(), [str(v) for v in cfg.views]
         calibration = Path(cfg.calibration).resolve() if cfg.get("calibration") else None
         truth_dir = Path(cfg.truth).resolve() if cfg.get("truth") else None
-    from methods.postprocess.s_rules import DEFAULT_S_RULE
-
-    rules = list(dict.fromkeys([DEFAULT_S_RULE, *[str(r) for r in (cfg.get("rules") or ["paper"])]]))
     table = compare(input_dir, views, calibration, out_dir, truth_dir, rules, cold=bool(cfg.get("cold", True)))
     table.to_csv(out_dir / "compare_eks.csv", index=False)
     (out_dir / "compare_eks.md").write_text(markdown_table(table))

@@ -107,6 +107,15 @@ def test_other_verbs_one_line(capsys):
     assert one_line_error(["frob"], capsys).startswith("unknown verb 'frob'")
 
 
+def test_compare_eks_bad_rule_or_case_is_one_line_before_anything_is_written(tmp_path, capsys):
+    out = tmp_path / "out"
+    line = one_line_error(["compare-eks", f"out_dir={out}", "case=tune", "rules=[nope]"], capsys)
+    assert line == "rules=['nope']: not s rules (the rules: ['cv_min', 'paper', 'constant_r', 'heldout', 'lomo'])"
+    line = one_line_error(["compare-eks", f"out_dir={out}", "case=nope"], capsys)
+    assert line.startswith("case=nope: not a case (the cases: ['tune',")
+    assert not out.exists()
+
+
 def test_debug_and_hydra_full_error_show_the_exception(ensemble, tmp_path, monkeypatch, capsys):
     args = ["smooth", f"input_dir={ensemble}", "views=[top,bot]", f"out_dir={tmp_path}", "postprocess.n_latent=4"]
     with pytest.raises(SmoothInputError, match="postprocess.n_latent=4"):
