@@ -9,7 +9,10 @@ images with labels projected from a ring rig, so the 3D augmentation and 3D loss
   V views side by side (one sequence of V*N patch tokens: the MVT's token count);
 * ``bare split``: the same on B*V separate views (the SVT's token layout);
 * ``svt``, ``mvt``, ``mvt_pp``: full Lightning training steps (data loading, augmentation, masking, 3D
-  loss, optimizer) timed between consecutive batch starts after warm-up, masking at its final 50%;
+  loss, optimizer) timed between consecutive batch starts after warm-up, masking at its final 50%, with the
+  profile's loader: ``num_workers: auto`` gives the cores torch's threads leave free (at 1 thread on 2 cores,
+  one worker, which also does the 3D, geometric and photometric augmentation); MVT++ is also timed with all
+  of that in the training process (``workers=0``);
 * inference: multi-view frames per second of `predict_samples` (eval mode, batch 8).
 
 Step times are the minimum over the timed steps (after warm-up): on a shared machine the minimum is
@@ -22,6 +25,7 @@ Entry points: :func:`benchmark_networks` returns rows (dicts); :func:`format_tab
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import tempfile
 import time
@@ -169,7 +173,7 @@ def train_step_time(
     from methods.networks.data import PoseDataset
     from methods.networks.model import NetworkSpec
     from methods.networks.module import PoseModule, Schedule
-    from methods.networks.training import make_loader
+    from methods.networks.training import train_loader
 
     method = instantiate(compose("train", [f"method={method_name}"]).method, _convert_="all")
     iterations = warmup + steps
@@ -204,8 +208,10 @@ def train_step_time(
             default_root_dir=tmp,
             precision=precision or ("bf16-mixed" if torch.cuda.is_available() else "32-true"),
         )
-        workers = options.num_workers if workers is None else workers  # the profile's loader workers
-        trainer.fit(module, train_dataloaders=make_loader(dataset, batch, True, workers, 0))
+        if workers is not None:
+            options = dataclasses.replace(options, num_workers=workers)
+        # the profile's loader (workers, which on CPU also augment), as `bench train` builds it
+        trainer.fit(module, train_dataloaders=train_loader(dataset, method, options, 0))
     return timer.per_step(warmup), module
 
 
@@ -225,10 +231,19 @@ def benchmark_networks(
     steps: int | None = None,
     warmup: int = 2,
     threads: int | None = None,
+    rounds: int = 2,
+    main_process_loading: Sequence[str] = ("mvt_pp",),
 ) -> list[dict[str, Any]]:
     """Rows ``{size, work, seconds_per_step, fps, ratio}``; ``ratio`` = step time / bare backbone step
     at the method's token layout (joint for MVTs, split for SVT). ``threads`` sets torch's CPU threads
-    (1 gives stable numbers on a shared machine; None keeps torch's default)."""
+    (1 gives stable numbers on a shared machine; None keeps torch's default).
+
+    Every timing is taken ``rounds`` times in turn (bare backbones, then each method, then again), and each
+    row keeps its minimum: on a shared machine a slow spell of tens of seconds otherwise lands on one side of
+    a ratio only (single rounds at 1 thread gave MVT++ 1.09x and 1.23x minutes apart). The methods train with
+    the profile's loader (`methods.networks.training.train_loader`: on CPU its workers augment);
+    ``main_process_loading`` names the methods also timed with the loading and augmentation in the training
+    process (``workers=0``), as a row of its own."""
     if threads:
         torch.set_num_threads(int(threads))
     rows = []
@@ -239,38 +254,35 @@ def benchmark_networks(
         hw, views = tuple(s["hw"]), s["views"]
         samples, rig = synthetic_samples(max(2 * batch, 16), views, hw, s["keypoints"])
         label = f"{views} views {hw[0]}x{hw[1]}, batch {batch}, {backbone['name']} {backbone.get('kwargs') or ''}"
-        bare = {j: _bare(backbone, views, hw, batch, j, n_steps, warmup) for j in (True, False)}
-        rows.append(
-            {
-                "size": size,
-                "work": "bare backbone, joint tokens",
-                "setup": label,
-                "seconds_per_step": bare[True],
-                "fps": None,
-                "ratio": 1.0,
-            }
-        )
-        rows.append(
-            {
-                "size": size,
-                "work": "bare backbone, split views",
-                "setup": label,
-                "seconds_per_step": bare[False],
-                "fps": None,
-                "ratio": 1.0,
-            }
-        )
-        for name in methods:
-            seconds, module = train_step_time(name, backbone, train, samples, rig, hw, batch, n_steps, warmup)
+        works = [(name, None) for name in methods] + [(name, 0) for name in main_process_loading if name in methods]
+        bare: dict[bool, float] = {}
+        timed: dict[tuple[str, int | None], float] = {}
+        fps: dict[tuple[str, int | None], float] = {}
+        for _ in range(max(1, int(rounds))):
+            for joint in (True, False):
+                t = _bare(backbone, views, hw, batch, joint, n_steps, warmup)
+                bare[joint] = min(bare.get(joint, math.inf), t)
+            for name, workers in works:
+                seconds, module = train_step_time(
+                    name, backbone, train, samples, rig, hw, batch, n_steps, warmup, workers=workers
+                )
+                timed[name, workers] = min(timed.get((name, workers), math.inf), seconds)
+                if (name, workers) not in fps:
+                    fps[name, workers] = prediction_fps(module, samples, batch)
+        for joint, work in ((True, "bare backbone, joint tokens"), (False, "bare backbone, split views")):
+            rows.append({"size": size, "work": work, "setup": label, "seconds_per_step": bare[joint], "fps": None})
+            rows[-1]["ratio"] = 1.0
+        for name, workers in works:
             ref = bare[False] if name in ("svt", "resnet50") else bare[True]
+            work = f"{name} training step" + (", loading in the main process" if workers == 0 else "")
             rows.append(
                 {
                     "size": size,
-                    "work": f"{name} training step",
+                    "work": work,
                     "setup": label,
-                    "seconds_per_step": seconds,
-                    "fps": prediction_fps(module, samples, batch),
-                    "ratio": seconds / ref,
+                    "seconds_per_step": timed[name, workers],
+                    "fps": fps[name, workers],
+                    "ratio": timed[name, workers] / ref,
                 }
             )
     return rows

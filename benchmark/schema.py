@@ -44,7 +44,7 @@ class TrainSection:
     heatmap_decode_window: Optional[int] = 2  # soft argmax over (2r+1)^2 cells around the peak; null: whole map
     accelerator: str = "auto"
     precision: str = "auto"
-    num_workers: int = 0
+    num_workers: Union[int, str] = 0  # loader workers, or auto (methods.networks.training.resolve_workers)
     progress: bool = True
     lr: float = 1e-3
     lr_milestones: List[float] = field(default_factory=lambda: [0.4, 0.6, 0.8])  # lr halves there (x iterations)

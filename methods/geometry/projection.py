@@ -258,6 +258,17 @@ def _undistort_plane(xd: Array, yd: Array, dist: Array, fixed_point_iterations: 
     def converged(old, new):
         return not np.nanmax(np.abs(new[0] - old[0]) + np.abs(new[1] - old[1]), initial=0.0) > 1e-15
 
+    if array_api_compat.is_torch_array(xd) and (xd.requires_grad or yd.requires_grad) and newton_iterations > 0:
+        # implicit gradient: iterate without a graph, then one recorded Newton step from the (detached) solution.
+        # At the solution x* of distort(x) = x_d that step returns x* and its derivative in x_d is J(x*)^-1,
+        # exactly d x* / d x_d, so autograd records one step instead of every iteration (the 3D loss's
+        # undistortion was ~36 ms of an 87 ms loss forward + backward at the CPU size; issue 13)
+        import torch
+
+        with torch.no_grad():
+            x, y = iterate(fixed_point, (xd.detach(), yd.detach()), fixed_point_iterations)
+            x, y = iterate(newton, (x, y), newton_iterations - 1)
+        return newton((x, y))
     x, y = iterate(fixed_point, (xd, yd), fixed_point_iterations)
     return iterate(newton, (x, y), newton_iterations, converged)
 

@@ -29,7 +29,18 @@ import torch
 import torch.nn.functional as F
 from jaxtyping import Float
 
-__all__ = ["Warp", "photometric", "geometric", "geometric_with_warp", "emboss", "coarse_mask", "outside_to_nan"]
+__all__ = [
+    "Warp",
+    "photometric",
+    "geometric",
+    "geometric_with_warp",
+    "augment_views",
+    "LoaderAugment",
+    "warp_of_batch",
+    "emboss",
+    "coarse_mask",
+    "outside_to_nan",
+]
 
 
 def _coin(n: int, p: float, device) -> torch.Tensor:
@@ -217,3 +228,56 @@ def geometric(
     """Per-image rotation, crop-and-pad and elastic warp; keypoints follow, and NaN when they leave."""
     warped, kp, _ = geometric_with_warp(images, keypoints)
     return warped, kp
+
+
+def augment_views(
+    images: torch.Tensor, keypoints: Float[torch.Tensor, "B V K 2"], warp: bool, colour: bool
+) -> tuple[Float[torch.Tensor, "B V C H W"], Float[torch.Tensor, "B V K 2"], Warp | None]:
+    """A training batch's per-view augmentation: ``images`` ``(B, V, C, H, W)`` uint8 (or float in [0, 1]) ->
+    float in [0, 1]; with ``warp`` the geometric warp (keypoints follow; the :class:`Warp` over the ``B * V``
+    views, None without it), then with ``colour`` the photometric set. The same in the training step and in
+    loader workers (:class:`LoaderAugment`)."""
+    images = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
+    keypoints = keypoints.float()
+    b, v, c, h, w = images.shape
+    flat, kp = images.reshape(b * v, c, h, w), keypoints.reshape(b * v, *keypoints.shape[2:])
+    geometry = None
+    if warp:
+        flat, kp, geometry = geometric_with_warp(flat, kp)
+    if colour:
+        flat = photometric(flat)
+    return flat.reshape(b, v, c, h, w), kp.reshape(keypoints.shape), geometry
+
+
+class LoaderAugment:
+    """A ``collate_fn`` that stacks a training batch and applies :func:`augment_views` to it, so a loader's
+    worker processes do the augmentation while the main process trains (on CPU, where the step and the
+    augmentation would otherwise share the cores in turn; on CUDA the step augments on the GPU instead).
+
+    The batch gains ``augmented`` (True) and, with the geometric warp, ``warp_affine`` ``(B*V, 2, 3)`` and
+    ``warp_displacement`` ``(B*V, 2, H, W)``; :func:`warp_of_batch` rebuilds the :class:`Warp`. Patch and view
+    masking stay in the step: their curricula follow the global step, which workers do not see.
+    """
+
+    def __init__(self, geometric: bool, photometric: bool) -> None:
+        self.geometric = bool(geometric)
+        self.photometric = bool(photometric)
+
+    def __call__(self, items: list[dict]) -> dict:
+        from torch.utils.data import default_collate
+
+        batch = default_collate(items)
+        images, keypoints, warp = augment_views(batch["images"], batch["keypoints"], self.geometric, self.photometric)
+        batch.update(images=images, keypoints=keypoints, augmented=torch.tensor(True))
+        if warp is not None:
+            batch["warp_affine"] = warp.affine
+            if warp.displacement is not None:
+                batch["warp_displacement"] = warp.displacement
+        return batch
+
+
+def warp_of_batch(batch: dict) -> Warp | None:
+    """The :class:`Warp` a :class:`LoaderAugment` stored in ``batch`` (None when it warped nothing)."""
+    if "warp_affine" not in batch:
+        return None
+    return Warp(batch["warp_affine"], batch.get("warp_displacement"))

@@ -5,8 +5,8 @@
    ``u * extent`` per axis with ``u ~ U(-0.25, 0.25)`` and ``extent = max - min`` of the pose along
    that axis (so the animal moves by at most a quarter of its size). Cameras stay fixed.
 3. Reproject ``X`` and ``X'`` into every view and fit, per view, the similarity transform
-   ``A_v`` (rotation, uniform scale, translation) from the original to the augmented 2D points with
-   ``cv2.estimateAffinePartial2D``; the caller warps view v's image by ``A_v``.
+   ``A_v`` (rotation, uniform scale, translation) from the original to the augmented 2D points by least
+   squares (`fit_similarity`); the caller warps view v's image by ``A_v``.
 4. Labels: with ``spec.labels == "reprojected"`` the reprojections of ``X'`` (the paper's wording;
    exactly consistent in 3D); with ``"affine"`` (default) ``A_v`` applied to the original labels,
    exactly where the warped image shows the keypoint (a similarity cannot follow perspective
@@ -23,19 +23,52 @@ it exists in every view that sees at least two triangulated keypoints, labeled t
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 from jaxtyping import Float
 
 from methods.geometry import RigArrays, nanmedian, project_points, triangulate_pairwise
 from methods.networks.method import Augment3DSpec
 
-__all__ = ["augment_3d", "apply_affine"]
+__all__ = ["augment_3d", "apply_affine", "fit_similarity"]
 
 
 def apply_affine(a: Float[np.ndarray, "*V 2 3"], xy: Float[np.ndarray, "*V K 2"]) -> Float[np.ndarray, "*V K 2"]:
     """``A [x, y, 1]^T`` for every point (NaN stays NaN)."""
     return np.einsum("...ij,...kj->...ki", a[..., :2], xy) + a[..., None, :, 2]
+
+
+def fit_similarity(
+    src: Float[np.ndarray, "V K 2"], dst: Float[np.ndarray, "V K 2"]
+) -> tuple[Float[np.ndarray, "V 2 3"], np.ndarray]:
+    """Least-squares similarity (rotation, uniform scale, translation) from ``src`` to ``dst`` in every view at
+    once, over the points finite in both (closed form: with centred points as complex numbers z, w the best
+    ``a = s e^{i theta}`` is ``sum conj(z) w / sum |z|^2``).
+
+    Returns ``(A (V, 2, 3), fitted (V,))``; ``fitted`` is False where fewer than two points are usable or they
+    coincide (A is then the identity). The same optimum as `cv2.estimateAffinePartial2D`'s refinement over all
+    points; OpenCV's default RANSAC first drops points more than 3 px off the fit, which perspective does for
+    large moves on large frames, and costs 0.17 ms a view (a third of the 3D augmentation's time).
+    """
+    ok = np.isfinite(src).all(-1) & np.isfinite(dst).all(-1)  # (V, K)
+    weight = ok.astype(np.float64)
+    count = weight.sum(-1)  # (V,)
+    src0 = np.where(ok[..., None], src, 0.0)
+    dst0 = np.where(ok[..., None], dst, 0.0)
+    mean_src = src0.sum(1) / np.maximum(count, 1.0)[:, None]
+    mean_dst = dst0.sum(1) / np.maximum(count, 1.0)[:, None]
+    z = (src0 - mean_src[:, None]) * weight[..., None]
+    w = (dst0 - mean_dst[:, None]) * weight[..., None]
+    norm = (z**2).sum((1, 2))
+    fitted = (count >= 2) & (norm > 1e-24 * (src0**2).sum((1, 2)))  # points that coincide (to rounding): none
+    safe = np.where(fitted, norm, 1.0)
+    a = (z[..., 0] * w[..., 0] + z[..., 1] * w[..., 1]).sum(1) / safe
+    b = (z[..., 0] * w[..., 1] - z[..., 1] * w[..., 0]).sum(1) / safe
+    rot = np.stack([np.stack([a, -b], -1), np.stack([b, a], -1)], -2)  # (V, 2, 2)
+    shift = mean_dst - np.einsum("vij,vj->vi", rot, mean_src)
+    out = np.concatenate([rot, shift[..., None]], axis=-1)
+    fitted &= np.isfinite(out).all((1, 2))
+    identity = np.tile(np.eye(2, 3), (len(ok), 1, 1))
+    return np.where(fitted[:, None, None], out, identity), fitted
 
 
 def augment_3d(
@@ -74,17 +107,12 @@ def augment_3d(
     median = nanmedian(good, axis=0)
     extent = good.max(0) - good.min(0)
     moved = (points - median) * scale + median + shift_fraction * extent
-    before = project_points(good, cams)  # (Kf, V, 2)
-    after_all = project_points(np.where(finite[:, None], moved, 0.0), cams)  # (K, V, 2)
+    # one projection of both point sets (the camera rotations are built once)
+    both = project_points(np.concatenate([good, np.where(finite[:, None], moved, 0.0)]), cams)
+    before, after_all = both[: len(good)], both[len(good) :]  # (Kf, V, 2), (K, V, 2)
     after = after_all[finite]
-    affines = identity.copy()
-    for v in range(n_views):
-        ok = np.isfinite(before[:, v]).all(-1) & np.isfinite(after[:, v]).all(-1)
-        if ok.sum() < 2:
-            continue
-        a, _ = cv2.estimateAffinePartial2D(before[ok, v].astype(np.float64), after[ok, v].astype(np.float64))
-        if a is not None and np.isfinite(a).all():
-            affines[v] = a
+    affines, fitted = fit_similarity(np.swapaxes(before, 0, 1), np.swapaxes(after, 0, 1))
+    affines = np.where(fitted[:, None, None], affines, identity)
     out = apply_affine(affines, labels)  # untriangulated keypoints follow the view's affine
     if spec.labels == "reprojected":
         reproj = np.swapaxes(after_all, 0, 1)  # (V, K, 2)

@@ -103,6 +103,7 @@ class PoseDataset(torch.utils.data.Dataset):
         self._cache: dict[int, tuple[np.ndarray, MultiViewSample]] = {}
         self._points: dict[int, np.ndarray] = {}
         self._rigs = rigs
+        self._rig_entries: dict[int, tuple[CameraRig | None, RigArrays | None, dict]] = {}
         if augment_3d is not None and rigs is None:
             raise ValueError("3D augmentation needs a calibrated dataset (a camera rig); this one has none")
 
@@ -115,6 +116,15 @@ class PoseDataset(torch.utils.data.Dataset):
         if rig is not None and list(rig.names) != list(view_names):
             rig = rig.subset(view_names)
         return rig
+
+    def _rig_entry(self, i: int, view_names: Sequence[str]) -> tuple[CameraRig | None, RigArrays | None, dict]:
+        """Item i's rig in its view order, its numpy arrays and its tensors (`rig_arrays_or_nan`), built once per
+        item: Rodrigues, stacking and tensor conversion were ~0.7 ms an item (issue 13)."""
+        if i not in self._rig_entries:
+            rig = self.rig_for(i, view_names)
+            arrays = None if rig is None else RigArrays.from_rig(rig)
+            self._rig_entries[i] = (rig, arrays, rig_arrays_or_nan(rig, len(view_names)))
+        return self._rig_entries[i]
 
     def _load(self, i: int) -> tuple[np.ndarray, MultiViewSample]:
         if i in self._cache:
@@ -143,17 +153,17 @@ class PoseDataset(torch.utils.data.Dataset):
         labels_full = (
             np.einsum("vij,vkj->vki", full_from_view[:, :2, :2], sample.labels) + full_from_view[:, None, :2, 2]
         )
-        rig = self.rig_for(int(i), sample.view_names)
+        rig, arrays, rig_tensors = self._rig_entry(int(i), sample.view_names)
         n_kp = len(sample.keypoint_names)
         points = np.full((n_kp, 3), np.nan)
         if rig is not None:
             if int(i) not in self._points:
-                self._points[int(i)] = triangulate_pairwise(np.swapaxes(labels_full, 0, 1), RigArrays.from_rig(rig))
+                self._points[int(i)] = triangulate_pairwise(np.swapaxes(labels_full, 0, 1), arrays)
             points = self._points[int(i)]
         if self.augment is not None and rig is not None:
             seed = int(torch.randint(0, 2**62, (1,)).item())  # torch's RNG: seeded per worker by Lightning
             labels_full, a_full, points = augment_3d(
-                labels_full, RigArrays.from_rig(rig), self.augment, np.random.default_rng(seed), points=points
+                labels_full, arrays, self.augment, np.random.default_rng(seed), points=points
             )
             a_net = compose_affine(net_from_full, a_full, full_from_net)
             h, w = self.image_size
@@ -187,5 +197,5 @@ class PoseDataset(torch.utils.data.Dataset):
             "points3d": torch.from_numpy(np.asarray(points, dtype=np.float64).copy()),
             "index": torch.tensor(int(i)),
         }
-        item.update(rig_arrays_or_nan(rig, len(sample.images)))
+        item.update(rig_tensors)  # shared between items: collate copies them into the batch
         return item

@@ -88,8 +88,8 @@ def cell_centers(n: int, stride: int, device=None, dtype=torch.float32) -> Float
 
 
 def soft_argmax(
-    logits: Float[torch.Tensor, "*B h w"], stride: int, window: int | None = None
-) -> tuple[Float[torch.Tensor, "*B 2"], Float[torch.Tensor, "*B"], Float[torch.Tensor, "*B h w"]]:
+    logits: Float[torch.Tensor, "*B h w"], stride: int, window: int | None = None, confidence: bool = True
+) -> tuple[Float[torch.Tensor, "*B 2"], Float[torch.Tensor, "*B"] | None, Float[torch.Tensor, "*B h w"]]:
     """Expected (x, y) under the spatial softmax, and a confidence in [0, 1].
 
     Args:
@@ -103,7 +103,9 @@ def soft_argmax(
             0.64-0.75 (r = 1: 3.81, r = 3: 3.63, r = 4: 3.79 px; chosen on validation; issue 12).
 
     The confidence is the probability mass of the 3x3 cells around the most likely cell: near 1 for a
-    sharp single peak, low for a flat or multi-modal map.
+    sharp single peak, low for a flat or multi-modal map. ``confidence=False`` skips it (None in its place):
+    training needs only the estimate and the map, and the 3x3 pooling over every map was ~14 ms of an MVT++
+    step at the CPU size (issue 13).
 
     Returns:
         ``(xy, confidence, P)``: network-pixel coordinates ``(*B, 2)``, confidence ``(*B,)`` and the
@@ -126,6 +128,8 @@ def soft_argmax(
         weights = torch.softmax(local, dim=-1).reshape(*lead, h, w)
     x = (weights.sum(-2) * xs).sum(-1)
     y = (weights.sum(-1) * ys).sum(-1)
+    if not confidence:
+        return torch.stack([x, y], dim=-1), None, prob
     local = F.avg_pool2d(prob.reshape(-1, 1, h, w), 3, stride=1, padding=1, count_include_pad=True) * 9.0
     confidence = local.reshape(*lead, h * w).amax(-1).clamp(0.0, 1.0)
     return torch.stack([x, y], dim=-1), confidence, prob

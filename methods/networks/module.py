@@ -74,11 +74,14 @@ class PoseModule(L.LightningModule):
             images = images.float() / 255.0
         return self.net(images)
 
-    def decode(self, logits: torch.Tensor, orig_from_net: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Soft argmax in original pixels ``xy (B, V, K, 2)``, ``confidence (B, V, K)``, network px."""
+    def decode(
+        self, logits: torch.Tensor, orig_from_net: torch.Tensor, confidence: bool = True
+    ) -> dict[str, torch.Tensor]:
+        """Soft argmax in original pixels ``xy (B, V, K, 2)``, ``confidence (B, V, K)`` (None with
+        ``confidence=False``: the losses do not use it), network px."""
         with torch.autocast(self.device.type, enabled=False):
             xy_net, confidence, prob = soft_argmax(
-                logits.float(), self.network_spec.heatmap_stride, self.network_spec.decode_window
+                logits.float(), self.network_spec.heatmap_stride, self.network_spec.decode_window, confidence
             )
             xy = to_original(xy_net.double(), orig_from_net)
         return {"xy": xy, "xy_net": xy_net, "confidence": confidence, "prob": prob}
@@ -91,16 +94,13 @@ class PoseModule(L.LightningModule):
     # --- training ------------------------------------------------------------------------------------
     def _augment(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, augment.Warp | None]:
         """Augmented images and labels, and the per-view geometric warp (None without one) as ``(B*V, ...)``."""
-        images = batch["images"].float() / 255.0
-        keypoints = batch["keypoints"].float()
-        b, v, c, h, w = images.shape
-        flat, kp = images.reshape(b * v, c, h, w), keypoints.reshape(b * v, *keypoints.shape[2:])
-        warp = None
-        if self.method.geometric_augment:
-            flat, kp, warp = augment.geometric_with_warp(flat, kp)
-        if self.method.photometric_augment:
-            flat = augment.photometric(flat)
-        images, keypoints = flat.reshape(b, v, c, h, w), kp.reshape(keypoints.shape)
+        if "augmented" in batch:  # a loader's workers did the geometric and photometric part (`LoaderAugment`)
+            images, keypoints, warp = batch["images"], batch["keypoints"].float(), augment.warp_of_batch(batch)
+        else:
+            images, keypoints, warp = augment.augment_views(
+                batch["images"], batch["keypoints"], self.method.geometric_augment, self.method.photometric_augment
+            )
+        v = images.shape[1]
         step = int(self.global_step)
         ratio = masking.patch_mask_ratio(step, self.method.patch_mask)
         if ratio > 0:
@@ -119,7 +119,7 @@ class PoseModule(L.LightningModule):
     ) -> dict:
         """Heatmap loss (and the 3D loss); ``warp``: the per-view augmentation's, whose inverse takes the
         predictions back to the frames the cameras saw before they are triangulated."""
-        decoded = self.decode(logits, batch["orig_from_net"])
+        decoded = self.decode(logits, batch["orig_from_net"], confidence=False)
         with torch.autocast(self.device.type, enabled=False):
             target, valid = gaussian_targets(
                 keypoints, logits.shape[-2:], self.network_spec.heatmap_stride, self.schedule.heatmap_sigma

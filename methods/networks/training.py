@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -23,6 +23,7 @@ import torch
 from methods.contracts import MultiViewSample
 from methods.errors import BenchUserError
 from methods.geometry import CameraRig
+from methods.networks.augment import LoaderAugment
 from methods.networks.data import PoseDataset
 from methods.networks.method import RECIPE_ITERATIONS, MethodSpec
 from methods.networks.model import NetworkSpec
@@ -34,6 +35,8 @@ __all__ = [
     "train_network",
     "load_module",
     "make_loader",
+    "train_loader",
+    "resolve_workers",
     "resolve_precision",
     "CalibrationRequired",
     "DDP_JOB_ENV",
@@ -69,7 +72,8 @@ class TrainOptions:
         heatmap_decode_window: the soft argmax's window radius in heatmap cells (`heads.soft_argmax`); None:
             the whole map (the paper's rule).
         accelerator: ``auto`` | ``cpu`` | ``cuda``; precision ``auto`` = mixed on CUDA, fp32 on CPU.
-        num_workers: data loader workers.
+        num_workers: data loader worker processes, or ``auto`` (`resolve_workers`). On CPU with workers the
+            geometric and photometric augmentation run in them (`augment.LoaderAugment`).
         progress: show Lightning's progress bar.
         lr: Adam learning rate.
         lr_milestones: where the learning rate halves, as fractions of ``iterations`` (the paper: 2000, 3000
@@ -87,7 +91,7 @@ class TrainOptions:
     heatmap_decode_window: int | None = 2
     accelerator: str = "auto"
     precision: str = "auto"
-    num_workers: int = 0
+    num_workers: int | str = 0
     progress: bool = True
     lr: float = 1e-3
     lr_milestones: tuple[float, ...] = (0.4, 0.6, 0.8)
@@ -115,6 +119,9 @@ class TrainOptions:
             if any(not 0.0 < f < 1.0 for f in values["lr_milestones"]):
                 milestones = list(values["lr_milestones"])
                 raise TrainOptionsError(f"train.lr_milestones: {milestones} must lie strictly between 0 and 1")
+        workers = values.get("num_workers", 0)
+        if not (workers == "auto" or (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 0)):
+            raise TrainOptionsError(f"train.num_workers: {workers!r} must be a whole number >= 0 or auto")
         window = values.get("heatmap_decode_window")
         if window is not None and (not isinstance(window, int) or window < 0):
             raise TrainOptionsError(f"train.heatmap_decode_window: {window!r} must be null or a whole number >= 0")
@@ -138,8 +145,38 @@ def resolve_precision(precision: str, accelerator: str) -> str:
     return "32-true"
 
 
+def resolve_workers(workers: int | str, accelerator: str = "auto") -> int:
+    """Loader worker processes: an integer as given; ``auto``: on CUDA up to 4 beside the main process, on
+    CPU the cores torch's compute threads leave free (up to 4), so loading never competes with the step
+    (2 cores and torch's default 2 threads: 0; `bench perf` at 1 thread: 1)."""
+    if workers != "auto":
+        return int(workers)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cuda = accelerator == "cuda" or (accelerator == "auto" and torch.cuda.is_available())
+    free = cores - 1 if cuda else cores - torch.get_num_threads()
+    return max(0, min(4, free))
+
+
+def train_loader(
+    dataset: PoseDataset, method: MethodSpec, options: TrainOptions, seed: int
+) -> torch.utils.data.DataLoader:
+    """The training loader of ``method`` (scaled and resolved for the data): `resolve_workers` workers, which
+    on CPU also do the method's geometric and photometric augmentation (`augment.LoaderAugment`)."""
+    workers = resolve_workers(options.num_workers, options.accelerator)
+    cuda = options.accelerator == "cuda" or (options.accelerator == "auto" and torch.cuda.is_available())
+    collate = None
+    if workers > 0 and not cuda:
+        collate = LoaderAugment(method.geometric_augment, method.photometric_augment)
+    return make_loader(dataset, options.batch_size, True, workers, seed, collate)
+
+
 def make_loader(
-    dataset: PoseDataset, batch_size: int, shuffle: bool, workers: int, seed: int
+    dataset: PoseDataset,
+    batch_size: int,
+    shuffle: bool,
+    workers: int,
+    seed: int,
+    collate: Callable[[list], Any] | None = None,
 ) -> torch.utils.data.DataLoader:
     """The data loader `train_network` uses, seeded so the data order is reproducible.
 
@@ -150,6 +187,7 @@ def make_loader(
             holds more than one batch, so every training step sees a full batch.
         workers: loader worker processes (kept alive between epochs when > 0).
         seed: seeds the shuffling generator.
+        collate: the loader's ``collate_fn`` (None: torch's default).
 
     Returns:
         A ``torch.utils.data.DataLoader`` (pinned memory when CUDA is available).
@@ -164,6 +202,7 @@ def make_loader(
         drop_last=shuffle and len(dataset) > batch_size,
         generator=generator,
         pin_memory=torch.cuda.is_available(),
+        collate_fn=collate,
     )
 
 
@@ -266,9 +305,10 @@ def train_network(
         log_every_n_steps=max(1, min(50, val_every)),
         benchmark=False,
     )
-    loaders = dict(train_dataloaders=make_loader(train_set, options.batch_size, True, options.num_workers, seed))
+    loaders = dict(train_dataloaders=train_loader(train_set, scaled, options, seed))
     if has_val:
-        loaders["val_dataloaders"] = make_loader(val_set, options.batch_size, False, options.num_workers, seed)
+        workers = resolve_workers(options.num_workers, accelerator)
+        loaders["val_dataloaders"] = make_loader(val_set, options.batch_size, False, workers, seed)
     job = None
     if _relaunches_command(options, trainer):
         job = out_dir.parent / f".{out_dir.name}.ddp_job.pt"  # beside out_dir: Lightning wants that one empty

@@ -17,10 +17,15 @@ def test_cpu_profile_timing_backbone_is_random_init():
 
 def test_cpu_size_step_times_without_a_pretrained_file(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # no results/pretrained here: nothing to load
-    rows = benchmark_networks(sizes=["cpu"], methods=["mvt"], batch=2, steps=1, warmup=0, threads=1)
+    rows = benchmark_networks(sizes=["cpu"], methods=["mvt_pp"], batch=2, steps=1, warmup=0, threads=1, rounds=1)
     works = [r["work"] for r in rows]
-    assert works[:2] == ["bare backbone, joint tokens", "bare backbone, split views"] and len(rows) == 3
-    mvt = rows[2]
-    assert mvt["seconds_per_step"] > 0 and math.isfinite(mvt["ratio"]) and mvt["ratio"] > 0
-    assert math.isclose(mvt["ratio"], mvt["seconds_per_step"] / rows[0]["seconds_per_step"], rel_tol=1e-9)
+    assert works == [
+        "bare backbone, joint tokens",
+        "bare backbone, split views",
+        "mvt_pp training step",
+        "mvt_pp training step, loading in the main process",
+    ]
+    for row in rows[2:]:
+        assert row["seconds_per_step"] > 0 and math.isfinite(row["ratio"]) and row["fps"] > 0
+        assert math.isclose(row["ratio"], row["seconds_per_step"] / rows[0]["seconds_per_step"], rel_tol=1e-9)
     assert not (tmp_path / "results").exists()

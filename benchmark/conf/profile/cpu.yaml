@@ -34,7 +34,7 @@ train:
   lr: 1.0e-3
   accelerator: auto
   precision: auto
-  num_workers: 0
+  num_workers: auto  # loader workers on the cores torch leaves free (2 cores, 2 threads: none); they augment on CPU
   progress: true
 backbone:
   pretrained: true

@@ -93,3 +93,27 @@ def test_float32_input_keeps_float32():
     uv = project_points(points, RigArrays.from_rig(rig, like=points))
     assert uv.dtype == np.float32
     np.testing.assert_allclose(uv, rig.project(points.astype(np.float64)), atol=1e-2)
+
+
+@pytest.mark.parametrize("kind", ["mild", "strong"])
+def test_torch_undistortion_gradient_is_the_inverse_jacobian(kind):
+    # torch iterates without a graph and records one Newton step from the solution (implicit gradient): the
+    # values equal the numpy path's, the gradient equals finite differences of the numpy undistortion and
+    # gradcheck passes in float64
+    rig = ring_rig(3, DISTORTIONS[kind])
+    cams = RigArrays.from_rig(rig)
+    uv = rig.project(points_in_view(20))
+    ut = torch.tensor(uv, requires_grad=True)
+    xy = undistort_points(ut, RigArrays.from_rig(rig, like=ut))
+    np.testing.assert_allclose(xy.detach().numpy(), undistort_points(uv, cams), rtol=0, atol=1e-12)
+    (xy[..., 0] * 2.0 + xy[..., 1]).sum().backward()
+    eps = 1e-4
+    for index in [(0, 0, 0), (7, 1, 1), (19, 2, 0)]:
+        hi, lo = uv.copy(), uv.copy()
+        hi[index] += eps
+        lo[index] -= eps
+        f = lambda a: (undistort_points(a, cams)[..., 0] * 2.0 + undistort_points(a, cams)[..., 1]).sum()  # noqa: E731
+        assert ut.grad[index].item() == pytest.approx((f(hi) - f(lo)) / (2 * eps), rel=1e-6)
+    small = torch.tensor(uv[:3], requires_grad=True)
+    tcams = RigArrays.from_rig(rig, like=small)
+    assert torch.autograd.gradcheck(lambda a: undistort_points(a, tcams), (small,))

@@ -111,3 +111,35 @@ def test_3d_augmentation_refuses_an_uncalibrated_dataset():
     samples, _ = netdata.samples(2)
     with pytest.raises(ValueError, match="calibrated"):
         PoseDataset(samples, (32, 32), None, augment_3d=Augment3DSpec())
+
+
+def test_similarity_fit_is_opencv_refined_fit_and_exact_on_a_similarity():
+    import cv2
+
+    from methods.networks.augment3d import fit_similarity
+
+    rng = np.random.default_rng(0)
+    src = rng.uniform(0, 500, (5, 30, 2))
+    theta, scale, shift = rng.uniform(-1, 1, 5), rng.uniform(0.8, 1.2, 5), rng.uniform(-50, 50, (5, 2))
+    rot = scale[:, None, None] * np.stack(
+        [np.stack([np.cos(theta), -np.sin(theta)], -1), np.stack([np.sin(theta), np.cos(theta)], -1)], -2
+    )
+    dst = np.einsum("vij,vkj->vki", rot, src) + shift[:, None]
+    a, fitted = fit_similarity(src, dst)
+    assert fitted.all()
+    np.testing.assert_allclose(a[..., :2], rot, atol=1e-12)
+    np.testing.assert_allclose(a[..., 2], shift, atol=1e-9)
+    noisy = dst + rng.normal(0, 0.5, dst.shape)  # every point an inlier of OpenCV's RANSAC (3 px)
+    noisy[1, 4] = np.nan  # an unusable point is left out of its view's fit only
+    a, fitted = fit_similarity(src, noisy)
+    for v in range(5):
+        ok = np.isfinite(noisy[v]).all(-1)
+        expected, _ = cv2.estimateAffinePartial2D(src[v, ok], noisy[v, ok])
+        np.testing.assert_allclose(a[v], expected, atol=1e-4)
+    # fewer than two usable points, or coincident ones: the identity, not fitted
+    few = src[:3].copy()
+    few[0, 1:] = np.nan
+    few[1] = few[1, :1]
+    a, fitted = fit_similarity(few, dst[:3])
+    assert fitted.tolist() == [False, False, True]
+    np.testing.assert_array_equal(a[:2], np.tile(np.eye(2, 3), (2, 1, 1)))

@@ -17,6 +17,15 @@ def test_soft_argmax_of_a_sharp_peak_is_the_cell_center():
     assert conf[0] > 0.999
 
 
+@pytest.mark.parametrize("window", [None, 2])
+def test_soft_argmax_without_confidence_gives_the_same_estimate_and_map(window):
+    logits = torch.randn(3, 5, 8, 12) * 4.0
+    xy, conf, prob = soft_argmax(logits, stride=4, window=window)
+    xy2, none, prob2 = soft_argmax(logits, stride=4, window=window, confidence=False)
+    assert none is None and conf.shape == (3, 5)
+    assert torch.equal(xy, xy2) and torch.equal(prob, prob2)
+
+
 def test_soft_argmax_of_the_gaussian_target_recovers_the_keypoint():
     kp = torch.tensor([[13.3, 17.8], [25.1, 21.2]])  # interior: near a border the truncated map is biased
     target, valid = gaussian_targets(kp, (12, 10), stride=4, sigma=1.25)

@@ -1,10 +1,15 @@
 """Training is deterministic on CPU for a fixed seed, learns, and checkpoints reload exactly."""
 
+import dataclasses
+import os
+
 import numpy as np
 import pytest
 import torch
 
 from methods.networks import TrainOptions, load_module, predict_samples, train_network
+from methods.networks.model import NetworkSpec
+from methods.networks.module import PoseModule
 from methods.networks.mvt import make_method
 from methods.networks.training import CalibrationRequired, schedule_for
 from tests.helpers import netdata
@@ -21,9 +26,10 @@ def data():
     return netdata.samples(14, n_views=3, n_keypoints=4, size=(64, 48))
 
 
-def run(data, tmp, method, iterations=6, seed=0):
+def run(data, tmp, method, iterations=6, seed=0, **extra):
     samples, rig = data
     options = TrainOptions(
+        **extra,
         iterations=iterations,
         batch_size=4,
         val_every=3,
@@ -222,3 +228,54 @@ def test_schedule_halves_at_the_milestone_fractions_of_the_iterations():
     assert schedule_for(TrainOptions.from_config({"iterations": 300, "lr_milestones": []})).milestones == []
     with pytest.raises(ValueError, match="lr_milestones"):
         TrainOptions.from_config({"lr_milestones": [1.5]})
+
+
+def test_loader_workers_augment_as_the_step_does(data):
+    """`LoaderAugment` (the collate of CPU loaders with workers) draws exactly what the training step would
+    from the same RNG state, and the step then takes its batch as it is (masking only)."""
+    from torch.utils.data import default_collate
+
+    from methods.networks import augment
+    from methods.networks.data import PoseDataset
+
+    samples, rig = data
+    items = [PoseDataset(samples[:4], (32, 48), rig)[i] for i in range(4)]
+    torch.manual_seed(5)
+    plain = default_collate(items)
+    images, keypoints, warp = augment.augment_views(plain["images"], plain["keypoints"], True, True)
+    torch.manual_seed(5)
+    batch = augment.LoaderAugment(True, True)(items)
+    assert torch.equal(batch["images"], images) and batch["images"].dtype == torch.float32
+    assert torch.equal(batch["keypoints"].nan_to_num(-1), keypoints.nan_to_num(-1))
+    assert not torch.equal(images, plain["images"].float() / 255.0)  # it augmented
+    rebuilt = augment.warp_of_batch(batch)
+    assert torch.equal(rebuilt.affine, warp.affine) and torch.equal(rebuilt.displacement, warp.displacement)
+    module = PoseModule(NetworkSpec("mvt", BACKBONE, 3, 4, (32, 48), 4, 8).to_dict(), make_method("mvt").to_dict(), {})
+    stepped, kp, step_warp = module._augment(batch)  # no masking in this method: the batch as the worker left it
+    assert torch.equal(stepped, batch["images"]) and step_warp.affine is batch["warp_affine"]
+    assert augment.warp_of_batch(default_collate(items)) is None
+
+
+def test_auto_workers_use_the_cores_torch_leaves_free_and_train(data, tmp_path, monkeypatch):
+    from methods.networks.augment import LoaderAugment
+    from methods.networks.data import PoseDataset
+    from methods.networks.training import TrainOptionsError, resolve_workers, train_loader
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    monkeypatch.setattr(torch, "get_num_threads", lambda: 2)
+    assert resolve_workers("auto", "cpu") == 1 and resolve_workers(3, "cpu") == 3
+    monkeypatch.setattr(torch, "get_num_threads", lambda: 3)
+    assert resolve_workers("auto", "cpu") == 0
+    with pytest.raises(TrainOptionsError, match="num_workers"):
+        TrainOptions.from_config({"num_workers": "many"})
+    samples, rig = data
+    method = make_method("mvt_pp", augment_3d={"scale": [0.8, 1.2], "translate": 0.25}, loss_3d_log_weight=0.3)
+    dataset = PoseDataset(samples[:8], (32, 48), rig, augment_3d=method.augment_3d)
+    options = TrainOptions(batch_size=4, image_size=(32, 48), num_workers=1, accelerator="cpu")
+    assert isinstance(train_loader(dataset, method, options, 0).collate_fn, LoaderAugment)
+    assert train_loader(dataset, method, dataclasses.replace(options, num_workers=0), 0).collate_fn is not LoaderAugment
+    monkeypatch.undo()
+    result = run(data, tmp_path, method, iterations=4, num_workers=1)  # one worker process augments
+    assert result.steps == 4 and result.last_checkpoint.is_file()
+    metrics = result.metrics_csv.read_text()
+    assert "train/loss_3d" in metrics and "nan" not in metrics.lower().replace("nan,", "")
