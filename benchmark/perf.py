@@ -214,12 +214,47 @@ def pairwise_triangulation(cfg: DictConfig) -> list[dict]:
     truth, preds = _synthetic_ensemble(cfg, "synth-fly", 1000, n_members=1, image_size=(256, 256))
     uv = np.swapaxes(preds[0], 1, 2).reshape(-1, 6, 2)  # (T*K, V, 2) = 30,000 points
     cams = RigArrays.from_rig(truth.rig)
-    _, compile_s, run_s = timed(lambda: triangulate_pairwise(uv, cams), cfg.repeats)
+    ours, compile_s, run_s = timed(lambda: triangulate_pairwise(uv, cams), cfg.repeats)
+    reference, _, ref_s = timed(lambda: opencv_pairwise(uv, cams), max(1, min(int(cfg.repeats), 3)))
+    gap = np.abs(reference - ours).max(-1)
+    size = f"{uv.shape[0]} points x 6 cams"
     return [
         _row(
-            "pairwise triangulation (methods.geometry, numpy)", f"{uv.shape[0]} points x 6 cams", compile_s, run_s, 0.1
-        )
+            "pairwise triangulation (methods.geometry, numpy)",
+            size,
+            compile_s,
+            run_s,
+            0.1,
+            note=f"{ref_s / run_s:.1f}x faster than OpenCV on the same points (the row below)",
+        ),
+        _row(
+            "pairwise triangulation, reference: cv2.triangulatePoints per pair + median",
+            size,
+            None,
+            ref_s,
+            None,
+            note=f"|suite - OpenCV| median {np.median(gap):.1e}, 99.9% {np.quantile(gap, 0.999):.1e} (world units)",
+        ),
     ]
+
+
+def opencv_pairwise(uv: np.ndarray, cams) -> np.ndarray:
+    """The same Anipose-style triangulation by OpenCV: undistort (the suite's, which matches
+    `cv2.undistortPoints`), `cv2.triangulatePoints` (SVD per point) for every camera pair, median over pairs.
+    A same-run reference for the suite's time on a host whose speed is not known."""
+    import itertools
+
+    import cv2
+
+    from methods.geometry import rodrigues, undistort_points
+
+    xy = undistort_points(uv, cams)
+    proj = [np.hstack([rodrigues(cams.rvec[v]), cams.tvec[v][:, None]]) for v in range(uv.shape[1])]
+    points = []
+    for i, j in itertools.combinations(range(uv.shape[1]), 2):
+        h = cv2.triangulatePoints(proj[i], proj[j], np.ascontiguousarray(xy[:, i].T), np.ascontiguousarray(xy[:, j].T))
+        points.append((h[:3] / h[3]).T)
+    return np.nanmedian(np.stack(points), axis=0)
 
 
 def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: int, image_size):

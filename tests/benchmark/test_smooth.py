@@ -197,6 +197,7 @@ def test_perf_prints_its_table(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "pairwise triangulation" in text and "compile s" in text and "target s" in text
     assert (tmp_path / "perf" / "perf.csv").read_text().startswith("work,size,compile_s,run_s,target_s")
+    assert "reference: cv2.triangulatePoints" in text and "faster than OpenCV" in text
     with pytest.raises(SystemExit, match="unknown benchmarks"):
         perf.main(compose("perf", ["benchmarks=[nope]"]))
 
@@ -234,3 +235,18 @@ def test_heldout_labels_scale_the_posterior_variance(calibrated_folder, tmp_path
     with pytest.raises(SmoothInputError, match=f"CollectedData_{rig.names[1]}.csv: no such label file"):
         run([*common, f"out_dir={tmp_path / 'x'}", f"heldout_dir={tmp_path / 'heldout'}", f"heldout_labels={labels}"])
     assert not (tmp_path / "x").exists()
+
+
+def test_opencv_reference_triangulation_agrees_with_the_suite():
+    """The perf reference (OpenCV's DLT per pair + median) and the suite's agree on a known rig's points."""
+    from benchmark.perf import opencv_pairwise
+    from methods.geometry import RigArrays, triangulate_pairwise
+    from tests.helpers.rigs import MILD, points_in_view, ring_rig
+
+    rig = ring_rig(4, MILD)
+    points = points_in_view(200)
+    uv = rig.project(points) + np.random.default_rng(0).normal(0, 0.5, (200, 4, 2))
+    cams = RigArrays.from_rig(rig)
+    reference = opencv_pairwise(uv, cams)
+    np.testing.assert_allclose(reference, triangulate_pairwise(uv, cams), atol=1e-8)
+    assert np.abs(opencv_pairwise(rig.project(points), cams) - points).max() < 1e-9
