@@ -275,7 +275,10 @@ def test_auto_workers_use_the_cores_torch_leaves_free_and_train(data, tmp_path, 
     assert isinstance(train_loader(dataset, method, options, 0).collate_fn, LoaderAugment)
     assert train_loader(dataset, method, dataclasses.replace(options, num_workers=0), 0).collate_fn is not LoaderAugment
     monkeypatch.undo()
-    result = run(data, tmp_path, method, iterations=4, num_workers=1)  # one worker process augments
+    result = run(data, tmp_path / "a", method, iterations=4, num_workers=1)  # one worker process augments
     assert result.steps == 4 and result.last_checkpoint.is_file()
+    again = run(data, tmp_path / "b", method, iterations=4, num_workers=1)  # the worker's draws are seeded
+    test = data[0][12:]
+    assert np.array_equal(predict_samples(result.module, test).xy, predict_samples(again.module, test).xy)
     metrics = result.metrics_csv.read_text()
     assert "train/loss_3d" in metrics and "nan" not in metrics.lower().replace("nan,", "")
