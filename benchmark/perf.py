@@ -225,7 +225,7 @@ def pairwise_triangulation(cfg: DictConfig) -> list[dict]:
             compile_s,
             run_s,
             0.1,
-            note=f"{ref_s / run_s:.1f}x faster than OpenCV on the same points (the row below)",
+            note=f"OpenCV on the same points (the row below) / this: {ref_s / run_s:.1f}x",
         ),
         _row(
             "pairwise triangulation, reference: cv2.triangulatePoints per pair + median",
@@ -241,7 +241,8 @@ def pairwise_triangulation(cfg: DictConfig) -> list[dict]:
 def opencv_pairwise(uv: np.ndarray, cams) -> np.ndarray:
     """The same Anipose-style triangulation by OpenCV: undistort (the suite's, which matches
     `cv2.undistortPoints`), `cv2.triangulatePoints` (SVD per point) for every camera pair, median over pairs.
-    A same-run reference for the suite's time on a host whose speed is not known."""
+    A same-run reference for the suite's time on a host whose speed is not known. The same answer where every view
+    is finite (the perf data); a NaN view is not left out here, as the suite leaves it out."""
     import itertools
 
     import cv2

@@ -208,6 +208,8 @@ def train_step_time(
             default_root_dir=tmp,
             precision=precision or ("bf16-mixed" if torch.cuda.is_available() else "32-true"),
         )
+        # the loader's choices (workers, where to augment) follow the device this timing trains on
+        options = dataclasses.replace(options, accelerator=accelerator)
         if workers is not None:
             options = dataclasses.replace(options, num_workers=workers)
         # the profile's loader (workers, which on CPU also augment), as `bench train` builds it
@@ -243,7 +245,9 @@ def benchmark_networks(
     a ratio only (single rounds at 1 thread gave MVT++ 1.09x and 1.23x minutes apart). The methods train with
     the profile's loader (`methods.networks.training.train_loader`: on CPU its workers augment);
     ``main_process_loading`` names the methods also timed with the loading and augmentation in the training
-    process (``workers=0``), as a row of its own."""
+    process (``workers=0``), as a row of its own (left out where the profile's loader has no workers)."""
+    from methods.networks.training import resolve_workers
+
     if threads:
         torch.set_num_threads(int(threads))
     rows = []
@@ -254,7 +258,10 @@ def benchmark_networks(
         hw, views = tuple(s["hw"]), s["views"]
         samples, rig = synthetic_samples(max(2 * batch, 16), views, hw, s["keypoints"])
         label = f"{views} views {hw[0]}x{hw[1]}, batch {batch}, {backbone['name']} {backbone.get('kwargs') or ''}"
-        works = [(name, None) for name in methods] + [(name, 0) for name in main_process_loading if name in methods]
+        # the main-process row only where the profile's loader has workers (otherwise it is the same timing)
+        workers = resolve_workers(train.get("num_workers", 0), "auto")
+        extra = [(name, 0) for name in main_process_loading if name in methods] if workers > 0 else []
+        works = [(name, None) for name in methods] + extra
         bare: dict[bool, float] = {}
         timed: dict[tuple[str, int | None], float] = {}
         fps: dict[tuple[str, int | None], float] = {}

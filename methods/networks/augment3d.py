@@ -45,9 +45,12 @@ def fit_similarity(
     ``a = s e^{i theta}`` is ``sum conj(z) w / sum |z|^2``).
 
     Returns ``(A (V, 2, 3), fitted (V,))``; ``fitted`` is False where fewer than two points are usable or they
-    coincide (A is then the identity). The same optimum as `cv2.estimateAffinePartial2D`'s refinement over all
-    points; OpenCV's default RANSAC first drops points more than 3 px off the fit, which perspective does for
-    large moves on large frames, and costs 0.17 ms a view (a third of the 3D augmentation's time).
+    coincide (A is then the identity). The same optimum as `cv2.estimateAffinePartial2D`'s refinement when every
+    point is an inlier of its RANSAC (within 3 px), as on distant cameras. Under strong perspective RANSAC drops
+    points and fits the rest, and least squares follows the 3D move better: on a 4-camera ring at 640x480,
+    f = 600 px, 12 keypoints of spread 0.6, the affine labels lie 1.25 px from the reprojection of the moved
+    3D pose on average against RANSAC's 1.30 (camera distance 6) and 2.90 against 3.24 (distance 4); identical
+    at distance 12. It also costs a fraction of OpenCV's 0.17 ms a view (a third of the 3D augmentation's time).
     """
     ok = np.isfinite(src).all(-1) & np.isfinite(dst).all(-1)  # (V, K)
     weight = ok.astype(np.float64)
@@ -111,8 +114,7 @@ def augment_3d(
     both = project_points(np.concatenate([good, np.where(finite[:, None], moved, 0.0)]), cams)
     before, after_all = both[: len(good)], both[len(good) :]  # (Kf, V, 2), (K, V, 2)
     after = after_all[finite]
-    affines, fitted = fit_similarity(np.swapaxes(before, 0, 1), np.swapaxes(after, 0, 1))
-    affines = np.where(fitted[:, None, None], affines, identity)
+    affines, _ = fit_similarity(np.swapaxes(before, 0, 1), np.swapaxes(after, 0, 1))  # identity where unfitted
     out = apply_affine(affines, labels)  # untriangulated keypoints follow the view's affine
     if spec.labels == "reprojected":
         reproj = np.swapaxes(after_all, 0, 1)  # (V, K, 2)

@@ -226,7 +226,7 @@ def _supervised_loss(
         joint = images.reshape(images.shape[0] // views, views, *images.shape[1:])
         features = encode_views(backbone, view_embed, joint)
     logits = head(features)
-    _, _, prob = soft_argmax(logits, head.out_stride)
+    _, _, prob = soft_argmax(logits, head.out_stride, confidence=False)
     target, valid = gaussian_targets(keypoints, logits.shape[-2:], head.out_stride, sigma)
     return heatmap_loss(prob, target, valid)
 

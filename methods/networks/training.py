@@ -38,6 +38,7 @@ __all__ = [
     "train_loader",
     "resolve_workers",
     "resolve_precision",
+    "uses_cuda",
     "CalibrationRequired",
     "DDP_JOB_ENV",
     "ddp_child_job",
@@ -73,7 +74,10 @@ class TrainOptions:
             the whole map (the paper's rule).
         accelerator: ``auto`` | ``cpu`` | ``cuda``; precision ``auto`` = mixed on CUDA, fp32 on CPU.
         num_workers: data loader worker processes, or ``auto`` (`resolve_workers`). On CPU with workers the
-            geometric and photometric augmentation run in them (`augment.LoaderAugment`).
+            geometric and photometric augmentation run in them (`augment.LoaderAugment`), drawn from the workers'
+            seeded generators: the same seed and worker count train the same network, a different worker count
+            (so ``auto`` on a host with other cores) draws other augmentations (the run key leaves the count
+            out, as it does the device).
         progress: show Lightning's progress bar.
         lr: Adam learning rate.
         lr_milestones: where the learning rate halves, as fractions of ``iterations`` (the paper: 2000, 3000
@@ -119,9 +123,7 @@ class TrainOptions:
             if any(not 0.0 < f < 1.0 for f in values["lr_milestones"]):
                 milestones = list(values["lr_milestones"])
                 raise TrainOptionsError(f"train.lr_milestones: {milestones} must lie strictly between 0 and 1")
-        workers = values.get("num_workers", 0)
-        if not (workers == "auto" or (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 0)):
-            raise TrainOptionsError(f"train.num_workers: {workers!r} must be a whole number >= 0 or auto")
+        resolve_workers(values.get("num_workers", 0))  # checks the value: a whole number >= 0 or auto
         window = values.get("heatmap_decode_window")
         if window is not None and (not isinstance(window, int) or window < 0):
             raise TrainOptionsError(f"train.heatmap_decode_window: {window!r} must be null or a whole number >= 0")
@@ -137,10 +139,16 @@ class TrainResult(NamedTuple):
     module: PoseModule | None = None  # the trained module in memory, at its last state (= last.ckpt)
 
 
+def uses_cuda(accelerator: str) -> bool:
+    """Whether Lightning's ``accelerator`` (``cuda``, its alias ``gpu``, or ``auto`` with a GPU present) trains on
+    CUDA."""
+    return accelerator in ("cuda", "gpu") or (accelerator == "auto" and torch.cuda.is_available())
+
+
 def resolve_precision(precision: str, accelerator: str) -> str:
     if precision != "auto":
         return precision
-    if accelerator == "cuda" or (accelerator == "auto" and torch.cuda.is_available()):
+    if uses_cuda(accelerator):
         return "bf16-mixed" if torch.cuda.is_available() and torch.cuda.is_bf16_supported() else "16-mixed"
     return "32-true"
 
@@ -150,10 +158,11 @@ def resolve_workers(workers: int | str, accelerator: str = "auto") -> int:
     CPU the cores torch's compute threads leave free (up to 4), so loading never competes with the step
     (2 cores and torch's default 2 threads: 0; `bench perf` at 1 thread: 1)."""
     if workers != "auto":
-        return int(workers)
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+            raise TrainOptionsError(f"train.num_workers: {workers!r} must be a whole number >= 0 or auto")
+        return workers
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    cuda = accelerator == "cuda" or (accelerator == "auto" and torch.cuda.is_available())
-    free = cores - 1 if cuda else cores - torch.get_num_threads()
+    free = cores - 1 if uses_cuda(accelerator) else cores - torch.get_num_threads()
     return max(0, min(4, free))
 
 
@@ -163,9 +172,8 @@ def train_loader(
     """The training loader of ``method`` (scaled and resolved for the data): `resolve_workers` workers, which
     on CPU also do the method's geometric and photometric augmentation (`augment.LoaderAugment`)."""
     workers = resolve_workers(options.num_workers, options.accelerator)
-    cuda = options.accelerator == "cuda" or (options.accelerator == "auto" and torch.cuda.is_available())
     collate = None
-    if workers > 0 and not cuda:
+    if workers > 0 and not uses_cuda(options.accelerator):
         collate = LoaderAugment(method.geometric_augment, method.photometric_augment)
     return make_loader(dataset, options.batch_size, True, workers, seed, collate)
 

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 from benchmark.perf_networks import benchmark_networks, profile_settings
 
@@ -17,6 +18,7 @@ def test_cpu_profile_timing_backbone_is_random_init():
 
 def test_cpu_size_step_times_without_a_pretrained_file(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # no results/pretrained here: nothing to load
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)  # 2 cores, 1 thread: 1 worker
     rows = benchmark_networks(sizes=["cpu"], methods=["mvt_pp"], batch=2, steps=1, warmup=0, threads=1, rounds=1)
     works = [r["work"] for r in rows]
     assert works == [

@@ -197,7 +197,7 @@ def test_perf_prints_its_table(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "pairwise triangulation" in text and "compile s" in text and "target s" in text
     assert (tmp_path / "perf" / "perf.csv").read_text().startswith("work,size,compile_s,run_s,target_s")
-    assert "reference: cv2.triangulatePoints" in text and "faster than OpenCV" in text
+    assert "reference: cv2.triangulatePoints" in text and "OpenCV on the same points" in text
     with pytest.raises(SystemExit, match="unknown benchmarks"):
         perf.main(compose("perf", ["benchmarks=[nope]"]))
 

@@ -4,6 +4,7 @@ import dataclasses
 import os
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 
@@ -273,12 +274,13 @@ def test_auto_workers_use_the_cores_torch_leaves_free_and_train(data, tmp_path, 
     dataset = PoseDataset(samples[:8], (32, 48), rig, augment_3d=method.augment_3d)
     options = TrainOptions(batch_size=4, image_size=(32, 48), num_workers=1, accelerator="cpu")
     assert isinstance(train_loader(dataset, method, options, 0).collate_fn, LoaderAugment)
-    assert train_loader(dataset, method, dataclasses.replace(options, num_workers=0), 0).collate_fn is not LoaderAugment
+    in_process = train_loader(dataset, method, dataclasses.replace(options, num_workers=0), 0)
+    assert not isinstance(in_process.collate_fn, LoaderAugment)
     monkeypatch.undo()
     result = run(data, tmp_path / "a", method, iterations=4, num_workers=1)  # one worker process augments
     assert result.steps == 4 and result.last_checkpoint.is_file()
     again = run(data, tmp_path / "b", method, iterations=4, num_workers=1)  # the worker's draws are seeded
     test = data[0][12:]
     assert np.array_equal(predict_samples(result.module, test).xy, predict_samples(again.module, test).xy)
-    metrics = result.metrics_csv.read_text()
-    assert "train/loss_3d" in metrics and "nan" not in metrics.lower().replace("nan,", "")
+    losses = pd.read_csv(result.metrics_csv)[["train/loss", "train/loss_3d"]].dropna(how="all")
+    assert len(losses) > 0 and np.isfinite(losses.to_numpy()).all()
