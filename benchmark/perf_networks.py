@@ -208,11 +208,10 @@ def train_step_time(
             default_root_dir=tmp,
             precision=precision or ("bf16-mixed" if torch.cuda.is_available() else "32-true"),
         )
-        # the loader's choices (workers, where to augment) follow the device this timing trains on
-        options = dataclasses.replace(options, accelerator=accelerator)
-        if workers is not None:
-            options = dataclasses.replace(options, num_workers=workers)
-        # the profile's loader (workers, which on CPU also augment), as `bench train` builds it
+        # the profile's loader (workers, which on CPU also augment), as `bench train` builds it, for the device
+        # this timing trains on
+        workers = options.num_workers if workers is None else workers
+        options = dataclasses.replace(options, accelerator=accelerator, num_workers=workers)
         trainer.fit(module, train_dataloaders=train_loader(dataset, method, options, 0))
     return timer.per_step(warmup), module
 
@@ -259,8 +258,8 @@ def benchmark_networks(
         samples, rig = synthetic_samples(max(2 * batch, 16), views, hw, s["keypoints"])
         label = f"{views} views {hw[0]}x{hw[1]}, batch {batch}, {backbone['name']} {backbone.get('kwargs') or ''}"
         # the main-process row only where the profile's loader has workers (otherwise it is the same timing)
-        workers = resolve_workers(train.get("num_workers", 0), "auto")
-        extra = [(name, 0) for name in main_process_loading if name in methods] if workers > 0 else []
+        profile_workers = resolve_workers(train.get("num_workers", 0), "auto")
+        extra = [(name, 0) for name in main_process_loading if name in methods] if profile_workers > 0 else []
         works = [(name, None) for name in methods] + extra
         bare: dict[bool, float] = {}
         timed: dict[tuple[str, int | None], float] = {}
@@ -277,8 +276,9 @@ def benchmark_networks(
                 if (name, workers) not in fps:
                     fps[name, workers] = prediction_fps(module, samples, batch)
         for joint, work in ((True, "bare backbone, joint tokens"), (False, "bare backbone, split views")):
-            rows.append({"size": size, "work": work, "setup": label, "seconds_per_step": bare[joint], "fps": None})
-            rows[-1]["ratio"] = 1.0
+            rows.append(
+                {"size": size, "work": work, "setup": label, "seconds_per_step": bare[joint], "fps": None, "ratio": 1.0}
+            )
         for name, workers in works:
             ref = bare[False] if name in ("svt", "resnet50") else bare[True]
             work = f"{name} training step" + (", loading in the main process" if workers == 0 else "")
