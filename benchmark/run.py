@@ -20,7 +20,7 @@ from benchmark.config import CONF_DIR, register_resolvers
 
 __all__ = ["main", "hydra_main", "train_overrides", "cli"]
 
-_NOT_FOR_TRAINING = ("ablation", "seeds", "n_train", "hydra", "extra_backbones", "reuse")
+_NOT_FOR_TRAINING = ("ablation", "seeds", "n_train", "hydra", "extra_backbones", "reuse", "jax_cache_dir")
 
 
 def train_overrides(task_overrides: list[str]) -> list[str]:
@@ -36,12 +36,14 @@ def train_overrides(task_overrides: list[str]) -> list[str]:
 
 def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, Any]:
     """Run one ablation. Returns ``{"runs": [...], "tables": path, "figures": [paths]}``."""
+    from benchmark.smooth import enable_compilation_cache
     from benchmark.tracking import REUSE_RULES, Tracker
 
     ablation = cfg.ablation
     if cfg.get("reuse", "code") not in REUSE_RULES:
         raise SystemExit(f"reuse={cfg.reuse!r}: expected one of {list(REUSE_RULES)}")
     tracker = Tracker(cfg.results_dir)
+    enable_compilation_cache(cfg.get("jax_cache_dir"))  # the smoothers compile once per shape, not once per run
     runner = importlib.import_module(f"benchmark.ablations.{ablation.kind}")
     overrides = train_overrides(list(task_overrides or []))
     started = time.perf_counter()

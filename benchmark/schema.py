@@ -171,6 +171,7 @@ class RunRoot(_RunCommon):
     reuse: str = "code"  # code: reuse finished runs of the same config and code; any: whatever code made them
     seeds: Optional[List[int]] = None
     n_train: Optional[Any] = None
+    jax_cache_dir: Optional[str] = "~/.cache/mvpose-bench/jax"  # the smoothers' compiled programs (null: off)
 
 
 @dataclass

@@ -38,6 +38,7 @@ from __future__ import annotations
 import inspect
 import os
 import shutil
+import sys
 import time
 import uuid
 import warnings
@@ -310,16 +311,32 @@ def _summary(
 
 def enable_compilation_cache(cache_dir: str | None) -> None:
     """Keep JAX's compiled smoothers on disk (``jax_compilation_cache_dir``), so a repeated command
-    skips most of the ~3 s of XLA compilation. ``None`` leaves the cache off."""
+    skips most of the ~3 s of XLA compilation. ``None`` leaves the cache off (and turns off one an earlier
+    call in this process turned on). JAX opens its cache at the first compile and keeps it: a new folder is
+    applied by resetting that cache."""
     if not cache_dir:
+        if "jax" in sys.modules:  # never import JAX only to find the cache off
+            import jax
+
+            if jax.config.jax_compilation_cache_dir is not None:
+                jax.config.update("jax_compilation_cache_dir", None)
+                _reopen_compilation_cache()
         return
     import jax
 
     path = Path(cache_dir).expanduser()
     path.mkdir(parents=True, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", str(path))
+    if jax.config.jax_compilation_cache_dir != str(path):
+        jax.config.update("jax_compilation_cache_dir", str(path))
+        _reopen_compilation_cache()
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def _reopen_compilation_cache() -> None:
+    from jax.experimental.compilation_cache import compilation_cache
+
+    compilation_cache.reset_cache()  # the next compile opens the folder now configured
 
 
 def _check_out_dir(out_dir: Path, input_dir: Path, names: list[str]) -> None:

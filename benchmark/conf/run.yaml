@@ -16,3 +16,4 @@ results_dir: results
 sample_data: ${repo_root:}/benchmark/sample_data   # real sample data shipped with the package
 seeds: null          # null: the profile's run.seeds
 n_train: null        # null: the ablation's n_train list, else the profile's run.n_train
+jax_cache_dir: ~/.cache/mvpose-bench/jax   # compiled smoothers kept between runs, as `bench smooth` (null: off)

@@ -61,7 +61,10 @@ def test_every_paper_figure_has_an_ablation():
 
 @pytest.mark.parametrize("name", CASES)
 def test_ablation_runs_renders_and_reuses(name, results_dir):
-    first = _run(name, results_dir, *EXTRA.get(name, ()))
+    # `bench run` keeps the smoothers' compiled programs (the others share the default cache folder)
+    cache = results_dir / "jax-cache"
+    extra = (*EXTRA.get(name, ()), *([f"jax_cache_dir={cache}"] if name == "eks" else []))
+    first = _run(name, results_dir, *extra)
     assert first["trained"] + first["reused"] > 0  # runs shared with an earlier ablation are reused
     for figure in (results_dir / "figures" / f"{name}.png", results_dir / "figures" / f"{name}.pdf"):
         assert figure.exists() and figure.stat().st_size > 1000
@@ -69,7 +72,9 @@ def test_ablation_runs_renders_and_reuses(name, results_dir):
     assert tables and all(len(pd.read_csv(t)) > 0 for t in tables)
     count = _finished(results_dir, name)
     metrics = pd.read_csv(results_dir / "tables" / name / "metrics.csv")
-    second = _run(name, results_dir, *EXTRA.get(name, ()))
+    if name == "eks":
+        assert any(cache.iterdir())
+    second = _run(name, results_dir, *extra)
     assert second["trained"] == 0 and second["reused"] == first["trained"] + first["reused"]
     assert _finished(results_dir, name) == count
     again = pd.read_csv(results_dir / "tables" / name / "metrics.csv")

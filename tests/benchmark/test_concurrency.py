@@ -12,7 +12,9 @@ from benchmark.tracking import Tracker
 
 def test_two_concurrent_runs_of_one_ablation_leave_one_set_of_finished_runs(tmp_path):
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    cmd = [sys.executable, "-m", "benchmark.cli", "run", "ablation=mvt", "profile=smoke", f"results_dir={tmp_path}"]
+    # two methods on the 2-view rig: enough runs to race for, the smallest work
+    methods = ["ablation=mvt", "ablation.methods=[svt,mvt]", "dataset=synth-mouse"]
+    cmd = [sys.executable, "-m", "benchmark.cli", "run", *methods, "profile=smoke", f"results_dir={tmp_path}"]
     procs = [
         subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)
     ]
@@ -24,7 +26,7 @@ def test_two_concurrent_runs_of_one_ablation_leave_one_set_of_finished_runs(tmp_
     runs = tracker.client.search_runs(experiments, max_results=1000)
     assert {r.info.status for r in runs} == {"FINISHED"}  # nothing FAILED or left RUNNING
     keys = [r.data.tags["config_hash"] for r in runs]
-    assert len(keys) == len(set(keys)) == 5  # one run per method (smoke: one seed), none trained twice
+    assert len(keys) == len(set(keys)) == 2  # one run per method (smoke: one seed), none trained twice
     assert (tmp_path / "tables" / "mvt" / "metrics.csv").is_file()
 
 

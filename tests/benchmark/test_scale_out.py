@@ -4,8 +4,9 @@ processes (gloo) gives one finished run.
 
 Plain ``ddp`` (Lightning's subprocess launcher, the one that works with CUDA) re-runs the command line in
 each extra rank: `train_network` hands those ranks its inputs through a job file, and the command, started
-as such a rank, runs only that training. ``ddp_fork`` is tested too; ``ddp_spawn`` fails to start its
-workers under `bench`'s wrapped stderr ("bad value(s) in fds_to_keep")."""
+as such a rank, runs only that training. ``ddp_fork`` is tested too (-m slow: the same pipeline through
+another launcher); ``ddp_spawn`` fails to start its workers under `bench`'s wrapped stderr ("bad value(s)
+in fds_to_keep")."""
 
 from __future__ import annotations
 
@@ -58,7 +59,7 @@ def test_submitit_multirun_finishes_the_same_runs_as_a_serial_one(tmp_path):
     assert _finished(tmp_path / "submitit") == serial
 
 
-@pytest.mark.parametrize("strategy", ["ddp", "ddp_fork"])
+@pytest.mark.parametrize("strategy", ["ddp", pytest.param("ddp_fork", marks=pytest.mark.slow)])
 def test_ddp_two_cpu_processes_give_one_finished_run(tmp_path, strategy):
     import torch.distributed as dist
 
@@ -66,6 +67,7 @@ def test_ddp_two_cpu_processes_give_one_finished_run(tmp_path, strategy):
         pytest.skip("torch.distributed with gloo is not available here")
     proc = _bench_run(
         *SMOKE,
+        "dataset=synth-mouse",  # 2 views: the smallest rig
         f"results_dir={tmp_path}",
         f"data_root={tmp_path / 'data'}",
         f"train.strategy={strategy}",

@@ -250,3 +250,35 @@ def test_opencv_reference_triangulation_agrees_with_the_suite():
     reference = opencv_pairwise(uv, cams)
     np.testing.assert_allclose(reference, triangulate_pairwise(uv, cams), atol=1e-8)
     assert np.abs(opencv_pairwise(rig.project(points), cams) - points).max() < 1e-9
+
+
+def test_compilation_cache_folder_follows_each_call(tmp_path):
+    """`bench run` and `bench smooth` name the cache folder per call: in one process (a test session, a
+    notebook), a later folder or `null` applies even after JAX has opened an earlier one."""
+    import jax
+    import jax.numpy as jnp
+
+    from benchmark.smooth import enable_compilation_cache
+
+    saved = {
+        k: getattr(jax.config, k) for k in ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")
+    }
+
+    def compile_new(n: int) -> None:  # a shape not compiled before in this process
+        jax.jit(lambda x: jnp.sin(x) * 2.0 + x.sum())(jnp.ones(n + 7919)).block_until_ready()
+
+    try:
+        for n, folder in enumerate(("a", "b")):
+            enable_compilation_cache(str(tmp_path / folder))
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)  # keep even a tiny program
+            compile_new(n)
+            assert jax.config.jax_compilation_cache_dir == str(tmp_path / folder)
+            assert any((tmp_path / folder).iterdir()), folder
+        written = sorted((tmp_path / "b").iterdir())
+        enable_compilation_cache(None)
+        compile_new(2)
+        assert jax.config.jax_compilation_cache_dir is None and sorted((tmp_path / "b").iterdir()) == written
+    finally:
+        for key, value in saved.items():
+            jax.config.update(key, value)
+        enable_compilation_cache(saved["jax_compilation_cache_dir"])
