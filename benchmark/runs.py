@@ -11,6 +11,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from benchmark.config import to_plain
 from benchmark.predictions import load_ensemble, run_prediction_files
 
 __all__ = [
@@ -18,6 +19,7 @@ __all__ = [
     "dataset_lock",
     "resolve_image_size",
     "run_dir_for",
+    "run_backbone",
     "backbone_tag",
     "load_or_make_dataset",
     "split_for_run",
@@ -52,7 +54,7 @@ def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
     or ``cfg.run_dir`` when given."""
     if cfg.get("run_dir"):
         return Path(cfg.run_dir)
-    backbone = str(cfg.backbone.name).replace("/", "_") + backbone_tag(cfg)
+    backbone = str(run_backbone(cfg)["name"]).replace("/", "_") + backbone_tag(cfg)
     pseudo = cfg.get("pseudo_labels") or {}
     leaf = f"seed{seed}" + (
         f"-pseudo-{pseudo.get('digest') or Path(str(pseudo['root'])).name}" if pseudo.get("root") else ""
@@ -62,10 +64,26 @@ def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
     )
 
 
+def run_backbone(cfg: Any) -> dict[str, Any]:
+    """The backbone config a run of ``cfg`` builds, before its weights are resolved: the backbone group,
+    with the name a method fixes (``method.backbone``, e.g. resnet50); `bench pretrain`'s weights apply to
+    ViTs only, so any other model asked for them starts from random init (`benchmark.pretrain.resolve_backbone`
+    makes the same choice)."""
+    from methods.networks.backbones import registered_as_vit
+
+    backbone = dict(to_plain(cfg.backbone))
+    method = cfg.get("method") or {}
+    backbone.update(dict(to_plain(method.get("backbone") or {})))
+    if str(backbone.get("weights")) == "bench-pretrain" and not registered_as_vit(str(backbone["name"])):
+        backbone.update(pretrained=False, weights=None)
+    return backbone
+
+
 def backbone_tag(cfg: Any) -> str:
-    """What a run's backbone starts from, as a folder-name suffix: ``-random`` (``pretrained=false``),
-    ``-<weights file stem>``, ``-pretrain-<objective>`` for `bench pretrain` weights, ``""`` for the hub."""
-    backbone = cfg.backbone
+    """What a run's backbone (:func:`run_backbone`) starts from, as a folder-name suffix: ``-random``
+    (``pretrained=false``, or a non-ViT asked for `bench pretrain`'s weights), ``-<weights file stem>``,
+    ``-pretrain-<objective>`` for `bench pretrain` weights, ``""`` for the hub."""
+    backbone = run_backbone(cfg)
     if not backbone.get("pretrained", True):
         return "-random"
     weights = backbone.get("weights")

@@ -42,6 +42,7 @@ from benchmark.runs import (
     mean_pose_of,
     resolve_image_size,
     rigs_of,
+    run_backbone,
     run_dir_for,
     split_for_run,
 )
@@ -73,9 +74,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     n_labeled = len(train)
     mean = mean_pose_of(train)  # the floor every result is read beside
     train = _with_pseudo_labels(train, ds, cfg)
-    backbone = dict(to_plain(cfg.backbone))
-    if method.extra.get("backbone"):  # e.g. resnet50: the method fixes its backbone's name
-        backbone.update(method.extra["backbone"])
+    backbone = run_backbone(cfg)  # e.g. resnet50: the method fixes its backbone's name
     options.image_size = resolve_image_size(train_cfg, cfg.dataset.get("image_size"), train.image_hw[0, 0])
     out = run_dir_for(cfg, method.name, seed)
     started = time.perf_counter()

@@ -73,3 +73,17 @@ def test_what_it_cannot_make_is_one_line_and_exit_2(tmp_path, capsys, override, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and needle in err, err
     assert not (tmp_path / "pretrained").exists() or not any((tmp_path / "pretrained").glob("*/backbone.safetensors"))
+
+
+def test_run_folder_names_the_backbone_the_run_builds(tmp_path):
+    """A method that fixes its backbone (resnet50) is filed under that backbone, at the init it gets: random
+    where the profile asks for `bench pretrain`'s ViT weights; ViT methods keep the profile's backbone."""
+    from benchmark.runs import run_dir_for
+
+    asked = ("backbone.pretrained=true", f"backbone.weights={BENCH_PRETRAIN}")
+    resnet = _cfg(tmp_path, "method=resnet50", *asked)
+    assert run_dir_for(resnet, "resnet50", 0).parts[-3] == "resnet50-random"
+    hub = _cfg(tmp_path, "method=resnet50", "backbone.pretrained=true", "backbone.weights=null")
+    assert run_dir_for(hub, "resnet50", 0).parts[-3] == "resnet50"
+    vit = _cfg(tmp_path, "method=svt", *asked)
+    assert run_dir_for(vit, "svt", 0).parts[-3] == f"{vit.backbone.name}-pretrain-supervised"
