@@ -156,10 +156,13 @@ def _unknown_key(override_key: str, err: Exception) -> str:
     rest = override_key[len(full_key) :] if override_key.startswith(full_key) else ""
     names = [str(k) for k in parent.keys()] if parent is not None and hasattr(parent, "keys") else []
     close = difflib.get_close_matches(key, names, n=1, cutoff=0.6)
+    inside = full_key.startswith(override_key + ".")  # a key of the value given: key={a: 1}
+    named = f"unknown key {full_key!r} in the value of {override_key!r}" if inside else f"unknown key {override_key!r}"
     if close:
-        return f"unknown key {override_key!r}; did you mean {prefix + close[0] + rest!r}?"
+        return f"{named}; did you mean {prefix + close[0] + rest!r}?"
     where = f"keys of {prefix[:-1]}" if prefix else "top-level keys"
-    return f"unknown key {override_key!r} ({where}: {', '.join(names)})"
+    listed = f"{where}: {', '.join(names) if names else 'none'}"
+    return f"{named} ({listed}; a new key takes a leading +: +{full_key}=...)" if inside else f"{named} ({listed})"
 
 
 def _composition_message(err: Exception) -> str:

@@ -69,13 +69,14 @@ def run_backbone(cfg: Any) -> dict[str, Any]:
     with the name a method fixes (``method.backbone``, e.g. resnet50); `bench pretrain`'s weights apply to
     ViTs only, so any other model asked for them starts from random init (`benchmark.pretrain.resolve_backbone`
     makes the same choice)."""
-    from methods.networks.backbones import registered_as_vit
-
     backbone = dict(to_plain(cfg.backbone))
     method = cfg.get("method") or {}
     backbone.update(dict(to_plain(method.get("backbone") or {})))
-    if str(backbone.get("weights")) == "bench-pretrain" and not registered_as_vit(str(backbone["name"])):
-        backbone.update(pretrained=False, weights=None)
+    if str(backbone.get("weights")) == "bench-pretrain":
+        from methods.networks.backbones import registered_as_vit  # timm: only where the answer depends on it
+
+        if not registered_as_vit(str(backbone["name"])):
+            backbone.update(pretrained=False, weights=None)
     return backbone
 
 
