@@ -291,16 +291,14 @@ def resolve_backbone(cfg: Any, backbone: dict[str, Any]) -> dict[str, Any]:
     """The backbone config a run builds: ``weights=bench-pretrain`` becomes this suite's pretrained file (made
     on first use) for a ViT, random init for any other model (e.g. the resnet50 method's own backbone);
     ``pretrained=false`` drops any weights (the random-init arm)."""
-    from methods.networks.backbones import registered_as_vit
+    from benchmark.runs import without_pretrain_for_non_vit
 
-    backbone = dict(backbone)
+    backbone = without_pretrain_for_non_vit(backbone)
     if not backbone.get("pretrained", True):
         backbone["weights"] = None
         return backbone
     if backbone.get("weights") != BENCH_PRETRAIN:
         return backbone
-    if not registered_as_vit(str(backbone["name"])):
-        return {**backbone, "pretrained": False, "weights": None}
     from omegaconf import OmegaConf
 
     asked = OmegaConf.merge(cfg, {"backbone": {k: v for k, v in backbone.items() if k in ("name", "kwargs")}})

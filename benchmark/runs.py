@@ -72,6 +72,14 @@ def run_backbone(cfg: Any) -> dict[str, Any]:
     backbone = dict(to_plain(cfg.backbone))
     method = cfg.get("method") or {}
     backbone.update(dict(to_plain(method.get("backbone") or {})))
+    return without_pretrain_for_non_vit(backbone)
+
+
+def without_pretrain_for_non_vit(backbone: dict[str, Any]) -> dict[str, Any]:
+    """``backbone`` with `bench pretrain`'s weights (``weights=bench-pretrain``) dropped, and random init
+    asked for, when its model is not a ViT: `bench pretrain` builds ViTs only. Any other backbone is returned
+    as it is (a copy)."""
+    backbone = dict(backbone)
     if str(backbone.get("weights")) == "bench-pretrain":
         from methods.networks.backbones import registered_as_vit  # timm: only where the answer depends on it
 

@@ -89,9 +89,10 @@ def test_smooth_file_errors_name_the_file(ensemble, tmp_path, capsys):
         (["trian.iterations=5"], "unknown key 'trian.iterations'; did you mean 'train.iterations'?"),
         (["dataset.nme=x"], "unknown key 'dataset.nme'; did you mean 'dataset.name'?"),
         (  # a key inside the value given is named, with the way to add one
-            ["backbone.resnet_kwargs={output_stride:16}"],
-            "unknown key 'backbone.resnet_kwargs.output_stride' in the value of 'backbone.resnet_kwargs' (keys of "
-            "backbone.resnet_kwargs: none; a new key takes a leading +: +backbone.resnet_kwargs.output_stride=...)",
+            ["backbone.resnet_kwargs={drop_rate:0.1}"],
+            "unknown key 'backbone.resnet_kwargs.drop_rate' in the value of 'backbone.resnet_kwargs' (keys of "
+            "backbone.resnet_kwargs: output_stride; a new key takes a leading +: "
+            "+backbone.resnet_kwargs.drop_rate=...)",
         ),
         (["method=nope"], "unknown method 'nope'; did you mean"),
         (["+backbone@other=nope"], "In 'train': Could not find 'backbone/nope'; available: resnet50,"),

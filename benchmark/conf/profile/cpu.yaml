@@ -40,6 +40,11 @@ backbone:
   pretrained: true
   weights: bench-pretrain    # `bench pretrain`'s file for this backbone (built on first use); backbone.pretrained=false: random init
   kwargs: {embed_dim: 128, depth: 4, num_heads: 4, patch_size: 8}
+  # the resnet50 method (random init here: `bench pretrain` builds ViTs only): timm's dilated last stage, so its
+  # map of a 64x96 synth-mouse view is 4x6 cells instead of 2x3. Validation on synth-mouse, seed 0, 1500 steps:
+  # best 1.26 px, flat from step 900, against stride 32's 2.43 px (flat from 1000; test 1.28 against 2.30 px,
+  # top-view slope 0.91 against 0.79)
+  resnet_kwargs: {output_stride: 16}
 # `bench pretrain` (benchmark/pretrain.py): the corpus and schedule of the CPU profile's own pretrained ViT
 pretrain:
   objective: supervised

@@ -30,6 +30,23 @@ def test_resnet50_feature_grid():
     assert bb.features(torch.rand(1, 3, 64, 96)).shape == (1, 2048, 2, 3)
 
 
+def test_resnet50_at_output_stride_16_as_profile_cpu_builds_it():
+    """profile=cpu's resnet_kwargs (timm's dilated last stage): a 4x6 map of a 64x96 view, and the pose
+    network's head upsamples it by 4 (two deconvolutions) to the same stride-4 heatmap as stride 32's three."""
+    from benchmark.config import compose, to_plain
+    from methods.networks.model import NetworkSpec, PoseNetwork
+
+    backbone = dict(to_plain(compose("train", ["profile=cpu", "method=resnet50"]).backbone))
+    assert backbone["resnet_kwargs"] == {"output_stride": 16}
+    backbone.update(name="resnet50", pretrained=False, weights=None)
+    bb = build_backbone(backbone, (64, 96))
+    assert bb.stride == 16 and bb.features(torch.rand(1, 3, 64, 96)).shape == (1, 2048, 4, 6)
+    net = PoseNetwork(NetworkSpec("svt", backbone, 1, 3, (64, 96)))
+    assert sum(isinstance(m, torch.nn.ConvTranspose2d) for m in net.modules()) == 2
+    heatmaps = net(torch.rand(1, 1, 3, 64, 96))
+    assert heatmaps.shape[-2:] == (16, 24)
+
+
 def test_segment_anything_encoder_at_a_small_size():
     bb = build_backbone({"name": "samvit_base_patch16.sa1b", "pretrained": False}, (64, 96))
     assert not bb.is_vit and bb.stride == 16 and bb.channels == 256  # SAM's neck output
