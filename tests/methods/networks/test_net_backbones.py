@@ -33,12 +33,13 @@ def test_resnet50_feature_grid():
 def test_resnet50_at_output_stride_16_as_profile_cpu_builds_it():
     """profile=cpu's resnet_kwargs (timm's dilated last stage): a 4x6 map of a 64x96 view, and the pose
     network's head upsamples it by 4 (two deconvolutions) to the same stride-4 heatmap as stride 32's three."""
-    from benchmark.config import compose, to_plain
+    from benchmark.config import compose
+    from benchmark.runs import run_backbone
     from methods.networks.model import NetworkSpec, PoseNetwork
 
-    backbone = dict(to_plain(compose("train", ["profile=cpu", "method=resnet50"]).backbone))
-    assert backbone["resnet_kwargs"] == {"output_stride": 16}
-    backbone.update(name="resnet50", pretrained=False, weights=None)
+    backbone = run_backbone(compose("train", ["profile=cpu", "method=resnet50"]))
+    assert backbone["name"] == "resnet50" and backbone["resnet_kwargs"] == {"output_stride": 16}
+    assert backbone["pretrained"] is False and backbone["weights"] is None  # random init: nothing to load
     bb = build_backbone(backbone, (64, 96))
     assert bb.stride == 16 and bb.features(torch.rand(1, 3, 64, 96)).shape == (1, 2048, 4, 6)
     net = PoseNetwork(NetworkSpec("svt", backbone, 1, 3, (64, 96)))
