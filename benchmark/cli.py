@@ -36,7 +36,7 @@ from benchmark.config import REGISTRY_GROUPS, compose, quiet_dependencies, regis
 
 # verb -> (root config, "module:function"); the config group folders are the registry (STYLE 1)
 VERBS = {
-    "train": ("train", "benchmark.train:main"),
+    "train": ("train", "benchmark.train_command:main"),
     "pretrain": ("train", "benchmark.pretrain:main"),
     "figures": ("figures", "figures:main"),
     "smooth": ("smooth", "benchmark.smooth:main"),

@@ -1,9 +1,7 @@
-"""`bench train`: train a network method on a dataset (one model per seed), then predict.
+"""The body of one `bench train` run: train a network method on a dataset for one seed, then predict.
 
-    bench train [dataset=synth-fly] [method=mvt_pp] [backbone=...] [profile=smoke|cpu|paper]
-                [seed=0 | seeds=[0,1,2]] [n_train=200] [data_root=...] [results_dir=...]
-
-For each seed: the seeded split (`benchmark.loaders.splits`), `methods.networks.train_network` on
+The command is `benchmark.train_command` (one run per seed, each registered in the results' MLflow
+store). A run: the seeded split (`benchmark.loaders.splits`), `methods.networks.train_network` on
 the train/val frames (best validation checkpoint), then predictions of every labeled frame and of
 every video, written as Lightning Pose CSVs per view (original image pixels; crops mapped back to
 the full frame). Videos of a cropped dataset (labeled crops, full-frame videos) are predicted top-down
@@ -48,7 +46,7 @@ from benchmark.runs import (
 )
 from benchmark.schema import train_options
 
-__all__ = ["main", "train_one"]
+__all__ = ["train_one"]
 
 
 def train_one(cfg: Any, seed: int) -> dict[str, Any]:
@@ -150,36 +148,3 @@ def _with_pseudo_labels(train, ds, cfg: Any):
     extra = load_pseudo_labeled(root, ds)
     print(f"[bench train] {len(train)} labeled + {len(extra)} pseudo-labeled training frames ({root})")
     return concat_datasets(train, extra)
-
-
-def main(cfg: Any) -> list[dict[str, Any]]:
-    """Entry point of `bench train` (composed from ``benchmark/conf/train.yaml``)."""
-    seeds = list(cfg.seeds) if cfg.get("seeds") else [int(cfg.seed)]
-    if cfg.get("run_dir") and len(seeds) > 1:
-        raise SystemExit("bench train: run_dir names one folder; with several seeds leave it null")
-    summaries = []
-    for seed in seeds:
-        summary = train_one(cfg, int(seed))
-        errs = ", ".join(f"{k} {v:.2f} px" for k, v in summary["pixel_error"].items())
-        print(
-            f"[bench train] {summary['method']} seed {seed}: {summary['iterations']} steps in "
-            f"{summary['train_seconds']:.1f} s ({summary['seconds_per_step']:.3f} s/step); {errs}; "
-            f"-> {summary['run_dir']}"
-        )
-        if summary["val_plateau_step"] is not None:
-            curve = dict(summary["val_curve"])
-            print(
-                f"[bench train]   validation error {curve[min(curve)]:.2f} px at step {min(curve)} -> "
-                f"{min(curve.values()):.2f} px best; flat (within 10% of its fall) from step "
-                f"{summary['val_plateau_step']} of {summary['iterations']}"
-            )
-        test_floor = summary["mean_pose"].get("test")
-        if test_floor:
-            slopes = ", ".join(f"{v} {s:.2f}" for v, s in test_floor["pose_slope"].items())
-            verdict = "" if test_floor["pose_ratio"] <= 0.5 else "; warning: does not beat the mean pose by 2x"
-            print(
-                f"[bench train]   mean pose {test_floor['mean_pose_error']:.2f} px on the test frames; error / mean "
-                f"pose {test_floor['pose_ratio']:.2f}; slope per view {slopes}{verdict}"
-            )
-        summaries.append(summary)
-    return summaries

@@ -30,7 +30,7 @@ from benchmark.evaluation.entries import (
 from benchmark.evaluation.network_scoring import train_and_score
 from benchmark.tracking import RunKey, Tracker, keyed_run
 
-__all__ = ["RunSpec", "plan_runs", "execute_run", "network_run_key", "claims_table"]
+__all__ = ["RunSpec", "plan_runs", "execute_run", "train_registered", "network_run_key", "claims_table"]
 
 
 @dataclass(frozen=True)
@@ -128,9 +128,7 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reu
     Returns:
         The ``config_hash`` of the run whose results stand for this one.
     """
-    from filelock import FileLock
-
-    from benchmark.runs import load_or_make_dataset, run_dir_for, split_for_run
+    from benchmark.runs import load_or_make_dataset, split_for_run
 
     ds = ds if ds is not None else load_or_make_dataset(train_cfg.dataset)  # callers pass it when they have it
     split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train)  # a size the split cannot hold: refused before any run
@@ -138,13 +136,39 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reu
     with claim_run(tracker, None, key, reuse, tally) as found:
         if found is not None:
             return found
-        # runs of different keys can share a run folder (it names dataset, method, backbone, n_train, seed):
-        # the folder's lock keeps them from training into it at once (key lock first, then folder lock)
-        folder = run_dir_for(train_cfg, str(train_cfg.method.name), spec.seed)
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        with FileLock(folder.parent / f".{folder.name}.lock"):
-            train_and_score(spec, train_cfg, tracker, experiment, key, resolved, ds)
+        _train_in_folder(spec, train_cfg, tracker, experiment, key, resolved, ds)
     return key.full
+
+
+def train_registered(train_cfg, tracker: Tracker, experiment: str = "train") -> dict[str, Any]:
+    """`bench train`'s run for ``train_cfg.seed``: always train, predict and score, and register the run under
+    the key `bench run` looks runs up by (`execute_run`), so an ablation with the same config reuses it.
+
+    Returns:
+        The training summary (`benchmark.train.train_one`).
+    """
+    from benchmark.runs import load_or_make_dataset, split_for_run
+
+    seed = int(train_cfg.seed)
+    ds = load_or_make_dataset(train_cfg.dataset)
+    split_for_run(ds, train_cfg, seed, train_cfg.n_train)  # a size the split cannot hold: refused before training
+    key, resolved = network_run_key(train_cfg, ds)
+    spec = RunSpec(str(train_cfg.method.name), seed, resolved["n_train"], ())
+    with tracker.claim(key.full):  # a `bench run` of the same key waits for this one, then reuses it
+        return _train_in_folder(spec, train_cfg, tracker, experiment, key, resolved, ds)
+
+
+def _train_in_folder(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, key: RunKey, resolved, ds) -> dict:
+    from filelock import FileLock
+
+    from benchmark.runs import run_dir_for
+
+    # runs of different keys can share a run folder (it names dataset, method, backbone, n_train, seed):
+    # the folder's lock keeps them from training into it at once (key lock first, then folder lock)
+    folder = run_dir_for(train_cfg, str(train_cfg.method.name), spec.seed)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(folder.parent / f".{folder.name}.lock"):
+        return train_and_score(spec, train_cfg, tracker, experiment, key, resolved, ds)
 
 
 # --------------------------------------------------------------------------- the runner of `bench run`

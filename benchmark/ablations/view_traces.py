@@ -130,7 +130,8 @@ def view_trace_tables(
 
 
 def write_view_traces(cfg, tracker, runs, tables_dir: Path) -> list[Path]:
-    """Write the tables for the ablation's dataset (nothing without SVT and a multi-view run, or videos)."""
+    """Write the tables for the ablation's dataset (nothing without SVT and a multi-view run, or their video
+    predictions)."""
     from benchmark.ablations.common import member_predictions
     from benchmark.evaluation.entries import video_truth, video_visibility
     from benchmark.runs import load_or_make_dataset
@@ -144,6 +145,16 @@ def write_view_traces(cfg, tracker, runs, tables_dir: Path) -> list[Path]:
     if not sessions:
         return []
     session = sessions[0]
+    wanted = {f"{part}.csv" for part in (f"predictions/video_{session}_{v}" for v in ds.view_names)}
+    for run in chosen.values():  # runs trained with predict.videos=false have no video to trace
+        logged = {a.path for a in tracker.client.list_artifacts(run.info.run_id, "predictions")}
+        if not wanted <= logged:
+            print(
+                f"[bench run] notice: {run.data.params.get('method')} seed {run.data.params.get('seed')} has no "
+                f"predictions of video {session} (predict.videos=false?): Fig. 2a-b's tables are left out",
+                flush=True,
+            )
+            return []
     preds = {
         m: member_predictions(tracker, r.data.tags["config_hash"], f"video_{session}", list(ds.view_names))[0]
         for m, r in chosen.items()

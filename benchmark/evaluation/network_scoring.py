@@ -19,8 +19,12 @@ from benchmark.tracking import RunKey, Tracker
 __all__ = ["train_and_score", "reprojection_error", "warn_below_floor", "video_entries"]
 
 
-def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, key: RunKey, resolved, ds) -> None:
-    """One network run's body: train, predict, score the test frames (and videos with ground truth), log."""
+def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, key: RunKey, resolved, ds) -> dict:
+    """One network run's body: train, predict, score the test frames (and videos with ground truth), log.
+
+    Returns:
+        The training summary (`benchmark.train.train_one`).
+    """
     from benchmark.loaders.splits import split_datasets
     from benchmark.runs import labels_in_original, load_run_predictions, mean_pose_of, split_for_run
     from benchmark.train import train_one
@@ -82,6 +86,7 @@ def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, key: Run
         for extra in ("metrics.csv", "summary.json"):
             if (run_dir / extra).exists():
                 log.files([run_dir / extra])
+    return summary
 
 
 def reprojection_error(ds, pred: np.ndarray) -> np.ndarray | None:

@@ -175,15 +175,18 @@ def test_bench_run_errors_are_one_line_through_the_hydra_app(tmp_path):
 
 
 def test_a_bad_training_option_is_one_line_before_any_data_is_made(tmp_path, monkeypatch):
+    import benchmark.runs as runs
     import benchmark.train as train
     from benchmark.cli import compose, user_error_message
+    from benchmark.train_command import main
 
     def no_data(*args, **kwargs):
         raise AssertionError("the dataset was loaded or made before the training options were checked")
 
     monkeypatch.setattr(train, "load_or_make_dataset", no_data)
+    monkeypatch.setattr(runs, "load_or_make_dataset", no_data)
     cfg = compose("train", ["profile=smoke", "train.lr_milestones=[0.5,1.5]", f"results_dir={tmp_path}"])
     with pytest.raises(Exception) as caught:
-        train.main(cfg)
+        main(cfg)
     assert user_error_message(caught.value, []) == "train.lr_milestones: [0.5, 1.5] must lie strictly between 0 and 1"
     assert not any(tmp_path.iterdir())  # nothing written

@@ -99,3 +99,29 @@ def test_n_train_beyond_the_split_is_an_error_and_all_takes_every_frame(tmp_path
     written = json.loads((tmp_path / "networks" / "synth-fly" / "svt").glob("*/nall/seed0/summary.json")
                          .__next__().read_text())  # fmt: skip
     assert summary["n_train"] == written["n_train"] > 8 and summary["n_val"] >= 1
+
+
+def test_bench_run_reuses_what_bench_train_made_and_bench_train_always_trains(tmp_path, capsys):
+    """`bench train` registers its runs under the key `bench run` looks up: an ablation of the same config
+    reuses them (seeds=[0,1] trained by one command, one key per seed); a second `bench train` trains again."""
+    from benchmark.tracking import Tracker
+    from benchmark.train_command import main as train_main
+
+    results = tmp_path / "results"
+    common = ["profile=smoke", f"results_dir={results}", "dataset=synth-mouse", "predict.videos=false"]
+    summaries = train_main(compose("train", [*common, "method=svt", "seeds=[0,1]"]))
+    assert [s["seed"] for s in summaries] == [0, 1]
+    assert "mean pose" in capsys.readouterr().out
+    tracker = Tracker(results)
+    assert len(tracker.finished_runs("train")) == 2
+    reused = _run(results, *common, "ablation=mvt", "ablation.methods=[svt]", "seeds=[0,1]")
+    assert (reused["trained"], reused["reused"], reused["stale"]) == (0, 2, 0)
+    table = pd.read_csv(results / "tables" / "mvt" / "metrics.csv")
+    test_error = table[(table["metric"] == "pixel_error") & (table["view"] == "all") & (table["keypoint"] == "all")]
+    by_seed = test_error.groupby("seed")["value"].first()
+    assert by_seed.to_dict() == pytest.approx({s["seed"]: s["pixel_error"]["test"] for s in summaries}, rel=1e-6)
+    # a seed bench train did not make, or another method, is trained by the ablation
+    more = _run(results, *common, "ablation=mvt", "ablation.methods=[svt,mvt]", "seeds=[0]")
+    assert (more["trained"], more["reused"]) == (1, 1)
+    again = train_main(compose("train", [*common, "method=svt", "seed=0"]))
+    assert again[0]["seed"] == 0 and len(tracker.finished_runs("train")) == 3
