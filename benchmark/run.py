@@ -54,7 +54,8 @@ def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, 
     )
     result = runner.run(cfg, overrides, tracker)
     tables_dir = Path(cfg.results_dir) / "tables" / ablation.name
-    runner.write_tables(cfg, tracker, tables_dir, result["runs"])
+    labels = {"labels": result["labels"]} if "labels" in result else {}  # network runs: this ablation's names
+    runner.write_tables(cfg, tracker, tables_dir, result["runs"], **labels)
     from figures import render_ablation
 
     figures = render_ablation(ablation.name, Path(cfg.results_dir))

@@ -7,7 +7,7 @@ import contextlib
 import json
 import tempfile
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 
 import pandas as pd
 
@@ -20,6 +20,7 @@ __all__ = [
     "runs_for",
     "load_csv_artifact",
     "concat_artifacts",
+    "run_label",
     "write_long_table",
     "write_run_tables",
     "write_panel_tables",
@@ -91,26 +92,36 @@ def load_csv_artifact(tracker: Tracker, run, name: str, required: bool = True) -
             return None
 
 
-def concat_artifacts(tracker: Tracker, runs: list, name: str) -> pd.DataFrame:
-    """One CSV artifact of every run, stacked."""
-    return pd.concat([load_csv_artifact(tracker, run, name) for run in runs], ignore_index=True)
+def run_label(run, labels: Mapping[str, str] | None) -> str:
+    """What an invocation calls a finished run: its label in ``labels`` (config hash -> name), else the method
+    name the run was trained under."""
+    return (labels or {}).get(run.data.tags.get("config_hash"), run.data.params.get("method"))
 
 
-def write_long_table(tracker: Tracker, runs: list, path) -> pd.DataFrame:
+def concat_artifacts(tracker: Tracker, runs: list, name: str, labels: Mapping[str, str] | None = None) -> pd.DataFrame:
+    """One CSV artifact of every run, stacked (``method`` renamed by ``labels``, as in `write_long_table`)."""
+    frames = [load_csv_artifact(tracker, run, name) for run in runs]
+    if labels:
+        frames = [f.assign(method=run_label(run, labels)) for f, run in zip(frames, runs)]
+    return pd.concat(frames, ignore_index=True)
+
+
+def write_long_table(tracker: Tracker, runs: list, path, labels: Mapping[str, str] | None = None) -> pd.DataFrame:
     """The runs' long-format metrics tables, written atomically and returned. Every row carries its run's git
     SHA, config hash, code digest and whether that code is today's (``code_current``: False for rows a
-    ``reuse=any`` invocation took from runs made by other code)."""
+    ``reuse=any`` invocation took from runs made by other code). ``labels`` (config hash -> name) renames a
+    run's ``method`` to what this invocation calls it (a run another ablation or `bench train` made)."""
     from benchmark.tracking import write_table_atomic
 
-    tables = [
-        tracker.load_table(run).assign(
+    tables = []
+    for run in runs:
+        table = tracker.load_table(run).assign(
             git_sha=run.data.tags.get("git_sha"),
             config_hash=run.data.tags.get("config_hash"),
             code_digest=run.data.tags.get("code_digest"),
             code_current=code_current(run),
         )
-        for run in runs
-    ]
+        tables.append(table.assign(method=run_label(run, labels)) if labels else table)
     table = pd.concat(tables, ignore_index=True)
     write_table_atomic(table, path)
     return table

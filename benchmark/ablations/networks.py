@@ -20,6 +20,7 @@ from benchmark.ablations.common import (
     claim_run,
     concat_artifacts,
     load_csv_artifact,
+    run_label,
     runs_for,
     write_long_table,
 )
@@ -232,6 +233,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
     plan = plan_runs(entries, seeds, sizes, common)
     tally = Tally()
     keys, skipped, too_big = [], set(), set()
+    labels: dict[str, str] = {}  # config hash -> the label this ablation gives the run
     datasets: dict[str, Any] = {}  # loaded once per dataset config, not once per run
     planned_sizes = cfg.get("n_train") is None  # the sizes come from the ablation (or profile), not the user
     started = time.perf_counter()
@@ -262,7 +264,8 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
             flush=True,
         )
         keys.append(execute_run(spec, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally, ds))
-    return {"runs": keys, "skipped": sorted(skipped), **tally.as_dict()}
+        labels[keys[-1]] = spec.name  # a run reused from another ablation or `bench train` gets this one's name
+    return {"runs": keys, "labels": labels, "skipped": sorted(skipped), **tally.as_dict()}
 
 
 def _dataset_of(train_cfg, loaded: dict[str, Any]):
@@ -304,8 +307,9 @@ def claims_table(cfg, metrics: pd.DataFrame) -> pd.DataFrame:
     return paired_differences(rows, [(str(m), str(b)) for m, b in claims])
 
 
-def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> None:
-    """Rebuild the ablation's tables from the finished runs of this invocation (`keys`).
+def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str], labels: dict | None = None) -> None:
+    """Rebuild the ablation's tables from the finished runs of this invocation (`keys`; ``labels``: config
+    hash -> the name this ablation gives the run, for runs another ablation or `bench train` made).
 
     Writes ``metrics.csv`` (long format), ``claims.csv`` (`claims_table`), ``entries.csv`` (per test entry,
     with the e.s.d. pooled over every model and seed of the same dataset and n_train) and ``curves.csv``
@@ -317,12 +321,12 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
     runs = runs_for(tracker, keys)
     if not runs:
         return
-    claims = claims_table(cfg, write_long_table(tracker, runs, tables_dir / "metrics.csv"))
+    claims = claims_table(cfg, write_long_table(tracker, runs, tables_dir / "metrics.csv", labels))
     if len(claims):
         write_table_atomic(claims, tables_dir / "claims.csv")
     else:
         (tables_dir / "claims.csv").unlink(missing_ok=True)
-    entries = concat_artifacts(tracker, runs, "entries.csv")
+    entries = concat_artifacts(tracker, runs, "entries.csv", labels)
     entries["esd"] = pooled_esd(entries)
     write_table_atomic(entries, tables_dir / "entries.csv")
     curves = []
@@ -342,7 +346,7 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str]) -> No
     write_table_atomic(pd.DataFrame(curves), tables_dir / "curves.csv")
     training = [load_csv_artifact(tracker, run, "metrics.csv", required=False) for run in runs]
     training = [
-        t.assign(method=r.data.params["method"], seed=int(r.data.params["seed"]), dataset=r.data.params["dataset"])
+        t.assign(method=run_label(r, labels), seed=int(r.data.params["seed"]), dataset=r.data.params["dataset"])
         for t, r in zip(training, runs)
         if t is not None
     ]

@@ -103,7 +103,8 @@ def test_n_train_beyond_the_split_is_an_error_and_all_takes_every_frame(tmp_path
 
 def test_bench_run_reuses_what_bench_train_made_and_bench_train_always_trains(tmp_path, capsys):
     """`bench train` registers its runs under the key `bench run` looks up: an ablation of the same config
-    reuses them (seeds=[0,1] trained by one command, one key per seed); a second `bench train` trains again."""
+    reuses them (seeds=[0,1] trained by one command, one key per seed) under its own labels; a second
+    `bench train` trains again."""
     from benchmark.tracking import Tracker
     from benchmark.train_command import main as train_main
 
@@ -120,6 +121,11 @@ def test_bench_run_reuses_what_bench_train_made_and_bench_train_always_trains(tm
     test_error = table[(table["metric"] == "pixel_error") & (table["view"] == "all") & (table["keypoint"] == "all")]
     by_seed = test_error.groupby("seed")["value"].first()
     assert by_seed.to_dict() == pytest.approx({s["seed"]: s["pixel_error"]["test"] for s in summaries}, rel=1e-6)
+    # the tables call a reused run what this ablation calls it (its label), not what it was trained as
+    labelled = _run(results, *common, "ablation=mvt", "ablation.methods=[{name:svt,label:single-view}]", "seeds=[0,1]")
+    assert (labelled["trained"], labelled["reused"]) == (0, 2)
+    for name in ("metrics.csv", "entries.csv", "training.csv"):
+        assert set(pd.read_csv(results / "tables" / "mvt" / name)["method"]) == {"single-view"}, name
     # a seed bench train did not make, or another method, is trained by the ablation
     more = _run(results, *common, "ablation=mvt", "ablation.methods=[svt,mvt]", "seeds=[0]")
     assert (more["trained"], more["reused"]) == (1, 1)
