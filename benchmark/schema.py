@@ -81,10 +81,13 @@ class DetectorSection:
     margin: Optional[float] = None  # null: the dataset's crop rule, else 0.2
     min_size: Optional[float] = None  # null: the dataset's crop rule, else 12 px
     # keypoints: the crops' rule alone; labeled: the side per view is also >= side_scale x the side_quantile
-    # of that view's labeled crop sides (synth-chickadee, cpu: video error 12.8 px -> 10.4 px, see train.yaml)
+    # of that view's labeled crop sides. side_scale chosen on validation (synth-chickadee, cpu, seed 0: the
+    # 20 validation rows' full frames, neither network trained on them, detector -> box -> crop network):
+    # 1.0 gives SVT 1.09 / MVT 1.36 px, 2.0 (the default until 2026-12-24) 3.86 / 2.42, keypoints alone
+    # (0) 1.27 / 1.76, 0.9 and 1.1 within 0.06 px of 1.0
     side: str = "labeled"
     side_quantile: float = 0.5
-    side_scale: float = 2.0
+    side_scale: float = 1.0
     center: str = "median"  # extent: middle of the keypoints' extent; median: median keypoint
     smooth_window: int = 5  # running median of box centres and sides over this many frames
 
