@@ -8,6 +8,8 @@
                                                  train a network method, predict labeled frames and videos
     bench pretrain [profile=cpu] [backbone=...] [pretrain.objective=supervised|mae]
                                                  pretrain the profile's small ViT on a rendered corpus (cached)
+    bench boxes dataset=<cropped> method=<name> [seed=0] [profile=...]
+                                                 a finished run's top-down error on validation rows per box side
     bench run ablation=<name> [profile=...] [dataset=...] [--multirun ...]
                                                  one paper figure's ablation end to end (MLflow, tables, figure)
     bench figures [ablation=<name>] [results_dir=results]
@@ -38,6 +40,7 @@ from benchmark.config import REGISTRY_GROUPS, compose, quiet_dependencies, regis
 VERBS = {
     "train": ("train", "benchmark.train_command:main"),
     "pretrain": ("train", "benchmark.pretrain:main"),
+    "boxes": ("train", "benchmark.box_study:main"),
     "figures": ("figures", "figures:main"),
     "smooth": ("smooth", "benchmark.smooth:main"),
     "perf": ("perf", "benchmark.perf:main"),
@@ -49,6 +52,7 @@ CHOICES = {
     "run": ("dataset", "ablation", "profile", "backbone"),
     "train": ("dataset", "method", "profile", "backbone"),
     "pretrain": ("profile", "backbone"),
+    "boxes": ("dataset", "method", "profile", "backbone"),
     "figures": ("ablation",),
     "smooth": ("postprocess",),
     "perf": (),

@@ -147,3 +147,36 @@ def test_full_frames_of_another_seed_are_refused(trained, tmp_path):
     with pytest.raises(DatasetError, match="another config or seed"):
         write_full_frames(cfg.dataset, ds.root, tmp_path / "frames", seed=1)
     assert not (tmp_path / "frames").exists() and not list(tmp_path.iterdir())
+
+
+def test_box_study_scores_the_pipeline_on_validation_rows_at_each_side(trained):
+    """`benchmark.box_study`: detector -> box -> crop network on validation rows neither network trained on;
+    the least side follows side_scale x the labeled crops' median side, and every prediction lands in its box
+    (the crop -> full-frame map)."""
+    from benchmark.box_study import validation_box_errors
+    from benchmark.loaders import load_dataset
+
+    cfg, summary = trained
+    ds = load_dataset(cfg.dataset)
+    rows = validation_box_errors(cfg, ds, Path(summary["checkpoint"]), 0, [1.0, 2.0])
+    median_side = np.median(np.maximum(np.median(ds.bboxes[:, :, 2], 0), cfg.dataset.synthetic.crop.min_size))
+    assert [r["side_scale"] for r in rows] == [1.0, 2.0]
+    assert rows[1]["side"] >= rows[0]["side"] >= median_side - 1e-9
+    for row in rows:
+        assert row["n_rows"] >= 1 and np.isfinite(row["pixel_error"]) and row["pixel_error"] >= 0
+        assert row["inside"] == 1.0 and np.isfinite(row["detector_error"])
+
+
+def test_bench_boxes_prints_each_side_and_names_a_missing_run(trained, capsys):
+    from benchmark.cli import main
+
+    cfg, _ = trained
+    args = ["boxes", "dataset=synth-chickadee", "profile=smoke", f"results_dir={cfg.results_dir}"]
+    main([*args, "method=mvt", "detector.side_scale=1.1"])
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("[bench boxes]   side_scale")]
+    assert [float(line.split()[3]) for line in lines] == [0.0, 0.75, 1.0, 1.1, 1.25, 1.5, 2.0]
+    with pytest.raises(SystemExit) as err:
+        main([*args, "method=svt"])  # never trained here
+    assert err.value.code == 2
+    message = capsys.readouterr().err.strip().splitlines()[-1]
+    assert message.startswith("bench boxes: ") and "svt" in message and "best.ckpt" in message

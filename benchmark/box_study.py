@@ -1,0 +1,130 @@
+"""Choose the top-down video box on validation data: the detector -> box -> crop-network pipeline run on the
+full frames of a cropped dataset's labeled validation rows, one box side rule per row of the result.
+
+    bench boxes dataset=synth-chickadee profile=cpu method=svt seed=0 [detector.side_scale=<another to try>]
+
+The rows are the validation rows of the run's seeded split that the detector did not train on, so neither
+network has seen them; the pose network is the finished run of ``method`` and ``seed`` (its ``best.ckpt``) and
+the detector the cached one (`benchmark.topdown.train_or_reuse_detector`). Frames are scored one at a time, so
+the box smoothing over video frames is left out (``window=1``). This is how ``detector.side_scale`` was chosen
+(`benchmark.schema.DetectorSection`); the videos are the report, never the choice.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["validation_box_errors", "main"]
+
+DEFAULT_SCALES = (0.0, 0.75, 1.0, 1.25, 1.5, 2.0)
+
+
+def validation_box_errors(cfg: Any, ds, pose_checkpoint: Path, seed: int, side_scales: Sequence[float]) -> list[dict]:
+    """Per ``side_scale``: the mean full-frame pixel error of the top-down pipeline on the validation rows.
+
+    Returns:
+        One dict per scale: ``side_scale``, ``side`` (the median over views of the least box side),
+        ``pixel_error``, ``inside`` (the fraction of predictions inside their box) and ``n_rows``; plus the
+        detector's own error on the same rows as ``detector_error`` in each.
+    """
+    import cv2
+    import torch
+
+    from benchmark.loaders.splits import split_for_dataset
+    from benchmark.runs import labels_in_original, split_for_run
+    from benchmark.topdown import (
+        box_min_sizes,
+        box_rule,
+        detector_settings,
+        load_detector_frames,
+        train_or_reuse_detector,
+    )
+    from methods.contracts import crop_to_full
+    from methods.networks import load_module, predict_samples
+    from methods.networks.data import invert_affine, resize_matrix
+    from methods.networks.predict import predict_batches
+    from methods.networks.topdown import crop_view, detector_boxes
+
+    if ds.bboxes is None:
+        raise SystemExit(f"dataset {ds.name!r} is not cropped (no bboxes_<view>.csv): no boxes to choose")
+    frames = load_detector_frames(ds, cfg.dataset, False)
+    settings = detector_settings(cfg)
+    detector_train = set(split_for_dataset(ds, cfg.dataset, int(settings["seed"]), "all").train)
+    have = set(frames.frame_ids)
+    rows = [f for f in split_for_run(ds, cfg, seed, cfg.n_train).val if f in have and f not in detector_train]
+    if not rows:
+        raise SystemExit(f"no validation row of seed {seed} lies outside the detector's training rows")
+    part = frames.select(rows)
+    truth = labels_in_original(part)
+    detected = predict_samples(load_module(train_or_reuse_detector(cfg, ds, progress=False)), part)
+    detector_error = float(np.nanmean(np.linalg.norm(detected.xy - truth, axis=-1)))
+    pose = load_module(pose_checkpoint)
+    h, w = pose.network_spec.image_size
+    crop_hw = tuple(int(s) for s in ds.image_hw[0, 0])
+    crop_from_net = invert_affine(resize_matrix(crop_hw, (h, w)))[:2]
+    images = [part.load_images(i) for i in range(len(part))]
+    margin, _ = box_rule(cfg.dataset, settings)
+    out = []
+    for scale in side_scales:
+        sides = box_min_sizes(ds, cfg.dataset, {**settings, "side_scale": float(scale)})
+        boxes = detector_boxes(
+            detected.xy,
+            detected.confidence,
+            [im.shape[:2] for im in images[0]],
+            margin=margin,
+            min_size=sides,
+            min_confidence=float(settings["min_confidence"]),
+            min_keypoints=int(settings["min_keypoints"]),
+            quantiles=tuple(float(q) for q in settings["extent_quantiles"]),
+            center=str(settings["center"]),
+            window=1,
+        )
+        area = cv2.INTER_AREA
+        crops = np.stack(
+            [[cv2.resize(crop_view(im, box, crop_hw), (w, h), interpolation=area) for im, box in zip(row, b)]
+             for row, b in zip(images, boxes)]
+        )  # fmt: skip
+        batch = {
+            "images": torch.from_numpy(crops.transpose(0, 1, 4, 2, 3).copy()),
+            "orig_from_net": torch.from_numpy(np.broadcast_to(crop_from_net, (*crops.shape[:2], 2, 3)).copy()),
+        }
+        xy = crop_to_full(predict_batches(pose, iter([batch])).xy, boxes[:, :, None, :], crop_hw)
+        b = boxes[:, :, None, :]
+        inside = (xy[..., 0] >= b[..., 0] - 0.5) & (xy[..., 0] <= b[..., 0] + b[..., 3] + 0.5)
+        inside &= (xy[..., 1] >= b[..., 1] - 0.5) & (xy[..., 1] <= b[..., 1] + b[..., 2] + 0.5)
+        out.append(
+            {
+                "side_scale": float(scale),
+                "side": float(np.median(sides)),
+                "pixel_error": float(np.nanmean(np.linalg.norm(xy - truth, axis=-1))),
+                "inside": float(inside.mean()),
+                "n_rows": len(rows),
+                "detector_error": detector_error,
+            }
+        )
+    return out
+
+
+def main(cfg: Any) -> list[dict]:
+    """`bench boxes` (a `train.yaml` config, as for `bench train`): print the validation error of the finished run
+    of ``method`` and ``seed`` at each of :data:`DEFAULT_SCALES` and the configured ``detector.side_scale``."""
+    from benchmark.config import to_plain
+    from benchmark.runs import load_or_make_dataset, run_dir_for
+
+    scales = sorted({*DEFAULT_SCALES, float(cfg.detector.side_scale)})
+    ds = load_or_make_dataset(cfg.dataset)
+    checkpoint = run_dir_for(cfg, str(cfg.method.name), int(cfg.seed)) / "best.ckpt"
+    if not checkpoint.is_file():
+        raise SystemExit(f"{checkpoint}: no finished run of {cfg.method.name} seed {cfg.seed} (bench train it first)")
+    rows = validation_box_errors(cfg, ds, checkpoint, int(cfg.seed), scales)
+    settings = {k: v for k, v in to_plain(cfg.detector).items() if k != "side_scale"}
+    print(f"[bench boxes] {cfg.method.name} seed {cfg.seed} on {ds.name}: {rows[0]['n_rows']} validation rows; "
+          f"detector {rows[0]['detector_error']:.2f} px; other detector settings {settings}")  # fmt: skip
+    for row in rows:
+        print(f"[bench boxes]   side_scale {row['side_scale']:.2f} (least side {row['side']:.0f} px): "
+              f"{row['pixel_error']:.2f} px; {row['inside']:.3f} of predictions inside their box")  # fmt: skip
+    return rows
