@@ -21,6 +21,7 @@ from benchmark.ablations.networks import train_registered
 from benchmark.config import to_plain
 from benchmark.schema import train_options
 from benchmark.tracking import Tracker
+from methods.networks import CalibrationRequired
 
 __all__ = ["main", "for_seed"]
 
@@ -39,7 +40,12 @@ def main(cfg: Any) -> list[dict[str, Any]]:
     if cfg.get("run_dir") and len(seeds) > 1:
         raise SystemExit("bench train: run_dir names one folder; with several seeds leave it null")
     train_options(to_plain(cfg.train))  # a bad training option or method setting is refused before any data
-    instantiate(cfg.method, _convert_="all")  # or tracking store is made
+    method = instantiate(cfg.method, _convert_="all")  # or tracking store is made
+    if method.needs_calibration and cfg.dataset.get("calibrated") is False:
+        raise CalibrationRequired(
+            f"method {method.name!r} needs camera calibration (3D augmentation / 3D loss) but dataset "
+            f"{cfg.dataset.name!r} is uncalibrated; pick svt, mvt, mvt_patchmask, mvt_viewmask or resnet50"
+        )
     tracker = Tracker(cfg.results_dir)
     summaries = []
     for seed in seeds:

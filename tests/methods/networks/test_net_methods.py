@@ -133,11 +133,20 @@ def test_method_trains_and_predicts_at_smoke(tiny_root, method):
 
 @pytest.mark.parametrize("method", ["mvt_3d", "mvt_pp"])
 def test_3d_methods_refuse_an_uncalibrated_dataset(tiny_root, method):
+    from benchmark.tracking import Tracker
     from benchmark.train_command import main
     from methods.networks import CalibrationRequired
 
+    cfg = tiny_cfg(tiny_root, "synth-mouse", method)
+    client = Tracker(cfg.results_dir).client
+
+    def runs() -> int:
+        return len(client.search_runs([e.experiment_id for e in client.search_experiments()]))
+
+    before = runs()
     with pytest.raises(CalibrationRequired, match="uncalibrated"):
-        main(tiny_cfg(tiny_root, "synth-mouse", method))
+        main(cfg)
+    assert runs() == before  # refused before any run was opened (no FAILED run left in the store)
 
 
 def test_seeds_make_an_ensemble(tiny_root):
