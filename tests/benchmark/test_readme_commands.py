@@ -89,10 +89,16 @@ def _cases(tmp: Path) -> dict[str, tuple[dict[str, str], list[str], list[Path]]]
         ),
         # the real frames shipped in benchmark/sample_data/, found from any working directory
         "data show": ({"dataset": "mirror-mouse-example"}, ["'mirror-mouse-example'", "90 frames"], []),
+        # a cropped dataset, so `bench boxes` (after it in the table) has a finished top-down run to study
         "train": (
-            {"method": "mvt", "dataset": "synth-mouse", "seeds": "[0]", "n_train": "8", **smoke},
+            {"method": "mvt", "dataset": "synth-chickadee", "seeds": "[0]", "n_train": "8", **smoke},
             ["[bench train] mvt seed 0"],
-            [results / "networks" / "synth-mouse" / "mvt"],
+            [results / "networks" / "synth-chickadee" / "mvt"],
+        ),
+        "boxes": (
+            {"dataset": "synth-chickadee", "method": "mvt", **smoke},
+            ["[bench boxes] mvt seed 0 on synth-chickadee", "side_scale 1.00"],
+            [],
         ),
         "pretrain": (
             {"pretrain.objective": "mae", **smoke},
