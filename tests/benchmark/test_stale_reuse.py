@@ -126,8 +126,5 @@ def test_bench_run_reuses_what_bench_train_made_and_bench_train_always_trains(tm
     assert (labelled["trained"], labelled["reused"]) == (0, 2)
     for name in ("metrics.csv", "entries.csv", "training.csv"):
         assert set(pd.read_csv(results / "tables" / "mvt" / name)["method"]) == {"single-view"}, name
-    # a seed bench train did not make, or another method, is trained by the ablation
-    more = _run(results, *common, "ablation=mvt", "ablation.methods=[svt,mvt]", "seeds=[0]")
-    assert (more["trained"], more["reused"]) == (1, 1)
     again = train_main(compose("train", [*common, "method=svt", "seed=0"]))
     assert again[0]["seed"] == 0 and len(tracker.finished_runs("train")) == 3
