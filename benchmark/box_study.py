@@ -29,7 +29,12 @@ def validation_box_errors(cfg: Any, ds, pose_checkpoint: Path, seed: int, side_s
     Returns:
         One dict per scale: ``side_scale``, ``side`` (the median over views of the least box side),
         ``pixel_error``, ``inside`` (the fraction of predictions inside their box) and ``n_rows``; plus the
-        detector's own error on the same rows as ``detector_error`` in each.
+        detector's own error on the same rows as ``detector_error`` in each. First, with ``side_scale`` NaN, the
+        rows' own labeled boxes cut from the full frames (the detector left out; ``side`` their median side),
+        with ``rendered_crops_error``: the network on the dataset's labeled crops of the same rows. The three
+        apart: the detector's boxes cost the difference to the labeled-box row, and cutting the crop from the
+        full frame instead of the dataset's crop image costs the difference between the labeled-box row and
+        ``rendered_crops_error``.
     """
     import cv2
     import torch
@@ -68,7 +73,35 @@ def validation_box_errors(cfg: Any, ds, pose_checkpoint: Path, seed: int, side_s
     crop_from_net = invert_affine(resize_matrix(crop_hw, (h, w)))[:2]
     images = [part.load_images(i) for i in range(len(part))]
     margin, _ = box_rule(cfg.dataset, settings)
-    out = []
+
+    def scored(boxes: np.ndarray) -> dict[str, float]:  # crop at each box, predict, back to full-frame pixels
+        area = cv2.INTER_AREA
+        crops = np.stack(
+            [[cv2.resize(crop_view(im, box, crop_hw), (w, h), interpolation=area) for im, box in zip(row, b)]
+             for row, b in zip(images, boxes)]
+        )  # fmt: skip
+        batch = {
+            "images": torch.from_numpy(crops.transpose(0, 1, 4, 2, 3).copy()),
+            "orig_from_net": torch.from_numpy(np.broadcast_to(crop_from_net, (*crops.shape[:2], 2, 3)).copy()),
+        }
+        xy = crop_to_full(predict_batches(pose, iter([batch])).xy, boxes[:, :, None, :], crop_hw)
+        b = boxes[:, :, None, :]
+        inside = (xy[..., 0] >= b[..., 0] - 0.5) & (xy[..., 0] <= b[..., 0] + b[..., 3] + 0.5)
+        inside &= (xy[..., 1] >= b[..., 1] - 0.5) & (xy[..., 1] <= b[..., 1] + b[..., 2] + 0.5)
+        return {"pixel_error": float(np.nanmean(np.linalg.norm(xy - truth, axis=-1))), "inside": float(inside.mean())}
+
+    common = {"n_rows": len(rows), "detector_error": detector_error}
+    crops_of_rows = ds.select(list(part.frame_ids))  # the rows as labeled crops, the images the network trained on
+    labeled, rendered = np.asarray(crops_of_rows.bboxes, float), predict_samples(pose, crops_of_rows)
+    out = [
+        {
+            "side_scale": float("nan"),  # the labeled crops' own boxes: the detector left out
+            "side": float(np.median(labeled[..., 2])),
+            **scored(labeled),
+            "rendered_crops_error": float(np.nanmean(np.linalg.norm(rendered.xy - truth, axis=-1))),
+            **common,
+        }
+    ]
     for scale in side_scales:
         sides = box_min_sizes(ds, cfg.dataset, {**settings, "side_scale": float(scale)})
         boxes = detector_boxes(
@@ -83,29 +116,7 @@ def validation_box_errors(cfg: Any, ds, pose_checkpoint: Path, seed: int, side_s
             center=str(settings["center"]),
             window=1,
         )
-        area = cv2.INTER_AREA
-        crops = np.stack(
-            [[cv2.resize(crop_view(im, box, crop_hw), (w, h), interpolation=area) for im, box in zip(row, b)]
-             for row, b in zip(images, boxes)]
-        )  # fmt: skip
-        batch = {
-            "images": torch.from_numpy(crops.transpose(0, 1, 4, 2, 3).copy()),
-            "orig_from_net": torch.from_numpy(np.broadcast_to(crop_from_net, (*crops.shape[:2], 2, 3)).copy()),
-        }
-        xy = crop_to_full(predict_batches(pose, iter([batch])).xy, boxes[:, :, None, :], crop_hw)
-        b = boxes[:, :, None, :]
-        inside = (xy[..., 0] >= b[..., 0] - 0.5) & (xy[..., 0] <= b[..., 0] + b[..., 3] + 0.5)
-        inside &= (xy[..., 1] >= b[..., 1] - 0.5) & (xy[..., 1] <= b[..., 1] + b[..., 2] + 0.5)
-        out.append(
-            {
-                "side_scale": float(scale),
-                "side": float(np.median(sides)),
-                "pixel_error": float(np.nanmean(np.linalg.norm(xy - truth, axis=-1))),
-                "inside": float(inside.mean()),
-                "n_rows": len(rows),
-                "detector_error": detector_error,
-            }
-        )
+        out.append({"side_scale": float(scale), "side": float(np.median(sides)), **scored(boxes), **common})
     return out
 
 
@@ -124,7 +135,11 @@ def main(cfg: Any) -> list[dict]:
     settings = {k: v for k, v in to_plain(cfg.detector).items() if k != "side_scale"}
     print(f"[bench boxes] {cfg.method.name} seed {cfg.seed} on {ds.name}: {rows[0]['n_rows']} validation rows; "
           f"detector {rows[0]['detector_error']:.2f} px; other detector settings {settings}")  # fmt: skip
-    for row in rows:
+    first, *by_scale = rows
+    print(f"[bench boxes]   the labeled crop images of these rows: {first['rendered_crops_error']:.2f} px; "
+          f"their labeled boxes cut from the full frames (median side {first['side']:.0f} px): "
+          f"{first['pixel_error']:.2f} px")  # fmt: skip
+    for row in by_scale:
         print(f"[bench boxes]   side_scale {row['side_scale']:.2f} (least side {row['side']:.0f} px): "
               f"{row['pixel_error']:.2f} px; {row['inside']:.3f} of predictions inside their box")  # fmt: skip
     return rows

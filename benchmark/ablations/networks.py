@@ -86,7 +86,8 @@ def network_run_key(train_cfg, ds=None) -> tuple[RunKey, dict]:
 
     The config part covers the config (`benchmark.tracking.run_key`) and the content digest of the dataset
     (`benchmark.loaders.digest.dataset_digest`; ``ds`` loaded when not given); a pseudo-labeled run is keyed by
-    the digest its folder records, whatever digest the command line claims. The code part covers
+    the digest its folder records, whatever digest the command line claims; the ``detector:`` block counts on
+    cropped datasets only (``ds.bboxes`` set: their videos go through the detector). The code part covers
     :data:`NETWORK_CODE` and the method's own module.
     """
     from omegaconf import OmegaConf
@@ -102,7 +103,10 @@ def network_run_key(train_cfg, ds=None) -> tuple[RunKey, dict]:
     ds = ds if ds is not None else load_or_make_dataset(train_cfg.dataset)
     own = target_module(resolved["method"]["_target_"])
     others = [m for m in method_modules().values() if m != own]
-    key = keyed_run({**resolved, "dataset_digest": dataset_digest(ds)}, (*NETWORK_CODE, own), others)
+    keyed = {**resolved, "dataset_digest": dataset_digest(ds)}
+    if getattr(ds, "bboxes", None) is None:  # not cropped: no detector runs, so its settings change nothing here
+        keyed.pop("detector", None)
+    key = keyed_run(keyed, (*NETWORK_CODE, own), others)
     return key, resolved
 
 
@@ -129,11 +133,10 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reu
     Returns:
         The ``config_hash`` of the run whose results stand for this one.
     """
-    from benchmark.runs import load_or_make_dataset, split_for_run
+    from benchmark.runs import load_or_make_dataset
 
     ds = ds if ds is not None else load_or_make_dataset(train_cfg.dataset)  # callers pass it when they have it
-    split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train)  # a size the split cannot hold: refused before any run
-    key, resolved = network_run_key(train_cfg, ds)
+    key, resolved = _checked_key(train_cfg, spec.seed, ds)
     with claim_run(tracker, None, key, reuse, tally) as found:
         if found is not None:
             return found
@@ -148,15 +151,22 @@ def train_registered(train_cfg, tracker: Tracker, experiment: str = "train") -> 
     Returns:
         The training summary (`benchmark.train.train_one`).
     """
-    from benchmark.runs import load_or_make_dataset, split_for_run
+    from benchmark.runs import load_or_make_dataset
 
     seed = int(train_cfg.seed)
     ds = load_or_make_dataset(train_cfg.dataset)
-    split_for_run(ds, train_cfg, seed, train_cfg.n_train)  # a size the split cannot hold: refused before training
-    key, resolved = network_run_key(train_cfg, ds)
+    key, resolved = _checked_key(train_cfg, seed, ds)
     spec = RunSpec(str(train_cfg.method.name), seed, resolved["n_train"], ())
     with tracker.claim(key.full):  # a `bench run` of the same key waits for this one, then reuses it
         return _train_in_folder(spec, train_cfg, tracker, experiment, key, resolved, ds)
+
+
+def _checked_key(train_cfg, seed: int, ds) -> tuple[RunKey, dict]:
+    """`network_run_key`, after refusing a training size the seed's split cannot hold (before any run starts)."""
+    from benchmark.runs import split_for_run
+
+    split_for_run(ds, train_cfg, seed, train_cfg.n_train)
+    return network_run_key(train_cfg, ds)
 
 
 def _train_in_folder(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, key: RunKey, resolved, ds) -> dict:

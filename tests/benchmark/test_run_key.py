@@ -93,14 +93,25 @@ def test_network_key_uses_the_pseudo_label_folders_own_digest(tmp_path):
     assert network_run_key(other, ds)[0].config != network_run_key(honest, ds)[0].config
 
 
-class _TinyDataset:
-    """What `dataset_digest` reads of a dataset."""
+def test_the_detector_block_keys_network_runs_of_cropped_datasets_only(tmp_path):
+    import numpy as np
 
-    def __init__(self, root):
+    base, boxed = compose("train", ["profile=smoke"]), compose("train", ["profile=smoke", "detector.side_scale=1.7"])
+    plain, cropped = _TinyDataset(tmp_path), _TinyDataset(tmp_path, bboxes=np.ones((3, 1, 4)))
+    assert network_run_key(boxed, plain)[0] == network_run_key(base, plain)[0]  # no detector runs for it
+    assert network_run_key(boxed, cropped)[0].config != network_run_key(base, cropped)[0].config
+    assert network_run_key(boxed, plain)[1]["detector"]["side_scale"] == 1.7  # the logged config keeps it
+
+
+class _TinyDataset:
+    """What `dataset_digest` and `network_run_key` read of a dataset."""
+
+    def __init__(self, root, bboxes=None):
         import numpy as np
 
         self.root, self.view_names, self.keypoint_names = root, ["a"], ["k"]
         self.image_hw = np.full((3, 1, 2), 32)
+        self.bboxes = bboxes
 
     def __len__(self):
         return 3

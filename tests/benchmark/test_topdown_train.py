@@ -158,10 +158,25 @@ def test_box_study_scores_the_pipeline_on_validation_rows_at_each_side(trained):
 
     cfg, summary = trained
     ds = load_dataset(cfg.dataset)
-    rows = validation_box_errors(cfg, ds, Path(summary["checkpoint"]), 0, [1.0, 2.0])
+    labeled, *rows = validation_box_errors(cfg, ds, Path(summary["checkpoint"]), 0, [1.0, 2.0])
     median_side = np.median(np.maximum(np.median(ds.bboxes[:, :, 2], 0), cfg.dataset.synthetic.crop.min_size))
     assert [r["side_scale"] for r in rows] == [1.0, 2.0]
     assert rows[1]["side"] >= rows[0]["side"] >= median_side - 1e-9
+    # first the rows' own labeled boxes (no detector), beside the network on the rows' labeled crop images
+    from benchmark.loaders.splits import split_for_dataset
+    from benchmark.runs import labels_in_original, split_for_run
+    from benchmark.topdown import load_detector_frames
+    from methods.networks import load_module, predict_samples
+
+    have = set(load_detector_frames(ds, cfg.dataset, False).frame_ids)
+    detector_rows = set(split_for_dataset(ds, cfg.dataset, int(cfg.detector.seed), "all").train)
+    crops = ds.select([f for f in split_for_run(ds, cfg, 0, cfg.n_train).val if f in have and f not in detector_rows])
+    on_crops = predict_samples(load_module(Path(summary["checkpoint"])), crops).xy
+    assert np.isnan(labeled["side_scale"]) and labeled["n_rows"] == rows[0]["n_rows"] == len(crops)
+    assert labeled["side"] == pytest.approx(np.median(crops.bboxes[..., 2]))
+    want = np.nanmean(np.linalg.norm(on_crops - labels_in_original(crops), axis=-1))
+    assert labeled["rendered_crops_error"] == pytest.approx(want, rel=1e-5)
+    assert np.isfinite(labeled["pixel_error"]) and labeled["inside"] == 1.0
     for row in rows:
         assert row["n_rows"] >= 1 and np.isfinite(row["pixel_error"]) and row["pixel_error"] >= 0
         assert row["inside"] == 1.0 and np.isfinite(row["detector_error"])
@@ -173,8 +188,10 @@ def test_bench_boxes_prints_each_side_and_names_a_missing_run(trained, capsys):
     cfg, _ = trained
     args = ["boxes", "dataset=synth-chickadee", "profile=smoke", f"results_dir={cfg.results_dir}"]
     main([*args, "method=mvt", "detector.side_scale=1.1"])
-    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("[bench boxes]   side_scale")]
+    out = capsys.readouterr().out.splitlines()
+    lines = [line for line in out if line.startswith("[bench boxes]   side_scale")]
     assert [float(line.split()[3]) for line in lines] == [0.0, 0.75, 1.0, 1.1, 1.25, 1.5, 2.0]
+    assert sum(line.startswith("[bench boxes]   the labeled crop images of these rows:") for line in out) == 1
     with pytest.raises(SystemExit) as err:
         main([*args, "method=svt"])  # never trained here
     assert err.value.code == 2
