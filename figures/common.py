@@ -113,22 +113,27 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
     return path
 
 
+CLAIM_METRICS = {"pixel_error": "test frames", "video_pixel_error": "video"}  # what claims.csv's metric scores
+
+
 def _claims_lines(claims: pd.DataFrame | None) -> list[str]:
-    """The paired differences of ``claims.csv`` (`benchmark.ablations.networks.claims_table`) as a table."""
+    """The paired differences of ``claims.csv`` (`benchmark.ablations.common.paired_claims`) as a table; rows
+    without a ``metric`` are test-frame errors."""
     if claims is None or not len(claims):
         return []
     lines = [
-        "Paired test-error differences by seed (method − baseline, px; negative: the method is better), mean with "
+        "Paired error differences by seed (method − baseline, px; negative: the method is better), mean with "
         "its 95% t interval over the paired seeds (none with one seed).",
         "",
-        "| method − baseline | dataset | n_train | seeds | difference | 95% interval | per seed |",
-        "|---|---|---|---|---|---|---|",
+        "| method − baseline | on | dataset | n_train | seeds | difference | 95% interval | per seed |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for row in claims.itertuples():
+    metrics = claims["metric"] if "metric" in claims else pd.Series("pixel_error", index=claims.index)
+    for row, metric in zip(claims.itertuples(), metrics):
         interval = f"[{row.ci_low:+.2f}, {row.ci_high:+.2f}]" if np.isfinite(row.ci_low) else "n/a"
         lines.append(
-            f"| {row.method} − {row.baseline} | {row.dataset} | {row.n_train} | {row.seeds} | {row.mean_diff:+.2f} "
-            f"| {interval} | {str(row.diffs).replace(';', ', ')} |"
+            f"| {row.method} − {row.baseline} | {CLAIM_METRICS.get(metric, metric)} | {row.dataset} | {row.n_train} "
+            f"| {row.seeds} | {row.mean_diff:+.2f} | {interval} | {str(row.diffs).replace(';', ', ')} |"
         )
     return lines + [""]
 

@@ -7,7 +7,7 @@ import contextlib
 import json
 import tempfile
 from collections import Counter
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 
 import pandas as pd
 
@@ -27,6 +27,7 @@ __all__ = [
     "ablation_datasets",
     "log_csv",
     "member_predictions",
+    "paired_claims",
 ]
 
 
@@ -138,6 +139,41 @@ def write_run_tables(tracker: Tracker, keys: list[str], tables_dir, artifacts: t
         for name in artifacts:
             write_table_atomic(concat_artifacts(tracker, runs, name), tables_dir / name)
     return runs
+
+
+def paired_claims(
+    metrics: pd.DataFrame,
+    pairs: Sequence[tuple[str, str]],
+    metric_names: Sequence[str] = ("pixel_error",),
+    shared: Sequence[str] = (),
+) -> pd.DataFrame:
+    """The paired differences by seed, ``method - baseline``, of each metric's overall rows (all views, all
+    keypoints) of a long metrics table, with 95% t intervals (`benchmark.evaluation.metrics.paired_differences`);
+    one row per (claim, metric, dataset, n_train), the metric in a ``metric`` column.
+
+    ``shared``: methods with one value for the whole comparison rather than one per seed (the ensemble's EKS
+    output, made from every member). Each is paired with every seed of the method it is compared with, so the
+    interval then spans that side's seeds only.
+    """
+    from benchmark.evaluation.metrics import paired_differences
+
+    overall = metrics[(metrics["view"] == "all") & (metrics["keypoint"] == "all")]
+    tables = []
+    for metric in metric_names:
+        rows = overall[overall["metric"] == metric]
+        for method, baseline in pairs:
+            part = rows[rows["method"].isin([method, baseline])]
+            for name, other in ((method, baseline), (baseline, method)):
+                if name in shared and other not in shared:
+                    one = part[part["method"] == name]
+                    seeds = part.loc[part["method"] == other, "seed"].unique()
+                    part = pd.concat([part[part["method"] != name], *(one.assign(seed=s) for s in seeds)])
+            table = paired_differences(part, [(method, baseline)])
+            if len(table):
+                tables.append(table.assign(metric=metric))
+    if not tables:
+        return paired_differences(overall.iloc[:0], []).assign(metric=pd.Series(dtype=str))
+    return pd.concat(tables, ignore_index=True)
 
 
 PANEL_TABLES = ("panel_traces.csv", "panel_frames.csv", "panel_s_traces.csv")  # `benchmark.ablations.panels`

@@ -20,6 +20,7 @@ from benchmark.ablations.common import (
     claim_run,
     concat_artifacts,
     load_csv_artifact,
+    paired_claims,
     run_label,
     runs_for,
     write_long_table,
@@ -306,15 +307,13 @@ def _split_holds(train_cfg, spec: RunSpec, ds) -> bool:
 def claims_table(cfg, metrics: pd.DataFrame) -> pd.DataFrame:
     """The paired test-error differences by seed of the ablation's ``claims`` (``[method, baseline]`` pairs
     of the tables' method names; default: every method against the first), with 95% t intervals
-    (`benchmark.evaluation.metrics.paired_differences`)."""
-    from benchmark.evaluation.metrics import paired_differences
-
-    rows = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
+    (`benchmark.ablations.common.paired_claims`)."""
     claims = cfg.ablation.get("claims")
     if claims is None:
+        rows = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == "all")]
         names = list(dict.fromkeys(rows["method"]))
         claims = [(m, names[0]) for m in names[1:]]
-    return paired_differences(rows, [(str(m), str(b)) for m, b in claims])
+    return paired_claims(metrics, [(str(m), str(b)) for m, b in claims])
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str], labels: dict | None = None) -> None:
