@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import Tally, claim_run, log_csv, write_run_tables
+from benchmark.ablations.common import Tally, claim_run, log_csv, paired_claims, write_run_tables
 from benchmark.ablations.eks import postprocess_config
 from benchmark.ablations.ensemble import ensure_ensemble, member_predictions
 from benchmark.ablations.networks import RunSpec, execute_run
@@ -549,4 +549,18 @@ def _frames_table(ds, results, picks) -> pd.DataFrame:
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
-    write_run_tables(tracker, keys, tables_dir, TABLES)
+    """The runs' tables (`write_run_tables`) and ``claims.csv``: the ``ablation.claims`` pairs as paired
+    differences by seed on the held-out video and the test frames. EKS, one output of the whole ensemble, is
+    paired with every seed of the method it is compared with."""
+    from benchmark.tracking import write_table_atomic
+
+    tables_dir = Path(tables_dir)
+    if not write_run_tables(tracker, keys, tables_dir, TABLES):
+        return
+    pairs = [(str(m), str(b)) for m, b in cfg.ablation.get("claims") or ()]
+    metrics = pd.read_csv(tables_dir / "metrics.csv")
+    claims = paired_claims(metrics, pairs, ("video_pixel_error", "pixel_error"), shared=("EKS",))
+    if len(claims):
+        write_table_atomic(claims, tables_dir / "claims.csv")
+    else:
+        (tables_dir / "claims.csv").unlink(missing_ok=True)

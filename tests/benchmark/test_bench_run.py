@@ -102,6 +102,20 @@ def test_ablation_runs_renders_and_reuses(name, results_dir):
                 diff = (by[row.method] - by[row.baseline]).dropna()
                 assert row.seeds == len(diff) and row.mean_diff == pytest.approx(diff.mean())
             assert "method − baseline" in (results_dir / "figures" / f"{name}_summary.md").read_text()
+    if name == "distillation":  # Fig. 4b's claims by seed; EKS (one ensemble output) against every member
+        claims = pd.read_csv(results_dir / "tables" / name / "claims.csv").set_index(["method", "baseline", "metric"])
+        video = (
+            metrics[
+                (metrics["metric"] == "video_pixel_error") & (metrics["view"] == "all") & (metrics["keypoint"] == "all")
+            ]
+            .groupby(["method", "seed"])["value"]
+            .mean()
+        )
+        eks = claims.loc[("EKS", "ensemble member", "video_pixel_error")]
+        members = video["ensemble member"]
+        assert eks.seeds == len(members) == 3 and eks.mean_diff == pytest.approx(video["EKS"].iloc[0] - members.mean())
+        assert ("distilled", "ensemble member", "pixel_error") in claims.index
+        assert "| distilled − ensemble member | video |" in (results_dir / "figures" / f"{name}_summary.md").read_text()
     if name == "eks":  # every post-processor's intervals, as given and calibrated on held-out labelled frames
         for metric in ("coverage_90", "calibrated_coverage_90"):
             values = metrics[metrics["metric"] == metric].set_index("method")["value"]

@@ -18,3 +18,12 @@ distilled_seeds: null     # seeds of the distilled model (null: `seeds=`, else t
 pseudo_videos: null        # video sessions to pseudo-label; null: all but the held-out one(s)
 eval_videos: null          # video sessions scored against ground truth; null: the last session
 baselines: {random: true, median: true, resnet50: true}
+# Fig. 4b's claims, as paired differences by seed (method - baseline) on the held-out video and the test
+# frames (claims.csv and the summary); EKS is one output of the whole ensemble, paired with every seed
+claims:
+  - [distilled, ensemble member]
+  - [EKS, ensemble member]
+  - [distilled, EKS]
+  - [distilled + triangulation, distilled]
+  - [random selection, distilled]
+  - [median pseudo-labels, distilled]
