@@ -8,7 +8,7 @@ a) overall video pixel error (against the renderer's ground truth; test pixel er
    baselines (mean over seeds, one dot per seed, error bar = s.d. over seeds);
 b) the same for the test pixel error on the labeled frames (network-based methods only);
 c) distilled error versus the number of pseudo-labeled frames per video N_v, with the mean ensemble
-   member and EKS as horizontal references;
+   member and EKS as horizontal references (drawn when the curve has two N_v values or more);
 d) the true error of the selected pseudo-labels per frame selector (EKS k-means, random, median
    k-means);
 e) the EKS posterior variance (max over keypoints) versus the EKS error for every frame of the
@@ -77,7 +77,7 @@ def plot(tables_dir: Path) -> Figure:
         if c is not None:
             metric = "video_pixel_error" if (c["metric"] == "video_pixel_error").any() else "pixel_error"
             c = c[c["metric"] == metric]
-            if len(c):
+            if c["n_per_video"].nunique() > 1:  # one N_v is a point, not a curve: the bars already show it
                 panels["c"] = ("curve", c, video if metric == "video_pixel_error" else test, metric)
         s = _subset(selection, dataset)
         if s is not None and np.isfinite(pd.to_numeric(s["true_error"], errors="coerce")).any():

@@ -281,6 +281,20 @@ def test_curve_is_the_mean_over_seeds_with_the_reference_means(plotted, dataset,
         np.testing.assert_allclose(lines[f"{method} (mean)"].get_ydata(), errors[method])
 
 
+def test_one_n_per_video_draws_no_curve_panel(tmp_path):
+    """A run with a single N_v (``ablation.curve=[]``) has one point per method: panel (c) is left out."""
+    tables = _write(tmp_path / "tables" / "distillation")
+    curve = pd.read_csv(tables / "curve.csv")
+    curve[curve["n_per_video"] == 50].to_csv(tables / "curve.csv", index=False)
+    fig = distillation.plot(tables)
+    try:
+        titles = _titles(fig)
+        assert not any(t.startswith("(c)") for t in titles)
+        assert {"(a) synthetic-mouse", "(b) synthetic-mouse", "(d) synthetic-mouse"} <= titles
+    finally:
+        plt.close(fig)
+
+
 def test_selection_means_are_marked_per_selector_and_n_per_video(plotted):
     fig, tables = plotted
     ax = _panel(fig, f"(d) {SYNTH}")
