@@ -93,22 +93,27 @@ class PoseModule(L.LightningModule):
 
     # --- training ------------------------------------------------------------------------------------
     def _augment(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, augment.Warp | None]:
-        """Augmented images and labels, and the per-view geometric warp (None without one) as ``(B*V, ...)``."""
-        if "augmented" in batch:  # a loader's workers did the geometric and photometric part (`LoaderAugment`)
-            images, keypoints, warp = batch["images"], batch["keypoints"].float(), augment.warp_of_batch(batch)
-        else:
-            images, keypoints, warp = augment.augment_views(
-                batch["images"], batch["keypoints"], self.method.geometric_augment, self.method.photometric_augment
-            )
-        v = images.shape[1]
-        step = int(self.global_step)
-        ratio = masking.patch_mask_ratio(step, self.method.patch_mask)
-        if ratio > 0:
-            images, _ = masking.mask_patches(images, ratio, self.mask_patch)
-        n_views = masking.views_to_mask(step, v, self.method.view_mask)
-        if n_views > 0:
-            images, _ = masking.mask_views(images, n_views)
-        return images, keypoints, warp
+        """Augmented images and labels, and the per-view geometric warp (None without one) as ``(B*V, ...)``.
+
+        In full precision under any autocast (augmentation prepares the data; under bf16 autocast the
+        photometric convolutions would write bf16 into the float32 batch).
+        """
+        with torch.autocast(self.device.type, enabled=False):
+            if "augmented" in batch:  # a loader's workers did the geometric and photometric part (`LoaderAugment`)
+                images, keypoints, warp = batch["images"], batch["keypoints"].float(), augment.warp_of_batch(batch)
+            else:
+                images, keypoints, warp = augment.augment_views(
+                    batch["images"], batch["keypoints"], self.method.geometric_augment, self.method.photometric_augment
+                )
+            v = images.shape[1]
+            step = int(self.global_step)
+            ratio = masking.patch_mask_ratio(step, self.method.patch_mask)
+            if ratio > 0:
+                images, _ = masking.mask_patches(images, ratio, self.mask_patch)
+            n_views = masking.views_to_mask(step, v, self.method.view_mask)
+            if n_views > 0:
+                images, _ = masking.mask_views(images, n_views)
+            return images, keypoints, warp
 
     def _losses(
         self,

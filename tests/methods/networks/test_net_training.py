@@ -284,3 +284,29 @@ def test_auto_workers_use_the_cores_torch_leaves_free_and_train(data, tmp_path, 
     assert np.array_equal(predict_samples(result.module, test).xy, predict_samples(again.module, test).xy)
     losses = pd.read_csv(result.metrics_csv)[["train/loss", "train/loss_3d"]].dropna(how="all")
     assert len(losses) > 0 and np.isfinite(losses.to_numpy()).all()
+
+
+def test_augmentation_in_the_step_is_full_precision_under_bf16_autocast(data, tmp_path):
+    """Without loader workers (CUDA, or CPU at num_workers=0) the step augments the batch itself, inside the
+    trainer's autocast: it must draw in float32 exactly what it draws without autocast, and bf16-mixed trains."""
+    from torch.utils.data import default_collate
+
+    from methods.networks.data import PoseDataset
+
+    samples, rig = data
+    method = make_method("mvt", patch_mask={"start": 0, "end": 0, "ratio": [0.5, 0.5]})
+    module = PoseModule(NetworkSpec("mvt", BACKBONE, 3, 4, (32, 48), 4, 8).to_dict(), method.to_dict(), {})
+    batch = default_collate([PoseDataset(samples[:4], (32, 48), rig)[i] for i in range(4)])
+    torch.manual_seed(3)
+    plain, kp_plain, warp_plain = module._augment(batch)
+    torch.manual_seed(3)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        mixed, kp_mixed, warp_mixed = module._augment(batch)
+    assert mixed.dtype == torch.float32 and torch.equal(mixed, plain)
+    assert torch.equal(kp_mixed.nan_to_num(-1), kp_plain.nan_to_num(-1))
+    assert (warp_mixed is None) == (warp_plain is None)
+    if warp_plain is not None:
+        assert torch.equal(warp_mixed.affine, warp_plain.affine)
+    result = run(data, tmp_path, method, iterations=3, precision="bf16-mixed", num_workers=0)
+    losses = pd.read_csv(result.metrics_csv)["train/loss"].dropna()
+    assert result.steps == 3 and len(losses) > 0 and np.isfinite(losses.to_numpy()).all()
