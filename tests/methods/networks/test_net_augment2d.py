@@ -167,7 +167,7 @@ def test_photometric_augmentation_in_the_training_step_moves_no_label():
     torch.manual_seed(0)
     method = make_method("mvt")
     assert method.photometric_augment and not method.geometric_augment
-    stub = SimpleNamespace(method=method, global_step=0, mask_patch=8)
+    stub = SimpleNamespace(method=method, global_step=0, mask_patch=8, device=torch.device("cpu"))
     keypoints = torch.rand(4, 2, 3, 2) * 40
     keypoints[0, 1, 2] = float("nan")
     batch = {"images": torch.full((4, 2, 3, 48, 48), 128, dtype=torch.uint8), "keypoints": keypoints.clone()}
