@@ -6,12 +6,13 @@ full frames of a cropped dataset's labeled validation rows, one box side rule pe
 The rows are the validation rows of the run's seeded split that the detector did not train on, so neither
 network has seen them; the pose network is the finished run of ``method`` and ``seed`` (its ``best.ckpt``) and
 the detector the cached one (`benchmark.topdown.train_or_reuse_detector`). Frames are scored one at a time, so
-the box smoothing over video frames is left out (``window=1``). This is how ``detector.side_scale`` was chosen
-(`benchmark.schema.DetectorSection`); the videos are the report, never the choice.
+the box smoothing over video frames is left out (``window=1``). This is how ``detector.side_scale`` and
+``detector.rig`` were chosen (`benchmark.schema.DetectorSection`); the videos are the report, never the choice.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,11 +24,14 @@ __all__ = ["validation_box_errors", "main"]
 DEFAULT_SCALES = (0.0, 0.75, 1.0, 1.25, 1.5, 2.0)
 
 
-def validation_box_errors(cfg: Any, ds, pose_checkpoint: Path, seed: int, side_scales: Sequence[float]) -> list[dict]:
-    """Per ``side_scale``: the mean full-frame pixel error of the top-down pipeline on the validation rows.
+def validation_box_errors(
+    cfg: Any, ds, pose_checkpoint: Path, seed: int, side_scales: Sequence[float], rigs: Sequence[str] = ("off",)
+) -> list[dict]:
+    """Per ``detector.rig`` mode and ``side_scale``: the mean full-frame pixel error of the top-down pipeline on
+    the validation rows (``rigs`` other than ``off`` need a calibrated dataset: each row's own rig).
 
     Returns:
-        One dict per scale: ``side_scale``, ``side`` (the median over views of the least box side),
+        One dict per (rig, scale): ``rig``, ``side_scale``, ``side`` (the median over views of the least box side),
         ``pixel_error``, ``inside`` (the fraction of predictions inside their box) and ``n_rows``; plus the
         detector's own error on the same rows as ``detector_error`` in each. First, with ``side_scale`` NaN, the
         rows' own labeled boxes cut from the full frames (the detector left out; ``side`` their median side),
@@ -49,10 +53,11 @@ def validation_box_errors(cfg: Any, ds, pose_checkpoint: Path, seed: int, side_s
         train_or_reuse_detector,
     )
     from methods.contracts import crop_to_full
+    from methods.geometry import RigArrays
     from methods.networks import load_module, predict_samples
     from methods.networks.data import invert_affine, resize_matrix
     from methods.networks.predict import predict_batches
-    from methods.networks.topdown import crop_view, detector_boxes
+    from methods.networks.topdown import crop_view, detector_boxes, rig_consistent_keypoints
 
     if ds.bboxes is None:
         raise SystemExit(f"dataset {ds.name!r} is not cropped (no bboxes_<view>.csv): no boxes to choose")
@@ -102,11 +107,24 @@ def validation_box_errors(cfg: Any, ds, pose_checkpoint: Path, seed: int, side_s
             **common,
         }
     ]
-    for scale in side_scales:
+    for rig, scale in itertools.product(rigs, side_scales):
+        xy, confidence = detected.xy, detected.confidence
+        if rig != "off":
+            if not ds.calibrated:
+                raise SystemExit(f"detector.rig={rig}: dataset {ds.name!r} is uncalibrated")
+            offset = None if rig == "all" else float(settings["rig_max_offset"])
+            pairs = [
+                rig_consistent_keypoints(
+                    xy[i], confidence[i], RigArrays.from_rig(crops_of_rows.rig_for(i).subset(ds.view_names)),
+                    min_confidence=float(settings["min_confidence"]), max_offset=offset,
+                )
+                for i in range(len(rows))
+            ]  # fmt: skip
+            xy, confidence = np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
         sides = box_min_sizes(ds, cfg.dataset, {**settings, "side_scale": float(scale)})
         boxes = detector_boxes(
-            detected.xy,
-            detected.confidence,
+            xy,
+            confidence,
             [im.shape[:2] for im in images[0]],
             margin=margin,
             min_size=sides,
@@ -116,13 +134,16 @@ def validation_box_errors(cfg: Any, ds, pose_checkpoint: Path, seed: int, side_s
             center=str(settings["center"]),
             window=1,
         )
-        out.append({"side_scale": float(scale), "side": float(np.median(sides)), **scored(boxes), **common})
+        row = {"rig": rig, "side_scale": float(scale), "side": float(np.median(sides)), **scored(boxes), **common}
+        out.append(row)
     return out
 
 
 def main(cfg: Any) -> list[dict]:
     """`bench boxes` (a `train.yaml` config, as for `bench train`): print the validation error of the finished run
-    of ``method`` and ``seed`` at each of :data:`DEFAULT_SCALES` and the configured ``detector.side_scale``."""
+    of ``method`` and ``seed`` at each of :data:`DEFAULT_SCALES` and the configured ``detector.side_scale``, for
+    the configured ``detector.rig`` first, then (calibrated datasets) the other modes of
+    `benchmark.topdown.RIG_MODES`."""
     from benchmark.config import to_plain
     from benchmark.runs import load_or_make_dataset, run_dir_for
 
@@ -131,8 +152,12 @@ def main(cfg: Any) -> list[dict]:
     checkpoint = run_dir_for(cfg, str(cfg.method.name), int(cfg.seed)) / "best.ckpt"
     if not checkpoint.is_file():
         raise SystemExit(f"{checkpoint}: no finished run of {cfg.method.name} seed {cfg.seed} (bench train it first)")
-    rows = validation_box_errors(cfg, ds, checkpoint, int(cfg.seed), scales)
-    settings = {k: v for k, v in to_plain(cfg.detector).items() if k != "side_scale"}
+    from benchmark.topdown import RIG_MODES, check_detector_settings, detector_settings
+
+    check_detector_settings(ds, cfg.dataset, detector_settings(cfg))
+    rigs = [str(cfg.detector.rig), *(m for m in RIG_MODES if m != cfg.detector.rig)] if ds.calibrated else ["off"]
+    rows = validation_box_errors(cfg, ds, checkpoint, int(cfg.seed), scales, rigs)
+    settings = {k: v for k, v in to_plain(cfg.detector).items() if k not in ("side_scale", "rig")}
     print(f"[bench boxes] {cfg.method.name} seed {cfg.seed} on {ds.name}: {rows[0]['n_rows']} validation rows; "
           f"detector {rows[0]['detector_error']:.2f} px; other detector settings {settings}")  # fmt: skip
     first, *by_scale = rows
@@ -140,6 +165,7 @@ def main(cfg: Any) -> list[dict]:
           f"their labeled boxes cut from the full frames (median side {first['side']:.0f} px): "
           f"{first['pixel_error']:.2f} px")  # fmt: skip
     for row in by_scale:
-        print(f"[bench boxes]   side_scale {row['side_scale']:.2f} (least side {row['side']:.0f} px): "
-              f"{row['pixel_error']:.2f} px; {row['inside']:.3f} of predictions inside their box")  # fmt: skip
+        print(f"[bench boxes]   rig {row['rig']}, side_scale {row['side_scale']:.2f} "
+              f"(least side {row['side']:.0f} px): {row['pixel_error']:.2f} px; "
+              f"{row['inside']:.3f} of predictions inside their box")  # fmt: skip
     return rows

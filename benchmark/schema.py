@@ -90,6 +90,13 @@ class DetectorSection:
     side_scale: float = 1.0
     center: str = "median"  # extent: middle of the keypoints' extent; median: median keypoint
     smooth_window: int = 5  # running median of box centres and sides over this many frames
+    # calibrated datasets: the detector's keypoints made consistent across views before the boxes are built
+    # (`methods.networks.topdown.rig_consistent_keypoints`): all = every view takes the projection of the
+    # keypoint triangulated from its confident views, outliers = only the views more than rig_max_offset px
+    # from it (and the unconfident ones), off = each view's own keypoints. all chosen on validation (bench
+    # boxes, synth-chickadee, cpu, seed 0; README); ignored on uncalibrated datasets
+    rig: str = "all"
+    rig_max_offset: float = 4.0
 
 
 @dataclass

@@ -35,10 +35,15 @@ from benchmark.pretrain import resolve_backbone
 from benchmark.runs import resolve_image_size
 from benchmark.schema import train_options
 from benchmark.tracking import keyed_run
+from methods.errors import BenchUserError
 from methods.fsutil import atomic_dir
 
 __all__ = [
+    "DetectorSettingError",
+    "RIG_MODES",
     "detector_settings",
+    "check_detector_settings",
+    "box_rig",
     "box_rule",
     "box_min_sizes",
     "load_detector_frames",
@@ -51,8 +56,13 @@ __all__ = [
 
 # How boxes are cut from a trained detector, not what it learns: left out of the detector's config hash (so
 # changing them reuses the cached detector; the older box keys stay in for the hashes already cached).
-_BOX_ONLY = ("side", "side_quantile", "side_scale", "center")
+_BOX_ONLY = ("side", "side_quantile", "side_scale", "center", "rig", "rig_max_offset")
+RIG_MODES = ("off", "outliers", "all")
 _CONF = Path(__file__).resolve().parent / "conf"
+
+
+class DetectorSettingError(BenchUserError, ValueError):
+    """A ``detector.*`` setting the top-down boxes cannot use (the message names the key)."""
 
 
 def detector_settings(cfg: Any) -> dict[str, Any]:
@@ -60,6 +70,35 @@ def detector_settings(cfg: Any) -> dict[str, Any]:
     from benchmark.schema import DetectorSection
 
     return {**dataclasses.asdict(DetectorSection()), **dict(to_plain(cfg.get("detector")) or {})}
+
+
+def check_detector_settings(ds, dataset_cfg: Any, settings: dict[str, Any]) -> None:
+    """Refuse bad box settings before anything trains (they are first used after training, at the videos).
+
+    Raises:
+        DetectorSettingError: naming the key and the reason.
+    """
+    box_min_sizes(ds, dataset_cfg, settings)
+    if str(settings.get("center")) not in ("extent", "median"):
+        raise DetectorSettingError(f"detector.center={settings.get('center')!r}: expected 'extent' or 'median'")
+    if str(settings.get("rig")) not in RIG_MODES:
+        raise DetectorSettingError(f"detector.rig={settings.get('rig')!r}: expected one of {list(RIG_MODES)}")
+    offset = settings.get("rig_max_offset")
+    if isinstance(offset, bool) or not (isinstance(offset, (int, float)) and offset > 0):
+        raise DetectorSettingError(f"detector.rig_max_offset={offset!r}: expected a positive number of pixels")
+
+
+def box_rig(ds, session: str, settings: dict[str, Any]) -> tuple[Any, float | None]:
+    """``(cams, max_offset)`` for `methods.networks.topdown.predict_videos_topdown`'s ``rig`` and
+    ``rig_max_offset`` on video ``session``: the session's rig in the dataset's views when ``detector.rig`` is
+    not ``off`` and the dataset is calibrated, else ``(None, None)``; ``max_offset`` None for ``all``."""
+    from methods.geometry import RigArrays
+
+    mode = str(settings.get("rig", "off"))
+    if mode == "off" or not ds.calibrated:
+        return None, None
+    cams = RigArrays.from_rig(ds.rigs[session].subset(ds.view_names))
+    return cams, (None if mode == "all" else float(settings["rig_max_offset"]))
 
 
 def box_rule(dataset_cfg: Any, settings: dict[str, Any]) -> tuple[float, float]:
@@ -81,7 +120,7 @@ def box_min_sizes(ds, dataset_cfg: Any, settings: dict[str, Any]) -> np.ndarray:
     keypoints clump (an undertrained detector) instead of falling back to the tiny ``min_size``.
 
     Raises:
-        ValueError: an unknown ``side``, or ``side: labeled`` on a dataset without boxes.
+        DetectorSettingError: an unknown ``side``, or ``side: labeled`` on a dataset without boxes.
     """
     _, min_size = box_rule(dataset_cfg, settings)
     n_views = len(ds.view_names)
@@ -89,9 +128,11 @@ def box_min_sizes(ds, dataset_cfg: Any, settings: dict[str, Any]) -> np.ndarray:
     if side == "keypoints":
         return np.full(n_views, min_size)
     if side != "labeled":
-        raise ValueError(f"detector.side={side!r}: expected 'keypoints' or 'labeled'")
+        raise DetectorSettingError(f"detector.side={side!r}: expected 'keypoints' or 'labeled'")
     if ds.bboxes is None:
-        raise ValueError(f"detector.side=labeled: dataset {ds.name!r} has no labeled boxes (bboxes_<view>.csv)")
+        raise DetectorSettingError(
+            f"detector.side=labeled: dataset {ds.name!r} has no labeled boxes (bboxes_<view>.csv)"
+        )
     sides = np.asarray(ds.bboxes, float)[:, :, 2]
     if ds.test is None:  # no _new test file: the test rows are inside ds; keep their boxes out
         from benchmark.loaders.splits import split_for_dataset
@@ -322,7 +363,8 @@ def predict_dataset_videos(
 
     Returns:
         ``video_frames`` (total), and for cropped datasets ``detector_checkpoint``, ``box_min_size`` (per view,
-        :func:`box_min_sizes`), ``topdown_seconds`` and,
+        :func:`box_min_sizes`), ``box_rig`` (the ``detector.rig`` mode used: ``off`` when uncalibrated),
+        ``topdown_seconds`` and,
         where the renderer's ground truth exists, ``video_box_coverage`` (:func:`box_coverage` over all videos).
     """
     from methods.networks import load_module, predict_videos, predict_videos_topdown
@@ -337,6 +379,7 @@ def predict_dataset_videos(
         margin, _ = box_rule(cfg.dataset, settings)
         min_sizes = box_min_sizes(ds, cfg.dataset, settings)
         info["box_min_size"] = [float(s) for s in min_sizes]
+        info["box_rig"] = str(settings["rig"]) if ds.calibrated else "off"
         crop_hw = tuple(int(s) for s in ds.image_hw[0, 0])
     started, covered = time.perf_counter(), []
     for session, views in sorted(ds.videos.items()):
@@ -344,10 +387,13 @@ def predict_dataset_videos(
         if detector is None:
             pred = predict_videos(module, paths, batch_size=batch_size, view_crops=ds.view_crops, max_frames=max_frames)
         else:
+            cams, max_offset = box_rig(ds, session, settings)
             pred, boxes = predict_videos_topdown(
                 detector,
                 module,
                 paths,
+                rig=cams,
+                rig_max_offset=max_offset,
                 box_margin=margin,
                 box_min_size=min_sizes,
                 box_center=str(settings["center"]),

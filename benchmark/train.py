@@ -54,7 +54,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     from hydra.utils import instantiate
 
     from benchmark.loaders.splits import split_datasets
-    from benchmark.topdown import predict_dataset_videos
+    from benchmark.topdown import check_detector_settings, detector_settings, predict_dataset_videos
     from methods.networks import CalibrationRequired, load_module, predict_samples, train_network
 
     train_cfg = dict(to_plain(cfg.train))
@@ -66,6 +66,8 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
             f"method {method.name!r} needs camera calibration (3D augmentation / 3D loss) but dataset "
             f"{ds.name!r} is uncalibrated; pick svt, mvt, mvt_patchmask, mvt_viewmask or resnet50"
         )
+    if ds.bboxes is not None and ds.videos:  # box settings are first used at the videos: refuse them before training
+        check_detector_settings(ds, cfg.dataset, detector_settings(cfg))
     n_train = cfg.n_train
     split = split_for_run(ds, cfg, seed, n_train)
     train, val, test = split_datasets(ds, split)

@@ -5,10 +5,11 @@ full frame. To predict full-frame videos: a coarse *detector* (any pose network 
 frames, all keypoints) localizes the animal in every view; a square box is built around its confident
 keypoints with the crops' own rule (side ``(1 + 2 margin)`` times the keypoints' extent, at least
 ``min_size`` pixels; ``min_size`` may be per view, e.g. the labeled crops' median side, so a detector whose
-keypoints clump still gets a box at the crops' scale; centered on the extent's middle or the median keypoint),
-carried over frames where the detector is unsure and smoothed over time by a running median; each view is
-cut at its box (pixels outside the sensor black, as in the labeled crops), resized to the pose network's
-input as the labeled crops were, predicted, and mapped back to full-frame pixels:
+keypoints clump still gets a box at the crops' scale; centered on the extent's middle or the median keypoint;
+on a calibrated rig the keypoints are first made consistent across views by triangulation), carried over
+frames where the detector is unsure and smoothed over time by a running median; each view is cut at its box
+(pixels outside the sensor black, as in the labeled crops), resized to the pose network's input as the
+labeled crops were, predicted, and mapped back to full-frame pixels:
 
     x_full = x_box + x_crop * w_box / W_crop,   y_full = y_box + y_crop * h_box / H_crop
 
@@ -28,6 +29,7 @@ from jaxtyping import Float
 from scipy.ndimage import median_filter
 
 from methods.contracts import crop_to_full
+from methods.geometry import RigArrays, project_points, triangulate_pairwise
 from methods.networks.data import invert_affine, resize_matrix
 from methods.networks.module import PoseModule
 from methods.networks.predict import Predictions, predict_batches, predict_videos
@@ -35,6 +37,7 @@ from methods.video import iter_video_frames, video_frame_hw
 
 __all__ = [
     "keypoint_boxes",
+    "rig_consistent_keypoints",
     "smooth_boxes",
     "detector_boxes",
     "crop_view",
@@ -91,6 +94,50 @@ def keypoint_boxes(
     mid = (lo + hi) / 2 if center == "extent" else np.nanmedian(safe, axis=-2)
     boxes = np.concatenate([mid - side[..., None] / 2, side[..., None], side[..., None]], axis=-1)
     return np.where(enough[..., None], boxes, np.nan)
+
+
+def rig_consistent_keypoints(
+    xy: Float[np.ndarray, "*batch views keypoints 2"],
+    confidence: Float[np.ndarray, "*batch views keypoints"],
+    cams: RigArrays,
+    *,
+    min_confidence: float = 0.1,
+    max_offset: float | None = None,
+) -> tuple[Float[np.ndarray, "*batch views keypoints 2"], Float[np.ndarray, "*batch views keypoints"]]:
+    """Detector keypoints made consistent across a calibrated rig's views.
+
+    Each keypoint's confident views (confidence ``>= min_confidence``) are triangulated Anipose-style (a DLT
+    per camera pair, the median over pairs: `methods.geometry.triangulate_pairwise`, robust to one stray
+    view among several) and the 3D point is projected into every view. A view's keypoint is replaced by that
+    projection where it was not confident, or, with ``max_offset`` set, where it lies more than
+    ``max_offset`` pixels from the projection; ``max_offset=None`` replaces every view's keypoint. Replaced
+    keypoints take confidence 1 (placed by the rig); a keypoint seen confidently in fewer than two views
+    keeps its detector values.
+
+    Args:
+        xy: ``(*B, V, K, 2)`` full-frame (distorted) pixels of the detector, NaN = missing.
+        confidence: ``(*B, V, K)`` in [0, 1].
+        cams: the rig, in the views' order.
+        min_confidence: views below this do not shape the 3D point and are replaced.
+        max_offset: pixels from the projection beyond which a confident view is replaced; None = all.
+
+    Returns:
+        ``(xy, confidence)`` of the same shapes.
+    """
+    xy = np.asarray(xy, float)
+    confidence = np.asarray(confidence, float)
+    with np.errstate(invalid="ignore"):
+        sure = confidence >= min_confidence
+    points = triangulate_pairwise(np.swapaxes(np.where(sure[..., None], xy, np.nan), -3, -2), cams)  # (*B, K, 3)
+    projected = np.swapaxes(project_points(points, cams), -3, -2)  # (*B, V, K, 2)
+    replace = ~sure
+    if max_offset is None:
+        replace |= True
+    else:
+        with np.errstate(invalid="ignore"):
+            replace |= ~(np.linalg.norm(xy - projected, axis=-1) <= float(max_offset))
+    replace &= np.isfinite(projected).all(-1)
+    return np.where(replace[..., None], projected, xy), np.where(replace, 1.0, confidence)
 
 
 def smooth_boxes(
@@ -253,6 +300,8 @@ def predict_videos_topdown(
     min_keypoints: int = 3,
     quantiles: tuple[float, float] = (0.0, 1.0),
     smooth_window: int = 5,
+    rig: RigArrays | None = None,
+    rig_max_offset: float | None = None,
     batch_size: int = 16,
     max_frames: int | None = None,
 ) -> tuple[Predictions, Float[np.ndarray, "frames views 4"]]:
@@ -268,6 +317,11 @@ def predict_videos_topdown(
         crop_hw: (height, width) of the labeled crop images the pose network was trained on (they were
             resized from that to its input); None = the pose network's input size.
         min_confidence, min_keypoints, quantiles, smooth_window: box from the detector (:func:`detector_boxes`).
+        rig: the calibrated rig of the videos (views in order): the detector's keypoints are first made
+            consistent across views (:func:`rig_consistent_keypoints` with ``min_confidence`` and
+            ``rig_max_offset``); None = each view's own keypoints.
+        rig_max_offset: with ``rig``, the pixels from the reprojection beyond which a view's keypoint is
+            replaced; None = every view takes the reprojection.
         batch_size: frames per network batch.
         max_frames: only the first frames.
 
@@ -282,9 +336,14 @@ def predict_videos_topdown(
             f"got {len(paths)} videos"
         )
     detected = predict_videos(detector_module, paths, batch_size=batch_size, max_frames=max_frames)
+    xy, confidence = detected.xy, detected.confidence
+    if rig is not None:
+        xy, confidence = rig_consistent_keypoints(
+            xy, confidence, rig, min_confidence=min_confidence, max_offset=rig_max_offset
+        )
     boxes = detector_boxes(
-        detected.xy,
-        detected.confidence,
+        xy,
+        confidence,
         video_frame_hw(paths),
         margin=box_margin,
         min_size=box_min_size,

@@ -95,8 +95,66 @@ def test_detector_is_trained_once_and_reused(trained, capsys):
     )  # one detector (+ its lock), no temp folder
     from omegaconf import OmegaConf
 
-    boxes_only = OmegaConf.merge(cfg, {"detector": {"side": "keypoints", "side_scale": 3.0, "center": "extent"}})
+    boxes_only = OmegaConf.merge(
+        cfg,
+        {"detector": {"side": "keypoints", "side_scale": 3.0, "center": "extent", "rig": "off", "rig_max_offset": 2}},
+    )
     assert train_or_reuse_detector(boxes_only, ds) == again  # how boxes are cut does not retrain the detector
+
+
+def test_video_boxes_follow_the_detector_keypoints_made_consistent_across_the_rig(trained):
+    """The written boxes are the detector's video keypoints, triangulated and reprojected into every view
+    (`detector.rig: all`, the default), then boxed and smoothed with the run's settings."""
+    from benchmark.topdown import box_min_sizes, box_rig, box_rule, detector_settings, read_video_boxes
+    from methods.networks import load_module, predict_videos
+    from methods.networks.topdown import detector_boxes, rig_consistent_keypoints
+    from methods.video import video_frame_hw
+
+    cfg, summary = trained
+    ds, _ = _datasets(cfg)
+    settings = detector_settings(cfg)
+    assert settings["rig"] == "all" and summary["box_rig"] == "all" and ds.calibrated
+    detector = load_module(Path(summary["detector_checkpoint"]))
+    n = int(cfg.predict.max_video_frames)
+    for session, videos in sorted(ds.videos.items()):
+        paths = [videos[v] for v in ds.view_names]
+        found = predict_videos(detector, paths, max_frames=n)
+        cams, offset = box_rig(ds, session, settings)
+        assert offset is None and cams.K.shape == (len(ds.view_names), 3, 3)
+        xy, confidence = rig_consistent_keypoints(found.xy, found.confidence, cams, min_confidence=0.1)
+        want = detector_boxes(
+            xy,
+            confidence,
+            video_frame_hw(paths),
+            margin=box_rule(cfg.dataset, settings)[0],
+            min_size=box_min_sizes(ds, cfg.dataset, settings),
+            min_confidence=float(settings["min_confidence"]),
+            min_keypoints=int(settings["min_keypoints"]),
+            center=str(settings["center"]),
+            window=int(settings["smooth_window"]),
+        )
+        np.testing.assert_array_equal(read_video_boxes(summary["run_dir"], session, ds.view_names), want)
+    session = sorted(ds.videos)[0]
+    assert box_rig(ds, session, {**settings, "rig": "outliers"})[1] == float(settings["rig_max_offset"])
+    assert box_rig(ds, session, {**settings, "rig": "off"}) == (None, None)
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [("detector.rig=both", "detector.rig"), ("detector.rig_max_offset=-1", "detector.rig_max_offset"),
+     ("detector.center=mean", "detector.center"), ("detector.side=box", "detector.side")],
+)  # fmt: skip
+def test_bad_box_settings_are_refused_before_anything_trains(trained, tmp_path, capsys, override, key):
+    from benchmark.cli import main
+
+    cfg, _ = trained
+    with pytest.raises(SystemExit) as err:
+        main(["train", "dataset=synth-chickadee", "profile=smoke", f"results_dir={tmp_path}", "method=svt", override])
+    assert err.value.code == 2
+    message = capsys.readouterr().err.strip().splitlines()[-1]
+    assert message.startswith("bench train: ") and key in message
+    written = [p for p in (tmp_path / "networks").rglob("*") if p.is_file() and not p.name.endswith(".lock")]
+    assert written == []  # refused before the training, not after it
 
 
 def test_labeled_side_is_a_quantile_of_each_views_crop_sides():
@@ -158,9 +216,10 @@ def test_box_study_scores_the_pipeline_on_validation_rows_at_each_side(trained):
 
     cfg, summary = trained
     ds = load_dataset(cfg.dataset)
-    labeled, *rows = validation_box_errors(cfg, ds, Path(summary["checkpoint"]), 0, [1.0, 2.0])
+    labeled, *rows = validation_box_errors(cfg, ds, Path(summary["checkpoint"]), 0, [1.0, 2.0], ("off", "all"))
+    assert [(r["rig"], r["side_scale"]) for r in rows] == [("off", 1.0), ("off", 2.0), ("all", 1.0), ("all", 2.0)]
+    assert [r["side"] for r in rows[2:]] == [r["side"] for r in rows[:2]]  # the rig moves boxes, not their side
     median_side = np.median(np.maximum(np.median(ds.bboxes[:, :, 2], 0), cfg.dataset.synthetic.crop.min_size))
-    assert [r["side_scale"] for r in rows] == [1.0, 2.0]
     assert rows[1]["side"] >= rows[0]["side"] >= median_side - 1e-9
     # first the rows' own labeled boxes (no detector), beside the network on the rows' labeled crop images
     from benchmark.loaders.splits import split_for_dataset
@@ -189,8 +248,12 @@ def test_bench_boxes_prints_each_side_and_names_a_missing_run(trained, capsys):
     args = ["boxes", "dataset=synth-chickadee", "profile=smoke", f"results_dir={cfg.results_dir}"]
     main([*args, "method=mvt", "detector.side_scale=1.1"])
     out = capsys.readouterr().out.splitlines()
-    lines = [line for line in out if line.startswith("[bench boxes]   side_scale")]
-    assert [float(line.split()[3]) for line in lines] == [0.0, 0.75, 1.0, 1.1, 1.25, 1.5, 2.0]
+    lines = [line.split() for line in out if line.startswith("[bench boxes]   rig ")]
+    rigs = list(dict.fromkeys(words[3].rstrip(",") for words in lines))
+    assert rigs == ["all", "off", "outliers"]  # the configured mode first, then the others
+    for rig in rigs:
+        scales = [float(words[5]) for words in lines if words[3].rstrip(",") == rig]
+        assert scales == [0.0, 0.75, 1.0, 1.1, 1.25, 1.5, 2.0]
     assert sum(line.startswith("[bench boxes]   the labeled crop images of these rows:") for line in out) == 1
     with pytest.raises(SystemExit) as err:
         main([*args, "method=svt"])  # never trained here

@@ -12,13 +12,16 @@ import torch
 
 from benchmark.loaders.boxes import crop_boxes
 from methods.contracts import full_to_crop
+from methods.geometry import Camera, CameraRig, RigArrays
 from methods.networks.topdown import (
     crop_view,
     detector_boxes,
     keypoint_boxes,
     predict_videos_topdown,
+    rig_consistent_keypoints,
     smooth_boxes,
 )
+from tests.helpers.rigs import MILD, look_at_rvec, points_in_view, ring_rig
 
 
 def test_box_holds_the_keypoints_with_the_margin():
@@ -92,6 +95,71 @@ def test_clumped_keypoints_get_the_labeled_side_centered_on_the_median_keypoint(
     np.testing.assert_array_equal(never, boxes)
 
 
+def _projected(rig: CameraRig, points: np.ndarray) -> np.ndarray:
+    """``(N, V, K, 2)`` pixels of ``(N, K, 3)`` points through OpenCV (the oracle)."""
+    out = [
+        cv2.projectPoints(points.reshape(-1, 3), c.rvec, c.tvec, c.matrix, c.dist)[0].reshape(*points.shape[:2], 2)
+        for c in rig.cameras
+    ]
+    return np.stack(out, axis=1)
+
+
+def test_rig_consistent_keypoints_replace_stray_and_unsure_views_by_the_triangulated_projection():
+    rig = ring_rig(6, MILD)
+    cams = RigArrays.from_rig(rig)
+    truth = _projected(rig, points_in_view(12).reshape(3, 4, 3))  # (3 frames, 6 views, 4 keypoints, 2)
+    xy = truth + np.random.default_rng(0).normal(0, 0.3, truth.shape)  # a detector's small noise
+    xy[:, 2, 1] += [25.0, -18.0]  # one view strays on keypoint 1
+    confidence = np.full(truth.shape[:-1], 0.9)
+    confidence[0, 4, 3] = 0.02  # one view is unsure of keypoint 3 in frame 0
+    xy[0, 4, 3] += 40.0
+    confidence[1, 1:, 0] = 0.0  # keypoint 0 of frame 1: confident in one view only
+    fixed, conf = rig_consistent_keypoints(xy, confidence, cams, min_confidence=0.1, max_offset=3.0)
+    replaced = np.zeros(truth.shape[:-1], bool)
+    replaced[:, 2, 1] = replaced[0, 4, 3] = True
+    np.testing.assert_allclose(fixed[replaced], truth[replaced], atol=1.0)  # the stray and unsure views mended
+    keep = ~replaced
+    keep[1, :, 0] = False
+    np.testing.assert_array_equal(fixed[keep], xy[keep])  # views within 3 px keep their own keypoints
+    np.testing.assert_array_equal(fixed[1, :, 0], xy[1, :, 0])  # too few confident views: left as detected
+    np.testing.assert_array_equal(conf[replaced], 1.0)
+    np.testing.assert_array_equal(conf[~replaced], confidence[~replaced])
+    every, _ = rig_consistent_keypoints(xy, confidence, cams, min_confidence=0.1)  # max_offset None: all views
+    np.testing.assert_allclose(every[keep], truth[keep], atol=1.0)
+    assert np.abs(every[keep] - truth[keep]).mean() < np.abs(xy[keep] - truth[keep]).mean()  # noise averaged
+
+
+def _small_rig(n_cameras: int = 6, size: tuple[int, int] = (120, 60)) -> CameraRig:
+    """Cameras on a ring 4 units out, looking at the origin, with 120x60 sensors."""
+    cameras = []
+    for i in range(n_cameras):
+        angle = 2 * np.pi * i / n_cameras
+        rvec, tvec = look_at_rvec(np.array([4 * np.cos(angle), 4 * np.sin(angle), 0.5]))
+        matrix = [[60.0, 0, size[0] / 2], [0, 60.0, size[1] / 2], [0, 0, 1]]
+        cameras.append(Camera(f"cam{i}", size, matrix, np.zeros(5), rvec, tvec))
+    return CameraRig(tuple(cameras), {})
+
+
+def test_topdown_on_a_rig_mends_a_view_whose_detector_is_drawn_off(tmp_path):
+    """A bright distractor in one view pulls that view's centroid detector away; the rig puts its box back."""
+    rig = _small_rig()
+    t = np.arange(6)
+    points = np.stack([0.3 * np.sin(t / 2), 0.2 * np.cos(t / 2), 0.1 * t - 0.2], -1)[:, None]  # (T, 1, 3)
+    centers = _projected(rig, points)[:, :, 0]  # (T, V, 2)
+    distractor = {0: (110.0, 8.0)}
+    paths = _blob_videos(tmp_path, centers, hw=(60, 120), extra=distractor)
+    detector, pose = Centroid(6, 3, (30, 60)), Centroid(6, 3, (32, 32))
+    kwargs = dict(box_margin=0.2, box_min_size=24, crop_hw=(64, 64), smooth_window=1, batch_size=4)
+    plain, _ = predict_videos_topdown(detector, pose, paths, **kwargs)
+    cams = RigArrays.from_rig(rig)
+    mended, boxes = predict_videos_topdown(detector, pose, paths, rig=cams, rig_max_offset=3.0, **kwargs)
+    truth = np.broadcast_to(centers[:, :, None], mended.xy.shape)
+    assert np.linalg.norm(plain.xy - truth, axis=-1)[:, 0].mean() > 5.0  # the distractor pulled view 0 off
+    np.testing.assert_allclose(mended.xy, truth, atol=0.3)
+    inside = full_to_crop(centers, boxes, (64, 64))
+    assert ((inside > 16) & (inside < 48)).all()
+
+
 def test_crop_samples_the_frame_at_the_crop_to_full_map_and_pads_black():
     height, width = 60, 100
     frame = np.zeros((height, width, 3), np.uint8)
@@ -131,7 +199,8 @@ class Centroid(torch.nn.Module):
         return {"xy": xy[:, :, None].expand(-1, -1, k, -1), "confidence": torch.ones(*xy.shape[:2], k)}
 
 
-def _blob_videos(tmp_path, centers: np.ndarray, hw=(60, 120)) -> list:
+def _blob_videos(tmp_path, centers: np.ndarray, hw=(60, 120), extra: dict | None = None) -> list:
+    """One video per view of a white disc (radius 4) at ``centers[t, v]``; ``extra``: a second disc per view."""
     paths = []
     for v in range(centers.shape[1]):
         path = tmp_path / f"blob_{v}.mp4"
@@ -148,6 +217,8 @@ def _blob_videos(tmp_path, centers: np.ndarray, hw=(60, 120)) -> list:
                 lineType=cv2.LINE_AA,
                 shift=4,
             )
+            if extra and v in extra:
+                cv2.circle(frame, tuple(int(round(c)) for c in extra[v]), 4, (255, 255, 255), -1)
             writer.write(frame)
         writer.release()
         paths.append(path)
