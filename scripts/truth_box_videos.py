@@ -1,13 +1,16 @@
 """A cropped synthetic dataset's test videos through truth boxes instead of the detector's: what the detector
 costs the top-down video error, apart from the crop network (README, synth-chickadee).
 
-    python scripts/truth_box_videos.py [--dataset synth-chickadee] [--profile cpu] [--detector] svt mvt ...
+    python scripts/truth_box_videos.py [--dataset synth-chickadee] [--profile cpu] [--detector] [--rig] svt mvt ...
 
 For every finished run ``results/networks/<dataset>/<method>/*/n200/seed<s>`` (seeds 0-2) each video frame is
 cut at boxes built by the labeled crops' own rule (the dataset's crop margin and least side) around the
 renderer's true in-frame keypoints, predicted, mapped back to full-frame pixels and scored against the truth
 beside the in-box mean pose (`benchmark.evaluation.network_scoring.video_entries`). ``--detector`` also prints
-the detector's own keypoint error on the videos. Nothing is written outside a temporary folder.
+the detector's own keypoint error on the videos. ``--rig`` also predicts every run's videos through the
+detector's boxes at each ``detector.rig`` mode (`benchmark.topdown.predict_dataset_videos`, the run's own code
+path; the other box settings as configured), so the modes are compared on the same runs. Nothing is written
+outside a temporary folder.
 """
 
 import argparse
@@ -18,17 +21,40 @@ from pathlib import Path
 import numpy as np
 
 
+def scored(ds, method: str, seed: int, mean, run_dir: str, what: str) -> None:
+    """Print the video error of the predictions in ``run_dir/predictions`` beside the in-box mean pose."""
+    from benchmark.ablations.networks import RunSpec
+    from benchmark.evaluation.entries import floor_summary
+    from benchmark.evaluation.network_scoring import video_entries
+
+    summary = {"run_dir": run_dir, "n_train": 200}
+    _, p, truth, floor = video_entries(RunSpec(method, seed, 200, ()), ds, summary, mean)
+    err = float(np.nanmean(np.linalg.norm(p - truth, axis=-1)))
+    base = float(np.nanmean(np.linalg.norm(floor - truth, axis=-1)))
+    slopes = list(floor_summary(p, truth, floor, ds.view_names)["pose_slope"].values())
+    print(
+        f"{method} seed {seed}: {what} {err:.2f} px, in-box mean pose {base:.2f} px "
+        f"({err / base:.3f}x), slopes {min(slopes):.2f}-{max(slopes):.2f}",
+        flush=True,
+    )
+
+
 def main() -> None:
     import torch
+    from omegaconf import OmegaConf
 
-    from benchmark.ablations.networks import RunSpec
     from benchmark.config import compose
-    from benchmark.evaluation.entries import floor_summary, video_truth_path
-    from benchmark.evaluation.network_scoring import video_entries
+    from benchmark.evaluation.entries import video_truth_path
     from benchmark.loaders.splits import split_datasets
     from benchmark.predictions import write_predictions
     from benchmark.runs import load_or_make_dataset, mean_pose_of, split_for_run
-    from benchmark.topdown import box_rule, train_or_reuse_detector, write_video_boxes
+    from benchmark.topdown import (
+        RIG_MODES,
+        box_rule,
+        predict_dataset_videos,
+        train_or_reuse_detector,
+        write_video_boxes,
+    )
     from methods.contracts import crop_to_full
     from methods.networks import load_module, predict_videos
     from methods.networks.predict import predict_batches
@@ -40,6 +66,7 @@ def main() -> None:
     parser.add_argument("--dataset", default="synth-chickadee")
     parser.add_argument("--profile", default="cpu")
     parser.add_argument("--detector", action="store_true", help="also score the detector's keypoints on the videos")
+    parser.add_argument("--rig", action="store_true", help="also score the detector's boxes at each detector.rig")
     args = parser.parse_args()
     torch.set_num_threads(2)
     cfg = compose("train", [f"dataset={args.dataset}", f"profile={args.profile}"])
@@ -74,6 +101,21 @@ def main() -> None:
                 continue
             module = load_module(Path(runs[0]))
             mean = mean_pose_of(split_datasets(ds, split_for_run(ds, cfg, seed, 200))[0])
+
+            for mode in RIG_MODES if args.rig else ():
+                with tempfile.TemporaryDirectory() as tmp:
+                    (Path(tmp) / "predictions").mkdir()
+                    moded = OmegaConf.merge(cfg, {"detector": {"rig": mode}})
+                    info = predict_dataset_videos(moded, ds, module, Path(tmp) / "predictions", batch_size=32)
+                    cover = info.get("video_box_coverage", {})
+                    scored(
+                        ds,
+                        method,
+                        seed,
+                        mean,
+                        tmp,
+                        f"detector boxes, rig {mode} (coverage {cover.get('frames', float('nan')):.2f}):",
+                    )
             with tempfile.TemporaryDirectory() as tmp:
                 pred_dir = Path(tmp) / "predictions"
                 pred_dir.mkdir()
@@ -88,16 +130,7 @@ def main() -> None:
                         write_video_boxes(pred_dir / f"video_{session}_boxes_{view}.csv", boxes[: len(xy), v])
                         out = pred_dir / f"video_{session}_{view}.csv"
                         write_predictions(out, names, ds.keypoint_names, xy[:, v], pred.confidence[:, v])
-                summary = {"run_dir": tmp, "n_train": 200}
-                _, p, truth, floor = video_entries(RunSpec(method, seed, 200, ()), ds, summary, mean)
-            err = float(np.nanmean(np.linalg.norm(p - truth, axis=-1)))
-            base = float(np.nanmean(np.linalg.norm(floor - truth, axis=-1)))
-            slopes = list(floor_summary(p, truth, floor, ds.view_names)["pose_slope"].values())
-            print(
-                f"{method} seed {seed}: truth boxes {err:.2f} px, in-box mean pose {base:.2f} px "
-                f"({err / base:.3f}x), slopes {min(slopes):.2f}-{max(slopes):.2f}",
-                flush=True,
-            )
+                scored(ds, method, seed, mean, tmp, "truth boxes")
 
 
 if __name__ == "__main__":
