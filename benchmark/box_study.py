@@ -47,13 +47,13 @@ def validation_box_errors(
     from benchmark.runs import labels_in_original, split_for_run
     from benchmark.topdown import (
         box_min_sizes,
+        box_rig,
         box_rule,
         detector_settings,
         load_detector_frames,
         train_or_reuse_detector,
     )
     from methods.contracts import crop_to_full
-    from methods.geometry import RigArrays
     from methods.networks import load_module, predict_samples
     from methods.networks.data import invert_affine, resize_matrix
     from methods.networks.predict import predict_batches
@@ -112,15 +112,12 @@ def validation_box_errors(
         if rig != "off":
             if not ds.calibrated:
                 raise SystemExit(f"detector.rig={rig}: dataset {ds.name!r} is uncalibrated")
-            offset = None if rig == "all" else float(settings["rig_max_offset"])
-            pairs = [
-                rig_consistent_keypoints(
-                    xy[i], confidence[i], RigArrays.from_rig(crops_of_rows.rig_for(i).subset(ds.view_names)),
-                    min_confidence=float(settings["min_confidence"]), max_offset=offset,
+            xy, confidence = xy.copy(), confidence.copy()
+            for i in range(len(rows)):  # each row through its own session's rig
+                cams, offset = box_rig(crops_of_rows.rig_for(i), ds.view_names, {**settings, "rig": rig})
+                xy[i], confidence[i] = rig_consistent_keypoints(
+                    xy[i], confidence[i], cams, min_confidence=float(settings["min_confidence"]), max_offset=offset
                 )
-                for i in range(len(rows))
-            ]  # fmt: skip
-            xy, confidence = np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
         sides = box_min_sizes(ds, cfg.dataset, {**settings, "side_scale": float(scale)})
         boxes = detector_boxes(
             xy,

@@ -88,17 +88,17 @@ def check_detector_settings(ds, dataset_cfg: Any, settings: dict[str, Any]) -> N
         raise DetectorSettingError(f"detector.rig_max_offset={offset!r}: expected a positive number of pixels")
 
 
-def box_rig(ds, session: str, settings: dict[str, Any]) -> tuple[Any, float | None]:
-    """``(cams, max_offset)`` for `methods.networks.topdown.predict_videos_topdown`'s ``rig`` and
-    ``rig_max_offset`` on video ``session``: the session's rig in the dataset's views when ``detector.rig`` is
-    not ``off`` and the dataset is calibrated, else ``(None, None)``; ``max_offset`` None for ``all``."""
+def box_rig(rig, views: Sequence[str], settings: dict[str, Any]) -> tuple[Any, float | None]:
+    """``(cams, max_offset)`` for `methods.networks.topdown.rig_consistent_keypoints` (and
+    `predict_videos_topdown`'s ``rig`` and ``rig_max_offset``): ``rig`` (a `CameraRig`: a video session's or a
+    labeled row's) in ``views`` when ``detector.rig`` is not ``off`` and there is a rig, else ``(None, None)``;
+    ``max_offset`` None for ``all``."""
     from methods.geometry import RigArrays
 
     mode = str(settings.get("rig", "off"))
-    if mode == "off" or not ds.calibrated:
+    if mode == "off" or rig is None:
         return None, None
-    cams = RigArrays.from_rig(ds.rigs[session].subset(ds.view_names))
-    return cams, (None if mode == "all" else float(settings["rig_max_offset"]))
+    return RigArrays.from_rig(rig.subset(views)), (None if mode == "all" else float(settings["rig_max_offset"]))
 
 
 def box_rule(dataset_cfg: Any, settings: dict[str, Any]) -> tuple[float, float]:
@@ -387,7 +387,7 @@ def predict_dataset_videos(
         if detector is None:
             pred = predict_videos(module, paths, batch_size=batch_size, view_crops=ds.view_crops, max_frames=max_frames)
         else:
-            cams, max_offset = box_rig(ds, session, settings)
+            cams, max_offset = box_rig(ds.rigs.get(session), ds.view_names, settings)
             pred, boxes = predict_videos_topdown(
                 detector,
                 module,

@@ -130,12 +130,11 @@ def rig_consistent_keypoints(
         sure = confidence >= min_confidence
     points = triangulate_pairwise(np.swapaxes(np.where(sure[..., None], xy, np.nan), -3, -2), cams)  # (*B, K, 3)
     projected = np.swapaxes(project_points(points, cams), -3, -2)  # (*B, V, K, 2)
-    replace = ~sure
     if max_offset is None:
-        replace |= True
+        replace = np.ones_like(sure)
     else:
         with np.errstate(invalid="ignore"):
-            replace |= ~(np.linalg.norm(xy - projected, axis=-1) <= float(max_offset))
+            replace = ~sure | ~(np.linalg.norm(xy - projected, axis=-1) <= float(max_offset))
     replace &= np.isfinite(projected).all(-1)
     return np.where(replace[..., None], projected, xy), np.where(replace, 1.0, confidence)
 

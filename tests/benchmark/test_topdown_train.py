@@ -119,7 +119,7 @@ def test_video_boxes_follow_the_detector_keypoints_made_consistent_across_the_ri
     for session, videos in sorted(ds.videos.items()):
         paths = [videos[v] for v in ds.view_names]
         found = predict_videos(detector, paths, max_frames=n)
-        cams, offset = box_rig(ds, session, settings)
+        cams, offset = box_rig(ds.rigs[session], ds.view_names, settings)
         assert offset is None and cams.K.shape == (len(ds.view_names), 3, 3)
         xy, confidence = rig_consistent_keypoints(found.xy, found.confidence, cams, min_confidence=0.1)
         want = detector_boxes(
@@ -134,9 +134,10 @@ def test_video_boxes_follow_the_detector_keypoints_made_consistent_across_the_ri
             window=int(settings["smooth_window"]),
         )
         np.testing.assert_array_equal(read_video_boxes(summary["run_dir"], session, ds.view_names), want)
-    session = sorted(ds.videos)[0]
-    assert box_rig(ds, session, {**settings, "rig": "outliers"})[1] == float(settings["rig_max_offset"])
-    assert box_rig(ds, session, {**settings, "rig": "off"}) == (None, None)
+    rig = ds.rigs[sorted(ds.videos)[0]]
+    assert box_rig(rig, ds.view_names, {**settings, "rig": "outliers"})[1] == float(settings["rig_max_offset"])
+    assert box_rig(rig, ds.view_names, {**settings, "rig": "off"}) == (None, None)
+    assert box_rig(None, ds.view_names, settings) == (None, None)  # uncalibrated: each view's own keypoints
 
 
 @pytest.mark.parametrize(
