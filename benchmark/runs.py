@@ -19,6 +19,8 @@ __all__ = [
     "dataset_lock",
     "resolve_image_size",
     "run_dir_for",
+    "run_folder_key",
+    "BOX_ONLY_DETECTOR_KEYS",
     "run_backbone",
     "backbone_tag",
     "load_or_make_dataset",
@@ -50,8 +52,12 @@ def resolve_image_size(
 
 
 def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
-    """``<results_dir>/networks/<dataset>/<method>/<backbone>/n<n_train>/seed<seed>[-pseudo-<digest>]``,
-    or ``cfg.run_dir`` when given."""
+    """``<results_dir>/networks/<dataset>/<method>/<backbone>/n<n_train>/seed<seed>[-pseudo-<digest>]-<folder key>``,
+    or ``cfg.run_dir`` when given.
+
+    The readable part says what a person looks for; the folder key (:func:`run_folder_key`) says what made the
+    run, so two runs whose configs differ anywhere else (the backbone's pretraining corpus, ``train.lr``, ...)
+    never share a folder."""
     if cfg.get("run_dir"):
         return Path(cfg.run_dir)
     backbone = str(run_backbone(cfg)["name"]).replace("/", "_") + backbone_tag(cfg)
@@ -59,9 +65,27 @@ def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
     leaf = f"seed{seed}" + (
         f"-pseudo-{pseudo.get('digest') or Path(str(pseudo['root'])).name}" if pseudo.get("root") else ""
     )
+    leaf += f"-{run_folder_key(cfg)}"
     return (
         Path(cfg.results_dir) / "networks" / str(cfg.dataset.name) / method_name / backbone / f"n{cfg.n_train}" / leaf
     )
+
+
+# detector settings that shape only the video boxes (`benchmark.topdown`): `bench boxes` varies them over a
+# finished run, so they stay out of its folder's name (the run key keeps them on cropped datasets)
+BOX_ONLY_DETECTOR_KEYS = ("side", "side_quantile", "side_scale", "center", "rig", "rig_max_offset")
+
+
+def run_folder_key(cfg: Any) -> str:
+    """The config part of a network run's folder name: `benchmark.tracking.run_key` of the composed config
+    (the seed list and the box-only detector settings left out), 10 hex digits."""
+    from benchmark.tracking import run_key
+
+    plain = dict(to_plain(cfg))
+    plain.pop("seeds", None)
+    detector = dict(plain.get("detector") or {})
+    plain["detector"] = {k: v for k, v in detector.items() if k not in BOX_ONLY_DETECTOR_KEYS}
+    return run_key(plain)[:10]
 
 
 def run_backbone(cfg: Any) -> dict[str, Any]:

@@ -32,7 +32,7 @@ from benchmark.evaluation.entries import video_truth_path
 from benchmark.loaders.boxes import read_bboxes, write_bboxes
 from benchmark.predictions import write_predictions
 from benchmark.pretrain import resolve_backbone
-from benchmark.runs import resolve_image_size
+from benchmark.runs import BOX_ONLY_DETECTOR_KEYS, resolve_image_size
 from benchmark.schema import train_options
 from benchmark.tracking import keyed_run
 from methods.errors import BenchUserError
@@ -54,9 +54,8 @@ __all__ = [
     "box_coverage",
 ]
 
-# How boxes are cut from a trained detector, not what it learns: left out of the detector's config hash (so
-# changing them reuses the cached detector; the older box keys stay in for the hashes already cached).
-_BOX_ONLY = ("side", "side_quantile", "side_scale", "center", "rig", "rig_max_offset")
+# How boxes are cut from a trained detector, not what it learns (`benchmark.runs.BOX_ONLY_DETECTOR_KEYS`) is
+# left out of the detector's config hash, so changing them reuses the cached detector.
 RIG_MODES = ("off", "outliers", "all")
 _CONF = Path(__file__).resolve().parent / "conf"
 
@@ -237,7 +236,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
             "are among the detector frames; their frame ids must be those of the crop rows"
         )
     hashed = dataclasses.asdict(options)
-    hashed_settings = {k: v for k, v in settings.items() if k not in _BOX_ONLY}
+    hashed_settings = {k: v for k, v in settings.items() if k not in BOX_ONLY_DETECTOR_KEYS}
     from omegaconf import OmegaConf
 
     from benchmark.code_digest import target_module

@@ -14,6 +14,8 @@ network predicts the crop, and the result is mapped back to full-frame pixels:
     <run_dir>/predictions/video_<session>_<view>.csv      every video frame (full-frame pixels)
     <run_dir>/predictions/video_<session>_boxes_<view>.csv  cropped datasets: every frame's box (x,y,h,w)
     <run_dir>/summary.json                                  timings and pixel errors per split
+    <run_dir>/config.json                                   the composed config that made the run (its folder
+                                                            key, `benchmark.runs.run_folder_key`, hashes it)
 
 Seeds of one (dataset, method, backbone, n_train) form the ensemble the post-processors consume
 (`benchmark.runs.load_run_predictions`).
@@ -77,6 +79,8 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     backbone = run_backbone(cfg)  # e.g. resnet50: the method fixes its backbone's name
     options.image_size = resolve_image_size(train_cfg, cfg.dataset.get("image_size"), train.image_hw[0, 0])
     out = run_dir_for(cfg, method.name, seed)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(to_plain(cfg), indent=2, default=str))
     started = time.perf_counter()
     backbone = resolve_backbone(cfg, backbone)
     result = train_network(

@@ -96,7 +96,7 @@ def main() -> None:
         print(f"detector keypoints on the videos: mean {np.nanmean(e):.2f} px, median {np.nanmedian(e):.2f} px")
     for method in args.methods:
         for seed in (0, 1, 2):
-            runs = glob.glob(f"{cfg.results_dir}/networks/{ds.name}/{method}/*/n200/seed{seed}/best.ckpt")
+            runs = glob.glob(f"{cfg.results_dir}/networks/{ds.name}/{method}/*/n200/seed{seed}-*/best.ckpt")
             if not runs:
                 continue
             module = load_module(Path(runs[0]))

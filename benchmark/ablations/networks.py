@@ -175,8 +175,9 @@ def _train_in_folder(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str
 
     from benchmark.runs import run_dir_for
 
-    # runs of different keys can share a run folder (it names dataset, method, backbone, n_train, seed):
-    # the folder's lock keeps them from training into it at once (key lock first, then folder lock)
+    # runs of different keys share a run folder only when they differ in code or in box-only detector settings
+    # (`benchmark.runs.run_folder_key`): the folder's lock keeps them from training into it at once (key lock
+    # first, then folder lock)
     folder = run_dir_for(train_cfg, str(train_cfg.method.name), spec.seed)
     folder.parent.mkdir(parents=True, exist_ok=True)
     with FileLock(folder.parent / f".{folder.name}.lock"):

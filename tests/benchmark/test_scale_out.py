@@ -76,7 +76,7 @@ def test_ddp_two_cpu_processes_give_one_finished_run(tmp_path, strategy):
     )
     assert "Starting with 2 processes" in proc.stdout + proc.stderr
     assert len(_finished(tmp_path)) == 1
-    run_dir = next((tmp_path / "networks").glob("*/svt/*/*/seed0"))
+    run_dir = next((tmp_path / "networks").glob("*/svt/*/*/seed0-*"))
     assert {"best.ckpt", "last.ckpt", "metrics.csv"} <= {p.name for p in run_dir.iterdir()}
     assert not list((tmp_path / "networks").rglob("*ddp_job*"))  # the hand-off file is gone
     assert proc.stdout.count("[bench run] mvt: 1 trained") == 1  # the second rank ran no pipeline of its own

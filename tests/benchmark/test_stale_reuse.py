@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -96,7 +97,7 @@ def test_n_train_beyond_the_split_is_an_error_and_all_takes_every_frame(tmp_path
     with pytest.raises(DatasetError, match=r"n_train=500 but only \d+ training frames.*n_train=all"):
         train_one(compose("train", [*base, "n_train=500"]), 0)
     summary = train_one(compose("train", [*base, "n_train=all"]), 0)
-    written = json.loads((tmp_path / "networks" / "synth-fly" / "svt").glob("*/nall/seed0/summary.json")
+    written = json.loads((tmp_path / "networks" / "synth-fly" / "svt").glob("*/nall/seed0-*/summary.json")
                          .__next__().read_text())  # fmt: skip
     assert summary["n_train"] == written["n_train"] > 8 and summary["n_val"] >= 1
 
@@ -128,3 +129,24 @@ def test_bench_run_reuses_what_bench_train_made_and_bench_train_always_trains(tm
         assert set(pd.read_csv(results / "tables" / "mvt" / name)["method"]) == {"single-view"}, name
     again = train_main(compose("train", [*common, "method=svt", "seed=0"]))
     assert again[0]["seed"] == 0 and len(tracker.finished_runs("train")) == 3
+
+
+def test_two_runs_that_differ_only_in_a_training_setting_keep_their_own_folders(tmp_path):
+    """A run folder names what made it: `train.lr` 1e-3 and 5e-4 are two folders, each with its own config,
+    predictions and summary, though dataset, method, backbone, n_train and seed are the same."""
+    from benchmark.tracking import Tracker
+    from benchmark.train_command import main as train_main
+
+    results = tmp_path / "results"
+    common = ["profile=smoke", f"results_dir={results}", "dataset=synth-mouse", "predict.videos=false", "method=svt"]
+    first = train_main(compose("train", [*common, "train.lr=0.001"]))[0]
+    second = train_main(compose("train", [*common, "train.lr=0.0005"]))[0]
+    assert first["run_dir"] != second["run_dir"]
+    assert len(Tracker(results).finished_runs("train")) == 2
+    for summary, lr in ((first, 0.001), (second, 0.0005)):
+        folder = Path(summary["run_dir"])
+        assert json.loads((folder / "config.json").read_text())["train"]["lr"] == lr
+        written = json.loads((folder / "summary.json").read_text())
+        assert written["pixel_error"] == summary["pixel_error"]  # not overwritten by the other run
+        assert (folder / "best.ckpt").is_file() and len(list((folder / "predictions").glob("test_*.csv"))) == 2
+    assert first["pixel_error"]["train"] != second["pixel_error"]["train"]  # two trainings, two results
