@@ -214,11 +214,9 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
         PretrainConfigError: a bad ``pretrain:`` section or a backbone that is not a ViT.
     """
     from filelock import FileLock
-    from safetensors.torch import save_file
-
     from benchmark.synthetic.presets import SynthConfigError
     from methods.fsutil import atomic_dir
-    from methods.networks.backbones import BackboneSpec
+    from methods.networks.backbones import BackboneSpec, save_vit_weights
     from methods.networks.pretrain import describe, pretrain_backbone
 
     _check(cfg)
@@ -275,7 +273,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         }
         with atomic_dir(out) as tmp:
-            save_file(result.state_dict, str(tmp / WEIGHTS_FILE), metadata={"key": provenance["key"]})
+            save_vit_weights(tmp / WEIGHTS_FILE, result.state_dict, result.grid, {"key": provenance["key"]})
             (tmp / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=2))
         total = time.perf_counter() - started
         losses = ", ".join(f"{k} {v:.4g}" for k, v in result.final_loss.items())

@@ -9,7 +9,11 @@ run every view's patch tokens as one sequence (``methods.networks.mvt``).
 Weights, in order of precedence:
     * ``weights=<path>``: a safetensors file or a torch state dict (optionally wrapped in ``state_dict``
       or ``model``), loaded through timm's own pretrained-loading path, so position embeddings are
-      resampled to the input size and classifier weights are dropped exactly as for hub weights;
+      resampled to the input size and classifier weights are dropped exactly as for hub weights. timm
+      takes a saved position embedding for a square token grid; a ViT safetensors file written by
+      :func:`save_vit_weights` records its grid (``pos_embed_grid`` metadata, e.g. ``8x12``), and is
+      resampled from that grid to the input's instead (a grid that is not square and not recorded is
+      refused, naming the file);
     * ``pretrained=True``: the timm hub (Hugging Face); weights already in the local hub cache load
       offline. Without network and without a cached copy this fails at once with
       :class:`BackboneWeightsError`, naming both ways out;
@@ -34,11 +38,21 @@ from torch import nn
 
 from methods.errors import BenchUserError
 
-__all__ = ["BackboneSpec", "Backbone", "BackboneWeightsError", "build_backbone", "hub_reachable", "registered_as_vit"]
+__all__ = [
+    "BackboneSpec",
+    "Backbone",
+    "BackboneWeightsError",
+    "build_backbone",
+    "hub_reachable",
+    "registered_as_vit",
+    "save_vit_weights",
+    "POS_EMBED_GRID",
+]
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 HUB_HOST = ("huggingface.co", 443)
+POS_EMBED_GRID = "pos_embed_grid"  # safetensors metadata key: the saved position embedding's token grid "HxW"
 
 
 class BackboneWeightsError(BenchUserError, RuntimeError):
@@ -183,6 +197,10 @@ def _create_timm(spec: BackboneSpec, image_size: tuple[int, int]) -> nn.Module:
         path = Path(spec.weights).expanduser()
         if not path.is_file():
             raise FileNotFoundError(f"backbone {spec.name!r}: weights file {path} does not exist")
+        grid = _recorded_grid(path)
+        if grid is not None:
+            return _create_from_gridded_file(spec.name, path, grid, kwargs)
+        _refuse_unrecorded_non_square(path)
         return _create(spec.name, True, {"file": str(path)}, kwargs)
     if not spec.pretrained:
         return _create(spec.name, False, None, kwargs)
@@ -195,6 +213,83 @@ def _create_timm(spec: BackboneSpec, image_size: tuple[int, int]) -> nn.Module:
         return _create(spec.name, True, None, kwargs)
     except (OSError, ConnectionError) as error:  # the hub went away mid-download
         raise _offline_error(spec.name) from error
+
+
+def save_vit_weights(
+    path: str | Path, state_dict: Mapping[str, torch.Tensor], grid: tuple[int, int], metadata: Mapping[str, str] = {}
+) -> None:
+    """Write a ViT's timm state dict as safetensors with its position embedding's token ``grid`` (rows, columns)
+    recorded, so :class:`Backbone` resamples it from that grid to any input's (timm alone assumes a square one)."""
+    from safetensors.torch import save_file
+
+    tensors = {k: v.detach().contiguous() for k, v in state_dict.items()}
+    save_file(tensors, str(path), metadata={**dict(metadata), POS_EMBED_GRID: f"{int(grid[0])}x{int(grid[1])}"})
+
+
+def _recorded_grid(path: Path) -> tuple[int, int] | None:
+    """The token grid a safetensors file records (:func:`save_vit_weights`); None for any other file."""
+    if path.suffix != ".safetensors":
+        return None
+    from safetensors import safe_open
+
+    with safe_open(str(path), framework="pt") as f:
+        value = (f.metadata() or {}).get(POS_EMBED_GRID)
+    if value is None:
+        return None
+    try:
+        rows, cols = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        raise BackboneWeightsError(f"{path}: metadata {POS_EMBED_GRID}={value!r} is not <rows>x<columns>") from None
+    return rows, cols
+
+
+def _refuse_unrecorded_non_square(path: Path) -> None:
+    """A safetensors position embedding timm cannot place: neither its token count nor that count less one
+    class token is a square, and no grid is recorded (timm would stop deep in its resampling)."""
+    if path.suffix != ".safetensors":
+        return
+    from safetensors import safe_open
+
+    with safe_open(str(path), framework="pt") as f:
+        if "pos_embed" not in f.keys():
+            return
+        tokens = int(f.get_slice("pos_embed").get_shape()[1])
+    if not any(n > 0 and math.isqrt(n) ** 2 == n for n in (tokens, tokens - 1)):
+        raise BackboneWeightsError(
+            f"{path}: its position embedding of {tokens} tokens is not square and the file records no "
+            f"{POS_EMBED_GRID} metadata, so it cannot be resampled; write it with "
+            f"methods.networks.backbones.save_vit_weights(path, state_dict, grid)"
+        )
+
+
+def _create_from_gridded_file(name: str, path: Path, grid: tuple[int, int], kwargs: dict) -> nn.Module:
+    """A random-init timm ViT at the asked size, then the file's weights, its position embedding resampled from
+    the recorded ``grid`` to the model's own (bicubic, as timm resamples hub weights)."""
+    from safetensors.torch import load_file
+    from timm.layers import resample_abs_pos_embed
+
+    model = _create(name, False, None, kwargs)
+    state = load_file(str(path))
+    if "pos_embed" in state and getattr(model, "pos_embed", None) is not None:
+        prefix = 0 if getattr(model, "no_embed_class", False) else int(getattr(model, "num_prefix_tokens", 0))
+        saved = state["pos_embed"]
+        if saved.shape[1] - prefix != grid[0] * grid[1]:
+            raise BackboneWeightsError(
+                f"{path}: pos_embed holds {saved.shape[1] - prefix} patch tokens, not the recorded grid {grid[0]}x{grid[1]}"
+            )
+        target = tuple(int(g) for g in model.patch_embed.grid_size)
+        if target != tuple(grid):
+            saved = resample_abs_pos_embed(saved, list(target), list(grid), num_prefix_tokens=prefix)
+        state["pos_embed"] = saved
+    own = model.state_dict()
+    state = {k: v for k, v in state.items() if not k.startswith("head.") or k in own}
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if unexpected or [k for k in missing if not k.startswith("head")]:
+        raise BackboneWeightsError(
+            f"{path}: does not fit backbone {name!r} with {kwargs}: missing {sorted(missing)[:4]}, "
+            f"unexpected {sorted(unexpected)[:4]}"
+        )
+    return model
 
 
 def _entry_module(name: str) -> str:

@@ -20,7 +20,7 @@ every benchmark split (other dataset seeds, hence other rigs, sessions and light
 
 Batches come from one corpus at a time, in turn (the corpora's image sizes differ; the backbone is built
 with ``dynamic_img_size`` so one set of weights serves every size, and its saved position embedding is
-resampled by timm when a run loads it at another size).
+resampled from its recorded token grid when a run loads it at another size, `save_vit_weights`).
 """
 
 from __future__ import annotations
@@ -135,12 +135,15 @@ class PretrainResult:
         log: ``(step, corpus, loss)`` records every ``log_every`` steps.
         seconds: wall time of the optimization.
         final_loss: per corpus, the mean loss of its last 10% of steps.
+        grid: the token grid (rows, columns) of the saved position embedding (the first corpus's image size over
+            the patch); `methods.networks.backbones.save_vit_weights` records it.
     """
 
     state_dict: dict[str, torch.Tensor]
     log: list[tuple[int, str, float]]
     seconds: float
     final_loss: dict[str, float]
+    grid: tuple[int, int] = (0, 0)
 
 
 class _MAEDecoder(nn.Module):
@@ -339,7 +342,8 @@ def pretrain_backbone(
     seconds = time.perf_counter() - start
     state = {k: v.detach().clone().contiguous() for k, v in backbone.model.state_dict().items()}
     final = {name: float(np.mean(v)) if v else float("nan") for name, v in recent.items()}
-    return PretrainResult(state, log, seconds, final)
+    grid = (int(first[0]) // backbone.patch_size, int(first[1]) // backbone.patch_size)
+    return PretrainResult(state, log, seconds, final, grid)
 
 
 def describe(result: PretrainResult) -> dict[str, Any]:

@@ -142,3 +142,39 @@ def test_a_corpus_must_hold_whole_instants():
         Corpus("x", np.zeros((6, 8, 8, 3), np.uint8), np.zeros((6, 1, 2), np.float32), views=4)
     with pytest.raises(ValueError, match="multiview_fraction"):
         PretrainOptions(multiview_fraction=1.5)
+
+
+def test_weights_pretrained_on_a_non_square_grid_load_into_every_preset_grid(tmp_path):
+    """The leave-target-out corpus of synth-fly starts with synth-mouse (64x96 input: an 8x12 token grid at patch
+    8). The file records that grid and loads into the grids the suite trains at (fly and chickadee crops 8x8,
+    mouse 8x12, the chickadee detector's frames 8x16), its position embedding resampled from 8x12: at 8x12 it is
+    the saved one exactly, elsewhere the bicubic resampling of the 8x12 grid (an independent F.interpolate).
+    Without the recorded grid timm would read 96 tokens as a 9x9 square; such a file is refused, naming it."""
+    import torch.nn.functional as F
+    from safetensors.torch import save_file
+
+    from methods.networks.backbones import BackboneWeightsError, save_vit_weights
+
+    corpora = [blob_corpus("mouse-like", 16, (64, 96), 2, 0), blob_corpus("fly-like", 16, (64, 64), 2, 1)]
+    options = PretrainOptions(iterations=2, batch_size=4, head_channels=16)
+    spec = BackboneSpec("vit_small_patch16_224", False, None, TINY)
+    result = pretrain_backbone(spec, corpora, options, seed=0)
+    assert result.grid == (8, 12)
+    path = tmp_path / "backbone.safetensors"
+    save_vit_weights(path, result.state_dict, result.grid, {"key": "test"})
+    saved = result.state_dict["pos_embed"]  # (1, 1 + 96, D): the class token, then the 8x12 grid row-major
+    patches = saved[:, 1:].reshape(1, 8, 12, -1).permute(0, 3, 1, 2)
+    for hw in [(64, 64), (64, 96), (64, 128)]:
+        loaded = Backbone(BackboneSpec("vit_small_patch16_224", True, str(path), TINY), hw).model.state_dict()
+        grid = (hw[0] // 8, hw[1] // 8)
+        expected = F.interpolate(patches, size=grid, mode="bicubic", antialias=True, align_corners=False)
+        expected = torch.cat([saved[:, :1], expected.permute(0, 2, 3, 1).reshape(1, grid[0] * grid[1], -1)], dim=1)
+        torch.testing.assert_close(loaded["pos_embed"], expected, rtol=1e-4, atol=1e-5)
+        torch.testing.assert_close(loaded["blocks.1.mlp.fc2.weight"], result.state_dict["blocks.1.mlp.fc2.weight"])
+    torch.testing.assert_close(
+        Backbone(BackboneSpec("vit_small_patch16_224", True, str(path), TINY), (64, 96)).model.pos_embed.detach(), saved
+    )
+    bare = tmp_path / "no-grid.safetensors"
+    save_file(result.state_dict, str(bare))
+    with pytest.raises(BackboneWeightsError, match="no-grid.safetensors.*not square"):
+        Backbone(BackboneSpec("vit_small_patch16_224", True, str(bare), TINY), (64, 64))
