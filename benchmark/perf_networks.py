@@ -54,7 +54,10 @@ def profile_settings(name: str) -> tuple[dict, dict]:
     from benchmark.config import compose
 
     cfg = compose("train", [f"profile={name}"])
+    from benchmark.runs import HARNESS_BACKBONE_KEYS
+
     backbone = {**OmegaConf.to_container(cfg.backbone, resolve=True), "pretrained": False, "weights": None}
+    backbone = {k: v for k, v in backbone.items() if k not in HARNESS_BACKBONE_KEYS}
     if name == "paper":
         backbone = {**backbone, **PAPER_BACKBONE}
     return backbone, OmegaConf.to_container(cfg.train, resolve=True)

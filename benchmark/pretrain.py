@@ -4,7 +4,18 @@
 
 The corpus (``pretrain.datasets`` x ``pretrain.seeds``) is rendered by the synthetic presets at dataset
 seeds no benchmark split uses, so its rigs, sessions and lighting are not the benchmark's (the benchmark's
-datasets are generated with ``dataset.synthetic.seed``, 0 by default). Every view of every labeled instant
+datasets are generated with ``dataset.synthetic.seed``, 0 by default). With ``pretrain.leave_out_target``
+the corpus drops every dataset of the run's own animal (`target_animal`): a synth-fly run's backbone then
+never saw a fly label, as the paper's generic backbones never saw one. The arms (README, `ablation=backbones`):
+
+    in_domain          supervised, leave_out_target=false: the target animal's labels at other seeds
+    leave_target_out   supervised, leave_out_target=true: the other presets' labels only
+    mae                masked autoencoding on every preset's images, no labels
+    generic            supervised on synth-creatures: procedural creatures made for pretraining alone
+    random             backbone.pretrained=false
+
+A run whose backbone's corpus holds labels of its own animal stops (`check_in_domain`) unless
+``backbone.allow_in_domain=true``; its summary and table rows are then marked ``in_domain``. Every view of every labeled instant
 is one corpus image, at the size the profile's networks see that dataset. `methods.networks.pretrain`
 trains the backbone; the result is
 
@@ -39,6 +50,11 @@ __all__ = [
     "resolve_backbone",
     "backbone_init",
     "corpus_config",
+    "corpus_datasets",
+    "target_animal",
+    "check_in_domain",
+    "check_run_backbone",
+    "read_provenance",
     "main",
 ]
 
@@ -84,6 +100,35 @@ def corpus_config(cfg: Any, name: str, seed: int) -> dict[str, Any]:
     return dataset
 
 
+def target_animal(dataset: Any) -> str | None:
+    """The animal a dataset config shows: its synthetic preset, else its ``animal:`` key (real datasets)."""
+    synth = dataset.get("synthetic") or {}
+    if synth.get("preset"):
+        return str(synth["preset"])
+    return str(dataset["animal"]) if dataset.get("animal") else None
+
+
+def corpus_datasets(cfg: Any) -> list[str]:
+    """The corpus datasets of a run's ``pretrain:`` section: ``pretrain.datasets``, less those of the run's own
+    animal under ``pretrain.leave_out_target``.
+
+    Raises:
+        PretrainConfigError: leaving the target out leaves no corpus.
+    """
+    names = [str(n) for n in cfg.pretrain.datasets]
+    if not cfg.pretrain.get("leave_out_target"):
+        return names
+    target = target_animal(cfg.dataset)
+    seed = int(cfg.pretrain.seeds[0])
+    kept = [n for n in names if target is None or target_animal(corpus_config(cfg, n, seed)) != target]
+    if not kept:
+        raise PretrainConfigError(
+            f"pretrain.datasets: {names} are all of {target!r}, the animal of dataset {cfg.dataset.name!r}, so "
+            f"leaving the target out (pretrain.leave_out_target=true) leaves no corpus"
+        )
+    return kept
+
+
 HEAD_SETTINGS = ("heatmap_stride", "heatmap_sigma", "heatmap_logit_scale")  # train.* the supervised heads use
 
 
@@ -97,6 +142,8 @@ def _request(cfg: Any) -> dict[str, Any]:
     """Everything the pretrained file depends on."""
     backbone = dict(to_plain(cfg.backbone))
     section = {k: v for k, v in dict(to_plain(cfg.pretrain)).items() if k != "cache_dir"}
+    section["datasets"] = corpus_datasets(cfg)
+    section.pop("leave_out_target", None)  # what it leaves is in ``datasets``: one corpus, one key
     corpora = []
     for name in section["datasets"]:
         for seed in section["seeds"]:
@@ -233,17 +280,17 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
         if weights.is_file():
             return weights
         started = time.perf_counter()
-        section = dict(to_plain(cfg.pretrain))
+        section = {**dict(to_plain(cfg.pretrain)), "datasets": corpus_datasets(cfg)}
         print(
             f"[bench pretrain] {out.name}: rendering the corpus ({section['datasets']} at seeds {section['seeds']})",
             flush=True,
         )
-        corpora = [_corpus(cfg, str(n), int(s), progress) for n in section["datasets"] for s in section["seeds"]]
+        corpora = [_corpus(cfg, n, int(s), progress) for n in section["datasets"] for s in section["seeds"]]
         render_seconds = time.perf_counter() - started
         for c in corpora:
             print(f"[bench pretrain]   {c.name}: {len(c.images)} images of {c.images.shape[1]}x{c.images.shape[2]}")
         train = dict(to_plain(cfg.train))
-        spec = BackboneSpec.from_config({**dict(to_plain(cfg.backbone)), "pretrained": False, "weights": None})
+        spec = BackboneSpec.from_config({**_model_keys(cfg.backbone), "pretrained": False, "weights": None})
         show = bool(progress and train.get("progress", True))
 
         def report(step: int, corpus: str, loss: float) -> None:
@@ -266,6 +313,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
                 }
                 for c in corpora
             ],
+            "corpus": _corpus_record(cfg, request, corpora, options.objective),
             "code": request["code"],
             "render_seconds": round(render_seconds, 1),
             "train": describe(result),
@@ -285,22 +333,128 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
     return weights
 
 
+def _model_keys(backbone: Any) -> dict[str, Any]:
+    """A backbone config without the harness's own keys (`benchmark.runs.HARNESS_BACKBONE_KEYS`)."""
+    from benchmark.runs import HARNESS_BACKBONE_KEYS
+
+    return {k: v for k, v in dict(to_plain(backbone)).items() if k not in HARNESS_BACKBONE_KEYS}
+
+
+def _corpus_record(cfg: Any, request: dict, corpora: list, objective: str) -> dict[str, Any]:
+    """What a backbone saw, for ``provenance.json``: presets, seeds, whether labels were used and how many."""
+    supervised = objective == "supervised"
+    presets = sorted({str(c["synthetic"]["preset"]) for c in request["corpora"]})
+    instants = sum(len(c.images) // c.views for c in corpora)
+    return {
+        "datasets": list(request["pretrain"]["datasets"]),
+        "presets": presets,
+        "seeds": [int(s) for s in request["pretrain"]["seeds"]],
+        "labels_used": supervised,
+        "labeled_presets": presets if supervised else [],
+        "labeled_instants": instants if supervised else 0,
+        "labeled_views": sum(len(c.images) for c in corpora) if supervised else 0,
+        "images": sum(len(c.images) for c in corpora),
+        "left_out": target_animal(cfg.dataset) if cfg.pretrain.get("leave_out_target") else None,
+        "multiview": False,  # every image is encoded on its own (multiview_fraction 0), as the paper's backbones
+    }
+
+
+def read_provenance(weights: str | Path) -> dict[str, Any] | None:
+    """The ``provenance.json`` beside a weights file, or None when there is none."""
+    path = Path(str(weights)).with_name(PROVENANCE_FILE)
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise PretrainConfigError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+
+
+def labeled_presets(provenance: dict[str, Any]) -> list[str]:
+    """The presets whose labels a backbone was trained on (older files: every corpus of a supervised one)."""
+    corpus = provenance.get("corpus")
+    if corpus is not None:
+        return list(corpus.get("labeled_presets") or [])
+    if provenance.get("objective") != "supervised":
+        return []
+    return sorted({str(c["name"]).split("@")[0].removeprefix("synth-") for c in provenance.get("corpora", [])})
+
+
+def check_in_domain(dataset: Any, weights: str | Path | None, allow: bool) -> bool:
+    """Whether a run's backbone was pretrained on labels of the run's own animal (in domain).
+
+    Raises:
+        PretrainConfigError: it was, and ``allow`` (``backbone.allow_in_domain``) is false.
+    """
+    if not weights:
+        return False
+    provenance = read_provenance(weights)
+    target = target_animal(dataset)
+    if provenance is None or target is None or target not in labeled_presets(provenance):
+        return False
+    if not allow:
+        raise PretrainConfigError(
+            f"backbone.weights: {weights} was pretrained on labels of {target!r}, the animal of dataset "
+            f"{dataset.name!r} (its provenance.json); the paper's backbones never saw the animal's labels. Use "
+            f"pretrain.leave_out_target=true, another corpus, or backbone.allow_in_domain=true for the in_domain arm"
+        )
+    return True
+
+
+def check_run_backbone(cfg: Any) -> None:
+    """Refuse, before any data is made or any pretraining runs, a run whose backbone would be in domain
+    (`check_in_domain`) without ``backbone.allow_in_domain``: for `bench pretrain`'s file from what its
+    corpus will hold, for any other weights file from the ``provenance.json`` beside it.
+
+    Raises:
+        PretrainConfigError: naming the animal and the way out.
+    """
+    from benchmark.runs import run_backbone
+
+    backbone = run_backbone(cfg)
+    allow = bool((cfg.get("backbone") or {}).get("allow_in_domain", False))
+    if allow or not backbone.get("pretrained", True) or not backbone.get("weights"):
+        return
+    if backbone["weights"] != BENCH_PRETRAIN:
+        check_in_domain(cfg.dataset, backbone["weights"], allow)
+        return
+    target = target_animal(cfg.dataset)
+    if target is None or str(cfg.pretrain.objective) != "supervised":
+        return
+    seed = int(cfg.pretrain.seeds[0])
+    held = [n for n in corpus_datasets(cfg) if target_animal(corpus_config(cfg, n, seed)) == target]
+    if held:
+        raise PretrainConfigError(
+            f"pretrain.datasets: the backbone's corpus {held} holds labels of {target!r}, the animal of dataset "
+            f"{cfg.dataset.name!r}; the paper's backbones never saw the animal's labels. Use "
+            f"pretrain.leave_out_target=true, another corpus, or backbone.allow_in_domain=true for the in_domain arm"
+        )
+
+
 def resolve_backbone(cfg: Any, backbone: dict[str, Any]) -> dict[str, Any]:
     """The backbone config a run builds: ``weights=bench-pretrain`` becomes this suite's pretrained file (made
     on first use) for a ViT, random init for any other model (e.g. the resnet50 method's own backbone);
-    ``pretrained=false`` drops any weights (the random-init arm)."""
+    ``pretrained=false`` drops any weights (the random-init arm). ``cfg.backbone.allow_in_domain`` is the
+    harness's (`check_in_domain`); the returned config has no such key.
+
+    Raises:
+        PretrainConfigError: the weights' corpus holds labels of the run's animal and in-domain is not allowed.
+    """
     from benchmark.runs import without_pretrain_for_non_vit
 
     backbone = without_pretrain_for_non_vit(backbone)
+    allow = bool((cfg.get("backbone") or {}).get("allow_in_domain", False))
+    backbone.pop("allow_in_domain", None)
     if not backbone.get("pretrained", True):
         backbone["weights"] = None
         return backbone
-    if backbone.get("weights") != BENCH_PRETRAIN:
-        return backbone
-    from omegaconf import OmegaConf
+    if backbone.get("weights") == BENCH_PRETRAIN:
+        from omegaconf import OmegaConf
 
-    asked = OmegaConf.merge(cfg, {"backbone": {k: v for k, v in backbone.items() if k in ("name", "kwargs")}})
-    return {**backbone, "weights": str(ensure_pretrained(asked))}
+        asked = OmegaConf.merge(cfg, {"backbone": {k: v for k, v in backbone.items() if k in ("name", "kwargs")}})
+        backbone = {**backbone, "weights": str(ensure_pretrained(asked))}
+    check_in_domain(cfg.dataset, backbone.get("weights"), allow)
+    return backbone
 
 
 def backbone_init(backbone: dict[str, Any]) -> str:

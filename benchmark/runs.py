@@ -22,6 +22,7 @@ __all__ = [
     "run_folder_key",
     "BOX_ONLY_DETECTOR_KEYS",
     "run_backbone",
+    "HARNESS_BACKBONE_KEYS",
     "backbone_tag",
     "load_or_make_dataset",
     "split_for_run",
@@ -88,12 +89,16 @@ def run_folder_key(cfg: Any) -> str:
     return run_key(plain)[:10]
 
 
+# backbone keys the harness reads and the network never sees: allow_in_domain (`benchmark.pretrain.check_in_domain`)
+HARNESS_BACKBONE_KEYS = ("allow_in_domain",)
+
+
 def run_backbone(cfg: Any) -> dict[str, Any]:
     """The backbone config a run of ``cfg`` builds, before its weights are resolved: the backbone group,
     with the name a method fixes (``method.backbone``, e.g. resnet50); `bench pretrain`'s weights apply to
     ViTs only, so any other model asked for them starts from random init (`benchmark.pretrain.resolve_backbone`
     makes the same choice)."""
-    backbone = dict(to_plain(cfg.backbone))
+    backbone = {k: v for k, v in dict(to_plain(cfg.backbone)).items() if k not in HARNESS_BACKBONE_KEYS}
     method = cfg.get("method") or {}
     backbone.update(dict(to_plain(method.get("backbone") or {})))
     return without_pretrain_for_non_vit(backbone)
@@ -115,7 +120,7 @@ def without_pretrain_for_non_vit(backbone: dict[str, Any]) -> dict[str, Any]:
 def backbone_tag(cfg: Any) -> str:
     """What a run's backbone (:func:`run_backbone`) starts from, as a folder-name suffix: ``-random``
     (``pretrained=false``, or a non-ViT asked for `bench pretrain`'s weights), ``-<weights file stem>``,
-    ``-pretrain-<objective>`` for `bench pretrain` weights, ``""`` for the hub."""
+    ``-pretrain-<objective>[-leave-target-out]`` for `bench pretrain` weights, ``""`` for the hub."""
     backbone = run_backbone(cfg)
     if not backbone.get("pretrained", True):
         return "-random"
@@ -123,7 +128,9 @@ def backbone_tag(cfg: Any) -> str:
     if not weights:
         return ""
     if str(weights) == "bench-pretrain":
-        return f"-pretrain-{(cfg.get('pretrain') or {}).get('objective', 'supervised')}"
+        section = cfg.get("pretrain") or {}
+        arm = "-leave-target-out" if section.get("leave_out_target") else ""
+        return f"-pretrain-{section.get('objective', 'supervised')}{arm}"
     return "-" + Path(str(weights)).stem
 
 

@@ -127,6 +127,8 @@ class PretrainSection:
     objective: str = "supervised"  # supervised (multi-corpus heatmaps) | mae (masked autoencoding)
     datasets: List[str] = field(default_factory=lambda: ["synth-fly", "synth-mouse", "synth-chickadee"])
     seeds: List[int] = field(default_factory=lambda: [1000])
+    # drop the datasets of the run's own animal from the corpus (the leave_target_out arm; benchmark.pretrain)
+    leave_out_target: bool = False
     n_frames: int = 1000
     iterations: int = 3000
     batch_size: int = 64

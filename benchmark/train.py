@@ -34,7 +34,7 @@ from benchmark.evaluation.entries import floor_summary
 from benchmark.evaluation.learning import plateau_step, validation_curve
 from benchmark.loaders.digest import dataset_digest
 from benchmark.predictions import write_predictions
-from benchmark.pretrain import backbone_init, resolve_backbone
+from benchmark.pretrain import backbone_init, check_in_domain, resolve_backbone
 from benchmark.runs import (
     image_index,
     labels_in_original,
@@ -82,7 +82,8 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(to_plain(cfg), indent=2, default=str))
     started = time.perf_counter()
-    backbone = resolve_backbone(cfg, backbone)
+    backbone = resolve_backbone(cfg, backbone)  # stops here on an in-domain backbone unless it is allowed
+    in_domain = check_in_domain(cfg.dataset, backbone.get("weights"), allow=True)
     result = train_network(
         method, backbone, options, train, val, out, seed=seed, rigs_train=rigs_of(train), rigs_val=rigs_of(val)
     )
@@ -119,6 +120,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         "method": method.name,
         "backbone": backbone["name"],
         "backbone_init": backbone_init(backbone),
+        "in_domain": in_domain,
         "seed": seed,
         "n_train": n_labeled,
         "n_train_asked": cfg.n_train,

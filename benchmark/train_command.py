@@ -19,6 +19,7 @@ from omegaconf import open_dict
 
 from benchmark.ablations.networks import train_registered
 from benchmark.config import to_plain
+from benchmark.pretrain import check_run_backbone
 from benchmark.schema import train_options
 from benchmark.tracking import Tracker
 from methods.networks import CalibrationRequired
@@ -46,6 +47,7 @@ def main(cfg: Any) -> list[dict[str, Any]]:
             f"method {method.name!r} needs camera calibration (3D augmentation / 3D loss) but dataset "
             f"{cfg.dataset.name!r} is uncalibrated; pick svt, mvt, mvt_patchmask, mvt_viewmask or resnet50"
         )
+    check_run_backbone(cfg)  # an in-domain backbone is refused before anything is made
     tracker = Tracker(cfg.results_dir)
     summaries = []
     for seed in seeds:

@@ -109,8 +109,9 @@ def concat_artifacts(tracker: Tracker, runs: list, name: str, labels: Mapping[st
 
 def write_long_table(tracker: Tracker, runs: list, path, labels: Mapping[str, str] | None = None) -> pd.DataFrame:
     """The runs' long-format metrics tables, written atomically and returned. Every row carries its run's git
-    SHA, config hash, code digest and whether that code is today's (``code_current``: False for rows a
-    ``reuse=any`` invocation took from runs made by other code). ``labels`` (config hash -> name) renames a
+    SHA, config hash, code digest, whether that code is today's (``code_current``: False for rows a
+    ``reuse=any`` invocation took from runs made by other code) and whether its backbone was pretrained on
+    labels of the dataset's own animal (``in_domain``, `benchmark.pretrain.check_in_domain`). ``labels`` (config hash -> name) renames a
     run's ``method`` to what this invocation calls it (a run another ablation or `bench train` made)."""
     from benchmark.tracking import write_table_atomic
 
@@ -121,6 +122,7 @@ def write_long_table(tracker: Tracker, runs: list, path, labels: Mapping[str, st
             config_hash=run.data.tags.get("config_hash"),
             code_digest=run.data.tags.get("code_digest"),
             code_current=code_current(run),
+            in_domain=str(run.data.params.get("in_domain", False)) == "True",
         )
         tables.append(table.assign(method=run_label(run, labels)) if labels else table)
     table = pd.concat(tables, ignore_index=True)

@@ -136,6 +136,9 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reu
     """
     from benchmark.runs import load_or_make_dataset
 
+    from benchmark.pretrain import check_run_backbone
+
+    check_run_backbone(train_cfg)  # an in-domain backbone is refused before the run is claimed
     ds = ds if ds is not None else load_or_make_dataset(train_cfg.dataset)  # callers pass it when they have it
     key, resolved = _checked_key(train_cfg, spec.seed, ds)
     with claim_run(tracker, None, key, reuse, tally) as found:

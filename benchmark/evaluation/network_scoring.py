@@ -40,7 +40,15 @@ def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, key: Run
     }
     with tracker.run(experiment, f"{spec.name}-{params['dataset']}-s{spec.seed}-n{spec.n_train}", key, params) as log:
         summary = train_one(train_cfg, spec.seed)
-        log.params({"n_train_used": summary["n_train"], "n_val": summary["n_val"], "n_test": summary["n_test"]})
+        log.params(
+            {
+                "n_train_used": summary["n_train"],
+                "n_val": summary["n_val"],
+                "n_test": summary["n_test"],
+                "backbone_init": summary["backbone_init"],
+                "in_domain": bool(summary.get("in_domain", False)),
+            }
+        )
         train, _, test = split_datasets(ds, split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train))
         mean = mean_pose_of(train)  # the floor: the training labels' mean pose (in each frame's box when cropped)
         pred, _ = load_run_predictions([summary["run_dir"]], "test", ds.view_names)

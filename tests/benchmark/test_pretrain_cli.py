@@ -38,8 +38,8 @@ def test_built_once_then_reused_and_keyed_by_what_made_it(tmp_path, capsys):
     assert pretrained_dir(_cfg(tmp_path, "pretrain.objective=mae")) != weights.parent
     assert pretrained_dir(_cfg(tmp_path, "pretrain.cache_dir=/elsewhere")).name == weights.parent.name
 
-    # a run asking for it loads exactly this file
-    cfg = _cfg(tmp_path, "backbone.pretrained=true", f"backbone.weights={BENCH_PRETRAIN}")
+    # a run asking for it loads exactly this file (a synth-chickadee run: the corpus holds no chickadee)
+    cfg = _cfg(tmp_path, "backbone.pretrained=true", f"backbone.weights={BENCH_PRETRAIN}", "dataset=synth-chickadee")
     resolved = resolve_backbone(cfg, dict(cfg.backbone))
     assert resolved["weights"] == str(weights)
     from methods.networks.backbones import build_backbone
@@ -87,3 +87,62 @@ def test_run_folder_names_the_backbone_the_run_builds(tmp_path):
     assert run_dir_for(hub, "resnet50", 0).parts[-3] == "resnet50"
     vit = _cfg(tmp_path, "method=svt", *asked)
     assert run_dir_for(vit, "svt", 0).parts[-3] == f"{vit.backbone.name}-pretrain-supervised"
+
+
+def test_leave_target_out_drops_the_runs_own_animal_and_provenance_says_what_was_seen(tmp_path, capsys):
+    """The leave_target_out corpus of a synth-fly run is the listed corpus less synth-fly: the same file as
+    asking for that corpus by name. Its provenance names the presets, seeds, labels used and how many labeled
+    instants and views; MAE's says no labels."""
+    from benchmark.pretrain import corpus_datasets
+
+    lto = _cfg(tmp_path, "pretrain.leave_out_target=true")
+    assert corpus_datasets(lto) == ["synth-mouse"]
+    assert pretrained_dir(lto) == pretrained_dir(_cfg(tmp_path, "pretrain.datasets=[synth-mouse]"))
+    assert corpus_datasets(_cfg(tmp_path, "pretrain.leave_out_target=true", "dataset=synth-chickadee")) == [
+        "synth-fly",
+        "synth-mouse",
+    ]
+    main(["pretrain", *SMOKE, f"results_dir={tmp_path}", "pretrain.leave_out_target=true"])
+    corpus = json.loads((pretrained_dir(lto) / "provenance.json").read_text())["corpus"]
+    assert corpus["presets"] == ["mouse"] and corpus["seeds"] == [1000] and corpus["left_out"] == "fly"
+    assert corpus["labels_used"] is True and corpus["labeled_presets"] == ["mouse"]
+    assert (corpus["labeled_instants"], corpus["labeled_views"]) == (8, 16)  # 8 instants x 2 views
+    main(["pretrain", *SMOKE, f"results_dir={tmp_path}", "pretrain.objective=mae"])
+    mae = json.loads((pretrained_dir(_cfg(tmp_path, "pretrain.objective=mae")) / "provenance.json").read_text())
+    assert mae["corpus"]["presets"] == ["fly", "mouse"] and mae["corpus"]["labels_used"] is False
+    assert (mae["corpus"]["labeled_presets"], mae["corpus"]["labeled_instants"]) == ([], 0)
+    with pytest.raises(SystemExit) as exit_info:  # every corpus dataset is the target's animal
+        main(["pretrain", "profile=smoke", f"results_dir={tmp_path}", "pretrain.datasets=[synth-fly]",
+              "pretrain.leave_out_target=true"])  # fmt: skip
+    assert exit_info.value.code == 2 and "leaves no corpus" in capsys.readouterr().err
+
+
+def test_an_in_domain_backbone_stops_bench_train_unless_allowed_and_then_marks_every_row(tmp_path, capsys):
+    """A synth-mouse run on a backbone whose corpus holds synth-mouse labels stops with one line, before any
+    data or store is made; with backbone.allow_in_domain=true it runs and every table row says in_domain.
+    The same corpus pretrained with MAE (no labels) is not in domain."""
+    import pandas as pd
+
+    from benchmark.pretrain import check_in_domain
+
+    results, data = tmp_path / "results", tmp_path / "data"
+    common = [*SMOKE, f"results_dir={results}", f"data_root={data}", "dataset=synth-mouse",
+              "backbone.pretrained=true", f"backbone.weights={BENCH_PRETRAIN}", "predict.videos=false"]  # fmt: skip
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", *common, "method=svt"])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and err.count("\n") == 1
+    assert "'mouse'" in err and "backbone.allow_in_domain=true" in err and "synth-mouse" in err
+    assert not results.exists() and not data.exists()  # nothing made
+    main(["run", *common, "ablation=mvt", "ablation.methods=[svt]", "backbone.allow_in_domain=true"])
+    table = pd.read_csv(results / "tables" / "mvt" / "metrics.csv")
+    assert len(table) and table["in_domain"].all()
+    common.append("method=svt")
+    weights = pretrained_dir(compose("train", common)) / "backbone.safetensors"
+    assert check_in_domain(compose("train", common).dataset, weights, allow=True) is True
+    with pytest.raises(Exception, match="labels of 'mouse'"):
+        check_in_domain(compose("train", common).dataset, weights, allow=False)
+    mae = compose("train", [*common, "pretrain.objective=mae"])
+    from benchmark.pretrain import check_run_backbone
+
+    check_run_backbone(mae)  # no labels: not in domain, nothing raised

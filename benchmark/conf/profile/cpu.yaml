@@ -49,6 +49,7 @@ backbone:
 pretrain:
   objective: supervised
   datasets: [synth-fly, synth-mouse, synth-chickadee]
+  leave_out_target: true   # the corpus never holds the run's own animal (leave_target_out arm; issue 33)
   seeds: [1000]
   n_frames: 1000
   iterations: 2500
