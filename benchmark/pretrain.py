@@ -15,9 +15,10 @@ never saw a fly label, as the paper's generic backbones never saw one. The arms 
     random             backbone.pretrained=false
 
 A run whose backbone's corpus holds labels of its own animal stops (`check_in_domain`) unless
-``backbone.allow_in_domain=true``; its summary and table rows are then marked ``in_domain``. Every view of every labeled instant
-is one corpus image, at the size the profile's networks see that dataset. `methods.networks.pretrain`
-trains the backbone; the result is
+``backbone.allow_in_domain=true``; its summary and table rows are then marked ``in_domain``.
+
+Every view of every labeled instant is one corpus image, at the size the profile's networks see that
+dataset. `methods.networks.pretrain` trains the backbone; the result is
 
     <pretrain.cache_dir>/<backbone>-<objective>-<key>/backbone.safetensors   timm state dict (safetensors)
     <pretrain.cache_dir>/<backbone>-<objective>-<key>/provenance.json        corpus, steps, losses, config hash
@@ -261,6 +262,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
         PretrainConfigError: a bad ``pretrain:`` section or a backbone that is not a ViT.
     """
     from filelock import FileLock
+
     from benchmark.synthetic.presets import SynthConfigError
     from methods.fsutil import atomic_dir
     from methods.networks.backbones import BackboneSpec, save_vit_weights

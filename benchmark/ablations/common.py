@@ -110,9 +110,10 @@ def concat_artifacts(tracker: Tracker, runs: list, name: str, labels: Mapping[st
 def write_long_table(tracker: Tracker, runs: list, path, labels: Mapping[str, str] | None = None) -> pd.DataFrame:
     """The runs' long-format metrics tables, written atomically and returned. Every row carries its run's git
     SHA, config hash, code digest, whether that code is today's (``code_current``: False for rows a
-    ``reuse=any`` invocation took from runs made by other code) and whether its backbone was pretrained on
-    labels of the dataset's own animal (``in_domain``, `benchmark.pretrain.check_in_domain`). ``labels`` (config hash -> name) renames a
-    run's ``method`` to what this invocation calls it (a run another ablation or `bench train` made)."""
+    ``reuse=any`` invocation took from runs made by other code) and whether its backbone was pretrained
+    on labels of the dataset's own animal (``in_domain``, `benchmark.pretrain.check_in_domain`). ``labels``
+    (config hash -> name) renames a run's ``method`` to what this invocation calls it (a run another ablation or
+    `bench train` made)."""
     from benchmark.tracking import write_table_atomic
 
     tables = []

@@ -134,9 +134,8 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reu
     Returns:
         The ``config_hash`` of the run whose results stand for this one.
     """
-    from benchmark.runs import load_or_make_dataset
-
     from benchmark.pretrain import check_run_backbone
+    from benchmark.runs import load_or_make_dataset
 
     check_run_backbone(train_cfg)  # an in-domain backbone is refused before the run is claimed
     ds = ds if ds is not None else load_or_make_dataset(train_cfg.dataset)  # callers pass it when they have it

@@ -275,7 +275,8 @@ def _create_from_gridded_file(name: str, path: Path, grid: tuple[int, int], kwar
         saved = state["pos_embed"]
         if saved.shape[1] - prefix != grid[0] * grid[1]:
             raise BackboneWeightsError(
-                f"{path}: pos_embed holds {saved.shape[1] - prefix} patch tokens, not the recorded grid {grid[0]}x{grid[1]}"
+                f"{path}: pos_embed holds {saved.shape[1] - prefix} patch tokens, not the recorded grid "
+                f"{grid[0]}x{grid[1]}"
             )
         target = tuple(int(g) for g in model.patch_embed.grid_size)
         if target != tuple(grid):
