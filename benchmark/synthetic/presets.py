@@ -30,6 +30,7 @@ PRESETS: dict[tuple[str, int], str] = {
     ("fly", 1): "benchmark.synthetic.animals.fly",
     ("fly", 2): "benchmark.synthetic.animals.fly_v2",
     ("chickadee", 1): "benchmark.synthetic.animals.chickadee",
+    ("creature", 1): "benchmark.synthetic.animals.creature",  # the generic pretraining corpus (never benchmarked)
 }
 
 
