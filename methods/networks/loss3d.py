@@ -20,6 +20,11 @@ Under per-view geometric augmentation (``calibrated_augment=per_view``) each vie
 own, which the rig's camera models do not express; the module maps each view's predictions back through its
 warp (`augment.Warp.to_source`) before they are triangulated here against the un-augmented labels' 3D pose.
 
+With ``normalize=False`` and no cap (the method's ``loss_3d: paper``) it is the paper's loss exactly: the
+plain mean over keypoints and camera pairs of the pair's MSE to the ground truth, in the calibration's units²
+(``L = mean_{b, k, p} |X^p_bk - X_bk|^2 / 3``). The pose-extent normalisation and the per-pair cap are this
+suite's additions (``loss_3d: suite``, the default).
+
 ``cap`` (the method's ``loss_3d_cap``) truncates the quadratic per camera pair: a pair whose squared
 error exceeds ``cap`` extents² adds ``cap`` and no gradient. Without it (the paper's rule) a pair of
 nearly parallel rays, or one view's grossly wrong peak, gives a 3D error of many pose extents whose gradient
@@ -61,8 +66,9 @@ def triangulation_loss(
     has_rig: torch.Tensor | None = None,
     view_valid: torch.Tensor | None = None,
     cap: float | None = None,
+    normalize: bool = True,
 ) -> Float[torch.Tensor, ""]:
-    """The extent-normalized pairwise 3D MSE above.
+    """The extent-normalized pairwise 3D MSE above (``normalize=False``: in the calibration's units).
 
     Args:
         pred_uv: predicted original-frame pixels (finite; gradients flow back to them).
@@ -72,6 +78,7 @@ def triangulation_loss(
         view_valid: ``(B, V, K)`` bool, the views whose label of the keypoint is finite and inside the
             (augmented) frame; a camera pair counts only where both of its views are valid (None: all pairs).
         cap: truncate each pair's normalized squared error here (no gradient above); None: no cap.
+        normalize: divide by the squared pose extent (False with ``cap=None``: the paper's plain MSE).
 
     Returns:
         A scalar; exactly 0 (still attached to the graph) when no keypoint has a finite ground truth.
@@ -104,6 +111,9 @@ def triangulation_loss(
     ok_sample = torch.isfinite(extent) & (extent > 0)
     weight = (finite & ok_sample[:, None]).to(dtype)  # (B, K)
     scale = torch.where(ok_sample, extent, torch.ones_like(extent)) ** 2
+    if not normalize:
+        weight = finite.to(dtype)  # any sample with a finite ground truth counts, whatever its extent
+        scale = torch.ones_like(scale)
     sq = (pairs - filled[:, :, None, :]) ** 2
     sq = torch.where(pair_ok[..., None], sq, torch.zeros_like(sq))  # a pair with an unlabeled view: no loss
     n_pairs = pair_ok.sum(-1).clamp_min(1).to(dtype)

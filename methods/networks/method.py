@@ -85,7 +85,10 @@ class MethodSpec:
             (profile=cpu, measured on v2 synth-fly: README and ``benchmark/conf/profile/cpu.yaml``).
         loss_3d_log_weight: log of the 3D loss weight (paper: 0.3, i.e. weight e^0.3); None = no 3D loss.
         loss_3d_cap: a camera pair's squared 3D error (in pose extents², `loss3d.triangulation_loss`) above
-            which the pair adds this constant and no gradient; None = the paper's plain mean (no cap).
+            which the pair adds this constant and no gradient; None = no cap. Ignored under ``loss_3d="paper"``.
+        loss_3d: ``suite``: the 3D error in pose extents², capped per pair at ``loss_3d_cap`` (this suite's
+            additions); ``paper``: the paper's plain mean squared error in the calibration's units, no
+            normalisation, no cap (Appendix "3D loss").
         head_channels: width of the heatmap head's upsampling blocks (None = the profile's).
     """
 
@@ -100,6 +103,7 @@ class MethodSpec:
     calibrated_augment: Literal["3d", "per_view"] = "3d"
     loss_3d_log_weight: float | None = None
     loss_3d_cap: float | None = None
+    loss_3d: Literal["suite", "paper"] = "suite"
     head_channels: int | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -115,6 +119,8 @@ class MethodSpec:
                 f"method {self.name!r}: calibrated_augment (train.mvt_calibrated_augment) must be '3d' or "
                 f"'per_view', got {self.calibrated_augment!r}"
             )
+        if self.loss_3d not in ("suite", "paper"):
+            raise MethodSettingError(f"method {self.name!r}: loss_3d must be 'suite' or 'paper', got {self.loss_3d!r}")
         if self.geometric_augment and self.augment_3d is not None:
             raise MethodSettingError(
                 f"method {self.name!r}: per-view geometric augmentation and the 3D augmentation both warp the views; "

@@ -143,7 +143,8 @@ class PoseModule(L.LightningModule):
                     rig_from_batch(batch),
                     batch["has_rig"],
                     view_valid=torch.isfinite(keypoints).all(-1),
-                    cap=self.method.loss_3d_cap,
+                    cap=None if self.method.loss_3d == "paper" else self.method.loss_3d_cap,
+                    normalize=self.method.loss_3d != "paper",
                 )
                 total = total + self.method.loss_3d_weight * losses["3d"].float()
             losses["loss"] = total

@@ -151,3 +151,26 @@ def test_per_view_warped_predictions_are_triangulated_where_the_cameras_saw_them
     raw = float(triangulation_loss(as_seen, truth, cams, view_valid=valid))
     unwarped = float(triangulation_loss(back, truth, cams, view_valid=valid))
     assert raw > 1e-3 and unwarped < 1e-3 * raw
+
+
+def test_the_paper_form_is_the_plain_mse_in_calibration_units_against_opencv():
+    """``normalize=False`` with no cap (``loss_3d: paper``): the mean over keypoints and camera pairs of each
+    pair's MSE to the ground truth, in the rig's units² (OpenCV pairwise oracle), with no division by the pose
+    extent; a pair far off counts in full (no cap), so the suite's capped form is lower there."""
+    rig = netdata.ring_rig(3, size=(320, 240), focal=500.0, dist=(-0.05, 0.01, 0.0, 0.0, 0.0))
+    uv, truth, cams, _ = batch_of(rig, n=2, k=3, seed=4)
+    noisy = uv + torch.as_tensor(np.random.default_rng(1).normal(0, 2.0, uv.shape))
+    paper = float(triangulation_loss(noisy, truth, cams, cap=None, normalize=False))
+    expected = [
+        ((_opencv_pair_points(rig, noisy[b, :, k].numpy()) - truth[b, k].numpy()) ** 2).mean()
+        for b in range(2)
+        for k in range(3)
+    ]
+    np.testing.assert_allclose(paper, np.mean(expected), rtol=1e-3)
+    extent2 = np.mean([np.ptp(truth[b].numpy(), axis=0).max() ** 2 for b in range(2)])
+    assert abs(paper - float(triangulation_loss(noisy, truth, cams)) * extent2) > 1e-6 * paper  # not a rescaling
+    noisy[0, 1, 2] += 60.0  # one view's grossly wrong peak: the paper's form counts it in full
+    far = float(triangulation_loss(noisy, truth, cams, cap=None, normalize=False))
+    assert far > 5 * paper
+    capped = float(triangulation_loss(noisy, truth, cams, cap=1e-4))
+    assert capped < float(triangulation_loss(noisy, truth, cams, cap=None))

@@ -161,7 +161,7 @@ def test_seeds_make_an_ensemble(tiny_root):
     assert not np.array_equal(xy[0], xy[1])  # different seeds, different members
 
 
-@pytest.mark.parametrize("name", ["mvt", "mvt_patchmask", "mvt_3d", "mvt_pp"])
+@pytest.mark.parametrize("name", ["mvt", "mvt_patchmask", "mvt_viewmask", "mvt_3d", "mvt_pp"])
 def test_mvt_augmentation_follows_the_calibration_and_the_profile(name):
     from hydra.utils import instantiate
 
@@ -185,6 +185,12 @@ def test_mvt_augmentation_follows_the_calibration_and_the_profile(name):
         dataclasses.replace(cpu, calibrated_augment="2d")
     with pytest.raises(ValueError, match="both warp"):
         dataclasses.replace(cpu, geometric_augment=True)
+    # every multi-view model augments as MVT does (view masking had none on calibrated data until issue 33)
+    mvt = instantiate(compose("train", ["method=mvt", "profile=cpu"]).method)
+    for calibrated in (True, False):
+        ours, theirs = cpu.for_data(calibrated=calibrated), mvt.for_data(calibrated=calibrated)
+        if not cpu.needs_calibration or calibrated:
+            assert (ours.augment_3d, ours.geometric_augment) == (theirs.augment_3d, theirs.geometric_augment)
 
 
 def test_training_runs_the_resolved_augmentation(tiny_root):
@@ -214,4 +220,10 @@ def test_the_3d_loss_weight_is_the_profiles_and_an_override_wins(name):
     assert instantiate(own.method).loss_3d_log_weight == 1.0
     other = compose("train", [f"method={name}", "profile=cpu", "train.loss_3d_log_weight=0.3"])
     assert instantiate(other.method).loss_3d_log_weight == 0.3
+    # the loss's form: the suite's normalised, capped loss by default; the paper's plain MSE on request
+    assert instantiate(own.method).loss_3d == "suite"
+    paper = compose("train", [f"method={name}", "profile=cpu", "method.loss_3d=paper"])
+    assert instantiate(paper.method).loss_3d == "paper"
+    with pytest.raises(Exception, match="loss_3d must be"):  # hydra wraps the MethodSettingError
+        instantiate(compose("train", [f"method={name}", "method.loss_3d=plain"]).method)
     assert compose("train", ["method=mvt", "profile=cpu"]).method.get("loss_3d_log_weight") is None
