@@ -61,6 +61,8 @@ __all__ = [
 
 BENCH_PRETRAIN = "bench-pretrain"  # the backbone.weights value that means "this suite's pretrained file"
 WEIGHTS_FILE = "backbone.safetensors"
+# the package's own pretrained backbones (the profiles' defaults), used as they are when their key is asked for
+SHIPPED_DIR = Path(__file__).resolve().parent / "pretrained"
 PROVENANCE_FILE = "provenance.json"
 _CODE_ROOTS = ("benchmark.pretrain", "methods.networks.pretrain", "benchmark.synthetic.writer")
 
@@ -142,7 +144,7 @@ def _head_settings(cfg: Any) -> dict[str, Any]:
 def _request(cfg: Any) -> dict[str, Any]:
     """Everything the pretrained file depends on."""
     backbone = dict(to_plain(cfg.backbone))
-    section = {k: v for k, v in dict(to_plain(cfg.pretrain)).items() if k != "cache_dir"}
+    section = {k: v for k, v in dict(to_plain(cfg.pretrain)).items() if k not in ("cache_dir", "ship")}
     section["datasets"] = corpus_datasets(cfg)
     section.pop("leave_out_target", None)  # what it leaves is in ``datasets``: one corpus, one key
     corpora = []
@@ -276,7 +278,11 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
         raise PretrainConfigError(f"pretrain.datasets: {err}") from None
     weights = out / WEIGHTS_FILE
     if weights.is_file():
-        return weights
+        return _shipped_if_asked(cfg, weights)
+    shipped = SHIPPED_DIR / out.name / WEIGHTS_FILE
+    if shipped.is_file():  # the package's own copy (the default backbones): nothing to pretrain
+        return _shipped_if_asked(cfg, shipped)
+    _say_why_not_shipped(cfg, out.name)
     out.parent.mkdir(parents=True, exist_ok=True)
     with FileLock(out.parent / f".{out.name}.lock"):
         if weights.is_file():
@@ -316,6 +322,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
                 for c in corpora
             ],
             "corpus": _corpus_record(cfg, request, corpora, options.objective),
+            "request_digests": _request_digests(cfg),
             "code": request["code"],
             "render_seconds": round(render_seconds, 1),
             "train": describe(result),
@@ -332,6 +339,53 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
             f"{render_seconds:.0f} s, total {total:.0f} s); final loss {losses} -> {weights}",
             flush=True,
         )
+    return _shipped_if_asked(cfg, weights)
+
+
+def _request_digests(cfg: Any) -> dict[str, str]:
+    """One hash per part of the request (`_request`), so a shipped file can say which part it was made without."""
+    return {part: config_hash({part: value}) for part, value in _request(cfg).items()}
+
+
+def _say_why_not_shipped(cfg: Any, name: str) -> None:
+    """When the package ships a backbone of the same backbone, objective and corpus datasets under another key
+    (the pretraining code or schedule changed since it was made), say so and what differs before rebuilding."""
+    if not SHIPPED_DIR.is_dir():
+        return
+    datasets = corpus_datasets(cfg)
+    asked = _request_digests(cfg)
+    prefix = name.rsplit("-", 1)[0]
+    for folder in sorted(SHIPPED_DIR.glob(f"{prefix}-*")):
+        provenance = read_provenance(folder / WEIGHTS_FILE) or {}
+        if (provenance.get("corpus") or {}).get("datasets") != datasets:
+            continue
+        had = provenance.get("request_digests") or {}
+        differs = sorted(k for k in asked if had.get(k) != asked[k])
+        print(
+            f"[bench pretrain] the shipped backbone {folder.name} was made by another request (it differs in: "
+            f"{', '.join(differs) or 'its key'}): pretraining {name} here once; `bench pretrain "
+            f"pretrain.ship=true` refreshes the shipped file",
+            flush=True,
+        )
+        return
+
+
+def _shipped_if_asked(cfg: Any, weights: Path) -> Path:
+    """With ``pretrain.ship=true``, copy the backbone's folder into the package (:data:`SHIPPED_DIR`), replacing
+    any shipped folder of the same backbone, objective and corpus datasets; returns ``weights`` either way."""
+    if not cfg.pretrain.get("ship") or weights.parent.parent == SHIPPED_DIR:
+        return weights
+    import shutil
+
+    datasets = corpus_datasets(cfg)
+    prefix = weights.parent.name.rsplit("-", 1)[0]
+    for folder in SHIPPED_DIR.glob(f"{prefix}-*"):
+        if ((read_provenance(folder / WEIGHTS_FILE) or {}).get("corpus") or {}).get("datasets") == datasets:
+            shutil.rmtree(folder)
+    target = SHIPPED_DIR / weights.parent.name
+    SHIPPED_DIR.mkdir(exist_ok=True)
+    shutil.copytree(weights.parent, target, dirs_exist_ok=True)
+    print(f"[bench pretrain] shipped: {target} (commit it)", flush=True)
     return weights
 
 

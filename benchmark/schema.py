@@ -141,6 +141,7 @@ class PretrainSection:
     multiview_fraction: float = 0.0
     seed: int = 0
     cache_dir: str = "${results_dir}/pretrained"
+    ship: bool = False  # `bench pretrain pretrain.ship=true`: copy the result into the package (benchmark/pretrained/)
 
 
 @dataclass

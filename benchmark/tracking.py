@@ -63,6 +63,7 @@ NOT_RESULT_KEYS = frozenset(
         "out_dir",
         "jax_cache_dir",
         "cache_dir",
+        "ship",  # `bench pretrain pretrain.ship=true` copies the file into the package; the file is the same
         "hydra",
         "progress",
         "num_workers",

@@ -146,3 +146,33 @@ def test_an_in_domain_backbone_stops_bench_train_unless_allowed_and_then_marks_e
     from benchmark.pretrain import check_run_backbone
 
     check_run_backbone(mae)  # no labels: not in domain, nothing raised
+
+
+def test_a_shipped_backbone_is_used_as_it_is_and_a_stale_one_is_rebuilt_saying_why(tmp_path, monkeypatch, capsys):
+    """`bench pretrain pretrain.ship=true` copies the file into the package folder; a run whose key the package
+    holds pretrains nothing; when the request changes (here the schedule), the run says what differs from the
+    shipped file and pretrains its own."""
+    import benchmark.pretrain as pretrain_module
+
+    shipped = tmp_path / "package"
+    monkeypatch.setattr(pretrain_module, "SHIPPED_DIR", shipped)
+    main(["pretrain", *SMOKE, f"results_dir={tmp_path / 'a'}", "pretrain.ship=true"])
+    name = pretrained_dir(_cfg(tmp_path / "a")).name
+    assert (shipped / name / "backbone.safetensors").is_file() and (shipped / name / "provenance.json").is_file()
+    assert "shipped:" in capsys.readouterr().out
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("pretrained although the package ships this backbone")
+
+    monkeypatch.setattr("methods.networks.pretrain.pretrain_backbone", refuse)
+    fresh = _cfg(tmp_path / "b")  # an empty results folder: only the package has it
+    assert pretrain_module.ensure_pretrained(fresh) == shipped / name / "backbone.safetensors"
+    monkeypatch.undo()
+    monkeypatch.setattr(pretrain_module, "SHIPPED_DIR", shipped)
+    stale = _cfg(tmp_path / "b", "pretrain.iterations=5")
+    weights = pretrain_module.ensure_pretrained(stale)
+    out = capsys.readouterr().out
+    assert f"the shipped backbone {name} was made by another request (it differs in: pretrain)" in out
+    assert weights.parent.parent == tmp_path / "b" / "pretrained" and weights.is_file()
+    main(["pretrain", *SMOKE, f"results_dir={tmp_path / 'b'}", "pretrain.iterations=5", "pretrain.ship=true"])
+    assert [p.name for p in shipped.iterdir()] == [weights.parent.name]  # the stale copy replaced
