@@ -79,7 +79,8 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
             "the highest e.s.d. threshold of the comparison. Mean pose: the training labels' mean pose scored on "
             "the same entries; error / mean pose below 0.5 beats it by 2x; slope: of (prediction − mean) on "
             "(truth − mean), the smallest view's (1 tracks the pose, 0 does not). ⚠: not 2x better than the mean pose; "
-            "†: from runs made by other code (kept by reuse=any).",
+            "†: from runs made by other code (kept by reuse=any); in_domain: the backbone was pretrained on labels "
+            "of this animal.",
             "",
             "| method | dataset | n_train | seeds | all keypoints | hardest e.s.d. bin | mean pose | error / mean pose "
             "| slope | |",
@@ -100,6 +101,8 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
             flag = "⚠" if ratio is not None and np.nanmean(ratio) > 0.5 else ""
             if "code_current" in part and (part["code_current"].astype(str) == "False").any():
                 flag += " †"  # kept by reuse=any from runs made by other code
+            if "in_domain" in part and (part["in_domain"].astype(str) == "True").any():
+                flag += " in_domain"  # its backbone saw labels of this animal (backbone.allow_in_domain=true)
             lines.append(
                 f"| {method} | {dataset} | {n_train} | {len(values)} | {_pm(values)} | {hard} | "
                 + " | ".join(floor)

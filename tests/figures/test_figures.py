@@ -337,3 +337,28 @@ def test_render_writes_png_and_pdf(tmp_path):
     paths = mvt.render(_write(tables, curves=_curves(["svt", "mvt"])), tmp_path / "out", stem="aug3d")
     assert [p.name for p in paths] == ["aug3d.png", "aug3d.pdf"]
     assert all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_bench_figures_rerenders_the_committed_evidence_layout_in_place(tmp_path):
+    """`bench figures results_dir=docs/results`: ablation folders holding their tables directly (``mvt``,
+    ``mvt@synth-mouse``) are found, re-rendered into themselves with their summary, and a folder with no
+    figure module is passed over; the summary marks in-domain rows."""
+    from omegaconf import OmegaConf
+
+    from figures import available
+    from figures import main as figures_main
+
+    metrics = _metrics(["svt", "mvt"]).assign(in_domain=False)
+    metrics.loc[metrics["method"] == "mvt", "in_domain"] = True
+    for folder in ("mvt", "mvt@synth-mouse", "backbone_choice"):
+        (tmp_path / folder).mkdir()
+        _write(tmp_path / folder, metrics=metrics, curves=_curves(["svt", "mvt"]))
+    assert available(tmp_path) == ["mvt", "mvt@synth-mouse"]
+    paths = figures_main(OmegaConf.create({"results_dir": str(tmp_path), "ablation": None}))
+    for folder in ("mvt", "mvt@synth-mouse"):
+        assert {p.name for p in paths if p.parent.name == folder} == {"mvt.png", "mvt.pdf", f"{folder}_summary.md"}
+    summary = (tmp_path / "mvt" / "mvt_summary.md").read_text()
+    (mvt_row,) = [line for line in summary.splitlines() if line.startswith("| mvt | synth-fly")]
+    (svt_row,) = [line for line in summary.splitlines() if line.startswith("| svt | synth-fly")]
+    assert "in_domain" in mvt_row and "in_domain" not in svt_row
+    assert not list((tmp_path / "backbone_choice").glob("*.png"))
