@@ -4,6 +4,7 @@
 name: chickadee
 version: 1                 # bump when the data or its split changes (STYLE 9)
 kind: lightning_pose       # lightning_pose | mirror_fused | synthetic
+animal: chickadee               # the animal shown: `bench pretrain` leaves its synthetic preset out of the corpus (pretrain.leave_out_target)
 root: ${data_root}/chickadee
 views: null                # ordered view names; null = discover from CollectedData_<view>.csv (sorted)
 keypoints: null            # null = all keypoints of the CSVs, in file order

@@ -5,6 +5,7 @@
 name: mirror-mouse-example
 version: 1                 # bump when the data or its split changes (STYLE 9)
 kind: mirror_fused
+animal: mouse               # the animal shown: `bench pretrain` leaves its synthetic preset out of the corpus (pretrain.leave_out_target)
 root: ${sample_data}/mirror-mouse-example   # shipped with the package: benchmark/sample_data/
 views: [top, bot]
 keypoints: [paw1LH, paw2LF, paw3RF, paw4RH, tailBase, tailMid, nose]   # shared by both views; obs* dropped

@@ -3,6 +3,7 @@
 name: mouse
 version: 1                 # bump when the data or its split changes (STYLE 9)
 kind: lightning_pose       # lightning_pose | mirror_fused | synthetic
+animal: mouse               # the animal shown: `bench pretrain` leaves its synthetic preset out of the corpus (pretrain.leave_out_target)
 root: ${data_root}/mouse
 views: [top, bot]
 keypoints: [paw1LH, paw2LF, paw3RF, paw4RH, tailBase, tailMid, nose]
