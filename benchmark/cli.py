@@ -35,6 +35,7 @@ import sys
 from pathlib import Path
 
 from benchmark.config import REGISTRY_GROUPS, compose, quiet_dependencies, registered
+from benchmark.path_settings import check_folder_settings
 
 # verb -> (root config, "module:function"); the config group folders are the registry (STYLE 1)
 VERBS = {
@@ -80,6 +81,7 @@ def _cmd_data(args: list[str]) -> None:
     force = "--force" in args[1:]
     _check_choices(overrides, CHOICES["data"])
     cfg = compose("config", overrides)
+    check_folder_settings(cfg, ["data_root"] if action == "make" else [])
     if action == "make":
         if cfg.dataset.kind != "synthetic":
             raise SystemExit(
@@ -268,12 +270,27 @@ def main(argv: list[str] | None = None) -> None:
     except BrokenPipeError:  # `bench list | head`: the reader left; nothing to report
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         raise SystemExit(0) from None
+    except KeyboardInterrupt:  # Ctrl-C: the commands write through staging folders, so nothing is half-written
+        if debug:
+            raise
+        print(f"bench {argv[0]}: interrupted; {_interrupted_note(argv)}", file=sys.stderr)
+        raise SystemExit(130) from None
     except BaseException as err:
         message = None if debug else user_error_message(err, argv[1:])
         if message is None:
             raise
         print(f"bench {argv[0]}: {message}", file=sys.stderr)
         raise UserErrorExit(message) from None
+
+
+def _interrupted_note(argv: list[str]) -> str:
+    """What an interrupted command left: `bench smooth` nothing in its out_dir; network runs their finished runs."""
+    given = dict(a.split("=", 1) for a in argv[1:] if "=" in a)
+    if argv[0] == "smooth":
+        return f"nothing written to {given.get('out_dir', 'out_dir')}"
+    if argv[0] in ("run", "train", "pretrain"):
+        return "finished runs are kept (and reused by the next command); the unfinished one is not"
+    return "nothing more done"
 
 
 class _HoldJobErrorLine:
@@ -329,6 +346,7 @@ def _dispatch(verb: str, args: list[str], debug: bool = False) -> None:
         module_name, function = target.split(":")
         _check_choices(args, CHOICES[verb])
         cfg = compose(config_name, args)
+        check_folder_settings(cfg)  # a folder setting that names a file or a dangling link: one line, now
         getattr(importlib.import_module(module_name), function)(cfg)
     else:
         raise SystemExit(f"unknown verb {verb!r}; verbs: list, data, run, {', '.join(VERBS)}")

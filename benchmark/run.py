@@ -36,12 +36,14 @@ def train_overrides(task_overrides: list[str]) -> list[str]:
 
 def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, Any]:
     """Run one ablation. Returns ``{"runs": [...], "tables": path, "figures": [paths]}``."""
+    from benchmark.path_settings import check_folder_settings
     from benchmark.smooth import enable_compilation_cache
     from benchmark.tracking import REUSE_RULES, Tracker
 
     ablation = cfg.ablation
     if cfg.get("reuse", "code") not in REUSE_RULES:
         raise SystemExit(f"reuse={cfg.reuse!r}: expected one of {list(REUSE_RULES)}")
+    check_folder_settings(cfg)  # results_dir, data_root, jax_cache_dir: a file or a dangling link is one line
     tracker = Tracker(cfg.results_dir)
     enable_compilation_cache(cfg.get("jax_cache_dir"))  # the smoothers compile once per shape, not once per run
     runner = importlib.import_module(f"benchmark.ablations.{ablation.kind}")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -190,3 +191,41 @@ def test_a_bad_training_option_is_one_line_before_any_data_is_made(tmp_path, mon
         main(cfg)
     assert user_error_message(caught.value, []) == "train.lr_milestones: [0.5, 1.5] must lie strictly between 0 and 1"
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_folder_settings_that_cannot_be_folders_are_one_line_before_anything_runs(ensemble, tmp_path, capsys):
+    """A file, a dangling link, an empty value or a place under a file, for jax_cache_dir, out_dir, data_root and
+    results_dir: one line naming the key and the reason, exit 2, nothing written (issue 36)."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder")
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(tmp_path / "gone")
+    smooth_args = ["smooth", f"input_dir={ensemble}", "views=[top,bot]"]
+    out = f"out_dir={tmp_path / 'out'}"
+    cases = [
+        ([*smooth_args, out, f"jax_cache_dir={a_file}"], f"jax_cache_dir={a_file}: is a file, not a folder"),
+        ([*smooth_args, f"out_dir={dangling}", "jax_cache_dir=null"], f"out_dir={dangling}: a link to "),
+        ([*smooth_args, "out_dir=", "jax_cache_dir=null"], "out_dir: empty; give a folder path"),
+        ([*smooth_args, f"out_dir={a_file}/x", "jax_cache_dir=null"], f"out_dir={a_file}/x: {a_file} is a file"),
+        (["data", "make", "dataset=synth-mouse", f"data_root={a_file}"], f"data_root={a_file}: is a file"),
+        (["train", "profile=smoke", f"results_dir={a_file}"], f"results_dir={a_file}: is a file, not a folder"),
+    ]
+    for argv, message in cases:
+        line = one_line_error(argv, capsys)
+        assert line.startswith(message), (argv, line)
+    assert not (tmp_path / "out").exists() and not (tmp_path / "gone").exists()
+    assert not list(tmp_path.glob("*.csv")) and not list(Path.cwd().glob("top.csv"))
+
+
+def test_ctrl_c_is_one_line_exit_130_and_leaves_nothing(ensemble, tmp_path, monkeypatch, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(smooth, "run_postprocessor", interrupted)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["smooth", f"input_dir={ensemble}", "views=[top,bot]", f"out_dir={out}", "jax_cache_dir=null"])
+    assert exit_info.value.code == 130
+    err = capsys.readouterr().err
+    assert err == f"bench smooth: interrupted; nothing written to {out}\n"
+    assert not out.exists()
