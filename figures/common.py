@@ -8,14 +8,31 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-__all__ = ["save", "esd_curve_panel", "write_summary", "method_order", "read_table"]
+__all__ = ["save", "esd_curve_panel", "write_summary", "method_order", "read_table", "TablesError"]
 
 PALETTE = "colorblind"
 
 
+class TablesError(ValueError):
+    """A table a figure reads is damaged (empty, cut short, not CSV): the message names the file."""
+
+
 def read_table(tables_dir: Path, name: str) -> pd.DataFrame | None:
+    """Table ``name`` of an ablation, or None when it is not there.
+
+    Raises:
+        TablesError: the file is there but is not a readable table (naming it and why).
+    """
     path = Path(tables_dir) / name
-    return pd.read_csv(path) if path.exists() else None
+    if not path.exists():
+        return None
+    try:
+        return pd.read_csv(path)
+    except pd.errors.EmptyDataError:
+        raise TablesError(f"{path}: empty (a partial write?); re-run the ablation to rewrite its tables") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise TablesError(f"{path}: not a readable CSV table ({reason})") from None
 
 
 def method_order(frame: pd.DataFrame) -> list[str]:

@@ -362,3 +362,27 @@ def test_bench_figures_rerenders_the_committed_evidence_layout_in_place(tmp_path
     (svt_row,) = [line for line in summary.splitlines() if line.startswith("| svt | synth-fly")]
     assert "in_domain" in mvt_row and "in_domain" not in svt_row
     assert not list((tmp_path / "backbone_choice").glob("*.png"))
+
+
+def test_bench_figures_names_a_missing_or_damaged_table_in_one_line(tmp_path, capsys):
+    """Partial or corrupted tables: `bench figures` exits 2 with one line naming the file (issue 36)."""
+    from benchmark.cli import main
+
+    tables = tmp_path / "tables" / "mvt"
+    tables.mkdir(parents=True)
+
+    def error(*damage) -> str:
+        with pytest.raises(SystemExit) as exit_info:
+            main(["figures", f"results_dir={tmp_path}", "ablation=mvt"])
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1, err
+        return err
+
+    assert "curves.csv" in error()  # the table the figure needs is missing
+    (tables / "curves.csv").write_text("")
+    assert f"{tables / 'curves.csv'}: empty" in error()
+    (tables / "curves.csv").write_text('method,dataset\n"svt,synth-fly\n')
+    assert f"{tables / 'curves.csv'}: not a readable CSV table" in error()
+    (tables / "curves.csv").write_text("method,dataset\nsvt,synth-fly\n")
+    assert "has no column" in error()
