@@ -83,6 +83,17 @@ def discover_files(input_dir: Path, views: list[str]) -> dict[str, dict[str, Pat
     return members
 
 
+def _refuse_repeated_frames(index: Sequence[str], path) -> None:
+    """One row per frame: a frame named twice (even in every file alike) would be two instants to a smoother."""
+    seen: dict[str, int] = {}
+    for row, name in enumerate(index):
+        if name in seen:
+            raise PredictionFilesError(
+                f"{path}: frame {name!r} is on rows {seen[name]} and {row}; every frame must appear once"
+            )
+        seen[name] = row
+
+
 def load_ensemble(members: Mapping[str, Mapping[str, str | Path]], views: Sequence[str], rows_by_view: bool = False):
     """Read every member's CSVs into ``preds (M, T, V, K, 2)``, ``likelihood (M, T, V, K)``.
 
@@ -95,7 +106,8 @@ def load_ensemble(members: Mapping[str, Mapping[str, str | Path]], views: Sequen
         ``(preds, likelihood, frame index of the first view, keypoint names)``.
 
     Raises:
-        PredictionFilesError: files that disagree on frame count, frame index or keypoints (named).
+        PredictionFilesError: files that disagree on frame count, frame index or keypoints, or that name a
+            frame twice (named).
     """
     tables = {key: {v: read_lp_csv(Path(p)) for v, p in per_view.items()} for key, per_view in members.items()}
     first_key = next(iter(tables))
@@ -104,6 +116,7 @@ def load_ensemble(members: Mapping[str, Mapping[str, str | Path]], views: Sequen
     for key, per_view in tables.items():
         for view in views:
             table, path = per_view[view], members[key][view]
+            _refuse_repeated_frames(table.index, path)
             view_ref, view_ref_path = (
                 (tables[first_key][view], Path(members[first_key][view])) if rows_by_view else (ref, ref_path)
             )

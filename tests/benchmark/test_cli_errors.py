@@ -229,3 +229,23 @@ def test_ctrl_c_is_one_line_exit_130_and_leaves_nothing(ensemble, tmp_path, monk
     err = capsys.readouterr().err
     assert err == f"bench smooth: interrupted; nothing written to {out}\n"
     assert not out.exists()
+
+
+def test_a_frame_named_twice_in_every_file_is_refused_naming_file_and_rows(tmp_path, capsys):
+    """A duplicated frame index, consistent across the files, is not two instants (issue 36)."""
+    folder = tmp_path / "dup"
+    folder.mkdir()
+    rng = np.random.default_rng(0)
+    index = [str(t) for t in range(10)]
+    index[6] = "3"
+    for m in range(2):
+        for view in ("top", "bot"):
+            write_lp_csv(folder / f"model{m}_{view}.csv", LabelTable(index, ["nose"], 50 + rng.normal(size=(10, 1, 2))))
+    line = one_line_error(
+        ["smooth", f"input_dir={folder}", "views=[top,bot]", f"out_dir={tmp_path / 'out'}", "jax_cache_dir=null"],
+        capsys,
+    )
+    assert (
+        "model0_bot.csv: frame '3' is on rows 3 and 6" in line or "model0_top.csv: frame '3' is on rows 3 and 6" in line
+    )
+    assert not (tmp_path / "out").exists()
