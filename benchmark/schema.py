@@ -198,6 +198,10 @@ class SmoothRoot(_Common):
     heldout_dir: Optional[str] = None  # members' predictions on labelled frames none trained on: variance calibration
     heldout_labels: Optional[str] = None  # those frames' labels: CollectedData_<view>.csv per view
     jax_cache_dir: Optional[str] = "~/.cache/mvpose-bench/jax"
+    # a prediction coordinate beyond the bound (10 x the image's longer side with a calibration, else max_abs_px)
+    # is refused naming its file, row, keypoint and column; on_outlier=nan: treated as missing and named
+    on_outlier: str = "refuse"
+    max_abs_px: float = 1.0e6
     postprocess: Any = None
 
 

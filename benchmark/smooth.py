@@ -199,6 +199,76 @@ def check_postprocessor(pp_cfg: DictConfig, n_views: int, n_keypoints: int) -> N
         raise SmoothInputError(f"postprocess.{err}") from None
 
 
+OUTLIER_RULES = ("refuse", "nan")
+BOUND_PER_SIDE = 10.0  # with a calibration: a coordinate may lie this many image sides away, no further
+
+
+def _bounds(cfg: DictConfig, rig, views: list[str]) -> np.ndarray:
+    """Per view, the largest |coordinate| a prediction may have: 10 x the camera's longer image side where a
+    calibration gives it, else ``max_abs_px``."""
+    limit = float(cfg.max_abs_px)
+    if not np.isfinite(limit) or limit <= 0:
+        raise SmoothInputError(f"max_abs_px={cfg.max_abs_px}: must be a positive number of pixels")
+    if cfg.on_outlier not in OUTLIER_RULES:
+        raise SmoothInputError(f"on_outlier={cfg.on_outlier}: must be one of {list(OUTLIER_RULES)}")
+    if rig is None:
+        return np.full(len(views), limit)
+    return np.array([min(limit, BOUND_PER_SIDE * max(rig[v].size)) for v in views], dtype=float)
+
+
+def screen_outliers(preds, members, views, keypoints, index, bounds: np.ndarray, rule: str) -> list[str]:
+    """Coordinates beyond their view's bound: refused (``rule="refuse"``), or made NaN in ``preds`` in place
+    (``"nan"``) and returned, one line each, for the summary. No smoother ever squares such a number.
+
+    Raises:
+        SmoothInputError: the first such coordinate, naming its file, row, frame, keypoint and column.
+    """
+    with np.errstate(invalid="ignore"):
+        beyond = np.abs(preds) > bounds[None, None, :, None, None]  # (M, T, V, K, 2)
+    if not beyond.any():
+        return []
+    names = list(members)
+    hits = np.argwhere(beyond)
+    if rule == "refuse":
+        m, t, v, k, c = hits[0]
+        raise SmoothInputError(
+            f"{members[names[m]][views[v]]}: row {t} (frame {index[t]}), keypoint {keypoints[k]}, column "
+            f"{'xy'[c]} = {preds[m, t, v, k, c]:.6g} is beyond ±{bounds[v]:.6g} px ({len(hits)} such values in "
+            f"all); fix the file, or on_outlier=nan treats them as missing"
+        )
+    notes = []
+    for m, t, v, k in sorted({tuple(h[:4]) for h in hits}):
+        notes.append(f"{Path(members[names[m]][views[v]]).name} frame {index[t]} {keypoints[k]}")
+    preds[np.any(beyond, axis=-1)] = np.nan
+    return notes
+
+
+def blank_nonfinite(result, never: np.ndarray):
+    """NaN in place of any infinite mean or variance (no output holds inf), and the ``(V, K)`` entries where a
+    seen keypoint came out not finite in some frame (the smoother failed there), for the summary."""
+    bad = ~np.isfinite(result.mean).all(-1) | ~np.isfinite(result.var).all(-1)  # (T, V, K)
+    failed = bad.any(axis=0) & ~never
+    if not (np.isinf(result.mean).any() or np.isinf(result.var).any()):
+        return result, failed
+    clean = {k: np.where(np.isinf(getattr(result, k)), np.nan, getattr(result, k)) for k in ("mean", "var")}
+    return result._replace(**clean), failed
+
+
+def _nan_notes(outliers: list[str], failed: np.ndarray, views: list[str], keypoints: list[str]) -> list[str]:
+    """Summary lines naming every entry written as NaN for a reason other than never being predicted."""
+    lines = []
+    if outliers:
+        shown = "; ".join(outliers[:10]) + (f"; and {len(outliers) - 10} more" if len(outliers) > 10 else "")
+        lines.append(f"  outliers treated as missing (on_outlier=nan), {len(outliers)} entries: {shown}")
+    for v, view in enumerate(views):
+        names = [keypoints[k] for k in np.flatnonzero(failed[v])]
+        if names:
+            lines.append(
+                f"  written as NaN in some frames of view {view!r}, the smoother gave no finite value: {names}"
+            )
+    return lines
+
+
 def blank_unobserved(result, preds: np.ndarray):
     """NaN where the ensemble gives the method nothing to estimate from, and what was blanked.
 
@@ -423,6 +493,7 @@ def main(cfg: DictConfig) -> None:
     rig = _load_rig(cfg, views) if cfg.get("calibration") else None
     members = discover_files(input_dir, views)
     preds, likelihood, index, keypoints = load_ensemble(members, views)
+    outliers = screen_outliers(preds, members, views, keypoints, index, _bounds(cfg, rig, views), cfg.on_outlier)
     if preds.shape[1] == 0:
         first = next(iter(members.values()))[views[0]]
         raise SmoothInputError(f"{first}: no frames (a header without data rows); nothing to smooth")
@@ -445,6 +516,7 @@ def main(cfg: DictConfig) -> None:
 
             result = scale_variance(result, scale)
         result, never = blank_unobserved(result, preds)
+        result, failed = blank_nonfinite(result, never)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # frames where every member is NaN
             valid = np.all(np.isfinite(preds), axis=-1)
@@ -455,6 +527,8 @@ def main(cfg: DictConfig) -> None:
         staging.discard()
         raise
     print(_summary(result, keypoints, name, time.perf_counter() - start, written, never, views))
+    for line in _nan_notes(outliers, failed, views, keypoints):
+        print(line)
     if scale is not None:
         print(
             f"  posterior variances x {scale[0]:.4g}: the 90% interval fitted on {n_heldout} held-out labelled frames"

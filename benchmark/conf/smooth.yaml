@@ -16,6 +16,8 @@ heldout_dir: null         # the members' CSVs (named as in input_dir) on labelle
 heldout_labels: null      #   with their labels (CollectedData_<view>.csv), the posterior variance is scaled so
                           #   the 90% interval holds 90% of those entries (methods/postprocess/calibration.py)
 jax_cache_dir: ~/.cache/mvpose-bench/jax   # compiled smoothers kept between runs (null: off)
+on_outlier: refuse        # a coordinate beyond the bound: refuse (one line naming file, row, keypoint, column) or nan
+max_abs_px: 1.0e6         # the bound without a calibration; with one, 10 x each camera's longer image side
 
 data_root: datasets
 results_dir: results

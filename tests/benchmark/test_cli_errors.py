@@ -249,3 +249,43 @@ def test_a_frame_named_twice_in_every_file_is_refused_naming_file_and_rows(tmp_p
         "model0_bot.csv: frame '3' is on rows 3 and 6" in line or "model0_top.csv: frame '3' is on rows 3 and 6" in line
     )
     assert not (tmp_path / "out").exists()
+
+
+def _ensemble_with(folder: Path, value: float, members=(0,)) -> Path:
+    """The mirror-like 2-member ensemble with ``value`` in paw x at frame 4 of the given members' top view."""
+    folder.mkdir()
+    rng = np.random.default_rng(0)
+    for m in range(2):
+        for view in ("top", "bot"):
+            xy = 50 + rng.normal(size=(30, 2, 2))
+            if view == "top" and m in members:
+                xy[4, 1, 0] = value
+            write_lp_csv(folder / f"model{m}_{view}.csv", LabelTable([str(t) for t in range(30)], ["nose", "paw"], xy))
+    return folder
+
+
+def test_huge_finite_coordinates_are_refused_naming_the_cell_or_made_missing_and_named(tmp_path, capsys):
+    """1e160 in one member (issue 36): refused with file, row, keypoint and column; with on_outlier=nan the entry
+    is missing, named in the summary, and no output holds inf or a NaN the summary does not name."""
+    from benchmark.loaders.lp_csv import read_lp_csv
+
+    folder = _ensemble_with(tmp_path / "huge", 1e160)
+    base = ["smooth", f"input_dir={folder}", "views=[top,bot]", "jax_cache_dir=null"]
+    line = one_line_error([*base, f"out_dir={tmp_path / 'out'}"], capsys)
+    assert line.startswith(f"{folder / 'model0_top.csv'}: row 4 (frame 4), keypoint paw, column x = 1e+160 is beyond")
+    assert not (tmp_path / "out").exists()
+    main([*base, f"out_dir={tmp_path / 'out'}", "on_outlier=nan"])
+    out = capsys.readouterr().out
+    assert "outliers treated as missing (on_outlier=nan), 1 entries: model0_top.csv frame 4 paw" in out
+    for view in ("top", "bot"):
+        table = read_lp_csv(tmp_path / "out" / f"{view}.csv")  # the suite's reader refuses inf
+        assert np.isfinite(table.xy).all()
+    # the other member still saw frame 4: the smoothed paw there is near the clean member's, not 1e160
+    assert abs(read_lp_csv(tmp_path / "out" / "top.csv").xy[4, 1, 0] - 50) < 5
+    # values within the bound, however large, smooth to finite output
+    near = _ensemble_with(tmp_path / "near", 9e5, members=(0, 1))
+    main(["smooth", f"input_dir={near}", "views=[top,bot]", "jax_cache_dir=null", f"out_dir={tmp_path / 'o2'}"])
+    assert np.isfinite(read_lp_csv(tmp_path / "o2" / "top.csv").xy).all()
+    assert one_line_error([*base, f"out_dir={tmp_path / 'o3'}", "on_outlier=drop"], capsys).startswith(
+        "on_outlier=drop: must be one of"
+    )
