@@ -202,6 +202,9 @@ class SmoothRoot(_Common):
     # is refused naming its file, row, keypoint and column; on_outlier=nan: treated as missing and named
     on_outlier: str = "refuse"
     max_abs_px: float = 1.0e6
+    allow_degenerate_rig: bool = (
+        False  # a calibration failing a rig check (methods.geometry.rig_checks): warn, not refuse
+    )
     postprocess: Any = None
 
 

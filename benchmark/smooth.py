@@ -87,7 +87,7 @@ def _load_rig(cfg: DictConfig, views: list[str]):
     from methods.geometry import read_calibration
 
     path = Path(cfg.calibration)
-    rig = read_calibration(path)
+    rig = read_calibration(path, allow_degenerate=bool(cfg.get("allow_degenerate_rig", False)))
     matched = [v for v in views if v in rig.names]
     if not matched:
         raise SmoothInputError(f"{path}: calibration cameras {rig.names} match none of the views {views}")

@@ -22,6 +22,7 @@ from __future__ import annotations
 import os
 import re
 import tomllib
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,7 @@ import tomli_w
 from methods.errors import BenchUserError
 from methods.fsutil import atomic_open
 from methods.geometry.camera import Camera, CameraRig
+from methods.geometry.rig_checks import rig_problems
 
 __all__ = ["CalibrationError", "calibration_data", "read_calibration", "write_calibration"]
 
@@ -129,19 +131,24 @@ def _camera(path: Path, key: str, section: dict) -> Camera:
         raise CalibrationError(f"{where}: {err}") from None
 
 
-def read_calibration(path: str | os.PathLike, views: list[str] | None = None) -> CameraRig:
-    """Read an Anipose calibration TOML.
+def read_calibration(
+    path: str | os.PathLike, views: list[str] | None = None, allow_degenerate: bool = False
+) -> CameraRig:
+    """Read an Anipose calibration TOML, and check that its rig is usable (`methods.geometry.rig_checks`).
 
     Args:
         path: the TOML file.
         views: if given, return the cameras of these views in this order; every view must have a camera.
+        allow_degenerate: a rig that fails a check is returned with a warning per problem instead of refused.
 
     Raises:
         CalibrationError: a missing file or a folder, bytes that are not UTF-8, invalid TOML, no
             ``cam_<n>`` sections, a section or ``metadata`` that is not a table, a missing key, a malformed
             value (a size other than two positive integers, a matrix other than 3 x 3 with positive focal
             lengths and last row ``[0, 0, 1]``, non-numbers, non-finite numbers), duplicate camera numbers or
-            names, or views without a camera. The message names the file, and the section and key.
+            names, or views without a camera. The message names the file, and the section and key. A rig
+            failing a check of `methods.geometry.rig_checks` (the file, the camera and the check), unless
+            ``allow_degenerate``.
     """
     path = Path(path)
     data = _load_toml(path)
@@ -163,9 +170,16 @@ def read_calibration(path: str | os.PathLike, views: list[str] | None = None) ->
         raise CalibrationError(f"{path}: [metadata] must be a table, got {type(metadata).__name__}")
     try:
         rig = CameraRig(tuple(cameras), dict(metadata))
-        return rig if views is None else rig.subset(list(views))
+        rig = rig if views is None else rig.subset(list(views))
     except (KeyError, ValueError) as err:
         raise CalibrationError(f"{path}: {err.args[0]}") from None
+    problems = rig_problems(rig)
+    if problems and not allow_degenerate:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise CalibrationError(f"{path}: {problems[0]}{more}; allow_degenerate_rig=true accepts such a rig")
+    for problem in problems:
+        warnings.warn(f"{path}: {problem} (accepted: allow_degenerate_rig=true)", stacklevel=2)
+    return rig
 
 
 def calibration_data(rig: CameraRig) -> dict:
