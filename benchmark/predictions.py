@@ -89,18 +89,25 @@ def _refuse_repeated_frames(index: Sequence[str], path) -> None:
     for row, name in enumerate(index):
         if name in seen:
             raise PredictionFilesError(
-                f"{path}: frame {name!r} is on rows {seen[name]} and {row}; every frame must appear once"
+                f"{path}: frame {name!r} is on rows {seen[name]} and {row}; every frame must appear once "
+                f"(allow_duplicate_frames=true takes the rows as consecutive instants)"
             )
         seen[name] = row
 
 
-def load_ensemble(members: Mapping[str, Mapping[str, str | Path]], views: Sequence[str], rows_by_view: bool = False):
+def load_ensemble(
+    members: Mapping[str, Mapping[str, str | Path]],
+    views: Sequence[str],
+    rows_by_view: bool = False,
+    allow_duplicate_frames: bool = False,
+):
     """Read every member's CSVs into ``preds (M, T, V, K, 2)``, ``likelihood (M, T, V, K)``.
 
     Every file has the first file's frame count, frame index and keypoints (in any order; the first file's
     order is used). With ``rows_by_view`` the frame index need only agree among the files of one view
     (labeled-frame predictions name their rows by each view's image path). A file without a likelihood
-    column counts as confidence 1.
+    column counts as confidence 1. A frame named twice in a file is refused unless ``allow_duplicate_frames``
+    (the rows are then taken as consecutive instants, as they stand).
 
     Returns:
         ``(preds, likelihood, frame index of the first view, keypoint names)``.
@@ -116,7 +123,8 @@ def load_ensemble(members: Mapping[str, Mapping[str, str | Path]], views: Sequen
     for key, per_view in tables.items():
         for view in views:
             table, path = per_view[view], members[key][view]
-            _refuse_repeated_frames(table.index, path)
+            if not allow_duplicate_frames:
+                _refuse_repeated_frames(table.index, path)
             view_ref, view_ref_path = (
                 (tables[first_key][view], Path(members[first_key][view])) if rows_by_view else (ref, ref_path)
             )

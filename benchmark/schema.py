@@ -202,9 +202,8 @@ class SmoothRoot(_Common):
     # is refused naming its file, row, keypoint and column; on_outlier=nan: treated as missing and named
     on_outlier: str = "refuse"
     max_abs_px: float = 1.0e6
-    allow_degenerate_rig: bool = (
-        False  # a calibration failing a rig check (methods.geometry.rig_checks): warn, not refuse
-    )
+    allow_duplicate_frames: bool = False  # a frame named twice in a member's CSV: refused unless true
+    allow_degenerate_rig: bool = False  # a calibration failing a rig check (methods.geometry.rig_checks): warn
     postprocess: Any = None
 
 

@@ -492,7 +492,9 @@ def main(cfg: DictConfig) -> None:
     input_dir, out_dir = Path(cfg.input_dir), Path(cfg.out_dir)
     rig = _load_rig(cfg, views) if cfg.get("calibration") else None
     members = discover_files(input_dir, views)
-    preds, likelihood, index, keypoints = load_ensemble(members, views)
+    preds, likelihood, index, keypoints = load_ensemble(
+        members, views, allow_duplicate_frames=bool(cfg.get("allow_duplicate_frames", False))
+    )
     outliers = screen_outliers(preds, members, views, keypoints, index, _bounds(cfg, rig, views), cfg.on_outlier)
     if preds.shape[1] == 0:
         first = next(iter(members.values()))[views[0]]

@@ -18,6 +18,7 @@ heldout_labels: null      #   with their labels (CollectedData_<view>.csv), the 
 jax_cache_dir: ~/.cache/mvpose-bench/jax   # compiled smoothers kept between runs (null: off)
 on_outlier: refuse        # a coordinate beyond the bound: refuse (one line naming file, row, keypoint, column) or nan
 max_abs_px: 1.0e6         # the bound without a calibration; with one, 10 x each camera's longer image side
+allow_duplicate_frames: false # true: a frame index named twice is taken as consecutive instants, not refused
 allow_degenerate_rig: false   # true: a calibration failing a rig check (methods/geometry/rig_checks.py) is warned about, not refused
 
 data_root: datasets

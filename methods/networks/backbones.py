@@ -220,10 +220,13 @@ def save_vit_weights(
 ) -> None:
     """Write a ViT's timm state dict as safetensors with its position embedding's token ``grid`` (rows, columns)
     recorded, so :class:`Backbone` resamples it from that grid to any input's (timm alone assumes a square one)."""
-    from safetensors.torch import save_file
+    from safetensors.torch import save
+
+    from methods.fsutil import atomic_write_bytes
 
     tensors = {k: v.detach().contiguous() for k, v in state_dict.items()}
-    save_file(tensors, str(path), metadata={**dict(metadata), POS_EMBED_GRID: f"{int(grid[0])}x{int(grid[1])}"})
+    data = save(tensors, metadata={**dict(metadata), POS_EMBED_GRID: f"{int(grid[0])}x{int(grid[1])}"})
+    atomic_write_bytes(path, data)  # mode 0644 less the umask, as every file the suite writes (safetensors: 0600)
 
 
 def _recorded_grid(path: Path) -> tuple[int, int] | None:

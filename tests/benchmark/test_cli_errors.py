@@ -14,7 +14,7 @@ import pytest
 
 import benchmark.smooth as smooth
 from benchmark.cli import main
-from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
+from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
 from benchmark.smooth import SmoothInputError
 
 
@@ -248,7 +248,11 @@ def test_a_frame_named_twice_in_every_file_is_refused_naming_file_and_rows(tmp_p
     assert (
         "model0_bot.csv: frame '3' is on rows 3 and 6" in line or "model0_top.csv: frame '3' is on rows 3 and 6" in line
     )
+    assert "allow_duplicate_frames=true" in line
     assert not (tmp_path / "out").exists()
+    main(["smooth", f"input_dir={folder}", "views=[top,bot]", f"out_dir={tmp_path / 'out'}", "jax_cache_dir=null",
+          "allow_duplicate_frames=true"])  # fmt: skip
+    assert len(read_lp_csv(tmp_path / "out" / "top.csv").index) == 10
 
 
 def _ensemble_with(folder: Path, value: float, members=(0,)) -> Path:

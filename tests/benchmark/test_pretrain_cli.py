@@ -4,6 +4,7 @@ line when asked for something it cannot make, and loaded by the runs that ask fo
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 import torch
@@ -146,6 +147,14 @@ def test_an_in_domain_backbone_stops_bench_train_unless_allowed_and_then_marks_e
     from benchmark.pretrain import check_run_backbone
 
     check_run_backbone(mae)  # no labels: not in domain, nothing raised
+    # every file the suite wrote has one mode (0644 less the umask), the weights too: a lab's colleagues can read
+    # them from a shared results folder (safetensors alone writes 0600; issue 36)
+    umask = os.umask(0)
+    os.umask(umask)
+    modes = {p.relative_to(results): p.stat().st_mode & 0o777 for p in results.rglob("*") if p.is_file()}
+    assert weights in {results / p for p in modes}
+    odd = {str(p): oct(m) for p, m in modes.items() if m != 0o644 & ~umask}
+    assert not odd, odd
 
 
 def test_a_shipped_backbone_is_used_as_it_is_and_a_stale_one_is_rebuilt_saying_why(tmp_path, monkeypatch, capsys):
