@@ -83,28 +83,29 @@ def test_random_finite_magnitudes_5000(tmp_path, capsys, cells, rule):
     _magnitudes(tmp_path, capsys, cells, rule)
 
 
+def _edited(cams: list, index: int, what: str, value: float):
+    cam = cams[index]
+    if what == "copy":
+        return dataclasses.replace(cams[int(abs(value)) % 3], name=cam.name)
+    if what in ("tvec", "rvec"):
+        return dataclasses.replace(cam, **{what: getattr(cam, what) * value})
+    if what == "dist":
+        return dataclasses.replace(cam, dist=np.array([value, 0.0, 0.0, 0.0, 0.0]))
+    k = cam.matrix.copy()  # an intrinsic entry
+    k[{"fx": (0, 0), "fy": (1, 1), "cx": (0, 2), "cy": (1, 2), "skew": (0, 1)}[what]] = value
+    return dataclasses.replace(cam, matrix=k)
+
+
 def _degenerate(tmp_path: Path, edits) -> None:
     """A ring rig with random edits written and read back: refused naming a camera, or finite geometry."""
-    rig = ring_rig(n_cameras=3)
-    cams = list(rig)
-    for index, what, value in edits:
-        cam = cams[index]
-        if what == "copy":
-            cams[index] = dataclasses.replace(cams[int(abs(value)) % 3], name=cam.name)
-        elif what == "tvec":
-            cams[index] = dataclasses.replace(cam, tvec=cam.tvec * value)
-        elif what == "rvec":
-            cams[index] = dataclasses.replace(cam, rvec=cam.rvec * value)
-        elif what == "dist":
-            cams[index] = dataclasses.replace(cam, dist=np.array([value, 0.0, 0.0, 0.0, 0.0]))
-        else:  # an intrinsic entry
-            k = cam.matrix.copy()
-            k[{"fx": (0, 0), "fy": (1, 1), "cx": (0, 2), "cy": (1, 2), "skew": (0, 1)}[what]] = value
-            cams[index] = dataclasses.replace(cam, matrix=k)
+    cams = list(ring_rig(n_cameras=3))
     try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            for index, what, value in edits:
+                cams[index] = _edited(cams, index, what, value)
         rig = CameraRig(tuple(cams))
     except ValueError:
-        return  # the Camera class refuses it already (e.g. a non-positive focal length)
+        return  # the Camera class refuses it already (a non-positive focal length, a non-finite product)
     path = tmp_path / "calibration.toml"
     write_calibration(rig, path)
     try:
