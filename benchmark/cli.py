@@ -92,11 +92,17 @@ def _cmd_data(args: list[str]) -> None:
         from benchmark.runs import dataset_lock, synthetic_seed
         from benchmark.synthetic import make_dataset
 
-        # `seed=` is the generation seed here; runs ask for `dataset.synthetic.seed` (0 when unset)
-        given = any(o.split("=", 1)[0] == "seed" for o in overrides)
-        if given and (isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int)):
-            raise SystemExit(f"seed={cfg.seed}: the generation seed must be an integer")
-        seed = int(cfg.seed) if given else synthetic_seed(cfg.dataset)
+        # one name, one meaning in every verb: the generation seed is `dataset.synthetic.seed`; `seed=` is a
+        # run's split and model seed (bench train, bench run)
+        if any(o.split("=", 1)[0] == "seed" for o in overrides):
+            raise SystemExit(
+                "seed=: the dataset's generation seed is dataset.synthetic.seed=<n> (in every verb; seed= is the "
+                "split and model seed of bench train and bench run)"
+            )
+        given = cfg.dataset.synthetic.get("seed", 0)
+        if isinstance(given, bool) or not isinstance(given, int):
+            raise SystemExit(f"dataset.synthetic.seed={given}: the generation seed must be an integer")
+        seed = synthetic_seed(cfg.dataset)
         root = Path(str(cfg.dataset.root)).expanduser().absolute()
         with dataset_lock(root):
             if root.exists() and not force:  # never replaces a dataset silently

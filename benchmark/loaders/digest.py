@@ -83,6 +83,11 @@ def check_synthetic_dataset(dataset_cfg: Any, root: str | Path, seed: int) -> No
     have = {**_flat(recorded["config"]), "seed": recorded["seed"]}
     want = {**_flat(asked["config"]), "seed": asked["seed"]}
     differ = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+    if differ == ["seed"]:  # the same data at another generation seed: say how to ask for what is there
+        way_out = (
+            f"add dataset.synthetic.seed={have['seed']} to use the dataset on disk, or use another data_root=, "
+            f"or regenerate it: bench data make dataset={name} dataset.synthetic.seed={want['seed']} --force"
+        )
     if differ:
         shown = ", ".join(f"{k}: on disk {have.get(k)!r}, asked {want.get(k)!r}" for k in differ[:8])
         more = f" (+{len(differ) - 8} more)" if len(differ) > 8 else ""

@@ -7,6 +7,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -41,8 +42,8 @@ def test_smoke_data_never_shadows_and_a_mismatched_dataset_is_refused(tmp_path):
     smoke = compose("train", ["profile=smoke", f"data_root={data}", "dataset=synth-mouse"])
     load_or_make_dataset(smoke.dataset)  # the matching one loads
     other_seed = compose("train", ["profile=smoke", f"data_root={data}", "dataset=synth-mouse",
-                                   "+dataset.synthetic.seed=3"])  # fmt: skip
-    with pytest.raises(DatasetMismatchError, match="seed: on disk 0, asked 3"):
+                                   "dataset.synthetic.seed=3"])  # fmt: skip
+    with pytest.raises(DatasetMismatchError, match="seed: on disk 0, asked 3.*add dataset.synthetic.seed=0 to use"):
         load_or_make_dataset(other_seed.dataset)
 
 
@@ -150,3 +151,31 @@ def test_two_runs_that_differ_only_in_a_training_setting_keep_their_own_folders(
         assert written["pixel_error"] == summary["pixel_error"]  # not overwritten by the other run
         assert (folder / "best.ckpt").is_file() and len(list((folder / "predictions").glob("test_*.csv"))) == 2
     assert first["pixel_error"]["train"] != second["pixel_error"]["train"]  # two trainings, two results
+
+
+def test_the_generation_seed_is_one_name_in_every_verb_and_a_run_on_seed_11_trains(tmp_path, capsys):
+    """`bench data make dataset.synthetic.seed=11`; `bench train` without it is refused naming the override that
+    asks for what is on disk; with it the run trains on the seed-11 data; `seed=` in `bench data make` (the split
+    seed elsewhere) is one line pointing at dataset.synthetic.seed (issue 36)."""
+    from benchmark.cli import main
+    from benchmark.train_command import main as train_main
+
+    data = tmp_path / "data"
+    shrink = ["dataset.synthetic.n_labeled=24", "dataset.synthetic.n_test=4", "dataset.synthetic.n_videos=0",
+              "dataset.synthetic.session_frames=120", "dataset.synthetic.n_labeled_sessions=2",
+              "dataset.synthetic.supersample=1", "dataset.image_size=[32,64]", "dataset.synthetic.n_test_sessions=1",
+              "dataset.synthetic.video_frames=40"]  # fmt: skip
+    make = ["data", "make", "dataset=synth-mouse", f"data_root={data}", *shrink]
+    with pytest.raises(SystemExit) as exit_info:
+        main([*make, "seed=11"])
+    assert exit_info.value.code == 2 and "dataset.synthetic.seed=<n>" in capsys.readouterr().err
+    main([*make, "dataset.synthetic.seed=11"])
+    assert json.loads((data / "synth-mouse" / "dataset_summary.json").read_text())["seed"] == 11
+    train = ["profile=smoke", "method=svt", f"data_root={data}", "data_variant=", f"results_dir={tmp_path / 'r'}",
+             "dataset=synth-mouse", "predict.videos=false", "n_train=8", *shrink]  # fmt: skip
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", *train])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "add dataset.synthetic.seed=11 to use the dataset on disk" in err, err
+    (summary,) = train_main(compose("train", [*train, "dataset.synthetic.seed=11"]))
+    assert summary["n_train"] == 8 and np.isfinite(summary["pixel_error"]["test"])

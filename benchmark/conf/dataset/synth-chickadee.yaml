@@ -18,6 +18,7 @@ split: {val_fraction: 0.05, test_fraction: 0.25, n_train: [100, 200, 400, all]}
 synthetic:
   preset: chickadee
   preset_version: 1
+  seed: 0                  # the generation seed (bench data make and every run read it; `seed=` is a run's split and model seed)
   n_cameras: 6
   frame_size: [120, 240]   # (H, W) of full camera frames: videos and calibration
   crop: {margin: 0.2, min_size: 12}   # crop side = (1 + 2 margin) x the keypoints' extent, >= min_size px

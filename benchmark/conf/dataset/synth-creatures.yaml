@@ -16,6 +16,7 @@ split: {val_fraction: 0.05, test_fraction: 0.25, n_train: [100, 200, 400, all]}
 synthetic:
   preset: creature
   preset_version: 1
+  seed: 0                  # the generation seed (bench data make and every run read it; `seed=` is a run's split and model seed)
   n_cameras: 6
   n_labeled_sessions: 8
   n_test_sessions: 2

@@ -16,6 +16,7 @@ split: {val_fraction: 0.05, test_fraction: 0.25, n_train: [100, 200, 400, all]}
 synthetic:
   preset: fly
   preset_version: 2        # 2: the animal moves like the real one (issue 12); 1: the first preset, still loadable
+  seed: 0                  # the generation seed (bench data make and every run read it; `seed=` is a run's split and model seed)
   n_cameras: 6
   n_labeled_sessions: 8    # train/val pool sampled from these sessions
   n_test_sessions: 2       # held-out sessions for CollectedData_<view>_new.csv
