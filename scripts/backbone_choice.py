@@ -42,6 +42,11 @@ def arm_of(config: dict) -> str:
     return "leave_target_out" if pretrain.get("leave_out_target") else "in_domain"
 
 
+def best_step(curve: list) -> int | None:
+    """The step of the lowest validation error of a ``[[step, error], ...]`` curve."""
+    return min(curve, key=lambda step_error: step_error[1])[0] if curve else None
+
+
 def collect(results: Path) -> pd.DataFrame:
     rows = []
     for preset in PRESETS:
@@ -58,9 +63,7 @@ def collect(results: Path) -> pd.DataFrame:
                     "val_error": summary["pixel_error"]["val"],
                     "val_mean_pose": val["mean_pose_error"],
                     "val_ratio": val["pose_ratio"],
-                    "val_best_step": min(summary["val_curve"], key=summary["val_curve"].get)
-                    if summary.get("val_curve")
-                    else None,
+                    "val_best_step": best_step(summary["val_curve"]),
                     "test_error": summary["pixel_error"]["test"],
                     "test_mean_pose": test["mean_pose_error"],
                     "test_ratio": test["pose_ratio"],
@@ -72,6 +75,20 @@ def collect(results: Path) -> pd.DataFrame:
                 }
             )
     return pd.DataFrame(rows)
+
+
+def run_sha(results: Path, run_dir: str) -> str:
+    """The git SHA the MLflow store records for the run that wrote ``run_dir`` (``unknown`` without a store)."""
+    import mlflow
+
+    store = results / "mlflow.db"
+    if not store.is_file():
+        return "unknown"
+    mlflow.set_tracking_uri(f"sqlite:///{store}")
+    runs = mlflow.search_runs(experiment_names=["train"], filter_string="attributes.status = 'FINISHED'")
+    summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    match = runs[runs.get("params.backbone_init", pd.Series(dtype=str)) == summary["backbone_init"]]
+    return str(match["tags.git_sha"].iloc[0])[:12] if len(match) else "unknown"
 
 
 def choose(arms: pd.DataFrame) -> pd.DataFrame:
@@ -108,8 +125,9 @@ def main() -> None:
     arms = collect(args.results)
     if arms.empty:
         raise SystemExit(f"{args.results}: no finished mvt seed-0 runs at n_train 200")
-    sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    arms["git_sha"] = sha
+    arms["git_sha"] = [run_sha(args.results, d) for d in arms["run_dir"]]
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    arms["table_sha"] = head.stdout.strip()
     args.out.mkdir(parents=True, exist_ok=True)
     arms.drop(columns=["run_dir"]).to_csv(args.out / "arms.csv", index=False, float_format="%.4f")
     table = choose(arms)
