@@ -293,3 +293,18 @@ def test_huge_finite_coordinates_are_refused_naming_the_cell_or_made_missing_and
     assert one_line_error([*base, f"out_dir={tmp_path / 'o3'}", "on_outlier=drop"], capsys).startswith(
         "on_outlier=drop: must be one of"
     )
+
+
+def test_an_unwritable_place_is_one_line(tmp_path, monkeypatch, capsys):
+    """A folder setting this process cannot write or create (os.access says no; as root every place is
+    writable, so the answer is patched): one line naming the key and the place."""
+    import benchmark.path_settings as path_settings
+
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real = os.access
+    monkeypatch.setattr(path_settings.os, "access", lambda p, mode: False if Path(p) == locked else real(p, mode))
+    line = one_line_error(["train", "profile=smoke", f"results_dir={locked / 'r'}"], capsys)
+    assert line == f"results_dir={locked / 'r'}: cannot be made: {locked} is not writable"
+    line = one_line_error(["train", "profile=smoke", f"results_dir={locked}"], capsys)
+    assert line == f"results_dir={locked}: is not writable"

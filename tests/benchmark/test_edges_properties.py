@@ -76,11 +76,42 @@ def test_random_finite_magnitudes_give_one_line_or_finite_output(tmp_path, capsy
     _magnitudes(tmp_path, capsys, cells, rule)
 
 
+_SMOOTH = None
+
+
+def _magnitudes_direct(cells, rule: str) -> None:
+    """The same promise without the CLI around it (5,000 examples fit this way): the steps `bench smooth` runs
+    (`screen_outliers`, the smoother, `blank_unobserved`, `blank_nonfinite`) refuse or give no inf."""
+    global _SMOOTH
+    from benchmark.config import compose
+    from benchmark.smooth import SmoothInputError, blank_nonfinite, blank_unobserved, run_postprocessor, screen_outliers
+
+    if _SMOOTH is None:
+        _SMOOTH = compose("smooth", ["input_dir=x", "views=[top,bot]", "out_dir=y", "postprocess=eks_linear"])
+    rng = np.random.default_rng(0)
+    preds = 50 + rng.normal(size=(2, 16, 2, 2, 2))  # member, frame, view, keypoint, xy
+    for m, t, k, value in cells:
+        preds[m, t, 0, k, 0] = value
+    members = {f"m{m}": {"top": f"m{m}_top.csv", "bot": f"m{m}_bot.csv"} for m in range(2)}
+    try:
+        screen_outliers(preds, members, ["top", "bot"], ["a", "b"], [str(t) for t in range(16)],
+                        np.full(2, float(_SMOOTH.max_abs_px)), rule)  # fmt: skip
+    except SmoothInputError as err:
+        assert "\n" not in str(err) and "beyond" in str(err)
+        return
+    result = run_postprocessor(_SMOOTH.postprocess, preds, np.ones(preds.shape[:-1]), None)
+    result, never = blank_unobserved(result, preds)
+    result, _ = blank_nonfinite(result, never)
+    assert not np.isinf(result.mean).any() and not np.isinf(result.var).any()
+    seen = ~np.isnan(preds).all(axis=(0, -1))  # (T, V, K): some member saw it
+    assert np.isfinite(result.mean[seen]).all(), "a seen entry came out NaN"
+
+
 @pytest.mark.slow
 @SLOW
 @given(cells=_cells(), rule=st.sampled_from(["refuse", "nan"]))
-def test_random_finite_magnitudes_5000(tmp_path, capsys, cells, rule):
-    _magnitudes(tmp_path, capsys, cells, rule)
+def test_random_finite_magnitudes_5000(cells, rule):
+    _magnitudes_direct(cells, rule)
 
 
 def _edited(cams: list, index: int, what: str, value: float):

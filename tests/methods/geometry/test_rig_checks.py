@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from benchmark.synthetic.ensembles import ring_rig
+from benchmark.synthetic.ensembles import CASES, RIGS, ring_rig
 from methods.geometry import CalibrationError, read_calibration, write_calibration
 from methods.geometry.camera import CameraRig
 from methods.geometry.rig_checks import rig_problems, working_point
@@ -21,16 +21,16 @@ def _replace(rig: CameraRig, index: int, **fields) -> CameraRig:
 
 
 @pytest.mark.parametrize(
-    "kwargs",
+    ("kwargs", "seed"),
     [
-        {},
-        dict(focal=1.0e5, size=(40000, 32000), distortion=(-0.3, 0.1, 0.0, 0.0, 0.0), n_cameras=3),  # compare_eks
-        dict(focal=30000.0, size=(4000, 3000), distortion=(-4.0, 60.0, 0.01, -0.01, -500.0)),  # test_nonlinear_eks
+        *((RIGS[rig], seed) for rig, _, seed, _ in CASES.values()),  # every case of bench compare-eks / bench perf,
+        # the telephoto speed case `extreme` (f = 1e5 px) among them
+        (dict(focal=30000.0, size=(4000, 3000), distortion=(-4.0, 60.0, 0.01, -0.01, -500.0)), 0),  # nonlinear EKS
     ],
-    ids=["ring", "telephoto-1e5", "telephoto-k3-500"],
+    ids=[*CASES, "telephoto-k3-500"],
 )
-def test_real_rigs_pass_and_the_working_point_is_where_the_cameras_look(kwargs):
-    rig = ring_rig(**kwargs)
+def test_real_rigs_pass_and_the_working_point_is_where_the_cameras_look(kwargs, seed):
+    rig = ring_rig(**kwargs, seed=seed)
     assert rig_problems(rig) == []
     np.testing.assert_allclose(working_point(rig), np.zeros(3), atol=0.2)  # the ring looks at the origin
 
