@@ -4,6 +4,7 @@ exits with status 2, through every verb (`bench run` goes through a Hydra app); 
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -308,3 +309,29 @@ def test_an_unwritable_place_is_one_line(tmp_path, monkeypatch, capsys):
     assert line == f"results_dir={locked / 'r'}: cannot be made: {locked} is not writable"
     line = one_line_error(["train", "profile=smoke", f"results_dir={locked}"], capsys)
     assert line == f"results_dir={locked}: is not writable"
+
+
+def test_1e200_in_every_member_and_a_degenerate_rig_through_bench_smooth_are_one_line(tmp_path, capsys):
+    """Issue 36's other cases through the command: 1e200 in every member (it came out NaN everywhere with no
+    notice), and a rig of three identical cameras given as calibration= (anipose reprojected to 1e7 px)."""
+    from benchmark.synthetic.ensembles import ring_rig
+    from methods.geometry import write_calibration
+    from methods.geometry.camera import CameraRig
+
+    folder = _ensemble_with(tmp_path / "every", 1e200, members=(0, 1))
+    base = ["smooth", f"input_dir={folder}", "views=[top,bot]", "jax_cache_dir=null"]
+    line = one_line_error([*base, f"out_dir={tmp_path / 'out'}"], capsys)
+    assert "keypoint paw, column x = 1e+200 is beyond" in line and "(2 such values in all)" in line
+    ring = ring_rig(n_cameras=2)
+    same = CameraRig(tuple(dataclasses.replace(ring[0], name=name) for name in ("top", "bot")))
+    write_calibration(same, tmp_path / "calibration.toml")
+    clean = _ensemble_with(tmp_path / "clean", 50.0)
+    line = one_line_error(
+        ["smooth", f"input_dir={clean}", "views=[top,bot]", "jax_cache_dir=null", f"out_dir={tmp_path / 'o'}",
+         "postprocess=anipose", f"calibration={tmp_path / 'calibration.toml'}"],
+        capsys,
+    )  # fmt: skip
+    assert line.startswith(
+        f"{tmp_path / 'calibration.toml'}: camera 'bot': camera centre: at the centre of camera 'top'"
+    )
+    assert not (tmp_path / "out").exists() and not (tmp_path / "o").exists()
