@@ -54,10 +54,9 @@ def profile_settings(name: str) -> tuple[dict, dict]:
     from benchmark.config import compose
 
     cfg = compose("train", [f"profile={name}"])
-    from benchmark.runs import HARNESS_BACKBONE_KEYS
+    from benchmark.runs import model_backbone
 
-    backbone = {**OmegaConf.to_container(cfg.backbone, resolve=True), "pretrained": False, "weights": None}
-    backbone = {k: v for k, v in backbone.items() if k not in HARNESS_BACKBONE_KEYS}
+    backbone = {**model_backbone(cfg.backbone), "pretrained": False, "weights": None}
     if name == "paper":
         backbone = {**backbone, **PAPER_BACKBONE}
     return backbone, OmegaConf.to_container(cfg.train, resolve=True)

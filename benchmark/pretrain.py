@@ -122,14 +122,23 @@ def corpus_datasets(cfg: Any) -> list[str]:
     if not cfg.pretrain.get("leave_out_target"):
         return names
     target = target_animal(cfg.dataset)
-    seed = int(cfg.pretrain.seeds[0])
-    kept = [n for n in names if target is None or target_animal(corpus_config(cfg, n, seed)) != target]
+    kept = [n for n in names if target is None or _corpus_animal(cfg, n) != target]
     if not kept:
         raise PretrainConfigError(
             f"pretrain.datasets: {names} are all of {target!r}, the animal of dataset {cfg.dataset.name!r}, so "
             f"leaving the target out (pretrain.leave_out_target=true) leaves no corpus"
         )
     return kept
+
+
+def _corpus_animal(cfg: Any, name: str) -> str | None:
+    """The animal of corpus dataset ``name`` (its config under the run's profile)."""
+    return target_animal(corpus_config(cfg, name, int(cfg.pretrain.seeds[0])))
+
+
+def _allows_in_domain(cfg: Any) -> bool:
+    """``backbone.allow_in_domain`` of a run's config (the in_domain arm)."""
+    return bool((cfg.get("backbone") or {}).get("allow_in_domain", False))
 
 
 HEAD_SETTINGS = ("heatmap_stride", "heatmap_sigma", "heatmap_logit_scale")  # train.* the supervised heads use
@@ -174,10 +183,11 @@ def pretrain_key(cfg: Any) -> str:
     return config_hash(_request(cfg))
 
 
-def pretrained_dir(cfg: Any) -> Path:
-    """``<cache_dir>/<backbone>-<objective>-<key>``."""
+def pretrained_dir(cfg: Any, request: dict[str, Any] | None = None) -> Path:
+    """``<cache_dir>/<backbone>-<objective>-<key>`` (``request``: the config's `_request`, when already made)."""
     name = str(cfg.backbone.name).replace("/", "_")
-    return Path(str(cfg.pretrain.cache_dir)) / f"{name}-{cfg.pretrain.objective}-{pretrain_key(cfg)}"
+    key = config_hash(request) if request is not None else pretrain_key(cfg)
+    return Path(str(cfg.pretrain.cache_dir)) / f"{name}-{cfg.pretrain.objective}-{key}"
 
 
 def _check(cfg: Any) -> None:
@@ -265,6 +275,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
     """
     from filelock import FileLock
 
+    from benchmark.runs import model_backbone
     from benchmark.synthetic.presets import SynthConfigError
     from methods.fsutil import atomic_dir
     from methods.networks.backbones import BackboneSpec, save_vit_weights
@@ -273,22 +284,23 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
     _check(cfg)
     options = _options(cfg)
     try:
-        out = pretrained_dir(cfg)
+        request = _request(cfg)  # composes every corpus's config: made once here
     except SynthConfigError as err:
         raise PretrainConfigError(f"pretrain.datasets: {err}") from None
+    out = pretrained_dir(cfg, request)
     weights = out / WEIGHTS_FILE
     if weights.is_file():
-        return _shipped_if_asked(cfg, weights)
+        return _shipped_if_asked(cfg, weights, request)
     shipped = SHIPPED_DIR / out.name / WEIGHTS_FILE
     if shipped.is_file():  # the package's own copy (the default backbones): nothing to pretrain
-        return _shipped_if_asked(cfg, shipped)
-    _say_why_not_shipped(cfg, out.name)
+        return _shipped_if_asked(cfg, shipped, request)
+    _say_why_not_shipped(out.name, request)
     out.parent.mkdir(parents=True, exist_ok=True)
     with FileLock(out.parent / f".{out.name}.lock"):
         if weights.is_file():
             return weights
         started = time.perf_counter()
-        section = {**dict(to_plain(cfg.pretrain)), "datasets": corpus_datasets(cfg)}
+        section = request["pretrain"]
         print(
             f"[bench pretrain] {out.name}: rendering the corpus ({section['datasets']} at seeds {section['seeds']})",
             flush=True,
@@ -298,7 +310,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
         for c in corpora:
             print(f"[bench pretrain]   {c.name}: {len(c.images)} images of {c.images.shape[1]}x{c.images.shape[2]}")
         train = dict(to_plain(cfg.train))
-        spec = BackboneSpec.from_config({**_model_keys(cfg.backbone), "pretrained": False, "weights": None})
+        spec = BackboneSpec.from_config({**model_backbone(cfg.backbone), "pretrained": False, "weights": None})
         show = bool(progress and train.get("progress", True))
 
         def report(step: int, corpus: str, loss: float) -> None:
@@ -306,9 +318,8 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
                 print(f"[bench pretrain]   step {step}/{options.iterations} {corpus}: loss {loss:.4g}", flush=True)
 
         result = pretrain_backbone(spec, corpora, options, seed=int(section["seed"]), progress=report)
-        request = _request(cfg)
         provenance = {
-            "key": pretrain_key(cfg),
+            "key": config_hash(request),
             "objective": options.objective,
             "backbone": request["backbone"],
             "pretrain": request["pretrain"],
@@ -322,7 +333,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
                 for c in corpora
             ],
             "corpus": _corpus_record(cfg, request, corpora, options.objective),
-            "request_digests": _request_digests(cfg),
+            "request_digests": _request_digests(request),
             "code": request["code"],
             "render_seconds": round(render_seconds, 1),
             "train": describe(result),
@@ -339,27 +350,31 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
             f"{render_seconds:.0f} s, total {total:.0f} s); final loss {losses} -> {weights}",
             flush=True,
         )
-    return _shipped_if_asked(cfg, weights)
+    return _shipped_if_asked(cfg, weights, request)
 
 
-def _request_digests(cfg: Any) -> dict[str, str]:
-    """One hash per part of the request (`_request`), so a shipped file can say which part it was made without."""
-    return {part: config_hash({part: value}) for part, value in _request(cfg).items()}
+def _request_digests(request: dict[str, Any]) -> dict[str, str]:
+    """One hash per part of a `_request`, so a shipped file can say which part it was made without."""
+    return {part: config_hash({part: value}) for part, value in request.items()}
 
 
-def _say_why_not_shipped(cfg: Any, name: str) -> None:
+def _shipped_alike(name: str, datasets: list[str]) -> list[Path]:
+    """The shipped folders of the same backbone and objective as folder ``name``, made from corpus ``datasets``
+    (under any key)."""
+    prefix = name.rsplit("-", 1)[0]
+    return [
+        folder
+        for folder in sorted(SHIPPED_DIR.glob(f"{prefix}-*"))
+        if ((read_provenance(folder / WEIGHTS_FILE) or {}).get("corpus") or {}).get("datasets") == datasets
+    ]
+
+
+def _say_why_not_shipped(name: str, request: dict[str, Any]) -> None:
     """When the package ships a backbone of the same backbone, objective and corpus datasets under another key
     (the pretraining code or schedule changed since it was made), say so and what differs before rebuilding."""
-    if not SHIPPED_DIR.is_dir():
-        return
-    datasets = corpus_datasets(cfg)
-    asked = _request_digests(cfg)
-    prefix = name.rsplit("-", 1)[0]
-    for folder in sorted(SHIPPED_DIR.glob(f"{prefix}-*")):
-        provenance = read_provenance(folder / WEIGHTS_FILE) or {}
-        if (provenance.get("corpus") or {}).get("datasets") != datasets:
-            continue
-        had = provenance.get("request_digests") or {}
+    asked = _request_digests(request)
+    for folder in _shipped_alike(name, request["pretrain"]["datasets"]):
+        had = (read_provenance(folder / WEIGHTS_FILE) or {}).get("request_digests") or {}
         differs = sorted(k for k in asked if had.get(k) != asked[k])
         print(
             f"[bench pretrain] the shipped backbone {folder.name} was made by another request (it differs in: "
@@ -370,30 +385,20 @@ def _say_why_not_shipped(cfg: Any, name: str) -> None:
         return
 
 
-def _shipped_if_asked(cfg: Any, weights: Path) -> Path:
+def _shipped_if_asked(cfg: Any, weights: Path, request: dict[str, Any]) -> Path:
     """With ``pretrain.ship=true``, copy the backbone's folder into the package (:data:`SHIPPED_DIR`), replacing
     any shipped folder of the same backbone, objective and corpus datasets; returns ``weights`` either way."""
     if not cfg.pretrain.get("ship") or weights.parent.parent == SHIPPED_DIR:
         return weights
     import shutil
 
-    datasets = corpus_datasets(cfg)
-    prefix = weights.parent.name.rsplit("-", 1)[0]
-    for folder in SHIPPED_DIR.glob(f"{prefix}-*"):
-        if ((read_provenance(folder / WEIGHTS_FILE) or {}).get("corpus") or {}).get("datasets") == datasets:
-            shutil.rmtree(folder)
+    for folder in _shipped_alike(weights.parent.name, request["pretrain"]["datasets"]):
+        shutil.rmtree(folder)
     target = SHIPPED_DIR / weights.parent.name
     SHIPPED_DIR.mkdir(exist_ok=True)
     shutil.copytree(weights.parent, target, dirs_exist_ok=True)
     print(f"[bench pretrain] shipped: {target} (commit it)", flush=True)
     return weights
-
-
-def _model_keys(backbone: Any) -> dict[str, Any]:
-    """A backbone config without the harness's own keys (`benchmark.runs.HARNESS_BACKBONE_KEYS`)."""
-    from benchmark.runs import HARNESS_BACKBONE_KEYS
-
-    return {k: v for k, v in dict(to_plain(backbone)).items() if k not in HARNESS_BACKBONE_KEYS}
 
 
 def _corpus_record(cfg: Any, request: dict, corpora: list, objective: str) -> dict[str, Any]:
@@ -468,7 +473,7 @@ def check_run_backbone(cfg: Any) -> None:
     from benchmark.runs import run_backbone
 
     backbone = run_backbone(cfg)
-    allow = bool((cfg.get("backbone") or {}).get("allow_in_domain", False))
+    allow = _allows_in_domain(cfg)
     if allow or not backbone.get("pretrained", True) or not backbone.get("weights"):
         return
     if backbone["weights"] != BENCH_PRETRAIN:
@@ -477,8 +482,7 @@ def check_run_backbone(cfg: Any) -> None:
     target = target_animal(cfg.dataset)
     if target is None or str(cfg.pretrain.objective) != "supervised":
         return
-    seed = int(cfg.pretrain.seeds[0])
-    held = [n for n in corpus_datasets(cfg) if target_animal(corpus_config(cfg, n, seed)) == target]
+    held = [n for n in corpus_datasets(cfg) if _corpus_animal(cfg, n) == target]
     if held:
         raise PretrainConfigError(
             f"pretrain.datasets: the backbone's corpus {held} holds labels of {target!r}, the animal of dataset "
@@ -496,11 +500,10 @@ def resolve_backbone(cfg: Any, backbone: dict[str, Any]) -> dict[str, Any]:
     Raises:
         PretrainConfigError: the weights' corpus holds labels of the run's animal and in-domain is not allowed.
     """
-    from benchmark.runs import without_pretrain_for_non_vit
+    from benchmark.runs import model_backbone, without_pretrain_for_non_vit
 
-    backbone = without_pretrain_for_non_vit(backbone)
-    allow = bool((cfg.get("backbone") or {}).get("allow_in_domain", False))
-    backbone.pop("allow_in_domain", None)
+    backbone = model_backbone(without_pretrain_for_non_vit(backbone))
+    allow = _allows_in_domain(cfg)
     if not backbone.get("pretrained", True):
         backbone["weights"] = None
         return backbone

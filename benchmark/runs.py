@@ -23,6 +23,7 @@ __all__ = [
     "BOX_ONLY_DETECTOR_KEYS",
     "run_backbone",
     "HARNESS_BACKBONE_KEYS",
+    "model_backbone",
     "backbone_tag",
     "load_or_make_dataset",
     "split_for_run",
@@ -93,12 +94,17 @@ def run_folder_key(cfg: Any) -> str:
 HARNESS_BACKBONE_KEYS = ("allow_in_domain",)
 
 
+def model_backbone(backbone: Any) -> dict[str, Any]:
+    """A backbone config node as the network takes it: plain, without :data:`HARNESS_BACKBONE_KEYS`."""
+    return {k: v for k, v in dict(to_plain(backbone)).items() if k not in HARNESS_BACKBONE_KEYS}
+
+
 def run_backbone(cfg: Any) -> dict[str, Any]:
     """The backbone config a run of ``cfg`` builds, before its weights are resolved: the backbone group,
     with the name a method fixes (``method.backbone``, e.g. resnet50); `bench pretrain`'s weights apply to
     ViTs only, so any other model asked for them starts from random init (`benchmark.pretrain.resolve_backbone`
     makes the same choice)."""
-    backbone = {k: v for k, v in dict(to_plain(cfg.backbone)).items() if k not in HARNESS_BACKBONE_KEYS}
+    backbone = model_backbone(cfg.backbone)
     method = cfg.get("method") or {}
     backbone.update(dict(to_plain(method.get("backbone") or {})))
     return without_pretrain_for_non_vit(backbone)

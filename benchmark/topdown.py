@@ -32,7 +32,7 @@ from benchmark.evaluation.entries import video_truth_path
 from benchmark.loaders.boxes import read_bboxes, write_bboxes
 from benchmark.predictions import write_predictions
 from benchmark.pretrain import resolve_backbone
-from benchmark.runs import BOX_ONLY_DETECTOR_KEYS, HARNESS_BACKBONE_KEYS, resolve_image_size
+from benchmark.runs import BOX_ONLY_DETECTOR_KEYS, model_backbone, resolve_image_size
 from benchmark.schema import train_options
 from benchmark.tracking import keyed_run
 from methods.errors import BenchUserError
@@ -219,7 +219,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     settings = detector_settings(cfg)
     frames = load_detector_frames(ds, cfg.dataset, progress)
     method = _method(str(settings["method"]), cfg.train)
-    backbone = {k: v for k, v in dict(to_plain(cfg.backbone)).items() if k not in HARNESS_BACKBONE_KEYS}
+    backbone = model_backbone(cfg.backbone)
     if method.extra.get("backbone"):
         backbone.update(method.extra["backbone"])
     train_cfg = {**dict(to_plain(cfg.train)), "image_size": settings["image_size"]}
