@@ -18,6 +18,8 @@
                                                  post-process ensemble prediction CSVs
     bench compare-eks out_dir=... (input_dir=... views=[...] [calibration=...] [truth=...] | case=<name>)
                                                  this suite's EKS beside the published EKS package, scored
+    bench convert input=<file|folder> out_dir=... [format=auto|slp|sleap_h5|dlc|dannce|anipose] [views=[...]]
+                                                 a SLEAP / DeepLabCut / DANNCE session in the suite's layout
     bench perf                                   speed benchmarks
 
 Every verb accepts `data_root=` and `results_dir=` and any other `key=value` Hydra override.
@@ -46,6 +48,7 @@ VERBS = {
     "smooth": ("smooth", "benchmark.smooth:main"),
     "perf": ("perf", "benchmark.perf:main"),
     "compare-eks": ("compare_eks", "benchmark.compare_eks:main"),
+    "convert": ("convert", "benchmark.convert:main"),
 }
 # groups whose `group=<name>` choice each verb checks against the registry before composing
 CHOICES = {
@@ -58,6 +61,7 @@ CHOICES = {
     "smooth": ("postprocess",),
     "perf": (),
     "compare-eks": (),
+    "convert": (),
 }
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
@@ -72,6 +76,11 @@ def _cmd_list(args: list[str]) -> None:
             print(f"{kind}:")
             for name in names:
                 print(f"  {name}")
+    from benchmark.convert import FORMATS  # light: the readers import sleap-io and h5py when called
+
+    print("convert formats (bench convert format=...):")
+    for name in FORMATS:
+        print(f"  {name}")
 
 
 def _cmd_data(args: list[str]) -> None:
@@ -350,6 +359,9 @@ def _dispatch(verb: str, args: list[str], debug: bool = False) -> None:
     elif verb in VERBS:
         config_name, target = VERBS[verb]
         module_name, function = target.split(":")
+        if any(a in ("-h", "--help") for a in args):  # the verb's own page: its module's docstring
+            print(importlib.import_module(module_name).__doc__)
+            return
         _check_choices(args, CHOICES[verb])
         cfg = compose(config_name, args)
         check_folder_settings(cfg)  # a folder setting that names a file or a dangling link: one line, now

@@ -37,15 +37,19 @@ def run_prediction_files(run_dirs: Sequence[str | Path], part: str, views: Seque
 
 
 def _view_spans(name: str, view: str) -> list[tuple[int, int]]:
-    pattern = r"(?:^|(?<=[._-]))" + re.escape(view) + r"(?=[._-]|$)"
+    # DeepLabCut names its output after the video with "DLC_<network>" appended (sess-camADLC_resnet50...)
+    pattern = r"(?:^|(?<=[._-]))" + re.escape(view) + r"(?=[._-]|DLC_|$)"
     return [(m.start(), m.end()) for m in re.finditer(pattern, name)]
 
 
-def discover_files(input_dir: Path, views: list[str]) -> dict[str, dict[str, Path]]:
-    """Pair the CSVs of ``input_dir`` into members: ``{member key: {view: path}}``.
+def discover_files(
+    input_dir: Path, views: list[str], suffixes: Sequence[str] = (".csv",)
+) -> dict[str, dict[str, Path]]:
+    """Pair the files of ``input_dir`` ending in ``suffixes`` (CSVs) into members: ``{member key: {view: path}}``.
 
     A file belongs to view v when v occurs in its stem as a token delimited by ``.``, ``_``, ``-`` or
-    the ends; when two views match (``top`` inside ``top-left``) the longest match wins if it covers
+    the ends (or followed by DeepLabCut's ``DLC_``); when two views match (``top`` inside ``top-left``)
+    the longest match wins if it covers
     the others. The member key is the file name with the view token replaced by ``{view}``.
 
     Raises:
@@ -53,9 +57,9 @@ def discover_files(input_dir: Path, views: list[str]) -> dict[str, dict[str, Pat
     """
     if not input_dir.is_dir():
         raise PredictionFilesError(f"{input_dir}: input_dir is not a directory")
-    files = sorted(p for p in input_dir.iterdir() if p.suffix.lower() == ".csv" and p.is_file())
+    files = sorted(p for p in input_dir.iterdir() if p.suffix.lower() in suffixes and p.is_file())
     if not files:
-        raise PredictionFilesError(f"{input_dir}: no .csv prediction files found")
+        raise PredictionFilesError(f"{input_dir}: no {'/'.join(suffixes)} prediction files found")
     members: dict[str, dict[str, Path]] = {}
     unmatched, ambiguous = [], []
     for path in files:

@@ -204,6 +204,7 @@ class SmoothRoot(_Common):
     max_abs_px: float = 1.0e6
     allow_duplicate_frames: bool = False  # a frame named twice in a member's CSV: refused unless true
     allow_degenerate_rig: bool = False  # a calibration failing a rig check (methods.geometry.rig_checks): warn
+    individual: Optional[str] = None  # SLEAP / DeepLabCut members: the track (individual) to smooth, by name
     postprocess: Any = None
 
 

@@ -8,12 +8,16 @@ The post-processors are the config group ``benchmark/conf/postprocess/`` (``benc
 ``_target_`` names the function, its other keys are that function's settings. Whether one needs
 calibration is read from the function itself (a ``rig`` argument without a default).
 
-Input: one Lightning Pose / EKS CSV per (member, view) in ``input_dir``, the view named in the file
+Input: one Lightning Pose / EKS CSV per (member, view) in ``input_dir`` (or SLEAP / DeepLabCut files, one per
+member and view or one multi-camera ``.slp`` per member, with ``individual=<track>``:
+`benchmark.convert.members`), the view named in the file
 name as a ``.``/``_``/``-``-delimited token (``180607_004.train_frames=75.rng=0.top.csv``); the files
 of one member share the name with the view token removed. Output: ``<out_dir>/<view>.csv`` in EKS
 format (``x, y, likelihood, x_ens_median, y_ens_median, x_ens_var, y_ens_var, x_posterior_var,
-y_posterior_var``) and ``<out_dir>/3d.csv`` (``x, y, z`` and their posterior variances) where the
-method has a 3D estimate. An estimate the ensemble cannot support is written as NaN (empty cells) and
+y_posterior_var``) and ``<out_dir>/3d.csv`` where the method has a 3D estimate: one row per frame and keypoint,
+``frame, keypoint, x, y, z`` in the calibration's units and, for the nonlinear EKS, ``x_var, y_var, z_var``
+(`benchmark.loaders.points3d`); the summary then gives the median reprojection error per view and keypoint.
+An estimate the ensemble cannot support is written as NaN (empty cells) and
 named in the printed summary: a keypoint no member predicted in any frame and view, and, for methods
 without a 3D point to reproject (ensemble median, linear EKS), a view that never saw the keypoint.
 
@@ -39,6 +43,7 @@ import inspect
 import os
 import shutil
 import sys
+import tempfile
 import time
 import uuid
 import warnings
@@ -47,8 +52,11 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from benchmark.convert.members import holds_foreign_predictions, write_foreign_members
 from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
+from benchmark.loaders.points3d import write_points3d
 from benchmark.predictions import PredictionFilesError, discover_files, load_ensemble
+from methods.errors import BenchUserError
 
 __all__ = [
     "main",
@@ -338,22 +346,21 @@ def write_outputs(
         )
         written.append(write_lp_csv(out_dir / f"{view}.csv", table))
     if result.points3d is not None:
-        var3 = result.latent_var if result.latent_var is not None else np.full_like(result.points3d, np.nan)
-        extra = {"z": result.points3d[..., 2], "x_var": var3[..., 0], "y_var": var3[..., 1], "z_var": var3[..., 2]}
-        table = LabelTable(
-            index=index,
-            keypoints=keypoints,
-            xy=result.points3d[..., :2],
-            extra=extra,
-            scorer=scorer,
-            coords=("x", "y", "z", "x_var", "y_var", "z_var"),
-        )
-        written.append(write_lp_csv(out_dir / OUTPUT_3D, table))
+        var3 = result.latent_var
+        var3 = var3 if var3 is not None and var3.shape == result.points3d.shape else None
+        written.append(write_points3d(out_dir / OUTPUT_3D, index, keypoints, result.points3d, var3))
     return written
 
 
 def _summary(
-    result, keypoints: list[str], method: str, seconds: float, written: list[Path], never=None, views=None
+    result,
+    keypoints: list[str],
+    method: str,
+    seconds: float,
+    written: list[Path],
+    never=None,
+    views=None,
+    reproj: np.ndarray | None = None,
 ) -> str:
     lines = [
         f"bench smooth: postprocess={method}, {result.mean.shape[0]} frames, {result.mean.shape[1]} views, "
@@ -375,8 +382,28 @@ def _summary(
                 unseen = [name for k, name in enumerate(keypoints) if never[v, k] and not never[:, k].all()]
                 if unseen:
                     lines.append(f"  never predicted in view {view!r}, written as NaN there: {unseen}")
+    if reproj is not None and views:
+        lines.append("  median reprojection error of the 3D estimate against the ensemble median, px (view columns):")
+        lines.append(f"  {'keypoint':<16}" + "".join(f"{v[:9]:>10}" for v in views))
+        for k, name in enumerate(keypoints):
+            lines.append(
+                f"  {name:<16}" + "".join("         -" if not np.isfinite(e) else f"{e:>10.2f}" for e in reproj[:, k])
+            )
     lines.append("  wrote " + ", ".join(str(p) for p in written))
     return "\n".join(lines)
+
+
+def reprojection_table(result, rig) -> np.ndarray | None:
+    """``(V, K)`` median over frames of the 3D estimate's reprojection error against the ensemble median (px)."""
+    if result.points3d is None or rig is None:
+        return None
+    from methods.geometry import RigArrays, project_points
+
+    reproj = np.asarray(project_points(result.points3d, RigArrays.from_rig(rig)))  # (T, K, V, 2)
+    err = np.linalg.norm(reproj - np.swapaxes(result.ens_median, 1, 2), axis=-1)  # (T, K, V)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a keypoint never seen in a view
+        return np.nanmedian(err, axis=0).T
 
 
 def enable_compilation_cache(cache_dir: str | None) -> None:
@@ -491,13 +518,29 @@ def main(cfg: DictConfig) -> None:
     name = postprocessor_name(cfg.postprocess)
     input_dir, out_dir = Path(cfg.input_dir), Path(cfg.out_dir)
     rig = _load_rig(cfg, views) if cfg.get("calibration") else None
-    members = discover_files(input_dir, views)
-    preds, likelihood, index, keypoints = load_ensemble(
-        members, views, allow_duplicate_frames=bool(cfg.get("allow_duplicate_frames", False))
-    )
-    outliers = screen_outliers(preds, members, views, keypoints, index, _bounds(cfg, rig, views), cfg.on_outlier)
+    with tempfile.TemporaryDirectory(prefix="bench-smooth-members-") as tmp:
+        sources = {}
+        if holds_foreign_predictions(input_dir):  # SLEAP / DeepLabCut files: read as the suite's CSVs first
+            individual = None if cfg.get("individual") is None else str(cfg.individual)
+            sources = write_foreign_members(input_dir, views, individual, Path(tmp))
+        try:
+            members = discover_files(Path(tmp) if sources else input_dir, views)
+            preds, likelihood, index, keypoints = load_ensemble(
+                members, views, allow_duplicate_frames=bool(cfg.get("allow_duplicate_frames", False))
+            )
+            outliers = screen_outliers(
+                preds, members, views, keypoints, index, _bounds(cfg, rig, views), cfg.on_outlier
+            )
+        except BenchUserError as err:  # name the user's file, not the converted copy
+            message = str(err)
+            for written, source in sources.items():
+                message = message.replace(str(written), str(source))
+            if not sources:
+                raise
+            raise SmoothInputError(message) from None
     if preds.shape[1] == 0:
         first = next(iter(members.values()))[views[0]]
+        first = sources.get(first, first)
         raise SmoothInputError(f"{first}: no frames (a header without data rows); nothing to smooth")
     check_postprocessor(cfg.postprocess, len(views), len(keypoints))
     if needs_calibration(cfg.postprocess) and rig is None:
@@ -528,7 +571,8 @@ def main(cfg: DictConfig) -> None:
     except BaseException:
         staging.discard()
         raise
-    print(_summary(result, keypoints, name, time.perf_counter() - start, written, never, views))
+    reproj = reprojection_table(result, rig)
+    print(_summary(result, keypoints, name, time.perf_counter() - start, written, never, views, reproj))
     for line in _nan_notes(outliers, failed, views, keypoints):
         print(line)
     if scale is not None:

@@ -10,7 +10,8 @@ the full frame). Videos of a cropped dataset (labeled crops, full-frame videos) 
 network predicts the crop, and the result is mapped back to full-frame pixels:
 
     <run_dir>/best.ckpt, last.ckpt, metrics.csv (training curves)
-    <run_dir>/predictions/<train|val|test>_<view>.csv     labeled frames, one file per split and view
+    <run_dir>/predictions/<train|val|test>_<view>.csv     labeled frames, one file per split and view, rows in
+                                                            the label file's order (`split_datasets`)
     <run_dir>/predictions/video_<session>_<view>.csv      every video frame (full-frame pixels)
     <run_dir>/predictions/video_<session>_boxes_<view>.csv  cropped datasets: every frame's box (x,y,h,w)
     <run_dir>/summary.json                                  timings and pixel errors per split

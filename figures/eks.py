@@ -1,6 +1,6 @@
 """Fig. 3f and the calibrated post-processor figure: video pixel error versus ensemble std dev for
 the individual members (mean over members), the ensemble median, linear / nonlinear EKS with and
-without variance inflation and Anipose-style triangulation; right: 90% coverage of each method's
+without variance inflation, pairwise triangulation and Anipose's fit; right: 90% coverage of each method's
 posterior predictive intervals (a calibrated method sits on the dashed line), as the post-processor gives
 them and, where the run fitted one, after the variance calibration on held-out labelled frames."""
 

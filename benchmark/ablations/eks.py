@@ -1,6 +1,6 @@
 """`ablation=eks` (Fig. 3f and the calibrated post-processor figure): individual ensemble members,
 ensemble median, linear EKS with and without variance inflation, nonlinear EKS with and without,
-and Anipose-style triangulation of the median, scored on video frames against the renderer's
+pairwise triangulation of the median and Anipose's robust fit, scored on video frames against the renderer's
 ground truth (synthetic datasets: every video frame has true 2D). Each post-processor is one MLflow
 run keyed by the members' config hashes and its own settings.
 """

@@ -28,7 +28,8 @@ SPLIT_VERSION = 1
 
 
 class Split(NamedTuple):
-    """Frame ids of one split; train and val in shuffled order, test in hash order."""
+    """Frame ids of one split; train and val in shuffled order, test in hash order (:func:`split_datasets` puts
+    each in the label file's row order)."""
 
     train: list[str]
     val: list[str]
@@ -158,6 +159,17 @@ def split_for_dataset(ds: Any, cfg: Mapping[str, Any] | None, seed: int, n_train
 
 
 def split_datasets(ds: Any, split: Split):
-    """``(train, val, test)`` datasets of a split (test taken from ``ds.test`` when it has one)."""
+    """``(train, val, test)`` datasets of a split (test taken from ``ds.test`` when it has one).
+
+    Each holds its split's frames in the row order of the label file they come from (``CollectedData_<view>.csv``,
+    or ``CollectedData_<view>_new.csv`` for a ``_new`` test set), not in the split's shuffled or hash order: the
+    order a run's labeled-frame predictions (``predictions/<train|val|test>_<view>.csv``) and their scoring take,
+    so those files line up with the label files row by row, as Lightning Pose writes its own.
+    """
     test_source = ds.test if ds.test is not None else ds
-    return ds.select(split.train), ds.select(split.val), test_source.select(split.test)
+    return _in_file_order(ds, split.train), _in_file_order(ds, split.val), _in_file_order(test_source, split.test)
+
+
+def _in_file_order(source: Any, frame_ids: Sequence[str]):
+    """``source``'s rows ``frame_ids``, in ``source``'s own (label file) row order."""
+    return source.select(sorted(frame_ids, key=source.index_of))

@@ -102,6 +102,6 @@ def geometric_consistency(
 
     The "distilled + triangulation" step: Anipose-style triangulation of a one-member ensemble.
     """
-    from methods.postprocess import anipose_triangulation
+    from methods.postprocess import pairwise_triangulation
 
-    return anipose_triangulation(np.asarray(xy, float)[None], None, rig).mean
+    return pairwise_triangulation(np.asarray(xy, float)[None], None, rig).mean

@@ -1,5 +1,6 @@
 """Post-processors of ensemble predictions: ensemble median, linear and nonlinear multi-view EKS
-(each with optional variance inflation) and Anipose-style triangulation (DESIGN §6).
+(each with optional variance inflation), Anipose's triangulation (its robust optimisation) and pairwise
+triangulation.
 
 Importing this package turns on JAX 64-bit mode (``jax_enable_x64``): the smoothers run in float64,
 which the nonlinear EKS needs for focal lengths of tens of thousands of pixels (float32 would lose
@@ -10,6 +11,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from methods.postprocess.anipose import anipose_triangulation, fit_anipose  # noqa: E402
 from methods.postprocess.calibration import CalibrationDataError, fit_variance_scale, scale_variance  # noqa: E402
 from methods.postprocess.checks import PostprocessSettingError, check_settings  # noqa: E402
 from methods.postprocess.ensemble import ensemble_stats  # noqa: E402
@@ -19,7 +21,7 @@ from methods.postprocess.linear_eks import eks_linear, fit_linear_model  # noqa:
 from methods.postprocess.nonlinear_eks import eks_nonlinear  # noqa: E402
 from methods.postprocess.projection_jacobian import projection_jacobian  # noqa: E402
 from methods.postprocess.smoothing import AdamConfig, fit_log_s  # noqa: E402
-from methods.postprocess.triangulation import anipose_triangulation, ensemble_median  # noqa: E402
+from methods.postprocess.triangulation import ensemble_median, pairwise_triangulation  # noqa: E402
 from methods.postprocess.types import (  # noqa: E402
     EnsembleStats,
     FilterPosterior,
@@ -42,6 +44,8 @@ __all__ = [
     "PostprocessSettingError",
     "SmootherPosterior",
     "anipose_triangulation",
+    "fit_anipose",
+    "pairwise_triangulation",
     "check_settings",
     "eks_nonlinear",
     "ensemble_median",

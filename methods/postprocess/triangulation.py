@@ -1,8 +1,9 @@
-"""Anipose-style triangulation and the plain ensemble median, as post-processors.
+"""Pairwise triangulation and the plain ensemble median, as post-processors.
 
-Anipose-style: triangulate the ensemble median of every frame by DLT per camera pair with the
-median over pairs (`methods.geometry.triangulate_pairwise`), reproject the 3D point into every view
-and report the reprojection as the 2D estimate. Its uncertainty is the per-frame reprojection error
+Pairwise (``postprocess=triangulate``; the 3D step of the paper's triangulation loss, not Anipose's own
+optimisation, which is `methods.postprocess.anipose`): triangulate the ensemble median of every frame by DLT
+per camera pair with the median over pairs (`methods.geometry.triangulate_pairwise`), reproject the 3D point
+into every view and report the reprojection as the 2D estimate. Its uncertainty is the per-frame reprojection error
 ``e_t^v = |f_v(p_t) - x_t^v|`` (px), reported as the variance ``e^2`` of both coordinates; where a
 view has no median (but the point triangulates from the others) the variance is that keypoint's
 largest squared error in the view over the sequence. Frames with fewer than two observed views
@@ -20,7 +21,7 @@ from methods.geometry import CameraRig, RigArrays, project_points, triangulate_p
 from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.types import EnsembleStats, PostprocessResult
 
-__all__ = ["anipose_triangulation", "ensemble_median"]
+__all__ = ["ensemble_median", "pairwise_triangulation"]
 
 
 def ensemble_median(
@@ -40,7 +41,7 @@ def ensemble_median(
     )
 
 
-def anipose_triangulation(
+def pairwise_triangulation(
     preds: Float[np.ndarray, "members time views keypoints 2"],
     likelihood: Float[np.ndarray, "members time views keypoints"] | None,
     rig: CameraRig,

@@ -10,6 +10,7 @@ import pytest
 
 from benchmark.cli import compose
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
+from benchmark.loaders.points3d import read_points3d
 from benchmark.smooth import EKS_COORDS, SmoothInputError, discover_files, main
 from methods.geometry import write_calibration
 from tests.helpers.synthetic_ensembles import make_ensemble, ring_rig, smooth_trajectories
@@ -119,9 +120,9 @@ def test_calibrated_methods_write_3d(calibrated_folder, tmp_path, method):
             f"out_dir={tmp_path}",
         ]
     )
-    table3d = read_lp_csv(tmp_path / "3d.csv")
-    assert table3d.column_order == ("x", "y", "z", "x_var", "y_var", "z_var")
-    xyz = np.concatenate([table3d.xy, table3d.extra["z"][..., None]], axis=-1)
+    frames, keypoints, xyz, var = read_points3d(tmp_path / "3d.csv")
+    assert (var is not None) == (method == "eks_nonlinear")  # Anipose's fit has no posterior
+    assert len(frames) == len(points)
     assert np.nanmean(np.linalg.norm(xyz - points, axis=-1)) < 0.02
     cam2 = read_lp_csv(tmp_path / f"{rig.names[2]}.csv")  # views given in reverse order: names still match
     assert np.nanmean(np.linalg.norm(cam2.xy - uv[:, 2], axis=-1)) < 2.0

@@ -11,6 +11,7 @@ import pytest
 import benchmark.smooth as smooth
 from benchmark.config import compose
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
+from benchmark.loaders.points3d import read_points3d
 from benchmark.smooth import SmoothInputError
 from methods.geometry import write_calibration
 from tests.helpers.synthetic_ensembles import make_ensemble, ring_rig, smooth_trajectories
@@ -117,10 +118,10 @@ def test_a_3d_output_from_an_earlier_method_is_removed(calibrated, tmp_path, cap
     (out / "notes.txt").write_text("mine")
     run([*base, "postprocess=eks_nonlinear", *FAST, f"out_dir={out}"])
     assert sorted(p.name for p in out.iterdir()) == sorted(["3d.csv", "notes.txt", *(f"{v}.csv" for v in rig.names)])
-    table3d = read_lp_csv(out / "3d.csv")
-    ghost = table3d.keypoints.index("ghost")
-    assert np.isnan(table3d.xy[:, ghost]).all() and np.isnan(table3d.extra["z_var"][:, ghost]).all()
-    assert np.isfinite(table3d.xy[:, 0]).all()
+    _, keypoints3d, xyz, var = read_points3d(out / "3d.csv")
+    ghost = keypoints3d.index("ghost")
+    assert np.isnan(xyz[:, ghost]).all() and np.isnan(var[:, ghost]).all()
+    assert np.isfinite(xyz[:, 0]).all() and np.isfinite(var[:, 0]).all()
     for view in rig.names:
         table = read_lp_csv(out / f"{view}.csv")
         assert np.isnan(table.xy[:, ghost]).all() and np.isnan(table.extra["x_posterior_var"][:, ghost]).all()

@@ -1,6 +1,6 @@
 # Fig. 3f and the calibrated post-processor figure: post-processors of one ensemble, scored on every
 # video frame against the renderer's ground truth (synthetic datasets). On an uncalibrated dataset
-# the nonlinear EKS and Anipose are left out with a notice.
+# the nonlinear EKS, triangulation and Anipose are left out with a notice.
 name: eks
 kind: eks
 ensemble: {method: mvt_pp, uncalibrated_method: mvt, members: 3}
@@ -10,4 +10,5 @@ postprocessors:       # entries of the post-processor group (conf/postprocess) w
   - {label: linear EKS + inflation, postprocess: eks_linear, inflate: true}
   - {label: nonlinear EKS, postprocess: eks_nonlinear, inflate: false}
   - {label: nonlinear EKS + inflation, postprocess: eks_nonlinear, inflate: true}
-  - {label: Anipose (median), postprocess: anipose}
+  - {label: triangulation (pairwise median), postprocess: triangulate}
+  - {label: Anipose, postprocess: anipose}   # aniposelib's triangulate_optim (methods/postprocess/anipose.py)

@@ -112,8 +112,10 @@ def test_split_for_dataset_uses_new_rows_as_test(make_layout):
     split = split_for_dataset(ds, cfg, seed=0, n_train="all")
     assert sorted(split.test) == sorted(ds.test.frame_ids) and len(split.test) == 4
     assert len(split.val) == 2 and len(split.train) == 18
-    train, val, test = split_datasets(ds, split)
-    assert train.frame_ids == split.train and test.frame_ids == split.test
+    train, val, test = split_datasets(ds, split)  # each split's rows in its label file's row order
+    assert train.frame_ids == [f for f in ds.frame_ids if f in set(split.train)] != split.train
+    assert val.frame_ids == [f for f in ds.frame_ids if f in set(split.val)]
+    assert test.frame_ids == ds.test.frame_ids and sorted(test.frame_ids) == sorted(split.test)
     assert test.labels.shape == (4, 2, 3, 2)
 
 

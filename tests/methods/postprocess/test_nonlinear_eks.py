@@ -128,14 +128,14 @@ def test_nonlinear_beats_linear_on_a_distorted_rig(chickadee):
     assert pixel_error(nl.mean, uv) < 0.9 * pixel_error(lin.mean, uv)
     nl_inf = pp.eks_nonlinear(ens.preds, ens.likelihood, rig, inflate=True)
     assert pixel_error(nl_inf.mean, uv) < pixel_error(nl.mean, uv)
-    assert pixel_error(nl_inf.mean, uv) < pixel_error(pp.anipose_triangulation(ens.preds, None, rig).mean, uv)
+    assert pixel_error(nl_inf.mean, uv) < pixel_error(pp.pairwise_triangulation(ens.preds, None, rig).mean, uv)
     # outliers sit in view 2 only: inflation finds them (the ensemble spread underestimates the
     # median's error in this generator, so some clean entries are inflated too)
     inflated = np.any(nl_inf.var > 1.5 * nl.var, axis=-1)
     assert inflated[ens.outlier].mean() > 0.7
     assert inflated[ens.outlier].mean() > 2 * inflated[:, 2][~ens.outlier[:, 2]].mean()
     # 3D latent close to the truth (world units: mm), better than triangulating the median
-    tri = pp.anipose_triangulation(ens.preds, None, rig)
+    tri = pp.pairwise_triangulation(ens.preds, None, rig)
     err = lambda p: np.nanmean(np.linalg.norm(p - p3, axis=-1))  # noqa: E731
     assert err(nl_inf.points3d) < err(tri.points3d)
 

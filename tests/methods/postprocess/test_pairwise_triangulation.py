@@ -47,7 +47,7 @@ def scene():
 
 def test_noiseless_points_are_recovered_like_opencv(scene):
     rig, points, uv = scene
-    res = pp.anipose_triangulation(uv[None], None, rig)
+    res = pp.pairwise_triangulation(uv[None], None, rig)
     np.testing.assert_allclose(res.points3d, points, rtol=0, atol=1e-6 * np.abs(points).max())
     flat = np.swapaxes(uv, 1, 2).reshape(-1, len(rig), 2)
     cv_points = opencv_pairwise(flat, rig).reshape(points.shape)
@@ -62,7 +62,7 @@ def test_noisy_ensemble_median_matches_opencv_pipeline(scene):
     preds = ens.preds.copy()
     preds[:, 10:20, 1, 0] = np.nan  # one view missing: the remaining pairs decide
     preds[:, 30, :4, 2] = np.nan  # one view left: nothing to triangulate
-    res = pp.anipose_triangulation(preds, ens.likelihood, rig)
+    res = pp.pairwise_triangulation(preds, ens.likelihood, rig)
     median = np.swapaxes(ensemble_stats(preds).median, 1, 2)  # (T, K, V, 2)
     cv_points = opencv_pairwise(median.reshape(-1, len(rig), 2), rig).reshape(points.shape)
     ok = np.isfinite(cv_points).all(-1)

@@ -1,0 +1,163 @@
+"""`bench convert`: another tool's multi-camera session into the Lightning Pose multi-view layout.
+
+    bench convert input=<file|folder> out_dir=<dir> [format=auto|slp|sleap_h5|dlc|dannce|anipose]
+                  [views=[...]] [individual=<track>] [calibration=<toml>] [keypoints=[...]] [image_size=[W,H]]
+
+Formats (``format=auto`` reads the suffix, and an ``.h5``'s contents):
+
+- ``slp``: a SLEAP ``.slp`` (labels and predictions, read by sleap-io); a multi-camera file's recording
+  session names the cameras and holds the rig. A folder of ``<camera>/<name>.slp`` beside a
+  ``calibration.toml`` (sleap-anipose's layout) is one session.
+- ``sleap_h5``: a SLEAP analysis ``.h5`` (one camera), or the same folder layout with ``.analysis.h5`` files.
+- ``dlc``: DeepLabCut CSV or ``.h5``, single- or multi-animal (``individual=`` picks one), one file per camera
+  in a folder (``views=`` names the cameras as they appear in the file names).
+- ``dannce``: DANNCE's ``label3d_dannce.mat``: the rig converted exactly from MATLAB's convention, skew
+  included, with the 2D and 3D labels.
+- ``anipose``: an Anipose ``calibration.toml``, checked and written back.
+
+The layout written is `benchmark.convert.session`'s; ``<out_dir>/predictions`` is `bench smooth`'s
+``input_dir`` as it stands. docs/calibration.md says what each format stores.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from benchmark.convert.dannce import read_dannce
+from benchmark.convert.dlc import DLC_SUFFIXES, read_dlc
+from benchmark.convert.session import ConvertInputError, Session, write_session
+from benchmark.convert.sleap import SLEAP_SUFFIXES, read_sleap, read_sleap_folder
+from methods.geometry.calibration import read_calibration
+
+__all__ = ["FORMATS", "ConvertInputError", "Session", "detect_format", "main", "read_session"]
+
+FORMATS = ("slp", "sleap_h5", "dlc", "dannce", "anipose")
+
+
+def _h5_kind(path: Path) -> str:
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as handle:
+            keys = set(handle.keys())
+    except OSError as err:
+        raise ConvertInputError(f"{path}: not an HDF5 file h5py can open ({err})") from None
+    if "tracks" in keys and "node_names" in keys:
+        return "sleap_h5"
+    if keys & {"df_with_missing", "tracks"} or any(k.startswith("df") for k in keys):
+        return "dlc"
+    raise ConvertInputError(
+        f"{path}: an HDF5 file that is neither a SLEAP analysis file nor a DeepLabCut table (keys {sorted(keys)})"
+    )
+
+
+def detect_format(path: Path) -> str:
+    """The format of ``path`` from its suffix (and an ``.h5``'s keys); a folder from what it holds."""
+    if path.is_file():
+        suffix = path.suffix.lower()
+        kinds = {".slp": "slp", ".mat": "dannce", ".csv": "dlc", ".toml": "anipose"}
+        if suffix in kinds:
+            return kinds[suffix]
+        if suffix == ".h5":
+            return _h5_kind(path)
+        raise ConvertInputError(f"{path}: suffix {suffix!r} is none of .slp, .h5, .csv, .mat, .toml (or give format=)")
+    if not path.is_dir():
+        raise ConvertInputError(f"{path}: no such file or folder")
+    for sub in sorted(p for p in path.iterdir() if p.is_dir()):
+        for f in sorted(sub.iterdir()):
+            if f.suffix.lower() == ".slp":
+                return "slp"
+            if f.suffix.lower() == ".h5" and f.is_file():
+                return _h5_kind(f)
+    files = [p for p in path.iterdir() if p.is_file() and p.suffix.lower() in DLC_SUFFIXES + SLEAP_SUFFIXES]
+    if any(p.suffix.lower() == ".csv" for p in files) or any(_h5_kind(p) == "dlc" for p in files if p.suffix == ".h5"):
+        return "dlc"
+    raise ConvertInputError(
+        f"{path}: a folder with neither camera sub-folders of .slp/.analysis.h5 files nor DeepLabCut files"
+    )
+
+
+def read_session(
+    path: Path,
+    fmt: str = "auto",
+    views: list[str] | None = None,
+    individual: str | None = None,
+    calibration: Path | None = None,
+    keypoints: list[str] | None = None,
+    image_size: tuple[int, int] | None = None,
+) -> Session:
+    """Read any supported input into a `Session` (see the module docstring)."""
+    if fmt not in ("auto",) + FORMATS:
+        raise ConvertInputError(f"format={fmt}: not one of auto, {', '.join(FORMATS)}")
+    if not path.exists():
+        raise ConvertInputError(f"{path}: no such file or folder")
+    fmt = detect_format(path) if fmt == "auto" else fmt
+    if calibration is not None and not Path(calibration).is_file():
+        raise ConvertInputError(f"calibration={calibration}: no such file")
+    if fmt in ("slp", "sleap_h5"):
+        if path.is_dir():
+            return read_sleap_folder(path, views, individual, calibration)
+        return read_sleap(path, views, individual, calibration)
+    if fmt == "dlc":
+        session = read_dlc(path, views, individual)
+        toml = calibration or (path / "calibration.toml" if path.is_dir() else None)
+        if toml is not None and Path(toml).is_file():
+            session.rig = read_calibration(toml).subset(session.views)
+        return session
+    if fmt == "dannce":
+        session = read_dannce(path, keypoints, image_size)
+        return session.select_views(list(views), path) if views else session
+    rig = read_calibration(path)
+    rig = rig.subset(list(views)) if views else rig
+    session = Session(name=path.stem, views=rig.names, keypoints=[], frames=[], rig=rig)
+    session.taken.append(f"{len(rig)} cameras {rig.names}")
+    return session
+
+
+def _list(cfg: DictConfig, key: str) -> list | None:
+    value = cfg.get(key)
+    if value is None:
+        return None
+    if isinstance(value, str):
+        return [value]
+    return [v for v in OmegaConf.to_container(value)]
+
+
+def main(cfg: DictConfig) -> None:
+    """Entry point of `bench convert` (see the module docstring)."""
+    start = time.perf_counter()
+    for key in ("input", "out_dir"):
+        if OmegaConf.is_missing(cfg, key) or cfg.get(key) is None:
+            raise ConvertInputError(
+                f"{key}=... is required (formats: {', '.join(FORMATS)}; see `bench convert --help`)"
+            )
+    size = _list(cfg, "image_size")
+    if size is not None and (len(size) != 2 or not all(isinstance(s, int) and s > 0 for s in size)):
+        raise ConvertInputError(f"image_size={size}: two positive integers [W, H]")
+    source = Path(str(cfg.input)).expanduser()
+    session = read_session(
+        source,
+        str(cfg.format),
+        [str(v) for v in _list(cfg, "views") or []] or None,
+        None if cfg.get("individual") is None else str(cfg.individual),
+        None if cfg.get("calibration") is None else Path(str(cfg.calibration)).expanduser(),
+        [str(k) for k in _list(cfg, "keypoints") or []] or None,
+        tuple(size) if size else None,
+    )
+    written = write_session(session, Path(str(cfg.out_dir)).expanduser(), source, bool(cfg.get("overwrite", False)))
+    print(
+        f"bench convert: {source} -> {cfg.out_dir}: {len(session.views)} views, {len(session.frames)} frames, "
+        f"{len(session.keypoints)} keypoints, {len(session.members)} member(s), {time.perf_counter() - start:.2f} s"
+    )
+    for line in session.taken:
+        print(f"  took: {line}")
+    for line in session.dropped:
+        print(f"  dropped: {line}")
+    print(
+        f"  wrote {len(written)} files: "
+        + ", ".join(p.name for p in written[:8])
+        + (" ..." if len(written) > 8 else "")
+    )
