@@ -310,6 +310,66 @@ def device_throughput(cfg: DictConfig) -> list[dict]:
     ]
 
 
+def anipose_fit(cfg: DictConfig) -> list[dict]:
+    """Anipose's triangulation (`methods.postprocess.anipose`) of the DANNCE rig's 81 frames x 22 keypoints x 6
+    cameras (its 3D labels projected, 3 px noise, one camera's extrinsics perturbed), beside aniposelib's own
+    ``triangulate_optim`` on the same points (its venv: `scripts/peer-anipose.sh setup`; never built here, so
+    nothing is downloaded; without it the row says so). Note: the median 3D gap between the two."""
+    import dataclasses
+
+    from benchmark.convert import read_session
+    from benchmark.peer_anipose import peer_available, run_peer_anipose
+    from methods.geometry import CameraRig
+    from methods.postprocess.anipose import fit_anipose
+
+    session = read_session(Path(cfg.sample_data) / "dannce-markerless_mouse_1" / "label3d_dannce.mat")
+    rig, truth = session.rig, session.points3d
+    rng = np.random.default_rng(int(cfg.seed))
+    uv = rig.project(truth) + rng.normal(scale=3.0, size=(*truth.shape[:2], len(rig), 2))
+    moved = dataclasses.replace(rig[2], rvec=rig[2].rvec + [0.02, -0.01, 0.015], tvec=rig[2].tvec + [3.0, -2.0, 1.0])
+    rig = CameraRig(tuple(moved if i == 2 else c for i, c in enumerate(rig)))
+    limbs = [[0, 1], [1, 2], [3, 4]]
+    (ours, _), compile_s, run_s = timed(lambda: fit_anipose(uv, rig, limbs), cfg.repeats)
+    size = f"{uv.shape[0]}f x {uv.shape[1]}kp x {uv.shape[2]} cams"
+    truth_gap = np.nanmedian(np.linalg.norm(ours - truth, axis=-1))
+    rows = [
+        _row(
+            "Anipose's fit (methods.postprocess.anipose)",
+            size,
+            compile_s,
+            run_s,
+            None,
+            note=f"median |fit - 3D label| {truth_gap:.2f} mm",
+        )
+    ]
+    if not peer_available():
+        rows.append(
+            _row(
+                "Anipose's fit, reference: aniposelib triangulate_optim",
+                size,
+                None,
+                float("nan"),
+                None,
+                note="aniposelib venv not built (scripts/peer-anipose.sh setup)",
+            )
+        )
+        return rows
+    peer = run_peer_anipose(uv, rig, limbs)
+    gap = np.nanmedian(np.linalg.norm(ours - peer["points3d"], axis=-1))
+    rows[0]["note"] += f"; aniposelib / this: {peer['seconds'] / run_s:.1f}x"
+    rows.append(
+        _row(
+            "Anipose's fit, reference: aniposelib triangulate_optim",
+            size,
+            None,
+            peer["seconds"],
+            None,
+            note=f"median |suite - aniposelib| {gap:.3f} mm",
+        )
+    )
+    return rows
+
+
 def package_speedup(cfg: DictConfig) -> list[dict]:
     """This suite's `bench smooth` beside the EKS package's command on the same files, both whole commands
     (`benchmark.compare_eks.compare`, default s rule, with inflation): the linear mvEKS on the mirror-mouse
@@ -362,6 +422,7 @@ BENCHMARKS: dict[str, Callable[[DictConfig], list[dict]]] = {
     "nonlinear_synthetic": nonlinear_synthetic,
     "linear_long": linear_long,
     "pairwise_triangulation": pairwise_triangulation,
+    "anipose_fit": anipose_fit,
     "networks": networks,
     "device_throughput": device_throughput,
     "package_speedup": package_speedup,

@@ -205,6 +205,7 @@ class SmoothRoot(_Common):
     allow_duplicate_frames: bool = False  # a frame named twice in a member's CSV: refused unless true
     allow_degenerate_rig: bool = False  # a calibration failing a rig check (methods.geometry.rig_checks): warn
     individual: Optional[str] = None  # SLEAP / DeepLabCut members: the track (individual) to smooth, by name
+    slp_out: bool = False  # SLEAP .slp members: also write the smoothed points back as <out_dir>/smoothed.slp
     postprocess: Any = None
 
 

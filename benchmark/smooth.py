@@ -32,8 +32,8 @@ types), the post-processor's settings against the loaded ensemble (``postprocess
 positive ``postprocess.smooth_param``), and ``out_dir`` (a folder, or a path one can be made at, with no
 folder where an output goes). The outputs are written into a temporary folder beside or inside
 ``out_dir`` and moved into place only once all are written, so a failure leaves ``out_dir`` as it was.
-These are the tool's outputs: ``<view>.csv`` for the views given and ``3d.csv``; a ``3d.csv`` left by an
-earlier run of a 3D method is removed when this run writes none (it would sit beside outputs it does not
+These are the tool's outputs: ``<view>.csv`` for the views given, ``3d.csv`` and (``slp_out=true``, SLEAP members)
+``smoothed.slp``; a ``3d.csv`` or ``smoothed.slp`` left by an earlier run is removed when this run writes none (it would sit beside outputs it does not
 belong to); other files in ``out_dir`` are never touched.
 """
 
@@ -89,6 +89,7 @@ EKS_COORDS = (
 
 SmoothInputError = PredictionFilesError  # `bench smooth`'s bad-input error: the files, the calibration, the views
 OUTPUT_3D = "3d.csv"
+OUTPUT_SLP = "smoothed.slp"  # slp_out=true: the smoothed points as SLEAP predicted instances
 
 
 def _load_rig(cfg: DictConfig, views: list[str]):
@@ -484,9 +485,9 @@ class _Staging:
         else:
             for path, target in zip(written, final):
                 os.replace(path, target)
-            stale = self.out_dir / OUTPUT_3D
-            if stale not in final and (stale.is_file() or stale.is_symlink()):
-                stale.unlink()
+            for stale in (self.out_dir / OUTPUT_3D, self.out_dir / OUTPUT_SLP):
+                if stale not in final and (stale.is_file() or stale.is_symlink()):
+                    stale.unlink()
             self.path.rmdir()
         missing = [str(p) for p in final if not p.is_file()]
         if missing:
@@ -531,6 +532,8 @@ def main(cfg: DictConfig) -> None:
             outliers = screen_outliers(
                 preds, members, views, keypoints, index, _bounds(cfg, rig, views), cfg.on_outlier
             )
+            first = next(iter(members.values()))
+            slp_sources = {v: sources[first[v]] for v in views} if sources else {}
         except BenchUserError as err:  # name the user's file, not the converted copy
             message = str(err)
             for written, source in sources.items():
@@ -543,6 +546,8 @@ def main(cfg: DictConfig) -> None:
         first = sources.get(first, first)
         raise SmoothInputError(f"{first}: no frames (a header without data rows); nothing to smooth")
     check_postprocessor(cfg.postprocess, len(views), len(keypoints))
+    if cfg.get("slp_out") and not (slp_sources and all(p.suffix.lower() == ".slp" for p in slp_sources.values())):
+        raise SmoothInputError("slp_out=true: the members must be SLEAP .slp files (it writes their videos back)")
     if needs_calibration(cfg.postprocess) and rig is None:
         raise SmoothInputError(f"postprocess {name!r} needs calibration=<toml>")
     scale = None
@@ -552,7 +557,7 @@ def main(cfg: DictConfig) -> None:
         scale, n_heldout = heldout_variance_scale(
             Path(cfg.heldout_dir), Path(cfg.heldout_labels), views, list(keypoints)
         )
-    _check_out_dir(out_dir, input_dir, [f"{v}.csv" for v in views] + [OUTPUT_3D])
+    _check_out_dir(out_dir, input_dir, [f"{v}.csv" for v in views] + [OUTPUT_3D, OUTPUT_SLP])
     staging = _Staging(out_dir)
     try:
         result = run_postprocessor(cfg.postprocess, preds, likelihood, rig)
@@ -567,6 +572,16 @@ def main(cfg: DictConfig) -> None:
             valid = np.all(np.isfinite(preds), axis=-1)
             mean_like = np.nanmean(np.where(valid, likelihood, np.nan), axis=0)
         written = write_outputs(staging.path, result, mean_like, index, keypoints, views, scorer=name)
+        if cfg.get("slp_out"):
+            from benchmark.convert.sleap import write_smoothed_slp
+
+            track = None if cfg.get("individual") is None else str(cfg.individual)
+            score = np.nan_to_num(mean_like, nan=0.0)
+            written.append(
+                write_smoothed_slp(
+                    staging.path / OUTPUT_SLP, slp_sources, list(keypoints), index, result.mean, score, track
+                )
+            )
         written = staging.commit(written)
     except BaseException:
         staging.discard()

@@ -1,6 +1,6 @@
 # `bench perf`: speed benchmarks in one process, printed as one table (and <results_dir>/perf/perf.csv).
 #   bench perf [benchmarks=[linear_mirror_mouse,pairwise_triangulation]] [repeats=3]
-benchmarks: [linear_mirror_mouse, smooth_command, nonlinear_synthetic, linear_long, pairwise_triangulation, networks, package_speedup]
+benchmarks: [linear_mirror_mouse, smooth_command, nonlinear_synthetic, linear_long, pairwise_triangulation, anipose_fit, networks, package_speedup]
 repeats: 3                         # timed calls after the first (compiling) one; the median is reported
 nonlinear_frames: 1000
 long_frames: [7500, 15000, 30000]  # linear EKS session lengths (growth with frames)

@@ -20,6 +20,7 @@ on_outlier: refuse        # a coordinate beyond the bound: refuse (one line nami
 max_abs_px: 1.0e6         # the bound without a calibration; with one, 10 x each camera's longer image side
 allow_duplicate_frames: false # true: a frame index named twice is taken as consecutive instants, not refused
 individual: null          # SLEAP / DeepLabCut members (.slp, .analysis.h5, DLC .h5 / multi-animal CSV): the track to smooth
+slp_out: false            # .slp members: also write the smoothed points as <out_dir>/smoothed.slp (sleap-io)
 allow_degenerate_rig: false   # true: a calibration failing a rig check (methods/geometry/rig_checks.py) is warned about, not refused
 
 data_root: datasets

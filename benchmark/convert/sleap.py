@@ -20,7 +20,7 @@ from benchmark.convert.session import ConvertInputError, Session, ViewTable
 from methods.geometry import Camera, CameraRig
 from methods.geometry.calibration import read_calibration
 
-__all__ = ["SLEAP_SUFFIXES", "load_labels", "read_sleap", "read_sleap_folder", "rig_from_session"]
+__all__ = ["SLEAP_SUFFIXES", "load_labels", "read_sleap", "read_sleap_folder", "rig_from_session", "write_smoothed_slp"]
 
 SLEAP_SUFFIXES = (".slp", ".h5")
 
@@ -278,3 +278,65 @@ def _describe(session: Session, labels, track, user: dict, pred: dict, path: Pat
         session.dropped.append(f"other individuals {others}")
     if not session.videos:
         session.dropped.append(f"videos: none found beside {path} by file name")
+
+
+def write_smoothed_slp(
+    out: Path,
+    sources: dict[str, Path],
+    keypoints: list[str],
+    frames: list[str],
+    xy: np.ndarray,
+    score: np.ndarray,
+    track_name: str | None,
+) -> Path:
+    """Write a smoother's output back as a SLEAP ``.slp``: one predicted instance per frame and view.
+
+    Args:
+        out: the file to write.
+        sources: per view, the ``.slp`` its members came from (its video, and the camera group of a
+            multi-camera file, are kept).
+        keypoints: the keypoints of ``xy``, in its order (the source skeleton's node names).
+        frames: frame numbers (the rows of ``xy``).
+        xy: ``(T, V, K, 2)`` smoothed points; ``score``: ``(T, V, K)`` point scores.
+        track_name: the track the instances get (the ``individual`` smoothed), or untracked.
+    """
+    import sleap_io
+
+    loaded = {p: load_labels(p) for p in dict.fromkeys(sources.values())}
+    first = loaded[next(iter(loaded))]
+    skeleton = first.skeletons[0]
+    if list(skeleton.node_names) != list(keypoints):
+        order = [list(skeleton.node_names).index(k) for k in keypoints]
+        inverse = np.argsort(order)
+        xy, score = xy[..., inverse, :], score[..., inverse]
+    track = sleap_io.Track(name=track_name) if track_name else None
+    videos, sessions = {}, []
+    for view, path in sources.items():
+        labels = loaded[path]
+        if getattr(labels, "sessions", None):
+            recording = labels.sessions[0]
+            if recording not in sessions:
+                sessions.append(recording)
+            videos[view] = next(
+                v for v in labels.videos if (c := recording.get_camera(v)) is not None and c.name == view
+            )
+        else:
+            videos[view] = labels.videos[0]
+    frames_out = []
+    for t, frame in enumerate(frames):
+        for v, view in enumerate(sources):
+            if not np.isfinite(xy[t, v]).any():
+                continue
+            inst = sleap_io.PredictedInstance.from_numpy(
+                xy[t, v], skeleton=skeleton, point_scores=score[t, v], score=float(np.nanmean(score[t, v])), track=track
+            )
+            frames_out.append(sleap_io.LabeledFrame(video=videos[view], frame_idx=int(frame), instances=[inst]))
+    labels = sleap_io.Labels(
+        labeled_frames=frames_out,
+        videos=list(dict.fromkeys(videos.values())),
+        skeletons=[skeleton],
+        tracks=[track] if track else [],
+        sessions=sessions,
+    )
+    sleap_io.save_slp(labels, str(out), embed=False, verbose=False)
+    return out

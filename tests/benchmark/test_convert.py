@@ -212,6 +212,43 @@ def test_bench_smooth_runs_on_the_sleap_sessions_predictions(tmp_path, capsys, m
         capsys,
     )
     assert "m0.slp" in err and "track_9" in err and not (tmp_path / "x").exists()
+    if method == "anipose":  # the smoothed points written back through sleap-io, point for point
+        import sleap_io
+
+        out3 = tmp_path / "slp-out"
+        main(
+            [
+                "smooth",
+                f"input_dir={direct}",
+                views,
+                "postprocess=anipose",
+                calib,
+                f"out_dir={out3}",
+                "individual=track_0",
+                "slp_out=true",
+            ]
+        )
+        back = sleap_io.load_slp(str(out3 / "smoothed.slp"), open_videos=False)
+        assert [t.name for t in back.tracks] == ["track_0"] and len(back.sessions) == 1
+        for lf in back.labeled_frames:
+            view = back.sessions[0].get_camera(lf.video).name
+            table = read_lp_csv(out3 / f"{view}.csv")
+            row = table.index.index(str(lf.frame_idx))
+            np.testing.assert_allclose(lf.instances[0].numpy(), table.xy[row], rtol=1e-6)
+        assert len(back.labeled_frames) == 24
+        err = _one_line_error(
+            [
+                "smooth",
+                f"input_dir={sleap_session / 'predictions'}",
+                views,
+                "postprocess=anipose",
+                calib,
+                f"out_dir={tmp_path / 'y'}",
+                "slp_out=true",
+            ],
+            capsys,
+        )
+        assert "slp_out=true" in err
 
 
 def _write_dlc_multi(path: Path, frames, individuals, bodyparts, xy: dict, like: dict) -> None:
