@@ -26,7 +26,6 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from benchmark.convert.dannce import read_dannce
 from benchmark.convert.dlc import DLC_SUFFIXES, read_dlc
 from benchmark.convert.session import ConvertInputError, Session, write_session
 from benchmark.convert.sleap import SLEAP_SUFFIXES, read_sleap, read_sleap_folder
@@ -108,6 +107,8 @@ def read_session(
             session.rig = read_calibration(toml).subset(session.views)
         return session
     if fmt == "dannce":
+        from benchmark.convert.dannce import read_dannce  # OpenCV and scipy.io: only for this format
+
         session = read_dannce(path, keypoints, image_size)
         return session.select_views(list(views), path) if views else session
     rig = read_calibration(path)

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import scipy.io
 
@@ -67,6 +66,8 @@ def _camera(struct, name: str, size: tuple[int, int] | None, path: Path) -> tupl
     matrix[1, 2] -= MATLAB_ORIGIN
     k3 = radial[2] if radial.size == 3 else 0.0
     dist = np.array([radial[0], radial[1], tangential[0], tangential[1], k3])
+    import cv2  # here, not at the top: `bench smooth` imports the convert package and never loads OpenCV
+
     rvec = cv2.Rodrigues(r.T.copy())[0].ravel()
     guessed = size is None
     if guessed:
