@@ -17,6 +17,7 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parents[2]
 README = REPO_ROOT / "README.md"
 ENSEMBLE = REPO_ROOT / "benchmark" / "sample_data" / "ensembles" / "mirror-mouse-separate"
+SLEAP_SESSION = REPO_ROOT / "benchmark" / "sample_data" / "sleap-minimal-session" / "min_session.slp"
 # profile=smoke's synthetic sizes (conf/profile/smoke.yaml): `bench data make` has no profile group
 SMOKE_SYNTHETIC = {
     "dataset.synthetic.n_labeled_sessions": "2",
@@ -122,6 +123,17 @@ def _cases(tmp: Path) -> dict[str, tuple[dict[str, str], list[str], list[Path]]]
             },
             ["paw1LH", "wrote"],
             [tmp / "smooth" / "top.csv", tmp / "smooth" / "bot.csv"],
+        ),
+        # the shipped SLEAP session (8 cameras, two mice): one mouse's predictions and the embedded rig
+        "convert": (
+            {
+                "input": str(SLEAP_SESSION),
+                "out_dir": str(tmp / "convert"),
+                "individual": "track_0",
+                "results_dir": str(results),
+            },
+            ["bench convert:", "8 views", "dropped: other individuals ['track_1']"],
+            [tmp / "convert" / "calibration.toml", tmp / "convert" / "predictions" / "min_session_top.csv"],
         ),
         # one benchmark of the table, once: the full set takes minutes
         "perf": (
