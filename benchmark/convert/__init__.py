@@ -148,7 +148,8 @@ def main(cfg: DictConfig) -> None:
         [str(k) for k in _list(cfg, "keypoints") or []] or None,
         tuple(size) if size else None,
     )
-    written = write_session(session, Path(str(cfg.out_dir)).expanduser(), source, bool(cfg.get("overwrite", False)))
+    out = Path(str(cfg.out_dir)).expanduser()
+    written = [str(p.relative_to(out)) for p in write_session(session, out, source, bool(cfg.get("overwrite", False)))]
     print(
         f"bench convert: {source} -> {cfg.out_dir}: {len(session.views)} views, {len(session.frames)} frames, "
         f"{len(session.keypoints)} keypoints, {len(session.members)} member(s), {time.perf_counter() - start:.2f} s"
@@ -157,8 +158,4 @@ def main(cfg: DictConfig) -> None:
         print(f"  took: {line}")
     for line in session.dropped:
         print(f"  dropped: {line}")
-    print(
-        f"  wrote {len(written)} files: "
-        + ", ".join(p.name for p in written[:8])
-        + (" ..." if len(written) > 8 else "")
-    )
+    print(f"  wrote {len(written)} files: " + ", ".join(written[:8]) + (" ..." if len(written) > 8 else ""))

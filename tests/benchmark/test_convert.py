@@ -356,3 +356,37 @@ def test_bench_convert_names_its_formats(capsys):
     text = capsys.readouterr().out
     for fmt in ("slp", "sleap_h5", "dlc", "dannce", "anipose"):
         assert f"``{fmt}``" in text
+
+
+def test_a_sleap_anipose_folder_is_the_same_session_as_the_multi_camera_file(tmp_path):
+    """sleap-anipose's layout (``<camera>/<name>.slp`` or ``.analysis.h5`` beside ``calibration.toml``), made here
+    from the shipped multi-camera file one camera at a time through sleap-io, converts to the same points."""
+    import shutil
+
+    import sleap_io
+
+    source = SLEAP / "min_session.slp"
+    whole = read_session(source, individual="track_0")
+    labels = sleap_io.load_slp(str(source), open_videos=False)
+    recording = labels.sessions[0]
+    for kind in ("slp", "analysis.h5"):
+        folder = tmp_path / kind
+        for video in labels.videos:
+            camera = recording.get_camera(video).name
+            frames = [lf for lf in labels.labeled_frames if lf.video is video]
+            one = sleap_io.Labels(
+                labeled_frames=frames, videos=[video], skeletons=labels.skeletons, tracks=labels.tracks
+            )
+            (folder / camera).mkdir(parents=True)
+            if kind == "slp":
+                sleap_io.save_slp(one, str(folder / camera / "take1.slp"), embed=False, verbose=False)
+            else:
+                sleap_io.save_analysis_h5(one, str(folder / camera / "take1.analysis.h5"))
+        shutil.copy(SLEAP / "calibration.toml", folder / "calibration.toml")
+        session = read_session(folder, individual="track_0")
+        assert sorted(session.views) == sorted(whole.views) and session.keypoints == whole.keypoints
+        assert session.rig is not None and session.rig.equals(whole.rig.subset(session.views), atol=1e-9)
+        got, want = next(iter(session.members.values())), next(iter(whole.members.values()))
+        for view in whole.views:
+            np.testing.assert_allclose(got[view].xy, want[view].xy, rtol=0, atol=1e-4)  # analysis h5 stores float32
+            np.testing.assert_allclose(got[view].likelihood, want[view].likelihood, rtol=0, atol=1e-6)
