@@ -99,8 +99,8 @@ def _points(instances, track: str | None, keypoints: list[str], where: str, path
     return xy, score
 
 
-def _tables(labels, video_by_view: dict, track, keypoints: list[str], path: Path, member: str):
-    """``(frames, labels per view, predictions per view, counts)`` of one ``Labels`` over its views' videos."""
+def _tables(labels, video_by_view: dict, track, keypoints: list[str], path: Path) -> tuple[dict, dict]:
+    """The chosen track's user and predicted points of one ``Labels``: ``{(view, frame): (xy, scores)}`` each."""
     from sleap_io import PredictedInstance
 
     user: dict[tuple[str, int], tuple] = {}
@@ -203,7 +203,7 @@ def read_sleap(
             )
         view = views[0] if views else Path(str(labels.videos[0].filename).replace("\\", "/")).stem
         video_by_view, order, rig = {id(labels.videos[0]): view}, [view], None
-    user, pred = _tables(labels, video_by_view, track, keypoints, path, path.stem)
+    user, pred = _tables(labels, video_by_view, track, keypoints, path)
     session = _assemble(path.stem, order, keypoints, user, pred, path.stem, path)
     session.edges = edges
     session.rig = rig
@@ -249,7 +249,7 @@ def read_sleap_folder(
         track = _pick_track(labels, individual, files[0])
         if len(labels.videos) != 1:
             raise ConvertInputError(f"{files[0]}: {len(labels.videos)} videos; one camera folder holds one video")
-        u, p = _tables(labels, {id(labels.videos[0]): cam.name}, track, keypoints, files[0], files[0].stem)
+        u, p = _tables(labels, {id(labels.videos[0]): cam.name}, track, keypoints, files[0])
         user.update(u)
         pred.update(p)
         member = member or files[0].name.split(".")[0]

@@ -38,6 +38,7 @@ from jaxtyping import Float
 from methods.geometry import CameraRig, RigArrays, project_points, triangulate_dlt
 from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.projection_jacobian import projection_jacobian
+from methods.postprocess.triangulation import reprojected
 from methods.postprocess.types import EnsembleStats, PostprocessResult
 
 __all__ = ["AniposeFit", "anipose_triangulation", "fit_anipose"]
@@ -277,20 +278,4 @@ def anipose_triangulation(
         reproj_loss,
         n_deriv_smooth,
     )
-    reproj = np.asarray(project_points(points, RigArrays.from_rig(rig)))  # (T, K, V, 2)
-    err2 = np.sum((reproj - median) ** 2, axis=-1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
-        worst = np.nanmax(err2, axis=0, keepdims=True)
-    err2 = np.where(np.isfinite(err2), err2, worst)
-    err2 = np.where(np.isfinite(points[..., :1]), err2, np.nan)
-    var = np.repeat(np.swapaxes(err2, 1, 2)[..., None], 2, axis=-1)
-    return PostprocessResult(
-        mean=np.swapaxes(reproj, 1, 2),
-        var=var,
-        ens_median=stats.median,
-        ens_var=stats.var,
-        inflated_fraction=np.zeros(K),
-        latent=points,
-        points3d=points,
-    )
+    return reprojected(points, RigArrays.from_rig(rig), stats)

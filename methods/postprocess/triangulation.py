@@ -21,7 +21,7 @@ from methods.geometry import CameraRig, RigArrays, project_points, triangulate_p
 from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.types import EnsembleStats, PostprocessResult
 
-__all__ = ["ensemble_median", "pairwise_triangulation"]
+__all__ = ["ensemble_median", "pairwise_triangulation", "reprojected"]
 
 
 def ensemble_median(
@@ -64,9 +64,18 @@ def pairwise_triangulation(
     if len(rig) != V:
         raise ValueError(f"triangulation: the rig has {len(rig)} cameras for {V} views ({rig.names})")
     cams = RigArrays.from_rig(rig)
+    points = triangulate_pairwise(np.swapaxes(stats.median, 1, 2), cams)  # (T, K, 3)
+    return reprojected(points, cams, stats)
+
+
+def reprojected(
+    points: Float[np.ndarray, "time keypoints 3"], cams: RigArrays, stats: EnsembleStats
+) -> PostprocessResult:
+    """A triangulation's result: ``points`` reprojected into every view as the 2D estimate, and the squared
+    reprojection error against the ensemble median as its variance (a view without a median: that keypoint's
+    largest squared error in the view; NaN where the point did not triangulate)."""
     median = np.swapaxes(stats.median, 1, 2)  # (T, K, V, 2)
-    points = triangulate_pairwise(median, cams)  # (T, K, 3)
-    reproj = project_points(points, cams)  # (T, K, V, 2)
+    reproj = np.asarray(project_points(points, cams))  # (T, K, V, 2)
     err2 = np.sum((reproj - median) ** 2, axis=-1)  # (T, K, V), NaN where the view is missing
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
@@ -79,7 +88,7 @@ def pairwise_triangulation(
         var=var,
         ens_median=stats.median,
         ens_var=stats.var,
-        inflated_fraction=np.zeros(K),
+        inflated_fraction=np.zeros(points.shape[1]),
         latent=points,
         points3d=points,
     )
