@@ -390,3 +390,21 @@ def test_a_sleap_anipose_folder_is_the_same_session_as_the_multi_camera_file(tmp
         for view in whole.views:
             np.testing.assert_allclose(got[view].xy, want[view].xy, rtol=0, atol=1e-4)  # analysis h5 stores float32
             np.testing.assert_allclose(got[view].likelihood, want[view].likelihood, rtol=0, atol=1e-6)
+
+
+def test_deeplabcut_labels_with_three_index_columns(tmp_path):
+    """DeepLabCut's own label files name a row by three columns (labeled-data, video, image): the frame number is
+    the image name's, and a file without likelihood columns is labels."""
+    text = (
+        "scorer,,,me,me,me,me\n"
+        "bodyparts,,,nose,nose,tail,tail\n"
+        "coords,,,x,y,x,y\n"
+        "labeled-data,vid1-camA,img0007.png,10.5,20.25,,\n"
+        "labeled-data,vid1-camA,img0003.png,1.0,2.0,3.0,4.0\n"
+    )
+    (tmp_path / "CollectedData_me-camA.csv").write_text(text)
+    session = read_session(tmp_path / "CollectedData_me-camA.csv", views=["camA"])
+    assert session.frames == [3, 7] and not session.members
+    np.testing.assert_array_equal(
+        session.labels["camA"].xy, [[[1.0, 2.0], [3.0, 4.0]], [[10.5, 20.25], [np.nan, np.nan]]]
+    )
