@@ -9,6 +9,7 @@ points come back. Used by the slow oracle test (tests/methods/postprocess/test_a
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import tempfile
@@ -48,8 +49,10 @@ def run_peer_anipose(
     rig: CameraRig,
     constraints: Sequence[Sequence[int]] = (),
     constraints_weak: Sequence[Sequence[int]] = (),
+    settings: dict | None = None,
 ) -> dict:
-    """aniposelib's fit of ``uv (T, K, V, 2)`` (pixels, NaN unseen) through ``rig``.
+    """aniposelib's fit of ``uv (T, K, V, 2)`` (pixels, NaN unseen) through ``rig``, with ``settings``
+    (``scale_smooth``, ``reproj_error_threshold``, ...; none: aniposelib's defaults) passed to it.
 
     Returns:
         ``{"points3d": (T, K, 3), "dlt": (T, K, 3), "seconds": float}`` (the optimisation's own time).
@@ -66,6 +69,7 @@ def run_peer_anipose(
             calibration=np.array(toml),
             constraints=np.asarray(constraints, dtype=int).reshape(-1, 2),
             constraints_weak=np.asarray(constraints_weak, dtype=int).reshape(-1, 2),
+            settings=np.array(json.dumps(settings or {})),
         )
         done = subprocess.run(["bash", str(PEER_SCRIPT), "run", str(src), str(dst)], capture_output=True, text=True)
         if done.returncode != 0:

@@ -32,9 +32,9 @@ types), the post-processor's settings against the loaded ensemble (``postprocess
 positive ``postprocess.smooth_param``), and ``out_dir`` (a folder, or a path one can be made at, with no
 folder where an output goes). The outputs are written into a temporary folder beside or inside
 ``out_dir`` and moved into place only once all are written, so a failure leaves ``out_dir`` as it was.
-These are the tool's outputs: ``<view>.csv`` for the views given, ``3d.csv`` and (``slp_out=true``, SLEAP members)
-``smoothed.slp``; a ``3d.csv`` or ``smoothed.slp`` left by an earlier run is removed when this run writes none (it would sit beside outputs it does not
-belong to); other files in ``out_dir`` are never touched.
+These are the tool's outputs: ``<view>.csv`` for the views given, ``3d.csv`` and (``slp_out=true``, SLEAP
+members) ``smoothed.slp``; a ``3d.csv`` or ``smoothed.slp`` left by an earlier run is removed when this run
+writes none (it would sit beside outputs it does not belong to); other files in ``out_dir`` are never touched.
 """
 
 from __future__ import annotations

@@ -6,10 +6,12 @@ Runs inside the venv of `scripts/peer-anipose.sh` (never this project's environm
 
 IN.npz holds ``points`` (views, frames, keypoints, 2) in pixels (NaN: unseen), ``calibration`` (the Anipose
 TOML's text, cameras in the points' view order), ``constraints`` and ``constraints_weak`` ((C, 2) keypoint
-indices). OUT.npz gets ``points3d`` (frames, keypoints, 3), ``dlt`` (aniposelib's ``triangulate``, the start)
+indices) and ``settings`` (JSON: keyword arguments of ``triangulate_optim``).
+OUT.npz gets ``points3d`` (frames, keypoints, 3), ``dlt`` (aniposelib's ``triangulate``, the start)
 and ``seconds`` (the optimisation's time).
 """
 
+import json
 import sys
 import tempfile
 import time
@@ -33,6 +35,7 @@ def main() -> None:
         points,
         constraints=data["constraints"].astype(int).tolist(),
         constraints_weak=data["constraints_weak"].astype(int).tolist(),
+        **json.loads(str(data["settings"])),
     )
     seconds = time.perf_counter() - start
     np.savez(dst, points3d=fitted, dlt=dlt, seconds=seconds)

@@ -18,6 +18,11 @@ is that objective, written here from its published description and defaults:
     them, or zero, starts at that median).
 - With fewer than 20 finite start points it returns the start, as Anipose does.
 
+`fit_anipose`'s defaults are aniposelib's function defaults (``optim_points``: smoothness 4, limbs 2 and 0.5,
+threshold 15 px, first differences); the post-processor's, `anipose_triangulation`, are the Anipose tool's
+(its config's ``triangulation`` section: 2, 2 and 1, 5 px, third differences, points scored below 0.8 left
+out), which is what a lab running Anipose gets.
+
 The Jacobian is analytic (`methods.postprocess.projection_jacobian`, sparse). The 2D estimate is the fitted
 points reprojected, and its variance the squared reprojection error, as in `pairwise_triangulation`.
 `scripts/peer-anipose.sh` runs aniposelib itself on the same inputs (tests/methods/postprocess/
@@ -240,12 +245,13 @@ def anipose_triangulation(
     stats: EnsembleStats | None = None,
     constraints: Sequence[Sequence[int]] = (),
     constraints_weak: Sequence[Sequence[int]] = (),
-    scale_smooth: float = 4.0,
+    scale_smooth: float = 2.0,
     scale_length: float = 2.0,
-    scale_length_weak: float = 0.5,
-    reproj_error_threshold: float = 15.0,
+    scale_length_weak: float = 1.0,
+    reproj_error_threshold: float = 5.0,
     reproj_loss: str = "soft_l1",
-    n_deriv_smooth: int = 1,
+    n_deriv_smooth: int = 3,
+    score_threshold: float = 0.8,
 ) -> PostprocessResult:
     """Anipose's triangulation of the ensemble median (`fit_anipose`), reprojected into every view.
 
@@ -255,7 +261,11 @@ def anipose_triangulation(
         rig: cameras in the views' order.
         stats: precomputed `ensemble_stats`.
         constraints, constraints_weak: keypoint-index pairs whose distance is held constant (limb lengths).
-        scale_smooth ... n_deriv_smooth: Anipose's settings, its defaults.
+        scale_smooth ... n_deriv_smooth: the fit's settings; the defaults are the Anipose tool's
+            (``triangulation`` section of its config: 2, 2, 1, 5 px, soft-l1, third differences), not
+            aniposelib's function defaults (`fit_anipose`'s).
+        score_threshold: an entry whose ensemble likelihood is below it is left out of the fit, as Anipose
+            drops 2D points scored below ``score_threshold`` (0.8) before triangulating.
 
     Returns:
         `PostprocessResult`: reprojected means, squared reprojection errors as variances, ``points3d``.
@@ -263,6 +273,9 @@ def anipose_triangulation(
     stats = stats if stats is not None else ensemble_stats(preds, likelihood)
     T, V, K, _ = stats.median.shape
     median = np.swapaxes(stats.median, 1, 2)  # (T, K, V, 2)
+    if likelihood is not None and score_threshold > 0:
+        low = np.swapaxes(np.asarray(stats.likelihood), 1, 2) < score_threshold  # NaN compares False: kept NaN
+        median = np.where(low[..., None], np.nan, median)
     for pair in list(constraints) + list(constraints_weak):
         if len(pair) != 2 or not all(0 <= int(i) < K for i in pair) or int(pair[0]) == int(pair[1]):
             raise ValueError(f"anipose: constraint {list(pair)} is not a pair of distinct keypoints of {K}")

@@ -1,13 +1,15 @@
-# Anipose's triangulation (aniposelib's triangulate_optim, its defaults): the whole sequence's 3D points fitted
-# at once to robust (soft-l1) reprojection errors, temporal smoothness and limb lengths
-# (methods/postprocess/anipose.py). Needs calibration. The pairwise median is postprocess=triangulate.
+# Anipose's triangulation (aniposelib's triangulate_optim with the Anipose tool's default settings, its config's
+# `triangulation` section): the whole sequence's 3D points fitted at once to robust (soft-l1) reprojection errors,
+# temporal smoothness and limb lengths (methods/postprocess/anipose.py). Needs calibration. The pairwise median
+# is postprocess=triangulate.
 _target_: methods.postprocess.anipose_triangulation
 _partial_: true
-constraints: []            # keypoint-index pairs of constant length (Anipose's `constraints`; the eks ablation fills the dataset's skeleton)
+constraints: []            # keypoint-index pairs of constant length (Anipose's `constraints`)
 constraints_weak: []
-scale_smooth: 4.0
+scale_smooth: 2.0
 scale_length: 2.0
-scale_length_weak: 0.5
-reproj_error_threshold: 15.0
+scale_length_weak: 1.0
+reproj_error_threshold: 5.0
 reproj_loss: soft_l1       # soft_l1 | huber | linear
-n_deriv_smooth: 1
+n_deriv_smooth: 3
+score_threshold: 0.8       # ensemble likelihood below it: left out of the fit (Anipose drops such 2D points)

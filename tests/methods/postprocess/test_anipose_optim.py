@@ -18,6 +18,14 @@ from methods.geometry import Camera, CameraRig, RigArrays, triangulate_dlt
 from methods.postprocess.anipose import AniposeFit, fit_anipose
 
 SAMPLE = Path(__file__).resolve().parents[3] / "benchmark" / "sample_data"
+# the Anipose tool's defaults (its config's `triangulation` section), which postprocess=anipose uses
+ANIPOSE_TOOL = {
+    "scale_smooth": 2.0,
+    "scale_length": 2.0,
+    "scale_length_weak": 1.0,
+    "reproj_error_threshold": 5.0,
+    "n_deriv_smooth": 3,
+}
 
 
 def _rig(n: int = 4) -> CameraRig:
@@ -42,9 +50,18 @@ def test_the_jacobian_is_the_residuals_derivative():
     points = _walk(6, 3)
     uv = rig.project(points) + rng.normal(scale=2.0, size=(6, 3, 4, 2))
     uv[2, 1, 3] = np.nan
-    for loss in ("soft_l1", "huber", "linear"):
+    for loss, n_deriv in (("soft_l1", 1), ("huber", 1), ("linear", 1), ("soft_l1", 3)):
         fit = AniposeFit(
-            uv, RigArrays.from_rig(rig), np.array([[0, 1], [1, 2]]), np.array([[0, 2]]), 0.7, 2.0, 0.5, 3.0, loss, 1
+            uv,
+            RigArrays.from_rig(rig),
+            np.array([[0, 1], [1, 2]]),
+            np.array([[0, 2]]),
+            0.7,
+            2.0,
+            0.5,
+            3.0,
+            loss,
+            n_deriv,
         )
         x = np.r_[(points + rng.normal(size=points.shape)).ravel(), 25.0, 30.0, 40.0]
         dense = fit.jacobian(x).toarray()
@@ -143,9 +160,10 @@ def test_the_fit_matches_aniposelib_on_the_dannce_rig_and_the_sleap_session():
         ("sleap", sleap_uv, session.rig, session.edges, None),
     ]
     for name, points, case_rig, limbs, reference in cases:
-        ours, _ = fit_anipose(points, case_rig, limbs)
-        peer = run_peer_anipose(points, case_rig, limbs)["points3d"]
-        shape = reference if reference is not None else ours
-        extent = np.nanmedian([np.linalg.norm(np.nanmax(p, 0) - np.nanmin(p, 0)) for p in shape])
-        gap = np.linalg.norm(ours - peer, axis=-1)
-        assert np.nanmedian(gap) < 0.01 * extent, (name, np.nanmedian(gap), extent)
+        for settings in ({}, ANIPOSE_TOOL):  # aniposelib's function defaults, and the Anipose tool's (postprocess)
+            ours, _ = fit_anipose(points, case_rig, limbs, **settings)
+            peer = run_peer_anipose(points, case_rig, limbs, settings=settings)["points3d"]
+            shape = reference if reference is not None else ours
+            extent = np.nanmedian([np.linalg.norm(np.nanmax(p, 0) - np.nanmin(p, 0)) for p in shape])
+            gap = np.linalg.norm(ours - peer, axis=-1)
+            assert np.nanmedian(gap) < 0.01 * extent, (name, settings, np.nanmedian(gap), extent)
