@@ -20,8 +20,8 @@ is that objective, written here from its published description and defaults:
 
 `fit_anipose`'s defaults are aniposelib's function defaults (``optim_points``: smoothness 4, limbs 2 and 0.5,
 threshold 15 px, first differences); the post-processor's, `anipose_triangulation`, are the Anipose tool's
-(its config's ``triangulation`` section: 2, 2 and 1, 5 px, third differences, points scored below 0.8 left
-out), which is what a lab running Anipose gets.
+(its config's ``triangulation`` section: 2, 2 and 1, 5 px, third differences), which is what a lab running
+Anipose gets; Anipose's cut of points scored below 0.8 is ``score_threshold``, off by default (see there).
 
 The Jacobian is analytic (`methods.postprocess.projection_jacobian`, sparse). The 2D estimate is the fitted
 points reprojected, and its variance the squared reprojection error, as in `pairwise_triangulation`.
@@ -251,7 +251,7 @@ def anipose_triangulation(
     reproj_error_threshold: float = 5.0,
     reproj_loss: str = "soft_l1",
     n_deriv_smooth: int = 3,
-    score_threshold: float = 0.8,
+    score_threshold: float = 0.0,
 ) -> PostprocessResult:
     """Anipose's triangulation of the ensemble median (`fit_anipose`), reprojected into every view.
 
@@ -265,7 +265,9 @@ def anipose_triangulation(
             (``triangulation`` section of its config: 2, 2, 1, 5 px, soft-l1, third differences), not
             aniposelib's function defaults (`fit_anipose`'s).
         score_threshold: an entry whose ensemble likelihood is below it is left out of the fit, as Anipose
-            drops 2D points scored below ``score_threshold`` (0.8) before triangulating.
+            drops 2D points scored below its ``score_threshold`` (0.8, on DeepLabCut's scores) before
+            triangulating; 0 here, because this suite's networks score their heatmap peak (0.33-0.63 on
+            synth-fly), where 0.8 would leave nothing.
 
     Returns:
         `PostprocessResult`: reprojected means, squared reprojection errors as variances, ``points3d``.

@@ -12,4 +12,6 @@ scale_length_weak: 1.0
 reproj_error_threshold: 5.0
 reproj_loss: soft_l1       # soft_l1 | huber | linear
 n_deriv_smooth: 3
-score_threshold: 0.8       # ensemble likelihood below it: left out of the fit (Anipose drops such 2D points)
+# Anipose drops 2D points scored below 0.8 (DeepLabCut's scores); this suite's networks score their heatmap peak,
+# 0.33-0.63 (5th-95th percentile, MVT++ on synth-fly video): 0.8 leaves nothing to fit, so no cut by default
+score_threshold: 0.0       # ensemble likelihood below it: left out of the fit
