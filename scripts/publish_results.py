@@ -33,7 +33,9 @@ def main() -> None:
         shutil.copy2(csv, out / csv.name)
     for figure in sorted((args.results / "figures").glob(f"{args.ablation}*")):
         if figure.is_file():
-            shutil.copy2(figure, out / figure.name)
+            # the summary under the folder's name, as `bench figures results_dir=docs/results` re-renders it
+            name = f"{out.name}_summary.md" if figure.name == f"{args.ablation}_summary.md" else figure.name
+            shutil.copy2(figure, out / name)
     metrics = pd.read_csv(tables / "metrics.csv")
     keys = [c for c in ("method", "dataset", "seed", "n_train", "git_sha", "config_hash", "in_domain") if c in metrics]
     metrics[keys].drop_duplicates().to_csv(out / "runs.csv", index=False)
