@@ -27,7 +27,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from benchmark.convert.dlc import DLC_SUFFIXES, read_dlc
-from benchmark.convert.session import ConvertInputError, Session, write_session
+from benchmark.convert.session import ConvertInputError, Session, rig_for_views, write_session
 from benchmark.convert.sleap import SLEAP_SUFFIXES, read_sleap, read_sleap_folder
 from methods.geometry.calibration import read_calibration
 
@@ -104,15 +104,14 @@ def read_session(
         session = read_dlc(path, views, individual)
         toml = calibration or (path / "calibration.toml" if path.is_dir() else None)
         if toml is not None and Path(toml).is_file():
-            session.rig = read_calibration(toml).subset(session.views)
+            session.rig = rig_for_views(Path(toml), session.views)
         return session
     if fmt == "dannce":
         from benchmark.convert.dannce import read_dannce  # OpenCV and scipy.io: only for this format
 
         session = read_dannce(path, keypoints, image_size)
         return session.select_views(list(views), path) if views else session
-    rig = read_calibration(path)
-    rig = rig.subset(list(views)) if views else rig
+    rig = rig_for_views(path, list(views)) if views else read_calibration(path)
     session = Session(name=path.stem, views=rig.names, keypoints=[], frames=[], rig=rig)
     session.taken.append(f"{len(rig)} cameras {rig.names}")
     return session

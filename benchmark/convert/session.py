@@ -31,9 +31,9 @@ from benchmark.loaders.points3d import write_points3d
 from methods.errors import BenchUserError
 from methods.fsutil import atomic_dir, atomic_write_text
 from methods.geometry import CameraRig
-from methods.geometry.calibration import write_calibration
+from methods.geometry.calibration import read_calibration, write_calibration
 
-__all__ = ["ConvertInputError", "Session", "ViewTable", "label_row", "write_session"]
+__all__ = ["ConvertInputError", "Session", "ViewTable", "label_row", "rig_for_views", "write_session"]
 
 PREDICTIONS_DIR = "predictions"
 LABELS_3D = "labels3d.csv"
@@ -100,6 +100,15 @@ class Session:
             dropped=self.dropped + ([f"cameras not asked for: {left_out}"] if left_out else []),
         )
         return out
+
+
+def rig_for_views(toml: Path, views: list[str]) -> CameraRig:
+    """The cameras of an Anipose TOML named by ``views``, in that order; a view it lacks is one line naming the file."""
+    rig = read_calibration(toml)
+    missing = [v for v in views if v not in rig.names]
+    if missing:
+        raise ConvertInputError(f"{toml}: no camera for views {missing}; its cameras are {rig.names}")
+    return rig.subset(views)
 
 
 def label_row(name: str, view: str, frame: int) -> str:

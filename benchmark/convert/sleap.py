@@ -16,9 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.convert.session import ConvertInputError, Session, ViewTable
+from benchmark.convert.session import ConvertInputError, Session, ViewTable, rig_for_views
 from methods.geometry import Camera, CameraRig
-from methods.geometry.calibration import read_calibration
 
 __all__ = ["SLEAP_SUFFIXES", "load_labels", "read_sleap", "read_sleap_folder", "rig_from_session", "write_smoothed_slp"]
 
@@ -208,7 +207,7 @@ def read_sleap(
     session.edges = edges
     session.rig = rig
     if calibration is not None:
-        session.rig = read_calibration(calibration).subset(order)
+        session.rig = rig_for_views(Path(calibration), order)
     for video in labels.videos:
         view = video_by_view.get(id(video))
         found = _video_file(str(video.filename), path.parent) if view else None
@@ -260,7 +259,7 @@ def read_sleap_folder(
     session.edges = edges
     toml = calibration or (folder / "calibration.toml")
     if Path(toml).is_file():
-        session.rig = read_calibration(toml).subset(order)
+        session.rig = rig_for_views(Path(toml), order)
     else:
         session.dropped.append(f"no calibration: {toml} not found")
     session.taken.append(f"{len(order)} camera folders {order}")

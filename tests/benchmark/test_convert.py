@@ -151,6 +151,12 @@ def test_sleap_rig_from_calibration_toml_equals_the_one_embedded_in_the_slp():
     assert converted.subset(SLEAP_VIEWS).equals(from_toml, atol=1e-9)
 
 
+def test_a_calibration_without_a_views_camera_is_one_line(tmp_path, capsys):
+    toml = SLEAP / "calibration.toml"
+    err = _one_line_error(["convert", f"input={toml}", "views=[back,nope]", f"out_dir={tmp_path / 'o'}"], capsys)
+    assert str(toml) in err and "['nope']" in err and not (tmp_path / "o").exists()
+
+
 def test_several_tracks_without_individual_are_one_line(tmp_path, capsys):
     err = _one_line_error(["convert", f"input={SLEAP / 'min_session.slp'}", f"out_dir={tmp_path / 'o'}"], capsys)
     assert "min_session.slp" in err and "individual=" in err
