@@ -41,6 +41,7 @@ import scipy.sparse
 from jaxtyping import Float
 
 from methods.geometry import CameraRig, RigArrays, project_points, triangulate_dlt
+from methods.postprocess.checks import ROBUST_LOSSES, check_settings
 from methods.postprocess.ensemble import ensemble_stats
 from methods.postprocess.projection_jacobian import projection_jacobian
 from methods.postprocess.triangulation import reprojected
@@ -82,7 +83,7 @@ def _start_lengths(p3d: np.ndarray, strong: np.ndarray, weak: np.ndarray) -> np.
 
 
 def _robust(e: np.ndarray, threshold: float, loss: str) -> tuple[np.ndarray, np.ndarray]:
-    """The robust map of ``|e|`` and its derivative with respect to ``e``."""
+    """The robust map of ``|e|`` and its derivative with respect to ``e`` (``loss``: one of `ROBUST_LOSSES`)."""
     a, sign = np.abs(e), np.where(e < 0, -1.0, 1.0)
     if loss == "linear":
         return a, sign
@@ -93,7 +94,7 @@ def _robust(e: np.ndarray, threshold: float, loss: str) -> tuple[np.ndarray, np.
         big = a > threshold
         root = np.sqrt(np.where(big, a, threshold) / threshold)
         return np.where(big, threshold * (2.0 * root - 1.0), a), sign * np.where(big, 1.0 / root, 1.0)
-    raise ValueError(f"reproj_loss={loss!r}: one of soft_l1, huber, linear")
+    raise ValueError(f"reproj_loss={loss!r}: one of {', '.join(ROBUST_LOSSES)}")
 
 
 class AniposeFit:
@@ -274,23 +275,20 @@ def anipose_triangulation(
     """
     stats = stats if stats is not None else ensemble_stats(preds, likelihood)
     T, V, K, _ = stats.median.shape
+    settings = dict(
+        constraints=constraints,
+        constraints_weak=constraints_weak,
+        scale_smooth=scale_smooth,
+        scale_length=scale_length,
+        scale_length_weak=scale_length_weak,
+        reproj_error_threshold=reproj_error_threshold,
+        reproj_loss=reproj_loss,
+        n_deriv_smooth=n_deriv_smooth,
+    )
+    check_settings({**settings, "score_threshold": score_threshold}, n_views=V, n_keypoints=K)
     median = np.swapaxes(stats.median, 1, 2)  # (T, K, V, 2)
     if likelihood is not None and score_threshold > 0:
         low = np.swapaxes(np.asarray(stats.likelihood), 1, 2) < score_threshold  # NaN compares False: kept NaN
         median = np.where(low[..., None], np.nan, median)
-    for pair in list(constraints) + list(constraints_weak):
-        if len(pair) != 2 or not all(0 <= int(i) < K for i in pair) or int(pair[0]) == int(pair[1]):
-            raise ValueError(f"anipose: constraint {list(pair)} is not a pair of distinct keypoints of {K}")
-    points, _ = fit_anipose(
-        median,
-        rig,
-        constraints,
-        constraints_weak,
-        scale_smooth,
-        scale_length,
-        scale_length_weak,
-        reproj_error_threshold,
-        reproj_loss,
-        n_deriv_smooth,
-    )
+    points, _ = fit_anipose(median, rig, **settings)
     return reprojected(points, RigArrays.from_rig(rig), stats)

@@ -1,6 +1,6 @@
 """Checks of the post-processors' settings, run first by each public entry point (`eks_linear`,
-`eks_nonlinear`), so a bad value fails at once, named, instead of deep inside the smoother (or not at all:
-``inflate="no"`` is truthy, a string ``smooth_param`` fails in numpy after the fit).
+`eks_nonlinear`, `anipose_triangulation`), so a bad value fails at once, named, instead of deep inside the
+smoother (or not at all: ``inflate="no"`` is truthy, a string ``smooth_param`` fails in numpy after the fit).
 
 `check_settings` knows every setting of the smoothers; a caller with a config (``bench smooth``) runs it
 on the configured values as soon as the ensemble's view and keypoint counts are known, and prefixes the
@@ -19,7 +19,9 @@ import numpy as np
 from methods.errors import BenchUserError
 from methods.postprocess.s_rules import S_RULES
 
-__all__ = ["PostprocessSettingError", "check_settings"]
+__all__ = ["ROBUST_LOSSES", "PostprocessSettingError", "check_settings"]
+
+ROBUST_LOSSES = ("soft_l1", "huber", "linear")  # Anipose's reprojection losses (`methods.postprocess.anipose`)
 
 
 class PostprocessSettingError(BenchUserError, ValueError):
@@ -74,14 +76,28 @@ def _adam(value: Any) -> None:
             raise PostprocessSettingError(f"adam.{name}", fields[name], reason)
 
 
+def _pairs(name: str, value: Any, n_keypoints: int | None) -> None:
+    try:
+        pairs = [tuple(int(i) for i in pair) for pair in value]
+    except (TypeError, ValueError):
+        raise PostprocessSettingError(name, value, "must be a list of keypoint-index pairs [[a, b], ...]") from None
+    for pair in pairs:
+        out_of_range = n_keypoints is not None and not all(0 <= i < n_keypoints for i in pair)
+        if len(pair) != 2 or pair[0] == pair[1] or out_of_range:
+            keypoints = f" of {n_keypoints}" if n_keypoints is not None else ""
+            raise PostprocessSettingError(name, value, f"{list(pair)} is not a pair of distinct keypoints{keypoints}")
+
+
 def check_settings(settings: Mapping[str, Any], n_views: int | None = None, n_keypoints: int | None = None) -> None:
     """Refuse a smoother setting of the wrong type or out of range; names it are not looked at.
 
     Args:
         settings: setting name -> value (``n_latent``, ``smooth_param``, ``inflate``, ``threshold``,
-            ``max_doublings``, ``pca_quantile``, ``s_fit_frames``, ``adam``, ``s_rule``, ``model_misfit``).
+            ``max_doublings``, ``pca_quantile``, ``s_fit_frames``, ``adam``, ``s_rule``, ``model_misfit``, and
+            Anipose's ``constraints``, ``constraints_weak``, ``reproj_loss``, ``reproj_error_threshold``,
+            ``scale_smooth``, ``scale_length``, ``scale_length_weak``, ``n_deriv_smooth``, ``score_threshold``).
         n_views: V, when known: ``n_latent`` must satisfy ``1 <= d < 2V``.
-        n_keypoints: K, when known: a list ``smooth_param`` has 1 or K values.
+        n_keypoints: K, when known: a list ``smooth_param`` has 1 or K values; constraints index keypoints < K.
 
     Raises:
         PostprocessSettingError: the first bad setting, with its value and the rule.
@@ -110,3 +126,15 @@ def check_settings(settings: Mapping[str, Any], n_views: int | None = None, n_ke
             _adam(value)
         elif name == "s_rule" and value not in S_RULES:
             raise PostprocessSettingError(name, value, f"must be one of {', '.join(S_RULES)}")
+        elif name in ("constraints", "constraints_weak"):
+            _pairs(name, value, n_keypoints)
+        elif name == "reproj_loss" and value not in ROBUST_LOSSES:
+            raise PostprocessSettingError(name, value, f"must be one of {', '.join(ROBUST_LOSSES)}")
+        elif name == "reproj_error_threshold" and not (_is_real(value) and value > 0):
+            raise PostprocessSettingError(name, value, "the robust loss's scale must be a positive number of pixels")
+        elif name in ("scale_smooth", "scale_length", "scale_length_weak") and not (_is_real(value) and value >= 0):
+            raise PostprocessSettingError(name, value, "must be a number >= 0")
+        elif name == "n_deriv_smooth" and not (_is_int(value) and value >= 1):
+            raise PostprocessSettingError(name, value, "must be an integer >= 1")
+        elif name == "score_threshold" and not (_is_real(value) and 0 <= value <= 1):
+            raise PostprocessSettingError(name, value, "must be a likelihood in [0, 1]")

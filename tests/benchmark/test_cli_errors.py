@@ -57,6 +57,14 @@ def one_line_error(argv: list[str], capsys) -> str:
         (["postprocess=kalman"], "unknown postprocess 'kalman'; did you mean"),
         (["postprocess=eks_nonlinear"], "postprocess 'eks_nonlinear' needs calibration=<toml>"),
         (["postprocess.smooth_param=[1"], "postprocess.smooth_param=[1: no viable alternative at input '[1'"),
+        (
+            ["postprocess=anipose", "postprocess.constraints=[[0,5]]"],
+            "postprocess.constraints=[[0, 5]]: [0, 5] is not a pair of distinct keypoints of 2",
+        ),
+        (
+            ["postprocess=anipose", "postprocess.reproj_loss=cauchy"],
+            "postprocess.reproj_loss=cauchy: must be one of soft_l1, huber, linear",
+        ),
     ],
 )
 def test_smooth_user_errors_are_one_line(ensemble, tmp_path, capsys, args, message):
