@@ -46,7 +46,7 @@ def _h5_kind(path: Path) -> str:
         raise ConvertInputError(f"{path}: not an HDF5 file h5py can open ({err})") from None
     if "tracks" in keys and "node_names" in keys:
         return "sleap_h5"
-    if keys & {"df_with_missing", "tracks"} or any(k.startswith("df") for k in keys):
+    if any(k.startswith("df") for k in keys):  # pandas' table key: DeepLabCut writes df_with_missing
         return "dlc"
     raise ConvertInputError(
         f"{path}: an HDF5 file that is neither a SLEAP analysis file nor a DeepLabCut table (keys {sorted(keys)})"

@@ -127,20 +127,14 @@ def read_dlc(path: Path, views: Sequence[str] | None, individual: str | None = N
             if got[1] != keypoints:
                 raise ConvertInputError(f"{members[m][v]}: keypoints {got[1]} differ from the first file's {keypoints}")
     frames = sorted({f for per_view in read.values() for got in per_view.values() for f in got[0]})
-    row = {f: i for i, f in enumerate(frames)}
     T, K = len(frames), len(keypoints)
     session = Session(
         name=path.stem if path.is_file() else path.name, views=list(views), keypoints=keypoints, frames=frames
     )
     for m, per_view in read.items():
-        tables = {}
-        for v, (fr, _, xy, like, _) in per_view.items():
-            full, full_like = np.full((T, K, 2), np.nan), np.full((T, K), np.nan)
-            idx = [row[f] for f in fr]
-            full[idx] = xy
-            if like is not None:
-                full_like[idx] = like
-            tables[v] = ViewTable(xy=full, likelihood=full_like if like is not None else None)
+        tables = {
+            v: ViewTable(xy=xy, likelihood=like).on_frames(fr, frames) for v, (fr, _, xy, like, _) in per_view.items()
+        }
         is_labels = all(t.likelihood is None for t in tables.values())
         if is_labels:
             if session.labels:

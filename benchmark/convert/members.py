@@ -16,8 +16,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from benchmark.convert.dlc import read_dlc_table
 from benchmark.convert.session import ConvertInputError, ViewTable
 from benchmark.convert.sleap import read_sleap
@@ -96,7 +94,6 @@ def write_foreign_members(input_dir: Path, views: list[str], individual: str | N
     first_member, (first, first_paths) = next(iter(read.items()))
     keypoints = first[views[0]][1]
     frames = sorted({f for tables, _ in read.values() for got in tables.values() for f in got[0]})
-    row = {f: i for i, f in enumerate(frames)}
     sources: dict[Path, Path] = {}
     for member, (tables, paths) in read.items():
         for view in views:
@@ -105,10 +102,10 @@ def write_foreign_members(input_dir: Path, views: list[str], individual: str | N
                 raise ConvertInputError(
                     f"{paths[view]}: keypoints {kp} differ from {first_paths[views[0]]}'s {keypoints}"
                 )
-            xy, like = np.full((len(frames), len(kp), 2), np.nan), np.full((len(frames), len(kp)), np.nan)
-            idx = [row[f] for f in fr]
-            xy[idx], like[idx] = table.xy, table.likelihood
+            full = table.on_frames(fr, frames)
             out = folder / f"{member}_{view}.csv"
-            write_lp_csv(out, LabelTable([str(f) for f in frames], keypoints, xy, likelihood=like, scorer=member))
+            write_lp_csv(
+                out, LabelTable([str(f) for f in frames], keypoints, full.xy, likelihood=full.likelihood, scorer=member)
+            )
             sources[out] = paths[view]
     return sources

@@ -52,6 +52,19 @@ class ViewTable:
     xy: Float[np.ndarray, "frames keypoints 2"]
     likelihood: Float[np.ndarray, "frames keypoints"] | None = None
 
+    def on_frames(self, own: list[int], frames: list[int]) -> ViewTable:
+        """This table, whose rows are frames ``own``, spread over the rows ``frames`` (a superset, sorted);
+        the rows it lacks are NaN."""
+        row = {f: i for i, f in enumerate(frames)}
+        idx = [row[f] for f in own]
+        xy = np.full((len(frames), *self.xy.shape[1:]), np.nan)
+        xy[idx] = self.xy
+        if self.likelihood is None:
+            return ViewTable(xy=xy)
+        like = np.full((len(frames), *self.likelihood.shape[1:]), np.nan)
+        like[idx] = self.likelihood
+        return ViewTable(xy=xy, likelihood=like)
+
 
 @dataclasses.dataclass
 class Session:
