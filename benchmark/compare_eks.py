@@ -118,12 +118,13 @@ def _suite_runs(input_dir, views, calibration, out_dir, rules, cold: bool = True
             yield "suite", smoother, rule, {v: folder / f"{v}.csv" for v in views}, times[-1], cold_s
 
 
-def peer_venv() -> Path:
-    """Where `scripts/peer-eks.sh` keeps the package's venv (``PEER_EKS_VENV``, else the XDG cache)."""
+def peer_venv(name: str = "peer-eks", env: str = "PEER_EKS_VENV") -> Path:
+    """Where a peer script keeps its venv: ``$<env>``, else ``<XDG cache>/mvpose-bench/<name>`` (the defaults:
+    `scripts/peer-eks.sh`'s EKS package; `benchmark.peer_anipose` asks for aniposelib's)."""
     import os
 
     cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return Path(os.environ.get("PEER_EKS_VENV") or cache / "mvpose-bench" / "peer-eks")
+    return Path(os.environ.get(env) or cache / "mvpose-bench" / name)
 
 
 def _peer_runs(input_dir, views, calibration, out_dir, build: bool = True):

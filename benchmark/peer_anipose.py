@@ -10,7 +10,6 @@ points come back. Used by the slow oracle test (tests/methods/postprocess/test_a
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import tempfile
 from collections.abc import Sequence
@@ -19,21 +18,18 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
+from benchmark.compare_eks import REPO_ROOT, peer_venv
 from methods.geometry import CameraRig
 from methods.geometry.calibration import calibration_data
 
 __all__ = ["PEER_SCRIPT", "peer_available", "peer_python", "run_peer_anipose"]
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
 PEER_SCRIPT = REPO_ROOT / "scripts" / "peer-anipose.sh"
 
 
 def peer_python() -> Path:
     """Where `scripts/peer-anipose.sh` keeps the venv's python (``PEER_ANIPOSE_VENV``, else the XDG cache)."""
-    venv = os.environ.get("PEER_ANIPOSE_VENV")
-    if venv is None:
-        venv = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "mvpose-bench" / "peer-anipose"
-    return Path(venv) / "bin" / "python"
+    return peer_venv("peer-anipose", "PEER_ANIPOSE_VENV") / "bin" / "python"
 
 
 def peer_available() -> bool:
