@@ -519,10 +519,10 @@ def main(cfg: DictConfig) -> None:
     name = postprocessor_name(cfg.postprocess)
     input_dir, out_dir = Path(cfg.input_dir), Path(cfg.out_dir)
     rig = _load_rig(cfg, views) if cfg.get("calibration") else None
+    individual = None if cfg.get("individual") is None else str(cfg.individual)
     with tempfile.TemporaryDirectory(prefix="bench-smooth-members-") as tmp:
-        sources = {}
+        sources = {}  # written CSV -> the user's SLEAP / DeepLabCut file it came from
         if holds_foreign_predictions(input_dir):  # SLEAP / DeepLabCut files: read as the suite's CSVs first
-            individual = None if cfg.get("individual") is None else str(cfg.individual)
             sources = write_foreign_members(input_dir, views, individual, Path(tmp))
         try:
             members = discover_files(Path(tmp) if sources else input_dir, views)
@@ -532,21 +532,19 @@ def main(cfg: DictConfig) -> None:
             outliers = screen_outliers(
                 preds, members, views, keypoints, index, _bounds(cfg, rig, views), cfg.on_outlier
             )
-            first = next(iter(members.values()))
-            slp_sources = {v: sources[first[v]] for v in views} if sources else {}
-        except BenchUserError as err:  # name the user's file, not the converted copy
-            message = str(err)
-            for written, source in sources.items():
-                message = message.replace(str(written), str(source))
+        except BenchUserError as err:
             if not sources:
                 raise
+            message = str(err)  # name the user's file, not the converted copy
+            for written, source in sources.items():
+                message = message.replace(str(written), str(source))
             raise SmoothInputError(message) from None
+    member = next(iter(members.values()))
+    first = {v: sources.get(member[v], member[v]) for v in views}  # the first member's files, in the views' order
     if preds.shape[1] == 0:
-        first = next(iter(members.values()))[views[0]]
-        first = sources.get(first, first)
-        raise SmoothInputError(f"{first}: no frames (a header without data rows); nothing to smooth")
+        raise SmoothInputError(f"{first[views[0]]}: no frames (a header without data rows); nothing to smooth")
     check_postprocessor(cfg.postprocess, len(views), len(keypoints))
-    if cfg.get("slp_out") and not (slp_sources and all(p.suffix.lower() == ".slp" for p in slp_sources.values())):
+    if cfg.get("slp_out") and not (sources and all(p.suffix.lower() == ".slp" for p in first.values())):
         raise SmoothInputError("slp_out=true: the members must be SLEAP .slp files (it writes their videos back)")
     if needs_calibration(cfg.postprocess) and rig is None:
         raise SmoothInputError(f"postprocess {name!r} needs calibration=<toml>")
@@ -575,11 +573,10 @@ def main(cfg: DictConfig) -> None:
         if cfg.get("slp_out"):
             from benchmark.convert.sleap import write_smoothed_slp
 
-            track = None if cfg.get("individual") is None else str(cfg.individual)
             score = np.nan_to_num(mean_like, nan=0.0)
             written.append(
                 write_smoothed_slp(
-                    staging.path / OUTPUT_SLP, slp_sources, list(keypoints), index, result.mean, score, track
+                    staging.path / OUTPUT_SLP, first, list(keypoints), index, result.mean, score, individual
                 )
             )
         written = staging.commit(written)
