@@ -1,4 +1,4 @@
-"""The README's results agree number for number with the committed evidence under docs/results/ (issue 33)."""
+"""The results page (docs/results.md) agrees number for number with the committed evidence under docs/results/."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ import pandas as pd
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-README = (ROOT / "README.md").read_text()
+RESULTS = (ROOT / "docs" / "results.md").read_text()
 
 
 def _table(header: str) -> list[list[str]]:
-    """The README's Markdown table that starts with the line ``header`` (separator row dropped)."""
-    start = README.index(header)
+    """The results page's Markdown table that starts with the line ``header`` (separator row dropped)."""
+    start = RESULTS.index(header)
     lines = []
-    for line in README[start:].splitlines():
+    for line in RESULTS[start:].splitlines():
         if not line.startswith("|"):
             break
         lines.append(line)
