@@ -53,11 +53,31 @@ def register_resolvers() -> None:
 
 
 # Lightning's advertising and chatter (info lines on its rank-zero loggers); the suite's own messages stay.
-_LIGHTNING_CHATTER = ("💡 Tip:", "was configured so 100% of the batches")
+_LIGHTNING_CHATTER = (
+    "💡 Tip:",
+    "was configured so 100% of the batches",
+    "GPU available:",
+    "TPU available:",
+    "HPU available:",
+    "IPU available:",
+    "LOCAL_RANK:",
+    "`weights_only` was not set",
+    "`Trainer.fit` stopped:",
+)
+# warnings about the run's own folders and files that say nothing a user acts on: a run folder is reused by
+# design (its key names it), and the suite loads only checkpoints it wrote itself
+_NOISE_WARNINGS = (
+    r".*exists and is not empty.*",
+    r".*weights_only.*",
+    r".*Previous log files in this directory will be deleted.*",
+)
+# loggers whose INFO lines are a dependency's bookkeeping (MLflow's SQLite store and its migrations)
+_QUIET_LOGGERS = ("alembic", "mlflow.store.db.utils", "mlflow.tracking.fluent")
 _RANK_ZERO_LOGGERS = (
     "lightning.pytorch.utilities.rank_zero",
     "lightning.fabric.utilities.rank_zero",
     "lightning_utilities.core.rank_zero",
+    "lightning.pytorch.trainer.connectors.checkpoint_connector",
 )
 
 
@@ -66,8 +86,9 @@ def _not_chatter(record) -> bool:
 
 
 def quiet_dependencies() -> None:
-    """Silence what dependencies print that is not about the run: Lightning's tips (litlogger, litmodels)
-    and the deprecation warnings raised from inside dependencies (those from this suite's own modules stay).
+    """Silence what dependencies print that is not about the run: Lightning's tips (litlogger, litmodels) and
+    device lines, its warnings about reused run folders, torch's ``weights_only`` notice, MLflow's database INFO
+    lines and the deprecation warnings raised from inside dependencies (those from this suite's own modules stay).
     Progress bars and the suite's messages are untouched. Idempotent."""
     import logging
     import warnings
@@ -78,6 +99,10 @@ def quiet_dependencies() -> None:
             logger.addFilter(_not_chatter)
     for category in (DeprecationWarning, PendingDeprecationWarning, FutureWarning):
         warnings.filterwarnings("ignore", category=category, module=r"(?!benchmark\.|methods\.|figures\.)")
+    for message in _NOISE_WARNINGS:
+        warnings.filterwarnings("ignore", message=message)
+    for name in _QUIET_LOGGERS:
+        logging.getLogger(name).setLevel(logging.WARNING)
 
 
 def compose(config_name: str, overrides: list[str]):

@@ -36,6 +36,7 @@ from benchmark.evaluation.learning import plateau_step, validation_curve
 from benchmark.loaders.digest import dataset_digest
 from benchmark.predictions import write_predictions
 from benchmark.pretrain import backbone_init, check_in_domain, resolve_backbone
+from benchmark.progress import step_hook
 from benchmark.runs import (
     image_index,
     labels_in_original,
@@ -86,7 +87,16 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     backbone = resolve_backbone(cfg, backbone)  # stops here on an in-domain backbone unless it is allowed
     in_domain = check_in_domain(cfg.dataset, backbone.get("weights"), allow=True)
     result = train_network(
-        method, backbone, options, train, val, out, seed=seed, rigs_train=rigs_of(train), rigs_val=rigs_of(val)
+        method,
+        backbone,
+        options,
+        train,
+        val,
+        out,
+        seed=seed,
+        rigs_train=rigs_of(train),
+        rigs_val=rigs_of(val),
+        on_step=step_hook(),
     )
     module = load_module(result.best_checkpoint)
     predict_cfg = dict(to_plain(cfg.get("predict")) or {})

@@ -20,6 +20,7 @@ from omegaconf import open_dict
 from benchmark.ablations.networks import train_registered
 from benchmark.config import to_plain
 from benchmark.pretrain import check_run_backbone
+from benchmark.progress import CommandProgress
 from benchmark.schema import train_options
 from benchmark.tracking import Tracker
 from methods.networks import CalibrationRequired
@@ -50,8 +51,10 @@ def main(cfg: Any) -> list[dict[str, Any]]:
     check_run_backbone(cfg)  # an in-domain backbone is refused before anything is made
     tracker = Tracker(cfg.results_dir)
     summaries = []
-    for seed in seeds:
-        summary = train_registered(for_seed(cfg, int(seed)), tracker)
+    progress = CommandProgress("[bench train]", len(seeds))
+    for i, seed in enumerate(seeds, 1):
+        with progress.run(i, f"{cfg.method.name} seed {seed}"):
+            summary = train_registered(for_seed(cfg, int(seed)), tracker)
         errs = ", ".join(f"{k} {v:.2f} px" for k, v in summary["pixel_error"].items())
         print(
             f"[bench train] {summary['method']} seed {seed}: {summary['iterations']} steps in "

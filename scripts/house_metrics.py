@@ -136,7 +136,8 @@ def main() -> None:
     args = parser.parse_args()
     m = measure(Path(args.root).resolve())
     print(f"modules: {m['modules']}, code lines: {m['code_lines']}")
-    print(f"functions over 60 lines: {sum(n > 60 for n, _ in m['longest'])}, over 80: {sum(n > 80 for n, _ in m['longest'])}")
+    over = {limit: sum(n > limit for n, _ in m["longest"]) for limit in (60, 80)}
+    print(f"functions over 60 lines: {over[60]}, over 80: {over[80]}")
     for n, f in m["longest"][: args.top]:
         print(f"  {n:4d} {f}")
     print(f"functions with more than 6 positional arguments: {sum(n > 6 for n, _ in m['positional'])}")

@@ -30,6 +30,7 @@ from benchmark.evaluation.entries import (
     pooled_esd,
 )
 from benchmark.evaluation.network_scoring import train_and_score
+from benchmark.progress import CommandProgress
 from benchmark.tracking import RunKey, Tracker, keyed_run
 
 __all__ = ["RunSpec", "plan_runs", "execute_run", "train_registered", "network_run_key", "claims_table"]
@@ -245,6 +246,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
     seeds, sizes = _seeds_and_sizes(cfg)
     entries, common = _method_entries(cfg, overrides)
     plan = plan_runs(entries, seeds, sizes, common)
+    progress = CommandProgress("[bench run]", len(plan))
     tally = Tally()
     keys, skipped, too_big = [], set(), set()
     labels: dict[str, str] = {}  # config hash -> the label this ablation gives the run
@@ -277,7 +279,8 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
             f"(elapsed {(time.perf_counter() - started) / 60:.1f} min)",
             flush=True,
         )
-        keys.append(execute_run(spec, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally, ds))
+        with progress.run(i, f"{spec.name} seed {spec.seed} n_train {spec.n_train}"):
+            keys.append(execute_run(spec, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally, ds))
         labels[keys[-1]] = spec.name  # a run reused from another ablation or `bench train` gets this one's name
     return {"runs": keys, "labels": labels, "skipped": sorted(skipped), **tally.as_dict()}
 

@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import lightning as L
 import torch
 
 from methods.contracts import MultiViewSample
@@ -222,6 +224,22 @@ def schedule_for(options: TrainOptions) -> Schedule:
     return schedule.scaled(options.iterations)
 
 
+class StepReport(L.Callback):
+    """Calls ``hook(step, iterations, seconds)`` on rank zero every ``every`` optimizer steps and at the last."""
+
+    def __init__(self, hook: Callable[[int, int, float], None], every: int):
+        self.hook, self.every, self.start = hook, max(1, int(every)), None
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        if self.start is None:
+            self.start = time.perf_counter()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        step, total = int(trainer.global_step), int(trainer.max_steps)
+        if trainer.is_global_zero and self.start is not None and (step % self.every == 0 or step == total):
+            self.hook(step, total, time.perf_counter() - self.start)
+
+
 def train_network(
     method: MethodSpec,
     backbone: dict[str, Any],
@@ -232,6 +250,8 @@ def train_network(
     seed: int = 0,
     rigs_train: CameraRig | Sequence[CameraRig | None] | None = None,
     rigs_val: CameraRig | Sequence[CameraRig | None] | None = None,
+    *,
+    on_step: Callable[[int, int, float], None] | None = None,
 ) -> TrainResult:
     """Train ``method`` on the samples and keep the best validation checkpoint.
 
@@ -243,13 +263,12 @@ def train_network(
         out_dir: where ``best.ckpt``, ``last.ckpt`` and ``metrics.csv`` go.
         seed: seeds model init, augmentation and data order.
         rigs_train, rigs_val: calibration (one rig or one per sample); required by 3D methods.
+        on_step: called on rank zero as ``on_step(step, iterations, seconds)`` every ``val_every`` steps and at
+            the last one (``seconds``: since the first step began), so a caller can report progress.
 
     Raises:
         CalibrationRequired: a method with 3D augmentation or 3D loss on an uncalibrated dataset.
     """
-    import time
-
-    import lightning as L
     from lightning.pytorch.callbacks import ModelCheckpoint
     from lightning.pytorch.loggers import CSVLogger
 
@@ -302,7 +321,7 @@ def train_network(
         strategy=options.strategy,
         precision=resolve_precision(options.precision, accelerator),
         deterministic=True if cpu else False,
-        callbacks=[checkpoint],
+        callbacks=[checkpoint] + ([StepReport(on_step, val_every)] if on_step is not None else []),
         logger=logger,
         enable_progress_bar=options.progress,
         enable_model_summary=False,
