@@ -16,7 +16,7 @@ from __future__ import annotations
 import importlib
 from pathlib import Path
 
-__all__ = ["render_ablation", "main", "available"]
+__all__ = ["render_ablation", "available", "ablation_dirs"]
 
 
 def _evidence_layout(results_dir: Path) -> bool:
@@ -24,7 +24,7 @@ def _evidence_layout(results_dir: Path) -> bool:
     return not (results_dir / "tables").is_dir() and any(results_dir.glob("*/metrics.csv"))
 
 
-def _dirs(name: str, results_dir: Path) -> tuple[Path, Path]:
+def ablation_dirs(name: str, results_dir: Path) -> tuple[Path, Path]:
     """Where ablation ``name``'s tables are read and its figures written, in either layout."""
     if _evidence_layout(results_dir):
         return results_dir / name, results_dir / name
@@ -54,36 +54,10 @@ def render_ablation(name: str, results_dir: Path) -> list[Path]:
     from figures.common import write_summary
 
     results_dir = Path(results_dir)
-    tables_dir, out_dir = _dirs(name, results_dir)
+    tables_dir, out_dir = ablation_dirs(name, results_dir)
     if not tables_dir.is_dir():
         raise FileNotFoundError(f"no tables for ablation {name!r} under {tables_dir}: run `bench run ablation={name}`")
     module = importlib.import_module(f"figures.{name.split('@')[0]}")
     paths = module.render(tables_dir, out_dir)
     summary = write_summary(name, tables_dir, out_dir)
     return [*paths, *([summary] if summary else [])]
-
-
-def main(cfg) -> list[Path]:
-    """`bench figures [ablation=<name>] [results_dir=...]`: re-render from the logged tables alone."""
-    results_dir = Path(cfg.results_dir)
-    chosen = cfg.get("ablation")
-    names = [chosen.name] if chosen else available(results_dir)
-    if not names:
-        raise SystemExit(f"no ablation tables under {results_dir / 'tables'}: run `bench run ablation=<name>` first")
-    from figures.common import TablesError
-
-    paths = []
-    for name in names:
-        try:
-            rendered = render_ablation(str(name), results_dir)
-        except (TablesError, FileNotFoundError) as err:  # a missing or damaged table: one line naming it
-            raise SystemExit(f"ablation {name}: {err}") from None
-        except KeyError as err:  # a table without a column its figure reads: partial, or written by older code
-            tables_dir = _dirs(str(name), results_dir)[0]
-            raise SystemExit(
-                f"ablation {name}: a table under {tables_dir} has no column {err}; re-run "
-                f"`bench run ablation={name}` to rewrite its tables"
-            ) from None
-        print(f"[bench figures] {name}: " + ", ".join(str(p) for p in rendered))
-        paths.extend(rendered)
-    return paths

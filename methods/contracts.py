@@ -1,4 +1,4 @@
-"""Shared data contracts at the bottom of the stack (DESIGN.md §3).
+"""Shared data contracts at the bottom of the stack (docs/design.md §3).
 
 Both the harness (``benchmark``) and the contestants (``methods``) import these, so this module
 depends on numpy only (no torch, no JAX).

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 import methods.postprocess as pp
-from benchmark.predictions import load_ensemble
+from benchmark.loaders.predictions import load_ensemble
 from methods.geometry import RigArrays, project_points
 from methods.geometry.calibration import read_calibration
 from methods.postprocess.anipose import fit_anipose

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 import scipy.stats
 
-from benchmark.config import compose
+from benchmark.core.config import compose
 from benchmark.smooth import run_postprocessor
 from benchmark.synthetic.ensembles import CASES, network_like_case, scores
 

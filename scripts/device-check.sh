@@ -26,7 +26,7 @@ RESULTS="$OUT_DIR/results"
 SUMMARY="$OUT_DIR/summary.tsv"
 printf 'step\tstatus\tseconds\n' >"$SUMMARY"
 export MLFLOW_DISABLE_TELEMETRY=true HF_HUB_OFFLINE=1 PYTHONWARNINGS=ignore
-BENCH=(python -m benchmark.cli)
+BENCH=(python -m benchmark.commands.cli)
 failed=0
 
 step() {  # step <name> <command...>: run it, log it, record status and time

@@ -6,11 +6,11 @@ costs the top-down video error, apart from the crop network (README, synth-chick
 For every finished run ``results/networks/<dataset>/<method>/*/n200/seed<s>`` (seeds 0-2) each video frame is
 cut at boxes built by the labeled crops' own rule (the dataset's crop margin and least side) around the
 renderer's true in-frame keypoints, predicted, mapped back to full-frame pixels and scored against the truth
-beside the in-box mean pose (`benchmark.evaluation.network_scoring.video_entries`). ``--detector`` also prints
+beside the in-box mean pose (`benchmark.network_run.scoring.video_entries`). ``--detector`` also prints
 the detector's own keypoint error on the videos. ``--rig`` also predicts every run's videos through the
-detector's boxes at each ``detector.rig`` mode (`benchmark.topdown.predict_dataset_videos`, the run's own code
-path; the other box settings as configured), so the modes are compared on the same runs. Nothing is written
-outside a temporary folder.
+detector's boxes at each ``detector.rig`` mode (`benchmark.network_run.topdown.predict_dataset_videos`, the
+run's own code path; the other box settings as configured), so the modes are compared on the same runs.
+Nothing is written outside a temporary folder.
 """
 
 import argparse
@@ -23,9 +23,9 @@ import numpy as np
 
 def scored(ds, method: str, seed: int, mean, run_dir: str, what: str) -> None:
     """Print the video error of the predictions in ``run_dir/predictions`` beside the in-box mean pose."""
-    from benchmark.ablations.networks import RunSpec
     from benchmark.evaluation.entries import floor_summary
-    from benchmark.evaluation.network_scoring import video_entries
+    from benchmark.network_run.scoring import video_entries
+    from benchmark.network_run.spec import RunSpec
 
     summary = {"run_dir": run_dir, "n_train": 200}
     _, p, truth, floor = video_entries(RunSpec(method, seed, 200, ()), ds, summary, mean)
@@ -43,12 +43,12 @@ def main() -> None:
     import torch
     from omegaconf import OmegaConf
 
-    from benchmark.config import compose
+    from benchmark.core.config import compose
     from benchmark.evaluation.entries import video_truth_path
+    from benchmark.loaders.predictions import write_predictions
     from benchmark.loaders.splits import split_datasets
-    from benchmark.predictions import write_predictions
-    from benchmark.runs import load_or_make_dataset, mean_pose_of, split_for_run
-    from benchmark.topdown import (
+    from benchmark.network_run.shared import load_or_make_dataset, mean_pose_of, split_for_run
+    from benchmark.network_run.topdown import (
         RIG_MODES,
         box_rule,
         predict_dataset_videos,

@@ -1,1 +1,1 @@
-"""Ablation runners: one function per ablation kind, called by `bench run` (benchmark/run.py)."""
+"""Ablation runners: one function per ablation kind, called by `bench run` (benchmark/commands/run.py)."""

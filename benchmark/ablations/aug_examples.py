@@ -36,8 +36,8 @@ def write_examples(cfg, tables_dir: Path, n: int = 2, seed: int = 0) -> list[Pat
     """Write the examples of the ablation's dataset under ``tables_dir`` (nothing on uncalibrated data)."""
     from hydra.utils import instantiate
 
-    from benchmark.config import compose, to_plain
-    from benchmark.runs import load_or_make_dataset, resolve_image_size
+    from benchmark.core.config import compose, to_plain
+    from benchmark.network_run.shared import load_or_make_dataset, resolve_image_size
     from methods.fsutil import atomic_save_npz, atomic_write_text
     from methods.networks.method import Augment3DSpec
 

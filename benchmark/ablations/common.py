@@ -3,15 +3,13 @@ datasets an ablation covers."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import tempfile
-from collections import Counter
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import pandas as pd
 
-from benchmark.tracking import RunKey, Tracker
+from benchmark.core.tracking import Tally, Tracker, claim_run
 
 __all__ = [
     "Tally",
@@ -31,39 +29,9 @@ __all__ = [
 ]
 
 
-class Tally:
-    """How an ablation's runs went: trained (``new``), ``stale`` (a finished run of the same config was made by
-    other code: redone), ``reused`` and ``other-code`` (reused under ``reuse=any``)."""
-
-    def __init__(self):
-        self.counts: Counter = Counter()
-
-    def add(self, status: str) -> None:
-        self.counts[status] += 1
-
-    def as_dict(self) -> dict:
-        c = self.counts
-        return {"trained": c["new"] + c["stale"], "reused": c["reused"] + c["other-code"], "stale": c["stale"],
-                "other_code": c["other-code"]}  # fmt: skip
-
-
-@contextlib.contextmanager
-def claim_run(tracker: Tracker, experiment: str | None, key: RunKey, reuse: str, tally: Tally) -> Iterator[str | None]:
-    """Hold ``key``'s lock and yield the ``config_hash`` of the finished run to reuse, or None: then the body
-    runs it while the lock is held, so concurrent invocations never run the same key twice (the second waits,
-    then reuses). Counted in ``tally``; a stale run (same config, other code) is announced and redone, and
-    reused under ``reuse=any``."""
-    with tracker.claim(key.full):
-        run, status = tracker.lookup(experiment, key, reuse)
-        tally.add(status)
-        if status == "stale":
-            print("[bench run] stale: a finished run of this config was made by other code; redoing it", flush=True)
-        yield run.data.tags["config_hash"] if run is not None else None
-
-
 def code_current(run) -> bool | None:
     """Whether a finished run's code digest is that of today's code (None: recorded without one)."""
-    from benchmark.code_digest import code_digest
+    from benchmark.core.code_digest import code_digest
 
     recorded, modules = run.data.tags.get("code_digest"), run.data.tags.get("code_modules")
     if not recorded or not modules:
@@ -111,10 +79,10 @@ def write_long_table(tracker: Tracker, runs: list, path, labels: Mapping[str, st
     """The runs' long-format metrics tables, written atomically and returned. Every row carries its run's git
     SHA, config hash, code digest, whether that code is today's (``code_current``: False for rows a
     ``reuse=any`` invocation took from runs made by other code) and whether its backbone was pretrained
-    on labels of the dataset's own animal (``in_domain``, `benchmark.pretrain.check_in_domain`). ``labels``
+    on labels of the dataset's own animal (``in_domain``, `benchmark.network_run.pretrain.check_in_domain`). ``labels``
     (config hash -> name) renames a run's ``method`` to what this invocation calls it (a run another ablation or
     `bench train` made)."""
-    from benchmark.tracking import write_table_atomic
+    from benchmark.core.tracking import write_table_atomic
 
     tables = []
     for run in runs:
@@ -134,7 +102,7 @@ def write_long_table(tracker: Tracker, runs: list, path, labels: Mapping[str, st
 def write_run_tables(tracker: Tracker, keys: list[str], tables_dir, artifacts: tuple[str, ...] = ()) -> list:
     """An ablation's tables from the finished runs of ``keys``: ``metrics.csv`` (the long format) and each
     named CSV artifact stacked over the runs. Writes nothing when no run finished; returns the runs."""
-    from benchmark.tracking import write_table_atomic
+    from benchmark.core.tracking import write_table_atomic
 
     runs = runs_for(tracker, keys)
     if runs:
@@ -186,7 +154,7 @@ def write_panel_tables(tracker: Tracker, keys: list[str], tables_dir) -> list[st
     """The qualitative panels' tables (`benchmark.ablations.panels`) of the finished panel runs among ``keys``
     (the runs whose ``method`` param is ``panels``); returns the other keys."""
     from benchmark.ablations.panels import PANEL_METHOD
-    from benchmark.tracking import write_table_atomic
+    from benchmark.core.tracking import write_table_atomic
 
     runs = [r for r in runs_for(tracker, keys) if r.data.params.get("method") == PANEL_METHOD]
     if runs:
@@ -199,7 +167,7 @@ def write_panel_tables(tracker: Tracker, keys: list[str], tables_dir) -> list[st
 def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
     """A finished network run's predictions of ``part`` (``test``, ``video_<session>``, ...) from its
     MLflow artifacts: ``(N, V, K, 2)`` coordinates and ``(N, V, K)`` likelihoods."""
-    from benchmark.predictions import load_ensemble
+    from benchmark.loaders.predictions import load_ensemble
 
     run = tracker.finished_run(None, key)
     with tempfile.TemporaryDirectory() as tmp:
@@ -226,7 +194,7 @@ def ablation_datasets(cfg, overrides: list[str]) -> list:
     Each is composed through ``run.yaml`` with the user's other overrides, so the profile's settings
     (e.g. the smoke profile's tiny synthetic sizes and data root) apply to every dataset alike.
     """
-    from benchmark.config import compose
+    from benchmark.core.config import compose
 
     named = any(o.split("=", 1)[0].lstrip("+") == "dataset" for o in overrides)
     if named or not cfg.ablation.get("datasets"):

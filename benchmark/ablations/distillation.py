@@ -29,16 +29,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import Tally, claim_run, log_csv, paired_claims, write_run_tables
+from benchmark.ablations.common import log_csv, paired_claims, write_run_tables
 from benchmark.ablations.eks import postprocess_config
 from benchmark.ablations.ensemble import ensure_ensemble, member_predictions
-from benchmark.ablations.networks import RunSpec, execute_run
-from benchmark.code_digest import target_module
-from benchmark.config import compose
+from benchmark.core.code_digest import target_module
+from benchmark.core.config import compose
+from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, config_hash, keyed_run
 from benchmark.evaluation.entries import entry_table, long_rows, pose_floor_rows, video_truth
-from benchmark.runs import labels_in_original
+from benchmark.network_run.shared import labels_in_original
+from benchmark.network_run.spec import RunSpec, execute_run
 from benchmark.smooth import run_postprocessor
-from benchmark.tracking import LONG_COLUMNS, Tracker, config_hash, keyed_run
 
 __all__ = ["run", "write_tables", "Variant", "DISTILLATION_CODE"]
 
@@ -342,7 +342,7 @@ def _mean_pose(cfg, ds, seed: int, n_train):
     """The `MeanPose` floor of the training split of ``seed`` (the split the member of that seed, and the
     distilled models at it, were trained on)."""
     from benchmark.loaders.splits import split_datasets
-    from benchmark.runs import mean_pose_of, split_for_run
+    from benchmark.network_run.shared import mean_pose_of, split_for_run
 
     return mean_pose_of(split_datasets(ds, split_for_run(ds, cfg, seed, n_train))[0])
 
@@ -552,7 +552,7 @@ def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     """The runs' tables (`write_run_tables`) and ``claims.csv``: the ``ablation.claims`` pairs as paired
     differences by seed on the held-out video and the test frames. EKS, one output of the whole ensemble, is
     paired with every seed of the method it is compared with."""
-    from benchmark.tracking import write_table_atomic
+    from benchmark.core.tracking import write_table_atomic
 
     tables_dir = Path(tables_dir)
     if not write_run_tables(tracker, keys, tables_dir, TABLES):

@@ -13,15 +13,15 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import Tally, claim_run, log_csv, write_panel_tables, write_run_tables
+from benchmark.ablations.common import log_csv, write_panel_tables, write_run_tables
 from benchmark.ablations.ensemble import ensure_ensemble, scale_key
 from benchmark.ablations.panels import PANEL_METHOD, panel_tables
-from benchmark.code_digest import target_module
-from benchmark.config import compose
+from benchmark.core.code_digest import target_module
+from benchmark.core.config import compose
+from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run
 from benchmark.evaluation.entries import entry_table, long_rows, video_truth, video_visibility
 from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, esd_thresholds
 from benchmark.smooth import needs_calibration, run_postprocessor
-from benchmark.tracking import LONG_COLUMNS, Tracker, keyed_run
 
 __all__ = ["run", "write_tables", "postprocess_config", "EKS_CODE"]
 

@@ -10,11 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.ablations.common import Tally, member_predictions
-from benchmark.ablations.networks import execute_run, plan_runs
-from benchmark.config import compose
-from benchmark.runs import load_or_make_dataset, split_for_run
-from benchmark.tracking import Tracker
+from benchmark.ablations.common import member_predictions
+from benchmark.ablations.networks import plan_runs
+from benchmark.core.config import compose
+from benchmark.core.tracking import Tally, Tracker
+from benchmark.network_run.shared import load_or_make_dataset, split_for_run
+from benchmark.network_run.spec import execute_run
 
 __all__ = [
     "Ensemble",
@@ -112,7 +113,7 @@ def heldout_variance_scale(ens: Ensemble, tracker: Tracker, min_entries: int = 5
     labelled frames (`heldout_frames`; each member predicts them from its checkpoint), and a line saying
     what it was fitted on; ``(None, why)`` where it cannot be (no such frames, a member's checkpoint gone).
     `methods.postprocess.calibration` says why the scale is needed."""
-    from benchmark.runs import labels_in_original
+    from benchmark.network_run.shared import labels_in_original
     from methods.networks import load_module, predict_samples
     from methods.postprocess.calibration import CalibrationDataError, fit_variance_scale
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from benchmark.ablations.common import Tally, ablation_datasets, claim_run, log_csv, write_run_tables
-from benchmark.tracking import LONG_COLUMNS, Tracker, keyed_run
+from benchmark.ablations.common import ablation_datasets, log_csv, write_run_tables
+from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run
 from methods.pca import fit_pca
 
 __all__ = ["variance_explained", "run", "write_tables"]
@@ -40,7 +40,7 @@ def variance_explained(labels: np.ndarray, max_dim: int | None = None) -> np.nda
 
 
 def _dataset_labels(ds) -> tuple[np.ndarray, list[str]]:
-    from benchmark.runs import labels_in_original
+    from benchmark.network_run.shared import labels_in_original
 
     return labels_in_original(ds), list(ds.keypoint_names)
 
@@ -51,7 +51,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     keys = []
     for i, dataset_cfg in enumerate(datasets, 1):
         from benchmark.loaders.digest import dataset_digest
-        from benchmark.runs import load_or_make_dataset
+        from benchmark.network_run.shared import load_or_make_dataset
 
         name = str(dataset_cfg.name)
         ds = load_or_make_dataset(dataset_cfg)

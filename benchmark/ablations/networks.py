@@ -2,22 +2,19 @@
 
 Each run is one MLflow run keyed by the hash of its resolved training config (paths excluded), so
 rerunning reuses finished runs and redoes interrupted ones. A run logs: metrics (mean test pixel
-error, ...), the long-format table (DESIGN §7), its per-entry test errors (`entries.csv`, with the
+error, ...), the long-format table (docs/design.md §7), its per-entry test errors (`entries.csv`, with the
 predicted x, y so the pooled e.s.d. can be computed later) and its prediction CSVs.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from benchmark.ablations.common import (
-    Tally,
-    claim_run,
     concat_artifacts,
     load_csv_artifact,
     paired_claims,
@@ -25,30 +22,15 @@ from benchmark.ablations.common import (
     runs_for,
     write_long_table,
 )
+from benchmark.core.progress import CommandProgress
+from benchmark.core.tracking import Tally, Tracker
 from benchmark.evaluation.entries import (
     MEAN_POSE,
     pooled_esd,
 )
-from benchmark.evaluation.network_scoring import train_and_score
-from benchmark.progress import CommandProgress
-from benchmark.tracking import RunKey, Tracker, keyed_run
+from benchmark.network_run.spec import RunSpec, execute_run
 
-__all__ = ["RunSpec", "plan_runs", "execute_run", "train_registered", "network_run_key", "claims_table"]
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One training run of an ablation and the overrides that compose its `train.yaml` config."""
-
-    method: str
-    seed: int
-    n_train: Any
-    overrides: tuple[str, ...]
-    label: str = ""  # display name in tables (defaults to the method)
-
-    @property
-    def name(self) -> str:
-        return self.label or self.method
+__all__ = ["plan_runs", "claims_table"]
 
 
 def plan_runs(
@@ -66,125 +48,6 @@ def plan_runs(
                 overrides = (*user_overrides, f"method={name}", *extra, f"seed={seed}", f"n_train={n_train}")
                 runs.append(RunSpec(name, int(seed), n_train, tuple(overrides), label))
     return runs
-
-
-# The code a network run depends on: training/prediction (`benchmark.train`), its scoring and
-# its method's module; the sibling methods' modules are left out (`method_modules`).
-NETWORK_CODE = ("benchmark.train", "benchmark.evaluation.network_scoring")
-
-
-def method_modules() -> dict[str, str]:
-    """``{method name: module of its factory}`` over the registered methods (``conf/method``)."""
-    from omegaconf import OmegaConf
-
-    from benchmark.code_digest import target_module
-    from benchmark.config import CONF_DIR, registered
-
-    return {n: target_module(OmegaConf.load(CONF_DIR / "method" / f"{n}.yaml")._target_) for n in registered("method")}
-
-
-def network_run_key(train_cfg, ds=None) -> tuple[RunKey, dict]:
-    """The `RunKey` of a composed `train.yaml` config and the resolved config.
-
-    The config part covers the config (`benchmark.tracking.run_key`) and the content digest of the dataset
-    (`benchmark.loaders.digest.dataset_digest`; ``ds`` loaded when not given); a pseudo-labeled run is keyed by
-    the digest its folder records, whatever digest the command line claims; the ``detector:`` block counts on
-    cropped datasets only (``ds.bboxes`` set: their videos go through the detector). The code part covers
-    :data:`NETWORK_CODE` and the method's own module.
-    """
-    from omegaconf import OmegaConf
-
-    from benchmark.code_digest import target_module
-    from benchmark.loaders.digest import dataset_digest
-    from benchmark.runs import load_or_make_dataset
-
-    resolved = OmegaConf.to_container(train_cfg, resolve=True)
-    pseudo_root = (resolved.get("pseudo_labels") or {}).get("root")
-    if pseudo_root:
-        resolved["pseudo_labels"]["digest"] = _pseudo_digest(pseudo_root)
-    ds = ds if ds is not None else load_or_make_dataset(train_cfg.dataset)
-    own = target_module(resolved["method"]["_target_"])
-    others = [m for m in method_modules().values() if m != own]
-    keyed = {**resolved, "dataset_digest": dataset_digest(ds)}
-    if getattr(ds, "bboxes", None) is None:  # not cropped: no detector runs, so its settings change nothing here
-        keyed.pop("detector", None)
-    key = keyed_run(keyed, (*NETWORK_CODE, own), others)
-    return key, resolved
-
-
-def _pseudo_digest(root) -> str:
-    """The digest a pseudo-label folder records (`benchmark.loaders.pseudo_labels`), else a hash of its label files."""
-    import hashlib
-    import json
-
-    record = Path(root) / "pseudo_labels.json"
-    if record.exists():
-        digest = json.loads(record.read_text()).get("digest")
-        if digest:
-            return str(digest)
-    files = sorted(Path(root).glob("CollectedData_*.csv")) + sorted(Path(root).glob("bboxes_*.csv"))
-    if not files:
-        raise FileNotFoundError(f"{root}: not a pseudo-label folder (no CollectedData_<view>.csv)")
-    return hashlib.sha256(b"".join(f.name.encode() + f.read_bytes() for f in files)).hexdigest()[:16]
-
-
-def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reuse: str, tally: Tally, ds=None) -> str:
-    """Train, predict and score one run unless a finished run with the same key exists in any experiment
-    (network runs are shared between ablations; ``reuse``: `benchmark.tracking.REUSE_RULES`).
-
-    Returns:
-        The ``config_hash`` of the run whose results stand for this one.
-    """
-    from benchmark.pretrain import check_run_backbone
-    from benchmark.runs import load_or_make_dataset
-
-    check_run_backbone(train_cfg)  # an in-domain backbone is refused before the run is claimed
-    ds = ds if ds is not None else load_or_make_dataset(train_cfg.dataset)  # callers pass it when they have it
-    key, resolved = _checked_key(train_cfg, spec.seed, ds)
-    with claim_run(tracker, None, key, reuse, tally) as found:
-        if found is not None:
-            return found
-        _train_in_folder(spec, train_cfg, tracker, experiment, key, resolved, ds)
-    return key.full
-
-
-def train_registered(train_cfg, tracker: Tracker, experiment: str = "train") -> dict[str, Any]:
-    """`bench train`'s run for ``train_cfg.seed``: always train, predict and score, and register the run under
-    the key `bench run` looks runs up by (`execute_run`), so an ablation with the same config reuses it.
-
-    Returns:
-        The training summary (`benchmark.train.train_one`).
-    """
-    from benchmark.runs import load_or_make_dataset
-
-    seed = int(train_cfg.seed)
-    ds = load_or_make_dataset(train_cfg.dataset)
-    key, resolved = _checked_key(train_cfg, seed, ds)
-    spec = RunSpec(str(train_cfg.method.name), seed, resolved["n_train"], ())
-    with tracker.claim(key.full):  # a `bench run` of the same key waits for this one, then reuses it
-        return _train_in_folder(spec, train_cfg, tracker, experiment, key, resolved, ds)
-
-
-def _checked_key(train_cfg, seed: int, ds) -> tuple[RunKey, dict]:
-    """`network_run_key`, after refusing a training size the seed's split cannot hold (before any run starts)."""
-    from benchmark.runs import split_for_run
-
-    split_for_run(ds, train_cfg, seed, train_cfg.n_train)
-    return network_run_key(train_cfg, ds)
-
-
-def _train_in_folder(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, key: RunKey, resolved, ds) -> dict:
-    from filelock import FileLock
-
-    from benchmark.runs import run_dir_for
-
-    # runs of different keys share a run folder only when they differ in code or in box-only detector settings
-    # (`benchmark.runs.run_folder_key`): the folder's lock keeps them from training into it at once (key lock
-    # first, then folder lock)
-    folder = run_dir_for(train_cfg, str(train_cfg.method.name), spec.seed)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(folder.parent / f".{folder.name}.lock"):
-        return train_and_score(spec, train_cfg, tracker, experiment, key, resolved, ds)
 
 
 # --------------------------------------------------------------------------- the runner of `bench run`
@@ -241,7 +104,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
     """Train or reuse every run of a network ablation, printing progress."""
     import time
 
-    from benchmark.config import compose
+    from benchmark.core.config import compose
 
     seeds, sizes = _seeds_and_sizes(cfg)
     entries, common = _method_entries(cfg, overrides)
@@ -289,8 +152,8 @@ def _dataset_of(train_cfg, loaded: dict[str, Any]):
     """The run's dataset, loaded at its first use in this invocation."""
     import json
 
-    from benchmark.config import to_plain
-    from benchmark.runs import load_or_make_dataset
+    from benchmark.core.config import to_plain
+    from benchmark.network_run.shared import load_or_make_dataset
 
     key = json.dumps(to_plain(train_cfg.dataset), sort_keys=True, default=str)
     if key not in loaded:
@@ -301,7 +164,7 @@ def _dataset_of(train_cfg, loaded: dict[str, Any]):
 def _split_holds(train_cfg, spec: RunSpec, ds) -> bool:
     """Whether the run's split has ``n_train`` training frames (``all`` always fits)."""
     from benchmark.loaders.errors import SplitTooSmallError
-    from benchmark.runs import split_for_run
+    from benchmark.network_run.shared import split_for_run
 
     try:
         split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train)
@@ -330,8 +193,8 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str], label
     with the e.s.d. pooled over every model and seed of the same dataset and n_train) and ``curves.csv``
     (error versus e.s.d.).
     """
+    from benchmark.core.tracking import write_table_atomic
     from benchmark.evaluation.metrics import error_vs_esd, esd_thresholds
-    from benchmark.tracking import write_table_atomic
 
     runs = runs_for(tracker, keys)
     if not runs:

@@ -20,8 +20,8 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import Tally, claim_run, log_csv, write_run_tables
-from benchmark.tracking import LONG_COLUMNS, Tracker, keyed_run
+from benchmark.ablations.common import log_csv, write_run_tables
+from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run
 
 __all__ = ["nll_curve", "run", "write_tables"]
 
@@ -253,7 +253,7 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
 def _sources(cfg, overrides, tracker, tally):
     """(name, preds, likelihood, keypoints, latent_dim, key-material) for each source."""
     from benchmark.ablations.ensemble import ensure_ensemble
-    from benchmark.predictions import discover_files, load_ensemble
+    from benchmark.loaders.predictions import discover_files, load_ensemble
 
     for source in OmegaConf.to_container(cfg.ablation.sources, resolve=True):
         if source["kind"] == "synthetic":
@@ -366,7 +366,7 @@ def _panel_run(cfg, source: dict, tracker: Tracker, tally: Tally) -> str:
     ``panel_keypoint`` (the paper's paw1LH on the mirror-mouse data) and the distance-based example rules."""
     from benchmark.ablations.eks import postprocess_config
     from benchmark.ablations.panels import PANEL_METHOD, panel_tables
-    from benchmark.predictions import discover_files, load_ensemble
+    from benchmark.loaders.predictions import discover_files, load_ensemble
 
     folder, views = Path(source["dir"]), list(source["views"])
     pp = postprocess_config({"postprocess": "eks_linear"}, {"latent_dim": int(source.get("latent_dim", 3))})
@@ -402,7 +402,7 @@ def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     """metrics.csv, and each artifact stacked over the runs that logged it (the NLL-only sources log
     ``nll_grid``/``chosen_s``, the synthetic cases ``s_curve``/``s_rules``)."""
     from benchmark.ablations.common import load_csv_artifact, write_panel_tables
-    from benchmark.tracking import write_table_atomic
+    from benchmark.core.tracking import write_table_atomic
 
     runs = write_run_tables(tracker, write_panel_tables(tracker, keys, tables_dir), tables_dir)
     for name in ("nll_grid.csv", "chosen_s.csv", "s_curve.csv", "s_rules.csv"):

@@ -6,7 +6,7 @@ model (SVT) and the multi-view one (MVT++, else MVT) of the lowest seed, on the 
   disagree most (the ``rule`` column says which).
 - ``view_reprojection.csv``: per frame and model, the mean over views and keypoints of the 3D reprojection
   error (triangulate and reproject through the calibration; uncalibrated: through a per-keypoint PCA of the
-  dataset's latent dimension, `benchmark.evaluation.network_scoring.reprojection_error`).
+  dataset's latent dimension, `benchmark.network_run.scoring.reprojection_error`).
 - ``view_frames.csv``: the frame where SVT's reprojection error is largest, every view and keypoint of both
   models with the truth and the view's video file, for the "one instance in every view" row.
 
@@ -50,7 +50,7 @@ def view_trace_tables(
     import warnings
 
     from benchmark.evaluation.metrics import pixel_error
-    from benchmark.evaluation.network_scoring import reprojection_error
+    from benchmark.network_run.scoring import reprojection_error
 
     (single, xy_s), (multi, xy_m) = preds.items()
     T = int(min(len(xy_s), len(xy_m), len(truth) if truth is not None else len(xy_s)))
@@ -133,9 +133,9 @@ def write_view_traces(cfg, tracker, runs, tables_dir: Path) -> list[Path]:
     """Write the tables for the ablation's dataset (nothing without SVT and a multi-view run, or their video
     predictions)."""
     from benchmark.ablations.common import member_predictions
+    from benchmark.core.tracking import write_table_atomic
     from benchmark.evaluation.entries import video_truth, video_visibility
-    from benchmark.runs import load_or_make_dataset
-    from benchmark.tracking import write_table_atomic
+    from benchmark.network_run.shared import load_or_make_dataset
 
     ds = load_or_make_dataset(cfg.dataset)
     chosen = pick_runs([r for r in runs if r.data.params.get("dataset") == ds.name])

@@ -2,7 +2,7 @@
 # evaluate, log to MLflow, write tidy tables and render the ablation's figure.
 #   bench run ablation=mvt [profile=smoke|cpu|paper] [dataset=synth-mouse] [seeds=[0,1]] [backbone=...]
 defaults:
-  - run_schema      # types and defaults (benchmark/schema.py): a misspelt key or a wrong type fails here
+  - run_schema      # types and defaults (benchmark/core/schema.py): a misspelt key or a wrong type fails here
   - _self_          # then: the profile may set data_root etc.; the command line still wins
   - dataset: synth-fly
   - backbone: vit_small_patch16_224_dino

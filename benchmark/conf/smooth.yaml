@@ -4,7 +4,7 @@
 #                [heldout_dir=<dir> heldout_labels=<dir>]
 # The post-processor and its settings: the config group conf/postprocess/ (`bench list`).
 defaults:
-  - smooth_schema   # types (benchmark/schema.py)
+  - smooth_schema   # types (benchmark/core/schema.py)
   - postprocess: eks_linear
   - _self_
 

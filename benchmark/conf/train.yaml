@@ -2,7 +2,7 @@
 # keep the best validation checkpoint, predict labeled frames (train/val/test) and videos as
 # Lightning Pose CSVs per view. `bench train method=mvt_pp profile=cpu seeds=[0,1,2]`.
 defaults:
-  - train_schema    # types and defaults (benchmark/schema.py): a misspelt key or a wrong type fails here
+  - train_schema    # types and defaults (benchmark/core/schema.py): a misspelt key or a wrong type fails here
   - _self_          # then: the profile may set data_root etc.; the command line still wins
   - dataset: synth-fly
   - method: mvt
@@ -17,7 +17,7 @@ seeds: null                  # a list trains an ensemble, one member per seed (o
 n_train: ${run.n_train}       # labeled training frames (int or "all"; default: the profile's run.n_train); more than the split holds is an error
 run_dir: null                # explicit output folder (one seed only); null = the layout above
 # detector: (cropped datasets; paper Appendix A.3) and pseudo_labels: (distillation) take their defaults and
-# types from benchmark/schema.py (DetectorSection, PseudoLabelsSection): e.g. `detector.iterations=500`.
+# types from benchmark/core/schema.py (DetectorSection, PseudoLabelsSection): e.g. `detector.iterations=500`.
 # Videos of a cropped dataset are predicted top-down: a coarse detector (trained once per dataset and config,
 # cached under <results_dir>/networks/<dataset>/detector/<hash>/) finds the animal in each full frame, the pose
 # network predicts the crop, predictions go back to full-frame pixels. Its training frames: synthetic presets

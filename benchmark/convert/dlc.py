@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.convert.session import ConvertInputError, Session, ViewTable
-from benchmark.predictions import PredictionFilesError, discover_files
+from benchmark.loaders.predictions import PredictionFilesError, discover_files
 
 __all__ = ["DLC_SUFFIXES", "read_dlc", "read_dlc_table"]
 

@@ -20,7 +20,7 @@ from benchmark.convert.dlc import read_dlc_table
 from benchmark.convert.session import ConvertInputError, ViewTable
 from benchmark.convert.sleap import read_sleap
 from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
-from benchmark.predictions import PredictionFilesError, discover_files
+from benchmark.loaders.predictions import PredictionFilesError, discover_files
 
 __all__ = ["FOREIGN_SUFFIXES", "holds_foreign_predictions", "write_foreign_members"]
 

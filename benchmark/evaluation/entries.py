@@ -7,7 +7,7 @@ Every runner scores through here. An *entry* is one (frame, view, keypoint) of a
 ``error`` is the pixel distance to the truth (labels for labeled frames, the renderer's 2D for video frames,
 :func:`video_truth`), ``esd`` the e.s.d. difficulty pooled over every model and seed that predicted the same
 entry (`benchmark.evaluation.metrics.ensemble_std`, the one e.s.d.). :func:`long_rows` averages entries into
-the long metrics table (DESIGN §7). :func:`mean_pose` is the trivial baseline every learned result is read
+the long metrics table (docs/design.md §7). :func:`mean_pose` is the trivial baseline every learned result is read
 beside: the training labels' mean pose per view and keypoint.
 """
 
@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark.core.tracking import LONG_COLUMNS
 from benchmark.evaluation.metrics import ensemble_std, pixel_error
-from benchmark.tracking import LONG_COLUMNS
 
 __all__ = [
     "MEAN_POSE",
@@ -159,8 +159,8 @@ def pose_slopes(pred: np.ndarray, truth: np.ndarray, mean: np.ndarray) -> np.nda
 
     Args:
         pred, truth: ``(N, V, K, 2)``; mean: ``(V, K, 2)`` (:func:`mean_pose` of the training labels), or
-            the baseline per frame ``(N, V, K, 2)`` (`benchmark.runs.MeanPose.predict`: in each frame's box
-            on cropped data).
+            the baseline per frame ``(N, V, K, 2)`` (`benchmark.network_run.shared.MeanPose.predict`: in each
+            frame's box on cropped data).
 
     Returns:
         ``(V,)`` slopes (NaN for a view without finite entries).

@@ -1,4 +1,4 @@
-"""Evaluators (DESIGN §7): pixel error, ensemble-std difficulty, error-versus-e.s.d. curves,
+"""Evaluators (docs/design.md §7): pixel error, ensemble-std difficulty, error-versus-e.s.d. curves,
 reprojection error and uncertainty calibration. Pure numpy functions on the suite's shapes:
 predictions and labels ``(T, V, K, 2)`` in original image pixels, NaN where missing.
 """

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from benchmark.config import to_plain
+from benchmark.core.config import to_plain
 from benchmark.loaders.dataset import MultiViewDataset
 from benchmark.loaders.errors import DatasetError, DatasetFileNotFoundError, file_error
 from benchmark.loaders.lightning_pose import load_lightning_pose

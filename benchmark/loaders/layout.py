@@ -1,6 +1,6 @@
 """The Lightning Pose multiview layout on disk: file names, per-view checks, and the reader of its files.
 
-Layout of a dataset folder (DESIGN.md §3)::
+Layout of a dataset folder (docs/design.md §3)::
 
     CollectedData_<view>.csv           labels; row n is the same instant in every view
     CollectedData_<view>_new.csv       optional fixed test set (same rules)

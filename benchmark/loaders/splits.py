@@ -1,4 +1,4 @@
-"""Seeded train / val / test splits (DESIGN.md §5), a pure function of
+"""Seeded train / val / test splits (docs/design.md §5), a pure function of
 (dataset name + version, seed, n_train).
 
 * **Test** is fixed: the ``CollectedData_<view>_new.csv`` rows when the layout has them, else the

@@ -3,7 +3,7 @@
 A dataset config (``benchmark/conf/dataset/synth-*.yaml``) names a preset and its version under
 ``synthetic:``; everything else (image size, counts of cameras, keypoints, frames and videos, distortion,
 noise, lighting) is a config value, so a new variant is a new yaml file. A preset's version changes when
-its code would produce different data for the same config and seed (STYLE 9): old versions stay
+its code would produce different data for the same config and seed: old versions stay
 registered or fail loudly, never silently change.
 """
 
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.config import to_plain
+from benchmark.core.config import to_plain
 from benchmark.loaders.errors import DatasetError
 
 __all__ = ["SynthConfigError", "SynthConfig", "PRESETS", "preset_module", "parse_config", "keypoint_names", "rng_for"]

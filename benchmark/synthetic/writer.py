@@ -1,6 +1,6 @@
 """`make_dataset`: render a synthetic preset and write it as a Lightning Pose multiview dataset.
 
-Layout written at ``out_dir`` (DESIGN §3), built in a temporary sibling folder and swapped into place only
+Layout written at ``out_dir`` (docs/design.md §3), built in a temporary sibling folder and swapped into place only
 when complete (`methods.fsutil.atomic_dir`: a failure leaves no ``out_dir``, and an existing one untouched).
 The labeled instants come from `benchmark.synthetic.sessions`:
 

@@ -1,5 +1,5 @@
 """Camera geometry, written once: rigs, Anipose calibration files, projection, undistortion,
-triangulation and reprojection error, for numpy, torch and JAX arrays alike (DESIGN §4)."""
+triangulation and reprojection error, for numpy, torch and JAX arrays alike (docs/design.md §4)."""
 
 from methods.geometry.calibration import CalibrationError, read_calibration, write_calibration
 from methods.geometry.camera import Camera, CameraRig

@@ -1,7 +1,7 @@
 """Prediction: labeled frames and videos -> original-pixel coordinates and confidences.
 
 Outputs are arrays ``xy (T, V, K, 2)`` and ``confidence (T, V, K)`` (the ensemble contract of
-DESIGN.md §3 stacks M of them); the harness writes them as Lightning Pose CSVs. Videos are streamed:
+docs/design.md §3 stacks M of them); the harness writes them as Lightning Pose CSVs. Videos are streamed:
 frames are decoded, resized and batched on the fly, so memory does not grow with video length.
 """
 

@@ -1,7 +1,7 @@
 """Train one network with Lightning; load a checkpoint back.
 
 `train_network` takes plain inputs (samples, rigs, specs) so it runs without the harness: the harness
-(`benchmark/train.py`) turns datasets and configs into these. CPU and CUDA; mixed precision on CUDA
+(`benchmark/network_run/train.py`) turns datasets and configs into these. CPU and CUDA; mixed precision on CUDA
 (bf16 where supported, else fp16); deterministic on CPU for a fixed seed (seeded split, model init,
 augmentation draws and data order); a progress bar; validation every ``val_every`` iterations and the
 best ``val/loss`` checkpoint kept (``best.ckpt``) beside the last (``last.ckpt``); training curves in

@@ -1,6 +1,6 @@
 """Shape aliases and NamedTuple containers shared by the post-processors.
 
-Axes follow DESIGN.md §3: ``members`` (M), ``time`` (T), ``views`` (V), ``keypoints`` (K),
+Axes follow docs/design.md §3: ``members`` (M), ``time`` (T), ``views`` (V), ``keypoints`` (K),
 coordinates last. Single-keypoint smoother arrays stack the views as ``obs = 2V`` entries
 ``[x_1, y_1, ..., x_V, y_V]`` and carry a latent of dimension ``latent`` (d).
 """

@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.cli import compose, registered
-from benchmark.tracking import LONG_COLUMNS
+from benchmark.core.config import compose, registered
+from benchmark.core.tracking import LONG_COLUMNS
 
 ABLATIONS = registered("ablation")
 # The smoke datasets hold 24 labeled frames: data_scaling's 100/200/400 would all clip to the same count.
@@ -31,14 +31,14 @@ def results_dir(tmp_path_factory) -> Path:
 
 
 def _run(name: str, results_dir: Path, *extra: str) -> dict:
-    from benchmark.run import main
+    from benchmark.commands.run import main
 
     overrides = [f"ablation={name}", "profile=smoke", f"results_dir={results_dir}", *extra]
     return main(compose("run", overrides), overrides)
 
 
 def _finished(results_dir: Path, experiment: str) -> int:
-    from benchmark.tracking import Tracker
+    from benchmark.core.tracking import Tracker
 
     return len(Tracker(results_dir).finished_runs(experiment))
 
@@ -134,7 +134,7 @@ def test_cropped_dataset_floor_is_the_mean_pose_in_each_frames_box(results_dir):
     the training mean as a fraction of the box, in each frame's box, on labeled frames and videos alike. A
     4-step smoke network scores about that floor (a full-frame mean would put every network at ~0.1x)."""
     from benchmark.loaders.splits import split_datasets
-    from benchmark.runs import labels_in_original, load_or_make_dataset, mean_pose_of, split_for_run
+    from benchmark.network_run.shared import labels_in_original, load_or_make_dataset, mean_pose_of, split_for_run
 
     _run("mvt", results_dir, "dataset=synth-chickadee", "ablation.methods=[svt]")
     table = pd.read_csv(results_dir / "tables" / "mvt" / "metrics.csv")
@@ -161,7 +161,7 @@ def test_uncalibrated_dataset_leaves_out_3d_methods(results_dir, capsys):
 
 
 def test_interrupted_run_is_redone_not_counted(tmp_path, monkeypatch):
-    import benchmark.train as train
+    import benchmark.network_run.train as train
 
     real = train.train_one
     calls = {"n": 0}
@@ -200,7 +200,7 @@ def test_bench_figures_rerenders_from_tables_only(results_dir):
     for png in (results_dir / "figures").glob("*.png"):
         png.unlink()
     out = subprocess.run(
-        [sys.executable, "-m", "benchmark.cli", "figures", f"results_dir={results_dir}"],
+        [sys.executable, "-m", "benchmark.commands.cli", "figures", f"results_dir={results_dir}"],
         capture_output=True,
         text=True,
         timeout=300,

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import benchmark.smooth as smooth
-from benchmark.cli import main
+import benchmark.commands.smooth as smooth_command
+from benchmark.commands.cli import main
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
 from benchmark.smooth import SmoothInputError
 
@@ -148,7 +148,7 @@ def test_a_bug_keeps_its_traceback(ensemble, tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr(smooth, "run_postprocessor", broken)
+    monkeypatch.setattr(smooth_command, "run_postprocessor", broken)
     with pytest.raises(ZeroDivisionError, match="a bug"):
         main(["smooth", f"input_dir={ensemble}", "views=[top,bot]", f"out_dir={tmp_path / 'o'}", "jax_cache_dir=null"])
 
@@ -156,7 +156,11 @@ def test_a_bug_keeps_its_traceback(ensemble, tmp_path, monkeypatch):
 def _bench(args: list[str], **env) -> subprocess.CompletedProcess:
     environ = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"} | env
     return subprocess.run(
-        [sys.executable, "-m", "benchmark.cli", *args], capture_output=True, text=True, timeout=300, env=environ
+        [sys.executable, "-m", "benchmark.commands.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=environ,
     )
 
 
@@ -185,10 +189,11 @@ def test_bench_run_errors_are_one_line_through_the_hydra_app(tmp_path):
 
 
 def test_a_bad_training_option_is_one_line_before_any_data_is_made(tmp_path, monkeypatch):
-    import benchmark.runs as runs
-    import benchmark.train as train
-    from benchmark.cli import compose, user_error_message
-    from benchmark.train_command import main
+    import benchmark.network_run.shared as runs
+    import benchmark.network_run.train as train
+    from benchmark.commands.cli import user_error_message
+    from benchmark.commands.train import main
+    from benchmark.core.config import compose
 
     def no_data(*args, **kwargs):
         raise AssertionError("the dataset was loaded or made before the training options were checked")
@@ -230,7 +235,7 @@ def test_ctrl_c_is_one_line_exit_130_and_leaves_nothing(ensemble, tmp_path, monk
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(smooth, "run_postprocessor", interrupted)
+    monkeypatch.setattr(smooth_command, "run_postprocessor", interrupted)
     out = tmp_path / "out"
     with pytest.raises(SystemExit) as exit_info:
         main(["smooth", f"input_dir={ensemble}", "views=[top,bot]", f"out_dir={out}", "jax_cache_dir=null"])
@@ -307,7 +312,7 @@ def test_huge_finite_coordinates_are_refused_naming_the_cell_or_made_missing_and
 def test_an_unwritable_place_is_one_line(tmp_path, monkeypatch, capsys):
     """A folder setting this process cannot write or create (os.access says no; as root every place is
     writable, so the answer is patched): one line naming the key and the place."""
-    import benchmark.path_settings as path_settings
+    import benchmark.core.path_settings as path_settings
 
     locked = tmp_path / "locked"
     locked.mkdir()

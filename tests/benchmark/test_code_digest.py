@@ -1,4 +1,4 @@
-"""Code digests (`benchmark.code_digest`): what a run's code is, checked on a scratch source tree."""
+"""Code digests (`benchmark.core.code_digest`): what a run's code is, checked on a scratch source tree."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import textwrap
 
 import pytest
 
-from benchmark.code_digest import code_digest, module_closure, set_source_root, target_module
-from benchmark.config import REPO_ROOT
+from benchmark.core.code_digest import code_digest, module_closure, set_source_root, target_module
+from benchmark.core.config import REPO_ROOT
 
 
 @pytest.fixture
@@ -20,8 +20,8 @@ def tree(tmp_path):
         "methods/nets/a.py": "def make():\n    from methods.nets import fit\n    return fit\n",
         "methods/nets/b.py": "def make():\n    return 2\n",
         "benchmark/__init__.py": "",
-        "benchmark/train.py": "import benchmark.tracking\nfrom methods.nets import fit\n",
-        "benchmark/tracking.py": "X = 1\n",
+        "benchmark/network_run/train.py": "import benchmark.core.tracking\nfrom methods.nets import fit\n",
+        "benchmark/core/tracking.py": "X = 1\n",
     }
     for rel, text in files.items():
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
@@ -37,16 +37,16 @@ def _write(root, rel, text):
 
 
 def test_closure_follows_names_to_their_modules_not_whole_packages(tree):
-    closure = module_closure(["benchmark.train", "methods.nets.a"], exclude=["methods.nets.b"])
-    assert set(closure) == {"benchmark.train", "methods", "methods.nets", "methods.nets.a", "methods.nets.common",
-                            "methods.nets.train"}  # fmt: skip
-    assert "benchmark.tracking" not in closure  # not result code
+    closure = module_closure(["benchmark.network_run.train", "methods.nets.a"], exclude=["methods.nets.b"])
+    assert set(closure) == {"benchmark.network_run.train", "methods", "methods.nets", "methods.nets.a",
+                            "methods.nets.common", "methods.nets.train"}  # fmt: skip
+    assert "benchmark.core.tracking" not in closure  # not result code
     assert "methods.nets.b" not in closure  # a sibling method, excluded
     assert target_module("methods.nets.fit") == "methods.nets.train"
 
 
 def test_docstrings_comments_and_formatting_do_not_count_but_code_does(tree):
-    before = code_digest(["benchmark.train"])
+    before = code_digest(["benchmark.network_run.train"])
     _write(
         tree,
         "methods/nets/common.py",
@@ -59,9 +59,9 @@ def test_docstrings_comments_and_formatting_do_not_count_but_code_does(tree):
             return (1)
         ''',
     )
-    assert code_digest(["benchmark.train"]) == before
+    assert code_digest(["benchmark.network_run.train"]) == before
     _write(tree, "methods/nets/common.py", "def helper():\n    return 2\n")
-    assert code_digest(["benchmark.train"]) != before
+    assert code_digest(["benchmark.network_run.train"]) != before
 
 
 def test_a_change_in_one_method_leaves_the_other_methods_digest(tree):
@@ -81,7 +81,7 @@ def test_a_declared_result_version_stands_for_the_source(tree):
 
 
 def test_the_real_network_code_leaves_sibling_methods_out():
-    closure = module_closure(["benchmark.train", "methods.networks.svt"], exclude=["methods.networks.mvt"])
+    closure = module_closure(["benchmark.network_run.train", "methods.networks.svt"], exclude=["methods.networks.mvt"])
     assert "methods.networks.svt" in closure and "methods.networks.mvt" not in closure
-    assert "methods.networks.training" in closure and "benchmark.tracking" not in closure
+    assert "methods.networks.training" in closure and "benchmark.core.tracking" not in closure
     assert not any(m.startswith("methods.postprocess") for m in closure)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmark.progress import CommandProgress, format_duration, step_hook
+from benchmark.core.progress import CommandProgress, format_duration, step_hook
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -48,12 +48,12 @@ def test_a_training_outside_a_command_reports_its_own_eta(capsys):
 
 
 def test_bench_train_prints_its_steps_and_no_dependency_noise(tmp_path):
-    """A real `bench train` in its own process (the noise filters act at the door, `benchmark.cli.main`)."""
+    """A real `bench train` in its own process (the noise filters act at the door, `benchmark.commands.cli.main`)."""
     args = ["profile=smoke", "method=svt", "dataset=synth-mouse", "predict.videos=false", "seeds=[0,1]"]
     args += [f"results_dir={tmp_path / 'results'}", f"data_root={tmp_path / 'data'}"]
     env = {**os.environ, "PYTHONWARNINGS": "default"}
     done = subprocess.run(
-        [sys.executable, "-m", "benchmark.cli", "train", *args],
+        [sys.executable, "-m", "benchmark.commands.cli", "train", *args],
         cwd=REPO_ROOT,
         env=env,
         capture_output=True,

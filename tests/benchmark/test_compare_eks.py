@@ -6,6 +6,7 @@ import pandas as pd
 import pytest
 from omegaconf import OmegaConf
 
+import benchmark.commands.compare_eks as compare_command
 import benchmark.compare_eks as compare
 from benchmark.synthetic.ensembles import network_like_case
 
@@ -15,7 +16,7 @@ def test_compare_scores_the_suite_when_the_package_is_missing(tmp_path, monkeypa
     inputs, views, _, truth_dir = compare.write_case("heldout-mix", tmp_path / "case", n_frames=120)
     cfg = OmegaConf.create({"out_dir": str(tmp_path / "out"), "input_dir": str(inputs), "views": views})
     cfg.truth, cfg.calibration, cfg.case = str(truth_dir), None, None  # linear only: two bench smooth runs
-    compare.main(cfg)
+    compare_command.main(cfg)
     out = capsys.readouterr().out
     assert out.count("the EKS package could not be set up") == 1
     table = pd.read_csv(tmp_path / "out" / "compare_eks.csv")
@@ -51,8 +52,8 @@ def test_perf_package_rows_time_both_commands_and_say_when_the_package_is_missin
     """`bench perf`'s package_speedup: one row per smoother (mirror-mouse linear, the extreme case nonlinear)
     with this suite's warm time, its cold time in the note, the 10 s target on the nonlinear command, and
     one clause saying the package could not run."""
-    import benchmark.perf as perf
-    from benchmark.config import compose
+    import benchmark.perf.suite as perf
+    from benchmark.core.config import compose
 
     monkeypatch.setattr(compare, "PEER_SCRIPT", tmp_path / "missing-peer-eks.sh")
     rows = perf.package_speedup(compose("perf", ["extreme_frames=60"]))

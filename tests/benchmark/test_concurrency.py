@@ -7,14 +7,14 @@ import os
 import subprocess
 import sys
 
-from benchmark.tracking import Tracker
+from benchmark.core.tracking import Tracker
 
 
 def test_two_concurrent_runs_of_one_ablation_leave_one_set_of_finished_runs(tmp_path):
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     # two methods on the 2-view rig: enough runs to race for, the smallest work
     methods = ["ablation=mvt", "ablation.methods=[svt,mvt]", "dataset=synth-mouse"]
-    cmd = [sys.executable, "-m", "benchmark.cli", "run", *methods, "profile=smoke", f"results_dir={tmp_path}"]
+    cmd = [sys.executable, "-m", "benchmark.commands.cli", "run", *methods, "profile=smoke", f"results_dir={tmp_path}"]
     procs = [
         subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)
     ]
@@ -45,7 +45,7 @@ def test_runs_of_a_dead_process_are_marked_killed(tmp_path):
 
 
 def test_orphans_of_a_killed_generation_are_removed(tmp_path, capsys):
-    from benchmark.runs import dataset_lock
+    from benchmark.network_run.shared import dataset_lock
 
     root = tmp_path / "synth-fly"
     orphan = tmp_path / ".synth-fly.tmp-0123abcd"

@@ -22,7 +22,7 @@ import pandas as pd
 import pytest
 import scipy.io
 
-from benchmark.cli import main
+from benchmark.commands.cli import main
 from benchmark.convert import read_session
 from benchmark.convert.sleap import rig_from_session
 from benchmark.loaders.lp_csv import read_lp_csv

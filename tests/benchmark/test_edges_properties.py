@@ -17,9 +17,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from benchmark.cli import main
+from benchmark.commands.cli import main
+from benchmark.core.path_settings import FolderSettingError, check_folder
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
-from benchmark.path_settings import FolderSettingError, check_folder
 from benchmark.synthetic.ensembles import ring_rig
 from methods.geometry import CalibrationError, read_calibration, write_calibration
 from methods.geometry.camera import CameraRig
@@ -83,7 +83,7 @@ def _magnitudes_direct(cells, rule: str) -> None:
     """The same promise without the CLI around it (5,000 examples fit this way): the steps `bench smooth` runs
     (`screen_outliers`, the smoother, `blank_unobserved`, `blank_nonfinite`) refuse or give no inf."""
     global _SMOOTH
-    from benchmark.config import compose
+    from benchmark.core.config import compose
     from benchmark.smooth import SmoothInputError, blank_nonfinite, blank_unobserved, run_postprocessor, screen_outliers
 
     if _SMOOTH is None:

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from benchmark.ablations.panels import TRACE_METHODS, longest_run, panel_tables
-from benchmark.config import compose
+from benchmark.core.config import compose
 from benchmark.smooth import run_postprocessor
 from benchmark.synthetic.ensembles import network_like_case
 

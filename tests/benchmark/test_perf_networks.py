@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import os
 
-from benchmark.perf_networks import benchmark_networks, profile_settings
+from benchmark.perf.networks import benchmark_networks, profile_settings
 
 
 def test_cpu_profile_timing_backbone_is_random_init():

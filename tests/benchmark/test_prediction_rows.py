@@ -2,8 +2,9 @@
 files do: each split's frames in ``CollectedData_<view>.csv`` (train, val) or ``CollectedData_<view>_new.csv``
 (test) row order, not the split's shuffled order, so the two files compare row by row (issue 35, item 4).
 
-`benchmark.train.train_one` runs for real on the smoke synth-mouse; only the network is stood in for: training
-makes nothing and "predicting" a frame returns its own labels, so a row's values say which frame they are."""
+`benchmark.network_run.train.train_one` runs for real on the smoke synth-mouse; only the network is stood in
+for: training makes nothing and "predicting" a frame returns its own labels, so a row's values say which frame
+they are."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark.config import compose
+from benchmark.core.config import compose
 from benchmark.loaders.lp_csv import read_lp_csv
 from methods.networks import Predictions, TrainResult
 
@@ -21,7 +22,7 @@ from methods.networks import Predictions, TrainResult
 def run(tmp_path_factory):
     """``(cfg, summary)`` of one smoke run whose network predicts every frame's own labels."""
     import methods.networks as networks
-    from benchmark.train import train_one
+    from benchmark.network_run.train import train_one
 
     def train_network(method, backbone, options, train, val, out, **_):
         return TrainResult(Path(out) / "best.ckpt", Path(out) / "last.ckpt", None, 0.0, 0)
@@ -44,7 +45,12 @@ def run(tmp_path_factory):
 
 def test_prediction_rows_follow_the_label_files(run):
     from benchmark.loaders.splits import split_datasets
-    from benchmark.runs import labels_in_original, load_or_make_dataset, load_run_predictions, split_for_run
+    from benchmark.network_run.shared import (
+        labels_in_original,
+        load_or_make_dataset,
+        load_run_predictions,
+        split_for_run,
+    )
 
     cfg, summary = run
     ds = load_or_make_dataset(cfg.dataset)

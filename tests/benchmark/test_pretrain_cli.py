@@ -10,10 +10,10 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from benchmark.cli import main
-from benchmark.config import compose
-from benchmark.pretrain import BENCH_PRETRAIN, pretrained_dir, resolve_backbone
-from benchmark.runs import backbone_tag
+from benchmark.commands.cli import main
+from benchmark.core.config import compose
+from benchmark.network_run.pretrain import BENCH_PRETRAIN, pretrained_dir, resolve_backbone
+from benchmark.network_run.shared import backbone_tag
 
 SMOKE = ["profile=smoke", "pretrain.datasets=[synth-fly,synth-mouse]"]
 
@@ -79,7 +79,7 @@ def test_what_it_cannot_make_is_one_line_and_exit_2(tmp_path, capsys, override, 
 def test_run_folder_names_the_backbone_the_run_builds(tmp_path):
     """A method that fixes its backbone (resnet50) is filed under that backbone, at the init it gets: random
     where the profile asks for `bench pretrain`'s ViT weights; ViT methods keep the profile's backbone."""
-    from benchmark.runs import run_dir_for
+    from benchmark.network_run.shared import run_dir_for
 
     asked = ("backbone.pretrained=true", f"backbone.weights={BENCH_PRETRAIN}")
     resnet = _cfg(tmp_path, "method=resnet50", *asked)
@@ -94,7 +94,7 @@ def test_leave_target_out_drops_the_runs_own_animal_and_provenance_says_what_was
     """The leave_target_out corpus of a synth-fly run is the listed corpus less synth-fly: the same file as
     asking for that corpus by name. Its provenance names the presets, seeds, labels used and how many labeled
     instants and views; MAE's says no labels."""
-    from benchmark.pretrain import corpus_datasets
+    from benchmark.network_run.pretrain import corpus_datasets
 
     lto = _cfg(tmp_path, "pretrain.leave_out_target=true")
     assert corpus_datasets(lto) == ["synth-mouse"]
@@ -124,7 +124,7 @@ def test_an_in_domain_backbone_stops_bench_train_unless_allowed_and_then_marks_e
     The same corpus pretrained with MAE (no labels) is not in domain."""
     import pandas as pd
 
-    from benchmark.pretrain import check_in_domain
+    from benchmark.network_run.pretrain import check_in_domain
 
     results, data = tmp_path / "results", tmp_path / "data"
     common = [*SMOKE, f"results_dir={results}", f"data_root={data}", "dataset=synth-mouse",
@@ -144,7 +144,7 @@ def test_an_in_domain_backbone_stops_bench_train_unless_allowed_and_then_marks_e
     with pytest.raises(Exception, match="labels of 'mouse'"):
         check_in_domain(compose("train", common).dataset, weights, allow=False)
     mae = compose("train", [*common, "pretrain.objective=mae"])
-    from benchmark.pretrain import check_run_backbone
+    from benchmark.network_run.pretrain import check_run_backbone
 
     check_run_backbone(mae)  # no labels: not in domain, nothing raised
     # every file the suite wrote has one mode (0644 less the umask), the weights too: a lab's colleagues can read
@@ -161,7 +161,7 @@ def test_a_shipped_backbone_is_used_as_it_is_and_a_stale_one_is_rebuilt_saying_w
     """`bench pretrain pretrain.ship=true` copies the file into the package folder; a run whose key the package
     holds pretrains nothing; when the request changes (here the schedule), the run says what differs from the
     shipped file and pretrains its own."""
-    import benchmark.pretrain as pretrain_module
+    import benchmark.network_run.pretrain as pretrain_module
 
     shipped = tmp_path / "package"
     monkeypatch.setattr(pretrain_module, "SHIPPED_DIR", shipped)

@@ -172,7 +172,7 @@ def ran(tmp_path_factory) -> dict[str, tuple[list[str], subprocess.CompletedProc
             continue  # test_command_ran reports it
         args = concrete(command, case[0])
         proc = subprocess.run(
-            [sys.executable, "-m", "benchmark.cli", *args],
+            [sys.executable, "-m", "benchmark.commands.cli", *args],
             cwd=tmp,  # not the checkout: nothing may rely on the working directory
             env=env,
             capture_output=True,

@@ -1,4 +1,4 @@
-"""One run key (`benchmark.tracking.run_key`): every key of a composed run config changes it, except the
+"""One run key (`benchmark.core.tracking.run_key`): every key of a composed run config changes it, except the
 declared `NOT_RESULT_KEYS` (paths, progress, devices), which never do."""
 
 from __future__ import annotations
@@ -6,9 +6,9 @@ from __future__ import annotations
 import pytest
 from omegaconf import OmegaConf
 
-from benchmark.ablations.networks import network_run_key
-from benchmark.config import compose, registered
-from benchmark.tracking import NOT_RESULT_KEYS, run_key
+from benchmark.core.config import compose, registered
+from benchmark.core.tracking import NOT_RESULT_KEYS, run_key
+from benchmark.network_run.spec import network_run_key
 
 
 def _leaves(node, prefix=()):

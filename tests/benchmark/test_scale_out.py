@@ -24,7 +24,11 @@ SMOKE = ["ablation=mvt", "ablation.methods=[svt]", "profile=smoke"]
 def _bench_run(*args: str, timeout: int = 600) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     proc = subprocess.run(
-        [sys.executable, "-m", "benchmark.cli", "run", *args], capture_output=True, text=True, timeout=timeout, env=env
+        [sys.executable, "-m", "benchmark.commands.cli", "run", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
     )
     assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-3000:])
     return proc
@@ -32,7 +36,7 @@ def _bench_run(*args: str, timeout: int = 600) -> subprocess.CompletedProcess:
 
 def _finished(results_dir: Path) -> list[tuple[str, str]]:
     """(run name, config hash) of every finished run in the tracking store."""
-    from benchmark.tracking import Tracker
+    from benchmark.core.tracking import Tracker
 
     runs = Tracker(results_dir).finished_runs("mvt")
     return sorted((r.info.run_name, r.data.tags.get("config_hash", "")) for r in runs)

@@ -1,4 +1,4 @@
-"""Structured configs (`benchmark.schema`): the root configs are typed, a typo or a wrong type fails when
+"""Structured configs (`benchmark.core.schema`): the root configs are typed, a typo or a wrong type fails when
 composed, and the schema's training fields are `TrainOptions`' fields with the same defaults."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import dataclasses
 import pytest
 from hydra.errors import ConfigCompositionException
 
-from benchmark.config import compose
-from benchmark.schema import HARNESS_TRAIN_KEYS, DetectorSection, TrainSection, train_options
+from benchmark.core.config import compose
+from benchmark.core.schema import HARNESS_TRAIN_KEYS, DetectorSection, TrainSection, train_options
 from methods.networks import TrainOptions
 
 

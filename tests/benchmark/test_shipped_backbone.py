@@ -10,9 +10,9 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from benchmark.config import compose
-from benchmark.pretrain import SHIPPED_DIR, WEIGHTS_FILE, corpus_datasets, pretrained_dir, target_animal
-from benchmark.runs import resolve_image_size, run_backbone
+from benchmark.core.config import compose
+from benchmark.network_run.pretrain import SHIPPED_DIR, WEIGHTS_FILE, corpus_datasets, pretrained_dir, target_animal
+from benchmark.network_run.shared import resolve_image_size, run_backbone
 from methods.networks.backbones import build_backbone
 
 PRESETS = ("synth-fly", "synth-mouse", "synth-chickadee")

@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark.cli import compose
+from benchmark.commands.smooth import main
+from benchmark.core.config import compose
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
 from benchmark.loaders.points3d import read_points3d
-from benchmark.smooth import EKS_COORDS, SmoothInputError, discover_files, main
+from benchmark.smooth import EKS_COORDS, SmoothInputError, discover_files
 from methods.geometry import write_calibration
 from tests.helpers.synthetic_ensembles import make_ensemble, ring_rig, smooth_trajectories
 
@@ -64,7 +65,7 @@ def test_whole_command_runs_through_the_cli(tmp_path, sample_data):
         [
             sys.executable,
             "-m",
-            "benchmark.cli",
+            "benchmark.commands.cli",
             "smooth",
             f"input_dir={src}",
             "views=[top,bot]",
@@ -145,7 +146,7 @@ def test_unpairable_inputs_give_clear_errors(calibrated_folder, tmp_path):
                 f"calibration={root / 'calibration.toml'}",
             ]
         )
-    from benchmark.cli import main as cli_main
+    from benchmark.commands.cli import main as cli_main
 
     with pytest.raises(SystemExit, match="unknown postprocess 'kalman'"):
         cli_main(["smooth", *base, "postprocess=kalman"])
@@ -191,7 +192,7 @@ def test_view_tokens_are_matched_whole(tmp_path):
 
 
 def test_perf_prints_its_table(tmp_path, capsys):
-    import benchmark.perf as perf
+    import benchmark.commands.perf as perf
 
     cfg = compose("perf", ["benchmarks=[pairwise_triangulation]", "repeats=1", f"results_dir={tmp_path}"])
     perf.main(cfg)
@@ -240,7 +241,7 @@ def test_heldout_labels_scale_the_posterior_variance(calibrated_folder, tmp_path
 
 def test_opencv_reference_triangulation_agrees_with_the_suite():
     """The perf reference (OpenCV's DLT per pair + median) and the suite's agree on a known rig's points."""
-    from benchmark.perf import opencv_pairwise
+    from benchmark.perf.suite import opencv_pairwise
     from methods.geometry import RigArrays, triangulate_pairwise
     from tests.helpers.rigs import MILD, points_in_view, ring_rig
 

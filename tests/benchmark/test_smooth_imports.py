@@ -12,7 +12,7 @@ NOT_FOR_SMOOTHING = (
 
 WRAPPER = """
 import os, sys
-from benchmark.cli import main
+from benchmark.commands.cli import main
 main(sys.argv[1:])
 loaded = {m.split(".")[0] for m in sys.modules} & set(os.environ["WATCH"].split(","))
 print("LOADED", sorted(loaded))

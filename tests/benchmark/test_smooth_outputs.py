@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import benchmark.commands.smooth as smooth_command
 import benchmark.smooth as smooth
-from benchmark.config import compose
+from benchmark.core.config import compose
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
 from benchmark.loaders.points3d import read_points3d
 from benchmark.smooth import SmoothInputError
@@ -20,7 +21,7 @@ FAST = ["postprocess.smooth_param=1.0", "postprocess.inflate=false"]  # no Adam,
 
 
 def run(args: list[str]) -> None:
-    smooth.main(compose("smooth", [*args, "jax_cache_dir=null"]))
+    smooth_command.main(compose("smooth", [*args, "jax_cache_dir=null"]))
 
 
 def write_members(folder: Path, preds: np.ndarray, views: list[str], keypoints: list[str]) -> Path:
@@ -79,7 +80,8 @@ def test_out_dir_that_is_a_file_or_holds_a_folder_named_like_an_output_is_refuse
 @pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc, where nobody can make a folder")
 def test_out_dir_that_cannot_be_written_is_refused_before_smoothing(uncalibrated, monkeypatch):
     folder, _ = uncalibrated
-    monkeypatch.setattr(smooth, "run_postprocessor", lambda *a, **k: pytest.fail("smoothed before checking out_dir"))
+    never = lambda *a, **k: pytest.fail("smoothed before checking out_dir")  # noqa: E731
+    monkeypatch.setattr(smooth_command, "run_postprocessor", never)
     with pytest.raises(SmoothInputError, match=r"out_dir=/proc/mvpose-bench-out/x: cannot be written"):
         run([f"input_dir={folder}", "views=[top,bot]", "out_dir=/proc/mvpose-bench-out/x", *FAST])
 
@@ -171,7 +173,7 @@ def test_no_frames_is_a_clear_error(tmp_path):
 )
 def test_bad_settings_are_refused_before_smoothing(uncalibrated, tmp_path, monkeypatch, override, message):
     folder, _ = uncalibrated
-    monkeypatch.setattr(smooth, "run_postprocessor", lambda *a, **k: pytest.fail("smoothed a bad setting"))
+    monkeypatch.setattr(smooth_command, "run_postprocessor", lambda *a, **k: pytest.fail("smoothed a bad setting"))
     with pytest.raises(SmoothInputError) as err:
         run([f"input_dir={folder}", "views=[top,bot]", f"out_dir={tmp_path / 'out'}", override])
     assert str(err.value).startswith(message), str(err.value)

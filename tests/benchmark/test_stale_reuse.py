@@ -11,15 +11,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import benchmark.code_digest as code_digest_module
-from benchmark.config import compose
-from benchmark.loaders.digest import DatasetMismatchError
+import benchmark.core.code_digest as code_digest_module
+from benchmark.core.config import compose
 from benchmark.loaders.errors import DatasetError
-from benchmark.runs import load_or_make_dataset
+from benchmark.network_run.shared import load_or_make_dataset
+from benchmark.synthetic.record import DatasetMismatchError
 
 
 def _run(results_dir, *extra):
-    from benchmark.run import main
+    from benchmark.commands.run import main
 
     overrides = ["profile=smoke", f"results_dir={results_dir}", *extra]
     return main(compose("run", overrides), overrides)
@@ -49,7 +49,7 @@ def test_smoke_data_never_shadows_and_a_mismatched_dataset_is_refused(tmp_path):
 
 def test_bench_data_make_refuses_to_replace_another_dataset_without_force(tmp_path, capsys):
     """`bench data make` leaves a matching dataset alone and refuses to replace another without --force."""
-    from benchmark.cli import main
+    from benchmark.commands.cli import main
 
     args = ["data", "make", "dataset=synth-mouse", f"data_root={tmp_path}", "dataset.synthetic.n_labeled=12",
             "dataset.synthetic.n_test=4", "dataset.synthetic.n_videos=0", "dataset.synthetic.session_frames=60",
@@ -92,7 +92,7 @@ def test_a_code_change_retrains_that_methods_runs_and_reuses_the_others(tmp_path
 
 
 def test_n_train_beyond_the_split_is_an_error_and_all_takes_every_frame(tmp_path):
-    from benchmark.train import train_one
+    from benchmark.network_run.train import train_one
 
     base = ["profile=smoke", f"results_dir={tmp_path}", "method=svt", "predict.videos=false"]
     with pytest.raises(DatasetError, match=r"n_train=500 but only \d+ training frames.*n_train=all"):
@@ -107,8 +107,8 @@ def test_bench_run_reuses_what_bench_train_made_and_bench_train_always_trains(tm
     """`bench train` registers its runs under the key `bench run` looks up: an ablation of the same config
     reuses them (seeds=[0,1] trained by one command, one key per seed) under its own labels; a second
     `bench train` trains again."""
-    from benchmark.tracking import Tracker
-    from benchmark.train_command import main as train_main
+    from benchmark.commands.train import main as train_main
+    from benchmark.core.tracking import Tracker
 
     results = tmp_path / "results"
     common = ["profile=smoke", f"results_dir={results}", "dataset=synth-mouse", "predict.videos=false"]
@@ -135,8 +135,8 @@ def test_bench_run_reuses_what_bench_train_made_and_bench_train_always_trains(tm
 def test_two_runs_that_differ_only_in_a_training_setting_keep_their_own_folders(tmp_path):
     """A run folder names what made it: `train.lr` 1e-3 and 5e-4 are two folders, each with its own config,
     predictions and summary, though dataset, method, backbone, n_train and seed are the same."""
-    from benchmark.tracking import Tracker
-    from benchmark.train_command import main as train_main
+    from benchmark.commands.train import main as train_main
+    from benchmark.core.tracking import Tracker
 
     results = tmp_path / "results"
     common = ["profile=smoke", f"results_dir={results}", "dataset=synth-mouse", "predict.videos=false", "method=svt"]
@@ -157,8 +157,8 @@ def test_the_generation_seed_is_one_name_in_every_verb_and_a_run_on_seed_11_trai
     """`bench data make dataset.synthetic.seed=11`; `bench train` without it is refused naming the override that
     asks for what is on disk; with it the run trains on the seed-11 data; `seed=` in `bench data make` (the split
     seed elsewhere) is one line pointing at dataset.synthetic.seed (issue 36)."""
-    from benchmark.cli import main
-    from benchmark.train_command import main as train_main
+    from benchmark.commands.cli import main
+    from benchmark.commands.train import main as train_main
 
     data = tmp_path / "data"
     shrink = ["dataset.synthetic.n_labeled=24", "dataset.synthetic.n_test=4", "dataset.synthetic.n_videos=0",

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark.cli import compose
+from benchmark.core.config import compose
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    from benchmark.train import train_one
+    from benchmark.network_run.train import train_one
 
     results = tmp_path_factory.mktemp("topdown-results")
     cfg = compose("train", ["dataset=synth-chickadee", "profile=smoke", f"results_dir={results}", "method=mvt"])
@@ -54,7 +54,7 @@ def test_detector_frames_are_the_crop_rows_in_full_frame(trained):
 
 def test_videos_are_predicted_top_down_in_full_frame_pixels(trained):
     from benchmark.loaders.lp_csv import read_lp_csv
-    from benchmark.topdown import read_video_boxes
+    from benchmark.network_run.topdown import read_video_boxes
 
     cfg, summary = trained
     ds, _ = _datasets(cfg)
@@ -83,7 +83,7 @@ def test_videos_are_predicted_top_down_in_full_frame_pixels(trained):
 
 
 def test_detector_is_trained_once_and_reused(trained, capsys):
-    from benchmark.topdown import train_or_reuse_detector
+    from benchmark.network_run.topdown import train_or_reuse_detector
 
     cfg, summary = trained
     ds, _ = _datasets(cfg)
@@ -105,7 +105,7 @@ def test_detector_is_trained_once_and_reused(trained, capsys):
 def test_video_boxes_follow_the_detector_keypoints_made_consistent_across_the_rig(trained):
     """The written boxes are the detector's video keypoints, triangulated and reprojected into every view
     (`detector.rig: all`, the default), then boxed and smoothed with the run's settings."""
-    from benchmark.topdown import box_min_sizes, box_rig, box_rule, detector_settings, read_video_boxes
+    from benchmark.network_run.topdown import box_min_sizes, box_rig, box_rule, detector_settings, read_video_boxes
     from methods.networks import load_module, predict_videos
     from methods.networks.topdown import detector_boxes, rig_consistent_keypoints
     from methods.video import video_frame_hw
@@ -146,7 +146,7 @@ def test_video_boxes_follow_the_detector_keypoints_made_consistent_across_the_ri
      ("detector.center=mean", "detector.center"), ("detector.side=box", "detector.side")],
 )  # fmt: skip
 def test_bad_box_settings_are_refused_before_anything_trains(trained, tmp_path, capsys, override, key):
-    from benchmark.cli import main
+    from benchmark.commands.cli import main
 
     cfg, _ = trained
     with pytest.raises(SystemExit) as err:
@@ -161,7 +161,7 @@ def test_bad_box_settings_are_refused_before_anything_trains(trained, tmp_path, 
 def test_labeled_side_is_a_quantile_of_each_views_crop_sides():
     from types import SimpleNamespace
 
-    from benchmark.topdown import box_min_sizes
+    from benchmark.network_run.topdown import box_min_sizes
 
     sides = np.array([[10.0, 30.0], [20.0, 40.0], [30.0, np.nan], [40.0, 50.0]])  # (rows, views)
     boxes = np.stack([np.zeros_like(sides)] * 2 + [sides] * 2, -1)  # (x, y, h, w)
@@ -185,7 +185,7 @@ def test_labeled_side_is_a_quantile_of_each_views_crop_sides():
 
 def test_real_cropped_dataset_needs_detector_data(trained, tmp_path):
     from benchmark.loaders.errors import DatasetFileNotFoundError
-    from benchmark.topdown import load_detector_frames
+    from benchmark.network_run.topdown import load_detector_frames
 
     cfg, _ = trained
     ds, _ = _datasets(cfg)
@@ -209,11 +209,11 @@ def test_full_frames_of_another_seed_are_refused(trained, tmp_path):
 
 
 def test_box_study_scores_the_pipeline_on_validation_rows_at_each_side(trained):
-    """`benchmark.box_study`: detector -> box -> crop network on validation rows neither network trained on;
+    """`benchmark.network_run.boxes`: detector -> box -> crop network on validation rows neither network trained on;
     the least side follows side_scale x the labeled crops' median side, and every prediction lands in its box
     (the crop -> full-frame map)."""
-    from benchmark.box_study import validation_box_errors
     from benchmark.loaders import load_dataset
+    from benchmark.network_run.boxes import validation_box_errors
 
     cfg, summary = trained
     ds = load_dataset(cfg.dataset)
@@ -224,8 +224,8 @@ def test_box_study_scores_the_pipeline_on_validation_rows_at_each_side(trained):
     assert rows[1]["side"] >= rows[0]["side"] >= median_side - 1e-9
     # first the rows' own labeled boxes (no detector), beside the network on the rows' labeled crop images
     from benchmark.loaders.splits import split_for_dataset
-    from benchmark.runs import labels_in_original, split_for_run
-    from benchmark.topdown import load_detector_frames
+    from benchmark.network_run.shared import labels_in_original, split_for_run
+    from benchmark.network_run.topdown import load_detector_frames
     from methods.networks import load_module, predict_samples
 
     have = set(load_detector_frames(ds, cfg.dataset, False).frame_ids)
@@ -243,7 +243,7 @@ def test_box_study_scores_the_pipeline_on_validation_rows_at_each_side(trained):
 
 
 def test_bench_boxes_prints_each_side_and_names_a_missing_run(trained, capsys):
-    from benchmark.cli import main
+    from benchmark.commands.cli import main
 
     cfg, _ = trained
     args = ["boxes", "dataset=synth-chickadee", "profile=smoke", f"results_dir={cfg.results_dir}"]

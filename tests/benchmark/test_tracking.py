@@ -3,7 +3,7 @@
 import pandas as pd
 import pytest
 
-from benchmark.tracking import LONG_COLUMNS, RunKey, Tracker, config_hash, write_table_atomic
+from benchmark.core.tracking import LONG_COLUMNS, RunKey, Tracker, config_hash, write_table_atomic
 
 
 def _table(value: float) -> pd.DataFrame:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from benchmark.ablations.view_traces import pick_runs, view_trace_tables
-from benchmark.evaluation.network_scoring import reprojection_error
+from benchmark.network_run.scoring import reprojection_error
 from tests.helpers.netdata import poses, ring_rig
 
 

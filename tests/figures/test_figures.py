@@ -345,8 +345,8 @@ def test_bench_figures_rerenders_the_committed_evidence_layout_in_place(tmp_path
     figure module is passed over; the summary marks in-domain rows."""
     from omegaconf import OmegaConf
 
+    from benchmark.commands.figures import main as figures_main
     from figures import available
-    from figures import main as figures_main
 
     metrics = _metrics(["svt", "mvt"]).assign(in_domain=False)
     metrics.loc[metrics["method"] == "mvt", "in_domain"] = True
@@ -366,7 +366,7 @@ def test_bench_figures_rerenders_the_committed_evidence_layout_in_place(tmp_path
 
 def test_bench_figures_names_a_missing_or_damaged_table_in_one_line(tmp_path, capsys):
     """Partial or corrupted tables: `bench figures` exits 2 with one line naming the file (issue 36)."""
-    from benchmark.cli import main
+    from benchmark.commands.cli import main
 
     tables = tmp_path / "tables" / "mvt"
     tables.mkdir(parents=True)

@@ -16,7 +16,7 @@ methods:
   - {name: svt, label: ViT-B/16 MAE, overrides: [backbone=vit_base_patch16_224_mae]}
   - {name: svt, label: SAM ViT-B, overrides: [backbone=samvit_base_patch16_sa1b, backbone.vit_only_kwargs=false]}
 methods_by_profile:
-  # profile=cpu: the pretraining arms of issue 33 (benchmark/pretrain.py), each fine-tuned as the MVT; only
+  # profile=cpu: the pretraining arms of issue 33 (benchmark/network_run/pretrain.py), each fine-tuned as the MVT; only
   # leave_target_out, mae and generic are candidates for the default (docs/results/backbone_choice/RULE.md)
   cpu:
     - {name: resnet50, label: ResNet-50 (random init; output stride 16)}

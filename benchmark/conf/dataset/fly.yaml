@@ -1,7 +1,7 @@
 # Fly-Anipose (Karashchuk et al. 2021): 6 cameras around a head-fixed fly on a ball, 30 keypoints
 # (5 joints x 6 legs), 300 Hz, calibrated. Real data: datasets/fly/README.md.
 name: fly
-version: 1                 # bump when the data or its split changes (STYLE 9)
+version: 1                 # bump when the data or its split changes
 kind: lightning_pose       # lightning_pose | mirror_fused | synthetic
 animal: fly               # the animal shown: `bench pretrain` leaves its synthetic preset out of the corpus (pretrain.leave_out_target)
 root: ${data_root}/fly

@@ -3,7 +3,7 @@
 # split_y into a top (side) view and a bot (bottom, through the mirror) view and shifts the labels
 # into each view's pixels. 90 labeled frames, no calibration, no _new test file.
 name: mirror-mouse-example
-version: 1                 # bump when the data or its split changes (STYLE 9)
+version: 1                 # bump when the data or its split changes
 kind: mirror_fused
 animal: mouse               # the animal shown: `bench pretrain` leaves its synthetic preset out of the corpus (pretrain.leave_out_target)
 root: ${sample_data}/mirror-mouse-example   # shipped with the package: benchmark/sample_data/

@@ -1,7 +1,7 @@
 # Treadmill Mouse (Warren et al. 2021): 2 views (side + bottom through a mirror) split from one
 # 396x406 camera frame, 7 keypoints, 250 Hz, uncalibrated. Real data: datasets/mouse/README.md.
 name: mouse
-version: 1                 # bump when the data or its split changes (STYLE 9)
+version: 1                 # bump when the data or its split changes
 kind: lightning_pose       # lightning_pose | mirror_fused | synthetic
 animal: mouse               # the animal shown: `bench pretrain` leaves its synthetic preset out of the corpus (pretrain.leave_out_target)
 root: ${data_root}/mouse

@@ -119,7 +119,7 @@ def test_floor_summary_matches_the_rows():
 def test_the_floor_warning_names_the_run_its_ratio_and_smallest_slope(ratio, warned, capsys):
     from types import SimpleNamespace
 
-    from benchmark.evaluation.network_scoring import warn_below_floor
+    from benchmark.network_run.scoring import warn_below_floor
 
     rows = [("all", "pose_ratio", ratio), ("Cam-A", "pose_slope", 0.87), ("Cam-B", "pose_slope", 0.80)]
     table = pd.DataFrame([{"view": v, "keypoint": "all", "metric": m, "value": x} for v, m, x in rows])
@@ -138,7 +138,7 @@ def test_mean_pose_of_a_cropped_split_sits_in_each_frames_box():
     Uncropped data: the plain per-view, per-keypoint mean, broadcast."""
     from types import SimpleNamespace
 
-    from benchmark.runs import labels_in_original, mean_pose_of
+    from benchmark.network_run.shared import labels_in_original, mean_pose_of
     from methods.contracts import crop_to_full
 
     rng = np.random.default_rng(0)

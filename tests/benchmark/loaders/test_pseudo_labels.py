@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark.cli import compose
+from benchmark.core.config import compose
 from benchmark.loaders import DatasetError, concat_datasets, load_dataset
 from benchmark.loaders.dataset import mask_out_of_frame
 from benchmark.loaders.pseudo_labels import load_pseudo_labeled, video_frames, write_pseudo_labeled

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.pretrain import target_animal
+from benchmark.network_run.pretrain import target_animal
 from benchmark.synthetic import simulate
 from tests.benchmark.synthetic.test_presets_v2 import mean_pose_share
 from tests.helpers.synth_configs import load_config

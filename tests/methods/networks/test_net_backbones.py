@@ -33,8 +33,8 @@ def test_resnet50_feature_grid():
 def test_resnet50_at_output_stride_16_as_profile_cpu_builds_it():
     """profile=cpu's resnet_kwargs (timm's dilated last stage): a 4x6 map of a 64x96 view, and the pose
     network's head upsamples it by 4 (two deconvolutions) to the same stride-4 heatmap as stride 32's three."""
-    from benchmark.config import compose
-    from benchmark.runs import run_backbone
+    from benchmark.core.config import compose
+    from benchmark.network_run.shared import run_backbone
     from methods.networks.model import NetworkSpec, PoseNetwork
 
     backbone = run_backbone(compose("train", ["profile=cpu", "method=resnet50"]))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from benchmark.cli import compose, registered
+from benchmark.core.config import compose, registered
 from benchmark.loaders.lp_csv import read_lp_csv
 
 TINY = [
@@ -105,7 +105,7 @@ def test_every_method_config_instantiates_its_method(path):
 
 @pytest.mark.parametrize("method", METHODS)
 def test_method_trains_and_predicts_at_smoke(tiny_root, method):
-    from benchmark.train_command import main
+    from benchmark.commands.train import main
 
     cfg = tiny_cfg(tiny_root, "synth-fly", method)
     (summary,) = main(cfg)
@@ -133,8 +133,8 @@ def test_method_trains_and_predicts_at_smoke(tiny_root, method):
 
 @pytest.mark.parametrize("method", ["mvt_3d", "mvt_pp"])
 def test_3d_methods_refuse_an_uncalibrated_dataset(tiny_root, method):
-    from benchmark.tracking import Tracker
-    from benchmark.train_command import main
+    from benchmark.commands.train import main
+    from benchmark.core.tracking import Tracker
     from methods.networks import CalibrationRequired
 
     cfg = tiny_cfg(tiny_root, "synth-mouse", method)
@@ -150,8 +150,8 @@ def test_3d_methods_refuse_an_uncalibrated_dataset(tiny_root, method):
 
 
 def test_seeds_make_an_ensemble(tiny_root):
-    from benchmark.runs import load_run_predictions
-    from benchmark.train_command import main
+    from benchmark.commands.train import main
+    from benchmark.network_run.shared import load_run_predictions
 
     cfg = tiny_cfg(tiny_root, "synth-fly", "mvt", "seeds=[0,1]", "predict.videos=false")
     summaries = main(cfg)
@@ -195,7 +195,7 @@ def test_mvt_augmentation_follows_the_calibration_and_the_profile(name):
 
 def test_training_runs_the_resolved_augmentation(tiny_root):
     """What the trained module holds (its checkpoint's hparams) is the spec resolved for the dataset."""
-    from benchmark.train_command import main
+    from benchmark.commands.train import main
 
     def trained(dataset, *overrides, method="mvt"):
         (summary,) = main(tiny_cfg(tiny_root, dataset, method, "predict.videos=false", *overrides))

@@ -1,7 +1,7 @@
 """Config plumbing every harness module shares: the config folder, the registry it forms, Hydra composing,
 the ``${repo_root:}`` resolver and reading OmegaConf nodes as plain Python.
 
-The config group folders under ``benchmark/conf/`` are the registry (STYLE 1): ``registered("method")``
+The config group folders under ``benchmark/conf/`` are the registry: ``registered("method")``
 lists ``conf/method/*.yaml``. Runners compose their per-run configs through :func:`compose`, never
 through the command line module.
 """
@@ -22,8 +22,8 @@ __all__ = [
     "to_plain",
 ]
 
-CONF_DIR = Path(__file__).resolve().parent / "conf"
-REPO_ROOT = Path(__file__).resolve().parents[1]
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+REPO_ROOT = Path(__file__).resolve().parents[2]
 # `bench list` kinds -> config group folders
 REGISTRY_GROUPS = {
     "datasets": "dataset",
@@ -42,10 +42,10 @@ def registered(group: str) -> list[str]:
 
 def register_resolvers() -> None:
     """``${repo_root:}`` (the checkout's root, so default paths work from any working directory) and the
-    structured-config schemas the root configs start from (`benchmark.schema`)."""
+    structured-config schemas the root configs start from (`benchmark.core.schema`)."""
     from omegaconf import OmegaConf
 
-    from benchmark.schema import register_schemas
+    from benchmark.core.schema import register_schemas
 
     if not OmegaConf.has_resolver("repo_root"):
         OmegaConf.register_new_resolver("repo_root", lambda: str(REPO_ROOT))

@@ -1,7 +1,7 @@
-"""Scoring of one network run (its result): train through `benchmark.train`, predict, and score the test
+"""Scoring of one network run (its result): train through `benchmark.network_run.train`, predict, and score the test
 frames and, with the renderer's truth, the videos against the mean-pose floor; log it all to the open MLflow run.
 
-This module and `benchmark.train` are a network run's code (`benchmark.ablations.networks.NETWORK_CODE`):
+This module and `benchmark.network_run.train` are a network run's code (`benchmark.network_run.spec.NETWORK_CODE`):
 a change here makes finished network runs stale; the ablation loop, its printing and its tables do not.
 """
 
@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark.core.tracking import RunKey, Tracker
 from benchmark.evaluation.entries import entry_table, long_rows, pose_floor_rows, video_truth
 from benchmark.evaluation.metrics import pixel_error
-from benchmark.tracking import RunKey, Tracker
 
 __all__ = ["train_and_score", "reprojection_error", "warn_below_floor", "video_entries"]
 
@@ -23,11 +23,11 @@ def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, key: Run
     """One network run's body: train, predict, score the test frames (and videos with ground truth), log.
 
     Returns:
-        The training summary (`benchmark.train.train_one`).
+        The training summary (`benchmark.network_run.train.train_one`).
     """
     from benchmark.loaders.splits import split_datasets
-    from benchmark.runs import labels_in_original, load_run_predictions, mean_pose_of, split_for_run
-    from benchmark.train import train_one
+    from benchmark.network_run.shared import labels_in_original, load_run_predictions, mean_pose_of, split_for_run
+    from benchmark.network_run.train import train_one
 
     params = {
         "method": spec.name,
@@ -130,8 +130,8 @@ def video_entries(spec, ds, summary, mean) -> tuple[pd.DataFrame, np.ndarray, np
     """Score video predictions against the renderer's ground truth (synthetic datasets only): the entries, the
     stacked predictions and truth ``(T, V, K, 2)`` over the sessions, and the `MeanPose` ``mean`` on the same
     frames (in the boxes the top-down run cut each frame at when cropped)."""
-    from benchmark.runs import load_run_predictions
-    from benchmark.topdown import read_video_boxes
+    from benchmark.network_run.shared import load_run_predictions
+    from benchmark.network_run.topdown import read_video_boxes
 
     frames, preds, truths, floors = [], [], [], []
     for session in sorted(ds.videos):

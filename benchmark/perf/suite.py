@@ -1,16 +1,8 @@
-"""`bench perf`: speed benchmarks, timed in one process, printed as one table.
-
-    bench perf [benchmarks=[linear_mirror_mouse,smooth_command,...]] [repeats=3]
-
-Each benchmark is a named function in `BENCHMARKS` returning rows (work, size, compile time, run time,
-target, per-keypoint s, NLL, note); later issues add their own. Compile time is the first call's time
-minus the steady run time (XLA compilation plus tracing); run time is the median of ``repeats``
-further calls with the same shapes. Rows are also written to ``<results_dir>/perf/perf.csv``.
-"""
+"""The post-processing, triangulation and peer benchmarks of `bench perf` (`benchmark.commands.perf` has the
+verb's page), each a function of the config returning table rows (`BENCHMARKS`)."""
 
 from __future__ import annotations
 
-import csv
 import statistics
 import subprocess
 import sys
@@ -21,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig
 
-__all__ = ["BENCHMARKS", "main", "timed"]
+__all__ = ["BENCHMARKS", "timed"]
 
 MIRROR = "ensembles/mirror-mouse-separate"
 
@@ -54,7 +46,7 @@ def _row(work, size, compile_s, run_s, target, s=None, nll=None, note=""):
 
 
 def _load_mirror(cfg: DictConfig):
-    from benchmark.predictions import discover_files, load_ensemble
+    from benchmark.loaders.predictions import discover_files, load_ensemble
 
     folder = Path(cfg.sample_data) / MIRROR
     preds, likes, _, _ = load_ensemble(discover_files(folder, ["top", "bot"]), ["top", "bot"])
@@ -115,7 +107,7 @@ def smooth_command(cfg: DictConfig) -> list[dict]:
             cmd = [
                 sys.executable,
                 "-m",
-                "benchmark.cli",
+                "benchmark.commands.cli",
                 "smooth",
                 f"input_dir={folder}",
                 "views=[top,bot]",
@@ -263,7 +255,7 @@ def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: 
 
     from benchmark.synthetic.simulate import simulate
 
-    conf = OmegaConf.load(Path(__file__).resolve().parent / "conf" / "dataset" / f"{preset}.yaml")
+    conf = OmegaConf.load(Path(__file__).resolve().parents[1] / "conf" / "dataset" / f"{preset}.yaml")
     conf.data_root = str(cfg.data_root)
     conf.image_size = list(image_size)
     truth = simulate(conf, int(cfg.seed), n_frames)
@@ -278,7 +270,7 @@ def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: 
 
 def networks(cfg: DictConfig) -> list[dict]:
     """Training seconds per step and inference fps of SVT, MVT and MVT++ next to the bare timm backbone."""
-    from benchmark.perf_networks import benchmark_networks
+    from benchmark.perf.networks import benchmark_networks
 
     rows = benchmark_networks(sizes=list(cfg.network_sizes), threads=cfg.get("network_threads"))
     return [
@@ -297,8 +289,8 @@ def networks(cfg: DictConfig) -> list[dict]:
 
 def device_throughput(cfg: DictConfig) -> list[dict]:
     """MVT++ training at the paper sizes with bf16 autocast on ``device=cuda`` (a tiny size on ``device=cpu``):
-    step time, model-FLOPs utilisation and prediction fps (`benchmark.perf_device`)."""
-    from benchmark.perf_device import device_rows
+    step time, model-FLOPs utilisation and prediction fps (`benchmark.perf.device`)."""
+    from benchmark.perf.device import device_rows
 
     if cfg.get("network_threads") and cfg.device == "cpu":
         import torch
@@ -427,43 +419,3 @@ BENCHMARKS: dict[str, Callable[[DictConfig], list[dict]]] = {
     "device_throughput": device_throughput,
     "package_speedup": package_speedup,
 }
-
-
-def _fmt_s(value) -> str:
-    return "-" if value is None or value != value else f"{value:.3f}"
-
-
-def _table(rows: list[dict]) -> str:
-    head = (
-        f"{'work':<52} {'size':<22} {'compile s':>9} {'run s':>8} {'target s':>8}  "
-        f"{'s per keypoint':<40} {'NLL':>11}  note"
-    )
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        s = r["s"] if len(r["s"]) <= 40 else r["s"][:37] + "..."
-        lines.append(
-            f"{r['work']:<52} {r['size']:<22} {_fmt_s(r['compile_s']):>9} {_fmt_s(r['run_s']):>8} "
-            f"{_fmt_s(r['target_s']):>8}  {s:<40} {r['nll']:>11}  {r['note']}"
-        )
-    return "\n".join(lines)
-
-
-def main(cfg: DictConfig) -> None:
-    """Entry point of `bench perf`: run the configured benchmarks, print the table, write the CSV."""
-    import methods.postprocess  # noqa: F401  (float64 before anything is traced)
-
-    unknown = [b for b in cfg.benchmarks if b not in BENCHMARKS]
-    if unknown:
-        raise SystemExit(f"unknown benchmarks {unknown}; available: {list(BENCHMARKS)}")
-    rows: list[dict] = []
-    for name in cfg.benchmarks:
-        print(f"[perf] {name} ...", flush=True)
-        rows.extend(BENCHMARKS[name](cfg))
-    print(_table(rows))
-    out = Path(cfg.results_dir) / "perf" / "perf.csv"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"wrote {out}")

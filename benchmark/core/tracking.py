@@ -15,6 +15,7 @@ import os
 import socket
 import subprocess
 import tempfile
+from collections import Counter
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -28,6 +29,8 @@ os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 
 __all__ = [
     "Tracker",
+    "Tally",
+    "claim_run",
     "RunKey",
     "config_hash",
     "run_key",
@@ -87,13 +90,13 @@ def _result_keys(node: Any) -> Any:
 def run_key(config: Any) -> str:
     """The key a run is found by: :func:`config_hash` of its composed config (an OmegaConf node or plain
     mapping, resolved) without :data:`NOT_RESULT_KEYS`. Every runner derives its keys here."""
-    from benchmark.config import to_plain
+    from benchmark.core.config import to_plain
 
     return config_hash(_result_keys(to_plain(config)))
 
 
 class RunKey(NamedTuple):
-    """What a run is found by: its config (:func:`run_key`) and the code it ran (`benchmark.code_digest`).
+    """What a run is found by: its config (:func:`run_key`) and the code it ran (`benchmark.core.code_digest`).
 
     Attributes:
         config: the config part, 16 hex digits.
@@ -115,7 +118,7 @@ class RunKey(NamedTuple):
 
 def keyed_run(config: Any, roots: Sequence[str], exclude: Sequence[str] = ()) -> RunKey:
     """The `RunKey` of a run: :func:`run_key` of its config and the digest of the code it depends on."""
-    from benchmark.code_digest import code_digest
+    from benchmark.core.code_digest import code_digest
 
     return RunKey(run_key(config), code_digest(roots, exclude), tuple(roots), tuple(sorted(set(exclude))))
 
@@ -128,7 +131,7 @@ REUSE_RULES = ("code", "any")
 
 def git_sha(repo: Path | None = None) -> str:
     """The checkout's commit (with ``-dirty`` when the work tree has changes); ``unknown`` outside git."""
-    repo = repo or Path(__file__).resolve().parents[1]
+    repo = repo or Path(__file__).resolve().parents[2]
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, check=True)
         dirty = subprocess.run(
@@ -336,3 +339,33 @@ class RunLog:
     def files(self, paths, artifact_path: str | None = None) -> None:
         for path in paths:
             self.client.log_artifact(self.run_id, str(path), artifact_path)
+
+
+class Tally:
+    """How an ablation's runs went: trained (``new``), ``stale`` (a finished run of the same config was made by
+    other code: redone), ``reused`` and ``other-code`` (reused under ``reuse=any``)."""
+
+    def __init__(self):
+        self.counts: Counter = Counter()
+
+    def add(self, status: str) -> None:
+        self.counts[status] += 1
+
+    def as_dict(self) -> dict:
+        c = self.counts
+        return {"trained": c["new"] + c["stale"], "reused": c["reused"] + c["other-code"], "stale": c["stale"],
+                "other_code": c["other-code"]}  # fmt: skip
+
+
+@contextlib.contextmanager
+def claim_run(tracker: Tracker, experiment: str | None, key: RunKey, reuse: str, tally: Tally) -> Iterator[str | None]:
+    """Hold ``key``'s lock and yield the ``config_hash`` of the finished run to reuse, or None: then the body
+    runs it while the lock is held, so concurrent invocations never run the same key twice (the second waits,
+    then reuses). Counted in ``tally``; a stale run (same config, other code) is announced and redone, and
+    reused under ``reuse=any``."""
+    with tracker.claim(key.full):
+        run, status = tracker.lookup(experiment, key, reuse)
+        tally.add(status)
+        if status == "stale":
+            print("[bench run] stale: a finished run of this config was made by other code; redoing it", flush=True)
+        yield run.data.tags["config_hash"] if run is not None else None

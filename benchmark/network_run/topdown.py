@@ -27,14 +27,14 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.config import to_plain
+from benchmark.core.config import to_plain
+from benchmark.core.schema import train_options
+from benchmark.core.tracking import keyed_run
 from benchmark.evaluation.entries import video_truth_path
 from benchmark.loaders.boxes import read_bboxes, write_bboxes
-from benchmark.predictions import write_predictions
-from benchmark.pretrain import resolve_backbone
-from benchmark.runs import BOX_ONLY_DETECTOR_KEYS, model_backbone, resolve_image_size
-from benchmark.schema import train_options
-from benchmark.tracking import keyed_run
+from benchmark.loaders.predictions import write_predictions
+from benchmark.network_run.pretrain import resolve_backbone
+from benchmark.network_run.shared import BOX_ONLY_DETECTOR_KEYS, model_backbone, resolve_image_size
 from methods.errors import BenchUserError
 from methods.fsutil import atomic_dir
 
@@ -54,10 +54,11 @@ __all__ = [
     "box_coverage",
 ]
 
-# How boxes are cut from a trained detector, not what it learns (`benchmark.runs.BOX_ONLY_DETECTOR_KEYS`) is
-# left out of the detector's config hash, so changing them reuses the cached detector.
+# How boxes are cut from a trained detector, not what it learns
+# (`benchmark.network_run.shared.BOX_ONLY_DETECTOR_KEYS`) is left out of the detector's config hash, so
+# changing them reuses the cached detector.
 RIG_MODES = ("off", "outliers", "all")
-_CONF = Path(__file__).resolve().parent / "conf"
+_CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
 class DetectorSettingError(BenchUserError, ValueError):
@@ -65,8 +66,9 @@ class DetectorSettingError(BenchUserError, ValueError):
 
 
 def detector_settings(cfg: Any) -> dict[str, Any]:
-    """The ``detector:`` block of a train config over the schema's defaults (`benchmark.schema.DetectorSection`)."""
-    from benchmark.schema import DetectorSection
+    """The ``detector:`` block of a train config over the schema's defaults
+    (`benchmark.core.schema.DetectorSection`)."""
+    from benchmark.core.schema import DetectorSection
 
     return {**dataclasses.asdict(DetectorSection()), **dict(to_plain(cfg.get("detector")) or {})}
 
@@ -239,7 +241,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     hashed_settings = {k: v for k, v in settings.items() if k not in BOX_ONLY_DETECTOR_KEYS}
     from omegaconf import OmegaConf
 
-    from benchmark.code_digest import target_module
+    from benchmark.core.code_digest import target_module
     from benchmark.loaders.digest import dataset_digest
 
     # the key's code part: the training code and the detector method's module (a code change retrains it)
@@ -253,7 +255,10 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
             "pretrain": to_plain(cfg.get("pretrain")),
             "method": method.to_dict(),
         },
-        ("benchmark.topdown", target_module(OmegaConf.load(_CONF / "method" / f"{settings['method']}.yaml")._target_)),
+        (
+            "benchmark.network_run.topdown",
+            target_module(OmegaConf.load(_CONF / "method" / f"{settings['method']}.yaml")._target_),
+        ),
     ).full
     out = Path(cfg.results_dir) / "networks" / ds.name / "detector" / key
     best = out / "best.ckpt"

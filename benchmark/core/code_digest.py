@@ -11,7 +11,7 @@ change a run's numbers for the same data and config (datasets are checked by the
   make a run stale; a module that declares ``RESULT_VERSION = <int or str>`` counts by that value instead
   (bump it when a change matters, leave it when it does not).
 - ``exclude`` leaves modules out: a network run depends on its own method's module, not on the sibling
-  methods' (`benchmark.ablations.networks`).
+  methods' (`benchmark.network_run.spec`).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import hashlib
 from collections.abc import Iterable
 from pathlib import Path
 
-from benchmark.config import REPO_ROOT
+from benchmark.core.config import REPO_ROOT
 
 __all__ = ["RESULT_PACKAGES", "code_digest", "module_closure", "target_module", "set_source_root"]
 
@@ -38,10 +38,12 @@ def set_source_root(root: Path) -> None:
 
 RESULT_PACKAGES = (
     "methods",
-    "benchmark.train",
-    "benchmark.runs",
-    "benchmark.predictions",
-    "benchmark.topdown",
+    "benchmark.network_run.train",
+    "benchmark.network_run.shared",
+    "benchmark.loaders.predictions",
+    "benchmark.network_run.topdown",
+    "benchmark.network_run.scoring",
+    "benchmark.network_run.spec",
     "benchmark.smooth",
     "benchmark.evaluation",
     "benchmark.loaders",

@@ -1,7 +1,7 @@
 """Folder settings checked where a command starts: ``data_root``, ``results_dir``, ``out_dir``, ``jax_cache_dir``.
 
 A folder setting that names a file, a dangling link, nothing at all (``out_dir=``) or a place that cannot be
-made is a user error: one line naming the key, the path and the reason (`benchmark.cli` ends it with exit 2),
+made is a user error: one line naming the key, the path and the reason (`benchmark.commands.cli` ends it with exit 2),
 before anything is computed or written. ``None`` (``jax_cache_dir=null``: the cache off) is not checked.
 """
 

@@ -32,7 +32,7 @@ __all__ = [
 @dataclass
 class TrainSection:
     """``train:``: the fields of `methods.networks.TrainOptions` (see its docstring) plus how the harness
-    picks the network input size (`benchmark.runs.resolve_image_size`)."""
+    picks the network input size (`benchmark.network_run.shared.resolve_image_size`)."""
 
     iterations: int = 5000
     batch_size: int = 8
@@ -69,7 +69,7 @@ def train_options(train: dict):
 
 @dataclass
 class DetectorSection:
-    """``detector:``: the coarse detector of cropped datasets (paper Appendix A.3, `benchmark.topdown`)."""
+    """``detector:``: the coarse detector of cropped datasets (paper Appendix A.3, `benchmark.network_run.topdown`)."""
 
     method: str = "svt"  # a registered method, trained on all keypoints
     image_size: Optional[List[int]] = None  # (H, W) detector input; null: the frame under max_view_pixels
@@ -120,14 +120,16 @@ class RunSection:
 
 @dataclass
 class PretrainSection:
-    """``pretrain:``: how `bench pretrain` makes a backbone (`benchmark.pretrain`; `backbone.weights=bench-pretrain`
-    loads it). Corpora: each dataset in ``datasets`` rendered at each of ``seeds`` (dataset seeds no benchmark
-    split uses: other rigs, sessions and lighting), ``n_frames`` labeled instants each, every view."""
+    """``pretrain:``: how `bench pretrain` makes a backbone (`benchmark.network_run.pretrain`;
+    `backbone.weights=bench-pretrain` loads it). Corpora: each dataset in ``datasets`` rendered at each of
+    ``seeds`` (dataset seeds no benchmark split uses: other rigs, sessions and lighting), ``n_frames`` labeled
+    instants each, every view."""
 
     objective: str = "supervised"  # supervised (multi-corpus heatmaps) | mae (masked autoencoding)
     datasets: List[str] = field(default_factory=lambda: ["synth-fly", "synth-mouse", "synth-chickadee"])
     seeds: List[int] = field(default_factory=lambda: [1000])
-    # drop the datasets of the run's own animal from the corpus (the leave_target_out arm; benchmark.pretrain)
+    # drop the datasets of the run's own animal from the corpus (the leave_target_out arm;
+    # benchmark.network_run.pretrain)
     leave_out_target: bool = False
     n_frames: int = 1000
     iterations: int = 3000

@@ -34,21 +34,23 @@ import difflib
 import importlib
 import os
 import sys
-from pathlib import Path
 
-from benchmark.config import REGISTRY_GROUPS, compose, quiet_dependencies, registered
-from benchmark.path_settings import check_folder_settings
+from benchmark.commands.choices import check_choices
+from benchmark.commands.data import main as data_main
+from benchmark.commands.list import main as list_main
+from benchmark.core.config import compose, quiet_dependencies
+from benchmark.core.path_settings import check_folder_settings
 
-# verb -> (root config, "module:function"); the config group folders are the registry (STYLE 1)
+# verb -> (root config, "module:function"); the config group folders are the registry
 VERBS = {
-    "train": ("train", "benchmark.train_command:main"),
-    "pretrain": ("train", "benchmark.pretrain:main"),
-    "boxes": ("train", "benchmark.box_study:main"),
-    "figures": ("figures", "figures:main"),
-    "smooth": ("smooth", "benchmark.smooth:main"),
-    "perf": ("perf", "benchmark.perf:main"),
-    "compare-eks": ("compare_eks", "benchmark.compare_eks:main"),
-    "convert": ("convert", "benchmark.convert:main"),
+    "train": ("train", "benchmark.commands.train:main"),
+    "pretrain": ("train", "benchmark.commands.pretrain:main"),
+    "boxes": ("train", "benchmark.commands.boxes:main"),
+    "figures": ("figures", "benchmark.commands.figures:main"),
+    "smooth": ("smooth", "benchmark.commands.smooth:main"),
+    "perf": ("perf", "benchmark.commands.perf:main"),
+    "compare-eks": ("compare_eks", "benchmark.commands.compare_eks:main"),
+    "convert": ("convert", "benchmark.commands.convert:main"),
 }
 # groups whose `group=<name>` choice each verb checks against the registry before composing
 CHOICES = {
@@ -65,82 +67,6 @@ CHOICES = {
 }
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
-
-
-def _cmd_list(args: list[str]) -> None:
-    if args:
-        raise SystemExit(f"takes no arguments, got {args}")
-    for kind, group in REGISTRY_GROUPS.items():
-        names = registered(group)
-        if names:
-            print(f"{kind}:")
-            for name in names:
-                print(f"  {name}")
-    from benchmark.convert import FORMATS  # light: the readers import sleap-io and h5py when called
-
-    print("convert formats (bench convert format=...):")
-    for name in FORMATS:
-        print(f"  {name}")
-
-
-def _cmd_data(args: list[str]) -> None:
-    if not args or args[0] not in ("make", "show"):
-        raise SystemExit("usage: bench data make|show dataset=<name> [data_root=<dir>] [seed=<int>] [--force]")
-    action, overrides = args[0], [a for a in args[1:] if a != "--force"]
-    force = "--force" in args[1:]
-    _check_choices(overrides, CHOICES["data"])
-    cfg = compose("config", overrides)
-    check_folder_settings(cfg, ["data_root"] if action == "make" else [])
-    if action == "make":
-        if cfg.dataset.kind != "synthetic":
-            raise SystemExit(
-                f"dataset {cfg.dataset.name!r} is real data, not generated: lay it out as "
-                f"datasets/{cfg.dataset.name}/README.md describes (synthetic ones: {_synthetic_names()})"
-            )
-        from benchmark.loaders.digest import check_synthetic_dataset
-        from benchmark.runs import dataset_lock, synthetic_seed
-        from benchmark.synthetic import make_dataset
-
-        # one name, one meaning in every verb: the generation seed is `dataset.synthetic.seed`; `seed=` is a
-        # run's split and model seed (bench train, bench run)
-        if any(o.split("=", 1)[0] == "seed" for o in overrides):
-            raise SystemExit(
-                "seed=: the dataset's generation seed is dataset.synthetic.seed=<n> (in every verb; seed= is the "
-                "split and model seed of bench train and bench run)"
-            )
-        given = cfg.dataset.synthetic.get("seed", 0)
-        if isinstance(given, bool) or not isinstance(given, int):
-            raise SystemExit(f"dataset.synthetic.seed={given}: the generation seed must be an integer")
-        seed = synthetic_seed(cfg.dataset)
-        root = Path(str(cfg.dataset.root)).expanduser().absolute()
-        with dataset_lock(root):
-            if root.exists() and not force:  # never replaces a dataset silently
-                check_synthetic_dataset(cfg.dataset, root, seed)
-                print(f"bench data make: {root} already holds this dataset (same config and seed); --force regenerates")
-                return
-            summary = make_dataset(cfg.dataset, root, seed=seed, progress=True)
-        print(summary)
-    else:
-        from benchmark.loaders import load_dataset
-
-        dataset = load_dataset(cfg.dataset)
-        print(dataset.describe() if hasattr(dataset, "describe") else dataset)
-
-
-def _synthetic_names() -> list[str]:
-    return [n for n in registered("dataset") if n.startswith("synth-")]
-
-
-def _check_choices(overrides: list[str], groups: tuple[str, ...]) -> None:
-    """Refuse an unknown `group=<name>` with the closest registered names (before Hydra's longer error)."""
-    for item in overrides:
-        key, _, value = item.partition("=")
-        group = key.lstrip("+~")
-        if group in groups and value:
-            names = registered(group)
-            if value not in names:
-                close = difflib.get_close_matches(value, names, n=3) or names
-                raise SystemExit(f"unknown {group} {value!r}; did you mean {close}?")
 
 
 class UserErrorExit(SystemExit):
@@ -329,8 +255,8 @@ class _HoldJobErrorLine:
 
 def _run(args: list[str], debug: bool) -> None:
     """`bench run`: the Hydra app, told to raise what fails (HYDRA_FULL_ERROR) so `main` reports it."""
-    _check_choices(args, CHOICES["run"])
-    from benchmark.run import cli
+    check_choices(args, CHOICES["run"])
+    from benchmark.commands.run import cli
 
     previous, stderr = os.environ.get("HYDRA_FULL_ERROR"), sys.stderr
     os.environ["HYDRA_FULL_ERROR"] = "1"
@@ -351,9 +277,9 @@ def _run(args: list[str], debug: bool) -> None:
 
 def _dispatch(verb: str, args: list[str], debug: bool = False) -> None:
     if verb == "list":
-        _cmd_list(args)
+        list_main(args)
     elif verb == "data":
-        _cmd_data(args)
+        data_main(args)
     elif verb == "run":
         _run(args, debug)
     elif verb in VERBS:
@@ -362,7 +288,7 @@ def _dispatch(verb: str, args: list[str], debug: bool = False) -> None:
         if any(a in ("-h", "--help") for a in args):  # the verb's own page: its module's docstring
             print(importlib.import_module(module_name).__doc__)
             return
-        _check_choices(args, CHOICES[verb])
+        check_choices(args, CHOICES[verb])
         cfg = compose(config_name, args)
         check_folder_settings(cfg)  # a folder setting that names a file or a dangling link: one line, now
         getattr(importlib.import_module(module_name), function)(cfg)

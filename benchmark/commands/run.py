@@ -16,7 +16,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
-from benchmark.config import CONF_DIR, register_resolvers
+from benchmark.core.config import CONF_DIR, register_resolvers
 
 __all__ = ["main", "hydra_main", "train_overrides", "cli"]
 
@@ -36,9 +36,9 @@ def train_overrides(task_overrides: list[str]) -> list[str]:
 
 def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, Any]:
     """Run one ablation. Returns ``{"runs": [...], "tables": path, "figures": [paths]}``."""
-    from benchmark.path_settings import check_folder_settings
+    from benchmark.core.path_settings import check_folder_settings
+    from benchmark.core.tracking import REUSE_RULES, Tracker
     from benchmark.smooth import enable_compilation_cache
-    from benchmark.tracking import REUSE_RULES, Tracker
 
     ablation = cfg.ablation
     if cfg.get("reuse", "code") not in REUSE_RULES:

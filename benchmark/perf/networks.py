@@ -19,7 +19,7 @@ Step times are the minimum over the timed steps (after warm-up): on a shared mac
 the estimate least disturbed by other processes.
 
 Entry points: :func:`benchmark_networks` returns rows (dicts); :func:`format_table` prints them;
-``python -m benchmark.perf_networks [cpu|paper|all] [threads]`` runs it standalone.
+``python -m benchmark.perf.networks [cpu|paper|all] [threads]`` runs it standalone.
 """
 
 from __future__ import annotations
@@ -51,10 +51,10 @@ def profile_settings(name: str) -> tuple[dict, dict]:
     (profile=cpu's ``weights: bench-pretrain`` names a file `bench train` makes on first use)."""
     from omegaconf import OmegaConf
 
-    from benchmark.config import compose
+    from benchmark.core.config import compose
 
     cfg = compose("train", [f"profile={name}"])
-    from benchmark.runs import model_backbone
+    from benchmark.network_run.shared import model_backbone
 
     backbone = {**model_backbone(cfg.backbone), "pretrained": False, "weights": None}
     if name == "paper":
@@ -170,8 +170,8 @@ def train_step_time(
     import lightning as L
     from hydra.utils import instantiate
 
-    from benchmark.config import compose
-    from benchmark.schema import train_options
+    from benchmark.core.config import compose
+    from benchmark.core.schema import train_options
     from methods.networks.data import PoseDataset
     from methods.networks.model import NetworkSpec
     from methods.networks.module import PoseModule, Schedule
@@ -313,7 +313,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     threads = int(args[1]) if len(args) > 1 else None
     sizes = list(SIZES) if which == "all" else [k for k in SIZES if k.startswith(which)]
     if not sizes:
-        raise SystemExit(f"usage: python -m benchmark.perf_networks [cpu|paper|all] [threads]; sizes: {list(SIZES)}")
+        raise SystemExit(f"usage: python -m benchmark.perf.networks [cpu|paper|all] [threads]; sizes: {list(SIZES)}")
     rows = benchmark_networks(sizes, threads=threads)
     print(format_table(rows))
     return rows

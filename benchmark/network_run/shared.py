@@ -11,8 +11,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from benchmark.config import to_plain
-from benchmark.predictions import load_ensemble, run_prediction_files
+from benchmark.core.config import to_plain
+from benchmark.loaders.predictions import load_ensemble, run_prediction_files
 
 __all__ = [
     "synthetic_seed",
@@ -73,15 +73,15 @@ def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
     )
 
 
-# detector settings that shape only the video boxes (`benchmark.topdown`): `bench boxes` varies them over a
+# detector settings that shape only the video boxes (`benchmark.network_run.topdown`): `bench boxes` varies them over a
 # finished run, so they stay out of its folder's name (the run key keeps them on cropped datasets)
 BOX_ONLY_DETECTOR_KEYS = ("side", "side_quantile", "side_scale", "center", "rig", "rig_max_offset")
 
 
 def run_folder_key(cfg: Any) -> str:
-    """The config part of a network run's folder name: `benchmark.tracking.run_key` of the composed config
+    """The config part of a network run's folder name: `benchmark.core.tracking.run_key` of the composed config
     (the seed list and the box-only detector settings left out), 10 hex digits."""
-    from benchmark.tracking import run_key
+    from benchmark.core.tracking import run_key
 
     plain = dict(to_plain(cfg))
     plain.pop("seeds", None)
@@ -90,7 +90,8 @@ def run_folder_key(cfg: Any) -> str:
     return run_key(plain)[:10]
 
 
-# backbone keys the harness reads and the network never sees: allow_in_domain (`benchmark.pretrain.check_in_domain`)
+# backbone keys the harness reads and the network never sees: allow_in_domain
+# (`benchmark.network_run.pretrain.check_in_domain`)
 HARNESS_BACKBONE_KEYS = ("allow_in_domain",)
 
 
@@ -102,8 +103,8 @@ def model_backbone(backbone: Any) -> dict[str, Any]:
 def run_backbone(cfg: Any) -> dict[str, Any]:
     """The backbone config a run of ``cfg`` builds, before its weights are resolved: the backbone group,
     with the name a method fixes (``method.backbone``, e.g. resnet50); `bench pretrain`'s weights apply to
-    ViTs only, so any other model asked for them starts from random init (`benchmark.pretrain.resolve_backbone`
-    makes the same choice)."""
+    ViTs only, so any other model asked for them starts from random init
+    (`benchmark.network_run.pretrain.resolve_backbone` makes the same choice)."""
     backbone = model_backbone(cfg.backbone)
     method = cfg.get("method") or {}
     backbone.update(dict(to_plain(method.get("backbone") or {})))
@@ -147,10 +148,10 @@ def synthetic_seed(dataset_cfg: Any) -> int:
 
 def load_or_make_dataset(dataset_cfg: Any):
     """Load the dataset; a synthetic one is generated first when it is not on disk, and refused when the one
-    on disk was generated from another config or seed (`benchmark.loaders.digest.check_synthetic_dataset`)."""
+    on disk was generated from another config or seed (`benchmark.synthetic.record.check_synthetic_dataset`)."""
     from benchmark.loaders import load_dataset
-    from benchmark.loaders.digest import check_synthetic_dataset
     from benchmark.loaders.paths import resolve_path
+    from benchmark.synthetic.record import check_synthetic_dataset
 
     if dataset_cfg.get("kind") != "synthetic":
         return load_dataset(dataset_cfg)

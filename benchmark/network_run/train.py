@@ -1,11 +1,11 @@
 """The body of one `bench train` run: train a network method on a dataset for one seed, then predict.
 
-The command is `benchmark.train_command` (one run per seed, each registered in the results' MLflow
+The command is `benchmark.commands.train` (one run per seed, each registered in the results' MLflow
 store). A run: the seeded split (`benchmark.loaders.splits`), `methods.networks.train_network` on
 the train/val frames (best validation checkpoint), then predictions of every labeled frame and of
 every video, written as Lightning Pose CSVs per view (original image pixels; crops mapped back to
 the full frame). Videos of a cropped dataset (labeled crops, full-frame videos) are predicted top-down
-(`benchmark.topdown`): a coarse detector trained once on full frames (cached under
+(`benchmark.network_run.topdown`): a coarse detector trained once on full frames (cached under
 ``<results_dir>/networks/<dataset>/detector/<config hash>/``) gives a box per frame and view, the pose
 network predicts the crop, and the result is mapped back to full-frame pixels:
 
@@ -16,10 +16,10 @@ network predicts the crop, and the result is mapped back to full-frame pixels:
     <run_dir>/predictions/video_<session>_boxes_<view>.csv  cropped datasets: every frame's box (x,y,h,w)
     <run_dir>/summary.json                                  timings and pixel errors per split
     <run_dir>/config.json                                   the composed config that made the run (its folder
-                                                            key, `benchmark.runs.run_folder_key`, hashes it)
+                                                            key, `network_run.shared.run_folder_key`, hashes it)
 
 Seeds of one (dataset, method, backbone, n_train) form the ensemble the post-processors consume
-(`benchmark.runs.load_run_predictions`).
+(`benchmark.network_run.shared.load_run_predictions`).
 """
 
 from __future__ import annotations
@@ -30,14 +30,15 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.config import to_plain
+from benchmark.core.config import to_plain
+from benchmark.core.progress import step_hook
+from benchmark.core.schema import train_options
 from benchmark.evaluation.entries import floor_summary
 from benchmark.evaluation.learning import plateau_step, validation_curve
 from benchmark.loaders.digest import dataset_digest
-from benchmark.predictions import write_predictions
-from benchmark.pretrain import backbone_init, check_in_domain, resolve_backbone
-from benchmark.progress import step_hook
-from benchmark.runs import (
+from benchmark.loaders.predictions import write_predictions
+from benchmark.network_run.pretrain import backbone_init, check_in_domain, resolve_backbone
+from benchmark.network_run.shared import (
     image_index,
     labels_in_original,
     load_or_make_dataset,
@@ -48,7 +49,6 @@ from benchmark.runs import (
     run_dir_for,
     split_for_run,
 )
-from benchmark.schema import train_options
 
 __all__ = ["train_one"]
 
@@ -58,7 +58,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     from hydra.utils import instantiate
 
     from benchmark.loaders.splits import split_datasets
-    from benchmark.topdown import check_detector_settings, detector_settings, predict_dataset_videos
+    from benchmark.network_run.topdown import check_detector_settings, detector_settings, predict_dataset_videos
     from methods.networks import CalibrationRequired, load_module, predict_samples, train_network
 
     train_cfg = dict(to_plain(cfg.train))

@@ -66,7 +66,7 @@ def _peak(device: str) -> float | None:
 
 def device_rows(device: str, batch: int = 8, steps: int = 10, warmup: int = 3) -> list[dict[str, Any]]:
     """Rows ``{work, size, seconds_per_step, fps, flops, mfu, note}`` for MVT++ training on `device`."""
-    from benchmark.perf_networks import prediction_fps, profile_settings, synthetic_samples, train_step_time
+    from benchmark.perf.networks import prediction_fps, profile_settings, synthetic_samples, train_step_time
 
     if device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("bench perf device=cuda: no CUDA device is visible (device=cpu times the tiny sizes)")

@@ -38,8 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.config import compose, to_plain
-from benchmark.tracking import config_hash
+from benchmark.core.config import compose, to_plain
+from benchmark.core.tracking import config_hash
 from methods.errors import BenchUserError
 
 __all__ = [
@@ -56,15 +56,14 @@ __all__ = [
     "check_in_domain",
     "check_run_backbone",
     "read_provenance",
-    "main",
 ]
 
 BENCH_PRETRAIN = "bench-pretrain"  # the backbone.weights value that means "this suite's pretrained file"
 WEIGHTS_FILE = "backbone.safetensors"
 # the package's own pretrained backbones (the profiles' defaults), used as they are when their key is asked for
-SHIPPED_DIR = Path(__file__).resolve().parent / "pretrained"
+SHIPPED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 PROVENANCE_FILE = "provenance.json"
-_CODE_ROOTS = ("benchmark.pretrain", "methods.networks.pretrain", "benchmark.synthetic.writer")
+_CODE_ROOTS = ("benchmark.network_run.pretrain", "methods.networks.pretrain", "benchmark.synthetic.writer")
 
 
 class PretrainConfigError(BenchUserError, ValueError):
@@ -72,7 +71,7 @@ class PretrainConfigError(BenchUserError, ValueError):
 
 
 def _code() -> str:
-    from benchmark.code_digest import code_digest
+    from benchmark.core.code_digest import code_digest
 
     return code_digest(_CODE_ROOTS)
 
@@ -172,7 +171,7 @@ def _request(cfg: Any) -> dict[str, Any]:
 
 
 def _input_size(cfg: Any, dataset: dict[str, Any]) -> tuple[int, int]:
-    from benchmark.runs import resolve_image_size
+    from benchmark.network_run.shared import resolve_image_size
 
     hw = tuple(dataset["image_size"])
     return resolve_image_size(dict(to_plain(cfg.train)), hw, hw)
@@ -238,9 +237,9 @@ def _corpus(cfg: Any, name: str, seed: int, progress: bool):
     import cv2
 
     from benchmark.loaders import load_dataset
-    from benchmark.loaders.digest import DatasetMismatchError, check_synthetic_dataset
-    from benchmark.runs import dataset_lock
+    from benchmark.network_run.shared import dataset_lock
     from benchmark.synthetic import make_dataset
+    from benchmark.synthetic.record import DatasetMismatchError, check_synthetic_dataset
     from methods.networks.data import resize_matrix
     from methods.networks.pretrain import Corpus
 
@@ -275,7 +274,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
     """
     from filelock import FileLock
 
-    from benchmark.runs import model_backbone
+    from benchmark.network_run.shared import model_backbone
     from benchmark.synthetic.presets import SynthConfigError
     from methods.fsutil import atomic_dir
     from methods.networks.backbones import BackboneSpec, save_vit_weights
@@ -470,7 +469,7 @@ def check_run_backbone(cfg: Any) -> None:
     Raises:
         PretrainConfigError: naming the animal and the way out.
     """
-    from benchmark.runs import run_backbone
+    from benchmark.network_run.shared import run_backbone
 
     backbone = run_backbone(cfg)
     allow = _allows_in_domain(cfg)
@@ -500,7 +499,7 @@ def resolve_backbone(cfg: Any, backbone: dict[str, Any]) -> dict[str, Any]:
     Raises:
         PretrainConfigError: the weights' corpus holds labels of the run's animal and in-domain is not allowed.
     """
-    from benchmark.runs import model_backbone, without_pretrain_for_non_vit
+    from benchmark.network_run.shared import model_backbone, without_pretrain_for_non_vit
 
     backbone = model_backbone(without_pretrain_for_non_vit(backbone))
     allow = _allows_in_domain(cfg)
@@ -526,15 +525,3 @@ def backbone_init(backbone: dict[str, Any]) -> str:
         return "timm hub"
     path = Path(str(weights))
     return path.parent.name if path.name == WEIGHTS_FILE else str(path)
-
-
-def main(cfg: Any) -> Path:
-    """Entry point of `bench pretrain` (composed from ``benchmark/conf/train.yaml``)."""
-    weights = ensure_pretrained(cfg)
-    provenance = json.loads((weights.parent / PROVENANCE_FILE).read_text())
-    print(
-        f"[bench pretrain] {weights} ({provenance['objective']}, {provenance['train']['n_parameters']} parameters, "
-        f"{sum(c['images'] for c in provenance['corpora'])} corpus images); use it with "
-        f"backbone.weights={BENCH_PRETRAIN} (profile=cpu's default)"
-    )
-    return weights

@@ -3,9 +3,9 @@
     bench train [dataset=synth-fly] [method=mvt_pp] [backbone=...] [profile=smoke|cpu|paper]
                 [seed=0 | seeds=[0,1,2]] [n_train=200] [data_root=...] [results_dir=...]
 
-Each seed is one run of `benchmark.train.train_one` (its folder layout is documented there), scored against
+Each seed is one run of `benchmark.network_run.train.train_one` (its folder layout is documented there), scored against
 the mean-pose floor and logged to the results' MLflow store (experiment ``train``) under the key `bench run`
-finds runs by (`benchmark.ablations.networks.train_registered`): an ablation whose run has the same config
+finds runs by (`benchmark.network_run.spec.train_registered`): an ablation whose run has the same config
 reuses it instead of training it again. `bench train` itself always trains.
 """
 
@@ -17,12 +17,12 @@ from typing import Any
 from hydra.utils import instantiate
 from omegaconf import open_dict
 
-from benchmark.ablations.networks import train_registered
-from benchmark.config import to_plain
-from benchmark.pretrain import check_run_backbone
-from benchmark.progress import CommandProgress
-from benchmark.schema import train_options
-from benchmark.tracking import Tracker
+from benchmark.core.config import to_plain
+from benchmark.core.progress import CommandProgress
+from benchmark.core.schema import train_options
+from benchmark.core.tracking import Tracker
+from benchmark.network_run.pretrain import check_run_backbone
+from benchmark.network_run.spec import train_registered
 from methods.networks import CalibrationRequired
 
 __all__ = ["main", "for_seed"]
