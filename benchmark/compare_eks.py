@@ -164,6 +164,7 @@ def compare(
     out_dir: Path,
     truth_dir: Path | None = None,
     rules: list[str] | None = None,
+    *,
     cold: bool = True,
     build_peer: bool = True,
 ) -> pd.DataFrame:

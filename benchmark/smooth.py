@@ -155,7 +155,7 @@ OUTLIER_RULES = ("refuse", "nan")
 BOUND_PER_SIDE = 10.0  # with a calibration: a coordinate may lie this many image sides away, no further
 
 
-def screen_outliers(preds, members, views, keypoints, index, bounds: np.ndarray, rule: str) -> list[str]:
+def screen_outliers(preds, members, views, keypoints, index, *, bounds: np.ndarray, rule: str) -> list[str]:
     """Coordinates beyond their view's bound: refused (``rule="refuse"``), or made NaN in ``preds`` in place
     (``"nan"``) and returned, one line each, for the summary. No smoother ever squares such a number.
 
@@ -229,6 +229,7 @@ def write_outputs(
     index: list[str],
     keypoints: list[str],
     views: list[str],
+    *,
     scorer: str = "ensemble-kalman",
 ) -> list[Path]:
     """Write one EKS-format CSV per view and ``3d.csv`` when the result has 3D points.

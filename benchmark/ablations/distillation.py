@@ -143,7 +143,7 @@ def _variants(spec) -> list[Variant]:
     return out
 
 
-def _picks(variant: Variant, results: dict, spec, rigs: dict, latent_dim: int, seed: int, ds):
+def _picks(variant: Variant, results: dict, spec, rigs: dict, *, latent_dim: int, seed: int, ds):
     from methods.distill import pseudo_labels
 
     out = {}
@@ -238,7 +238,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     kmeans_seed = int(spec.get("kmeans_seed", 0))
     picks, networks = {}, []  # variant -> picks; (label, variant, seed, key)
     for variant in _variants(spec):
-        picks[variant] = _picks(variant, results, spec, rigs, latent_dim, kmeans_seed, ds)
+        picks[variant] = _picks(variant, results, spec, rigs, latent_dim=latent_dim, seed=kmeans_seed, ds=ds)
         folder, digest = _write_pseudo_set(pseudo_root, ds, picks[variant], variant, ensemble.keys)
         n_pseudo = sum(len(p.frames) for p in picks[variant].values())
         is_default = variant.n_per_video == int(spec.n_per_video)
@@ -258,9 +258,9 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                 compose("train", list(run_overrides)),
                 tracker,
                 spec.name,
-                reuse,
-                tally,
-                ds,
+                reuse=reuse,
+                tally=tally,
+                ds=ds,
             )
             networks.append((variant.label, variant, seed, key))
     if (spec.get("baselines") or {}).get("resnet50", True):
@@ -272,9 +272,9 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                 compose("train", list(run_overrides)),
                 tracker,
                 spec.name,
-                reuse,
-                tally,
-                ds,
+                reuse=reuse,
+                tally=tally,
+                ds=ds,
             )
             networks.append(("ResNet-50", None, seed, key))
 
@@ -324,7 +324,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     return {"runs": [score_key.full], **tally.as_dict()}
 
 
-def _errors(label: str, ds, seed, n_train, frames, xy, truth) -> pd.DataFrame:
+def _errors(label: str, ds, seed, n_train, frames, *, xy, truth) -> pd.DataFrame:
     return entry_table(
         xy,
         truth,
@@ -395,7 +395,9 @@ def _score(
             if consistent:
                 xy = geometric_consistency(xy, rigs[session])
             on_video.append(
-                _errors(label, ds, seed, n_train, [f"{session}/{i}" for i in range(len(xy))], xy, truth[: len(xy)])
+                _errors(
+                    label, ds, seed, n_train, [f"{session}/{i}" for i in range(len(xy))], xy=xy, truth=truth[: len(xy)]
+                )
             )
             if not floors(seed).in_box:
                 mean = floors(seed).for_frames(len(xy))
@@ -408,7 +410,7 @@ def _score(
                 for rig in {id(r): r for r in row_rigs}.values():
                     rows = [i for i, r in enumerate(row_rigs) if r is rig]
                     xy[rows] = geometric_consistency(xy[rows], rig)
-            on_test.append(_errors(label, ds, seed, n_train, frames, xy, labels))
+            on_test.append(_errors(label, ds, seed, n_train, frames, xy=xy, truth=labels))
             floor.append(pose_floor_rows(on_test[-1], xy, labels, floors(seed).predict(fixed_test)))
         return on_video, on_test, floor
 

@@ -69,7 +69,9 @@ def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker, tally: Tally | 
     for i, run in enumerate(plan_runs([method], seeds, [n_train], overrides), 1):
         print(f"[bench run] ensemble member {i}/{len(seeds)}: {method} seed {run.seed}", flush=True)
         train_cfg = compose("train", list(run.overrides))
-        keys.append(execute_run(run, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally, ds))
+        keys.append(
+            execute_run(run, train_cfg, tracker, cfg.ablation.name, reuse=cfg.get("reuse", "code"), tally=tally, ds=ds)
+        )
         split = split_for_run(ds, train_cfg, run.seed, train_cfg.n_train)
         train_ids.append(list(split.train))
         test_ids = set(split.test) if ds.test is None else set()  # a `_new` test set is not in ds's frames

@@ -143,7 +143,11 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
             flush=True,
         )
         with progress.run(i, f"{spec.name} seed {spec.seed} n_train {spec.n_train}"):
-            keys.append(execute_run(spec, train_cfg, tracker, cfg.ablation.name, cfg.get("reuse", "code"), tally, ds))
+            keys.append(
+                execute_run(
+                    spec, train_cfg, tracker, cfg.ablation.name, reuse=cfg.get("reuse", "code"), tally=tally, ds=ds
+                )
+            )
         labels[keys[-1]] = spec.name  # a run reused from another ablation or `bench train` gets this one's name
     return {"runs": keys, "labels": labels, "skipped": sorted(skipped), **tally.as_dict()}
 

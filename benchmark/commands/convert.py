@@ -54,11 +54,11 @@ def main(cfg: DictConfig) -> None:
     session = read_session(
         source,
         str(cfg.format),
-        [str(v) for v in _list(cfg, "views") or []] or None,
-        None if cfg.get("individual") is None else str(cfg.individual),
-        None if cfg.get("calibration") is None else Path(str(cfg.calibration)).expanduser(),
-        [str(k) for k in _list(cfg, "keypoints") or []] or None,
-        tuple(size) if size else None,
+        views=[str(v) for v in _list(cfg, "views") or []] or None,
+        individual=None if cfg.get("individual") is None else str(cfg.individual),
+        calibration=None if cfg.get("calibration") is None else Path(str(cfg.calibration)).expanduser(),
+        keypoints=[str(k) for k in _list(cfg, "keypoints") or []] or None,
+        image_size=tuple(size) if size else None,
     )
     out = Path(str(cfg.out_dir)).expanduser()
     written = [str(p.relative_to(out)) for p in write_session(session, out, source, bool(cfg.get("overwrite", False)))]

@@ -249,7 +249,7 @@ def main(cfg: DictConfig) -> None:
                 members, views, allow_duplicate_frames=bool(cfg.get("allow_duplicate_frames", False))
             )
             outliers = screen_outliers(
-                preds, members, views, keypoints, index, _bounds(cfg, rig, views), cfg.on_outlier
+                preds, members, views, keypoints, index, bounds=_bounds(cfg, rig, views), rule=cfg.on_outlier
             )
         except BenchUserError as err:
             if not sources:

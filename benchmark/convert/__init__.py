@@ -61,6 +61,7 @@ def detect_format(path: Path) -> str:
 def read_session(
     path: Path,
     fmt: str = "auto",
+    *,
     views: list[str] | None = None,
     individual: str | None = None,
     calibration: Path | None = None,

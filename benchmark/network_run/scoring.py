@@ -19,7 +19,7 @@ from benchmark.evaluation.metrics import pixel_error
 __all__ = ["train_and_score", "reprojection_error", "warn_below_floor", "video_entries"]
 
 
-def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, key: RunKey, resolved, ds) -> dict:
+def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, *, key: RunKey, resolved, ds) -> dict:
     """One network run's body: train, predict, score the test frames (and videos with ground truth), log.
 
     Returns:

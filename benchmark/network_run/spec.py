@@ -89,7 +89,9 @@ def _pseudo_digest(root) -> str:
     return hashlib.sha256(b"".join(f.name.encode() + f.read_bytes() for f in files)).hexdigest()[:16]
 
 
-def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reuse: str, tally: Tally, ds=None) -> str:
+def execute_run(
+    spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, *, reuse: str, tally: Tally, ds=None
+) -> str:
     """Train, predict and score one run unless a finished run with the same key exists in any experiment
     (network runs are shared between ablations; ``reuse``: `benchmark.core.tracking.REUSE_RULES`).
 
@@ -105,7 +107,7 @@ def execute_run(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, reu
     with claim_run(tracker, None, key, reuse, tally) as found:
         if found is not None:
             return found
-        _train_in_folder(spec, train_cfg, tracker, experiment, key, resolved, ds)
+        _train_in_folder(spec, train_cfg, tracker, experiment, key=key, resolved=resolved, ds=ds)
     return key.full
 
 
@@ -123,7 +125,7 @@ def train_registered(train_cfg, tracker: Tracker, experiment: str = "train") -> 
     key, resolved = _checked_key(train_cfg, seed, ds)
     spec = RunSpec(str(train_cfg.method.name), seed, resolved["n_train"], ())
     with tracker.claim(key.full):  # a `bench run` of the same key waits for this one, then reuses it
-        return _train_in_folder(spec, train_cfg, tracker, experiment, key, resolved, ds)
+        return _train_in_folder(spec, train_cfg, tracker, experiment, key=key, resolved=resolved, ds=ds)
 
 
 def _checked_key(train_cfg, seed: int, ds) -> tuple[RunKey, dict]:
@@ -134,7 +136,7 @@ def _checked_key(train_cfg, seed: int, ds) -> tuple[RunKey, dict]:
     return network_run_key(train_cfg, ds)
 
 
-def _train_in_folder(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, key: RunKey, resolved, ds) -> dict:
+def _train_in_folder(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, *, key: RunKey, resolved, ds) -> dict:
     from filelock import FileLock
 
     from benchmark.network_run.shared import run_dir_for
@@ -145,4 +147,4 @@ def _train_in_folder(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str
     folder = run_dir_for(train_cfg, str(train_cfg.method.name), spec.seed)
     folder.parent.mkdir(parents=True, exist_ok=True)
     with FileLock(folder.parent / f".{folder.name}.lock"):
-        return train_and_score(spec, train_cfg, tracker, experiment, key, resolved, ds)
+        return train_and_score(spec, train_cfg, tracker, experiment, key=key, resolved=resolved, ds=ds)

@@ -234,6 +234,7 @@ def benchmark_networks(
     steps: int | None = None,
     warmup: int = 2,
     threads: int | None = None,
+    *,
     rounds: int = 2,
     main_process_loading: Sequence[str] = ("mvt_pp",),
 ) -> list[dict[str, Any]]:

@@ -158,9 +158,9 @@ def make_ensemble(
     noise_px: float = 1.0,
     visible: np.ndarray | None = None,
     outlier_rate: float = 0.02,
+    *,
     outlier_px: float = 10.0,
     outlier_view: int = 0,
-    *,
     occluded_bias_px: float = 0.0,
     bias_timescale: float = 30.0,
     swap_rate: float = 0.0,
@@ -244,6 +244,7 @@ def network_like_case(
     n_members: int = 3,
     noise_px: float = 0.5,
     occluded_rate: float = 0.2,
+    *,
     seed: int | None = None,
 ) -> tuple[Truth, Ensemble]:
     """One named case of `CASES`: its rig, smooth 3D paths projected, occlusion episodes, and an

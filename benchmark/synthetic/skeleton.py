@@ -152,7 +152,7 @@ class SceneBuilder:
         """Capsules joining consecutive points."""
         return [self.capsule(p, q, r, albedo, **texture) for p, q, r in zip(points[:-1], points[1:], radii)]
 
-    def ellipsoid(self, center, rotation, axes, albedo, kind: int = 0, amp: float = 0.0, freq: float = 0.0) -> tuple:
+    def ellipsoid(self, center, rotation, axes, albedo, kind: int = 0, amp: float = 0.0, *, freq: float = 0.0) -> tuple:
         """Add an ellipsoid (rotation columns = its axes in the world); returns its handle."""
         self._ells.append((self._time(center, (3,)), self._time(rotation, (3, 3)), axes, kind))
         self._ell_textures.append((albedo, amp, freq))

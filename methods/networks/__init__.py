@@ -4,7 +4,7 @@ patch and view masking, per-view and 3D augmentation, the 3D loss, Lightning tra
 Torch-only (no JAX); never imports the harness. Typical use::
 
     spec = methods.networks.mvt.make_method("mvt_pp", patch_mask={...}, augment_3d={...}, loss_3d_log_weight=0.3)
-    result = train_network(spec, backbone_cfg, TrainOptions(...), train_samples, val_samples, out_dir, seed,
+    result = train_network(spec, backbone_cfg, TrainOptions(...), train_samples, val_samples, out_dir, seed=seed,
                            rigs_train=rig, rigs_val=rig)
     module = load_module(result.best_checkpoint)
     predictions = predict_samples(module, test_samples)          # xy (T, V, K, 2), confidence (T, V, K)

@@ -66,6 +66,7 @@ def triangulation_loss(
     has_rig: torch.Tensor | None = None,
     view_valid: torch.Tensor | None = None,
     cap: float | None = None,
+    *,
     normalize: bool = True,
 ) -> Float[torch.Tensor, ""]:
     """The extent-normalized pairwise 3D MSE above (``normalize=False``: in the calibration's units).

@@ -247,10 +247,10 @@ def train_network(
     train_samples: Sequence[MultiViewSample],
     val_samples: Sequence[MultiViewSample],
     out_dir: str | Path,
+    *,
     seed: int = 0,
     rigs_train: CameraRig | Sequence[CameraRig | None] | None = None,
     rigs_val: CameraRig | Sequence[CameraRig | None] | None = None,
-    *,
     on_step: Callable[[int, int, float], None] | None = None,
 ) -> TrainResult:
     """Train ``method`` on the samples and keep the best validation checkpoint.

@@ -104,7 +104,7 @@ def _quad2(G: np.ndarray, D: np.ndarray, r: np.ndarray) -> np.ndarray:
     return quad / np.where(det > 0, det, 1.0)
 
 
-def _inflate(x, D, valid, W, mu, threshold: float, max_doublings: int):
+def _inflate(x, D, valid, W, mu, threshold: float, *, max_doublings: int):
     """Doubling loop over ``(N, V, ...)`` rows (one per frame and keypoint). Each round handles, per row,
     the most inconsistent view still over the threshold: it is doubled until its distance is at or below
     the threshold (closed form when its prediction comes from the other views, whose B does not depend

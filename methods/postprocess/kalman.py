@@ -122,7 +122,7 @@ def _update(pred_mean: Array, pred_cov: Array, terms: ObsTerms) -> tuple[Array, 
 
 
 def _extended_filter_scan(
-    m0: Array, P0: Array, Q: Array, emission: Callable[[Array], Array], obs: Observations, jacobian, keep: bool
+    m0: Array, P0: Array, Q: Array, emission: Callable[[Array], Array], obs: Observations, jacobian, *, keep: bool
 ):
     """First-order EKF over the frames (see `extended_kalman_nll`); with ``keep``, the per-frame
     filtered and predicted moments too."""

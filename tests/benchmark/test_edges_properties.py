@@ -95,7 +95,7 @@ def _magnitudes_direct(cells, rule: str) -> None:
     members = {f"m{m}": {"top": f"m{m}_top.csv", "bot": f"m{m}_bot.csv"} for m in range(2)}
     try:
         screen_outliers(preds, members, ["top", "bot"], ["a", "b"], [str(t) for t in range(16)],
-                        np.full(2, float(_SMOOTH.max_abs_px)), rule)  # fmt: skip
+                        bounds=np.full(2, float(_SMOOTH.max_abs_px)), rule=rule)  # fmt: skip
     except SmoothInputError as err:
         assert "\n" not in str(err) and "beyond" in str(err)
         return
