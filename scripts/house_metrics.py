@@ -106,9 +106,15 @@ def measure(root: Path) -> dict:
                 lengths.append((node.end_lineno - node.lineno + 1, f"{name}.{node.name}"))
                 args = [a.arg for a in (*node.args.posonlyargs, *node.args.args) if a.arg not in ("self", "cls")]
                 positional.append((len(args), f"{name}.{node.name}"))
-                for inner in ast.walk(node):
-                    if isinstance(inner, (ast.Import, ast.ImportFrom)) and inner is not node:
-                        inside += 1
+        in_functions = {
+            id(inner)
+            for node in ast.walk(tree)
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+            for inner in ast.walk(node)
+            if isinstance(inner, (ast.Import, ast.ImportFrom))
+        }  # by identity: an import in a nested function counts once
+        inside += len(in_functions)
+        for node in ast.walk(tree):
             if isinstance(node, (ast.Import, ast.ImportFrom)):
                 total_imports += 1
                 for target in imported(name, node, mods):

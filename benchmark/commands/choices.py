@@ -6,7 +6,21 @@ import difflib
 
 from benchmark.core.config import registered
 
-__all__ = ["check_choices"]
+__all__ = ["CHOICES", "check_choices"]
+
+# groups whose `group=<name>` choice each verb checks against the registry before composing
+CHOICES = {
+    "data": ("dataset",),
+    "run": ("dataset", "ablation", "profile", "backbone"),
+    "train": ("dataset", "method", "profile", "backbone"),
+    "pretrain": ("profile", "backbone"),
+    "boxes": ("dataset", "method", "profile", "backbone"),
+    "figures": ("ablation",),
+    "smooth": ("postprocess",),
+    "perf": (),
+    "compare-eks": (),
+    "convert": (),
+}
 
 
 def check_choices(overrides: list[str], groups: tuple[str, ...]) -> None:

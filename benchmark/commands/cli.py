@@ -35,7 +35,7 @@ import importlib
 import os
 import sys
 
-from benchmark.commands.choices import check_choices
+from benchmark.commands.choices import CHOICES, check_choices
 from benchmark.commands.data import main as data_main
 from benchmark.commands.list import main as list_main
 from benchmark.core.config import compose, quiet_dependencies
@@ -51,19 +51,6 @@ VERBS = {
     "perf": ("perf", "benchmark.commands.perf:main"),
     "compare-eks": ("compare_eks", "benchmark.commands.compare_eks:main"),
     "convert": ("convert", "benchmark.commands.convert:main"),
-}
-# groups whose `group=<name>` choice each verb checks against the registry before composing
-CHOICES = {
-    "data": ("dataset",),
-    "run": ("dataset", "ablation", "profile", "backbone"),
-    "train": ("dataset", "method", "profile", "backbone"),
-    "pretrain": ("profile", "backbone"),
-    "boxes": ("dataset", "method", "profile", "backbone"),
-    "figures": ("ablation",),
-    "smooth": ("postprocess",),
-    "perf": (),
-    "compare-eks": (),
-    "convert": (),
 }
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")

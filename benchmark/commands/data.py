@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from benchmark.commands.choices import check_choices
+from benchmark.commands.choices import CHOICES, check_choices
 from benchmark.core.config import compose, registered
 from benchmark.core.path_settings import check_folder_settings
 
@@ -19,7 +19,7 @@ def main(args: list[str]) -> None:
         raise SystemExit("usage: bench data make|show dataset=<name> [data_root=<dir>] [seed=<int>] [--force]")
     action, overrides = args[0], [a for a in args[1:] if a != "--force"]
     force = "--force" in args[1:]
-    check_choices(overrides, ("dataset",))
+    check_choices(overrides, CHOICES["data"])
     cfg = compose("config", overrides)
     check_folder_settings(cfg, ["data_root"] if action == "make" else [])
     if action == "make":

@@ -74,7 +74,7 @@ class CommandProgress:
             self.trained.append(seconds)
 
 
-def step_hook() -> Callable[[int, int, float], None] | None:
+def step_hook() -> Callable[[int, int, float], None]:
     """The ``on_step`` of the training under way: the current command's `CommandProgress.step`, else one
     that prints the step and this training's own ETA (a training outside a planned command)."""
     if _CURRENT:

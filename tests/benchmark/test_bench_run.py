@@ -4,8 +4,6 @@ run is never counted as finished; `bench figures` re-renders from the tables alo
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +12,7 @@ import pytest
 
 from benchmark.core.config import compose, registered
 from benchmark.core.tracking import LONG_COLUMNS
+from tests.helpers.bench_process import bench_process
 
 ABLATIONS = registered("ablation")
 # The smoke datasets hold 24 labeled frames: data_scaling's 100/200/400 would all clip to the same count.
@@ -199,12 +198,7 @@ def test_bench_figures_rerenders_from_tables_only(results_dir):
         _run("latent_dim", results_dir, "dataset=synth-mouse")
     for png in (results_dir / "figures").glob("*.png"):
         png.unlink()
-    out = subprocess.run(
-        [sys.executable, "-m", "benchmark.commands.cli", "figures", f"results_dir={results_dir}"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    out = bench_process(["figures", f"results_dir={results_dir}"], timeout=300)
     assert out.returncode == 0, out.stderr
     rendered = {p.stem for p in (results_dir / "figures").glob("*.png")}
     ablations = {p.name for p in (results_dir / "tables").iterdir() if p.is_dir()}

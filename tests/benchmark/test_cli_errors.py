@@ -7,7 +7,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +16,7 @@ import benchmark.commands.smooth as smooth_command
 from benchmark.commands.cli import main
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
 from benchmark.smooth import SmoothInputError
+from tests.helpers.bench_process import bench_process
 
 
 @pytest.fixture(scope="module")
@@ -155,13 +155,7 @@ def test_a_bug_keeps_its_traceback(ensemble, tmp_path, monkeypatch):
 
 def _bench(args: list[str], **env) -> subprocess.CompletedProcess:
     environ = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"} | env
-    return subprocess.run(
-        [sys.executable, "-m", "benchmark.commands.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env=environ,
-    )
+    return bench_process(args, env=environ, timeout=300)
 
 
 def test_bench_run_errors_are_one_line_through_the_hydra_app(tmp_path):

@@ -4,13 +4,12 @@ of the dependencies' noise (issue 34)."""
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from benchmark.core.progress import CommandProgress, format_duration, step_hook
+from tests.helpers.bench_process import bench_process
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -52,14 +51,7 @@ def test_bench_train_prints_its_steps_and_no_dependency_noise(tmp_path):
     args = ["profile=smoke", "method=svt", "dataset=synth-mouse", "predict.videos=false", "seeds=[0,1]"]
     args += [f"results_dir={tmp_path / 'results'}", f"data_root={tmp_path / 'data'}"]
     env = {**os.environ, "PYTHONWARNINGS": "default"}
-    done = subprocess.run(
-        [sys.executable, "-m", "benchmark.commands.cli", "train", *args],
-        cwd=REPO_ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    done = bench_process(["train", *args], env=env, cwd=REPO_ROOT)
     out = done.stdout + done.stderr
     assert done.returncode == 0, out[-3000:]
     steps = [line for line in out.splitlines() if line.startswith("[bench train] svt seed ") and ": step " in line]

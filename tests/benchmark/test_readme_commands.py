@@ -9,10 +9,11 @@ from __future__ import annotations
 import os
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+
+from tests.helpers.bench_process import bench_process
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 README = REPO_ROOT / "README.md"
@@ -171,14 +172,7 @@ def ran(tmp_path_factory) -> dict[str, tuple[list[str], subprocess.CompletedProc
         if case is None:
             continue  # test_command_ran reports it
         args = concrete(command, case[0])
-        proc = subprocess.run(
-            [sys.executable, "-m", "benchmark.commands.cli", *args],
-            cwd=tmp,  # not the checkout: nothing may rely on the working directory
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )
+        proc = bench_process(args, env=env, cwd=tmp)  # not the checkout: nothing may rely on the working directory
         out[command] = (args, proc, case)
     return out
 

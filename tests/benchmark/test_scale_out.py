@@ -13,23 +13,18 @@ from __future__ import annotations
 import importlib.util
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+
+from tests.helpers.bench_process import bench_process
 
 SMOKE = ["ablation=mvt", "ablation.methods=[svt]", "profile=smoke"]
 
 
 def _bench_run(*args: str, timeout: int = 600) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    proc = subprocess.run(
-        [sys.executable, "-m", "benchmark.commands.cli", "run", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=env,
-    )
+    proc = bench_process(["run", *args], env=env, timeout=timeout)
     assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-3000:])
     return proc
 
