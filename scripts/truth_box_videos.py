@@ -44,6 +44,7 @@ def main() -> None:
     from omegaconf import OmegaConf
 
     from benchmark.core.config import compose
+    from benchmark.core.run_layout import RunFolder
     from benchmark.evaluation.entries import video_truth_path
     from benchmark.loaders.predictions import write_predictions
     from benchmark.loaders.splits import split_datasets
@@ -104,9 +105,9 @@ def main() -> None:
 
             for mode in RIG_MODES if args.rig else ():
                 with tempfile.TemporaryDirectory() as tmp:
-                    (Path(tmp) / "predictions").mkdir()
+                    RunFolder(tmp).predictions.mkdir()
                     moded = OmegaConf.merge(cfg, {"detector": {"rig": mode}})
-                    info = predict_dataset_videos(moded, ds, module, Path(tmp) / "predictions", batch_size=32)
+                    info = predict_dataset_videos(moded, ds, module, RunFolder(tmp), batch_size=32)
                     cover = info.get("video_box_coverage", {})
                     scored(
                         ds,
@@ -117,8 +118,8 @@ def main() -> None:
                         f"detector boxes, rig {mode} (coverage {cover.get('frames', float('nan')):.2f}):",
                     )
             with tempfile.TemporaryDirectory() as tmp:
-                pred_dir = Path(tmp) / "predictions"
-                pred_dir.mkdir()
+                folder = RunFolder(tmp)
+                folder.predictions.mkdir()
                 for session, views in sorted(ds.videos.items()):
                     boxes = truth_boxes[session]
                     paths = [views[v] for v in ds.view_names]
@@ -127,8 +128,8 @@ def main() -> None:
                     xy = crop_to_full(pred.xy, boxes[: len(pred.xy), :, None, :], crop_hw)
                     names = [str(t) for t in range(len(xy))]
                     for v, view in enumerate(ds.view_names):
-                        write_video_boxes(pred_dir / f"video_{session}_boxes_{view}.csv", boxes[: len(xy), v])
-                        out = pred_dir / f"video_{session}_{view}.csv"
+                        write_video_boxes(folder.video_boxes(session, view), boxes[: len(xy), v])
+                        out = folder.video_prediction(session, view)
                         write_predictions(out, names, ds.keypoint_names, xy[:, v], pred.confidence[:, v])
                 scored(ds, method, seed, mean, tmp, "truth boxes")
 

@@ -9,6 +9,7 @@ from collections.abc import Mapping, Sequence
 
 import pandas as pd
 
+from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import Tally, Tracker, claim_run
 
 __all__ = [
@@ -128,7 +129,7 @@ def paired_claims(
     """
     from benchmark.evaluation.metrics import paired_differences
 
-    overall = metrics[(metrics["view"] == "all") & (metrics["keypoint"] == "all")]
+    overall = metrics[(metrics["view"] == ALL) & (metrics["keypoint"] == ALL)]
     tables = []
     for metric in metric_names:
         rows = overall[overall["metric"] == metric]

@@ -18,6 +18,7 @@ from benchmark.ablations.ensemble import ensure_ensemble, scale_key
 from benchmark.ablations.panels import PANEL_METHOD, panel_tables
 from benchmark.core.code_digest import target_module
 from benchmark.core.config import compose
+from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run
 from benchmark.evaluation.entries import entry_table, long_rows, video_truth, video_visibility
 from benchmark.evaluation.metrics import calibration_metrics, ensemble_std, error_vs_esd, esd_thresholds
@@ -184,8 +185,8 @@ def _score(entry, ensemble, rig, cfg, log, scale=None) -> None:
                             "dataset": ds.name,
                             "seed": 0,
                             "n_train": 0,
-                            "view": "all",
-                            "keypoint": "all",
+                            "view": ALL,
+                            "keypoint": ALL,
                             "metric": name,
                             "value": value,
                         }

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.ablations.common import ablation_datasets, log_csv, write_run_tables
+from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run
 from methods.pca import fit_pca
 
@@ -64,7 +65,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             if found is not None:
                 continue
             print(f"[bench run] {i}/{len(datasets)} PCA of {name}'s labeled poses", flush=True)
-            params = {"method": "pca", "dataset": name, "seed": 0, "n_train": "all", "profile": cfg.get("profile_name")}
+            params = {"method": "pca", "dataset": name, "seed": 0, "n_train": ALL, "profile": cfg.get("profile_name")}
             with tracker.run(cfg.ablation.name, f"pca-{name}", key, params) as log:
                 labels, keypoints = _dataset_labels(ds)
                 explained = variance_explained(labels)
@@ -81,7 +82,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                         "dataset": name,
                         "seed": 0,
                         "n_train": len(labels),
-                        "view": "all",
+                        "view": ALL,
                         "keypoint": keypoints,
                         "metric": "n_components_99",
                         "value": needed,

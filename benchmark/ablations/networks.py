@@ -23,6 +23,7 @@ from benchmark.ablations.common import (
     write_long_table,
 )
 from benchmark.core.progress import CommandProgress
+from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import Tally, Tracker
 from benchmark.evaluation.entries import (
     MEAN_POSE,
@@ -183,7 +184,7 @@ def claims_table(cfg, metrics: pd.DataFrame) -> pd.DataFrame:
     (`benchmark.ablations.common.paired_claims`)."""
     claims = cfg.ablation.get("claims")
     if claims is None:
-        rows = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == "all")]
+        rows = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == ALL)]
         names = list(dict.fromkeys(rows["method"]))
         claims = [(m, names[0]) for m in names[1:]]
     return paired_claims(metrics, [(str(m), str(b)) for m, b in claims])

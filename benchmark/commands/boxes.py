@@ -23,11 +23,12 @@ def main(cfg: Any) -> list[dict]:
     the configured ``detector.rig`` first, then (calibrated datasets) the other modes of
     `benchmark.network_run.topdown.RIG_MODES`."""
     from benchmark.core.config import to_plain
+    from benchmark.core.run_layout import RunFolder
     from benchmark.network_run.shared import load_or_make_dataset, run_dir_for
 
     scales = sorted({*DEFAULT_SCALES, float(cfg.detector.side_scale)})
     ds = load_or_make_dataset(cfg.dataset)
-    checkpoint = run_dir_for(cfg, str(cfg.method.name), int(cfg.seed)) / "best.ckpt"
+    checkpoint = RunFolder(run_dir_for(cfg, str(cfg.method.name), int(cfg.seed))).best_checkpoint
     if not checkpoint.is_file():
         raise SystemExit(f"{checkpoint}: no finished run of {cfg.method.name} seed {cfg.seed} (bench train it first)")
     from benchmark.network_run.topdown import RIG_MODES, check_detector_settings, detector_settings

@@ -4,15 +4,20 @@
 config is checked against these dataclasses: a misspelt key (``train.iteration=``) or a value of the wrong
 type (``train.iterations=abc``) fails when the config is composed, naming the key. The config groups
 (dataset, method, backbone, ablation, postprocess) keep their own YAML shapes (``Any`` here); the
-sections every run shares are typed. ``train:`` holds `methods.networks.TrainOptions`' fields with the
-same defaults (a test holds them equal; this module stays free of torch so `bench smooth` never loads it)
-plus how the harness sizes the network input.
+sections every run shares are typed. ``train:`` is made from `methods.network_options.TrainOptions`, the one
+definition of the training options (torch-free, so `bench smooth` never loads torch), plus how the harness
+sizes the network input.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import types
+import typing
 from dataclasses import dataclass, field
 from typing import Any, List, Optional, Union
+
+from methods.network_options import TrainOptions
 
 __all__ = [
     "TrainSection",
@@ -29,41 +34,50 @@ __all__ = [
 ]
 
 
-@dataclass
-class TrainSection:
-    """``train:``: the fields of `methods.networks.TrainOptions` (see its docstring) plus how the harness
-    picks the network input size (`benchmark.network_run.shared.resolve_image_size`)."""
-
-    iterations: int = 5000
-    batch_size: int = 8
-    val_every: int = 250
-    head_channels: int = 256
-    heatmap_stride: int = 4
-    heatmap_sigma: float = 1.25
-    heatmap_logit_scale: float = 10.0
-    heatmap_decode_window: Optional[int] = 2  # soft argmax over (2r+1)^2 cells around the peak; null: whole map
-    accelerator: str = "auto"
-    precision: str = "auto"
-    num_workers: Union[int, str] = 0  # loader workers, or auto (methods.networks.training.resolve_workers)
-    progress: bool = True
-    lr: float = 1e-3
-    lr_milestones: List[float] = field(default_factory=lambda: [0.4, 0.6, 0.8])  # lr halves there (x iterations)
-    devices: Union[int, str] = 1
-    strategy: str = "auto"
-    image_size: Optional[List[int]] = None  # (H, W); null: the dataset's size shrunk to max_view_pixels
-    max_view_pixels: Optional[int] = None  # at most this many pixels per view (null: no limit)
-    size_multiple: int = 32  # sides rounded to a multiple (ViT patch, ResNet stride, heatmap stride)
-    loss_3d_log_weight: float = 0.3  # the 3D loss's log weight of mvt_3d and mvt_pp (their method.loss_3d_log_weight)
-    mvt_calibrated_augment: str = "3d"  # every multi-view model on calibrated data: 3d (paper) or per_view
+def _schema_type(tp: Any) -> Any:
+    """A `TrainOptions` annotation as OmegaConf takes it: ``X | None`` as ``Optional``, unions as ``Union``,
+    tuples as lists (YAML has lists)."""
+    if isinstance(tp, types.UnionType) or typing.get_origin(tp) is Union:
+        return Union[tuple(_schema_type(a) for a in typing.get_args(tp))]  # Union[X, None] is Optional[X]
+    if typing.get_origin(tp) is tuple:
+        return List[typing.get_args(tp)[0]]
+    return tp
 
 
+def _schema_field(name: str, tp: Any, default: Any) -> tuple[str, Any, Any]:
+    if isinstance(default, tuple):
+        return name, _schema_type(tp), field(default_factory=lambda: list(default))
+    return name, _schema_type(tp), field(default=default)
+
+
+def _train_section() -> type:
+    """``train:``: every field of `methods.network_options.TrainOptions` with its default (the one definition;
+    ``image_size`` null here: the harness sizes the input from the dataset) plus the harness's own keys."""
+    hints = typing.get_type_hints(TrainOptions)
+    own = [
+        _schema_field(f.name, hints[f.name], f.default)
+        for f in dataclasses.fields(TrainOptions)
+        if f.name != "image_size"
+    ]
+    harness = [
+        # (H, W); null: the dataset's size shrunk to max_view_pixels (`benchmark.network_run.shared.resolve_image_size`)
+        ("image_size", Optional[List[int]], field(default=None)),
+        ("max_view_pixels", Optional[int], field(default=None)),  # at most this many pixels per view (null: no limit)
+        ("size_multiple", int, field(default=32)),  # sides rounded to a multiple (ViT patch, ResNet/heatmap stride)
+        ("loss_3d_log_weight", float, field(default=0.3)),  # the 3D loss's log weight of mvt_3d and mvt_pp
+        ("mvt_calibrated_augment", str, field(default="3d")),  # multi-view models on calibrated data: 3d | per_view
+    ]
+    section = dataclasses.make_dataclass("TrainSection", own + harness)
+    section.__module__, section.__doc__ = __name__, _train_section.__doc__
+    return section
+
+
+TrainSection = _train_section()
 HARNESS_TRAIN_KEYS = ("max_view_pixels", "size_multiple", "loss_3d_log_weight", "mvt_calibrated_augment")
 
 
-def train_options(train: dict):
-    """The `methods.networks.TrainOptions` of a (plain) ``train:`` section (harness-only keys left out)."""
-    from methods.networks import TrainOptions
-
+def train_options(train: dict) -> TrainOptions:
+    """The `methods.network_options.TrainOptions` of a (plain) ``train:`` section (harness-only keys left out)."""
     return TrainOptions.from_config({k: v for k, v in train.items() if k not in HARNESS_TRAIN_KEYS})
 
 

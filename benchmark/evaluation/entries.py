@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import LONG_COLUMNS
 from benchmark.evaluation.metrics import ensemble_std, pixel_error
 
@@ -120,7 +121,7 @@ def long_rows(entries: pd.DataFrame, metric: str, value_column: str = "error") -
         grouped = entries.groupby(keys + by, dropna=False)[value_column].mean().reset_index()
         for col in ("view", "keypoint"):
             if col not in by:
-                grouped[col] = "all"
+                grouped[col] = ALL
         parts.append(grouped)
     table = pd.concat(parts, ignore_index=True).rename(columns={value_column: "value"})
     table["metric"] = metric
@@ -205,16 +206,16 @@ def pose_floor_rows(
     error_rows = long_rows(entries, "ratio")
     by = ["method", "dataset", "seed", "n_train", "view", "keypoint"]
     ratio = error_rows.merge(floor_rows[by + ["value"]], on=by, suffixes=("", "_floor"))
-    ratio = ratio[ratio["keypoint"] == "all"].assign(value=lambda t: t["value"] / t["value_floor"])
+    ratio = ratio[ratio["keypoint"] == ALL].assign(value=lambda t: t["value"] / t["value_floor"])
     ratio = ratio.drop(columns="value_floor").assign(metric=f"{prefix}pose_ratio")
     slopes = pose_slopes(pred, truth, mean)
     first = entries.iloc[0]
     keys = {k: first[k] for k in ("method", "dataset", "seed", "n_train")}
     views = list(dict.fromkeys(entries["view"]))
     slope = pd.DataFrame(
-        [{**keys, "view": v, "keypoint": "all", "metric": f"{prefix}pose_slope", "value": float(s)}
+        [{**keys, "view": v, "keypoint": ALL, "metric": f"{prefix}pose_slope", "value": float(s)}
          for v, s in zip(views, slopes)]
-        + [{**keys, "view": "all", "keypoint": "all", "metric": f"{prefix}pose_slope", "value": float(np.nanmin(slopes))
+        + [{**keys, "view": ALL, "keypoint": ALL, "metric": f"{prefix}pose_slope", "value": float(np.nanmin(slopes))
             if np.isfinite(slopes).any() else np.nan}]
     )  # fmt: skip
     return pd.concat([floor_rows, ratio[LONG_COLUMNS], slope[LONG_COLUMNS]], ignore_index=True)

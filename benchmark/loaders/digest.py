@@ -9,11 +9,12 @@ A synthetic dataset's generation record and its check live with the renderer (`b
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 import numpy as np
+
+from benchmark.core.file_digest import files_digest
 
 __all__ = ["dataset_digest"]
 
@@ -23,9 +24,5 @@ def dataset_digest(ds) -> str:
     count and image sizes (``ds.image_hw``)."""
     root = Path(ds.root)
     files = sorted(root.glob("*.csv")) + sorted(root.glob("*.toml")) + sorted((root / "calibrations").glob("*.toml"))
-    h = hashlib.sha256()
-    for path in files:
-        h.update(path.name.encode() + b"\0" + path.read_bytes())
-    h.update(json.dumps([list(ds.view_names), list(ds.keypoint_names), len(ds)]).encode())
-    h.update(np.ascontiguousarray(ds.image_hw, dtype=np.int64).tobytes())
-    return h.hexdigest()[:16]
+    names = json.dumps([list(ds.view_names), list(ds.keypoint_names), len(ds)]).encode()
+    return files_digest(files, extra=[names, np.ascontiguousarray(ds.image_hw, dtype=np.int64).tobytes()])

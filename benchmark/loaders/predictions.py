@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.core.run_layout import RunFolder
 from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
 from methods.errors import BenchUserError
 
@@ -33,7 +34,7 @@ def write_predictions(path: Path, index: list[str], keypoints: list[str], xy: np
 
 def run_prediction_files(run_dirs: Sequence[str | Path], part: str, views: Sequence[str]) -> dict[str, dict[str, Path]]:
     """``{run folder: {view: <run>/predictions/<part>_<view>.csv}}`` for :func:`load_ensemble`."""
-    return {str(run): {v: Path(run) / "predictions" / f"{part}_{v}.csv" for v in views} for run in run_dirs}
+    return {str(run): {v: RunFolder(run).prediction(part, v) for v in views} for run in run_dirs}
 
 
 def _view_spans(name: str, view: str) -> list[tuple[int, int]]:

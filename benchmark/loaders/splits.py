@@ -20,6 +20,7 @@ import hashlib
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
+from benchmark.core.sentinels import ALL
 from benchmark.loaders.errors import DatasetError, SplitTooSmallError
 
 __all__ = ["SPLIT_VERSION", "Split", "make_split", "select_test_ids", "split_for_dataset", "split_datasets"]
@@ -99,7 +100,7 @@ def make_split(
     n_val = max(1, _round(val_fraction * len(pool))) if val_fraction > 0 and len(pool) > 1 else 0
     val, train = pool[:n_val], pool[n_val:]
     if isinstance(n_train, str):
-        if n_train != "all":
+        if n_train != ALL:
             raise DatasetError(f"{dataset_name}: n_train must be an integer or 'all', got {n_train!r}")
     else:
         if int(n_train) != n_train or n_train < 1:

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from benchmark.core.config import compose, to_plain
+from benchmark.core.keyed_folder import build_once
 from benchmark.core.tracking import config_hash
 from methods.errors import BenchUserError
 
@@ -267,18 +268,13 @@ def _corpus(cfg: Any, name: str, seed: int, progress: bool):
 
 
 def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
-    """The pretrained weights file a config asks for, built first when the cache lacks it.
+    """The pretrained weights file a config asks for, built first when the cache lacks it (cached by key:
+    `benchmark.core.keyed_folder.build_once`).
 
     Raises:
         PretrainConfigError: a bad ``pretrain:`` section or a backbone that is not a ViT.
     """
-    from filelock import FileLock
-
-    from benchmark.network_run.shared import model_backbone
     from benchmark.synthetic.presets import SynthConfigError
-    from methods.fsutil import atomic_dir
-    from methods.networks.backbones import BackboneSpec, save_vit_weights
-    from methods.networks.pretrain import describe, pretrain_backbone
 
     _check(cfg)
     options = _options(cfg)
@@ -294,62 +290,67 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
     if shipped.is_file():  # the package's own copy (the default backbones): nothing to pretrain
         return _shipped_if_asked(cfg, shipped, request)
     _say_why_not_shipped(out.name, request)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(out.parent / f".{out.name}.lock"):
-        if weights.is_file():
-            return weights
-        started = time.perf_counter()
-        section = request["pretrain"]
-        print(
-            f"[bench pretrain] {out.name}: rendering the corpus ({section['datasets']} at seeds {section['seeds']})",
-            flush=True,
-        )
-        corpora = [_corpus(cfg, n, int(s), progress) for n in section["datasets"] for s in section["seeds"]]
-        render_seconds = time.perf_counter() - started
-        for c in corpora:
-            print(f"[bench pretrain]   {c.name}: {len(c.images)} images of {c.images.shape[1]}x{c.images.shape[2]}")
-        train = dict(to_plain(cfg.train))
-        spec = BackboneSpec.from_config({**model_backbone(cfg.backbone), "pretrained": False, "weights": None})
-        show = bool(progress and train.get("progress", True))
-
-        def report(step: int, corpus: str, loss: float) -> None:
-            if show:
-                print(f"[bench pretrain]   step {step}/{options.iterations} {corpus}: loss {loss:.4g}", flush=True)
-
-        result = pretrain_backbone(spec, corpora, options, seed=int(section["seed"]), progress=report)
-        provenance = {
-            "key": config_hash(request),
-            "objective": options.objective,
-            "backbone": request["backbone"],
-            "pretrain": request["pretrain"],
-            "corpora": [
-                {
-                    "name": c.name,
-                    "images": int(len(c.images)),
-                    "size_hw": list(c.images.shape[1:3]),
-                    "keypoints": int(c.keypoints.shape[1]),
-                }
-                for c in corpora
-            ],
-            "corpus": _corpus_record(cfg, request, corpora, options.objective),
-            "request_digests": _request_digests(request),
-            "code": request["code"],
-            "render_seconds": round(render_seconds, 1),
-            "train": describe(result),
-            "loss_log": [{"step": s, "corpus": n, "loss": v} for s, n, v in result.log],
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        }
-        with atomic_dir(out) as tmp:
-            save_vit_weights(tmp / WEIGHTS_FILE, result.state_dict, result.grid, {"key": provenance["key"]})
-            (tmp / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=2))
-        total = time.perf_counter() - started
-        losses = ", ".join(f"{k} {v:.4g}" for k, v in result.final_loss.items())
-        print(
-            f"[bench pretrain] {out.name}: {options.iterations} steps in {result.seconds:.0f} s (corpus "
-            f"{render_seconds:.0f} s, total {total:.0f} s); final loss {losses} -> {weights}",
-            flush=True,
-        )
+    build_once(out, WEIGHTS_FILE, lambda tmp: _pretrain_into(tmp, cfg, request, options, progress=progress))
     return _shipped_if_asked(cfg, weights, request)
+
+
+def _pretrain_into(tmp: Path, cfg: Any, request: dict[str, Any], options, *, progress: bool) -> None:
+    """Render the corpus, pretrain the backbone and write its weights and `provenance.json` into ``tmp``."""
+    from benchmark.network_run.shared import model_backbone
+    from methods.networks.backbones import BackboneSpec, save_vit_weights
+    from methods.networks.pretrain import describe, pretrain_backbone
+
+    out = pretrained_dir(cfg, request)
+    name = out.name
+    started = time.perf_counter()
+    section = request["pretrain"]
+    print(
+        f"[bench pretrain] {name}: rendering the corpus ({section['datasets']} at seeds {section['seeds']})", flush=True
+    )
+    corpora = [_corpus(cfg, n, int(s), progress) for n in section["datasets"] for s in section["seeds"]]
+    render_seconds = time.perf_counter() - started
+    for c in corpora:
+        print(f"[bench pretrain]   {c.name}: {len(c.images)} images of {c.images.shape[1]}x{c.images.shape[2]}")
+    train = dict(to_plain(cfg.train))
+    spec = BackboneSpec.from_config({**model_backbone(cfg.backbone), "pretrained": False, "weights": None})
+    show = bool(progress and train.get("progress", True))
+
+    def report(step: int, corpus: str, loss: float) -> None:
+        if show:
+            print(f"[bench pretrain]   step {step}/{options.iterations} {corpus}: loss {loss:.4g}", flush=True)
+
+    result = pretrain_backbone(spec, corpora, options, seed=int(section["seed"]), progress=report)
+    provenance = {
+        "key": config_hash(request),
+        "objective": options.objective,
+        "backbone": request["backbone"],
+        "pretrain": request["pretrain"],
+        "corpora": [
+            {
+                "name": c.name,
+                "images": int(len(c.images)),
+                "size_hw": list(c.images.shape[1:3]),
+                "keypoints": int(c.keypoints.shape[1]),
+            }
+            for c in corpora
+        ],
+        "corpus": _corpus_record(cfg, request, corpora, options.objective),
+        "request_digests": _request_digests(request),
+        "code": request["code"],
+        "render_seconds": round(render_seconds, 1),
+        "train": describe(result),
+        "loss_log": [{"step": s, "corpus": n, "loss": v} for s, n, v in result.log],
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    save_vit_weights(tmp / WEIGHTS_FILE, result.state_dict, result.grid, {"key": provenance["key"]})
+    (tmp / PROVENANCE_FILE).write_text(json.dumps(provenance, indent=2))
+    total = time.perf_counter() - started
+    losses = ", ".join(f"{k} {v:.4g}" for k, v in result.final_loss.items())
+    print(
+        f"[bench pretrain] {name}: {options.iterations} steps in {result.seconds:.0f} s (corpus "
+        f"{render_seconds:.0f} s, total {total:.0f} s); final loss {losses} -> {out / WEIGHTS_FILE}",
+        flush=True,
+    )
 
 
 def _request_digests(request: dict[str, Any]) -> dict[str, str]:

@@ -7,11 +7,11 @@ a change here makes finished network runs stale; the ablation loop, its printing
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 
+from benchmark.core.run_layout import RunFolder
+from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import RunKey, Tracker
 from benchmark.evaluation.entries import entry_table, long_rows, pose_floor_rows, video_truth
 from benchmark.evaluation.metrics import pixel_error
@@ -89,11 +89,11 @@ def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, *, key: 
         )
         log.table(table)
         log.csv(entries, "entries.csv")
-        run_dir = Path(summary["run_dir"])
-        log.files(sorted((run_dir / "predictions").glob("*.csv")), "predictions")
-        for extra in ("metrics.csv", "summary.json"):
-            if (run_dir / extra).exists():
-                log.files([run_dir / extra])
+        folder = RunFolder(summary["run_dir"])
+        log.files(sorted(folder.predictions.glob("*.csv")), "predictions")
+        for extra in (folder.curves, folder.summary):
+            if extra.exists():
+                log.files([extra])
     return summary
 
 
@@ -115,9 +115,9 @@ def reprojection_error(ds, pred: np.ndarray) -> np.ndarray | None:
 def warn_below_floor(spec, table: pd.DataFrame) -> None:
     """Name a run that does not beat the mean pose by 2x on its test frames, with its smallest per-view slope
     (near 0: it predicts the average pose; near 1: it tracks the pose, but coarsely)."""
-    overall = table[(table["metric"] == "pose_ratio") & (table["view"] == "all")]["value"]
+    overall = table[(table["metric"] == "pose_ratio") & (table["view"] == ALL)]["value"]
     if len(overall) and np.isfinite(overall.iloc[0]) and overall.iloc[0] > 0.5:
-        slopes = table[(table["metric"] == "pose_slope") & (table["view"] != "all")]["value"].to_numpy(float)
+        slopes = table[(table["metric"] == "pose_slope") & (table["view"] != ALL)]["value"].to_numpy(float)
         slope = f", smallest per-view slope {np.nanmin(slopes):.2f}" if np.isfinite(slopes).any() else ""
         print(
             f"[bench run] warning: {spec.name} seed {spec.seed} does not beat the mean pose by 2x "
@@ -136,7 +136,7 @@ def video_entries(spec, ds, summary, mean) -> tuple[pd.DataFrame, np.ndarray, np
     frames, preds, truths, floors = [], [], [], []
     for session in sorted(ds.videos):
         truth = video_truth(ds.root, session)
-        pred_file = Path(summary["run_dir"]) / "predictions" / f"video_{session}_{ds.view_names[0]}.csv"
+        pred_file = RunFolder(summary["run_dir"]).video_prediction(session, ds.view_names[0])
         if truth is None or not pred_file.exists():
             continue
         pred, _ = load_run_predictions([summary["run_dir"]], f"video_{session}", ds.view_names)

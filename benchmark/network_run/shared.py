@@ -12,6 +12,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from benchmark.core.config import to_plain
+from benchmark.core.run_layout import network_run_dir
 from benchmark.loaders.predictions import load_ensemble, run_prediction_files
 
 __all__ = [
@@ -54,8 +55,8 @@ def resolve_image_size(
 
 
 def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
-    """``<results_dir>/networks/<dataset>/<method>/<backbone>/n<n_train>/seed<seed>[-pseudo-<digest>]-<folder key>``,
-    or ``cfg.run_dir`` when given.
+    """``<results_dir>/networks/<dataset>/<method>/<backbone>/n<n_train>/seed<seed>[-pseudo-<digest>]-<folder key>``
+    (`benchmark.core.run_layout.network_run_dir`), or ``cfg.run_dir`` when given.
 
     The readable part says what a person looks for; the folder key (:func:`run_folder_key`) says what made the
     run, so two runs whose configs differ anywhere else (the backbone's pretraining corpus, ``train.lr``, ...)
@@ -68,9 +69,7 @@ def run_dir_for(cfg: Any, method_name: str, seed: int) -> Path:
         f"-pseudo-{pseudo.get('digest') or Path(str(pseudo['root'])).name}" if pseudo.get("root") else ""
     )
     leaf += f"-{run_folder_key(cfg)}"
-    return (
-        Path(cfg.results_dir) / "networks" / str(cfg.dataset.name) / method_name / backbone / f"n{cfg.n_train}" / leaf
-    )
+    return network_run_dir(cfg.results_dir, str(cfg.dataset.name), method_name, backbone, cfg.n_train, leaf)
 
 
 # detector settings that shape only the video boxes (`benchmark.network_run.topdown`): `bench boxes` varies them over a
@@ -171,15 +170,13 @@ def load_or_make_dataset(dataset_cfg: Any):
 @contextlib.contextmanager
 def dataset_lock(root: Path) -> Iterator[None]:
     """Hold ``<parent>/.<name>.lock`` while a synthetic dataset is generated (or found), and remove the
-    orphan ``.<name>.tmp-*`` folders a killed generation left behind."""
-    from filelock import FileLock
+    orphan ``.<name>.tmp-*`` folders a killed generation left behind (`benchmark.core.keyed_folder.folder_lock`)."""
+    from benchmark.core.keyed_folder import folder_lock
 
-    from methods.fsutil import remove_orphans
+    def said(orphan: Path) -> None:
+        print(f"[bench train] removed {orphan}, left by an interrupted dataset generation", flush=True)
 
-    root.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(root.parent / f".{root.name}.lock"):
-        for orphan in remove_orphans(root):
-            print(f"[bench train] removed {orphan}, left by an interrupted dataset generation", flush=True)
+    with folder_lock(root, on_orphan=said):
         yield
 
 

@@ -74,9 +74,11 @@ def network_run_key(train_cfg, ds=None) -> tuple[RunKey, dict]:
 
 
 def _pseudo_digest(root) -> str:
-    """The digest a pseudo-label folder records (`benchmark.loaders.pseudo_labels`), else a hash of its label files."""
-    import hashlib
+    """The digest a pseudo-label folder records (`benchmark.loaders.pseudo_labels`), else that of its label and box
+    files (`benchmark.core.file_digest.files_digest`)."""
     import json
+
+    from benchmark.core.file_digest import files_digest
 
     record = Path(root) / "pseudo_labels.json"
     if record.exists():
@@ -86,7 +88,7 @@ def _pseudo_digest(root) -> str:
     files = sorted(Path(root).glob("CollectedData_*.csv")) + sorted(Path(root).glob("bboxes_*.csv"))
     if not files:
         raise FileNotFoundError(f"{root}: not a pseudo-label folder (no CollectedData_<view>.csv)")
-    return hashlib.sha256(b"".join(f.name.encode() + f.read_bytes() for f in files)).hexdigest()[:16]
+    return files_digest(files)
 
 
 def execute_run(
@@ -137,14 +139,12 @@ def _checked_key(train_cfg, seed: int, ds) -> tuple[RunKey, dict]:
 
 
 def _train_in_folder(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, *, key: RunKey, resolved, ds) -> dict:
-    from filelock import FileLock
-
+    from benchmark.core.keyed_folder import folder_lock
     from benchmark.network_run.shared import run_dir_for
 
     # runs of different keys share a run folder only when they differ in code or in box-only detector settings
     # (`benchmark.network_run.shared.run_folder_key`): the folder's lock keeps them from training into it at
     # once (key lock first, then folder lock)
     folder = run_dir_for(train_cfg, str(train_cfg.method.name), spec.seed)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(folder.parent / f".{folder.name}.lock"):
+    with folder_lock(folder):
         return train_and_score(spec, train_cfg, tracker, experiment, key=key, resolved=resolved, ds=ds)

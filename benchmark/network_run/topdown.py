@@ -28,7 +28,10 @@ from typing import Any
 import numpy as np
 
 from benchmark.core.config import to_plain
+from benchmark.core.keyed_folder import build_once
+from benchmark.core.run_layout import BEST_CKPT, RunFolder, detector_dir
 from benchmark.core.schema import train_options
+from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import keyed_run
 from benchmark.evaluation.entries import video_truth_path
 from benchmark.loaders.boxes import read_bboxes, write_bboxes
@@ -36,7 +39,6 @@ from benchmark.loaders.predictions import write_predictions
 from benchmark.network_run.pretrain import resolve_backbone
 from benchmark.network_run.shared import BOX_ONLY_DETECTOR_KEYS, model_backbone, resolve_image_size
 from methods.errors import BenchUserError
-from methods.fsutil import atomic_dir
 
 __all__ = [
     "DetectorSettingError",
@@ -138,7 +140,7 @@ def box_min_sizes(ds, dataset_cfg: Any, settings: dict[str, Any]) -> np.ndarray:
     if ds.test is None:  # no _new test file: the test rows are inside ds; keep their boxes out
         from benchmark.loaders.splits import split_for_dataset
 
-        pool = split_for_dataset(ds, None, 0, "all")
+        pool = split_for_dataset(ds, None, 0, ALL)
         sides = sides[[ds.index_of(f) for f in (*pool.train, *pool.val)]]
     q, scale = float(settings.get("side_quantile", 0.5)), float(settings.get("side_scale", 1.0))
     labeled = np.array(
@@ -209,13 +211,12 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     The detector is ``detector.method`` (svt) on the full frames (all keypoints) at ``detector.image_size``,
     or the profile's ``max_view_pixels`` rule applied to the frame size; ``detector.iterations`` (None =
     ``train.iterations``) steps; the train/val rows of the seeded split (seed ``detector.seed``, all training
-    frames) of the crop dataset, so no test frame is used.
+    frames) of the crop dataset, so no test frame is used. Its folder is cached by key
+    (`benchmark.core.keyed_folder.build_once`, `benchmark.core.run_layout.detector_dir`).
 
     Returns:
         The detector's ``best.ckpt``.
     """
-    from benchmark.loaders.errors import DatasetError
-    from benchmark.loaders.splits import split_for_dataset
     from methods.networks import train_network
 
     settings = detector_settings(cfg)
@@ -229,7 +230,67 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
         train_cfg["iterations"] = int(settings["iterations"])
     options = train_options(train_cfg)
     options.image_size = resolve_image_size(train_cfg, None, frames.image_hw[0, 0])
-    split = split_for_dataset(ds, cfg.dataset, int(settings["seed"]), "all")
+    train_ids, val_ids = _detector_rows(ds, cfg, settings, frames)
+    key = _detector_key(cfg, ds, settings, dataclasses.asdict(options), backbone, method)
+    out = detector_dir(cfg.results_dir, ds.name, key)
+    best = RunFolder(out).best_checkpoint
+    h, w = options.image_size
+
+    def build(tmp: Path) -> dict[str, Any]:
+        if progress:
+            print(
+                f"[bench train] detector for {ds.name}: training {method.name} on {len(train_ids)} full frames "
+                f"({len(val_ids)} val) at {h}x{w} for {options.iterations} steps -> {out}",
+                flush=True,
+            )
+        result = train_network(
+            method,
+            resolve_backbone(cfg, backbone),
+            options,
+            frames.select(train_ids),
+            frames.select(val_ids),
+            tmp,
+            seed=int(settings["seed"]),
+        )
+        kept = RunFolder(tmp).best_checkpoint
+        if result.best_checkpoint.name != BEST_CKPT:  # no validation rows: the last state is the best
+            shutil.copy2(result.best_checkpoint, kept)
+        info = {
+            "dataset": ds.name,
+            "config_hash": key,
+            "frames": str(frames.root),
+            "settings": settings,
+            "image_size": [h, w],
+            "n_train": len(train_ids),
+            "n_val": len(val_ids),
+            "steps": result.steps,
+            "train_seconds": result.seconds,
+            "val_pixel_error": _val_error(kept, frames, val_ids),
+        }
+        (tmp / "detector.json").write_text(json.dumps(info, indent=2))
+        return info
+
+    # one trainer per detector: a second run waits, then reuses it (never swaps the folder under a reader)
+    made, info = build_once(out, BEST_CKPT, build)
+    if progress and not made:
+        print(f"[bench train] detector for {ds.name}: reusing {best}", flush=True)
+    elif progress:
+        err = info["val_pixel_error"]
+        print(
+            f"[bench train] detector for {ds.name}: {info['steps']} steps in {info['train_seconds']:.1f} s"
+            + ("" if err is None else f", val error {err:.2f} px (full frame)"),
+            flush=True,
+        )
+    return best
+
+
+def _detector_rows(ds, cfg: Any, settings: dict[str, Any], frames) -> tuple[list[str], list[str]]:
+    """The detector's training and validation frame ids: the seeded split's (all training frames) that the
+    detector frames hold."""
+    from benchmark.loaders.errors import DatasetError
+    from benchmark.loaders.splits import split_for_dataset
+
+    split = split_for_dataset(ds, cfg.dataset, int(settings["seed"]), ALL)
     have = set(frames.frame_ids)
     train_ids, val_ids = [f for f in split.train if f in have], [f for f in split.val if f in have]
     if not train_ids:
@@ -237,20 +298,25 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
             f"{frames.root}: none of the training rows of {ds.name!r} (e.g. {split.train[:2]}) "
             "are among the detector frames; their frame ids must be those of the crop rows"
         )
-    hashed = dataclasses.asdict(options)
-    hashed_settings = {k: v for k, v in settings.items() if k not in BOX_ONLY_DETECTOR_KEYS}
+    return train_ids, val_ids
+
+
+def _detector_key(cfg: Any, ds, settings: dict[str, Any], options: dict[str, Any], backbone, method) -> str:
+    """The detector's cache key: its dataset (and content digest), settings (box-only ones left out), training
+    options, backbone, pretraining and method, and as code the training code and the detector method's module
+    (a code change retrains it)."""
     from omegaconf import OmegaConf
 
     from benchmark.core.code_digest import target_module
     from benchmark.loaders.digest import dataset_digest
 
-    # the key's code part: the training code and the detector method's module (a code change retrains it)
-    key = keyed_run(
+    hashed_settings = {k: v for k, v in settings.items() if k not in BOX_ONLY_DETECTOR_KEYS}
+    return keyed_run(
         {
             "dataset": cfg.dataset,
             "dataset_digest": dataset_digest(ds),
             "detector": hashed_settings,
-            "train": hashed,
+            "train": options,
             "backbone": backbone,
             "pretrain": to_plain(cfg.get("pretrain")),
             "method": method.to_dict(),
@@ -260,57 +326,6 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
             target_module(OmegaConf.load(_CONF / "method" / f"{settings['method']}.yaml")._target_),
         ),
     ).full
-    out = Path(cfg.results_dir) / "networks" / ds.name / "detector" / key
-    best = out / "best.ckpt"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    from filelock import FileLock
-
-    # one trainer per detector: a second run waits, then reuses it (never swaps the folder under a reader)
-    with FileLock(out.parent / f".{key}.lock"):
-        if best.is_file():
-            if progress:
-                print(f"[bench train] detector for {ds.name}: reusing {best}", flush=True)
-            return best
-        h, w = options.image_size
-        if progress:
-            print(
-                f"[bench train] detector for {ds.name}: training {method.name} on {len(train_ids)} full frames "
-                f"({len(val_ids)} val) at {h}x{w} for {options.iterations} steps -> {out}",
-                flush=True,
-            )
-        with atomic_dir(out) as tmp:  # a copy another process finished meanwhile is swapped for this equal one
-            result = train_network(
-                method,
-                resolve_backbone(cfg, backbone),
-                options,
-                frames.select(train_ids),
-                frames.select(val_ids),
-                tmp,
-                seed=int(settings["seed"]),
-            )
-            if result.best_checkpoint.name != "best.ckpt":  # no validation rows: the last state is the best
-                shutil.copy2(result.best_checkpoint, tmp / "best.ckpt")
-            info = {
-                "dataset": ds.name,
-                "config_hash": key,
-                "frames": str(frames.root),
-                "settings": settings,
-                "image_size": [h, w],
-                "n_train": len(train_ids),
-                "n_val": len(val_ids),
-                "steps": result.steps,
-                "train_seconds": result.seconds,
-                "val_pixel_error": _val_error(tmp / "best.ckpt", frames, val_ids),
-            }
-            (tmp / "detector.json").write_text(json.dumps(info, indent=2))
-        if progress:
-            err = info["val_pixel_error"]
-            print(
-                f"[bench train] detector for {ds.name}: {result.steps} steps in {result.seconds:.1f} s"
-                + ("" if err is None else f", val error {err:.2f} px (full frame)"),
-                flush=True,
-            )
-    return best
 
 
 def _val_error(checkpoint: Path, frames, val_ids: Sequence[str]) -> float | None:
@@ -331,7 +346,7 @@ def write_video_boxes(path: Path, boxes: np.ndarray) -> Path:
 
 def read_video_boxes(run_dir: str | Path, session: str, views: Sequence[str]) -> np.ndarray:
     """The ``(T, V, 4)`` boxes a top-down run cut video ``session`` at (``video_<session>_boxes_<view>.csv``)."""
-    return np.stack([read_bboxes(Path(run_dir) / "predictions" / f"video_{session}_boxes_{view}.csv")
+    return np.stack([read_bboxes(RunFolder(run_dir).video_boxes(session, view))
                      for view in views], axis=1)  # fmt: skip
 
 
@@ -360,10 +375,11 @@ def box_coverage(boxes: np.ndarray, uv: np.ndarray, in_frame: np.ndarray) -> dic
 
 
 def predict_dataset_videos(
-    cfg: Any, ds, module, pred_dir: Path, *, batch_size: int, max_frames: int | None = None
+    cfg: Any, ds, module, folder: RunFolder, *, batch_size: int, max_frames: int | None = None
 ) -> dict[str, Any]:
-    """Predict every video of ``ds`` with ``module`` into ``pred_dir/video_<session>_<view>.csv``
-    (full-frame pixels): top-down through the detector when ``ds`` is cropped, directly otherwise.
+    """Predict every video of ``ds`` with ``module`` into the run folder's video CSVs (full-frame pixels, with
+    each frame's box when cropped; `RunFolder`): top-down through the detector when ``ds`` is cropped,
+    directly otherwise.
 
     Returns:
         ``video_frames`` (total), and for cropped datasets ``detector_checkpoint``, ``box_min_size`` (per view,
@@ -410,7 +426,7 @@ def predict_dataset_videos(
                 max_frames=max_frames,
             )
             for v, view in enumerate(ds.view_names):
-                write_video_boxes(pred_dir / f"video_{session}_boxes_{view}.csv", boxes[:, v])
+                write_video_boxes(folder.video_boxes(session, view), boxes[:, v])
             truth = video_truth_path(ds.root, session)
             if truth.is_file():
                 with np.load(truth) as gt:
@@ -419,7 +435,7 @@ def predict_dataset_videos(
         info["video_frames"] += len(pred.xy)
         for v, view in enumerate(ds.view_names):
             write_predictions(
-                pred_dir / f"video_{session}_{view}.csv",
+                folder.video_prediction(session, view),
                 [str(t) for t in range(len(pred.xy))],
                 ds.keypoint_names,
                 pred.xy[:, v],

@@ -7,16 +7,9 @@ every video, written as Lightning Pose CSVs per view (original image pixels; cro
 the full frame). Videos of a cropped dataset (labeled crops, full-frame videos) are predicted top-down
 (`benchmark.network_run.topdown`): a coarse detector trained once on full frames (cached under
 ``<results_dir>/networks/<dataset>/detector/<config hash>/``) gives a box per frame and view, the pose
-network predicts the crop, and the result is mapped back to full-frame pixels:
-
-    <run_dir>/best.ckpt, last.ckpt, metrics.csv (training curves)
-    <run_dir>/predictions/<train|val|test>_<view>.csv     labeled frames, one file per split and view, rows in
-                                                            the label file's order (`split_datasets`)
-    <run_dir>/predictions/video_<session>_<view>.csv      every video frame (full-frame pixels)
-    <run_dir>/predictions/video_<session>_boxes_<view>.csv  cropped datasets: every frame's box (x,y,h,w)
-    <run_dir>/summary.json                                  timings and pixel errors per split
-    <run_dir>/config.json                                   the composed config that made the run (its folder
-                                                            key, `network_run.shared.run_folder_key`, hashes it)
+network predicts the crop, and the result is mapped back to full-frame pixels. What the run writes, and
+where, is `benchmark.core.run_layout` (checkpoints, curves, the config, the summary, the prediction CSVs per
+split and view, the video boxes of cropped datasets).
 
 Seeds of one (dataset, method, backbone, n_train) form the ensemble the post-processors consume
 (`benchmark.network_run.shared.load_run_predictions`).
@@ -32,6 +25,7 @@ import numpy as np
 
 from benchmark.core.config import to_plain
 from benchmark.core.progress import step_hook
+from benchmark.core.run_layout import RunFolder
 from benchmark.core.schema import train_options
 from benchmark.evaluation.entries import floor_summary
 from benchmark.evaluation.learning import plateau_step, validation_curve
@@ -55,34 +49,23 @@ __all__ = ["train_one"]
 
 def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     """Train, predict and summarize one seed; returns the summary (also written as summary.json)."""
-    from hydra.utils import instantiate
-
     from benchmark.loaders.splits import split_datasets
-    from benchmark.network_run.topdown import check_detector_settings, detector_settings, predict_dataset_videos
-    from methods.networks import CalibrationRequired, load_module, predict_samples, train_network
+    from benchmark.network_run.topdown import predict_dataset_videos
+    from methods.networks import load_module, train_network
 
     train_cfg = dict(to_plain(cfg.train))
     options = train_options(train_cfg)  # a bad training option is refused before any data is made
-    method = instantiate(cfg.method, _convert_="all")
-    ds = load_or_make_dataset(cfg.dataset)
-    if method.needs_calibration and not ds.calibrated:
-        raise CalibrationRequired(
-            f"method {method.name!r} needs camera calibration (3D augmentation / 3D loss) but dataset "
-            f"{ds.name!r} is uncalibrated; pick svt, mvt, mvt_patchmask, mvt_viewmask or resnet50"
-        )
-    if ds.bboxes is not None and ds.videos:  # box settings are first used at the videos: refuse them before training
-        check_detector_settings(ds, cfg.dataset, detector_settings(cfg))
-    n_train = cfg.n_train
-    split = split_for_run(ds, cfg, seed, n_train)
+    method, ds = _method_and_dataset(cfg)
+    split = split_for_run(ds, cfg, seed, cfg.n_train)
     train, val, test = split_datasets(ds, split)
     n_labeled = len(train)
     mean = mean_pose_of(train)  # the floor every result is read beside
     train = _with_pseudo_labels(train, ds, cfg)
     backbone = run_backbone(cfg)  # e.g. resnet50: the method fixes its backbone's name
     options.image_size = resolve_image_size(train_cfg, cfg.dataset.get("image_size"), train.image_hw[0, 0])
-    out = run_dir_for(cfg, method.name, seed)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(to_plain(cfg), indent=2, default=str))
+    folder = RunFolder(run_dir_for(cfg, method.name, seed))
+    folder.root.mkdir(parents=True, exist_ok=True)
+    folder.config.write_text(json.dumps(to_plain(cfg), indent=2, default=str))
     started = time.perf_counter()
     backbone = resolve_backbone(cfg, backbone)  # stops here on an in-domain backbone unless it is allowed
     in_domain = check_in_domain(cfg.dataset, backbone.get("weights"), allow=True)
@@ -92,7 +75,7 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         options,
         train,
         val,
-        out,
+        folder.root,
         seed=seed,
         rigs_train=rigs_of(train),
         rigs_val=rigs_of(val),
@@ -101,30 +84,12 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     module = load_module(result.best_checkpoint)
     predict_cfg = dict(to_plain(cfg.get("predict")) or {})
     batch = int(predict_cfg.get("batch_size", 16))
-    pred_dir = out / "predictions"
-    errors: dict[str, float] = {}
-    floor: dict[str, dict] = {}
-    for name, part in (("train", train), ("val", val), ("test", test)):
-        if not len(part):
-            continue
-        pred = predict_samples(module, part, batch_size=batch)
-        truth = labels_in_original(part)
-        err = np.linalg.norm(pred.xy - truth, axis=-1)
-        errors[name] = float(np.nanmean(err)) if np.isfinite(err).any() else float("nan")
-        floor[name] = floor_summary(pred.xy, truth, mean.predict(part), part.view_names)
-        for v, view in enumerate(part.view_names):
-            write_predictions(
-                pred_dir / f"{name}_{view}.csv",
-                image_index(part, v),
-                part.keypoint_names,
-                pred.xy[:, v],
-                pred.confidence[:, v],
-            )
+    errors, floor = _predict_labeled(module, {"train": train, "val": val, "test": test}, mean, folder, batch)
     curve = validation_curve(result.metrics_csv)
     video: dict[str, Any] = {"video_frames": 0}
     if predict_cfg.get("videos", True):  # cropped datasets: top-down through the cached detector
         video = predict_dataset_videos(
-            cfg, ds, module, pred_dir, batch_size=batch, max_frames=predict_cfg.get("max_video_frames")
+            cfg, ds, module, folder, batch_size=batch, max_frames=predict_cfg.get("max_video_frames")
         )
     summary = {
         "dataset": ds.name,
@@ -150,10 +115,59 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
         "mean_pose": floor,
         **video,
         "checkpoint": str(result.best_checkpoint),
-        "run_dir": str(out),
+        "run_dir": str(folder.root),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    folder.summary.write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _method_and_dataset(cfg: Any):
+    """The run's method and dataset, after refusing what cannot train: a method that needs a calibration on an
+    uncalibrated dataset, and (cropped datasets with videos) detector settings first used at the videos."""
+    from hydra.utils import instantiate
+
+    from benchmark.network_run.topdown import check_detector_settings, detector_settings
+    from methods.networks import CalibrationRequired
+
+    method = instantiate(cfg.method, _convert_="all")
+    ds = load_or_make_dataset(cfg.dataset)
+    if method.needs_calibration and not ds.calibrated:
+        raise CalibrationRequired(
+            f"method {method.name!r} needs camera calibration (3D augmentation / 3D loss) but dataset "
+            f"{ds.name!r} is uncalibrated; pick svt, mvt, mvt_patchmask, mvt_viewmask or resnet50"
+        )
+    if ds.bboxes is not None and ds.videos:  # box settings are first used at the videos: refuse them before training
+        check_detector_settings(ds, cfg.dataset, detector_settings(cfg))
+    return method, ds
+
+
+def _predict_labeled(module, parts: dict[str, Any], mean, folder: RunFolder, batch: int):
+    """Predict each non-empty labeled part (train, val, test), write its CSVs (one per view) and score it.
+
+    Returns:
+        ``{part: mean pixel error}`` and ``{part: the error beside the mean pose}`` (`floor_summary`).
+    """
+    from methods.networks import predict_samples
+
+    errors: dict[str, float] = {}
+    floor: dict[str, dict] = {}
+    for name, part in parts.items():
+        if not len(part):
+            continue
+        pred = predict_samples(module, part, batch_size=batch)
+        truth = labels_in_original(part)
+        err = np.linalg.norm(pred.xy - truth, axis=-1)
+        errors[name] = float(np.nanmean(err)) if np.isfinite(err).any() else float("nan")
+        floor[name] = floor_summary(pred.xy, truth, mean.predict(part), part.view_names)
+        for v, view in enumerate(part.view_names):
+            write_predictions(
+                folder.prediction(name, view),
+                image_index(part, v),
+                part.keypoint_names,
+                pred.xy[:, v],
+                pred.confidence[:, v],
+            )
+    return errors, floor
 
 
 def _with_pseudo_labels(train, ds, cfg: Any):

@@ -276,48 +276,14 @@ def triangulate_pairwise(
         return np.concatenate(out, axis=0).reshape(*uv.shape[:-2], *out[0].shape[1:])
     valid, uv = _finite_views(uv)
     batch = uv.shape[:-2]
-    if contiguous:
-        # numpy: every quantity below is one contiguous (N,) plane per view, small enough to stay in cache,
-        # where an elementwise pass costs about half as much as on strided (*B,) slices.
-        uv = uv.reshape(-1, n_views, 2)
-        valid = np.ascontiguousarray(valid.reshape(-1, n_views).T)  # (V, N)
-        xy = [tuple(np.ascontiguousarray(uv[:, v, c]) for c in (0, 1)) for v in range(n_views)]
-        xy = xy if normalized else undistorted_planes(uv, cams)
-    else:
-        xy = uv if normalized else undistort_points(uv, cams)
-        xy = [(xy[..., v, 0], xy[..., v, 1]) for v in range(n_views)]
-        valid = [valid[..., v] for v in range(n_views)]
+    xy, valid = _view_planes(uv, valid, cams, normalized, contiguous)
     proj = xp.concat([rodrigues(cams.rvec), cams.tvec[..., :, None]], axis=-1)  # (..., V, 3, 4)
-    # A pair's normal equations are the sum of its two views' (rows^T rows): form the 10 distinct entries
-    # per view once; rows are ``x P[2] - P[0]`` and ``y P[2] - P[1]``, zero for invalid views.
-    entries = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2), (0, 3), (1, 3), (2, 3), (3, 3)]
-    per_view = []
-    for v, (x, y) in enumerate(xy):
-        r0 = [x * proj[..., v, 2, i] - proj[..., v, 0, i] for i in range(4)]
-        r1 = [y * proj[..., v, 2, i] - proj[..., v, 1, i] for i in range(4)]
-        if not (contiguous and valid[v].all()):  # numpy with every point seen: nothing to zero
-            weight = xp.astype(valid[v], x.dtype)
-            r0, r1 = [r * weight for r in r0], [r * weight for r in r1]
-        per_view.append([r0[i] * r0[j] + r1[i] * r1[j] for i, j in entries])
+    per_view = _normal_entries(xp, xy, valid, proj, contiguous)
     pairs = list(itertools.combinations(range(n_views), 2))
-    nan = float("nan")
     if contiguous:
-        # numpy: pairs one at a time on (N,) planes, which stay in cache
-        points = []
-        for i, j in pairs:
-            point = _solve_pair(xp, [a + b for a, b in zip(per_view[i], per_view[j])], refine_steps)  # (3, N)
-            points.append(xp.where(valid[i] & valid[j], point, xp.full_like(point, nan)))
-        points = xp.stack(points, axis=0)  # (P, 3, N)
+        points = _pair_points_planes(xp, per_view, valid, pairs, refine_steps)  # (P, 3, N)
     else:
-        # torch / JAX: all pairs in one solve on (P, *B) arrays, P times fewer (small) kernels and autograd
-        # nodes than a loop over pairs
-        first, second = (xp.asarray([p[k] for p in pairs], **device_kw(xy[0][0])) for k in (0, 1))
-        per_view = xp.stack([xp.stack(e, axis=0) for e in per_view], axis=0)  # (V, 10, *B)
-        m = xp.take(per_view, first, axis=0) + xp.take(per_view, second, axis=0)  # (P, 10, *B)
-        point = _solve_pair(xp, [m[:, k] for k in range(10)], refine_steps)  # (3, P, *B)
-        valid = xp.stack(valid, axis=0)
-        pair_valid = xp.take(valid, first, axis=0) & xp.take(valid, second, axis=0)  # (P, *B)
-        points = xp.where(pair_valid[:, None], xp.permute_dims(point, (1, 0, *range(2, point.ndim))), nan)
+        points = _pair_points_stacked(xp, per_view, valid, pairs, refine_steps, device_kw(xy[0][0]))
     if contiguous and reduce:
         return np.ascontiguousarray(nanmedian(points, axis=0).T).reshape(*batch, 3)
     points = xp.permute_dims(points, (*range(2, points.ndim), 0, 1))  # (*B, P, 3)
@@ -326,6 +292,61 @@ def triangulate_pairwise(
     if not reduce:
         return points
     return nanmedian(points, axis=-2)
+
+
+def _view_planes(uv, valid, cams: RigArrays, normalized: bool, contiguous: bool):
+    """Each view's undistorted normalized coordinates as ``[(x, y)]`` and its validity: for numpy one
+    contiguous ``(N,)`` plane per view and quantity (small enough to stay in cache, where an elementwise pass
+    costs about half as much as on strided ``(*B,)`` slices) and ``valid`` as ``(V, N)``; for torch / JAX
+    ``(*B,)`` slices and a list of ``(*B,)`` masks."""
+    n_views = uv.shape[-2]
+    if contiguous:
+        uv = uv.reshape(-1, n_views, 2)
+        valid = np.ascontiguousarray(valid.reshape(-1, n_views).T)  # (V, N)
+        xy = [tuple(np.ascontiguousarray(uv[:, v, c]) for c in (0, 1)) for v in range(n_views)]
+        return (xy if normalized else undistorted_planes(uv, cams)), valid
+    xy = uv if normalized else undistort_points(uv, cams)
+    return [(xy[..., v, 0], xy[..., v, 1]) for v in range(n_views)], [valid[..., v] for v in range(n_views)]
+
+
+# the 10 distinct entries of a 4x4 symmetric normal matrix, as (row, column)
+_ENTRIES = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2), (0, 3), (1, 3), (2, 3), (3, 3)]
+
+
+def _normal_entries(xp, xy, valid, proj, contiguous: bool) -> list[list]:
+    """Per view, the 10 distinct entries of its DLT rows' ``rows^T rows`` (a pair's normal equations are the sum
+    of its two views'); rows are ``x P[2] - P[0]`` and ``y P[2] - P[1]``, zero for invalid views."""
+    per_view = []
+    for v, (x, y) in enumerate(xy):
+        r0 = [x * proj[..., v, 2, i] - proj[..., v, 0, i] for i in range(4)]
+        r1 = [y * proj[..., v, 2, i] - proj[..., v, 1, i] for i in range(4)]
+        if not (contiguous and valid[v].all()):  # numpy with every point seen: nothing to zero
+            weight = xp.astype(valid[v], x.dtype)
+            r0, r1 = [r * weight for r in r0], [r * weight for r in r1]
+        per_view.append([r0[i] * r0[j] + r1[i] * r1[j] for i, j in _ENTRIES])
+    return per_view
+
+
+def _pair_points_planes(xp, per_view, valid, pairs, refine_steps: int):
+    """numpy: each pair's point, one pair at a time on ``(N,)`` planes (which stay in cache): ``(P, 3, N)``,
+    NaN where either view is invalid."""
+    points = []
+    for i, j in pairs:
+        point = _solve_pair(xp, [a + b for a, b in zip(per_view[i], per_view[j])], refine_steps)  # (3, N)
+        points.append(xp.where(valid[i] & valid[j], point, xp.full_like(point, float("nan"))))
+    return xp.stack(points, axis=0)
+
+
+def _pair_points_stacked(xp, per_view, valid, pairs, refine_steps: int, device: dict):
+    """torch / JAX: all pairs in one solve on ``(P, *B)`` arrays (P times fewer small kernels and autograd
+    nodes than a loop over pairs): ``(P, 3, *B)``, NaN where either view is invalid."""
+    first, second = (xp.asarray([p[k] for p in pairs], **device) for k in (0, 1))
+    per_view = xp.stack([xp.stack(e, axis=0) for e in per_view], axis=0)  # (V, 10, *B)
+    m = xp.take(per_view, first, axis=0) + xp.take(per_view, second, axis=0)  # (P, 10, *B)
+    point = _solve_pair(xp, [m[:, k] for k in range(10)], refine_steps)  # (3, P, *B)
+    valid = xp.stack(valid, axis=0)
+    pair_valid = xp.take(valid, first, axis=0) & xp.take(valid, second, axis=0)  # (P, *B)
+    return xp.where(pair_valid[:, None], xp.permute_dims(point, (1, 0, *range(2, point.ndim))), float("nan"))
 
 
 def reprojection_error(

@@ -15,7 +15,6 @@ import os
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -25,6 +24,7 @@ import torch
 from methods.contracts import MultiViewSample
 from methods.errors import BenchUserError
 from methods.geometry import CameraRig
+from methods.network_options import TrainOptions, TrainOptionsError, check_workers
 from methods.networks.augment import LoaderAugment
 from methods.networks.data import PoseDataset
 from methods.networks.method import RECIPE_ITERATIONS, MethodSpec
@@ -33,6 +33,7 @@ from methods.networks.module import PoseModule, Schedule
 
 __all__ = [
     "TrainOptions",
+    "TrainOptionsError",
     "TrainResult",
     "train_network",
     "load_module",
@@ -55,81 +56,6 @@ DDP_JOB_ENV = "MVPOSE_DDP_JOB"
 
 class CalibrationRequired(BenchUserError, ValueError):
     """A 3D method was asked to train on an uncalibrated dataset."""
-
-
-class TrainOptionsError(BenchUserError, ValueError):
-    """A training option that does not exist or holds a value it cannot take."""
-
-
-@dataclass
-class TrainOptions:
-    """How long and on what (the profile's numbers).
-
-    Attributes:
-        iterations: optimizer steps (the paper: 5000); the schedule and curricula scale with it.
-        batch_size: instances per batch (each instance = all its views; the paper: 8).
-        val_every: validate every this many iterations.
-        image_size: network input ``(H, W)`` for every view.
-        head_channels, heatmap_stride, heatmap_sigma: head width, heatmap stride, target width (cells).
-        heatmap_logit_scale: the head's fixed factor on its logits (see `HeatmapHead`).
-        heatmap_decode_window: the soft argmax's window radius in heatmap cells (`heads.soft_argmax`); None:
-            the whole map (the paper's rule).
-        accelerator: ``auto`` | ``cpu`` | ``cuda``; precision ``auto`` = mixed on CUDA, fp32 on CPU.
-        num_workers: data loader worker processes, or ``auto`` (`resolve_workers`). On CPU with workers the
-            geometric and photometric augmentation run in them (`augment.LoaderAugment`), drawn from the workers'
-            seeded generators: the same seed and worker count train the same network, a different worker count
-            (so ``auto`` on a host with other cores) draws other augmentations (the run key leaves the count
-            out, as it does the device).
-        progress: show Lightning's progress bar.
-        lr: Adam learning rate.
-        lr_milestones: where the learning rate halves, as fractions of ``iterations`` (the paper: 2000, 3000
-            and 4000 of 5000); empty: constant.
-    """
-
-    iterations: int = 5000
-    batch_size: int = 8
-    val_every: int = 250
-    image_size: tuple[int, int] = (256, 256)
-    head_channels: int = 256
-    heatmap_stride: int = 4
-    heatmap_sigma: float = 1.25
-    heatmap_logit_scale: float = 10.0
-    heatmap_decode_window: int | None = 2
-    accelerator: str = "auto"
-    precision: str = "auto"
-    num_workers: int | str = 0
-    progress: bool = True
-    lr: float = 1e-3
-    lr_milestones: tuple[float, ...] = (0.4, 0.6, 0.8)
-    devices: int | str = 1  # Lightning devices; with strategy="ddp" one training spans several GPUs
-    strategy: str = "auto"
-
-    @classmethod
-    def from_config(cls, cfg: Any) -> TrainOptions:
-        """From a mapping of these fields; ``image_size`` None keeps the default.
-
-        Raises:
-            ValueError: a key that is not a field (a misspelt option is never dropped silently).
-        """
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(dict(cfg)) - names)
-        if unknown:
-            raise TrainOptionsError(f"unknown training options {unknown}; known: {sorted(names)}")
-        values = dict(cfg)
-        if values.get("image_size") is None:
-            values.pop("image_size", None)
-        else:
-            values["image_size"] = tuple(int(s) for s in values["image_size"])
-        if "lr_milestones" in values:
-            values["lr_milestones"] = tuple(float(f) for f in values["lr_milestones"] or ())
-            if any(not 0.0 < f < 1.0 for f in values["lr_milestones"]):
-                milestones = list(values["lr_milestones"])
-                raise TrainOptionsError(f"train.lr_milestones: {milestones} must lie strictly between 0 and 1")
-        resolve_workers(values.get("num_workers", 0))  # checks the value: a whole number >= 0 or auto
-        window = values.get("heatmap_decode_window")
-        if window is not None and (not isinstance(window, int) or window < 0):
-            raise TrainOptionsError(f"train.heatmap_decode_window: {window!r} must be null or a whole number >= 0")
-        return cls(**values)
 
 
 class TrainResult(NamedTuple):
@@ -160,9 +86,7 @@ def resolve_workers(workers: int | str, accelerator: str = "auto") -> int:
     CPU the cores torch's compute threads leave free (up to 4), so loading never competes with the step
     (2 cores and torch's default 2 threads: 0; `bench perf` at 1 thread: 1)."""
     if workers != "auto":
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
-            raise TrainOptionsError(f"train.num_workers: {workers!r} must be a whole number >= 0 or auto")
-        return workers
+        return check_workers(workers)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     free = cores - 1 if uses_cuda(accelerator) else cores - torch.get_num_threads()
     return max(0, min(4, free))
@@ -269,9 +193,6 @@ def train_network(
     Raises:
         CalibrationRequired: a method with 3D augmentation or 3D loss on an uncalibrated dataset.
     """
-    from lightning.pytorch.callbacks import ModelCheckpoint
-    from lightning.pytorch.loggers import CSVLogger
-
     if method.needs_calibration and rigs_train is None:
         raise CalibrationRequired(
             f"method {method.name!r} uses 3D augmentation / 3D loss and needs camera calibration, but the dataset "
@@ -279,70 +200,27 @@ def train_network(
         )
     if len(train_samples) == 0:
         raise ValueError("train_network: no training samples")
-    first = train_samples[0]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     L.seed_everything(seed, workers=True, verbose=False)
     schedule = schedule_for(options)
     scaled = method.scaled(options.iterations).for_data(calibrated=rigs_train is not None)
-    network = NetworkSpec(
-        architecture=method.architecture,
-        backbone=dict(backbone),
-        n_views=len(first.view_names),
-        n_keypoints=len(first.keypoint_names),
-        image_size=tuple(options.image_size),
-        heatmap_stride=options.heatmap_stride,
-        head_channels=int(method.head_channels or options.head_channels),
-        logit_scale=float(options.heatmap_logit_scale),
-        decode_window=None if options.heatmap_decode_window is None else int(options.heatmap_decode_window),
-    )
+    network = _network_spec(method, backbone, options, train_samples[0])
     module = PoseModule(network.to_dict(), scaled.to_dict(), dataclasses.asdict(schedule))
     aug3d = scaled.augment_3d if rigs_train is not None else None
     train_set = PoseDataset(train_samples, options.image_size, rigs_train, augment_3d=aug3d)
     val_set = PoseDataset(val_samples, options.image_size, rigs_val) if len(val_samples) else None
     has_val = val_set is not None
-    checkpoint = ModelCheckpoint(
-        dirpath=out_dir,
-        filename="best",
-        monitor="val/loss" if has_val else None,
-        mode="min",
-        save_top_k=1,
-        save_last=True,
-        enable_version_counter=False,
-    )
-    accelerator = options.accelerator
-    cpu = accelerator == "cpu" or (accelerator == "auto" and not torch.cuda.is_available())
-    logger = CSVLogger(str(out_dir), name="", version="")
-    val_every = max(1, min(options.val_every, options.iterations))
-    trainer = L.Trainer(
-        max_steps=options.iterations,
-        accelerator=accelerator,
-        devices=options.devices,
-        strategy=options.strategy,
-        precision=resolve_precision(options.precision, accelerator),
-        deterministic=True if cpu else False,
-        callbacks=[checkpoint] + ([StepReport(on_step, val_every)] if on_step is not None else []),
-        logger=logger,
-        enable_progress_bar=options.progress,
-        enable_model_summary=False,
-        num_sanity_val_steps=0,
-        check_val_every_n_epoch=None if has_val else 1,
-        val_check_interval=val_every if has_val else None,
-        limit_val_batches=1.0 if has_val else 0,
-        log_every_n_steps=max(1, min(50, val_every)),
-        benchmark=False,
-    )
+    trainer = _trainer(options, out_dir, has_val=has_val, on_step=on_step)
     loaders = dict(train_dataloaders=train_loader(train_set, scaled, options, seed))
     if has_val:
-        workers = resolve_workers(options.num_workers, accelerator)
+        workers = resolve_workers(options.num_workers, options.accelerator)
         loaders["val_dataloaders"] = make_loader(val_set, options.batch_size, False, workers, seed)
     job = None
-    if _relaunches_command(options, trainer):
-        job = out_dir.parent / f".{out_dir.name}.ddp_job.pt"  # beside out_dir: Lightning wants that one empty
+    if _relaunches_command(options, trainer):  # the ranks Lightning starts read this call's inputs from a file
         inputs = dict(method=method, backbone=dict(backbone), options=options, train_samples=list(train_samples))
         inputs |= dict(val_samples=list(val_samples), out_dir=str(out_dir), seed=seed)
-        torch.save(inputs | dict(rigs_train=rigs_train, rigs_val=rigs_val), job)
-        os.environ[DDP_JOB_ENV] = str(job)  # the ranks Lightning starts inherit the environment
+        job = _write_ddp_job(out_dir, inputs | dict(rigs_train=rigs_train, rigs_val=rigs_val))
     start = time.perf_counter()
     try:
         with warnings.catch_warnings():
@@ -364,6 +242,69 @@ def train_network(
     metrics = out_dir / "metrics.csv"
     module.eval()
     return TrainResult(best, last, metrics if metrics.exists() else None, seconds, int(trainer.global_step), module)
+
+
+def _write_ddp_job(out_dir: Path, inputs: dict[str, Any]) -> Path:
+    """Save ``train_network``'s inputs for the ranks Lightning starts (`run_ddp_child`) and name the file in
+    :data:`DDP_JOB_ENV`, which they inherit."""
+    job = out_dir.parent / f".{out_dir.name}.ddp_job.pt"  # beside out_dir: Lightning wants that one empty
+    torch.save(inputs, job)
+    os.environ[DDP_JOB_ENV] = str(job)
+    return job
+
+
+def _network_spec(method: MethodSpec, backbone: dict[str, Any], options: TrainOptions, first) -> NetworkSpec:
+    """The network of ``method`` on ``backbone`` for samples shaped like ``first`` (its views and keypoints)."""
+    return NetworkSpec(
+        architecture=method.architecture,
+        backbone=dict(backbone),
+        n_views=len(first.view_names),
+        n_keypoints=len(first.keypoint_names),
+        image_size=tuple(options.image_size),
+        heatmap_stride=options.heatmap_stride,
+        head_channels=int(method.head_channels or options.head_channels),
+        logit_scale=float(options.heatmap_logit_scale),
+        decode_window=None if options.heatmap_decode_window is None else int(options.heatmap_decode_window),
+    )
+
+
+def _trainer(options: TrainOptions, out_dir: Path, *, has_val: bool, on_step) -> L.Trainer:
+    """The Lightning trainer: ``options.iterations`` steps, validation every ``val_every`` (when there are
+    validation samples) with the best ``val/loss`` kept as ``best.ckpt`` beside ``last.ckpt``, curves in
+    ``metrics.csv``, deterministic on CPU, and ``on_step`` told of progress (`StepReport`)."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+    from lightning.pytorch.loggers import CSVLogger
+
+    checkpoint = ModelCheckpoint(
+        dirpath=out_dir,
+        filename="best",
+        monitor="val/loss" if has_val else None,
+        mode="min",
+        save_top_k=1,
+        save_last=True,
+        enable_version_counter=False,
+    )
+    accelerator = options.accelerator
+    cpu = accelerator == "cpu" or (accelerator == "auto" and not torch.cuda.is_available())
+    val_every = max(1, min(options.val_every, options.iterations))
+    return L.Trainer(
+        max_steps=options.iterations,
+        accelerator=accelerator,
+        devices=options.devices,
+        strategy=options.strategy,
+        precision=resolve_precision(options.precision, accelerator),
+        deterministic=True if cpu else False,
+        callbacks=[checkpoint] + ([StepReport(on_step, val_every)] if on_step is not None else []),
+        logger=CSVLogger(str(out_dir), name="", version=""),
+        enable_progress_bar=options.progress,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+        check_val_every_n_epoch=None if has_val else 1,
+        val_check_interval=val_every if has_val else None,
+        limit_val_batches=1.0 if has_val else 0,
+        log_every_n_steps=max(1, min(50, val_every)),
+        benchmark=False,
+    )
 
 
 def _relaunches_command(options: TrainOptions, trainer) -> bool:
