@@ -23,8 +23,10 @@ from __future__ import annotations
 import functools
 import re
 import warnings
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -200,89 +202,85 @@ def _write_pseudo_set(root: Path, ds, picks: dict, variant: Variant, members: li
     return folder, digest
 
 
+class _Network(NamedTuple):
+    """One trained network run the scoring run scores: its method label, the pseudo-label set it was trained on
+    (None for ResNet-50), its seed and its run key."""
+
+    label: str
+    variant: Variant | None
+    seed: int
+    key: str
+
+
+@dataclass(frozen=True)
+class _Trainer:
+    """Trains (or reuses by key) one network run of the ablation on the ground-truth split: the run's overrides
+    plus the method, the seed and n_train, and whatever else the run adds (the pseudo-label folder)."""
+
+    tracker: Tracker
+    experiment: str
+    overrides: tuple[str, ...]
+    n_train: object
+    reuse: str
+    tally: Tally
+    ds: object
+
+    def train(self, method: str, seed: int, label: str, *extra: str) -> str:
+        """The run key of ``method`` at ``seed``, shown as ``label`` in the tables."""
+        run_overrides = (*self.overrides, f"method={method}", f"seed={seed}", f"n_train={self.n_train}", *extra)
+        return execute_run(
+            RunSpec(method, seed, self.n_train, run_overrides, label),
+            compose("train", list(run_overrides)),
+            self.tracker,
+            self.experiment,
+            reuse=self.reuse,
+            tally=self.tally,
+            ds=self.ds,
+        )
+
+
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
+    """Smooth the ensemble's videos, train the distilled models and the baselines, and score them all in one
+    tracked run keyed by everything it compares (module docstring)."""
     spec = cfg.ablation
     reuse = cfg.get("reuse", "code")
     tally = Tally()
     ensemble = ensure_ensemble(cfg, overrides, tracker, tally)
     ds = ensemble.dataset
-    calibrated = ds.calibrated
-    views = ds.view_names
-    rigs = {s: ds.rigs[s].subset(views) for s in ensemble.sessions} if calibrated else {}
+    rigs = {s: ds.rigs[s].subset(ds.view_names) for s in ensemble.sessions} if ds.calibrated else {}
     pseudo_sessions, eval_sessions = _video_roles(spec, sorted(ensemble.sessions), ds)
-    eks_entry = _postprocessor(spec, calibrated)
+    eks_entry = _postprocessor(spec, ds.calibrated)
     eks_config = postprocess_config(eks_entry, ds.meta)
     median_config = postprocess_config({"postprocess": "ensemble_median"}, ds.meta)
-    latent_dim = int(ds.meta.get("latent_dim", 3))
     print(
         f"[bench run] distillation: {eks_entry['postprocess']} (inflation {eks_entry['inflate']}) on "
         f"{len(set(pseudo_sessions) | set(eval_sessions))} video(s); pseudo-labels from {pseudo_sessions}, "
         f"scored on {eval_sessions}",
         flush=True,
     )
-    results = {"eks": {}, "median": {}}
-    for session in dict.fromkeys(pseudo_sessions + eval_sessions):
-        preds, likelihood = ensemble.sessions[session]
-        results["eks"][session] = run_postprocessor(eks_config, preds, likelihood, rigs.get(session))
-    for session in pseudo_sessions:
-        preds, likelihood = ensemble.sessions[session]
-        results["median"][session] = run_postprocessor(median_config, preds, likelihood)
-    results_eval = {s: results["eks"][s] for s in eval_sessions}
-    results = {k: {s: r for s, r in v.items() if s in pseudo_sessions} for k, v in results.items()}
+    results, results_eval = _smooth_videos(
+        ensemble, rigs, pseudo_sessions, eval_sessions, eks_config=eks_config, median_config=median_config
+    )
 
     # the distilled model's seeds: `ablation.distilled_seeds`, else the run's (which also pick the members)
     given = spec.get("distilled_seeds") or cfg.get("seeds") or (cfg.get("run") or {}).get("seeds") or [0]
     seeds = [int(s) for s in given]
     n_train = cfg.get("n_train") or (cfg.get("run") or {}).get("n_train", 200)
+    trainer = _Trainer(tracker, spec.name, tuple(overrides), n_train, reuse, tally, ds)
     pseudo_root = Path(cfg.results_dir) / "distill" / ds.name
-    kmeans_seed = int(spec.get("kmeans_seed", 0))
-    picks, networks = {}, []  # variant -> picks; (label, variant, seed, key)
-    for variant in _variants(spec):
-        picks[variant] = _picks(variant, results, spec, rigs, latent_dim=latent_dim, seed=kmeans_seed, ds=ds)
-        folder, digest = _write_pseudo_set(pseudo_root, ds, picks[variant], variant, ensemble.keys)
-        n_pseudo = sum(len(p.frames) for p in picks[variant].values())
-        is_default = variant.n_per_video == int(spec.n_per_video)
-        for seed in seeds if is_default and variant.label == "distilled" else seeds[:1]:
-            label = variant.label if is_default else f"{variant.label} N_v={variant.n_per_video}"
-            print(f"[bench run] {label} seed {seed}: {n_pseudo} pseudo-labeled + {n_train} labeled frames", flush=True)
-            run_overrides = (
-                *overrides,
-                f"method={ensemble.method}",
-                f"seed={seed}",
-                f"n_train={n_train}",
-                f"pseudo_labels.root={folder}",
-                f"pseudo_labels.digest={digest}",
-            )
-            key = execute_run(
-                RunSpec(ensemble.method, seed, n_train, run_overrides, label),
-                compose("train", list(run_overrides)),
-                tracker,
-                spec.name,
-                reuse=reuse,
-                tally=tally,
-                ds=ds,
-            )
-            networks.append((variant.label, variant, seed, key))
+    picks, networks = _train_distilled(
+        trainer, spec, results, rigs, method=ensemble.method, members=ensemble.keys, seeds=seeds, root=pseudo_root
+    )
     if (spec.get("baselines") or {}).get("resnet50", True):
         for seed in seeds[:1]:
-            run_overrides = (*overrides, "method=resnet50", f"seed={seed}", f"n_train={n_train}")
             print(f"[bench run] ResNet-50 seed {seed}", flush=True)
-            key = execute_run(
-                RunSpec("resnet50", seed, n_train, run_overrides, "ResNet-50"),
-                compose("train", list(run_overrides)),
-                tracker,
-                spec.name,
-                reuse=reuse,
-                tally=tally,
-                ds=ds,
-            )
-            networks.append(("ResNet-50", None, seed, key))
+            networks.append(_Network("ResNet-50", None, seed, trainer.train("resnet50", seed, "ResNet-50")))
 
     score_key = keyed_run(
         {
             "members": ensemble.keys,
             "eks": eks_config,
-            "networks": [n[3] for n in networks],
+            "networks": [n.key for n in networks],
             "pseudo": pseudo_sessions,
             "eval": eval_sessions,
             "n_keep": [_n_keep(spec, len(r.mean), ds.meta) for r in results["eks"].values()],
@@ -306,22 +304,60 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
         }
         floors = functools.cache(lambda seed: _mean_pose(cfg, ds, seed, n_train))
         with tracker.run(spec.name, f"distillation-{ds.name}", score_key, params) as log:
-            _score(
-                log,
-                floors,
-                tracker,
-                ds,
-                ensemble,
-                networks,
-                picks,
-                results,
-                results_eval,
-                rigs,
-                eval_sessions,
-                n_train,
-                int(spec.n_per_video),
-            )
+            scoring = _scoring(tracker, ds, ensemble, eval_sessions, rigs=rigs, floors=floors, n_train=n_train)
+            arms = _Arms(ensemble.keys, networks, picks, results, results_eval, int(spec.n_per_video))
+            _score(log, scoring, arms)
     return {"runs": [score_key.full], **tally.as_dict()}
+
+
+def _smooth_videos(ensemble, rigs: dict, pseudo_sessions, eval_sessions, *, eks_config, median_config):
+    """The post-processors on the videos: EKS on every pseudo-label source and scoring video, the ensemble
+    median on the sources only (it labels, it is not scored).
+
+    Returns:
+        (``{"eks" | "median": {session: result}}`` over the pseudo-label sources, ``{session: EKS result}`` over
+        the scoring videos).
+    """
+    results = {"eks": {}, "median": {}}
+    for session in dict.fromkeys(pseudo_sessions + eval_sessions):
+        preds, likelihood = ensemble.sessions[session]
+        results["eks"][session] = run_postprocessor(eks_config, preds, likelihood, rigs.get(session))
+    for session in pseudo_sessions:
+        preds, likelihood = ensemble.sessions[session]
+        results["median"][session] = run_postprocessor(median_config, preds, likelihood)
+    results_eval = {s: results["eks"][s] for s in eval_sessions}
+    results = {k: {s: r for s, r in v.items() if s in pseudo_sessions} for k, v in results.items()}
+    return results, results_eval
+
+
+def _train_distilled(
+    trainer: _Trainer, spec, results: dict, rigs: dict, *, method: str, members: list[str], seeds: list[int], root: Path
+) -> tuple[dict, list[_Network]]:
+    """Pick and write every variant's pseudo-label set (`_variants`) and train ``method`` (the ensemble's) on the
+    ground-truth split plus it: the default distilled model at every seed, the curve's other N_v and the
+    baselines at the first seed only.
+
+    Returns:
+        (``{variant: {session: picks}}``, the trained networks).
+    """
+    ds = trainer.ds
+    latent_dim = int(ds.meta.get("latent_dim", 3))
+    kmeans_seed = int(spec.get("kmeans_seed", 0))
+    picks, networks = {}, []
+    for variant in _variants(spec):
+        picks[variant] = _picks(variant, results, spec, rigs, latent_dim=latent_dim, seed=kmeans_seed, ds=ds)
+        folder, digest = _write_pseudo_set(root, ds, picks[variant], variant, members)
+        n_pseudo = sum(len(p.frames) for p in picks[variant].values())
+        is_default = variant.n_per_video == int(spec.n_per_video)
+        for seed in seeds if is_default and variant.label == "distilled" else seeds[:1]:
+            label = variant.label if is_default else f"{variant.label} N_v={variant.n_per_video}"
+            print(
+                f"[bench run] {label} seed {seed}: {n_pseudo} pseudo-labeled + {trainer.n_train} labeled frames",
+                flush=True,
+            )
+            key = trainer.train(method, seed, label, f"pseudo_labels.root={folder}", f"pseudo_labels.digest={digest}")
+            networks.append(_Network(variant.label, variant, seed, key))
+    return picks, networks
 
 
 def _errors(label: str, ds, seed, n_train, frames, *, xy, truth) -> pd.DataFrame:
@@ -347,28 +383,101 @@ def _mean_pose(cfg, ds, seed: int, n_train):
     return mean_pose_of(split_datasets(ds, split_for_run(ds, cfg, seed, n_train))[0])
 
 
-def _score(
-    log,
-    floors,
-    tracker,
-    ds,
-    ensemble,
-    networks,
-    picks,
-    results,
-    results_eval,
-    rigs,
-    eval_sessions,
-    n_train,
-    n_default,
-) -> None:
-    """Score every method on the held-out videos and the fixed labeled test frames, each beside the mean-pose
-    floor of its seed's training split (``floors(seed)``, a `MeanPose`): ``mean_pose_error``, ``pose_ratio``
-    and ``pose_slope`` rows (``video_`` ones on the videos; none on a cropped dataset's videos, whose boxes
-    come from a detector run)."""
-    from methods.distill import geometric_consistency
+@dataclass
+class _Scores:
+    """Per-entry error frames (`_errors`) on the held-out videos (``video_pixel_error``) and on the labeled test
+    frames (``pixel_error``), and the mean-pose floor rows of both (`pose_floor_rows`)."""
 
-    video, test = [], []  # per-entry error frames for video_pixel_error / pixel_error
+    video: list[pd.DataFrame] = field(default_factory=list)
+    test: list[pd.DataFrame] = field(default_factory=list)
+    floor: list[pd.DataFrame] = field(default_factory=list)
+
+    def add(self, other: _Scores) -> None:
+        """Append ``other``'s frames to these."""
+        self.video.extend(other.video)
+        self.test.extend(other.test)
+        self.floor.extend(other.floor)
+
+
+@dataclass(frozen=True)
+class _Arms:
+    """What the scoring run compares: the ensemble's members (run keys), the trained networks, every variant's
+    pseudo-label picks, the post-processors' results on the pseudo-label sources (``{"eks" | "median": {session:
+    result}}``) and EKS on the scoring videos, and the default N_v (the curve's other N_v stay out of the long
+    table)."""
+
+    members: list[str]
+    networks: list[_Network]
+    picks: dict
+    results: dict
+    results_eval: dict
+    n_default: int
+
+
+@dataclass(frozen=True)
+class _Scoring:
+    """Where and against what a method is scored: the held-out videos' ground truth (``{session: (T, V, K, 2)}``),
+    the fixed labeled test set (`_fixed_test`, and `_test_set`'s frames, labels and row rigs), the rigs the
+    triangulated variants use and the mean-pose floor of each seed's training split (``floors(seed)``)."""
+
+    tracker: Tracker
+    ds: object
+    n_train: object
+    floors: Callable[[int], object]
+    rigs: dict
+    truths: dict
+    fixed_test: object
+    test_set: tuple | None
+
+    def score(self, label: str, seed: int, key: str | None = None, xy_video=None, consistent=False) -> _Scores:
+        """One method's errors on the held-out videos (its logged video predictions, or ``xy_video``: ``{session:
+        (T, V, K, 2)}``) and, for a network (``key``), on the labeled test frames, with the floor rows of both;
+        ``consistent``: through `geometric_consistency` first (triangulate and reproject)."""
+        out = _Scores()
+        for session, truth in self.truths.items():
+            self._on_video(out, label, seed, session, truth, key=key, xy_video=xy_video, consistent=consistent)
+        if key is not None and self.test_set is not None:
+            self._on_test(out, label, seed, key, consistent=consistent)
+        return out
+
+    def _on_video(self, out: _Scores, label, seed, session, truth, *, key, xy_video, consistent) -> None:
+        """Score one held-out video into ``out`` (no floor rows where the floor is per box: a cropped dataset's
+        video boxes come from a detector run)."""
+        from methods.distill import geometric_consistency
+
+        names = self.ds.view_names
+        xy = (
+            xy_video[session]
+            if xy_video is not None
+            else member_predictions(self.tracker, key, f"video_{session}", names)[0]
+        )
+        xy = xy[: len(truth)]
+        if consistent:
+            xy = geometric_consistency(xy, self.rigs[session])
+        frames = [f"{session}/{i}" for i in range(len(xy))]
+        out.video.append(_errors(label, self.ds, seed, self.n_train, frames, xy=xy, truth=truth[: len(xy)]))
+        if not self.floors(seed).in_box:
+            mean = self.floors(seed).for_frames(len(xy))
+            out.floor.append(pose_floor_rows(out.video[-1], xy, truth[: len(xy)], mean, prefix="video_"))
+
+    def _on_test(self, out: _Scores, label, seed, key, *, consistent) -> None:
+        """Score a network's predictions of the fixed labeled test frames into ``out``."""
+        from methods.distill import geometric_consistency
+
+        frames, labels, row_rigs = self.test_set
+        xy = member_predictions(self.tracker, key, "test", self.ds.view_names)[0]
+        if consistent:  # per calibration: sessions may have their own
+            xy = xy.copy()
+            for rig in {id(r): r for r in row_rigs}.values():
+                rows = [i for i, r in enumerate(row_rigs) if r is rig]
+                xy[rows] = geometric_consistency(xy[rows], rig)
+        out.test.append(_errors(label, self.ds, seed, self.n_train, frames, xy=xy, truth=labels))
+        out.floor.append(pose_floor_rows(out.test[-1], xy, labels, self.floors(seed).predict(self.fixed_test)))
+
+
+def _scoring(tracker, ds, ensemble, eval_sessions, *, rigs: dict, floors, n_train) -> _Scoring:
+    """The `_Scoring` of the scoring videos that have ground truth (a notice where none has: then only the
+    labeled test frames score)."""
     truths = {s: video_truth(ds.root, s, ensemble.sessions[s][0].shape[1]) for s in eval_sessions}
     truths = {s: t for s, t in truths.items() if t is not None}
     if not truths:
@@ -378,80 +487,27 @@ def _score(
             flush=True,
         )
     fixed_test = _fixed_test(ds)
-    test_set = _test_set(fixed_test, ds.view_names)
-    floor_rows = []  # the floor rows of every method `add` keeps
+    return _Scoring(tracker, ds, n_train, floors, rigs, truths, fixed_test, _test_set(fixed_test, ds.view_names))
 
-    def score(label, seed, key=None, xy_video=None, consistent=False) -> tuple[list, list, list]:
-        """Per-entry errors of one method on the held-out videos and (networks) the labeled test frames, and
-        the floor rows of both."""
-        on_video, on_test, floor = [], [], []
-        for session, truth in truths.items():
-            xy = (
-                xy_video[session]
-                if xy_video is not None
-                else member_predictions(tracker, key, f"video_{session}", ds.view_names)[0]
-            )
-            xy = xy[: len(truth)]
-            if consistent:
-                xy = geometric_consistency(xy, rigs[session])
-            on_video.append(
-                _errors(
-                    label, ds, seed, n_train, [f"{session}/{i}" for i in range(len(xy))], xy=xy, truth=truth[: len(xy)]
-                )
-            )
-            if not floors(seed).in_box:
-                mean = floors(seed).for_frames(len(xy))
-                floor.append(pose_floor_rows(on_video[-1], xy, truth[: len(xy)], mean, prefix="video_"))
-        if key is not None and test_set is not None:
-            frames, labels, row_rigs = test_set
-            xy = member_predictions(tracker, key, "test", ds.view_names)[0]
-            if consistent:  # per calibration: sessions may have their own
-                xy = xy.copy()
-                for rig in {id(r): r for r in row_rigs}.values():
-                    rows = [i for i, r in enumerate(row_rigs) if r is rig]
-                    xy[rows] = geometric_consistency(xy[rows], rig)
-            on_test.append(_errors(label, ds, seed, n_train, frames, xy=xy, truth=labels))
-            floor.append(pose_floor_rows(on_test[-1], xy, labels, floors(seed).predict(fixed_test)))
-        return on_video, on_test, floor
 
-    def add(*args, **kwargs) -> tuple[list, list, list]:
-        on_video, on_test, floor = score(*args, **kwargs)
-        video.extend(on_video), test.extend(on_test), floor_rows.extend(floor)
-        return on_video, on_test, floor
-
-    for seed, key in zip(_member_seeds(tracker, ensemble.keys), ensemble.keys):
-        add("ensemble member", seed, key)
-    add("EKS", 0, xy_video={s: r.mean for s, r in results_eval.items()})
-    curve = []
-    first_seed = min((seed for label, _, seed, _ in networks if label == "distilled"), default=0)
-    for label, variant, seed, key in networks:
-        triangulate = bool(rigs) and label in ("distilled", "ResNet-50")
-        tri_label = "distilled + triangulation" if label == "distilled" else "ResNet-50 + Anipose"
-        default = variant is None or variant.n_per_video == n_default
-        for name, consistent in ((label, False), (tri_label, True))[: 1 + triangulate]:
-            on_video, on_test, _ = (add if default else score)(name, seed, key, consistent=consistent)
-            if label != "distilled" or seed != first_seed:  # the curve: one seed at every N_v
-                continue
-            n_pseudo = sum(len(p.frames) for p in picks[variant].values())
-            for metric, parts in (("video_pixel_error", on_video), ("pixel_error", on_test)):
-                if parts:
-                    curve.append(
-                        {
-                            "dataset": ds.name,
-                            "method": name,
-                            "n_per_video": variant.n_per_video,
-                            "n_pseudo": n_pseudo,
-                            "seed": seed,
-                            "metric": metric,
-                            "value": float(np.nanmean(pd.concat(parts)["error"])),
-                        }
-                    )
+def _score(log, scoring: _Scoring, arms: _Arms) -> None:
+    """Score every method on the held-out videos and the fixed labeled test frames, each beside the mean-pose
+    floor of its seed's training split (``floors(seed)``, a `MeanPose`): ``mean_pose_error``, ``pose_ratio``
+    and ``pose_slope`` rows (``video_`` ones on the videos; none on a cropped dataset's videos, whose boxes
+    come from a detector run). Logs the long table, the means as metrics, ``curve.csv``, ``selection.csv``
+    and ``frames.csv``."""
+    kept = _Scores()  # what the long table holds
+    for seed, key in zip(_member_seeds(scoring.tracker, arms.members), arms.members):
+        kept.add(scoring.score("ensemble member", seed, key))
+    kept.add(scoring.score("EKS", 0, xy_video={s: r.mean for s, r in arms.results_eval.items()}))
+    curve = _score_networks(scoring, arms, kept)
+    ds = scoring.ds
     tables = [
         long_rows(pd.concat(parts, ignore_index=True), metric)
-        for metric, parts in (("video_pixel_error", video), ("pixel_error", test))
+        for metric, parts in (("video_pixel_error", kept.video), ("pixel_error", kept.test))
         if parts
     ]
-    long = pd.concat(tables + floor_rows, ignore_index=True)
+    long = pd.concat(tables + kept.floor, ignore_index=True)
     log.table(long[LONG_COLUMNS])
     overall = long[(long["view"] == "all") & (long["keypoint"] == "all")]
     means = overall.groupby(["metric", "method"])["value"].mean()
@@ -461,8 +517,44 @@ def _score(
         pd.DataFrame(curve, columns=["dataset", "method", "n_per_video", "n_pseudo", "seed", "metric", "value"]),
         "curve.csv",
     )
-    log_csv(log, _selection_table(ds, picks, results), "selection.csv")
-    log_csv(log, _frames_table(ds, results, picks), "frames.csv")
+    log_csv(log, _selection_table(ds, arms.picks, arms.results), "selection.csv")
+    log_csv(log, _frames_table(ds, arms.results, arms.picks), "frames.csv")
+
+
+def _score_networks(scoring: _Scoring, arms: _Arms, kept: _Scores) -> list[dict]:
+    """Score every trained network (and its triangulated variant, calibrated: the distilled model and ResNet-50),
+    adding the default-N_v ones to ``kept``.
+
+    Returns:
+        the ``curve.csv`` rows: the distilled model's mean errors at every N_v, at its first seed.
+    """
+    curve = []
+    first_seed = min((n.seed for n in arms.networks if n.label == "distilled"), default=0)
+    for label, variant, seed, key in arms.networks:
+        triangulate = bool(scoring.rigs) and label in ("distilled", "ResNet-50")
+        tri_label = "distilled + triangulation" if label == "distilled" else "ResNet-50 + Anipose"
+        default = variant is None or variant.n_per_video == arms.n_default
+        for name, consistent in ((label, False), (tri_label, True))[: 1 + triangulate]:
+            scores = scoring.score(name, seed, key, consistent=consistent)
+            if default:
+                kept.add(scores)
+            if label != "distilled" or seed != first_seed:  # the curve: one seed at every N_v
+                continue
+            n_pseudo = sum(len(p.frames) for p in arms.picks[variant].values())
+            for metric, parts in (("video_pixel_error", scores.video), ("pixel_error", scores.test)):
+                if parts:
+                    curve.append(
+                        {
+                            "dataset": scoring.ds.name,
+                            "method": name,
+                            "n_per_video": variant.n_per_video,
+                            "n_pseudo": n_pseudo,
+                            "seed": seed,
+                            "metric": metric,
+                            "value": float(np.nanmean(pd.concat(parts)["error"])),
+                        }
+                    )
+    return curve
 
 
 def _member_seeds(tracker, keys) -> list[int]:

@@ -31,6 +31,7 @@ paper's Appendix "variance inflation resolves cross-view inconsistencies"). Then
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -64,6 +65,21 @@ def _pick_keypoint(n_doublings: np.ndarray, keypoint_names: Sequence[str], keypo
             raise ValueError(f"panel keypoint {keypoint!r} is not one of {list(keypoint_names)}")
         return list(keypoint_names).index(keypoint)
     return int(np.argmax((n_doublings > 0).sum(axis=(0, 1))))
+
+
+@dataclass(frozen=True)
+class _Focus:
+    """The keypoint the panels draw, in one session: its name, the truth and visibility of it (None on real
+    data), and the inflating smoother's squared Mahalanobis distances and doublings of it, all ``(T, V, ...)``."""
+
+    dataset: str
+    session: str
+    view_names: Sequence[str]
+    keypoint: str
+    truth: np.ndarray | None  # (T, V, 2)
+    visible: np.ndarray | None  # (T, V)
+    d2: np.ndarray  # (T, V)
+    doublings: np.ndarray  # (T, V)
 
 
 def panel_tables(
@@ -100,28 +116,63 @@ def panel_tables(
     base = run_postprocessor(plain, preds, likelihood)
     infl = run_postprocessor(inflated, preds, likelihood)
     k = _pick_keypoint(infl.n_doublings, keypoint_names, keypoint)
-    T, V = base.mean.shape[:2]
-    d2 = infl.mahalanobis[:, :, k]
-    doublings = infl.n_doublings[:, :, k]
+    focus = _Focus(
+        dataset=dataset,
+        session=session,
+        view_names=view_names,
+        keypoint=keypoint_names[k],
+        truth=truth[:, :, k] if truth is not None else None,
+        visible=visible[:, :, k] if visible is not None else None,
+        d2=infl.mahalanobis[:, :, k],
+        doublings=infl.n_doublings[:, :, k],
+    )
     series = {
         TRACE_METHODS[0]: (base.ens_median[:, :, k], base.ens_var[:, :, k]),
         TRACE_METHODS[1]: (base.mean[:, :, k], base.var[:, :, k]),
         TRACE_METHODS[2]: (infl.mean[:, :, k], infl.var[:, :, k]),
     }
-    frame, view = np.meshgrid(np.arange(T), np.arange(V), indexing="ij")
-    shared = {
-        "dataset": dataset,
-        "session": session,
-        "frame": frame.ravel(),
-        "view": np.asarray(view_names)[view.ravel()],
-        "keypoint": keypoint_names[k],
-        "truth_x": truth[:, :, k, 0].ravel() if truth is not None else np.nan,
-        "truth_y": truth[:, :, k, 1].ravel() if truth is not None else np.nan,
-        "visible": visible[:, :, k].ravel().astype(float) if visible is not None else np.nan,
-        "mahalanobis": d2.ravel(),
-        "n_doublings": doublings.ravel(),
+    chosen = _choose_frames(series, focus.d2, focus.doublings, focus.truth)
+    strip = _strip(focus.d2, focus.visible, threshold)
+    if strip is not None:
+        chosen.extend(strip)
+    over = inflated.copy()  # the same smoother, s divided by OVERSMOOTH: Fig. 3b's oversmoothed trace
+    over.smooth_param = [float(v) for v in np.asarray(infl.s) / OVERSMOOTH]
+    smoothed = run_postprocessor(over, preds, likelihood)
+    s_series = (
+        ("ensemble median", np.nan, base.ens_median[:, :, k]),
+        ("chosen s", float(infl.s[k]), infl.mean[:, :, k]),
+        (f"chosen s / {OVERSMOOTH:g}", float(infl.s[k]) / OVERSMOOTH, smoothed.mean[:, :, k]),
+    )
+    return {
+        "panel_traces": _trace_table(focus, series),
+        "panel_frames": _frame_table(focus, series, chosen, videos or {}),
+        "panel_s_traces": _s_trace_table(focus, s_series),
     }
-    traces = pd.concat(
+
+
+def _entry_columns(focus: _Focus) -> dict:
+    """The columns every (frame, view) row of the focus keypoint shares, rows frame-major."""
+    T, V = focus.d2.shape
+    frame, view = np.meshgrid(np.arange(T), np.arange(V), indexing="ij")
+    return {
+        "dataset": focus.dataset,
+        "session": focus.session,
+        "frame": frame.ravel(),
+        "view": np.asarray(focus.view_names)[view.ravel()],
+        "keypoint": focus.keypoint,
+        "truth_x": focus.truth[..., 0].ravel() if focus.truth is not None else np.nan,
+        "truth_y": focus.truth[..., 1].ravel() if focus.truth is not None else np.nan,
+        "visible": focus.visible.ravel().astype(float) if focus.visible is not None else np.nan,
+        "mahalanobis": focus.d2.ravel(),
+        "n_doublings": focus.doublings.ravel(),
+    }
+
+
+def _trace_table(focus: _Focus, series: dict) -> pd.DataFrame:
+    """``panel_traces``: every frame and view of the focus keypoint for each of ``series`` (``{method: (xy, var)}``,
+    ``(T, V, 2)`` each)."""
+    shared = _entry_columns(focus)
+    return pd.concat(
         [
             pd.DataFrame(
                 {
@@ -137,58 +188,57 @@ def panel_tables(
         ],
         ignore_index=True,
     )
-    chosen = _choose_frames(series, d2, doublings, truth[:, :, k] if truth is not None else None)
-    strip = _strip(d2, visible[:, :, k] if visible is not None else None, threshold)
-    if strip is not None:
-        chosen.extend(strip)
+
+
+def _frame_table(focus: _Focus, series: dict, chosen: list, videos: dict) -> pd.DataFrame:
+    """``panel_frames``: each chosen ``(case, frame, view, rule, score)`` for every method of ``series``, with the
+    view's video file."""
     rows = []
     for case, t, v, rule, score in chosen:
         for method, (xy, var) in series.items():
             rows.append(
                 {
-                    "dataset": dataset,
-                    "session": session,
+                    "dataset": focus.dataset,
+                    "session": focus.session,
                     "case": case,
                     "frame": t,
-                    "view": view_names[v],
-                    "keypoint": keypoint_names[k],
+                    "view": focus.view_names[v],
+                    "keypoint": focus.keypoint,
                     "method": method,
                     "x": xy[t, v, 0],
                     "y": xy[t, v, 1],
                     "var_x": var[t, v, 0],
                     "var_y": var[t, v, 1],
-                    "truth_x": truth[t, v, k, 0] if truth is not None else np.nan,
-                    "truth_y": truth[t, v, k, 1] if truth is not None else np.nan,
-                    "mahalanobis": d2[t, v],
-                    "n_doublings": doublings[t, v],
+                    "truth_x": focus.truth[t, v, 0] if focus.truth is not None else np.nan,
+                    "truth_y": focus.truth[t, v, 1] if focus.truth is not None else np.nan,
+                    "mahalanobis": focus.d2[t, v],
+                    "n_doublings": focus.doublings[t, v],
                     "rule": rule,
                     "score": score,
-                    "video": str((videos or {}).get(view_names[v], "")),
+                    "video": str(videos.get(focus.view_names[v], "")),
                 }
             )
-    over = inflated.copy()
-    over.smooth_param = [float(v) for v in np.asarray(infl.s) / OVERSMOOTH]
-    smoothed = run_postprocessor(over, preds, likelihood)
-    s_traces = pd.concat(
+    return pd.DataFrame(rows)
+
+
+def _s_trace_table(focus: _Focus, s_series) -> pd.DataFrame:
+    """``panel_s_traces``: every frame and view of the focus keypoint for each ``(label, s, xy (T, V, 2))``."""
+    shared = _entry_columns(focus)
+    return pd.concat(
         [
             pd.DataFrame(
                 {
                     **{c: shared[c] for c in ("dataset", "session", "frame", "view", "keypoint", "truth_x", "truth_y")},
                     "method": label,
                     "s": s_value,
-                    "x": result[:, :, k, 0].ravel(),
-                    "y": result[:, :, k, 1].ravel(),
+                    "x": xy[..., 0].ravel(),
+                    "y": xy[..., 1].ravel(),
                 }
             )
-            for label, s_value, result in (
-                ("ensemble median", np.nan, base.ens_median),
-                ("chosen s", float(infl.s[k]), infl.mean),
-                (f"chosen s / {OVERSMOOTH:g}", float(infl.s[k]) / OVERSMOOTH, smoothed.mean),
-            )
+            for label, s_value, xy in s_series
         ],
         ignore_index=True,
     )
-    return {"panel_traces": traces, "panel_frames": pd.DataFrame(rows), "panel_s_traces": s_traces}
 
 
 def _choose_frames(series, d2, doublings, truth) -> list[tuple[str, int, int, str, float]]:

@@ -14,6 +14,8 @@ errors, not the generator's.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -132,42 +134,52 @@ def _synthetic_runs(cfg, source, tracker, tally, keys):
     smoothers = list(source.get("smoothers", SMOOTHERS))[:1] if smoke else list(source.get("smoothers", SMOOTHERS))
     rules = list(dict.fromkeys([*source.get("rules", S_RULES), DEFAULT_S_RULE]))
     for case in cases:
-        material = {"ablation": "smoothing", "source": "synthetic", "case": case, "n_frames": n_frames}
-        params = {"method": "eks", "dataset": f"synthetic-{case}", "seed": 0, "n_train": "ensemble"}
-        _study_run(
-            cfg,
-            tracker,
-            tally,
-            keys,
-            material,
+        study = _Study(
+            material={"ablation": "smoothing", "source": "synthetic", "case": case, "n_frames": n_frames},
             run_name=f"smoothing-synthetic-{case}",
-            params=params,
+            params={"method": "eks", "dataset": f"synthetic-{case}", "seed": 0, "n_train": "ensemble"},
             label=f"synthetic case {case}",
             source=case,
             make=lambda case=case: network_like_case(case, n_frames=n_frames),
             smoothers=smoothers,
             rules=rules,
         )
+        _study_run(cfg, tracker, tally, keys, study)
 
 
-def _study_run(
-    cfg, tracker, tally, keys, material, *, run_name, params, label, source, make, smoothers, rules, variance_scale=None
-):
-    """One tracked s-study run (`s_study` on ``make() -> (truth, ensemble)``), reused by its key when found: the
-    key holds ``material`` with the smoothers and rules; the tables name ``params["dataset"]``."""
+@dataclass(frozen=True)
+class _Study:
+    """One s-study run (`s_study` on ``make() -> (truth, ensemble)``): its key holds ``material`` with the
+    smoothers and rules; ``params`` are its MLflow params (the tables name ``params["dataset"]``), ``label`` names
+    it in the progress line and ``source`` in the tables' ``source`` column."""
+
+    material: dict
+    run_name: str
+    params: dict
+    label: str
+    source: str
+    make: Callable[[], tuple]
+    smoothers: list[str]
+    rules: list[str]
+    variance_scale: np.ndarray | None = None
+
+
+def _study_run(cfg, tracker, tally, keys, study: _Study) -> None:
+    """Run ``study`` and append its run key to ``keys``, or only append the key of the finished run it matches."""
     key = keyed_run(
-        material | {"smoothers": smoothers, "rules": rules},
+        study.material | {"smoothers": study.smoothers, "rules": study.rules},
         ("benchmark.ablations.smoothing", "benchmark.synthetic.ensembles", "methods.postprocess"),
     )
     with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
         keys.append(found or key.full)
         if found is not None:
             return
-        truth, ens = make()
-        print(f"[bench run] s study on {label} ({truth.uv.shape[0]} frames)", flush=True)
-        with tracker.run(cfg.ablation.name, run_name, key, params | {"profile": cfg.get("profile_name")}) as log:
-            curve, picks = s_study(truth, ens, smoothers, rules, variance_scale=variance_scale)
-            _log_study(log, source, params["dataset"], curve, picks)
+        truth, ens = study.make()
+        print(f"[bench run] s study on {study.label} ({truth.uv.shape[0]} frames)", flush=True)
+        params = study.params | {"profile": cfg.get("profile_name")}
+        with tracker.run(cfg.ablation.name, study.run_name, key, params) as log:
+            curve, picks = s_study(truth, ens, study.smoothers, study.rules, variance_scale=study.variance_scale)
+            _log_study(log, study.source, study.params["dataset"], curve, picks)
 
 
 def _log_study(log, source: str, dataset: str, curve: pd.DataFrame, picks: pd.DataFrame) -> None:
@@ -233,12 +245,8 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
         return Truth(rig, None, uv, visible), members
 
     params = {"method": "eks", "dataset": ds.name, "seed": 0, "n_train": "ensemble", "session": session}
-    _study_run(
-        cfg,
-        tracker,
-        tally,
-        keys,
-        material,
+    study = _Study(
+        material=material,
         run_name=f"smoothing-trained-{ds.name}",
         params=params,
         label=f"the trained ensemble: {name}",
@@ -248,6 +256,7 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
         rules=rules,
         variance_scale=scale,
     )
+    _study_run(cfg, tracker, tally, keys, study)
 
 
 def _sources(cfg, overrides, tracker, tally):

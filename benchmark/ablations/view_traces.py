@@ -47,19 +47,38 @@ def view_trace_tables(
 ) -> dict:
     """The three tables from each model's video predictions ``(T, V, K, 2)``; ``in_frame (T, V, K)``: where the
     truth lies inside the image (the keypoint rule scores only those entries)."""
+    (single, xy_s), (multi, xy_m) = preds.items()
+    T = int(min(len(xy_s), len(xy_m), len(truth) if truth is not None else len(xy_s)))
+    models = {single: xy_s[:T], multi: xy_m[:T]}
+    truth = truth[:T] if truth is not None else None
+    k, rule, score = _trace_keypoint(models, truth, in_frame[:T] if in_frame is not None else None)
+    columns = {"dataset": ds.name, "session": session}
+    per_frame = _reprojection_per_frame(ds, models)
+    return {
+        "view_traces": _trace_table(ds, models, truth, columns, k=k, rule=rule, score=score),
+        "view_reprojection": pd.concat(
+            [
+                pd.DataFrame({**columns, "method": m, "frame": np.arange(T), "reprojection_error": err})
+                for m, err in per_frame.items()
+            ],
+            ignore_index=True,
+        ),
+        "view_frames": _frame_table(ds, models, truth, columns, worst=per_frame[single]),
+    }
+
+
+def _trace_keypoint(models: dict[str, np.ndarray], truth: np.ndarray | None, in_frame) -> tuple[int, str, float]:
+    """``(keypoint index, rule, score)`` of the keypoint to trace: with truth, the one whose mean single-view
+    error over its in-frame entries is largest; else the one where the two models disagree most on average."""
     import warnings
 
     from benchmark.evaluation.metrics import pixel_error
-    from benchmark.network_run.scoring import reprojection_error
 
-    (single, xy_s), (multi, xy_m) = preds.items()
-    T = int(min(len(xy_s), len(xy_m), len(truth) if truth is not None else len(xy_s)))
-    xy_s, xy_m = xy_s[:T], xy_m[:T]
-    truth = truth[:T] if truth is not None else None
+    (single, xy_s), (multi, xy_m) = models.items()
     if truth is not None:
         err = pixel_error(xy_s, truth)
         if in_frame is not None:
-            err = np.where(in_frame[:T], err, np.nan)
+            err = np.where(in_frame, err, np.nan)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # a keypoint never in frame: NaN, never chosen
             score = np.nanmean(err, axis=(0, 1))
@@ -68,47 +87,63 @@ def view_trace_tables(
         score = np.nanmean(pixel_error(xy_s, xy_m), axis=(0, 1))
         rule = f"largest mean distance between {single} and {multi} (px)"
     k = int(np.argmax(np.nan_to_num(score, nan=-np.inf)))
-    views, keypoints = list(ds.view_names), list(ds.keypoint_names)
+    return k, rule, float(score[k])
+
+
+def _trace_table(ds, models: dict, truth, columns: dict, *, k: int, rule: str, score: float) -> pd.DataFrame:
+    """``view_traces``: every frame and view of keypoint ``k`` from both models, with the truth where it exists."""
+    T = len(next(iter(models.values())))
+    views = list(ds.view_names)
     frame, view = np.meshgrid(np.arange(T), np.arange(len(views)), indexing="ij")
-    traces = pd.concat(
+    return pd.concat(
         [
             pd.DataFrame(
                 {
-                    "dataset": ds.name,
-                    "session": session,
+                    **columns,
                     "method": method,
                     "frame": frame.ravel(),
                     "view": np.asarray(views)[view.ravel()],
-                    "keypoint": keypoints[k],
+                    "keypoint": list(ds.keypoint_names)[k],
                     "x": xy[:, :, k, 0].ravel(),
                     "y": xy[:, :, k, 1].ravel(),
                     "truth_x": truth[:, :, k, 0].ravel() if truth is not None else np.nan,
                     "truth_y": truth[:, :, k, 1].ravel() if truth is not None else np.nan,
                     "rule": rule,
-                    "score": float(score[k]),
+                    "score": score,
                 }
             )
-            for method, xy in ((single, xy_s), (multi, xy_m))
+            for method, xy in models.items()
         ],
         ignore_index=True,
     )
-    reproj, per_frame = [], {}
-    for method, xy in ((single, xy_s), (multi, xy_m)):
+
+
+def _reprojection_per_frame(ds, models: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``{method: (T,)}``: per frame, the mean 3D reprojection error over views and keypoints (NaN where it cannot
+    be computed)."""
+    from benchmark.network_run.scoring import reprojection_error
+
+    out = {}
+    for method, xy in models.items():
         err = reprojection_error(ds, xy)
-        per_frame[method] = np.nanmean(err, axis=(1, 2)) if err is not None else np.full(T, np.nan)
-        reproj.append(pd.DataFrame({"dataset": ds.name, "session": session, "method": method,
-                                    "frame": np.arange(T), "reprojection_error": per_frame[method]}))  # fmt: skip
-    worst = per_frame[single]
+        out[method] = np.nanmean(err, axis=(1, 2)) if err is not None else np.full(len(xy), np.nan)
+    return out
+
+
+def _frame_table(ds, models: dict, truth, columns: dict, *, worst: np.ndarray) -> pd.DataFrame:
+    """``view_frames``: the frame where ``worst``, the single-view model's per-frame reprojection error, is largest
+    (frame 0 where no frame has one), every view and keypoint of both models with the truth and the view's video
+    file."""
+    single = next(iter(models))
     t = int(np.nanargmax(worst)) if np.isfinite(worst).any() else 0
-    videos = ds.videos.get(session, {})
+    videos = ds.videos.get(columns["session"], {})
     rows = []
-    for method, xy in ((single, xy_s), (multi, xy_m)):
-        for v, name in enumerate(views):
-            for j, kp in enumerate(keypoints):
+    for method, xy in models.items():
+        for v, name in enumerate(list(ds.view_names)):
+            for j, kp in enumerate(list(ds.keypoint_names)):
                 rows.append(
                     {
-                        "dataset": ds.name,
-                        "session": session,
+                        **columns,
                         "method": method,
                         "frame": t,
                         "view": name,
@@ -122,11 +157,7 @@ def view_trace_tables(
                         "score": float(worst[t]),
                     }
                 )
-    return {
-        "view_traces": traces,
-        "view_reprojection": pd.concat(reproj, ignore_index=True),
-        "view_frames": pd.DataFrame(rows),
-    }
+    return pd.DataFrame(rows)
 
 
 def write_view_traces(cfg, tracker, runs, tables_dir: Path) -> list[Path]:

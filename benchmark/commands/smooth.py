@@ -46,6 +46,7 @@ import time
 import uuid
 import warnings
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -121,10 +122,14 @@ def _summary(
     method: str,
     seconds: float,
     written: list[Path],
-    never=None,
-    views=None,
+    *,
+    never: np.ndarray | None = None,
+    views: list[str] | None = None,
     reproj: np.ndarray | None = None,
 ) -> str:
+    """The printed summary: per keypoint the fitted s, NLL and inflated fraction; the keypoints (and, without a 3D
+    estimate, the views) written as NaN because no member predicted them (``never``, ``(V, K)``); the median
+    reprojection error per view and keypoint (``reproj``, ``(V, K)``); and the files written."""
     lines = [
         f"bench smooth: postprocess={method}, {result.mean.shape[0]} frames, {result.mean.shape[1]} views, "
         f"{len(keypoints)} keypoints, {seconds:.2f} s"
@@ -223,10 +228,20 @@ class _Staging:
                 break
 
 
-def main(cfg: DictConfig) -> None:
-    """Entry point of `bench smooth` (see the module docstring)."""
-    start = time.perf_counter()
-    enable_compilation_cache(cfg.get("jax_cache_dir"))
+class _Ensemble(NamedTuple):
+    """The members' predictions as `load_ensemble` reads them, outliers screened, and where they came from."""
+
+    preds: np.ndarray  # (M, T, V, K, 2)
+    likelihood: np.ndarray  # (M, T, V, K)
+    index: list[str]  # the frames' names
+    keypoints: list[str]
+    outliers: list[str]  # entries made NaN by on_outlier=nan, one line each
+    first: dict[str, Path]  # per view, the first member's file as the user named it
+    foreign: bool  # the members were SLEAP / DeepLabCut files, read as the suite's CSVs
+
+
+def _views(cfg: DictConfig) -> list[str]:
+    """The views, after checking that the required settings are given and the views are distinct."""
     for key in ("input_dir", "views", "out_dir"):
         if OmegaConf.is_missing(cfg, key) or cfg.get(key) is None:
             raise SmoothInputError(f"{key}=... is required (see `bench --help`)")
@@ -235,13 +250,16 @@ def main(cfg: DictConfig) -> None:
         raise SmoothInputError(f"views must be distinct and non-empty, got {views}")
     if OUTPUT_3D in {f"{v}.csv" for v in views}:
         raise SmoothInputError(f"views: a view named '3d' would overwrite the 3D output {OUTPUT_3D}")
-    name = postprocessor_name(cfg.postprocess)
-    input_dir, out_dir = Path(cfg.input_dir), Path(cfg.out_dir)
-    rig = _load_rig(cfg, views) if cfg.get("calibration") else None
-    individual = None if cfg.get("individual") is None else str(cfg.individual)
+    return views
+
+
+def _read_ensemble(cfg: DictConfig, views: list[str], individual: str | None, rig) -> _Ensemble:
+    """Read the members of ``input_dir`` (SLEAP / DeepLabCut files converted to the suite's CSVs first) and screen
+    their outliers. An error in a converted file names the user's file, not the temporary copy."""
+    input_dir = Path(cfg.input_dir)
     with tempfile.TemporaryDirectory(prefix="bench-smooth-members-") as tmp:
         sources = {}  # written CSV -> the user's SLEAP / DeepLabCut file it came from
-        if holds_foreign_predictions(input_dir):  # SLEAP / DeepLabCut files: read as the suite's CSVs first
+        if holds_foreign_predictions(input_dir):
             sources = write_foreign_members(input_dir, views, individual, Path(tmp))
         try:
             members = discover_files(Path(tmp) if sources else input_dir, views)
@@ -254,22 +272,63 @@ def main(cfg: DictConfig) -> None:
         except BenchUserError as err:
             if not sources:
                 raise
-            message = str(err)  # name the user's file, not the converted copy
+            message = str(err)
             for written, source in sources.items():
                 message = message.replace(str(written), str(source))
             raise SmoothInputError(message) from None
     member = next(iter(members.values()))
-    first = {v: sources.get(member[v], member[v]) for v in views}  # the first member's files, in the views' order
-    if preds.shape[1] == 0:
-        raise SmoothInputError(f"{first[views[0]]}: no frames (a header without data rows); nothing to smooth")
-    check_postprocessor(cfg.postprocess, len(views), len(keypoints))
-    if cfg.get("slp_out") and not (sources and all(p.suffix.lower() == ".slp" for p in first.values())):
+    first = {v: sources.get(member[v], member[v]) for v in views}
+    return _Ensemble(preds, likelihood, index, keypoints, outliers, first, bool(sources))
+
+
+def _check_settings(cfg: DictConfig, ens: _Ensemble, views: list[str], rig, name: str) -> None:
+    """Refuse settings the loaded ensemble cannot serve, before any output is made."""
+    if ens.preds.shape[1] == 0:
+        raise SmoothInputError(f"{ens.first[views[0]]}: no frames (a header without data rows); nothing to smooth")
+    check_postprocessor(cfg.postprocess, len(views), len(ens.keypoints))
+    if cfg.get("slp_out") and not (ens.foreign and all(p.suffix.lower() == ".slp" for p in ens.first.values())):
         raise SmoothInputError("slp_out=true: the members must be SLEAP .slp files (it writes their videos back)")
     if needs_calibration(cfg.postprocess) and rig is None:
         raise SmoothInputError(f"postprocess {name!r} needs calibration=<toml>")
-    scale = None
     if (cfg.get("heldout_dir") is None) != (cfg.get("heldout_labels") is None):
         raise SmoothInputError("heldout_dir and heldout_labels go together: give both or neither")
+
+
+def _smooth(cfg: DictConfig, ens: _Ensemble, rig, scale) -> tuple:
+    """``(result, never, failed)``: the post-processor's result, variances scaled by the held-out factor ``scale``
+    (None: unscaled), with NaN where no member predicted (``never``) and where the smoother gave no finite value
+    (``failed``)."""
+    result = run_postprocessor(cfg.postprocess, ens.preds, ens.likelihood, rig)
+    if scale is not None:
+        from methods.postprocess.calibration import scale_variance
+
+        result = scale_variance(result, scale)
+    result, never = blank_unobserved(result, ens.preds)
+    result, failed = blank_nonfinite(result, never)
+    return result, never, failed
+
+
+def _mean_likelihood(preds: np.ndarray, likelihood: np.ndarray) -> np.ndarray:
+    """``(T, V, K)`` mean likelihood over the members that predicted each entry (NaN where none did)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # frames where every member is NaN
+        valid = np.all(np.isfinite(preds), axis=-1)
+        return np.nanmean(np.where(valid, likelihood, np.nan), axis=0)
+
+
+def main(cfg: DictConfig) -> None:
+    """Entry point of `bench smooth` (see the module docstring)."""
+    start = time.perf_counter()
+    enable_compilation_cache(cfg.get("jax_cache_dir"))
+    views = _views(cfg)
+    name = postprocessor_name(cfg.postprocess)
+    input_dir, out_dir = Path(cfg.input_dir), Path(cfg.out_dir)
+    rig = _load_rig(cfg, views) if cfg.get("calibration") else None
+    individual = None if cfg.get("individual") is None else str(cfg.individual)
+    ens = _read_ensemble(cfg, views, individual, rig)
+    keypoints = ens.keypoints
+    _check_settings(cfg, ens, views, rig, name)
+    scale = None
     if cfg.get("heldout_dir") is not None:
         scale, n_heldout = heldout_variance_scale(
             Path(cfg.heldout_dir), Path(cfg.heldout_labels), views, list(keypoints)
@@ -277,25 +336,22 @@ def main(cfg: DictConfig) -> None:
     _check_out_dir(out_dir, input_dir, [f"{v}.csv" for v in views] + [OUTPUT_3D, OUTPUT_SLP])
     staging = _Staging(out_dir)
     try:
-        result = run_postprocessor(cfg.postprocess, preds, likelihood, rig)
-        if scale is not None:
-            from methods.postprocess.calibration import scale_variance
-
-            result = scale_variance(result, scale)
-        result, never = blank_unobserved(result, preds)
-        result, failed = blank_nonfinite(result, never)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # frames where every member is NaN
-            valid = np.all(np.isfinite(preds), axis=-1)
-            mean_like = np.nanmean(np.where(valid, likelihood, np.nan), axis=0)
-        written = write_outputs(staging.path, result, mean_like, index, keypoints, views, scorer=name)
+        result, never, failed = _smooth(cfg, ens, rig, scale)
+        mean_like = _mean_likelihood(ens.preds, ens.likelihood)
+        written = write_outputs(staging.path, result, mean_like, ens.index, keypoints, views, scorer=name)
         if cfg.get("slp_out"):
             from benchmark.convert.sleap import write_smoothed_slp
 
             score = np.nan_to_num(mean_like, nan=0.0)
             written.append(
                 write_smoothed_slp(
-                    staging.path / OUTPUT_SLP, first, list(keypoints), index, result.mean, score, individual
+                    staging.path / OUTPUT_SLP,
+                    ens.first,
+                    list(keypoints),
+                    ens.index,
+                    result.mean,
+                    score,
+                    track_name=individual,
                 )
             )
         written = staging.commit(written)
@@ -303,8 +359,9 @@ def main(cfg: DictConfig) -> None:
         staging.discard()
         raise
     reproj = reprojection_table(result, rig)
-    print(_summary(result, keypoints, name, time.perf_counter() - start, written, never, views, reproj))
-    for line in _nan_notes(outliers, failed, views, keypoints):
+    seconds = time.perf_counter() - start
+    print(_summary(result, keypoints, name, seconds, written, never=never, views=views, reproj=reproj))
+    for line in _nan_notes(ens.outliers, failed, views, keypoints):
         print(line)
     if scale is not None:
         print(

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from benchmark.convert.dlc import DLC_SUFFIXES, read_dlc
 from benchmark.convert.session import ConvertInputError, Session, rig_for_views
-from benchmark.convert.sleap import SLEAP_SUFFIXES, read_sleap, read_sleap_folder
+from benchmark.convert.sleap import SLEAP_SUFFIXES, read_sleap
 from methods.geometry.calibration import read_calibration
 
 __all__ = ["FORMATS", "ConvertInputError", "Session", "detect_format", "read_session"]
@@ -77,8 +77,6 @@ def read_session(
     if calibration is not None and not Path(calibration).is_file():
         raise ConvertInputError(f"calibration={calibration}: no such file")
     if fmt in ("slp", "sleap_h5"):
-        if path.is_dir():
-            return read_sleap_folder(path, views, individual, calibration)
         return read_sleap(path, views, individual, calibration)
     if fmt == "dlc":
         session = read_dlc(path, views, individual)

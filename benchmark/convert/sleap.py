@@ -19,7 +19,7 @@ import numpy as np
 from benchmark.convert.session import ConvertInputError, Session, ViewTable, rig_for_views
 from methods.geometry import Camera, CameraRig
 
-__all__ = ["SLEAP_SUFFIXES", "load_labels", "read_sleap", "read_sleap_folder", "rig_from_session", "write_smoothed_slp"]
+__all__ = ["SLEAP_SUFFIXES", "load_labels", "read_sleap", "rig_from_session", "write_smoothed_slp"]
 
 SLEAP_SUFFIXES = (".slp", ".h5")
 
@@ -126,9 +126,13 @@ def _assemble(
     keypoints: list[str],
     user: dict,
     pred: dict,
+    *,
     member: str,
     path: Path,
 ) -> Session:
+    """The `Session` of the chosen track's ``user`` labels and ``pred`` predictions (``{(view, frame): (xy,
+    scores)}``, `_tables`) over every frame either holds: the predictions are ``member``'s, their scores clipped
+    to [0, 1] (and the clipping noted); ``path`` names the input in the error for no instances at all."""
     frames = sorted({f for _, f in user} | {f for _, f in pred})
     row = {f: i for i, f in enumerate(frames)}
     T, K = len(frames), len(keypoints)
@@ -176,9 +180,11 @@ def read_sleap(
     individual: str | None = None,
     calibration: Path | None = None,
 ) -> Session:
-    """One SLEAP file. With a recording session, its cameras are the views and its camera group the rig
-    (``calibration=`` replaces it); without one, the file is one view named by ``views=[<name>]`` or by its
-    video's file name."""
+    """A SLEAP input: sleap-anipose's folder (`_read_camera_folders`) or one file. A file with a recording session
+    has that session's cameras as its views and its camera group as the rig (``calibration=`` replaces it); one
+    without is one view named by ``views=[<name>]`` or by its video's file name."""
+    if path.is_dir():
+        return _read_camera_folders(path, _camera_folders(path, views), individual, calibration)
     labels = load_labels(path)
     keypoints, edges = _keypoints(labels, path)
     track = _pick_track(labels, individual, path)
@@ -203,7 +209,7 @@ def read_sleap(
         view = views[0] if views else Path(str(labels.videos[0].filename).replace("\\", "/")).stem
         video_by_view, order, rig = {id(labels.videos[0]): view}, [view], None
     user, pred = _tables(labels, video_by_view, track, keypoints, path)
-    session = _assemble(path.stem, order, keypoints, user, pred, path.stem, path)
+    session = _assemble(path.stem, order, keypoints, user, pred, member=path.stem, path=path)
     session.edges = edges
     session.rig = rig
     if calibration is not None:
@@ -217,20 +223,22 @@ def read_sleap(
     return session.select_views(list(views), path) if views and sessions else session
 
 
-def read_sleap_folder(
-    folder: Path,
-    views: Sequence[str] | None = None,
-    individual: str | None = None,
-    calibration: Path | None = None,
-) -> Session:
-    """sleap-anipose's layout: one sub-folder per camera, each with one ``.slp`` or ``.analysis.h5`` of the
-    same skeleton, and ``calibration.toml`` beside them (or ``calibration=``)."""
+def _camera_folders(folder: Path, views: Sequence[str] | None) -> list[Path]:
+    """The camera folders of sleap-anipose's layout: those named by ``views``, in that order, else every visible
+    sub-folder, sorted."""
     cams = sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith("."))
     if views:
         missing = [v for v in views if not (folder / v).is_dir()]
         if missing:
             raise ConvertInputError(f"{folder}: no camera folder for views {missing}; it has {[c.name for c in cams]}")
         cams = [folder / v for v in views]
+    return cams
+
+
+def _read_camera_folders(folder: Path, cams: list[Path], individual: str | None, calibration: Path | None) -> Session:
+    """sleap-anipose's layout: one sub-folder per camera (``cams``), each with one ``.slp`` or ``.analysis.h5`` of
+    the same skeleton, and ``calibration.toml`` beside them (or ``calibration=``); a camera folder without a SLEAP
+    file is left out."""
     user, pred, keypoints, edges, order = {}, {}, None, [], []
     member = None
     for cam in cams:
@@ -255,7 +263,7 @@ def read_sleap_folder(
         order.append(cam.name)
     if not order:
         raise ConvertInputError(f"{folder}: no camera folder holds a .slp or .analysis.h5 file")
-    session = _assemble(folder.name, order, keypoints, user, pred, member, folder)
+    session = _assemble(folder.name, order, keypoints, user, pred, member=member, path=folder)
     session.edges = edges
     toml = calibration or (folder / "calibration.toml")
     if Path(toml).is_file():
@@ -286,6 +294,7 @@ def write_smoothed_slp(
     frames: list[str],
     xy: np.ndarray,
     score: np.ndarray,
+    *,
     track_name: str | None,
 ) -> Path:
     """Write a smoother's output back as a SLEAP ``.slp``: one predicted instance per frame and view.

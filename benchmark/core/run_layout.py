@@ -34,29 +34,12 @@ class RunFolder:
     def __post_init__(self) -> None:
         object.__setattr__(self, "root", Path(self.root))
 
-    @property
-    def best_checkpoint(self) -> Path:
-        return self.root / BEST_CKPT
-
-    @property
-    def last_checkpoint(self) -> Path:
-        return self.root / LAST_CKPT
-
-    @property
-    def curves(self) -> Path:
-        return self.root / "metrics.csv"
-
-    @property
-    def config(self) -> Path:
-        return self.root / "config.json"
-
-    @property
-    def summary(self) -> Path:
-        return self.root / "summary.json"
-
-    @property
-    def predictions(self) -> Path:
-        return self.root / "predictions"
+    best_checkpoint = property(lambda self: self.root / BEST_CKPT, doc="the best validation state")
+    last_checkpoint = property(lambda self: self.root / LAST_CKPT, doc="the last state")
+    curves = property(lambda self: self.root / "metrics.csv", doc="the training curves (Lightning's CSV logger)")
+    config = property(lambda self: self.root / "config.json", doc="the composed config that made the run")
+    summary = property(lambda self: self.root / "summary.json", doc="timings and pixel errors per split")
+    predictions = property(lambda self: self.root / "predictions", doc="the prediction CSVs")
 
     def prediction(self, part: str, view: str) -> Path:
         """``predictions/<part>_<view>.csv``: ``part`` is train, val, test or ``video_<session>``."""

@@ -17,7 +17,7 @@ from methods.contracts import MultiViewSample
 if TYPE_CHECKING:
     from methods.geometry import CameraRig
 
-__all__ = ["MultiViewDataset", "read_image_rgb", "mask_out_of_frame", "concat_datasets"]
+__all__ = ["MultiViewDataset", "read_image_rgb", "mask_out_of_frame", "concat_datasets", "dataset_identity"]
 
 
 def read_image_rgb(path: Path) -> np.ndarray:
@@ -46,6 +46,15 @@ def mask_out_of_frame(
         outside = (x < 0) | (y < 0) | (x > hw[..., 1]) | (y > hw[..., 0])
     labels[outside] = np.nan
     return labels
+
+
+def dataset_identity(
+    root: Path, name: str | None, version: int, views: Sequence[str], keypoints: Sequence[str]
+) -> dict[str, Any]:
+    """The `MultiViewDataset` fields that name a loaded dataset and its axes, the same for its rows and its
+    fixed test set: ``name`` (the folder's name when None or empty), ``version``, ``root``, ``view_names`` and
+    ``keypoint_names``."""
+    return dict(name=name or root.name, version=version, root=root, view_names=views, keypoint_names=keypoints)
 
 
 class MultiViewDataset(Sequence):
@@ -180,12 +189,7 @@ class MultiViewDataset(Sequence):
         """A dataset of the given rows (indices or frame ids), in that order; keeps ``test``."""
         idx = [self.index_of(r) if isinstance(r, str) else int(r) for r in rows]
         pick = lambda a: None if a is None else a[idx]
-        return MultiViewDataset(
-            name=self.name,
-            version=self.version,
-            root=self.root,
-            view_names=self.view_names,
-            keypoint_names=self.keypoint_names,
+        return self._with_rows(
             frame_ids=[self.frame_ids[i] for i in idx],
             labels=self.labels[idx],
             image_paths=[self.image_paths[i] for i in idx],
@@ -195,10 +199,23 @@ class MultiViewDataset(Sequence):
             bboxes=pick(self.bboxes),
             sessions=[self.sessions[i] for i in idx],
             rigs=self._shared_rig if self._shared_rig is not None else self._rigs,
+        )
+
+    def _with_rows(self, **rows: Any) -> MultiViewDataset:
+        """A dataset with this one's dataset-wide fields (name, version, root, views, keypoints, videos, view
+        windows, test set, meta) and the given per-row fields and rigs: what `select` and `concat_datasets`
+        make, which change the rows and keep the dataset."""
+        return MultiViewDataset(
+            name=self.name,
+            version=self.version,
+            root=self.root,
+            view_names=self.view_names,
+            keypoint_names=self.keypoint_names,
             videos=self.videos,
             view_crops=self.view_crops,
             test=self.test,
             meta=self.meta,
+            **rows,
         )
 
     # --- calibration -------------------------------------------------------------------------------
@@ -306,12 +323,7 @@ def concat_datasets(first: MultiViewDataset, extra: MultiViewDataset) -> MultiVi
         rigs = {**{s: r for s, r in extra.rigs.items()}, **first.rigs}
         if first._shared_rig is not None and extra._shared_rig is not None:
             rigs = first._shared_rig
-    return MultiViewDataset(
-        name=first.name,
-        version=first.version,
-        root=first.root,
-        view_names=first.view_names,
-        keypoint_names=first.keypoint_names,
+    return first._with_rows(
         frame_ids=[*first.frame_ids, *extra.frame_ids],
         labels=np.concatenate([first.labels, extra.labels]),
         image_paths=[*first.image_paths, *extra.image_paths],
@@ -321,8 +333,4 @@ def concat_datasets(first: MultiViewDataset, extra: MultiViewDataset) -> MultiVi
         bboxes=both(first.bboxes, extra.bboxes),
         sessions=[*first.sessions, *extra.sessions],
         rigs=rigs,
-        videos=first.videos,
-        view_crops=first.view_crops,
-        test=first.test,
-        meta=first.meta,
     )

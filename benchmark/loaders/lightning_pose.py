@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.loaders.dataset import MultiViewDataset, mask_out_of_frame
+from benchmark.loaders.dataset import MultiViewDataset, dataset_identity, mask_out_of_frame
 from benchmark.loaders.errors import DatasetError, DatasetFileNotFoundError, file_error
 from benchmark.loaders.layout import LayoutRows, read_layout
 
@@ -130,11 +130,7 @@ def load_lightning_pose(
     kp_index = [file_kps.index(k) for k in keypoints]
     sessions = sorted({*layout.rows.sessions, *([] if layout.new is None else layout.new.sessions)})
     common = dict(
-        name=name or root.name,
-        version=version,
-        root=root,
-        view_names=views,
-        keypoint_names=keypoints,
+        **dataset_identity(root, name, version, views, keypoints),
         rigs=load_rigs(root, views, sessions, calibrated),
         videos=layout.videos,
         meta=meta,

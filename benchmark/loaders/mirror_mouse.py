@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.loaders.dataset import MultiViewDataset, mask_out_of_frame
+from benchmark.loaders.dataset import MultiViewDataset, dataset_identity, mask_out_of_frame
 from benchmark.loaders.errors import DatasetFileNotFoundError, file_error
 from benchmark.loaders.layout import VIDEO_EXTENSIONS, image_hw, require_file
 from benchmark.loaders.lp_csv import read_lp_csv
@@ -89,15 +89,7 @@ def load_mirror_fused(
         for p in sorted((root / "videos").iterdir()):
             if p.suffix.lower() in VIDEO_EXTENSIONS:
                 videos[p.stem] = {v: p for v in views}
-    common = dict(
-        name=name or root.name,
-        version=version,
-        root=root,
-        view_names=views,
-        keypoint_names=keypoints,
-        videos=videos,
-        meta=meta,
-    )
+    common = dict(**dataset_identity(root, name, version, views, keypoints), videos=videos, meta=meta)
     test = None
     new_path = csv_path.with_name(f"{csv_path.stem}_new{csv_path.suffix}")
     if new_path.exists():

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -83,29 +84,11 @@ def write_pseudo_labeled(
     """
     out = Path(out)
     views, cropped = list(ds.view_names), ds.bboxes is not None
-    if ds.view_crops is not None:
-        raise DatasetError(
-            f"{ds.root}: views are cut from fused frames (view_crops); pseudo-labeling "
-            "writes one image per view, which this dataset's rows cannot mix with"
-        )
-    if cropped and (crop is None or crop_hw is None):
-        raise ValueError(f"{ds.name} is cropped: write_pseudo_labeled needs crop (margin, min_size) and crop_hw")
-    if cropped:  # the top-down path's crop sampling
-        from methods.contracts import full_to_crop
-        from methods.networks.topdown import crop_view
+    _check_writable(ds, crop, crop_hw)
     with atomic_dir(out) as tmp:
-        index = {v: [] for v in views}
-        labels = {v: [] for v in views}
-        boxes = {v: [] for v in views}
+        rows = {v: _ViewRows() for v in views}
         for session, (frames, xy) in sorted(picks.items()):
-            frames, xy = np.asarray(frames, int), np.asarray(xy, float)
-            if session not in ds.videos:
-                raise DatasetError(f"{ds.root}: no video session {session!r} (has {sorted(ds.videos)})")
-            if xy.shape != (len(frames), len(views), len(ds.keypoint_names), 2):
-                raise ValueError(
-                    f"{session}: pseudo-labels have shape {xy.shape}, expected "
-                    f"{(len(frames), len(views), len(ds.keypoint_names), 2)}"
-                )
+            frames, xy = _session_picks(ds, session, frames, xy)
             for v, view in enumerate(views):
                 images = video_frames(ds.videos[session][view], frames)
                 folder = tmp / "labeled-data" / f"{session}_{view}"
@@ -114,42 +97,108 @@ def write_pseudo_labeled(
                     name = f"img{frame:06d}.png"
                     image, label = images[int(frame)], xy[i, v]
                     if cropped:
-                        finite = label[np.isfinite(label).all(axis=-1)]
-                        if not len(finite):
-                            raise ValueError(
-                                f"{session} frame {frame} view {view}: no finite pseudo-label to crop around"
-                            )
-                        box = crop_boxes(finite, float(crop.get("margin", 0.2)), float(crop.get("min_size", 12)))
-                        image = crop_view(image, box, crop_hw)
-                        label = full_to_crop(label, box, crop_hw)
-                        boxes[view].append(box)
-                    if not cv2.imwrite(str(folder / name), np.ascontiguousarray(image[..., ::-1])):  # RGB -> BGR
-                        raise OSError(f"{folder / name}: could not write the image")
-                    index[view].append(image_path(session, view, name))
-                    labels[view].append(label)
-        k = len(ds.keypoint_names)
-        tables = [
-            LabelTable(
-                index=index[v], keypoints=ds.keypoint_names, xy=np.asarray(labels[v]).reshape(-1, k, 2), scorer=SCORER
-            )
-            for v in views
-        ]
-        write_labels(
-            tmp, views, tables, bboxes=[np.asarray(boxes[v]).reshape(-1, 4) for v in views] if cropped else None
-        )
+                        where = f"{session} frame {frame} view {view}"
+                        image, label, box = _crop_around_labels(image, label, crop, crop_hw, where)
+                        rows[view].boxes.append(box)
+                    _write_png(folder / name, image)
+                    rows[view].index.append(image_path(session, view, name))
+                    rows[view].labels.append(label)
+        _write_tables(tmp, ds, rows, cropped)
         _write_cameras(tmp, ds, sorted(picks))
-        record = {
-            "source": ds.name,
-            "source_root": str(ds.root),
-            "source_version": ds.version,
-            "sessions": {s: [int(f) for f in picks[s][0]] for s in sorted(picks)},
-            **dict(provenance or {}),
-        }
-        (tmp / "pseudo_labels.json").write_text(json.dumps(record, indent=2))
+        _write_record(tmp, ds, picks, provenance)
     return out
 
 
+@dataclass
+class _ViewRows:
+    """One view's label rows as they are written: image paths, labels and (cropped datasets) crop boxes."""
+
+    index: list[str] = field(default_factory=list)
+    labels: list[np.ndarray] = field(default_factory=list)
+    boxes: list[np.ndarray] = field(default_factory=list)
+
+
+def _check_writable(ds: MultiViewDataset, crop: Mapping[str, float] | None, crop_hw: tuple[int, int] | None) -> None:
+    """Refuse a source whose rows a one-image-per-view layout cannot hold, or a cropped one without its box rule."""
+    if ds.view_crops is not None:
+        raise DatasetError(
+            f"{ds.root}: views are cut from fused frames (view_crops); pseudo-labeling "
+            "writes one image per view, which this dataset's rows cannot mix with"
+        )
+    if ds.bboxes is not None and (crop is None or crop_hw is None):
+        raise ValueError(f"{ds.name} is cropped: write_pseudo_labeled needs crop (margin, min_size) and crop_hw")
+
+
+def _session_picks(ds: MultiViewDataset, session: str, frames, xy) -> tuple[np.ndarray, np.ndarray]:
+    """One session's picks as ``(frames (N,) int, xy (N, V, K, 2) float)``, refused when ``ds`` has no video
+    session of that name or the pseudo-labels do not have one point per frame, view and keypoint."""
+    frames, xy = np.asarray(frames, int), np.asarray(xy, float)
+    if session not in ds.videos:
+        raise DatasetError(f"{ds.root}: no video session {session!r} (has {sorted(ds.videos)})")
+    expected = (len(frames), len(ds.view_names), len(ds.keypoint_names), 2)
+    if xy.shape != expected:
+        raise ValueError(f"{session}: pseudo-labels have shape {xy.shape}, expected {expected}")
+    return frames, xy
+
+
+def _crop_around_labels(
+    image: np.ndarray, label: np.ndarray, crop: Mapping[str, float], crop_hw: tuple[int, int], where: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(crop image, label in crop pixels, box)``: the square box around the finite pseudo-labels that the
+    dataset's labeled crops follow (``crop``'s margin and min_size), sampled at ``crop_hw`` as top-down
+    prediction samples its crops, so the row is like the dataset's own."""
+    from methods.contracts import full_to_crop
+    from methods.networks.topdown import crop_view
+
+    finite = label[np.isfinite(label).all(axis=-1)]
+    if not len(finite):
+        raise ValueError(f"{where}: no finite pseudo-label to crop around")
+    box = crop_boxes(finite, float(crop.get("margin", 0.2)), float(crop.get("min_size", 12)))
+    return crop_view(image, box, crop_hw), full_to_crop(label, box, crop_hw), box
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    """Write an RGB uint8 image as PNG (OpenCV takes BGR); a failed write raises instead of passing silently."""
+    if not cv2.imwrite(str(path), np.ascontiguousarray(image[..., ::-1])):
+        raise OSError(f"{path}: could not write the image")
+
+
+def _write_tables(root: Path, ds: MultiViewDataset, rows: Mapping[str, _ViewRows], cropped: bool) -> None:
+    """The ``CollectedData_<view>.csv`` of every view and, for a cropped dataset, its ``bboxes_<view>.csv``."""
+    views, k = list(ds.view_names), len(ds.keypoint_names)
+    tables = [
+        LabelTable(
+            index=rows[v].index,
+            keypoints=ds.keypoint_names,
+            xy=np.asarray(rows[v].labels).reshape(-1, k, 2),
+            scorer=SCORER,
+        )
+        for v in views
+    ]
+    boxes = [np.asarray(rows[v].boxes).reshape(-1, 4) for v in views] if cropped else None
+    write_labels(root, views, tables, bboxes=boxes)
+
+
+def _write_record(
+    root: Path,
+    ds: MultiViewDataset,
+    picks: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    provenance: Mapping[str, Any] | None,
+) -> None:
+    """``pseudo_labels.json``: the source dataset, the frames picked per session and ``provenance``'s fields."""
+    record = {
+        "source": ds.name,
+        "source_root": str(ds.root),
+        "source_version": ds.version,
+        "sessions": {s: [int(f) for f in picks[s][0]] for s in sorted(picks)},
+        **dict(provenance or {}),
+    }
+    (root / "pseudo_labels.json").write_text(json.dumps(record, indent=2))
+
+
 def _write_cameras(root: Path, ds: MultiViewDataset, sessions: list[str]) -> None:
+    """The cameras of a calibrated ``ds``: one ``calibration.toml`` where every session has the same rig, else one
+    ``calibrations/<session>.toml`` per session written."""
     from methods.geometry import write_calibration
 
     if not ds.calibrated:

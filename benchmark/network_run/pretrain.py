@@ -57,6 +57,8 @@ __all__ = [
     "check_in_domain",
     "check_run_backbone",
     "read_provenance",
+    "request_of",
+    "request_digests",
 ]
 
 BENCH_PRETRAIN = "bench-pretrain"  # the backbone.weights value that means "this suite's pretrained file"
@@ -150,7 +152,7 @@ def _head_settings(cfg: Any) -> dict[str, Any]:
     return {k: train[k] for k in HEAD_SETTINGS}
 
 
-def _request(cfg: Any) -> dict[str, Any]:
+def request_of(cfg: Any) -> dict[str, Any]:
     """Everything the pretrained file depends on."""
     backbone = dict(to_plain(cfg.backbone))
     section = {k: v for k, v in dict(to_plain(cfg.pretrain)).items() if k not in ("cache_dir", "ship")}
@@ -180,11 +182,11 @@ def _input_size(cfg: Any, dataset: dict[str, Any]) -> tuple[int, int]:
 
 def pretrain_key(cfg: Any) -> str:
     """The cache key of the pretrained backbone a config asks for (16 hex digits)."""
-    return config_hash(_request(cfg))
+    return config_hash(request_of(cfg))
 
 
 def pretrained_dir(cfg: Any, request: dict[str, Any] | None = None) -> Path:
-    """``<cache_dir>/<backbone>-<objective>-<key>`` (``request``: the config's `_request`, when already made)."""
+    """``<cache_dir>/<backbone>-<objective>-<key>`` (``request``: the config's `request_of`, when already made)."""
     name = str(cfg.backbone.name).replace("/", "_")
     key = config_hash(request) if request is not None else pretrain_key(cfg)
     return Path(str(cfg.pretrain.cache_dir)) / f"{name}-{cfg.pretrain.objective}-{key}"
@@ -279,7 +281,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
     _check(cfg)
     options = _options(cfg)
     try:
-        request = _request(cfg)  # composes every corpus's config: made once here
+        request = request_of(cfg)  # composes every corpus's config: made once here
     except SynthConfigError as err:
         raise PretrainConfigError(f"pretrain.datasets: {err}") from None
     out = pretrained_dir(cfg, request)
@@ -335,7 +337,7 @@ def _pretrain_into(tmp: Path, cfg: Any, request: dict[str, Any], options, *, pro
             for c in corpora
         ],
         "corpus": _corpus_record(cfg, request, corpora, options.objective),
-        "request_digests": _request_digests(request),
+        "request_digests": request_digests(request),
         "code": request["code"],
         "render_seconds": round(render_seconds, 1),
         "train": describe(result),
@@ -353,8 +355,8 @@ def _pretrain_into(tmp: Path, cfg: Any, request: dict[str, Any], options, *, pro
     )
 
 
-def _request_digests(request: dict[str, Any]) -> dict[str, str]:
-    """One hash per part of a `_request`, so a shipped file can say which part it was made without."""
+def request_digests(request: dict[str, Any]) -> dict[str, str]:
+    """One hash per part of a `request_of` request, so a shipped file can say which part it was made without."""
     return {part: config_hash({part: value}) for part, value in request.items()}
 
 
@@ -372,7 +374,7 @@ def _shipped_alike(name: str, datasets: list[str]) -> list[Path]:
 def _say_why_not_shipped(name: str, request: dict[str, Any]) -> None:
     """When the package ships a backbone of the same backbone, objective and corpus datasets under another key
     (the pretraining code or schedule changed since it was made), say so and what differs before rebuilding."""
-    asked = _request_digests(request)
+    asked = request_digests(request)
     for folder in _shipped_alike(name, request["pretrain"]["datasets"]):
         had = (read_provenance(folder / WEIGHTS_FILE) or {}).get("request_digests") or {}
         differs = sorted(k for k in asked if had.get(k) != asked[k])

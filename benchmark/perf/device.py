@@ -85,9 +85,9 @@ def device_rows(device: str, batch: int = 8, steps: int = 10, warmup: int = 3) -
                 samples,
                 rig,
                 hw,
-                batch,
-                steps,
-                warmup,
+                batch=batch,
+                steps=steps,
+                warmup=warmup,
                 accelerator=device,
                 precision=precision,
             )

@@ -109,7 +109,11 @@ def synthetic_samples(n: int, views: int, hw: tuple[int, int], keypoints: int, s
     return out, rig
 
 
-def _bare(backbone: dict, views: int, hw: tuple[int, int], batch: int, joint: bool, steps: int, warmup: int) -> float:
+def _bare(
+    backbone: dict, views: int, hw: tuple[int, int], batch: int, joint: bool, *, steps: int, warmup: int
+) -> float:
+    """Seconds of one bare backbone step (forward, backward, Adam): the minimum over ``steps`` after ``warmup``; the
+    ``views`` images side by side as one (``joint``, the MVT's token count) or as separate images (the SVT's)."""
     import timm
 
     h, w = hw
@@ -160,6 +164,7 @@ def train_step_time(
     samples,
     rig,
     hw,
+    *,
     batch: int,
     steps: int,
     warmup: int,
@@ -167,6 +172,8 @@ def train_step_time(
     precision: str | None = None,
     workers: int | None = None,
 ) -> tuple[float, Any]:
+    """``(seconds per step, trained module)``: full Lightning training steps of ``method_name`` on ``samples``
+    (the minimum over ``steps`` after ``warmup``), with the profile's loader unless ``workers`` is given."""
     import lightning as L
     from hydra.utils import instantiate
 
@@ -269,11 +276,11 @@ def benchmark_networks(
         fps: dict[tuple[str, int | None], float] = {}
         for _ in range(max(1, int(rounds))):
             for joint in (True, False):
-                t = _bare(backbone, views, hw, batch, joint, n_steps, warmup)
+                t = _bare(backbone, views, hw, batch, joint, steps=n_steps, warmup=warmup)
                 bare[joint] = min(bare.get(joint, math.inf), t)
             for name, workers in works:
                 seconds, module = train_step_time(
-                    name, backbone, train, samples, rig, hw, batch, n_steps, warmup, workers=workers
+                    name, backbone, train, samples, rig, hw, batch=batch, steps=n_steps, warmup=warmup, workers=workers
                 )
                 timed[name, workers] = min(timed.get((name, workers), math.inf), seconds)
                 if (name, workers) not in fps:

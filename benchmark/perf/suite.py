@@ -32,7 +32,9 @@ def timed(fn: Callable[[], object], repeats: int) -> tuple[object, float, float]
     return result, max(first - run, 0.0), run
 
 
-def _row(work, size, compile_s, run_s, target, s=None, nll=None, note=""):
+def _row(work, size, compile_s, run_s, target, *, s=None, nll=None, note=""):
+    """One table row: the timings (seconds), the target (seconds, or None) and, for a smoother, its fitted ``s``
+    and NLL (summed over keypoints)."""
     return {
         "work": work,
         "size": size,
@@ -82,9 +84,9 @@ def linear_mirror_mouse(cfg: DictConfig) -> list[dict]:
             compile_s,
             run_s,
             1.5,
-            res.s,
-            res.nll,
-            f"NLL - grid best (per kp): {' '.join(f'{g:+.4f}' for g in gap)}; "
+            s=res.s,
+            nll=res.nll,
+            note=f"NLL - grid best (per kp): {' '.join(f'{g:+.4f}' for g in gap)}; "
             f"inflated {' '.join(f'{f:.1%}' for f in res.inflated_fraction)}",
         )
     ]
@@ -150,9 +152,9 @@ def nonlinear_synthetic(cfg: DictConfig) -> list[dict]:
             compile_s,
             run_s,
             10.0,
-            res.s,
-            res.nll,
-            f"px error {err:.3f} (median {med:.3f})",
+            s=res.s,
+            nll=res.nll,
+            note=f"px error {err:.3f} (median {med:.3f})",
         )
     ]
 
@@ -169,34 +171,20 @@ def linear_long(cfg: DictConfig) -> list[dict]:
     for T in lengths:
         p = preds[:, :T]
         res, compile_s, run_s = timed(lambda p=p: pp.eks_linear(p, None, inflate=True), cfg.repeats)
-        rows.append(
-            _row(
-                "linear mvEKS auto-s + inflation (synth-mouse)",
-                f"5m x {T}f x 2v x 7kp",
-                compile_s,
-                run_s,
-                10.0 if T == 30000 else None,
-                res.s,
-                res.nll,
-                f"{run_s / T * 1e6:.0f} us/frame; s fitted on the first {min(T, 10000)} frames",
-            )
-        )
+        note = f"{run_s / T * 1e6:.0f} us/frame; s fitted on the first {min(T, 10000)} frames"
+        rows.append(_long_row(T, res, compile_s, run_s, target=10.0 if T == 30000 else None, note=note))
     if cfg.long_full_fit:
-        T = max(lengths)
         res, compile_s, run_s = timed(lambda: pp.eks_linear(preds, None, inflate=True, s_fit_frames=None), 1)
-        rows.append(
-            _row(
-                "linear mvEKS auto-s + inflation (synth-mouse)",
-                f"5m x {T}f x 2v x 7kp",
-                compile_s,
-                run_s,
-                None,
-                res.s,
-                res.nll,
-                "s fitted on all frames (s_fit_frames=null)",
-            )
-        )
+        note = "s fitted on all frames (s_fit_frames=null)"
+        rows.append(_long_row(max(lengths), res, compile_s, run_s, target=None, note=note))
     return rows
+
+
+def _long_row(T: int, res, compile_s: float, run_s: float, *, target: float | None, note: str) -> dict:
+    """A `linear_long` row: the linear mvEKS fit ``res`` of the first ``T`` frames of the 5-member synth-mouse
+    ensemble, its timings (`timed`), and the s and NLL it chose."""
+    work, size = "linear mvEKS auto-s + inflation (synth-mouse)", f"5m x {T}f x 2v x 7kp"
+    return _row(work, size, compile_s, run_s, target, s=res.s, nll=res.nll, note=note)
 
 
 def pairwise_triangulation(cfg: DictConfig) -> list[dict]:

@@ -12,7 +12,9 @@ import numpy as np
 from jaxtyping import Float
 from scipy.ndimage import gaussian_filter1d
 
-__all__ = ["smooth_noise", "gait_phase", "fast_events", "smoothstep", "activity_gate"]
+__all__ = ["Signal", "smooth_noise", "gait_phase", "fast_events", "smoothstep", "activity_gate"]
+
+Signal = Float[np.ndarray, " time"]  # one value per frame
 
 
 def smooth_noise(
@@ -43,9 +45,7 @@ def smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def activity_gate(
-    rng: np.random.Generator, n_frames: int, mean_bout: float, p_active: float, ramp: float
-) -> Float[np.ndarray, " time"]:
+def activity_gate(rng: np.random.Generator, n_frames: int, mean_bout: float, p_active: float, ramp: float) -> Signal:
     """A smooth 0/1 gate: bouts of activity (1) and rest (0) with smooth ramps between them.
 
     Bout lengths are exponential with mean ``mean_bout`` frames; a bout is active with probability
@@ -73,8 +73,8 @@ def gait_phase(
     n_frames: int,
     fps: float,
     freq_hz: tuple[float, float],
-    speed: Float[np.ndarray, " time"] | None = None,
-) -> Float[np.ndarray, " time"]:
+    speed: Signal | None = None,
+) -> Signal:
     """Phase (rad) of a locomotion cycle whose frequency drifts smoothly within ``freq_hz``.
 
     ``phase_t = 2 pi sum_{s <= t} f_s / fps`` with ``f_t = speed_t * (lo + (hi - lo) sigmoid(noise_t))``;

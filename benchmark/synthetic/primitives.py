@@ -44,6 +44,12 @@ __all__ = [
 
 MISS = np.inf
 
+# The ray-primitive kernels' arrays: P rays against primitives with leading dims N (frames, primitives).
+RayDirections = Float[np.ndarray, "3 *N P"]  # unit directions, components first (``d[0]`` all x): contiguous products
+HitDistances = Float[np.ndarray, "*N P"]  # distance to each ray's first hit, ``MISS`` (inf) for none
+Points = Float[np.ndarray, "*N 3"]  # a point (capsule end, centre) or semi-axes per primitive
+Vec3 = Float[np.ndarray, "3"]  # the rays' common origin
+
 
 class Texture(NamedTuple):
     """Surface appearance of P primitives: RGB albedo and a pattern of amplitude ``amp`` and frequency ``freq``."""
@@ -131,13 +137,7 @@ def _dot(d: np.ndarray, v: np.ndarray) -> np.ndarray:
     return d[0] * v[..., 0, None] + d[1] * v[..., 1, None] + d[2] * v[..., 2, None]
 
 
-def capsule_t(
-    d: Float[np.ndarray, "3 *N P"],
-    origin: Float[np.ndarray, "3"],
-    a: Float[np.ndarray, "*N 3"],
-    b: Float[np.ndarray, "*N 3"],
-    radius: Float[np.ndarray, "*N"],
-) -> Float[np.ndarray, "*N P"]:
+def capsule_t(d: RayDirections, origin: Vec3, a: Points, b: Points, radius: Float[np.ndarray, "*N"]) -> HitDistances:
     """Distance to the first hit of rays ``origin + t d`` with capsules (inf = miss); leading dims broadcast.
 
     ``d`` holds the ray directions' components first (``d[0]`` all x), which keeps the per-ray products
@@ -171,12 +171,8 @@ def capsule_t(
 
 
 def ellipsoid_t(
-    d: Float[np.ndarray, "3 *N P"],
-    origin: Float[np.ndarray, "3"],
-    center: Float[np.ndarray, "*N 3"],
-    rotation: Float[np.ndarray, "*N 3 3"],
-    axes: Float[np.ndarray, "*N 3"],
-) -> Float[np.ndarray, "*N P"]:
+    d: RayDirections, origin: Vec3, center: Points, rotation: Float[np.ndarray, "*N 3 3"], axes: Points
+) -> HitDistances:
     """Distance to the first hit of rays with ellipsoids (inf = miss); leading dims broadcast, ``d`` as in
     `capsule_t`."""
     dt = d.dtype

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 from jaxtyping import Float
 
+from benchmark.synthetic.presets import SynthConfig
 from methods.geometry import Camera, CameraRig
 
 __all__ = ["look_at", "ring_positions", "make_camera", "aimed_cameras", "check_distortion", "distortion_vector"]
@@ -92,6 +93,7 @@ def make_camera(
     up: Float[np.ndarray, "3"],
     size_wh: tuple[int, int],
     extent: float,
+    *,
     dist: Float[np.ndarray, "5"],
     roll: float = 0.0,
 ) -> Camera:
@@ -107,29 +109,29 @@ def make_camera(
 
 
 def aimed_cameras(
-    views: Sequence[str],
+    cfg: SynthConfig,
     positions: Float[np.ndarray, "views 3"],
     target: Float[np.ndarray, "3"],
     rng: np.random.Generator,
     *,
-    distortion: Mapping[str, float] | None,
     jitter_default: float,
     aim_std: float,
     roll_deg: float,
-    size_wh: tuple[int, int],
     extent: float,
 ) -> list[Camera]:
-    """One z-up camera per view at ``positions``, each with its own jitter: distortion
-    ``base * (1 + jitter * N(0, 1))`` (``distortion.jitter``, else ``jitter_default``), aim point
-    ``target + N(0, aim_std)`` and roll ``U(-1, 1) * roll_deg``, drawn from ``rng`` in that order per view."""
-    base = distortion_vector(distortion)
-    jitter = float((distortion or {}).get("jitter", jitter_default))
+    """One z-up camera per view of ``cfg`` at ``positions``, sized to its full frames, each with its own jitter:
+    distortion ``base * (1 + jitter * N(0, 1))`` (``cfg.distortion``, its ``jitter`` else ``jitter_default``),
+    aim point ``target + N(0, aim_std)`` and roll ``U(-1, 1) * roll_deg``, drawn from ``rng`` in that order per
+    view."""
+    base = distortion_vector(cfg.distortion)
+    jitter = float((cfg.distortion or {}).get("jitter", jitter_default))
+    size_wh = cfg.frame_size[::-1]
     cameras = []
-    for name, pos in zip(views, positions):
+    for name, pos in zip(cfg.views, positions):
         dist = base * (1 + jitter * rng.standard_normal(5))
         aim = target + rng.normal(0, aim_std, 3)
         roll = np.deg2rad(roll_deg) * rng.uniform(-1, 1)
-        cameras.append(make_camera(name, pos, aim, (0, 0, 1), size_wh, extent, dist, roll))
+        cameras.append(make_camera(name, pos, aim, (0, 0, 1), size_wh, extent, dist=dist, roll=roll))
     return cameras
 
 

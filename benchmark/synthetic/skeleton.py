@@ -1,4 +1,4 @@
-"""Helpers to build an animal out of primitives: a scene builder, two-link inverse kinematics, surface points.
+"""Helpers to build an animal out of primitives: a scene builder, body frames, two-link IK, surface points.
 
 An animal module computes joint trajectories ``(T, 3)`` and hands them to `SceneBuilder`, which keeps
 capsules, ellipsoids and keypoints (with the primitives each keypoint belongs to) and packs them into a
@@ -8,13 +8,24 @@ capsules, ellipsoids and keypoints (with the primitives each keypoint belongs to
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from jaxtyping import Float
 
 from benchmark.synthetic.primitives import Capsules, Ellipsoids, Scene, Texture
 
-__all__ = ["SceneBuilder", "two_link_ik", "surface_point", "rot_x", "rot_y", "rot_z", "unit", "soft_min_distance"]
+__all__ = [
+    "SceneBuilder",
+    "BodyFrame",
+    "two_link_ik",
+    "surface_point",
+    "rot_x",
+    "rot_y",
+    "rot_z",
+    "unit",
+    "soft_min_distance",
+]
 
 
 def unit(v: Float[np.ndarray, "*B 3"]) -> Float[np.ndarray, "*B 3"]:
@@ -118,6 +129,17 @@ def surface_point(
     scale = 1.0 / np.sqrt(np.sum((d / axes) ** 2))
     local = d * (scale + lift)
     return center + np.einsum("tij,j->ti", rotation, local)
+
+
+class BodyFrame(NamedTuple):
+    """A body part's frame over time: its centre ``(T, 3)`` and rotation ``(T, 3, 3)`` (columns = its axes)."""
+
+    center: Float[np.ndarray, "T 3"]
+    rotation: Float[np.ndarray, "T 3 3"]
+
+    def point(self, local: Sequence[float]) -> Float[np.ndarray, "T 3"]:
+        """World position of the point fixed at ``local`` in the part: ``center + rotation @ local``."""
+        return self.center + np.einsum("tij,j->ti", self.rotation, np.asarray(local, dtype=float))
 
 
 def _texture(rows: Sequence[tuple]) -> Texture:

@@ -48,7 +48,7 @@ def _coin(n: int, p: float, device) -> torch.Tensor:
 
 
 def coarse_mask(
-    n: int, h: int, w: int, p: float, size_percent: torch.Tensor, channels: int, device
+    n: int, h: int, w: int, p: float, size_percent: torch.Tensor, channels: int, *, device
 ) -> Float[torch.Tensor, "n channels h w"]:
     """imgaug's coarse mask: Bernoulli(p) drawn on a grid of ``size_percent`` of the image size, upsampled
     by nearest neighbour (so masked blocks are about ``1 / size_percent`` pixels wide).
@@ -109,13 +109,13 @@ def photometric(images: Float[torch.Tensor, "N C H W"]) -> Float[torch.Tensor, "
 
     x = _subset(images, 0.5, blur)
     # CoarseDropout(p=0.02, size_percent=0.3, per_channel=0.5): half the images drop per channel
-    drop = coarse_mask(n, h, w, 0.02, torch.full((n,), 0.3, device=dev), c, dev)
+    drop = coarse_mask(n, h, w, 0.02, torch.full((n,), 0.3, device=dev), c, device=dev)
     shared = ~_coin(n, 0.5, dev)
     drop = torch.where(shared.view(n, 1, 1, 1), drop[:, :1].expand_as(drop), drop)
     x = x * (1.0 - _coin(n, 0.5, dev).float().view(n, 1, 1, 1) * drop)
     for value in (1.0, 0.0):  # CoarseSalt, then CoarsePepper: p=0.01, size_percent U(0.05, 0.1)
         hit = _coin(n, 0.5, dev).float().view(n, 1, 1, 1) * coarse_mask(
-            n, h, w, 0.01, 0.05 + 0.05 * torch.rand(n, device=dev), 1, dev
+            n, h, w, 0.01, 0.05 + 0.05 * torch.rand(n, device=dev), 1, device=dev
         )
         x = x * (1.0 - hit) + value * hit
     x = _subset(x.clamp(0.0, 1.0), 0.1, lambda z, m: equalize(z))  # AllChannelsHistogramEqualization

@@ -266,30 +266,8 @@ def pretrain_backbone(
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     first = corpora[0].images.shape[1:3]
-    random_init = dataclasses.replace(
-        spec, pretrained=False, weights=None, kwargs={**spec.kwargs, "dynamic_img_size": True}
-    )
-    backbone = Backbone(random_init, tuple(first))
-    if not backbone.is_vit:
-        raise ValueError(f"pretrain_backbone: {spec.name!r} is not a timm VisionTransformer")
-    for corpus in corpora:
-        h, w = corpus.images.shape[1:3]
-        if h % backbone.patch_size or w % backbone.patch_size:
-            raise ValueError(f"corpus {corpus.name!r}: image size {(h, w)} is not a multiple of the patch size")
-    if options.objective == "supervised":
-        heads = nn.ModuleList(
-            HeatmapHead(
-                backbone.channels,
-                c.keypoints.shape[1],
-                backbone.stride,
-                options.heatmap_stride,
-                options.head_channels,
-                logit_scale=options.heatmap_logit_scale,
-            )
-            for c in corpora
-        )
-    else:
-        heads = nn.ModuleList([_MAEDecoder(backbone.channels, options.decoder_dim, backbone.patch_size)])
+    backbone = _random_vit(spec, corpora)
+    heads = _heads(backbone, corpora, options)
     view_embeds = nn.ParameterList(nn.Parameter(torch.zeros(c.views, backbone.channels)) for c in corpora)
     for embed in view_embeds:
         nn.init.trunc_normal_(embed, std=0.02)
@@ -305,18 +283,7 @@ def pretrain_backbone(
     start = time.perf_counter()
     for step in range(options.iterations):
         c = step % len(corpora)
-        views = corpora[c].views
-        joint = (  # (no draw at fraction 0: the batches stay those of a single-view run)
-            options.objective == "supervised"
-            and views > 1
-            and options.multiview_fraction > 0
-            and rng.random() < options.multiview_fraction
-        )
-        if joint:  # whole instants, views contiguous
-            instants = rng.integers(0, len(corpora[c].images) // views, max(1, options.batch_size // views))
-            idx = torch.from_numpy((instants[:, None] * views + np.arange(views)).reshape(-1))
-        else:
-            idx = torch.from_numpy(rng.integers(0, len(corpora[c].images), options.batch_size))
+        joint, idx = _draw_batch(rng, corpora[c], options)
         images = images_t[c][idx].float() / 255.0
         keypoints = keypoints_t[c][idx]
         for group in optimizer.param_groups:
@@ -344,6 +311,62 @@ def pretrain_backbone(
     final = {name: float(np.mean(v)) if v else float("nan") for name, v in recent.items()}
     grid = (int(first[0]) // backbone.patch_size, int(first[1]) // backbone.patch_size)
     return PretrainResult(state, log, seconds, final, grid)
+
+
+def _random_vit(spec: BackboneSpec, corpora: Sequence[Corpus]) -> Backbone:
+    """The backbone at random init, with a position embedding resampled to each corpus's grid (``dynamic_img_size``).
+
+    Raises:
+        ValueError: a non-ViT backbone, or a corpus whose image sides are not multiples of the patch size.
+    """
+    random_init = dataclasses.replace(
+        spec, pretrained=False, weights=None, kwargs={**spec.kwargs, "dynamic_img_size": True}
+    )
+    backbone = Backbone(random_init, tuple(corpora[0].images.shape[1:3]))
+    if not backbone.is_vit:
+        raise ValueError(f"pretrain_backbone: {spec.name!r} is not a timm VisionTransformer")
+    for corpus in corpora:
+        h, w = corpus.images.shape[1:3]
+        if h % backbone.patch_size or w % backbone.patch_size:
+            raise ValueError(f"corpus {corpus.name!r}: image size {(h, w)} is not a multiple of the patch size")
+    return backbone
+
+
+def _heads(backbone: Backbone, corpora: Sequence[Corpus], options: PretrainOptions) -> nn.ModuleList:
+    """The objective's heads: one heatmap head per corpus (supervised), or one MAE pixel decoder."""
+    if options.objective != "supervised":
+        return nn.ModuleList([_MAEDecoder(backbone.channels, options.decoder_dim, backbone.patch_size)])
+    return nn.ModuleList(
+        HeatmapHead(
+            backbone.channels,
+            c.keypoints.shape[1],
+            backbone.stride,
+            options.heatmap_stride,
+            options.head_channels,
+            logit_scale=options.heatmap_logit_scale,
+        )
+        for c in corpora
+    )
+
+
+def _draw_batch(rng: np.random.Generator, corpus: Corpus, options: PretrainOptions) -> tuple[bool, torch.Tensor]:
+    """One step's image indices into ``corpus``: with probability ``multiview_fraction`` (supervised, several
+    views) whole instants with their views contiguous, the views then encoded jointly; else single images.
+
+    Returns:
+        Whether the batch is joint, and the indices.
+    """
+    views = corpus.views
+    joint = (  # (no draw at fraction 0: the batches stay those of a single-view run)
+        options.objective == "supervised"
+        and views > 1
+        and options.multiview_fraction > 0
+        and rng.random() < options.multiview_fraction
+    )
+    if joint:
+        instants = rng.integers(0, len(corpus.images) // views, max(1, options.batch_size // views))
+        return True, torch.from_numpy((instants[:, None] * views + np.arange(views)).reshape(-1))
+    return False, torch.from_numpy(rng.integers(0, len(corpus.images), options.batch_size))
 
 
 def describe(result: PretrainResult) -> dict[str, Any]:

@@ -31,6 +31,7 @@ test_anipose_optim.py, `bench perf`).
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Sequence
 
@@ -97,34 +98,45 @@ def _robust(e: np.ndarray, threshold: float, loss: str) -> tuple[np.ndarray, np.
     raise ValueError(f"reproj_loss={loss!r}: one of {', '.join(ROBUST_LOSSES)}")
 
 
+@dataclasses.dataclass(eq=False)
 class AniposeFit:
-    """The residuals of one sequence and their sparse Jacobian (see the module docstring)."""
+    """The residuals of one sequence and their sparse Jacobian (see the module docstring).
 
-    def __init__(
-        self,
-        uv: Float[np.ndarray, "time keypoints views 2"],
-        cams: RigArrays,
-        strong: np.ndarray,
-        weak: np.ndarray,
-        smooth_weight: float,
-        scale_length: float,
-        scale_length_weak: float,
-        threshold: float,
-        loss: str,
-        n_deriv: int,
-    ):
-        self.T, self.K, self.V, _ = uv.shape
-        self.cams, self.loss, self.threshold = cams, loss, threshold
-        self.strong, self.weak = strong.reshape(-1, 2), weak.reshape(-1, 2)
+    Attributes:
+        uv: ``(T, K, V, 2)`` observed points (px), NaN where unseen.
+        cams: the rig's cameras, in the views' order.
+        strong, weak: ``(C, 2)`` keypoint-index pairs of the strong and weak limb constraints.
+        smooth_weight: the weight of the temporal-smoothness residuals (``scale_smooth / mean |Δ p|``).
+        scale_length, scale_length_weak: the weights of the strong and weak limb residuals.
+        threshold: the robust loss's reprojection threshold ``t`` (px).
+        loss: the robust loss, one of `ROBUST_LOSSES`.
+        n_deriv: the order of the difference over frames that the smoothness residuals take.
+    """
+
+    uv: Float[np.ndarray, "time keypoints views 2"]
+    cams: RigArrays
+    strong: np.ndarray
+    weak: np.ndarray
+    _: dataclasses.KW_ONLY  # the weights and settings are named at the call
+    smooth_weight: float
+    scale_length: float
+    scale_length_weak: float
+    threshold: float
+    loss: str
+    n_deriv: int
+
+    def __post_init__(self) -> None:
+        self.T, self.K, self.V, _ = self.uv.shape
+        self.strong, self.weak = self.strong.reshape(-1, 2), self.weak.reshape(-1, 2)
         self.pairs = np.concatenate([self.strong, self.weak]).astype(int)
-        self.pair_scale = np.r_[np.full(len(self.strong), scale_length), np.full(len(self.weak), scale_length_weak)]
-        self.smooth_weight, self.n_deriv = smooth_weight, n_deriv
-        self.observed = np.isfinite(uv)  # (T, K, V, 2)
-        self.uv = uv
+        self.pair_scale = np.r_[
+            np.full(len(self.strong), self.scale_length), np.full(len(self.weak), self.scale_length_weak)
+        ]
+        self.observed = np.isfinite(self.uv)  # (T, K, V, 2)
         self.n_points = self.T * self.K * 3
         # the n-th difference over frames as a sparse operator on one coordinate's T values
         diff = scipy.sparse.eye(self.T, format="csr")
-        for _ in range(n_deriv):
+        for _ in range(self.n_deriv):
             diff = (diff[1:] - diff[:-1]).tocsr()
         self.diff = diff
 
@@ -222,12 +234,12 @@ def fit_anipose(
         cams,
         strong,
         weak,
-        smooth_weight,
-        scale_length,
-        scale_length_weak,
-        reproj_error_threshold,
-        reproj_loss,
-        n_deriv_smooth,
+        smooth_weight=smooth_weight,
+        scale_length=scale_length,
+        scale_length_weak=scale_length_weak,
+        threshold=reproj_error_threshold,
+        loss=reproj_loss,
+        n_deriv=n_deriv_smooth,
     )
     x0 = np.concatenate([filled.ravel(), _start_lengths(filled, strong, weak)])
     x0[~np.isfinite(x0)] = 0.0

@@ -2,7 +2,7 @@
 # profile=cpu: a laptop CPU. A small ViT (patch 8, width 128, depth 4: 0.8M parameters) pretrained by
 # `bench pretrain` on rendered animals other than the run's own, views of at most 64x128 pixels (synth-fly:
 # 6 views of 64x64), batch 8 instances. Schedules and curricula: the paper's recipe scaled to
-# `train.iterations`. Why each number is what it is: docs/results.md, "The CPU profile's settings".
+# `train.iterations`. Why each number is what it is: docs/history/in_domain_2026-12.md, "The CPU profile's settings" (notes).
 profile_name: cpu
 train:
   # where MVT's validation curve on synth-fly flattens

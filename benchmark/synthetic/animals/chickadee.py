@@ -19,7 +19,7 @@ from benchmark.synthetic.presets import SynthConfig
 from benchmark.synthetic.primitives import Scene
 from benchmark.synthetic.render import Backdrop, room_backdrop
 from benchmark.synthetic.rigs import aimed_cameras, ring_positions
-from benchmark.synthetic.skeleton import SceneBuilder, rot_x, rot_y, rot_z, surface_point
+from benchmark.synthetic.skeleton import BodyFrame, SceneBuilder, rot_x, rot_y, rot_z, surface_point
 
 VERSION = 1
 KEYPOINTS = [
@@ -49,6 +49,9 @@ RIG_DEFAULTS = {
     "roll_deg": 4.0,
 }
 MOTION_DEFAULTS = {"hop_rate_hz": 0.8, "flight_rate_hz": 0.12, "head_turn_rate_hz": 1.0, "perch_height": [150.0, 320.0]}
+# the room around the rig (render.room_backdrop): corners, wall tint, wave and tile scales
+ROOM = {"lo": (-2000.0, -2000.0, 0.0), "hi": (2000.0, 2000.0, 2000.0), "color": (0.85, 0.82, 0.76),
+        "wave_scale": 0.012, "tile_amp": 0.08, "tile_size": 150.0, "floor_half": ARENA, "floor_gain": 1.35}  # fmt: skip
 
 
 def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
@@ -61,33 +64,13 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
     elevation = np.rad2deg(np.arctan2(p["height"] - target[2], p["distance"])) + rng.uniform(-3, 3, n)
     positions = ring_positions(target, radius, azimuth, elevation)
     return aimed_cameras(
-        cfg.views,
-        positions,
-        target,
-        rng,
-        distortion=cfg.distortion,
-        jitter_default=0.15,
-        aim_std=30.0,
-        roll_deg=p["roll_deg"],
-        size_wh=cfg.frame_size[::-1],
-        extent=p["extent"],
+        cfg, positions, target, rng, jitter_default=0.15, aim_std=30.0, roll_deg=p["roll_deg"], extent=p["extent"]
     )
 
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
     """The room; its floor (the arena) has large tiles and smooth stains."""
-    return room_backdrop(
-        rng,
-        {**BACKGROUND, **cfg.background},
-        lo=(-2000.0, -2000.0, 0.0),
-        hi=(2000.0, 2000.0, 2000.0),
-        color=(0.85, 0.82, 0.76),
-        wave_scale=0.012,
-        tile_amp=0.08,
-        tile_size=150.0,
-        floor_half=ARENA,
-        floor_gain=1.35,
-    )
+    return room_backdrop(rng, {**BACKGROUND, **cfg.background}, **ROOM)
 
 
 def _trajectory(rng: np.random.Generator, n_frames: int, fps: float, m: dict):
@@ -138,10 +121,7 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
     pitch = -0.35 + 0.08 * drift[:, 1] + 0.25 * air  # body tilted tail-down; level in flight
     body_rot = rot_z(yaw) @ rot_y(pitch)
     body_c = ground + np.stack([np.zeros(T), np.zeros(T), 45.0 + jump], axis=-1)
-
-    def body_pt(local):
-        return body_c + np.einsum("tij,j->ti", body_rot, np.asarray(local, dtype=float))
-
+    body = BodyFrame(body_c, body_rot)
     b = SceneBuilder(T)
     b.ellipsoid(body_c, body_rot, BODY_AXES, GRAY, kind=0, amp=0.12, freq=1.5)
     head_turn = (
@@ -150,7 +130,7 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
     )
     peck = np.abs(fast_events(rng, T, 0.3 / fps, 0.25 * fps, 1)[:, 0])
     head_rot = rot_z(yaw + head_turn) @ rot_y(0.2 * drift[:, 2] + 0.9 * np.minimum(peck, 1.0))
-    neck = body_pt([28.0, 0.0, 12.0])
+    neck = body.point([28.0, 0.0, 12.0])
     head_c = neck + np.einsum("tij,j->ti", head_rot, [8.0, 0.0, 10.0])
     b.ellipsoid(head_c, head_rot, (HEAD_R,) * 3, WHITE)
     cap_c = head_c + np.einsum("tij,j->ti", head_rot, [0.0, 0.0, 6.0])
@@ -175,7 +155,7 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
     flap_phase = 2 * np.pi * np.cumsum(np.full(T, 7.5)) / fps
     flap = air * (0.6 + 0.6 * np.sin(flap_phase))  # wings out during hops and flights
     for side, label in ((1.0, "left"), (-1.0, "right")):
-        shoulder = body_pt([22.0, 18.0 * side, 10.0])
+        shoulder = body.point([22.0, 18.0 * side, 10.0])
         wing_rot = body_rot @ rot_x(-side * (0.1 + 1.3 * flap)) @ rot_z(side * 0.08)
         wing_c = shoulder + np.einsum("tij,j->ti", wing_rot, [-30.0, 2.0 * side, -4.0])
         b.ellipsoid(wing_c, wing_rot, WING_AXES, (0.34, 0.35, 0.37), kind=0, amp=0.25, freq=2.5)
@@ -183,14 +163,14 @@ def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Sce
         b.keypoint(f"{label}_wing_tip", surface_point(wing_c, wing_rot, WING_AXES, (-1.0, 0.0, -0.05), 0.3), 2.0)
 
     tail_rot = body_rot @ rot_y(0.15 + 0.1 * drift[:, 3] - 0.3 * air)
-    tail_root = body_pt([-34.0, 0.0, -4.0])
+    tail_root = body.point([-34.0, 0.0, -4.0])
     tail_c = tail_root + np.einsum("tij,j->ti", tail_rot, [-TAIL_AXES[0] + 4.0, 0.0, 0.0])
     b.ellipsoid(tail_c, tail_rot, TAIL_AXES, (0.3, 0.31, 0.33), kind=0, amp=0.15, freq=3.0)
     b.keypoint("tail_base", surface_point(body_c, body_rot, BODY_AXES, (-1.0, 0.0, 0.1), lift=0.3), 2.5)
     b.keypoint("tail_tip", surface_point(tail_c, tail_rot, TAIL_AXES, (-1.0, 0.0, 0.0), 0.3), 2.0)
 
     for side, label in ((1.0, "left"), (-1.0, "right")):
-        hip = body_pt([0.0, 9.0 * side, -20.0])
+        hip = body.point([0.0, 9.0 * side, -20.0])
         foot = ground + np.stack([np.zeros(T), np.zeros(T), height + 20.0 * air], axis=-1)
         foot += np.einsum("tij,j->ti", rot_z(yaw), [4.0, 9.0 * side, 2.0])
         leg = b.capsule(hip, foot, 2.0, (0.28, 0.27, 0.3))

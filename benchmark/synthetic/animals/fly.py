@@ -13,9 +13,12 @@ rotates with the stance legs; it and the body are what hide the legs from the ca
 
 from __future__ import annotations
 
-import numpy as np
+from typing import NamedTuple
 
-from benchmark.synthetic.motion import activity_gate, fast_events, gait_phase, smooth_noise
+import numpy as np
+from jaxtyping import Float
+
+from benchmark.synthetic.motion import Signal, activity_gate, fast_events, gait_phase, smooth_noise
 from benchmark.synthetic.presets import SynthConfig
 from benchmark.synthetic.primitives import Scene
 from benchmark.synthetic.render import Backdrop, room_backdrop
@@ -62,6 +65,9 @@ RIG_DEFAULTS = {
     "roll_deg": 5.0,
 }
 MOTION_DEFAULTS = {"freq_hz": [6.0, 12.0], "stride": 0.7, "lift": 0.35, "flick_rate_hz": 0.4, "flick_amp": 0.35}
+# the room around the rig (render.room_backdrop): corners, wall tint, wave and tile scales
+ROOM = {"lo": (-40.0, -40.0, -30.0), "hi": (40.0, 40.0, 40.0), "color": (0.95, 1.0, 1.05), "wave_scale": 0.35,
+        "tile_amp": 0.06, "tile_size": 7.0}  # fmt: skip
 
 
 def make_rig(cfg: SynthConfig, rng: np.random.Generator, defaults: dict = RIG_DEFAULTS) -> list:
@@ -73,31 +79,13 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator, defaults: dict = RIG_DE
     target = np.asarray(p["target"], dtype=float)
     positions = ring_positions(target, p["distance"], azimuth, elevation)
     return aimed_cameras(
-        cfg.views,
-        positions,
-        target,
-        rng,
-        distortion=cfg.distortion,
-        jitter_default=0.2,
-        aim_std=0.1,
-        roll_deg=p["roll_deg"],
-        size_wh=cfg.frame_size[::-1],
-        extent=p["extent"],
+        cfg, positions, target, rng, jitter_default=0.2, aim_std=0.1, roll_deg=p["roll_deg"], extent=p["extent"]
     )
 
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
     """A dim enclosure around the rig."""
-    return room_backdrop(
-        rng,
-        {**BACKGROUND, **cfg.background},
-        lo=(-40.0, -40.0, -30.0),
-        hi=(40.0, 40.0, 40.0),
-        color=(0.95, 1.0, 1.05),
-        wave_scale=0.35,
-        tile_amp=0.06,
-        tile_size=7.0,
-    )
+    return room_backdrop(rng, {**BACKGROUND, **cfg.background}, **ROOM)
 
 
 def _ball_z(xy: np.ndarray, foot_radius: float) -> np.ndarray:
@@ -119,15 +107,54 @@ def build_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int, defau
     instead of returning to one rest pose) and rubs the front legs with ``groom_amp``.
     """
     m = {**defaults, **cfg.motion}
-    fps, T = cfg.fps, n_frames
+    fps = cfg.fps
+    gait, grooming = _behaviour(rng, n_frames, fps, m)
+    b = SceneBuilder(n_frames)
+    _add_body(b, rng, fps)
+    _add_ball(b, gait, m, fps)
+    for leg in LEGS:
+        root = _coxa_root(leg, n_frames)
+        foot = _stepping_foot(rng, leg, root, gait, m, fps=fps, arcs=arcs)
+        if leg[1] == "1":
+            foot = _grooming_foot(foot, leg, grooming, m)
+        foot = foot + m["flick_amp"] * fast_events(rng, n_frames, m["flick_rate_hz"] / fps, 0.04 * fps, 3)
+        _add_leg(b, leg, _leg_joints(root, foot, leg, arcs))
+    return b.build(cfg.keypoints or KEYPOINTS)
+
+
+class Gait(NamedTuple):
+    """The walking in each frame: the walking gate in [0, 1], walking speed, step phase (rad) and turning rate."""
+
+    walk: Signal
+    speed: Signal
+    phase: Signal
+    turn: Signal
+
+
+class Grooming(NamedTuple):
+    """The front legs' grooming in each frame: the grooming gate in [0, 1] and the phase of their rubbing (rad)."""
+
+    groom: Signal
+    rub: Signal
+
+
+def _behaviour(rng: np.random.Generator, n_frames: int, fps: float, m: dict) -> tuple[Gait, Grooming]:
+    """Walking bouts (``p_walk`` of the time) at a drifting speed and step frequency, grooming bouts between
+    them, slow turning and a 7 Hz rubbing phase."""
+    T = n_frames
     walk = activity_gate(rng, T, mean_bout=1.0 * fps, p_active=float(m.get("p_walk", 0.65)), ramp=0.08 * fps)
     groom = activity_gate(rng, T, mean_bout=0.8 * fps, p_active=0.35, ramp=0.06 * fps) * (1 - walk)
     speed = walk * (0.6 + 0.4 / (1 + np.exp(-smooth_noise(rng, T, 1, 0.4 * fps)[:, 0])))
     phase = gait_phase(rng, T, fps, tuple(m["freq_hz"]), speed=np.maximum(speed, 0.05))
     turn = 0.25 * smooth_noise(rng, T, 1, 0.5 * fps)[:, 0]
     rub = 2 * np.pi * np.cumsum(np.full(T, 7.0)) / fps + rng.uniform(0, 2 * np.pi)
+    return Gait(walk, speed, phase, turn), Grooming(groom, rub)
 
-    b = SceneBuilder(T)
+
+def _add_body(b: SceneBuilder, rng: np.random.Generator, fps: float) -> None:
+    """The glued body: a still thorax, a head (with eyes) that turns a little, an abdomen that pitches a little
+    and the wings folded on it."""
+    T = b.n_frames
     eye3 = np.broadcast_to(np.eye(3), (T, 3, 3))
     b.ellipsoid(THORAX[0], eye3, THORAX[1], BODY_COLOR)
     head_noise = smooth_noise(rng, T, 2, 0.3 * fps)
@@ -147,63 +174,95 @@ def build_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int, defau
         wing_rot = abd_rot @ rot_z(-0.3 * side) @ rot_x(0.12 * side)
         wing_c = hinge + np.einsum("tij,j->ti", abd_rot, np.array([-0.55, 0.22 * side, 0.36]) - hinge)
         b.ellipsoid(wing_c, wing_rot, (0.85, 0.32, 0.03), (0.72, 0.72, 0.78), kind=0, amp=0.1, freq=4.0)
-    ball_angle = -np.cumsum(m["stride"] * speed * 2 * (m["freq_hz"][0] + m["freq_hz"][1]) / 2 / fps) / BALL_RADIUS
-    ball_rot = rot_y(ball_angle) @ rot_z(np.cumsum(turn) / fps)
+
+
+def _add_ball(b: SceneBuilder, gait: Gait, m: dict, fps: float) -> None:
+    """The ball, rolling backwards under the stance legs (at the mean step frequency) and turning with the fly."""
+    ball_angle = -np.cumsum(m["stride"] * gait.speed * 2 * (m["freq_hz"][0] + m["freq_hz"][1]) / 2 / fps) / BALL_RADIUS
+    ball_rot = rot_y(ball_angle) @ rot_z(np.cumsum(gait.turn) / fps)
     b.ellipsoid(BALL_CENTER, ball_rot, (BALL_RADIUS,) * 3, (0.66, 0.6, 0.48), kind=1, amp=0.15, freq=9.0)
 
-    flick_rate = m["flick_rate_hz"] / fps
-    for leg in LEGS:
-        side = 1.0 if leg[0] == "L" else -1.0
-        num = int(leg[1])
-        group = 0.0 if leg in ("L1", "R2", "L3") else np.pi
-        cx, cy, cz = COXA_DIR[num]
-        root = surface_point(np.broadcast_to(THORAX[0], (T, 3)), eye3, THORAX[1], (cx, cy * side, cz))
-        phi = phase + group
-        rest = np.array([FOOT_REST[num][0], FOOT_REST[num][1] * side])
-        if arcs:
-            foot_xy = _arc_foot(root[:, :2], rest, phi, side, np.deg2rad(m["sweep_deg"][num - 1]), turn, walk)
-        else:
-            stride = m["stride"] * speed
-            foot_xy = np.stack(
-                [rest[0] + 0.5 * stride * np.cos(phi), rest[1] + 0.15 * turn * np.cos(phi) * side], axis=-1
-            )
-        foot_xy += 0.08 * smooth_noise(rng, T, 2, 0.3 * fps)
-        lift = m["lift"] * (walk if arcs else speed) * np.maximum(0.0, -np.sin(phi)) ** 2
-        foot = np.concatenate([foot_xy, (_ball_z(foot_xy, RADII[3]) + lift)[:, None]], axis=-1)
-        if num == 1:
-            amp = float(m.get("groom_amp", 1.0))
-            groom_pos = np.stack(
-                [
-                    1.45 + 0.1 * amp * np.sin(rub),
-                    0.12 * side + 0.1 * amp * np.sin(rub + 1.0) * side,
-                    0.05 + 0.12 * amp * np.cos(rub),
-                ],
-                axis=-1,
-            )
-            foot = (1 - groom[:, None]) * foot + groom[:, None] * groom_pos
-        foot = foot + m["flick_amp"] * fast_events(rng, T, flick_rate, 0.04 * fps, 3)
-        l_cox, l_fem, l_tib, l_tar = SEGMENTS[num]
-        outward = foot - root
-        outward[:, 2] = 0.0
-        outward = unit(outward)
-        coxa = root + l_cox * unit(0.35 * outward + np.array([0.0, 0.0, -0.9]))
-        tarsus = l_tar * unit(-0.95 * outward + np.array([0.0, 0.0, 0.3]))
-        # keep the femur-tibia pair away from full folding, where the knee would swing wildly
-        tarsus_top = soft_min_distance(coxa, foot + tarsus, 0.5 * (l_fem + l_tib), 0.05)
-        foot = tarsus_top - tarsus
-        bend = np.array([0.0, 0.6 * side, 1.0]) if num == 1 else 0.3 * outward + np.array([0.0, 0.0, 1.0])
-        knee = two_link_ik(coxa, tarsus_top, l_fem, l_tib, np.broadcast_to(bend, (T, 3)), memory=5.0 if arcs else 0.0)
-        tarsus_top = knee + l_tib * unit(tarsus_top - knee)  # where the tibia really ends when out of reach
-        foot = tarsus_top + l_tar * unit(foot - tarsus_top)
-        joints = [root, coxa, knee, tarsus_top, foot]
-        segs = b.chain(joints, RADII, LEG_COLOR, stripe_amp=0.08, stripe_freq=2.0)
-        owners = [segs[:1], segs[:2], segs[1:3], segs[2:4], segs[3:]]
-        for letter, pos, radius, own in zip("ABCDE", joints, JOINT_RADII, owners):
-            b.keypoint(f"{leg}{letter}", pos, radius, own)
-    return b.build(cfg.keypoints or KEYPOINTS)
+
+def _coxa_root(leg: str, n_frames: int) -> Float[np.ndarray, "time 3"]:
+    """Where the leg (``L1`` ... ``R3``) leaves the thorax, in every frame (joint A)."""
+    side = 1.0 if leg[0] == "L" else -1.0
+    cx, cy, cz = COXA_DIR[int(leg[1])]
+    eye3 = np.broadcast_to(np.eye(3), (n_frames, 3, 3))
+    return surface_point(np.broadcast_to(THORAX[0], (n_frames, 3)), eye3, THORAX[1], (cx, cy * side, cz))
 
 
-def _arc_foot(root_xy, rest, phi, side: float, sweep: float, turn, walk) -> np.ndarray:
+def _stepping_foot(
+    rng: np.random.Generator, leg: str, root: np.ndarray, gait: Gait, m: dict, *, fps: float, arcs: bool
+) -> Float[np.ndarray, "time 3"]:
+    """The foot stepping on the ball in its tripod group (L1, R2, L3 against R1, L2, R3), lifted in the swing,
+    with a little jitter; ``arcs`` (version 2) swings it on an arc about the coxa root (`_arc_foot`)."""
+    T = root.shape[0]
+    side = 1.0 if leg[0] == "L" else -1.0
+    num = int(leg[1])
+    group = 0.0 if leg in ("L1", "R2", "L3") else np.pi
+    phi = gait.phase + group
+    rest = np.array([FOOT_REST[num][0], FOOT_REST[num][1] * side])
+    if arcs:
+        sweep = np.deg2rad(m["sweep_deg"][num - 1])
+        foot_xy = _arc_foot(root[:, :2], rest, phi, side, sweep, turn=gait.turn, walk=gait.walk)
+    else:
+        stride = m["stride"] * gait.speed
+        foot_xy = np.stack(
+            [rest[0] + 0.5 * stride * np.cos(phi), rest[1] + 0.15 * gait.turn * np.cos(phi) * side], axis=-1
+        )
+    foot_xy += 0.08 * smooth_noise(rng, T, 2, 0.3 * fps)
+    lift = m["lift"] * (gait.walk if arcs else gait.speed) * np.maximum(0.0, -np.sin(phi)) ** 2
+    return np.concatenate([foot_xy, (_ball_z(foot_xy, RADII[3]) + lift)[:, None]], axis=-1)
+
+
+def _grooming_foot(foot: np.ndarray, leg: str, grooming: Grooming, m: dict) -> Float[np.ndarray, "time 3"]:
+    """A front leg's foot, moved in grooming bouts to rub in front of the head (by ``groom_amp``)."""
+    side = 1.0 if leg[0] == "L" else -1.0
+    amp = float(m.get("groom_amp", 1.0))
+    rub = grooming.rub
+    groom_pos = np.stack(
+        [
+            1.45 + 0.1 * amp * np.sin(rub),
+            0.12 * side + 0.1 * amp * np.sin(rub + 1.0) * side,
+            0.05 + 0.12 * amp * np.cos(rub),
+        ],
+        axis=-1,
+    )
+    return (1 - grooming.groom[:, None]) * foot + grooming.groom[:, None] * groom_pos
+
+
+def _add_leg(b: SceneBuilder, leg: str, joints: list[np.ndarray]) -> None:
+    """A leg's four segments through its joints and its five keypoints ``<leg>A`` ... ``<leg>E``."""
+    segs = b.chain(joints, RADII, LEG_COLOR, stripe_amp=0.08, stripe_freq=2.0)
+    owners = [segs[:1], segs[:2], segs[1:3], segs[2:4], segs[3:]]
+    for letter, pos, radius, own in zip("ABCDE", joints, JOINT_RADII, owners):
+        b.keypoint(f"{leg}{letter}", pos, radius, own)
+
+
+def _leg_joints(root: np.ndarray, foot: np.ndarray, leg: str, arcs: bool) -> list[np.ndarray]:
+    """Joints A-E of a leg (coxa root, coxa-femur, femur-tibia, tibia-tarsus, foot) reaching ``foot``: the coxa
+    points down and out, the tarsus back to the foot, and the femur-tibia pair bends by inverse kinematics
+    (``arcs``: keeping each knee on its side from frame to frame)."""
+    T = root.shape[0]
+    side = 1.0 if leg[0] == "L" else -1.0
+    num = int(leg[1])
+    l_cox, l_fem, l_tib, l_tar = SEGMENTS[num]
+    outward = foot - root
+    outward[:, 2] = 0.0
+    outward = unit(outward)
+    coxa = root + l_cox * unit(0.35 * outward + np.array([0.0, 0.0, -0.9]))
+    tarsus = l_tar * unit(-0.95 * outward + np.array([0.0, 0.0, 0.3]))
+    # keep the femur-tibia pair away from full folding, where the knee would swing wildly
+    tarsus_top = soft_min_distance(coxa, foot + tarsus, 0.5 * (l_fem + l_tib), 0.05)
+    foot = tarsus_top - tarsus
+    bend = np.array([0.0, 0.6 * side, 1.0]) if num == 1 else 0.3 * outward + np.array([0.0, 0.0, 1.0])
+    knee = two_link_ik(coxa, tarsus_top, l_fem, l_tib, np.broadcast_to(bend, (T, 3)), memory=5.0 if arcs else 0.0)
+    tarsus_top = knee + l_tib * unit(tarsus_top - knee)  # where the tibia really ends when out of reach
+    foot = tarsus_top + l_tar * unit(foot - tarsus_top)
+    return [root, coxa, knee, tarsus_top, foot]
+
+
+def _arc_foot(root_xy, rest, phi, side: float, sweep: float, *, turn, walk) -> np.ndarray:
     """Foot (x, y) on an arc about the coxa root: angle ``rest + sweep cos(phi)`` (forward at cos = 1), reach
     ``|rest - root| (1 + 0.15 sin(phi))``; the sweep shrinks to 60% at rest, so a stopped leg stays mid-step."""
     offset = rest - root_xy

@@ -15,14 +15,16 @@ bar passes under the mouse now and then.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-from benchmark.synthetic.motion import activity_gate, fast_events, gait_phase, smooth_noise
+from benchmark.synthetic.motion import Signal, activity_gate, fast_events, gait_phase, smooth_noise
 from benchmark.synthetic.presets import SynthConfig
 from benchmark.synthetic.primitives import Scene
 from benchmark.synthetic.render import Backdrop, room_backdrop
 from benchmark.synthetic.rigs import distortion_vector, make_camera
-from benchmark.synthetic.skeleton import SceneBuilder, rot_x, rot_y, rot_z, surface_point, two_link_ik, unit
+from benchmark.synthetic.skeleton import BodyFrame, SceneBuilder, rot_x, rot_y, rot_z, surface_point, two_link_ik, unit
 
 VERSION = 1
 KEYPOINTS = ["paw1LH", "paw2LF", "paw3RF", "paw4RH", "tailBase", "tailMid", "nose"]
@@ -49,6 +51,9 @@ RIG_DEFAULTS = {
     "jitter_deg": 2.0,
 }
 MOTION_DEFAULTS = {"freq_hz": [3.0, 7.0], "stride": 28.0, "lift": 8.0, "flick_rate_hz": 0.3, "obstacle_rate_hz": 0.25}
+# the room around the rig (render.room_backdrop): corners, wall tint, wave and tile scales
+ROOM = {"lo": (-400.0, -400.0, -1500.0), "hi": (400.0, 1500.0, 400.0), "color": (1.0, 1.0, 1.0), "wave_scale": 0.03,
+        "tile_amp": 0.12, "tile_size": 9.0}  # fmt: skip
 
 
 def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
@@ -67,22 +72,13 @@ def make_rig(cfg: SynthConfig, rng: np.random.Generator) -> list:
         tilt = rot_z(rng.normal(0, jitter)) @ rot_y(rng.normal(0, jitter)) @ rot_x(rng.normal(0, jitter))
         position = target + p["distance"] * (tilt @ direction)
         dist = base * (1 + 0.2 * rng.standard_normal(5))
-        cameras.append(make_camera(name, position, target, up, cfg.frame_size[::-1], p["extent"], dist, 0.0))
+        cameras.append(make_camera(name, position, target, up, cfg.frame_size[::-1], p["extent"], dist=dist, roll=0.0))
     return cameras
 
 
 def make_backdrop(cfg: SynthConfig, rng: np.random.Generator) -> Backdrop:
     """A dark room (infrared-lit rigs look like this)."""
-    return room_backdrop(
-        rng,
-        {**BACKGROUND, **cfg.background},
-        lo=(-400.0, -400.0, -1500.0),
-        hi=(400.0, 1500.0, 400.0),
-        color=(1.0, 1.0, 1.0),
-        wave_scale=0.03,
-        tile_amp=0.12,
-        tile_size=9.0,
-    )
+    return room_backdrop(rng, {**BACKGROUND, **cfg.background}, **ROOM)
 
 
 def _obstacle_x(rng: np.random.Generator, n_frames: int, fps: float, rate_hz: float) -> np.ndarray:
@@ -96,6 +92,13 @@ def _obstacle_x(rng: np.random.Generator, n_frames: int, fps: float, rate_hz: fl
         x[frames] = 110.0 - speed * (frames - t)
         t += length + int(rng.exponential(fps / rate_hz))
     return x
+
+
+class Gait(NamedTuple):
+    """The trot in each frame: walking speed (0.15 at rest, 1 running) and step phase (rad)."""
+
+    speed: Signal
+    phase: Signal
 
 
 def make_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int) -> Scene:
@@ -114,9 +117,26 @@ def build_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int, defau
     fps, T = cfg.fps, n_frames
     run = activity_gate(rng, T, mean_bout=1.5 * fps, p_active=0.8, ramp=0.15 * fps)
     speed = 0.15 + 0.85 * run
-    phase = gait_phase(rng, T, fps, tuple(m["freq_hz"]), speed=speed)
+    gait = Gait(speed, gait_phase(rng, T, fps, tuple(m["freq_hz"]), speed=speed))
     b = SceneBuilder(T)
+    body = _add_body(b, rng, gait, fps)
+    _add_paws(b, rng, body, gait, m, fps)
+    _add_tail(b, rng, body, gait, m, fps)
+    obstacle_x = _obstacle_x(rng, T, fps, m["obstacle_rate_hz"])
+    if roam:
+        drift = smooth_noise(rng, T, 3, 1.2 * fps)
+        turn = np.deg2rad(m["turn_deg"]) * np.tanh(drift[:, 2])
+        shift = np.stack([m["roam_mm"] * drift[:, 0], m["roam_side_mm"] * drift[:, 1], np.zeros(T)], axis=-1)
+        b.move(rot_z(turn), shift, about=[0.0, 0.0, 0.0])
+    _add_treadmill(b, obstacle_x, float(m.get("rim_top", 3.0)))
+    return b.build(cfg.keypoints or KEYPOINTS)
 
+
+def _add_body(b: SceneBuilder, rng: np.random.Generator, gait: Gait, fps: float) -> BodyFrame:
+    """The body, bobbing with the steps and swaying, and the head (with ears) that nods a little; the ``nose``
+    keypoint."""
+    T = b.n_frames
+    speed, phase = gait
     sway = smooth_noise(rng, T, 3, 0.3 * fps)
     body_c = np.stack([2.0 * sway[:, 0], 1.5 * sway[:, 1], 22.0 + 1.2 * speed * np.sin(2 * phase)], axis=-1)
     body_rot = rot_z(0.05 * sway[:, 1]) @ rot_y(0.04 * sway[:, 2]) @ rot_x(0.04 * np.sin(phase))
@@ -129,11 +149,18 @@ def build_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int, defau
         ear = head_c + np.einsum("tij,j->ti", head_rot, [-6.0, 7.0 * side, 8.0])
         b.ellipsoid(ear, head_rot, (3.5, 4.5, 5.0), SKIN)
     b.keypoint("nose", surface_point(head_c, head_rot, HEAD_AXES, (1.0, 0.0, -0.1), lift=0.5), 1.5)
+    return BodyFrame(body_c, body_rot)
 
+
+def _add_paws(b: SceneBuilder, rng: np.random.Generator, body: BodyFrame, gait: Gait, m: dict, fps: float) -> None:
+    """The four legs trotting on the belt (paws kept above the floor, with jitter and fast flicks), each an
+    upper and a lower segment found by inverse kinematics and a paw; the paw keypoints."""
+    T = b.n_frames
+    speed, phase = gait
     flick = fast_events(rng, T, m["flick_rate_hz"] / fps, 0.05 * fps, 12).reshape(T, 4, 3)
     for p_i, (name, (side, front, group)) in enumerate(PAWS.items()):
         local_root = np.array([24.0 if front else -22.0, (9.0 if front else 10.0) * side, -6.0])
-        root = body_c + np.einsum("tij,j->ti", body_rot, local_root)
+        root = body.point(local_root)
         phi = phase + group
         rest_x = 30.0 if front else -16.0
         stride = m["stride"] * speed
@@ -155,8 +182,13 @@ def build_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int, defau
         paw_cap = b.capsule(wrist, paw + half, radius, SKIN)
         b.keypoint(name, paw, radius, (lower, paw_cap))
 
-    base = surface_point(body_c, body_rot, BODY_AXES, (-1.0, 0.0, 0.12), lift=-1.0)
-    swing = 0.35 * smooth_noise(rng, T, 1, 0.25 * fps)[:, 0] + 0.1 * np.sin(phase)
+
+def _add_tail(b: SceneBuilder, rng: np.random.Generator, body: BodyFrame, gait: Gait, m: dict, fps: float) -> None:
+    """The tail, a chain of segments drooping behind the body (kept above the floor) that swings slowly, with
+    the steps and in fast flicks; ``tailBase`` and ``tailMid``."""
+    T = b.n_frames
+    base = surface_point(body.center, body.rotation, BODY_AXES, (-1.0, 0.0, 0.12), lift=-1.0)
+    swing = 0.35 * smooth_noise(rng, T, 1, 0.25 * fps)[:, 0] + 0.1 * np.sin(gait.phase)
     swing = swing + 0.6 * fast_events(rng, T, m["flick_rate_hz"] / fps, 0.06 * fps, 1)[:, 0]
     n_seg, seg_len = 8, 10.5
     points = [base]
@@ -173,18 +205,12 @@ def build_scene(cfg: SynthConfig, rng: np.random.Generator, n_frames: int, defau
     b.keypoint("tailBase", base, 2.6, tail[:1])
     b.keypoint("tailMid", points[n_seg // 2], 1.8, tail[n_seg // 2 - 1 : n_seg // 2 + 1])
 
-    obstacle_x = _obstacle_x(rng, T, fps, m["obstacle_rate_hz"])
-    if roam:
-        drift = smooth_noise(rng, T, 3, 1.2 * fps)
-        turn = np.deg2rad(m["turn_deg"]) * np.tanh(drift[:, 2])
-        shift = np.stack([m["roam_mm"] * drift[:, 0], m["roam_side_mm"] * drift[:, 1], np.zeros(T)], axis=-1)
-        b.move(rot_z(turn), shift, about=[0.0, 0.0, 0.0])
 
-    # the treadmill rim between the side camera (at -y) and the mouse; holes along it
-    rim_top = float(m.get("rim_top", 3.0))
+def _add_treadmill(b: SceneBuilder, obstacle_x: Signal, rim_top: float) -> None:
+    """The props that stay put: the treadmill rim between the side camera (at -y) and the mouse, holes along
+    it, and the obstacle bar across the belt at ``obstacle_x``."""
     b.ellipsoid(
         [-20.0, -27.0, rim_top - 5.5], np.eye(3), (230.0, 2.5, 5.5), (0.55, 0.55, 0.58), kind=1, amp=0.35, freq=60.0
     )
-    bar_a = np.stack([obstacle_x, np.full(T, -24.0), np.full(T, 4.0)], axis=-1)
+    bar_a = np.stack([obstacle_x, np.full(b.n_frames, -24.0), np.full(b.n_frames, 4.0)], axis=-1)
     b.capsule(bar_a, bar_a + [0.0, 55.0, 0.0], 2.0, (0.85, 0.85, 0.8))
-    return b.build(cfg.keypoints or KEYPOINTS)

@@ -112,7 +112,7 @@ def test_tiled_culled_rasterization_equals_the_dense_z_buffer():
     rng = np.random.default_rng(2)
     scene = _random_scene(rng)
     dist = np.array([-0.2, 0.05, 0, 0, 0])
-    camera = make_camera("c", [0.0, -6.0, 1.0], [0.0, 0.0, 0.0], [0, 0, 1], (40, 36), 3.5, dist)
+    camera = make_camera("c", [0.0, -6.0, 1.0], [0.0, 0.0, 0.0], [0, 0, 1], (40, 36), 3.5, dist=dist)
     rays = tile_rays(camera.center, camera_rays(camera, grid_uv(36, 40, 2))[None], 4, 2)
     hits = rasterize(scene, rays)
     dense = intersect(rays.flat(), camera.center, scene)  # same float32 rays, every ray against everything
@@ -162,7 +162,7 @@ def test_two_link_ik_keeps_segment_lengths_and_bends_to_the_given_side():
 
 
 def test_look_at_camera_sees_its_target_at_the_principal_point():
-    camera = make_camera("c", [100.0, 50.0, 80.0], [1.0, 2.0, 3.0], [0, 0, 1], (64, 48), 20.0, np.zeros(5))
+    camera = make_camera("c", [100.0, 50.0, 80.0], [1.0, 2.0, 3.0], [0, 0, 1], (64, 48), 20.0, dist=np.zeros(5))
     np.testing.assert_allclose(camera.center, [100.0, 50.0, 80.0], atol=1e-9)
     uv = project_points(np.array([1.0, 2.0, 3.0]), RigArrays.from_rig(CameraRig((camera,))))
     np.testing.assert_allclose(uv[0], [31.5, 23.5], atol=1e-9)
@@ -172,7 +172,9 @@ def test_look_at_camera_sees_its_target_at_the_principal_point():
 
 
 def test_distortion_that_folds_inside_the_image_is_refused():
-    good = make_camera("ok", [0, -900, 800], [0, 0, 80], [0, 0, 1], (192, 96), 720, np.array([-0.28, 0.06, 0, 0, 0]))
+    good = make_camera(
+        "ok", [0, -900, 800], [0, 0, 80], [0, 0, 1], (192, 96), 720, dist=np.array([-0.28, 0.06, 0, 0, 0])
+    )
     check_distortion(good)
     with pytest.raises(ValueError, match="'bad'.*folds over"):
-        make_camera("bad", [0, -900, 800], [0, 0, 80], [0, 0, 1], (192, 96), 720, np.array([-0.9, 0.0, 0, 0, 0]))
+        make_camera("bad", [0, -900, 800], [0, 0, 80], [0, 0, 1], (192, 96), 720, dist=np.array([-0.9, 0.0, 0, 0, 0]))

@@ -179,7 +179,7 @@ def test_photometric_augmentation_in_the_training_step_moves_no_label():
 
 def test_coarse_mask_rate_and_block_size():
     torch.manual_seed(0)
-    mask = coarse_mask(200, 40, 40, 0.02, torch.full((200,), 0.3), 1, "cpu")
+    mask = coarse_mask(200, 40, 40, 0.02, torch.full((200,), 0.3), 1, device="cpu")
     assert abs(float(mask.mean()) - 0.02) < 0.005
     cell = np.arange(40) * 12 // 40  # a 12x12 grid on 40 px: constant over ~3.3 px blocks
     same = np.flatnonzero(cell[1:] == cell[:-1])

@@ -56,12 +56,12 @@ def test_the_jacobian_is_the_residuals_derivative():
             RigArrays.from_rig(rig),
             np.array([[0, 1], [1, 2]]),
             np.array([[0, 2]]),
-            0.7,
-            2.0,
-            0.5,
-            3.0,
-            loss,
-            n_deriv,
+            smooth_weight=0.7,
+            scale_length=2.0,
+            scale_length_weak=0.5,
+            threshold=3.0,
+            loss=loss,
+            n_deriv=n_deriv,
         )
         x = np.r_[(points + rng.normal(size=points.shape)).ravel(), 25.0, 30.0, 40.0]
         dense = fit.jacobian(x).toarray()
