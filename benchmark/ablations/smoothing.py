@@ -23,6 +23,7 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from benchmark.ablations.common import log_csv, write_run_tables
+from benchmark.core.file_digest import files_digest
 from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run
 
 __all__ = ["nll_curve", "run", "write_tables"]
@@ -294,22 +295,12 @@ def _sources(cfg, overrides, tracker, tally):
                 list(keypoints),
                 int(source.get("latent_dim", 3)),
                 {
-                    "files": _files_digest(folder),
+                    "files": files_digest(sorted(folder.glob("*.csv"))),
                     "views": list(source["views"]),
                     "fps": source.get("fps"),
                 },  # not the path
                 float(source.get("fps") or "nan"),
             )
-
-
-def _files_digest(folder: Path) -> str:
-    """A digest of a folder's prediction CSVs (names and bytes)."""
-    import hashlib
-
-    h = hashlib.sha256()
-    for path in sorted(folder.glob("*.csv")):
-        h.update(path.name.encode() + b"\0" + path.read_bytes())
-    return h.hexdigest()[:16]
 
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
@@ -379,7 +370,8 @@ def _panel_run(cfg, source: dict, tracker: Tracker, tally: Tally) -> str:
 
     folder, views = Path(source["dir"]), list(source["views"])
     pp = postprocess_config({"postprocess": "eks_linear"}, {"latent_dim": int(source.get("latent_dim", 3))})
-    material = {"files": _files_digest(folder), "views": views, "keypoint": source["panel_keypoint"]}
+    files = files_digest(sorted(folder.glob("*.csv")))
+    material = {"files": files, "views": views, "keypoint": source["panel_keypoint"]}
     key = keyed_run(
         {"ablation": "smoothing", "source": source["name"], "panel": material, "postprocess": pp},
         ("benchmark.ablations.smoothing", "benchmark.ablations.panels", "methods.postprocess.linear_eks"),

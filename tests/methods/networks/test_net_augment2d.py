@@ -57,13 +57,14 @@ def test_outside_to_nan():
 
 
 def _spy(monkeypatch, owner, name: str) -> list[tuple]:
-    """Record the arguments of every call to ``owner.name``, which still runs."""
+    """Record the arguments of every call to ``owner.name`` (positional, then keyword in call order), which still
+    runs."""
     calls = []
     real = getattr(owner, name)
 
-    def spy(*args):
-        calls.append(args)
-        return real(*args)
+    def spy(*args, **kwargs):
+        calls.append(args + tuple(kwargs.values()))
+        return real(*args, **kwargs)
 
     monkeypatch.setattr(owner, name, spy)
     return calls
