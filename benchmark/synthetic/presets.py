@@ -14,7 +14,7 @@ import importlib
 import zlib
 from collections.abc import Mapping
 from types import ModuleType
-from typing import Any
+from typing import Any, List, Optional
 
 import numpy as np
 
@@ -69,6 +69,52 @@ class SynthConfig:
     @property
     def n_views(self) -> int:
         return len(self.views)
+
+
+# the keys of ``synthetic:`` that are not `SynthConfig` fields of the same name: (type, default)
+_SECTION_ONLY = {
+    "preset": (str, ""),
+    "preset_version": (int, 1),
+    "seed": (int, 0),  # the generation seed (`benchmark.network_run.shared.synthetic_seed`)
+    "n_cameras": (Optional[int], None),  # None: as many as ``views``
+    "frame_size": (Optional[List[int]], None),  # (H, W) of the full frames of a cropped preset
+}
+
+
+def _section_schema() -> type:
+    """The ``synthetic:`` section's schema: its own keys and every `SynthConfig` field after ``cropped``, with
+    that field's default (the defaults live in `SynthConfig` alone). OmegaConf checks a section against it, so
+    a misspelt key or a value of the wrong type is refused naming the key; the mapping settings (distortion,
+    lighting, ...) are checked by the code that reads them."""
+    fields = [(k, tp, dataclasses.field(default=d)) for k, (tp, d) in _SECTION_ONLY.items()]
+    names = [f.name for f in dataclasses.fields(SynthConfig)]
+    for f in dataclasses.fields(SynthConfig)[names.index("cropped") + 1 :]:
+        if f.default_factory is not dataclasses.MISSING:  # a mapping of settings
+            fields.append((f.name, Optional[Any], dataclasses.field(default=None)))
+        else:
+            fields.append((f.name, {"int": int, "float": float}[str(f.type)], dataclasses.field(default=f.default)))
+    section = dataclasses.make_dataclass("SyntheticSection", fields)
+    section.__module__, section.__doc__ = __name__, _section_schema.__doc__
+    return section
+
+
+SyntheticSection = _section_schema()
+
+
+def _checked_section(name: str, synth: Mapping) -> dict[str, Any]:
+    """``synth`` checked against `SyntheticSection`, as a plain dict of the keys it sets (unset ones left out, so
+    `SynthConfig`'s defaults apply)."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(SyntheticSection), OmegaConf.create(dict(synth)))
+    except OmegaConfBaseException as err:
+        key = getattr(err, "full_key", None) or getattr(err, "key", None) or "?"
+        reason = str(err).splitlines()[0]
+        raise SynthConfigError(f"dataset {name!r}: synthetic.{key}: {reason}") from None
+    given = set(synth)
+    return {k: v for k, v in OmegaConf.to_container(merged).items() if k in given}
 
 
 def _get(cfg: Any, key: str, default: Any = KeyError) -> Any:
@@ -131,6 +177,7 @@ def _parse_config(cfg: Any) -> SynthConfig:
     synth = _get(cfg, "synthetic", None)
     if not isinstance(synth, Mapping):
         raise SynthConfigError(f"dataset {name!r}: no 'synthetic:' section, so it is not a synthetic dataset config")
+    synth = _checked_section(name, synth)
     preset = str(synth.get("preset", ""))
     preset_version = _positive_int(synth, "preset_version", name, default=1)
     if (preset, preset_version) not in PRESETS:

@@ -76,3 +76,36 @@ def test_mouse_v2_moves_the_whole_mouse_and_leaves_the_treadmill_in_place():
     assert np.ptp(nose[:, 0]) > 30.0  # mm along the belt (version 1: the head is fixed)
     rim = scene.ellipsoids.center[:, -1]  # the treadmill rim: the last ellipsoid, added after the move
     np.testing.assert_array_equal(rim, np.broadcast_to(rim[0], rim.shape))
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"n_labled": 5}, r"synthetic\.n_labled: Key 'n_labled' not in 'SyntheticSection'"),
+        ({"n_labeled": "many"}, r"synthetic\.n_labeled: Value 'many' of type 'str' could not be converted to Integer"),
+        ({"n_labeled": 2.5}, r"synthetic\.n_labeled: .*could not be converted to Integer"),
+        ({"noise_std": "x"}, r"synthetic\.noise_std: .*could not be converted to Float"),
+    ],
+)
+def test_a_misspelt_or_mistyped_synthetic_key_is_refused_naming_it(change, message):
+    from omegaconf import OmegaConf
+
+    from benchmark.synthetic.presets import SynthConfigError
+
+    cfg = OmegaConf.to_container(load_config("synth-fly"), resolve=False)
+    cfg["synthetic"] = {**cfg["synthetic"], **change}
+    with pytest.raises(SynthConfigError, match=message) as err:
+        parse_config(cfg)
+    assert str(err.value).startswith("dataset 'synth-fly': ")
+
+
+def test_the_section_schema_takes_its_defaults_from_synth_config():
+    import dataclasses
+
+    from benchmark.synthetic.presets import SynthConfig, SyntheticSection
+
+    ours = {f.name: f.default for f in dataclasses.fields(SyntheticSection)}
+    for f in dataclasses.fields(SynthConfig):
+        if f.name in ours and f.default is not dataclasses.MISSING:
+            assert ours[f.name] == f.default, f.name
+    assert {"preset", "preset_version", "seed", "n_cameras", "frame_size"} <= set(ours)
