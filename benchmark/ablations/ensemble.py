@@ -13,6 +13,7 @@ import numpy as np
 from benchmark.ablations.common import member_predictions
 from benchmark.ablations.networks import plan_runs
 from benchmark.core.config import compose
+from benchmark.core.run_layout import RunFolder
 from benchmark.core.tracking import Tally, Tracker
 from benchmark.network_run.shared import load_or_make_dataset, split_for_run
 from benchmark.network_run.spec import execute_run
@@ -102,7 +103,7 @@ def _member_checkpoint(tracker: Tracker, key: str) -> Path | None:
     run = tracker.finished_run(None, key)
     with tempfile.TemporaryDirectory() as tmp:
         logged = json.loads(Path(tracker.client.download_artifacts(run.info.run_id, "summary.json", tmp)).read_text())
-    checkpoint, local = Path(logged["checkpoint"]), Path(logged["run_dir"]) / "summary.json"
+    checkpoint, local = Path(logged["checkpoint"]), RunFolder(logged["run_dir"]).summary
     if not checkpoint.is_file() or not local.is_file():
         return None
     here = json.loads(local.read_text())
