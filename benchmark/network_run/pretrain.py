@@ -292,17 +292,17 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
     if shipped.is_file():  # the package's own copy (the default backbones): nothing to pretrain
         return _shipped_if_asked(cfg, shipped, request)
     _say_why_not_shipped(out.name, request)
-    build_once(out, WEIGHTS_FILE, lambda tmp: _pretrain_into(tmp, cfg, request, options, progress=progress))
+    build_once(out, WEIGHTS_FILE, lambda tmp: _pretrain_into(tmp, cfg, request, options, out=out, progress=progress))
     return _shipped_if_asked(cfg, weights, request)
 
 
-def _pretrain_into(tmp: Path, cfg: Any, request: dict[str, Any], options, *, progress: bool) -> None:
-    """Render the corpus, pretrain the backbone and write its weights and `provenance.json` into ``tmp``."""
+def _pretrain_into(tmp: Path, cfg: Any, request: dict[str, Any], options, *, out: Path, progress: bool) -> None:
+    """Render the corpus, pretrain the backbone and write its weights and `provenance.json` into ``tmp`` (the
+    folder that becomes ``out``)."""
     from benchmark.network_run.shared import model_backbone
     from methods.networks.backbones import BackboneSpec, save_vit_weights
     from methods.networks.pretrain import describe, pretrain_backbone
 
-    out = pretrained_dir(cfg, request)
     name = out.name
     started = time.perf_counter()
     section = request["pretrain"]
