@@ -22,6 +22,7 @@ from benchmark.ablations.common import (
     runs_for,
     write_long_table,
 )
+from benchmark.ablations.scaling import size_claims
 from benchmark.core.progress import CommandProgress
 from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import Tally, Tracker
@@ -181,13 +182,17 @@ def _split_holds(train_cfg, spec: RunSpec, ds) -> bool:
 def claims_table(cfg, metrics: pd.DataFrame) -> pd.DataFrame:
     """The paired test-error differences by seed of the ablation's ``claims`` (``[method, baseline]`` pairs
     of the tables' method names; default: every method against the first), with 95% t intervals
-    (`benchmark.ablations.common.paired_claims`)."""
+    (`benchmark.ablations.common.paired_claims`); with ``size_claims: true``, also each method's consecutive
+    training-set sizes (`benchmark.ablations.scaling`)."""
     claims = cfg.ablation.get("claims")
     if claims is None:
         rows = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == ALL)]
         names = list(dict.fromkeys(rows["method"]))
         claims = [(m, names[0]) for m in names[1:]]
-    return paired_claims(metrics, [(str(m), str(b)) for m, b in claims])
+    table = paired_claims(metrics, [(str(m), str(b)) for m, b in claims])
+    if cfg.ablation.get("size_claims"):  # data_scaling: each method at one n_train against the next smaller
+        table = pd.concat([table, size_claims(metrics)], ignore_index=True)
+    return table
 
 
 def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str], labels: dict | None = None) -> None:
