@@ -39,7 +39,6 @@ from benchmark.commands.choices import CHOICES, check_choices
 from benchmark.commands.data import main as data_main
 from benchmark.commands.list import main as list_main
 from benchmark.core.config import compose, quiet_dependencies
-from benchmark.core.path_settings import check_folder_settings
 
 # verb -> (root config, "module:function"); the config group folders are the registry
 VERBS = {
@@ -277,7 +276,10 @@ def _dispatch(verb: str, args: list[str], debug: bool = False) -> None:
             return
         check_choices(args, CHOICES[verb])
         cfg = compose(config_name, args)
-        check_folder_settings(cfg)  # a folder setting that names a file or a dangling link: one line, now
+        # lazy: the dataset schema brings OmegaConf and the loaders (numpy); `bench --help` and `bench list` skip it
+        from benchmark.commands.checks import check_composed
+
+        check_composed(cfg)  # a bad folder setting or dataset key: one line, now
         getattr(importlib.import_module(module_name), function)(cfg)
     else:
         raise SystemExit(f"unknown verb {verb!r}; verbs: list, data, run, {', '.join(VERBS)}")

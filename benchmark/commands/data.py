@@ -10,7 +10,6 @@ from pathlib import Path
 
 from benchmark.commands.choices import CHOICES, check_choices
 from benchmark.core.config import compose, registered
-from benchmark.core.path_settings import check_folder_settings
 
 
 def main(args: list[str]) -> None:
@@ -21,7 +20,10 @@ def main(args: list[str]) -> None:
     force = "--force" in args[1:]
     check_choices(overrides, CHOICES["data"])
     cfg = compose("config", overrides)
-    check_folder_settings(cfg, ["data_root"] if action == "make" else [])
+    # lazy: the dataset schema brings OmegaConf and the loaders (numpy); the CLI imports this module at start
+    from benchmark.commands.checks import check_composed
+
+    check_composed(cfg, ["data_root"] if action == "make" else [])
     if action == "make":
         if cfg.dataset.kind != "synthetic":
             raise SystemExit(

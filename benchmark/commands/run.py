@@ -16,6 +16,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
+from benchmark.commands.checks import check_composed
 from benchmark.core.config import CONF_DIR, register_resolvers
 
 __all__ = ["main", "hydra_main", "train_overrides", "cli"]
@@ -36,14 +37,13 @@ def train_overrides(task_overrides: list[str]) -> list[str]:
 
 def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, Any]:
     """Run one ablation. Returns ``{"runs": [...], "tables": path, "figures": [paths]}``."""
-    from benchmark.core.path_settings import check_folder_settings
     from benchmark.core.tracking import REUSE_RULES, Tracker
     from benchmark.smooth import enable_compilation_cache
 
     ablation = cfg.ablation
     if cfg.get("reuse", "code") not in REUSE_RULES:
         raise SystemExit(f"reuse={cfg.reuse!r}: expected one of {list(REUSE_RULES)}")
-    check_folder_settings(cfg)  # results_dir, data_root, jax_cache_dir: a file or a dangling link is one line
+    check_composed(cfg)  # results_dir, data_root, jax_cache_dir, dataset: a bad setting is one line
     tracker = Tracker(cfg.results_dir)
     enable_compilation_cache(cfg.get("jax_cache_dir"))  # the smoothers compile once per shape, not once per run
     runner = importlib.import_module(f"benchmark.ablations.{ablation.kind}")

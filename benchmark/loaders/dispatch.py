@@ -7,19 +7,17 @@ the layout primitives below it.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 from benchmark.core.config import to_plain
 from benchmark.loaders.dataset import MultiViewDataset
-from benchmark.loaders.errors import DatasetError, DatasetFileNotFoundError, file_error
+from benchmark.loaders.dataset_config import DATASET_KINDS, dataset_section
+from benchmark.loaders.errors import DatasetFileNotFoundError, file_error
 from benchmark.loaders.lightning_pose import load_lightning_pose
 from benchmark.loaders.mirror_mouse import load_mirror_fused
 from benchmark.loaders.paths import resolve_path
 
 __all__ = ["DATASET_KINDS", "load_dataset"]
-
-DATASET_KINDS = ("lightning_pose", "mirror_fused", "synthetic")
 
 
 def load_dataset(cfg: Any) -> MultiViewDataset:
@@ -33,14 +31,14 @@ def load_dataset(cfg: Any) -> MultiViewDataset:
 
     Returns:
         The dataset, with the whole config kept in ``meta``.
+
+    Raises:
+        DatasetConfigError: the config does not fit `benchmark.loaders.dataset_config.DatasetSection`.
     """
     cfg = dict(to_plain(cfg))
-    missing = [k for k in ("name", "root") if cfg.get(k) in (None, "")]
-    if missing:
-        raise DatasetError(f"dataset config {cfg.get('name', '?')!r}: missing {missing}")
-    name, kind = str(cfg["name"]), str(cfg.get("kind", "lightning_pose"))
-    root = resolve_path(cfg["root"])
-    common = dict(name=name, version=int(cfg.get("version", 0)), meta=cfg)
+    section = dataset_section(cfg)  # refuses an unknown key, a bad value or kind, naming the dataset and key
+    name, kind, root = section.name, section.kind, resolve_path(section.root)
+    common = dict(name=name, version=section.version or 0, meta=cfg)
     if kind in ("lightning_pose", "synthetic"):
         if kind == "synthetic" and not root.exists():
             raise file_error(
@@ -56,14 +54,9 @@ def load_dataset(cfg: Any) -> MultiViewDataset:
                 DatasetFileNotFoundError,
             )
         return load_lightning_pose(
-            root, views=cfg.get("views"), keypoints=cfg.get("keypoints"), calibrated=cfg.get("calibrated"), **common
+            root, views=section.views, keypoints=section.keypoints, calibrated=section.calibrated, **common
         )
-    if kind == "mirror_fused":
-        if not isinstance(cfg.get("mirror"), Mapping):
-            raise DatasetError(f"dataset config {name!r}: kind mirror_fused needs a 'mirror' block")
-        mirror = dict(cfg["mirror"])
-        if cfg.get("views"):
-            if mirror.setdefault("views", cfg["views"]) != cfg["views"]:
-                raise DatasetError(f"dataset config {name!r}: views {cfg['views']} != mirror.views {mirror['views']}")
-        return load_mirror_fused(root, mirror, keypoints=cfg.get("keypoints"), **common)
-    raise DatasetError(f"dataset config {name!r}: unknown kind {kind!r}; expected one of {list(DATASET_KINDS)}")
+    mirror = dict(cfg["mirror"])  # as given: the reader's defaults fill the rest
+    if section.views:
+        mirror.setdefault("views", section.views)
+    return load_mirror_fused(root, mirror, keypoints=section.keypoints, **common)

@@ -244,7 +244,6 @@ def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: 
     from benchmark.synthetic.simulate import simulate
 
     conf = OmegaConf.load(Path(__file__).resolve().parents[1] / "conf" / "dataset" / f"{preset}.yaml")
-    conf.data_root = str(cfg.data_root)
     conf.image_size = list(image_size)
     truth = simulate(conf, int(cfg.seed), n_frames)
     rng = np.random.default_rng(int(cfg.seed))

@@ -84,7 +84,6 @@ def simulated_truth(preset: str, seed: int, n_frames: int, image_size: tuple[int
     from benchmark.synthetic.simulate import simulate
 
     cfg = OmegaConf.load(REPO_ROOT / "benchmark" / "conf" / "dataset" / f"{preset}.yaml")
-    cfg.data_root = "datasets"
     if image_size is not None:
         cfg.image_size = list(image_size)
     sim = simulate(cfg, seed, n_frames)

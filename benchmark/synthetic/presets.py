@@ -18,7 +18,7 @@ from typing import Any, List, Optional
 
 import numpy as np
 
-from benchmark.core.config import to_plain
+from benchmark.loaders.dataset_config import DatasetConfigError, DatasetSection, dataset_section
 from benchmark.loaders.errors import DatasetError
 
 __all__ = ["SynthConfigError", "SynthConfig", "PRESETS", "preset_module", "parse_config", "keypoint_names", "rng_for"]
@@ -117,17 +117,6 @@ def _checked_section(name: str, synth: Mapping) -> dict[str, Any]:
     return {k: v for k, v in OmegaConf.to_container(merged).items() if k in given}
 
 
-def _get(cfg: Any, key: str, default: Any = KeyError) -> Any:
-    if isinstance(cfg, Mapping):
-        if key in cfg:
-            return to_plain(cfg[key])
-    elif hasattr(cfg, key):
-        return to_plain(getattr(cfg, key))
-    if default is KeyError:
-        raise SynthConfigError(f"synthetic dataset config lacks the key {key!r}")
-    return default
-
-
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(SynthConfig) if f.default is not dataclasses.MISSING}
 
 
@@ -149,16 +138,19 @@ class SynthConfigError(DatasetError, ValueError):
 
 
 def parse_config(cfg: Any) -> SynthConfig:
-    """Read and check a synthetic dataset config (a mapping, DictConfig or object with attributes).
+    """Read and check a synthetic dataset config (a mapping or DictConfig): its keys through the dataset schema
+    (`benchmark.loaders.dataset_config.DatasetSection`), its ``synthetic:`` section through `SyntheticSection`.
 
     Raises:
-        SynthConfigError: naming the dataset and the bad key (unknown preset or version, view count that does
-            not match ``n_cameras``, sizes, counts, values that are not numbers).
+        SynthConfigError: naming the dataset and the bad key (a key of neither schema, a value of the wrong
+            type, unknown preset or version, view count that does not match ``n_cameras``, sizes, counts).
     """
     try:
-        return _parse_config(cfg)
+        return _parse_config(dataset_section(cfg))
     except SynthConfigError:
         raise
+    except DatasetConfigError as err:
+        raise SynthConfigError(str(err)) from None
     except (TypeError, ValueError) as err:
         name = cfg.get("name", "?") if isinstance(cfg, Mapping) or hasattr(cfg, "get") else "?"
         raise SynthConfigError(
@@ -166,15 +158,21 @@ def parse_config(cfg: Any) -> SynthConfig:
         ) from None
 
 
-def _parse_config(cfg: Any) -> SynthConfig:
-    """Read and check a synthetic dataset config (a mapping, DictConfig or object with attributes).
+def _required(section: DatasetSection, key: str) -> Any:
+    value = getattr(section, key)
+    if value is None:
+        raise SynthConfigError(f"dataset {section.name!r}: {key}: a synthetic dataset config needs it")
+    return value
+
+
+def _parse_config(section: DatasetSection) -> SynthConfig:
+    """The `SynthConfig` of a checked dataset section.
 
     Raises:
         ValueError: naming the dataset and the bad key (unknown preset or version, view count that does not
             match ``n_cameras``, sizes, counts).
     """
-    name = str(_get(cfg, "name"))
-    synth = _get(cfg, "synthetic", None)
+    name, synth = section.name, section.synthetic
     if not isinstance(synth, Mapping):
         raise SynthConfigError(f"dataset {name!r}: no 'synthetic:' section, so it is not a synthetic dataset config")
     synth = _checked_section(name, synth)
@@ -185,33 +183,30 @@ def _parse_config(cfg: Any) -> SynthConfig:
         raise SynthConfigError(
             f"dataset {name!r}: unknown synthetic preset {preset!r} version {preset_version}; known: {known}"
         )
-    views = tuple(str(v) for v in (_get(cfg, "views") or ()))
+    views = tuple(_required(section, "views"))
     n_cameras = _positive_int(synth, "n_cameras", name, default=len(views))
     if len(views) != n_cameras or len(set(views)) != len(views):
         raise SynthConfigError(
             f"dataset {name!r}: views {list(views)} must be {n_cameras} distinct names (synthetic.n_cameras)"
         )
-    keypoints = _get(cfg, "keypoints", None)
-    image_size = _size(_get(cfg, "image_size"), "image_size", name)
+    keypoints = section.keypoints
+    image_size = _size(_required(section, "image_size"), "image_size", name)
     cropped = bool(synth.get("crop"))
     frame_size = _size(synth["frame_size"], "synthetic.frame_size", name) if cropped else image_size
     noise = float(synth.get("noise_std", _DEFAULTS["noise_std"]))
     if not 0.0 <= noise < 0.5:
         raise SynthConfigError(f"dataset {name!r}: synthetic.noise_std must be in [0, 0.5), got {noise}")
-    fps = float(_get(cfg, "fps"))
-    if fps <= 0:
-        raise SynthConfigError(f"dataset {name!r}: fps must be positive, got {fps}")
     parsed = SynthConfig(
         name=name,
-        version=int(_get(cfg, "version", 1)),
+        version=1 if section.version is None else section.version,
         preset=preset,
         preset_version=preset_version,
         views=views,
         keypoints=None if keypoints is None else tuple(str(k) for k in keypoints),
-        fps=fps,
+        fps=_required(section, "fps"),  # positive (the dataset schema)
         image_size=image_size,
         frame_size=frame_size,
-        calibrated=bool(_get(cfg, "calibrated", True)),
+        calibrated=True if section.calibrated is None else section.calibrated,
         cropped=cropped,
         n_labeled_sessions=_positive_int(synth, "n_labeled_sessions", name),
         n_test_sessions=_positive_int(synth, "n_test_sessions", name),
