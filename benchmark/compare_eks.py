@@ -4,9 +4,11 @@ peer checks of `bench perf`."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -27,6 +29,7 @@ class CompareInputError(BenchUserError, ValueError):
 
 def write_case(name: str, folder: Path, n_frames: int = 600) -> tuple[Path, list[str], Path, Path]:
     """A `network_like_case` as files: ``(input_dir, views, calibration, truth_dir)`` under ``folder``."""
+    # lazy: the case writers bring jaxtyping, OpenCV and scipy; `input_dir=` runs make no case
     from benchmark.loaders.predictions import write_predictions
     from benchmark.synthetic.ensembles import network_like_case
     from methods.geometry import write_calibration
@@ -73,8 +76,6 @@ def _timed(command: list[str]) -> tuple[float, subprocess.CompletedProcess]:
 def _suite_runs(input_dir, views, calibration, out_dir, rules, cold: bool = True):
     """This suite's ``bench smooth`` per (smoother, rule): ``(label, smoother, rule, folder, seconds,
     cold seconds or NaN)``; with ``cold``, twice on a compile cache that starts empty (module docstring)."""
-    import tempfile
-
     smoothers = ["eks_linear"] + (["eks_nonlinear"] if calibration else [])
     for smoother in smoothers:
         for rule in rules:
@@ -97,8 +98,6 @@ def _suite_runs(input_dir, views, calibration, out_dir, rules, cold: bool = True
 def peer_venv(name: str = "peer-eks", env: str = "PEER_EKS_VENV") -> Path:
     """Where a peer script keeps its venv: ``$<env>``, else ``<XDG cache>/mvpose-bench/<name>`` (the defaults:
     `scripts/peer-eks.sh`'s EKS package; `benchmark.peer_anipose` asks for aniposelib's)."""
-    import os
-
     cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return Path(os.environ.get(env) or cache / "mvpose-bench" / name)
 
@@ -129,6 +128,7 @@ def _peer_runs(input_dir, views, calibration, out_dir, build: bool = True):
 
 
 def _score(runs, views, truth_dir) -> pd.DataFrame:
+    # lazy: the readers and the synthetic truth bring jaxtyping, OpenCV and scipy, only for scores
     from benchmark.loaders.lp_csv import read_lp_csv
     from benchmark.synthetic.ensembles import Truth, scores
 
@@ -173,6 +173,7 @@ def compare(
     and rule, with ``time_s``, ``time_cold_s``, ``speedup`` and ``speedup_cold`` (the module docstring).
     ``rules`` None: the default s rule only; ``build_peer`` False uses the package's venv only if it is
     already built (`bench perf`'s ``package_speedup`` rows come from here that way: nothing is downloaded)."""
+    # lazy: methods.postprocess (JAX, optax), only when the suite's smoothers run
     from methods.postprocess.s_rules import DEFAULT_S_RULE
 
     rules = list(rules or [DEFAULT_S_RULE])

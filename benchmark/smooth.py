@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig
 
-from benchmark.loaders.lp_csv import LabelTable, write_lp_csv
+from benchmark.loaders.lp_csv import LabelTable, read_lp_csv, write_lp_csv
 from benchmark.loaders.points3d import write_points3d
 from benchmark.loaders.predictions import PredictionFilesError, discover_files, load_ensemble
+from methods.geometry import RigArrays, project_points
 
 __all__ = [
     "SmoothInputError",
@@ -56,7 +57,7 @@ def heldout_variance_scale(heldout_dir: Path, labels_dir: Path, views: list[str]
     Raises:
         SmoothInputError: unpairable files, a label file or row that is missing, too few labelled entries.
     """
-    from benchmark.loaders.lp_csv import read_lp_csv
+    # lazy: methods.postprocess (JAX, optax), only where a held-out scale is fitted
     from methods.postprocess.calibration import CalibrationDataError, fit_variance_scale
 
     members = discover_files(heldout_dir, views)
@@ -98,8 +99,7 @@ def needs_calibration(pp_cfg: DictConfig) -> bool:
 
     The one place that says which post-processors are calibrated-only: the functions' signatures.
     """
-    import inspect
-
+    # lazy: Hydra; `bench run` imports this module for the compilation cache alone
     from hydra.utils import get_method
 
     param = inspect.signature(get_method(str(pp_cfg._target_))).parameters.get("rig")
@@ -117,6 +117,7 @@ def run_postprocessor(pp_cfg: DictConfig, preds: np.ndarray, likelihood: np.ndar
     Raises:
         SmoothInputError: a calibrated post-processor without a rig.
     """
+    # lazy: Hydra; `bench run` imports this module for the compilation cache alone
     from hydra.utils import instantiate
 
     calibrated = needs_calibration(pp_cfg)
@@ -133,6 +134,7 @@ def check_postprocessor(pp_cfg: DictConfig, n_views: int, n_keypoints: int) -> N
     Raises:
         SmoothInputError: ``postprocess.<setting>=<value>: <rule>``.
     """
+    # lazy: Hydra and methods.postprocess (JAX, optax); `bench run` imports this for the cache alone
     from hydra.utils import instantiate
 
     from methods.postprocess import PostprocessSettingError, check_settings
@@ -273,8 +275,6 @@ def reprojection_table(result, rig) -> np.ndarray | None:
     """``(V, K)`` median over frames of the 3D estimate's reprojection error against the ensemble median (px)."""
     if result.points3d is None or rig is None:
         return None
-    from methods.geometry import RigArrays, project_points
-
     reproj = np.asarray(project_points(result.points3d, RigArrays.from_rig(rig)))  # (T, K, V, 2)
     err = np.linalg.norm(reproj - np.swapaxes(result.ens_median, 1, 2), axis=-1)  # (T, K, V)
     with warnings.catch_warnings():
@@ -289,12 +289,14 @@ def enable_compilation_cache(cache_dir: str | None) -> None:
     applied by resetting that cache."""
     if not cache_dir:
         if "jax" in sys.modules:  # never import JAX only to find the cache off
+            # lazy: JAX: never imported only to find the cache off
             import jax
 
             if jax.config.jax_compilation_cache_dir is not None:
                 jax.config.update("jax_compilation_cache_dir", None)
                 _reopen_compilation_cache()
         return
+    # lazy: JAX; `bench smooth` and `bench run` import this module before any smoother runs
     import jax
 
     path = Path(cache_dir).expanduser()
@@ -307,6 +309,7 @@ def enable_compilation_cache(cache_dir: str | None) -> None:
 
 
 def _reopen_compilation_cache() -> None:
+    # lazy: JAX, only when the cache folder changes
     from jax.experimental.compilation_cache import compilation_cache
 
     compilation_cache.reset_cache()  # the next compile opens the folder now configured

@@ -48,9 +48,11 @@ def _modules() -> set[str]:
 
 def render_ablation(name: str, results_dir: Path) -> list[Path]:
     """Render ablation `name`'s figure (PNG + PDF) and its Markdown summary from its tables."""
+    # lazy: matplotlib, set to Agg before pyplot loads; `bench figures --help` runs without it
     import matplotlib
 
     matplotlib.use("Agg")
+    # lazy: figures.common loads pyplot and pandas, after the Agg backend is chosen (above)
     from figures.common import write_summary
 
     results_dir = Path(results_dir)

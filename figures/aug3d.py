@@ -6,7 +6,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from figures import mvt
+from figures import aug_examples, mvt
 from figures.common import save
 
 TITLE = "3D augmentation vs per-view augmentation"
@@ -20,8 +20,6 @@ def plot(tables_dir: Path) -> Figure:
 def render(tables_dir: Path, out_dir: Path) -> list[Path]:
     """aug3d.png and aug3d.pdf in ``out_dir``, and aug3d_examples (`figures.aug_examples`) when the run wrote
     the examples."""
-    from figures import aug_examples
-
     paths = save(plot(tables_dir), out_dir, "aug3d")
     if aug_examples.available(tables_dir):
         paths += aug_examples.render(tables_dir, out_dir, "aug3d_examples")

@@ -52,6 +52,7 @@ def save(fig, out_dir: Path, stem: str) -> list[Path]:
 
 def esd_curve_panel(ax, curves: pd.DataFrame, order: list[str], title: str, kept_ax=None) -> None:
     """Mean pixel error over entries with e.s.d. > threshold, mean ± s.d. over seeds (paper Fig. 2c style)."""
+    # lazy: seaborn, only for this panel; figures that never draw one do not load it
     import seaborn as sns
 
     colors = dict(zip(order, sns.color_palette(PALETTE, len(order))))
@@ -188,6 +189,7 @@ def mean_curves(training: pd.DataFrame, column: str):
 
 def bar_panel(ax, errors: pd.DataFrame, order: list[str], title: str) -> None:
     """Mean pixel error per method, one dot per seed."""
+    # lazy: seaborn, only for this panel; figures that never draw one do not load it
     import seaborn as sns
 
     sns.barplot(

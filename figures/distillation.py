@@ -136,6 +136,7 @@ def _order(present, canonical: list[str]) -> list[str]:
 
 
 def _bars(ax, errors: pd.DataFrame, ylabel: str, title: str) -> None:
+    # lazy: seaborn, only for this panel
     import seaborn as sns
 
     order = _order(errors["method"], METHODS)
@@ -167,6 +168,7 @@ def _bars(ax, errors: pd.DataFrame, ylabel: str, title: str) -> None:
 
 
 def _curve(ax, curve: pd.DataFrame, refs: pd.DataFrame, metric: str, title: str) -> None:
+    # lazy: seaborn, only for this panel
     import seaborn as sns
 
     methods = _order(curve["method"], CURVE_METHODS)
@@ -199,6 +201,7 @@ def _curve(ax, curve: pd.DataFrame, refs: pd.DataFrame, metric: str, title: str)
 
 
 def _selection(ax, selection: pd.DataFrame, title: str) -> None:
+    # lazy: seaborn, only for this panel
     import seaborn as sns
 
     data = selection.assign(true_error=pd.to_numeric(selection["true_error"], errors="coerce"))

@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
+from figures import frames, inflation, s_traces
 from figures.common import esd_curve_panel, method_order, read_table, save
 
 
@@ -61,8 +62,6 @@ def plot(tables_dir: Path) -> Figure:
 def render(tables_dir: Path, out_dir: Path) -> list[Path]:
     """eks.png and eks.pdf in ``out_dir``, and the qualitative panels when the run wrote their tables
     (eks_inflation: `figures.inflation`; eks_frames: `figures.frames`; eks_s_traces: `figures.s_traces`)."""
-    from figures import frames, inflation, s_traces
-
     paths = save(plot(tables_dir), out_dir, "eks")
     if read_table(tables_dir, "panel_traces.csv") is not None:
         paths += inflation.render(tables_dir, out_dir, "eks_inflation")

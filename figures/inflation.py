@@ -41,6 +41,7 @@ def video_frame(path, index: int) -> np.ndarray | None:
     """Frame ``index`` (RGB) of a video file, None when the file is not there."""
     if not isinstance(path, str) or not Path(path).is_file():
         return None
+    # lazy: methods.video brings OpenCV, only where a frame is drawn
     from methods.video import iter_video_frames
 
     for i, (image,) in enumerate(iter_video_frames([path], index + 1)):

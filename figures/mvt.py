@@ -8,6 +8,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
+from figures import view_traces
 from figures.common import esd_curve_panel, method_order, read_table, save
 
 TITLE = "Multi-view transformer ablation"
@@ -34,8 +35,6 @@ def plot(tables_dir: Path, title: str = TITLE) -> Figure:
 def render(tables_dir: Path, out_dir: Path, stem: str = "mvt", title: str = TITLE) -> list[Path]:
     """``<stem>.png`` and ``<stem>.pdf`` in ``out_dir``, and ``<stem>_views`` (Fig. 2a-b,
     `figures.view_traces`) when the run wrote its tables."""
-    from figures import view_traces
-
     paths = save(plot(tables_dir, title), out_dir, stem)
     if view_traces.available(tables_dir):
         paths += view_traces.render(tables_dir, out_dir, f"{stem}_views")

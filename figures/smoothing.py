@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from figures import inflation, s_traces
 from figures.common import read_table, save
 
 RULE_MARKERS = {"paper": "s", "constant_r": "v", "heldout": "^", "lomo": "D", "cv_min": "*"}
@@ -88,8 +89,6 @@ def render(tables_dir: Path, out_dir: Path) -> list[Path]:
     """smoothing.png and smoothing.pdf in ``out_dir``; smoothing_inflation (`figures.inflation`: the real
     ensemble's traces and Mahalanobis panels) and smoothing_s_traces (`figures.s_traces`: Fig. 3b) when the run
     wrote its panel tables."""
-    from figures import inflation, s_traces
-
     paths = save(plot(tables_dir), out_dir, "smoothing")
     if read_table(tables_dir, "panel_traces.csv") is not None:
         paths += inflation.render(tables_dir, out_dir, "smoothing_inflation")

@@ -79,6 +79,7 @@ def collect(results: Path) -> pd.DataFrame:
 
 def run_sha(results: Path, run_dir: str) -> str:
     """The git SHA the MLflow store records for the run that wrote ``run_dir`` (``unknown`` without a store)."""
+    # lazy: mlflow, only where the results hold an MLflow store
     import mlflow
 
     store = results / "mlflow.db"

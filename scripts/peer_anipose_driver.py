@@ -17,12 +17,11 @@ import tempfile
 import time
 
 import numpy as np
+from aniposelib.cameras import CameraGroup
 
 
 def main() -> None:
     src, dst = sys.argv[1], sys.argv[2]
-    from aniposelib.cameras import CameraGroup
-
     data = np.load(src, allow_pickle=False)
     with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as handle:
         handle.write(str(data["calibration"]))

@@ -26,6 +26,7 @@ def main() -> None:
     parser.add_argument("--no-inflate", action="store_true")
     args = parser.parse_args()
     start = time.perf_counter()
+    # timed: the package's import counts in the seconds this driver reports (`start` above)
     from eks.multicam_smoother import fit_eks_multicam
 
     files = sorted(f for f in os.listdir(args.input_dir) if f.endswith(".csv"))

@@ -21,22 +21,22 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from safetensors import safe_open  # noqa: E402
+from safetensors.torch import load_file, save_file  # noqa: E402
+
+from benchmark.core.config import compose  # noqa: E402
+from benchmark.network_run.pretrain import (  # noqa: E402
+    PROVENANCE_FILE,
+    SHIPPED_DIR,
+    WEIGHTS_FILE,
+    pretrained_dir,
+    read_provenance,
+    request_digests,
+    request_of,
+)
 
 
 def main() -> int:
-    from safetensors.torch import load_file, save_file
-
-    from benchmark.core.config import compose
-    from benchmark.network_run.pretrain import (
-        PROVENANCE_FILE,
-        SHIPPED_DIR,
-        WEIGHTS_FILE,
-        pretrained_dir,
-        read_provenance,
-        request_digests,
-        request_of,
-    )
-
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("overrides", nargs="*", default=["profile=cpu", "dataset=synth-fly"])
     parser.add_argument("--verified", required=True, help="how the weights were shown to be unchanged")
@@ -70,8 +70,6 @@ def main() -> int:
         provenance["rekeyed"] = (earlier if isinstance(earlier, list) else [earlier]) + [record]
         provenance.update(key=record["to_key"], request_digests=asked, code=request["code"])
         tensors = load_file(str(folder / WEIGHTS_FILE))
-        from safetensors import safe_open
-
         with safe_open(str(folder / WEIGHTS_FILE), "pt") as f:
             metadata = dict(f.metadata() or {})
         metadata["key"] = record["to_key"]

@@ -19,14 +19,33 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from benchmark.core.config import compose
+from benchmark.core.run_layout import RunFolder
+from benchmark.evaluation.entries import floor_summary, video_truth_path
+from benchmark.loaders.predictions import write_predictions
+from benchmark.loaders.splits import split_datasets
+from benchmark.network_run.scoring import video_entries
+from benchmark.network_run.shared import load_or_make_dataset, mean_pose_of, split_for_run
+from benchmark.network_run.spec import RunSpec
+from benchmark.network_run.topdown import (
+    RIG_MODES,
+    box_rule,
+    predict_dataset_videos,
+    train_or_reuse_detector,
+    write_video_boxes,
+)
+from methods.contracts import crop_to_full
+from methods.networks import load_module, predict_videos
+from methods.networks.predict import predict_batches
+from methods.networks.topdown import iter_crop_batches, keypoint_boxes, smooth_boxes
+from methods.video import video_frame_hw
 
 
 def scored(ds, method: str, seed: int, mean, run_dir: str, what: str) -> None:
     """Print the video error of the predictions in ``run_dir/predictions`` beside the in-box mean pose."""
-    from benchmark.evaluation.entries import floor_summary
-    from benchmark.network_run.scoring import video_entries
-    from benchmark.network_run.spec import RunSpec
-
     summary = {"run_dir": run_dir, "n_train": 200}
     _, p, truth, floor = video_entries(RunSpec(method, seed, 200, ()), ds, summary, mean)
     err = float(np.nanmean(np.linalg.norm(p - truth, axis=-1)))
@@ -40,28 +59,6 @@ def scored(ds, method: str, seed: int, mean, run_dir: str, what: str) -> None:
 
 
 def main() -> None:
-    import torch
-    from omegaconf import OmegaConf
-
-    from benchmark.core.config import compose
-    from benchmark.core.run_layout import RunFolder
-    from benchmark.evaluation.entries import video_truth_path
-    from benchmark.loaders.predictions import write_predictions
-    from benchmark.loaders.splits import split_datasets
-    from benchmark.network_run.shared import load_or_make_dataset, mean_pose_of, split_for_run
-    from benchmark.network_run.topdown import (
-        RIG_MODES,
-        box_rule,
-        predict_dataset_videos,
-        train_or_reuse_detector,
-        write_video_boxes,
-    )
-    from methods.contracts import crop_to_full
-    from methods.networks import load_module, predict_videos
-    from methods.networks.predict import predict_batches
-    from methods.networks.topdown import iter_crop_batches, keypoint_boxes, smooth_boxes
-    from methods.video import video_frame_hw
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("methods", nargs="*", default=["svt", "mvt"])
     parser.add_argument("--dataset", default="synth-chickadee")

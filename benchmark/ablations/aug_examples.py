@@ -15,12 +15,16 @@ import numpy as np
 import pandas as pd
 import torch
 
+from benchmark.core.config import compose, to_plain
+from methods.fsutil import atomic_save_npz, atomic_write_text
+
 __all__ = ["augmentation_examples", "write_examples"]
 
 
 def augmentation_examples(samples, image_size, rig, spec, n: int = 2, seed: int = 0):
     """``(images (1 + n, V, H, W, 3), keypoints (1 + n, V, K, 2))``: the first sample as the network sees it,
     then ``n`` 3D augmentations of it (`methods.networks.data.PoseDataset`, seeded by ``seed``)."""
+    # lazy: methods.networks brings Lightning and OpenCV, only to draw the examples
     from methods.networks.data import PoseDataset
 
     plain = PoseDataset(samples[:1], image_size, rigs=rig)
@@ -34,11 +38,10 @@ def augmentation_examples(samples, image_size, rig, spec, n: int = 2, seed: int 
 
 def write_examples(cfg, tables_dir: Path, n: int = 2, seed: int = 0) -> list[Path]:
     """Write the examples of the ablation's dataset under ``tables_dir`` (nothing on uncalibrated data)."""
+    # lazy: Hydra, the loaders and methods.networks (Lightning, OpenCV), only to write examples
     from hydra.utils import instantiate
 
-    from benchmark.core.config import compose, to_plain
     from benchmark.network_run.shared import load_or_make_dataset, resolve_image_size
-    from methods.fsutil import atomic_save_npz, atomic_write_text
     from methods.networks.method import Augment3DSpec
 
     ds = load_or_make_dataset(cfg.dataset)

@@ -6,11 +6,14 @@ from __future__ import annotations
 import json
 import tempfile
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import pandas as pd
 
+from benchmark.core.code_digest import code_digest
+from benchmark.core.config import compose
 from benchmark.core.sentinels import ALL
-from benchmark.core.tracking import Tally, Tracker, claim_run
+from benchmark.core.tracking import Tally, Tracker, claim_run, write_table_atomic
 
 __all__ = [
     "Tally",
@@ -32,8 +35,6 @@ __all__ = [
 
 def code_current(run) -> bool | None:
     """Whether a finished run's code digest is that of today's code (None: recorded without one)."""
-    from benchmark.core.code_digest import code_digest
-
     recorded, modules = run.data.tags.get("code_digest"), run.data.tags.get("code_modules")
     if not recorded or not modules:
         return None
@@ -83,8 +84,6 @@ def write_long_table(tracker: Tracker, runs: list, path, labels: Mapping[str, st
     on labels of the dataset's own animal (``in_domain``, `benchmark.network_run.pretrain.check_in_domain`). ``labels``
     (config hash -> name) renames a run's ``method`` to what this invocation calls it (a run another ablation or
     `bench train` made)."""
-    from benchmark.core.tracking import write_table_atomic
-
     tables = []
     for run in runs:
         table = tracker.load_table(run).assign(
@@ -103,8 +102,6 @@ def write_long_table(tracker: Tracker, runs: list, path, labels: Mapping[str, st
 def write_run_tables(tracker: Tracker, keys: list[str], tables_dir, artifacts: tuple[str, ...] = ()) -> list:
     """An ablation's tables from the finished runs of ``keys``: ``metrics.csv`` (the long format) and each
     named CSV artifact stacked over the runs. Writes nothing when no run finished; returns the runs."""
-    from benchmark.core.tracking import write_table_atomic
-
     runs = runs_for(tracker, keys)
     if runs:
         write_long_table(tracker, runs, tables_dir / "metrics.csv")
@@ -127,6 +124,7 @@ def paired_claims(
     output, made from every member). Each is paired with every seed of the method it is compared with, so the
     interval then spans that side's seeds only.
     """
+    # lazy: benchmark.evaluation brings scipy and jaxtyping; only claim tables need it
     from benchmark.evaluation.metrics import paired_differences
 
     overall = metrics[(metrics["view"] == ALL) & (metrics["keypoint"] == ALL)]
@@ -154,8 +152,8 @@ PANEL_TABLES = ("panel_traces.csv", "panel_frames.csv", "panel_s_traces.csv")  #
 def write_panel_tables(tracker: Tracker, keys: list[str], tables_dir) -> list[str]:
     """The qualitative panels' tables (`benchmark.ablations.panels`) of the finished panel runs among ``keys``
     (the runs whose ``method`` param is ``panels``); returns the other keys."""
+    # lazy: benchmark.ablations.panels brings scipy and jaxtyping; only panel tables need it
     from benchmark.ablations.panels import PANEL_METHOD
-    from benchmark.core.tracking import write_table_atomic
 
     runs = [r for r in runs_for(tracker, keys) if r.data.params.get("method") == PANEL_METHOD]
     if runs:
@@ -168,6 +166,7 @@ def write_panel_tables(tracker: Tracker, keys: list[str], tables_dir) -> list[st
 def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
     """A finished network run's predictions of ``part`` (``test``, ``video_<session>``, ...) from its
     MLflow artifacts: ``(N, V, K, 2)`` coordinates and ``(N, V, K)`` likelihoods."""
+    # lazy: the prediction loaders bring jaxtyping; the smoothing and scaling ablations never load it
     from benchmark.loaders.predictions import load_ensemble
 
     run = tracker.finished_run(None, key)
@@ -181,8 +180,6 @@ def member_predictions(tracker: Tracker, key: str, part: str, views: list[str]):
 
 def log_csv(log, frame: pd.DataFrame, name: str) -> None:
     """Log a DataFrame as a CSV artifact of the open run."""
-    from pathlib import Path
-
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / name
         frame.to_csv(path, index=False)
@@ -195,8 +192,6 @@ def ablation_datasets(cfg, overrides: list[str]) -> list:
     Each is composed through ``run.yaml`` with the user's other overrides, so the profile's settings
     (e.g. the smoke profile's tiny synthetic sizes and data root) apply to every dataset alike.
     """
-    from benchmark.core.config import compose
-
     named = any(o.split("=", 1)[0].lstrip("+") == "dataset" for o in overrides)
     if named or not cfg.ablation.get("datasets"):
         return [cfg.dataset]

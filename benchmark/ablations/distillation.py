@@ -21,6 +21,7 @@ pseudo-label source; with a single video both roles fall on it (a notice says so
 from __future__ import annotations
 
 import functools
+import json
 import re
 import warnings
 from collections.abc import Callable
@@ -36,11 +37,14 @@ from benchmark.ablations.eks import postprocess_config
 from benchmark.ablations.ensemble import ensure_ensemble, member_predictions
 from benchmark.core.code_digest import target_module
 from benchmark.core.config import compose
-from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, config_hash, keyed_run
+from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, config_hash, keyed_run, write_table_atomic
 from benchmark.evaluation.entries import entry_table, long_rows, pose_floor_rows, video_truth
-from benchmark.network_run.shared import labels_in_original
+from benchmark.evaluation.metrics import pixel_error
+from benchmark.loaders.splits import split_datasets, split_for_dataset
+from benchmark.network_run.shared import labels_in_original, mean_pose_of, split_for_run
 from benchmark.network_run.spec import RunSpec, execute_run
 from benchmark.smooth import run_postprocessor
+from methods.distill import default_n_keep, frame_uncertainty, geometric_consistency, pseudo_labels
 
 __all__ = ["run", "write_tables", "Variant", "DISTILLATION_CODE"]
 
@@ -63,8 +67,6 @@ class Variant:
 
 def _fixed_test(ds):
     """The dataset's fixed labeled test set (seed-independent: the ``_new`` rows or the hash-chosen ones)."""
-    from benchmark.loaders.splits import split_datasets, split_for_dataset
-
     return split_datasets(ds, split_for_dataset(ds, ds.meta, 0, "all"))[2]
 
 
@@ -124,8 +126,6 @@ def _postprocessor(spec, calibrated: bool) -> dict:
 def _n_keep(spec, n_frames: int, meta) -> int:
     """N_f of a video: ``n_keep``, else ``keep_fraction`` of its frames, else the dataset's
     ``distill_keep_fraction`` (the Appendix's ratios: fly 450/600, mouse 21k/30k, chickadee 1.2k/1.8k), else 0.75."""
-    from methods.distill import default_n_keep
-
     if spec.get("n_keep"):
         return min(int(spec.n_keep), n_frames)
     return default_n_keep(n_frames, float(spec.get("keep_fraction") or meta.get("distill_keep_fraction") or 0.75))
@@ -146,8 +146,6 @@ def _variants(spec) -> list[Variant]:
 
 
 def _picks(variant: Variant, results: dict, spec, rigs: dict, *, latent_dim: int, seed: int, ds):
-    from methods.distill import pseudo_labels
-
     out = {}
     for session, result in results[variant.source].items():
         out[session] = pseudo_labels(
@@ -166,8 +164,7 @@ def _picks(variant: Variant, results: dict, spec, rigs: dict, *, latent_dim: int
 
 def _write_pseudo_set(root: Path, ds, picks: dict, variant: Variant, members: list[str]) -> tuple[Path, str]:
     """The variant's pseudo-labeled folder (reused when its digest matches) and that digest."""
-    import json
-
+    # lazy: the pseudo-label writer brings OpenCV, only when a pseudo-labeled set is written
     from benchmark.loaders.pseudo_labels import write_pseudo_labeled
 
     digest = config_hash(
@@ -377,9 +374,6 @@ def _errors(label: str, ds, seed, n_train, frames, *, xy, truth) -> pd.DataFrame
 def _mean_pose(cfg, ds, seed: int, n_train):
     """The `MeanPose` floor of the training split of ``seed`` (the split the member of that seed, and the
     distilled models at it, were trained on)."""
-    from benchmark.loaders.splits import split_datasets
-    from benchmark.network_run.shared import mean_pose_of, split_for_run
-
     return mean_pose_of(split_datasets(ds, split_for_run(ds, cfg, seed, n_train))[0])
 
 
@@ -443,8 +437,6 @@ class _Scoring:
     def _on_video(self, out: _Scores, label, seed, session, truth, *, key, xy_video, consistent) -> None:
         """Score one held-out video into ``out`` (no floor rows where the floor is per box: a cropped dataset's
         video boxes come from a detector run)."""
-        from methods.distill import geometric_consistency
-
         names = self.ds.view_names
         xy = (
             xy_video[session]
@@ -462,8 +454,6 @@ class _Scoring:
 
     def _on_test(self, out: _Scores, label, seed, key, *, consistent) -> None:
         """Score a network's predictions of the fixed labeled test frames into ``out``."""
-        from methods.distill import geometric_consistency
-
         frames, labels, row_rigs = self.test_set
         xy = member_predictions(self.tracker, key, "test", self.ds.view_names)[0]
         if consistent:  # per calibration: sessions may have their own
@@ -579,8 +569,6 @@ def _frame_truth_error(ds, session, xy, frames=None) -> np.ndarray:
     truth = video_truth(ds.root, session, int(frames.max()) + 1 if len(frames) else 0)
     if truth is None:
         return np.full(len(xy), np.nan)
-    from benchmark.evaluation.metrics import pixel_error
-
     out = np.full(len(xy), np.nan)
     inside = frames < len(truth)
     with np.errstate(all="ignore"), warnings.catch_warnings():
@@ -592,8 +580,6 @@ def _frame_truth_error(ds, session, xy, frames=None) -> np.ndarray:
 def _selection_table(ds, picks, results) -> pd.DataFrame:
     """Every picked frame: its sigma2_max (of the variant's labeler: EKS posterior, or the ensemble variance
     for median pseudo-labels; random picks get the EKS value too) and the true error of its pseudo-labels."""
-    from methods.distill import frame_uncertainty
-
     rows = []
     for variant, by_session in picks.items():
         for session, p in by_session.items():
@@ -618,8 +604,6 @@ def _selection_table(ds, picks, results) -> pd.DataFrame:
 
 
 def _frames_table(ds, results, picks) -> pd.DataFrame:
-    from methods.distill import frame_uncertainty
-
     kept = {s: p.selection.kept for v, by in picks.items() if v.selector == "EKS k-means" for s, p in by.items()}
     rows = []
     for session, eks in results["eks"].items():
@@ -646,8 +630,6 @@ def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     """The runs' tables (`write_run_tables`) and ``claims.csv``: the ``ablation.claims`` pairs as paired
     differences by seed on the held-out video and the test frames. EKS, one output of the whole ensemble, is
     paired with every seed of the method it is compared with."""
-    from benchmark.core.tracking import write_table_atomic
-
     tables_dir = Path(tables_dir)
     if not write_run_tables(tracker, keys, tables_dir, TABLES):
         return

@@ -128,6 +128,7 @@ def _panels(ensemble, cfg, tracker: Tracker, tally: Tally) -> str:
 def _score(entry, ensemble, rig, cfg, log, scale=None) -> None:
     """Score one entry on every video session with truth; with ``scale`` (the held-out variance calibration,
     `benchmark.ablations.ensemble.heldout_variance_scale`) also the ``calibrated_`` coverage of its intervals."""
+    # lazy: methods.postprocess (JAX, optax), only when variances are scaled
     from methods.postprocess.calibration import scale_variance
 
     ds = ensemble.dataset

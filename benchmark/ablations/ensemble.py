@@ -5,6 +5,8 @@ intervals, fitted on the labelled frames no member trained on (`heldout_variance
 
 from __future__ import annotations
 
+import json
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +17,7 @@ from benchmark.ablations.networks import plan_runs
 from benchmark.core.config import compose
 from benchmark.core.run_layout import RunFolder
 from benchmark.core.tracking import Tally, Tracker
-from benchmark.network_run.shared import load_or_make_dataset, split_for_run
+from benchmark.network_run.shared import labels_in_original, load_or_make_dataset, split_for_run
 from benchmark.network_run.spec import execute_run
 
 __all__ = [
@@ -97,9 +99,6 @@ def scale_key(scale: np.ndarray | None) -> list[float] | None:
 def _member_checkpoint(tracker: Tracker, key: str) -> Path | None:
     """The best checkpoint of a finished network run, if its run folder still holds that run (the folder
     is shared by runs of one dataset, method, backbone, n_train and seed: a later run may have replaced it)."""
-    import json
-    import tempfile
-
     run = tracker.finished_run(None, key)
     with tempfile.TemporaryDirectory() as tmp:
         logged = json.loads(Path(tracker.client.download_artifacts(run.info.run_id, "summary.json", tmp)).read_text())
@@ -116,7 +115,7 @@ def heldout_variance_scale(ens: Ensemble, tracker: Tracker, min_entries: int = 5
     labelled frames (`heldout_frames`; each member predicts them from its checkpoint), and a line saying
     what it was fitted on; ``(None, why)`` where it cannot be (no such frames, a member's checkpoint gone).
     `methods.postprocess.calibration` says why the scale is needed."""
-    from benchmark.network_run.shared import labels_in_original
+    # lazy: methods.networks (torch, Lightning) and methods.postprocess (JAX, optax), for the held-out scale
     from methods.networks import load_module, predict_samples
     from methods.postprocess.calibration import CalibrationDataError, fit_variance_scale
 

@@ -12,6 +12,8 @@ import pandas as pd
 from benchmark.ablations.common import ablation_datasets, log_csv, write_run_tables
 from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run
+from benchmark.loaders.digest import dataset_digest
+from benchmark.network_run.shared import labels_in_original, load_or_make_dataset
 from methods.pca import fit_pca
 
 __all__ = ["variance_explained", "run", "write_tables"]
@@ -41,8 +43,6 @@ def variance_explained(labels: np.ndarray, max_dim: int | None = None) -> np.nda
 
 
 def _dataset_labels(ds) -> tuple[np.ndarray, list[str]]:
-    from benchmark.network_run.shared import labels_in_original
-
     return labels_in_original(ds), list(ds.keypoint_names)
 
 
@@ -51,9 +51,6 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     tally = Tally()
     keys = []
     for i, dataset_cfg in enumerate(datasets, 1):
-        from benchmark.loaders.digest import dataset_digest
-        from benchmark.network_run.shared import load_or_make_dataset
-
         name = str(dataset_cfg.name)
         ds = load_or_make_dataset(dataset_cfg)
         key = keyed_run(

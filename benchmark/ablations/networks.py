@@ -8,6 +8,8 @@ predicted x, y so the pooled e.s.d. can be computed later) and its prediction CS
 
 from __future__ import annotations
 
+import json
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,13 +25,18 @@ from benchmark.ablations.common import (
     write_long_table,
 )
 from benchmark.ablations.scaling import size_claims
+from benchmark.ablations.view_traces import write_view_traces
+from benchmark.core.config import compose, to_plain
 from benchmark.core.progress import CommandProgress
 from benchmark.core.sentinels import ALL
-from benchmark.core.tracking import Tally, Tracker
+from benchmark.core.tracking import Tally, Tracker, write_table_atomic
 from benchmark.evaluation.entries import (
     MEAN_POSE,
     pooled_esd,
 )
+from benchmark.evaluation.metrics import error_vs_esd, esd_thresholds
+from benchmark.loaders.errors import SplitTooSmallError
+from benchmark.network_run.shared import load_or_make_dataset, split_for_run
 from benchmark.network_run.spec import RunSpec, execute_run
 
 __all__ = ["plan_runs", "claims_table"]
@@ -56,6 +63,7 @@ def plan_runs(
 
 
 def _needs_calibration(train_cfg) -> bool:
+    # lazy: Hydra; the ensemble, eks and distillation ablations import this module without it
     from hydra.utils import instantiate
 
     return bool(instantiate(train_cfg.method, _convert_="all").needs_calibration)
@@ -77,6 +85,7 @@ def _seeds_and_sizes(cfg) -> tuple[list[int], list[Any]]:
 def _method_entries(cfg, overrides: list[str]) -> tuple[list[Any], list[str]]:
     """The ablation's method entries (``methods_by_profile.<profile>`` when the ablation lists the run's
     profile there, else ``methods``); `backbones` also adds the user's ``backbone=`` as one more entry."""
+    # lazy: OmegaConf; the ensemble ablation imports this module without it
     from omegaconf import OmegaConf
 
     by_profile = cfg.ablation.get("methods_by_profile") or {}
@@ -104,10 +113,6 @@ def _method_entries(cfg, overrides: list[str]) -> tuple[list[Any], list[str]]:
 
 def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
     """Train or reuse every run of a network ablation, printing progress."""
-    import time
-
-    from benchmark.core.config import compose
-
     seeds, sizes = _seeds_and_sizes(cfg)
     entries, common = _method_entries(cfg, overrides)
     plan = plan_runs(entries, seeds, sizes, common)
@@ -156,11 +161,6 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
 
 def _dataset_of(train_cfg, loaded: dict[str, Any]):
     """The run's dataset, loaded at its first use in this invocation."""
-    import json
-
-    from benchmark.core.config import to_plain
-    from benchmark.network_run.shared import load_or_make_dataset
-
     key = json.dumps(to_plain(train_cfg.dataset), sort_keys=True, default=str)
     if key not in loaded:
         loaded[key] = load_or_make_dataset(train_cfg.dataset)
@@ -169,9 +169,6 @@ def _dataset_of(train_cfg, loaded: dict[str, Any]):
 
 def _split_holds(train_cfg, spec: RunSpec, ds) -> bool:
     """Whether the run's split has ``n_train`` training frames (``all`` always fits)."""
-    from benchmark.loaders.errors import SplitTooSmallError
-    from benchmark.network_run.shared import split_for_run
-
     try:
         split_for_run(ds, train_cfg, spec.seed, train_cfg.n_train)
     except SplitTooSmallError:
@@ -203,9 +200,6 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str], label
     with the e.s.d. pooled over every model and seed of the same dataset and n_train) and ``curves.csv``
     (error versus e.s.d.).
     """
-    from benchmark.core.tracking import write_table_atomic
-    from benchmark.evaluation.metrics import error_vs_esd, esd_thresholds
-
     runs = runs_for(tracker, keys)
     if not runs:
         return
@@ -241,10 +235,9 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str], label
     if training:
         write_table_atomic(pd.concat(training, ignore_index=True), tables_dir / "training.csv")
     if cfg.ablation.name == "mvt":  # Fig. 2a-b: SVT and MVT++ on a video, beside the tables
-        from benchmark.ablations.view_traces import write_view_traces
-
         write_view_traces(cfg, tracker, runs, tables_dir)
     if cfg.ablation.name == "aug3d":  # the Appendix's example 3D augmentations, beside the tables
+        # lazy: the 3D augmentation examples bring torch, only for ablation=aug3d
         from benchmark.ablations.aug_examples import write_examples
 
         write_examples(cfg, tables_dir)

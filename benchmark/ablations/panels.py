@@ -107,6 +107,7 @@ def panel_tables(
         threshold: the inflation's squared Mahalanobis threshold (the occlusion rule on real data).
         videos: ``{view: video path}`` of the session (written beside the example frames for the figures).
     """
+    # lazy: benchmark.smooth brings OmegaConf; the eks and distillation ablations import this without it
     from benchmark.smooth import run_postprocessor
 
     plain = postprocess.copy()

@@ -14,6 +14,7 @@ errors, not the generator's.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,9 +23,9 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-from benchmark.ablations.common import log_csv, write_run_tables
+from benchmark.ablations.common import load_csv_artifact, log_csv, write_panel_tables, write_run_tables
 from benchmark.core.file_digest import files_digest
-from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run
+from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run, write_table_atomic
 
 __all__ = ["nll_curve", "run", "write_tables"]
 
@@ -35,6 +36,7 @@ def nll_curve(preds, likelihood, n_latent: int, grid_width: float = 4.0, n_grid:
     Returns:
         (chosen s ``(K,)``, chosen NLL ``(K,)``, rows of ``{keypoint index, log_s, nll}``).
     """
+    # lazy: methods.postprocess (JAX, optax), only when a source is smoothed
     from methods.postprocess import eks_linear
 
     fit = eks_linear(preds, likelihood, n_latent=n_latent)
@@ -53,6 +55,7 @@ SMOOTHERS = ("eks_linear", "eks_nonlinear")
 
 
 def _smoother(name: str, truth):
+    # lazy: methods.postprocess (JAX, optax), only when a source is smoothed
     from methods import postprocess as pp
 
     if name == "eks_linear":
@@ -78,8 +81,7 @@ def s_study(truth, ens, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5), va
         over keypoints) and ``coverage_90``; one row per (smoother, rule) with the geometric-mean s,
         `scores` and ``time_s`` (the post-processor call, warm).
     """
-    import time
-
+    # lazy: the synthetic cases bring OpenCV, and methods.postprocess (JAX, optax): only for the s study
     from benchmark.synthetic.ensembles import scores
     from methods.postprocess.calibration import scale_variance
 
@@ -126,6 +128,7 @@ def s_study(truth, ens, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5), va
 
 def _synthetic_runs(cfg, source, tracker, tally, keys):
     """One tracked run per synthetic case (`s_study`); profile=smoke: the first case, short, linear."""
+    # lazy: the synthetic cases bring OpenCV, and methods.postprocess (JAX, optax): only for synthetic sources
     from benchmark.synthetic.ensembles import network_like_case
     from methods.postprocess.s_rules import DEFAULT_S_RULE, S_RULES
 
@@ -185,6 +188,7 @@ def _study_run(cfg, tracker, tally, keys, study: _Study) -> None:
 
 def _log_study(log, source: str, dataset: str, curve: pd.DataFrame, picks: pd.DataFrame) -> None:
     """``s_curve.csv``, ``s_rules.csv`` and the long table (the default rule: what the post-processors do)."""
+    # lazy: methods.postprocess (JAX, optax), only when a source is smoothed
     from methods.postprocess.s_rules import DEFAULT_S_RULE
 
     curve.insert(0, "source", source)
@@ -211,6 +215,7 @@ def _log_study(log, source: str, dataset: str, curve: pd.DataFrame, picks: pd.Da
 def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
     """The s study on the trained ensemble's first video session with ground truth (synthetic data):
     linear, and nonlinear where the dataset is calibrated; skipped with a notice on real data."""
+    # lazy: the ensemble code brings OpenCV, and methods.postprocess (JAX, optax): only for a trained source
     from benchmark.ablations.ensemble import ensure_ensemble, scale_key
     from benchmark.evaluation.entries import video_truth, video_visibility
     from benchmark.synthetic.ensembles import Ensemble, Truth
@@ -262,6 +267,7 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
 
 def _sources(cfg, overrides, tracker, tally):
     """(name, preds, likelihood, keypoints, latent_dim, key-material) for each source."""
+    # lazy: the ensemble and prediction loaders bring scipy and jaxtyping, only when sources are read
     from benchmark.ablations.ensemble import ensure_ensemble
     from benchmark.loaders.predictions import discover_files, load_ensemble
 
@@ -364,6 +370,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
 def _panel_run(cfg, source: dict, tracker: Tracker, tally: Tally) -> str:
     """The qualitative panels' tables (`benchmark.ablations.panels`) of a real ensemble: traces of
     ``panel_keypoint`` (the paper's paw1LH on the mirror-mouse data) and the distance-based example rules."""
+    # lazy: the panels and prediction loaders bring scipy and jaxtyping, only for a panel run
     from benchmark.ablations.eks import postprocess_config
     from benchmark.ablations.panels import PANEL_METHOD, panel_tables
     from benchmark.loaders.predictions import discover_files, load_ensemble
@@ -402,9 +409,6 @@ def _panel_run(cfg, source: dict, tracker: Tracker, tally: Tally) -> str:
 def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     """metrics.csv, and each artifact stacked over the runs that logged it (the NLL-only sources log
     ``nll_grid``/``chosen_s``, the synthetic cases ``s_curve``/``s_rules``)."""
-    from benchmark.ablations.common import load_csv_artifact, write_panel_tables
-    from benchmark.core.tracking import write_table_atomic
-
     runs = write_run_tables(tracker, write_panel_tables(tracker, keys, tables_dir), tables_dir)
     for name in ("nll_grid.csv", "chosen_s.csv", "s_curve.csv", "s_rules.csv"):
         frames = [f for f in (load_csv_artifact(tracker, run, name, required=False) for run in runs) if f is not None]

@@ -15,10 +15,14 @@ model (SVT) and the multi-view one (MVT++, else MVT) of the lowest seed, on the 
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from benchmark.ablations.common import member_predictions
+from benchmark.core.tracking import write_table_atomic
 
 __all__ = ["SINGLE", "MULTI", "pick_runs", "view_trace_tables", "write_view_traces"]
 
@@ -70,8 +74,7 @@ def view_trace_tables(
 def _trace_keypoint(models: dict[str, np.ndarray], truth: np.ndarray | None, in_frame) -> tuple[int, str, float]:
     """``(keypoint index, rule, score)`` of the keypoint to trace: with truth, the one whose mean single-view
     error over its in-frame entries is largest; else the one where the two models disagree most on average."""
-    import warnings
-
+    # lazy: benchmark.evaluation brings scipy and jaxtyping, only when traces are written
     from benchmark.evaluation.metrics import pixel_error
 
     (single, xy_s), (multi, xy_m) = models.items()
@@ -121,6 +124,7 @@ def _trace_table(ds, models: dict, truth, columns: dict, *, k: int, rule: str, s
 def _reprojection_per_frame(ds, models: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """``{method: (T,)}``: per frame, the mean 3D reprojection error over views and keypoints (NaN where it cannot
     be computed)."""
+    # lazy: benchmark.network_run.scoring brings scipy and jaxtyping, only when traces are written
     from benchmark.network_run.scoring import reprojection_error
 
     out = {}
@@ -163,8 +167,7 @@ def _frame_table(ds, models: dict, truth, columns: dict, *, worst: np.ndarray) -
 def write_view_traces(cfg, tracker, runs, tables_dir: Path) -> list[Path]:
     """Write the tables for the ablation's dataset (nothing without SVT and a multi-view run, or their video
     predictions)."""
-    from benchmark.ablations.common import member_predictions
-    from benchmark.core.tracking import write_table_atomic
+    # lazy: benchmark.evaluation and the loaders bring scipy and jaxtyping, only for the traces
     from benchmark.evaluation.entries import video_truth, video_visibility
     from benchmark.network_run.shared import load_or_make_dataset
 

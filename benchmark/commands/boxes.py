@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from benchmark.core.config import to_plain
+from benchmark.core.run_layout import RunFolder
 from benchmark.network_run.boxes import DEFAULT_SCALES, validation_box_errors
 
 
@@ -22,8 +24,7 @@ def main(cfg: Any) -> list[dict]:
     of ``method`` and ``seed`` at each of :data:`DEFAULT_SCALES` and the configured ``detector.side_scale``, for
     the configured ``detector.rig`` first, then (calibrated datasets) the other modes of
     `benchmark.network_run.topdown.RIG_MODES`."""
-    from benchmark.core.config import to_plain
-    from benchmark.core.run_layout import RunFolder
+    # lazy: the loaders bring jaxtyping; `bench boxes --help` imports this module without it
     from benchmark.network_run.shared import load_or_make_dataset, run_dir_for
 
     scales = sorted({*DEFAULT_SCALES, float(cfg.detector.side_scale)})
@@ -31,6 +32,7 @@ def main(cfg: Any) -> list[dict]:
     checkpoint = RunFolder(run_dir_for(cfg, str(cfg.method.name), int(cfg.seed))).best_checkpoint
     if not checkpoint.is_file():
         raise SystemExit(f"{checkpoint}: no finished run of {cfg.method.name} seed {cfg.seed} (bench train it first)")
+    # lazy: benchmark.network_run.topdown brings pandas and scipy, once a finished run is found
     from benchmark.network_run.topdown import RIG_MODES, check_detector_settings, detector_settings
 
     check_detector_settings(ds, cfg.dataset, detector_settings(cfg))

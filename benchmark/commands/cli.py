@@ -39,6 +39,7 @@ from benchmark.commands.choices import CHOICES, check_choices
 from benchmark.commands.data import main as data_main
 from benchmark.commands.list import main as list_main
 from benchmark.core.config import compose, quiet_dependencies
+from methods.errors import BenchUserError
 
 # verb -> (root config, "module:function"); the config group folders are the registry
 VERBS = {
@@ -99,6 +100,7 @@ def _unknown_key(override_key: str, err: Exception) -> str:
 
 
 def _composition_message(err: Exception) -> str:
+    # lazy: OmegaConf, only to word an error; `bench --help` and `bench list` never load it
     from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBaseException
 
     text, cause = str(err), err.__cause__
@@ -114,6 +116,7 @@ def _composition_message(err: Exception) -> str:
 
 def _parse_message(err: Exception, args: list[str]) -> str:
     """Name the override Hydra could not parse (its message does not)."""
+    # lazy: Hydra, only to word an error; `bench --help` and `bench list` never load it
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     parser = OverridesParser.create()
@@ -146,6 +149,7 @@ def user_error_message(err: BaseException, args: list[str]) -> str | None:
     `BackboneWeightsError`, Hydra's composition, override-syntax and missing-config errors, OmegaConf's
     validation, missing-value and interpolation errors, and `SystemExit` with a message.
     """
+    # lazy: Hydra and OmegaConf, only to word an error; `bench --help` and `bench list` never load them
     from hydra.errors import (
         ConfigCompositionException,
         InstantiationException,
@@ -153,8 +157,6 @@ def user_error_message(err: BaseException, args: list[str]) -> str | None:
         OverrideParseException,
     )
     from omegaconf.errors import InterpolationResolutionError, MissingMandatoryValue, ValidationError
-
-    from methods.errors import BenchUserError
 
     if isinstance(err, SystemExit):
         return _one_line(err.code) if isinstance(err.code, str) and err.code.strip() else None
@@ -179,6 +181,7 @@ def main(argv: list[str] | None = None) -> None:
     """`bench <verb> ...`. A user error (`user_error_message`) ends as one line on stderr and exit status 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if os.environ.get("MVPOSE_DDP_JOB"):  # `methods.networks.training.DDP_JOB_ENV` (checked before torch loads)
+        # lazy: only a DDP rank's training loads methods.networks (torch, Lightning)
         from methods.networks.training import ddp_child_job, run_ddp_child
 
         job = ddp_child_job()
@@ -242,6 +245,7 @@ class _HoldJobErrorLine:
 def _run(args: list[str], debug: bool) -> None:
     """`bench run`: the Hydra app, told to raise what fails (HYDRA_FULL_ERROR) so `main` reports it."""
     check_choices(args, CHOICES["run"])
+    # lazy: Hydra: `bench run` is a Hydra app, and the other verbs start without it
     from benchmark.commands.run import cli
 
     previous, stderr = os.environ.get("HYDRA_FULL_ERROR"), sys.stderr

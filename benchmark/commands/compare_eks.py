@@ -41,9 +41,11 @@ from benchmark.compare_eks import (
 
 
 def _figure(table: pd.DataFrame, path: Path) -> None:
+    # lazy: matplotlib and pyplot, only for the figure; Agg is chosen before pyplot loads
     import matplotlib
 
     matplotlib.use("Agg")
+    # lazy: pyplot, after the Agg backend is chosen (above)
     import matplotlib.pyplot as plt
 
     labels = table["implementation"] + "\n" + table["smoother"] + "\n" + table["rule"]
@@ -65,6 +67,7 @@ def main(cfg: DictConfig) -> None:
     """Entry point of `bench compare-eks` (see the module docstring)."""
     if OmegaConf.is_missing(cfg, "out_dir") or not cfg.get("out_dir"):
         raise CompareInputError("out_dir=... is required")
+    # lazy: methods.postprocess (JAX, optax); `bench compare-eks --help` imports this module
     from methods.postprocess.s_rules import DEFAULT_S_RULE, S_RULES
 
     given = [str(r) for r in (cfg.get("rules") if cfg.get("rules") is not None else ["paper"])]
@@ -73,6 +76,7 @@ def main(cfg: DictConfig) -> None:
         raise CompareInputError(f"rules={unknown}: not s rules (the rules: {list(S_RULES)})")
     rules = list(dict.fromkeys([DEFAULT_S_RULE, *given]))
     if cfg.get("case"):
+        # lazy: the synthetic cases bring OpenCV and scipy, only for case=
         from benchmark.synthetic.ensembles import CASES
 
         if str(cfg.case) not in CASES:

@@ -30,6 +30,7 @@ def main(args: list[str]) -> None:
                 f"dataset {cfg.dataset.name!r} is real data, not generated: lay it out as "
                 f"datasets/{cfg.dataset.name}/README.md describes (synthetic ones: {_synthetic_names()})"
             )
+        # lazy: the generator and loaders bring OpenCV and jaxtyping; the CLI imports this at start
         from benchmark.network_run.shared import dataset_lock, synthetic_seed
         from benchmark.synthetic import make_dataset
         from benchmark.synthetic.record import check_synthetic_dataset
@@ -54,6 +55,7 @@ def main(args: list[str]) -> None:
             summary = make_dataset(cfg.dataset, root, seed=seed, progress=True)
         print(summary)
     else:
+        # lazy: the loaders bring numpy and jaxtyping; the CLI imports this module at start
         from benchmark.loaders import load_dataset
 
         dataset = load_dataset(cfg.dataset)

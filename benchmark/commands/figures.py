@@ -16,6 +16,7 @@ def main(cfg) -> list[Path]:
     names = [chosen.name] if chosen else available(results_dir)
     if not names:
         raise SystemExit(f"no ablation tables under {results_dir / 'tables'}: run `bench run ablation=<name>` first")
+    # lazy: figures.common brings pyplot and pandas; `bench figures --help` runs without them
     from figures.common import TablesError
 
     paths = []

@@ -16,7 +16,8 @@ def main(args: list[str]) -> None:
             print(f"{kind}:")
             for name in names:
                 print(f"  {name}")
-    from benchmark.convert import FORMATS  # light: the readers import sleap-io and h5py when called
+    # lazy: benchmark.convert brings pandas and jaxtyping; the CLI imports this module at start
+    from benchmark.convert import FORMATS
 
     print("convert formats (bench convert format=...):")
     for name in FORMATS:

@@ -39,6 +39,7 @@ def _table(rows: list[dict]) -> str:
 
 def main(cfg: DictConfig) -> None:
     """Entry point of `bench perf`: run the configured benchmarks, print the table, write the CSV."""
+    # here, first: it turns on JAX's float64 before anything is traced; JAX is not loaded at import
     import methods.postprocess  # noqa: F401  (float64 before anything is traced)
 
     unknown = [b for b in cfg.benchmarks if b not in BENCHMARKS]

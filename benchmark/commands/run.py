@@ -9,15 +9,19 @@ figure from those tables.
 from __future__ import annotations
 
 import importlib
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import hydra
+from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from benchmark.commands.checks import check_composed
 from benchmark.core.config import CONF_DIR, register_resolvers
+from benchmark.smooth import enable_compilation_cache
+from figures import render_ablation
 
 __all__ = ["main", "hydra_main", "train_overrides", "cli"]
 
@@ -37,8 +41,8 @@ def train_overrides(task_overrides: list[str]) -> list[str]:
 
 def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, Any]:
     """Run one ablation. Returns ``{"runs": [...], "tables": path, "figures": [paths]}``."""
+    # lazy: the tracker brings pandas; `bench run --help` runs without
     from benchmark.core.tracking import REUSE_RULES, Tracker
-    from benchmark.smooth import enable_compilation_cache
 
     ablation = cfg.ablation
     if cfg.get("reuse", "code") not in REUSE_RULES:
@@ -58,8 +62,6 @@ def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, 
     tables_dir = Path(cfg.results_dir) / "tables" / ablation.name
     labels = {"labels": result["labels"]} if "labels" in result else {}  # network runs: this ablation's names
     runner.write_tables(cfg, tracker, tables_dir, result["runs"], **labels)
-    from figures import render_ablation
-
     figures = render_ablation(ablation.name, Path(cfg.results_dir))
     minutes = (time.perf_counter() - started) / 60
     print(
@@ -74,15 +76,11 @@ def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="run", version_base=None)
 def hydra_main(cfg: DictConfig) -> None:
-    from hydra.core.hydra_config import HydraConfig
-
     main(cfg, list(HydraConfig.get().overrides.task))
 
 
 def cli(args: list[str]) -> None:
     """`bench run ...`: hand the arguments to the Hydra app (keeps `--multirun`, launchers, sweeps)."""
-    import sys
-
     register_resolvers()
     hydra_args = list(args)
     if not any(a.startswith("hydra.run.dir=") for a in hydra_args):

@@ -52,6 +52,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from benchmark.convert.members import holds_foreign_predictions, write_foreign_members
+from benchmark.convert.sleap import write_smoothed_slp
 from benchmark.loaders.predictions import discover_files, load_ensemble
 from benchmark.smooth import (
     BOUND_PER_SIDE,
@@ -72,11 +73,10 @@ from benchmark.smooth import (
     write_outputs,
 )
 from methods.errors import BenchUserError
+from methods.geometry import read_calibration
 
 
 def _load_rig(cfg: DictConfig, views: list[str]):
-    from methods.geometry import read_calibration
-
     path = Path(cfg.calibration)
     rig = read_calibration(path, allow_degenerate=bool(cfg.get("allow_degenerate_rig", False)))
     matched = [v for v in views if v in rig.names]
@@ -300,6 +300,7 @@ def _smooth(cfg: DictConfig, ens: _Ensemble, rig, scale) -> tuple:
     (``failed``)."""
     result = run_postprocessor(cfg.postprocess, ens.preds, ens.likelihood, rig)
     if scale is not None:
+        # lazy: methods.postprocess (JAX, optax), loaded with the post-processor when smoothing, not at import
         from methods.postprocess.calibration import scale_variance
 
         result = scale_variance(result, scale)
@@ -340,8 +341,6 @@ def main(cfg: DictConfig) -> None:
         mean_like = _mean_likelihood(ens.preds, ens.likelihood)
         written = write_outputs(staging.path, result, mean_like, ens.index, keypoints, views, scorer=name)
         if cfg.get("slp_out"):
-            from benchmark.convert.sleap import write_smoothed_slp
-
             score = np.nan_to_num(mean_like, nan=0.0)
             written.append(
                 write_smoothed_slp(

@@ -16,6 +16,7 @@ FORMATS = ("slp", "sleap_h5", "dlc", "dannce", "anipose")
 
 
 def _h5_kind(path: Path) -> str:
+    # lazy: h5py, only to tell .h5 formats apart; `bench smooth` imports this package without it
     import h5py
 
     try:
@@ -85,7 +86,8 @@ def read_session(
             session.rig = rig_for_views(Path(toml), session.views)
         return session
     if fmt == "dannce":
-        from benchmark.convert.dannce import read_dannce  # OpenCV and scipy.io: only for this format
+        # lazy: the DANNCE reader brings scipy.io (~scipy), only for this format
+        from benchmark.convert.dannce import read_dannce
 
         session = read_dannce(path, keypoints, image_size)
         return session.select_views(list(views), path) if views else session

@@ -66,7 +66,8 @@ def _camera(struct, name: str, size: tuple[int, int] | None, path: Path) -> tupl
     matrix[1, 2] -= MATLAB_ORIGIN
     k3 = radial[2] if radial.size == 3 else 0.0
     dist = np.array([radial[0], radial[1], tangential[0], tangential[1], k3])
-    import cv2  # here, not at the top: `bench smooth` imports the convert package and never loads OpenCV
+    # lazy: OpenCV; `bench smooth` imports the convert package and never loads OpenCV
+    import cv2
 
     rvec = cv2.Rodrigues(r.T.copy())[0].ravel()
     guessed = size is None

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import sleap_io
 
 from benchmark.convert.session import ConvertInputError, Session, ViewTable, rig_for_views
 from methods.geometry import Camera, CameraRig
@@ -26,8 +27,6 @@ SLEAP_SUFFIXES = (".slp", ".h5")
 
 def load_labels(path: Path):
     """A ``.slp`` or SLEAP analysis ``.h5`` as sleap-io ``Labels``; an unreadable file is one line naming it."""
-    import sleap_io
-
     try:
         if path.suffix.lower() == ".slp":
             return sleap_io.load_slp(str(path), open_videos=False)
@@ -100,6 +99,7 @@ def _points(instances, track: str | None, keypoints: list[str], where: str, path
 
 def _tables(labels, video_by_view: dict, track, keypoints: list[str], path: Path) -> tuple[dict, dict]:
     """The chosen track's user and predicted points of one ``Labels``: ``{(view, frame): (xy, scores)}`` each."""
+    # lazy: a sleap_io name loads its model classes and h5py; `bench smooth` runs without
     from sleap_io import PredictedInstance
 
     user: dict[tuple[str, int], tuple] = {}
@@ -308,8 +308,6 @@ def write_smoothed_slp(
         xy: ``(T, V, K, 2)`` smoothed points; ``score``: ``(T, V, K)`` point scores.
         track_name: the track the instances get (the ``individual`` smoothed), or untracked.
     """
-    import sleap_io
-
     loaded = {p: load_labels(p) for p in dict.fromkeys(sources.values())}
     first = loaded[next(iter(loaded))]
     skeleton = first.skeletons[0]

@@ -8,6 +8,8 @@ through the command line module.
 
 from __future__ import annotations
 
+import logging
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -43,8 +45,10 @@ def registered(group: str) -> list[str]:
 def register_resolvers() -> None:
     """``${repo_root:}`` (the checkout's root, so default paths work from any working directory) and the
     structured-config schemas the root configs start from (`benchmark.core.schema`)."""
+    # lazy: OmegaConf; the CLI imports this module at start and `bench --help` never composes
     from omegaconf import OmegaConf
 
+    # lazy: the schemas build their dataclasses at import; only composing needs them
     from benchmark.core.schema import register_schemas
 
     if not OmegaConf.has_resolver("repo_root"):
@@ -90,9 +94,6 @@ def quiet_dependencies() -> None:
     device lines, its warnings about reused run folders, torch's ``weights_only`` notice, MLflow's database INFO
     lines and the deprecation warnings raised from inside dependencies (those from this suite's own modules stay).
     Progress bars and the suite's messages are untouched. Idempotent."""
-    import logging
-    import warnings
-
     for name in _RANK_ZERO_LOGGERS:
         logger = logging.getLogger(name)
         if _not_chatter not in logger.filters:
@@ -110,6 +111,7 @@ def compose(config_name: str, overrides: list[str]):
 
     Inside a running Hydra app (`bench run`) the app's own config folder is reused.
     """
+    # lazy: Hydra; the CLI imports this module at start and `bench --help` never composes
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
@@ -123,6 +125,7 @@ def compose(config_name: str, overrides: list[str]):
 
 def to_plain(value: Any) -> Any:
     """An OmegaConf node (DictConfig / ListConfig) as resolved dicts and lists; anything else unchanged."""
+    # lazy: OmegaConf; the CLI imports this module at start and `bench --help` never composes
     from omegaconf import DictConfig, ListConfig, OmegaConf
 
     if isinstance(value, (DictConfig, ListConfig)):

@@ -17,6 +17,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TypeVar
 
+from filelock import FileLock
+
 from methods.fsutil import atomic_dir, remove_orphans
 
 __all__ = ["folder_lock", "build_once"]
@@ -28,7 +30,6 @@ T = TypeVar("T")
 def folder_lock(folder: str | Path, *, on_orphan: Callable[[Path], None] | None = None) -> Iterator[None]:
     """Hold ``<parent>/.<name>.lock`` for ``folder``, and remove the ``.<name>.tmp-*`` folders a killed writer
     left (``on_orphan`` is told of each): under the lock no other writer of ``folder`` runs."""
-    from filelock import FileLock  # a small dependency, but only the writers need it
 
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)

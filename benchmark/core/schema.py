@@ -230,6 +230,7 @@ SCHEMAS = {"train_schema": TrainRoot, "run_schema": RunRoot, "smooth_schema": Sm
 
 def register_schemas() -> None:
     """Store the root schemas in Hydra's ConfigStore (idempotent)."""
+    # lazy: Hydra, only where the CLI registers the schemas; reading the sections needs neither Hydra nor OmegaConf
     from hydra.core.config_store import ConfigStore
 
     store = ConfigStore.instance()

@@ -21,7 +21,10 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import pandas as pd
+from filelock import FileLock
 
+from benchmark.core.code_digest import code_digest
+from benchmark.core.config import to_plain
 from methods.fsutil import atomic_open
 
 os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
@@ -90,8 +93,6 @@ def _result_keys(node: Any) -> Any:
 def run_key(config: Any) -> str:
     """The key a run is found by: :func:`config_hash` of its composed config (an OmegaConf node or plain
     mapping, resolved) without :data:`NOT_RESULT_KEYS`. Every runner derives its keys here."""
-    from benchmark.core.config import to_plain
-
     return config_hash(_result_keys(to_plain(config)))
 
 
@@ -118,8 +119,6 @@ class RunKey(NamedTuple):
 
 def keyed_run(config: Any, roots: Sequence[str], exclude: Sequence[str] = ()) -> RunKey:
     """The `RunKey` of a run: :func:`run_key` of its config and the digest of the code it depends on."""
-    from benchmark.core.code_digest import code_digest
-
     return RunKey(run_key(config), code_digest(roots, exclude), tuple(roots), tuple(sorted(set(exclude))))
 
 
@@ -174,8 +173,8 @@ class Tracker:
     """
 
     def __init__(self, results_dir: str | os.PathLike, tracking_uri: str | None = None):
+        # lazy: mlflow; the ablations import this module for tables and keys alone
         import mlflow
-        from filelock import FileLock
 
         self.results_dir = Path(results_dir)
         self.results_dir.mkdir(parents=True, exist_ok=True)
@@ -197,7 +196,6 @@ class Tracker:
     @contextlib.contextmanager
     def claim(self, key: str) -> Iterator[None]:
         """Hold the lock of one run key (`RunKey.full`) while it is looked up and, if missing, run."""
-        from filelock import FileLock
 
         with FileLock(self._lock_path(f"run-{key}")):
             yield
@@ -220,7 +218,6 @@ class Tracker:
         experiment = self.client.get_experiment_by_name(name)
         if experiment is not None:
             return experiment.experiment_id
-        from filelock import FileLock
 
         with FileLock(self._lock_path("experiments")):  # two processes creating the same experiment
             experiment = self.client.get_experiment_by_name(name)

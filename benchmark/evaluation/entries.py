@@ -13,6 +13,7 @@ beside: the training labels' mean pose per view and keypoint.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -144,8 +145,6 @@ def pooled_esd(entries: pd.DataFrame) -> np.ndarray:
 def mean_pose(train_labels: np.ndarray) -> np.ndarray:
     """The trivial baseline: the per-view, per-keypoint mean ``(V, K, 2)`` of training labels ``(N, V, K, 2)``
     (NaN labels left out; NaN where a keypoint is never labeled in a view)."""
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return np.nanmean(np.asarray(train_labels, float), axis=0)
@@ -177,8 +176,6 @@ def pose_slopes(pred: np.ndarray, truth: np.ndarray, mean: np.ndarray) -> np.nda
 def floor_summary(pred: np.ndarray, truth: np.ndarray, mean: np.ndarray, views) -> dict:
     """One split's floor as ``summary.json`` keeps it: ``mean_pose_error`` (the mean pose on the same entries),
     ``pose_ratio`` (the prediction's error over it) and ``pose_slope`` per view (:func:`pose_slopes`)."""
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # splits without a finite entry: NaN
         error = float(np.nanmean(pixel_error(pred, truth)))

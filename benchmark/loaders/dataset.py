@@ -22,6 +22,7 @@ __all__ = ["MultiViewDataset", "read_image_rgb", "mask_out_of_frame", "concat_da
 
 def read_image_rgb(path: Path) -> np.ndarray:
     """Read an image as ``(H, W, 3)`` uint8 RGB (grayscale replicated to 3 channels)."""
+    # lazy: OpenCV, only where an image is read; `bench smooth` loads this module and never OpenCV
     import cv2
 
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)

@@ -18,13 +18,12 @@ import numpy as np
 from benchmark.loaders.dataset import MultiViewDataset, dataset_identity, mask_out_of_frame
 from benchmark.loaders.errors import DatasetError, DatasetFileNotFoundError, file_error
 from benchmark.loaders.layout import LayoutRows, read_layout
+from methods.geometry import CalibrationError, read_calibration
 
 __all__ = ["load_lightning_pose", "load_rigs"]
 
 
 def _read_rig(path: Path, views: Sequence[str]):
-    from methods.geometry import CalibrationError, read_calibration
-
     try:
         return read_calibration(path, list(views))
     except CalibrationError as err:

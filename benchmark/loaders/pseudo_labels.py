@@ -34,7 +34,9 @@ from benchmark.loaders.errors import DatasetError, file_error
 from benchmark.loaders.layout import image_path
 from benchmark.loaders.layout_writer import write_labels
 from benchmark.loaders.lp_csv import LabelTable
+from methods.contracts import full_to_crop
 from methods.fsutil import atomic_dir
+from methods.geometry import write_calibration
 from methods.video import iter_video_frames
 
 __all__ = ["write_pseudo_labeled", "load_pseudo_labeled", "video_frames", "SCORER"]
@@ -147,7 +149,7 @@ def _crop_around_labels(
     """``(crop image, label in crop pixels, box)``: the square box around the finite pseudo-labels that the
     dataset's labeled crops follow (``crop``'s margin and min_size), sampled at ``crop_hw`` as top-down
     prediction samples its crops, so the row is like the dataset's own."""
-    from methods.contracts import full_to_crop
+    # lazy: methods.networks (torch, Lightning), only to crop around a cropped dataset's labels
     from methods.networks.topdown import crop_view
 
     finite = label[np.isfinite(label).all(axis=-1)]
@@ -199,8 +201,6 @@ def _write_record(
 def _write_cameras(root: Path, ds: MultiViewDataset, sessions: list[str]) -> None:
     """The cameras of a calibrated ``ds``: one ``calibration.toml`` where every session has the same rig, else one
     ``calibrations/<session>.toml`` per session written."""
-    from methods.geometry import write_calibration
-
     if not ds.calibrated:
         return
     rigs = {s: ds.rigs[s].subset(ds.view_names) for s in sessions}

@@ -34,6 +34,7 @@ def validation_box_errors(
         full frame instead of the dataset's crop image costs the difference between the labeled-box row and
         ``rendered_crops_error``.
     """
+    # lazy: the detector code and methods.networks (torch, Lightning), once a finished run is found
     from benchmark.network_run.shared import labels_in_original
     from benchmark.network_run.topdown import (
         box_min_sizes,
@@ -91,6 +92,7 @@ def validation_box_errors(
 
 def _study_rows(ds, cfg: Any, seed: int, frames, settings: dict[str, Any]) -> list[str]:
     """The validation rows of ``seed`` that the detector frames hold and the detector never trained on."""
+    # lazy: the split code brings OmegaConf and jaxtyping; `bench boxes` imports this at start
     from benchmark.loaders.splits import split_for_dataset
     from benchmark.network_run.shared import split_for_run
 
@@ -105,6 +107,7 @@ def _study_rows(ds, cfg: Any, seed: int, frames, settings: dict[str, Any]) -> li
 def _rig_keypoints(ds, settings: dict[str, Any], detected, crops_of_rows, rig: str):
     """The detector's keypoints and confidences of each row, made consistent through its session's rig
     (`methods.networks.topdown.rig_consistent_keypoints`) unless ``rig`` is ``off``."""
+    # lazy: the detector code brings pandas, and methods.networks (torch, Lightning): only for the rig modes
     from benchmark.network_run.topdown import box_rig
     from methods.networks.topdown import rig_consistent_keypoints
 
@@ -126,6 +129,7 @@ class _CropScorer:
     """The pose network on crops cut at given boxes from the rows' full frames, scored in full-frame pixels."""
 
     def __init__(self, pose, part, truth: np.ndarray, crop_hw: tuple[int, int]):
+        # lazy: methods.networks (torch, Lightning); `bench boxes` imports this at start
         from methods.networks.data import invert_affine, resize_matrix
 
         self.pose, self.truth, self.crop_hw = pose, truth, crop_hw
@@ -137,6 +141,7 @@ class _CropScorer:
     def score(self, boxes: np.ndarray) -> dict[str, float]:
         """Crop at each box, predict, map back to full-frame pixels: ``pixel_error`` against the truth and
         ``inside``, the fraction of predictions inside their box (half a pixel of slack)."""
+        # lazy: OpenCV and methods.networks (torch, Lightning), only to score a box setting
         import cv2
         import torch
 

@@ -32,12 +32,14 @@ with ``backbone.weights=bench-pretrain`` (profile=cpu's default) builds it on fi
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from benchmark.core.code_digest import code_digest
 from benchmark.core.config import compose, to_plain
 from benchmark.core.keyed_folder import build_once
 from benchmark.core.tracking import config_hash
@@ -74,8 +76,6 @@ class PretrainConfigError(BenchUserError, ValueError):
 
 
 def _code() -> str:
-    from benchmark.core.code_digest import code_digest
-
     return code_digest(_CODE_ROOTS)
 
 
@@ -174,6 +174,7 @@ def request_of(cfg: Any) -> dict[str, Any]:
 
 
 def _input_size(cfg: Any, dataset: dict[str, Any]) -> tuple[int, int]:
+    # lazy: the loaders bring OmegaConf and jaxtyping; `bench pretrain` imports this at start
     from benchmark.network_run.shared import resolve_image_size
 
     hw = tuple(dataset["image_size"])
@@ -193,6 +194,7 @@ def pretrained_dir(cfg: Any, request: dict[str, Any] | None = None) -> Path:
 
 
 def _check(cfg: Any) -> None:
+    # lazy: methods.networks (torch, Lightning); `bench pretrain` imports this at start
     from methods.networks.backbones import registered_as_vit
 
     section = cfg.pretrain
@@ -216,6 +218,7 @@ def _check(cfg: Any) -> None:
 
 def _options(cfg: Any):
     """The `PretrainOptions` of the ``pretrain:`` section; a value they refuse is a `PretrainConfigError`."""
+    # lazy: methods.networks (torch, Lightning), only when a backbone is pretrained
     from methods.networks.pretrain import PretrainOptions
 
     section = dict(to_plain(cfg.pretrain))
@@ -237,6 +240,7 @@ def _options(cfg: Any):
 
 def _corpus(cfg: Any, name: str, seed: int, progress: bool):
     """Render (or reuse) one corpus dataset and return it as a `methods.networks.pretrain.Corpus`."""
+    # lazy: OpenCV, the generator and methods.networks (torch, Lightning), only to render a corpus
     import cv2
 
     from benchmark.loaders import load_dataset
@@ -276,6 +280,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
     Raises:
         PretrainConfigError: a bad ``pretrain:`` section or a backbone that is not a ViT.
     """
+    # lazy: benchmark.synthetic brings OpenCV and scipy, only when a backbone is pretrained
     from benchmark.synthetic.presets import SynthConfigError
 
     _check(cfg)
@@ -299,6 +304,7 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
 def _pretrain_into(tmp: Path, cfg: Any, request: dict[str, Any], options, *, out: Path, progress: bool) -> None:
     """Render the corpus, pretrain the backbone and write its weights and `provenance.json` into ``tmp`` (the
     folder that becomes ``out``)."""
+    # lazy: the loaders and methods.networks (torch, Lightning), only when a backbone is pretrained
     from benchmark.network_run.shared import model_backbone
     from methods.networks.backbones import BackboneSpec, save_vit_weights
     from methods.networks.pretrain import describe, pretrain_backbone
@@ -392,8 +398,6 @@ def _shipped_if_asked(cfg: Any, weights: Path, request: dict[str, Any]) -> Path:
     any shipped folder of the same backbone, objective and corpus datasets; returns ``weights`` either way."""
     if not cfg.pretrain.get("ship") or weights.parent.parent == SHIPPED_DIR:
         return weights
-    import shutil
-
     for folder in _shipped_alike(weights.parent.name, request["pretrain"]["datasets"]):
         shutil.rmtree(folder)
     target = SHIPPED_DIR / weights.parent.name
@@ -472,6 +476,7 @@ def check_run_backbone(cfg: Any) -> None:
     Raises:
         PretrainConfigError: naming the animal and the way out.
     """
+    # lazy: the loaders bring OmegaConf and jaxtyping; `bench pretrain` imports this at start
     from benchmark.network_run.shared import run_backbone
 
     backbone = run_backbone(cfg)
@@ -502,6 +507,7 @@ def resolve_backbone(cfg: Any, backbone: dict[str, Any]) -> dict[str, Any]:
     Raises:
         PretrainConfigError: the weights' corpus holds labels of the run's animal and in-domain is not allowed.
     """
+    # lazy: the loaders bring OmegaConf and jaxtyping; `bench pretrain` imports this at start
     from benchmark.network_run.shared import model_backbone, without_pretrain_for_non_vit
 
     backbone = model_backbone(without_pretrain_for_non_vit(backbone))
@@ -510,6 +516,7 @@ def resolve_backbone(cfg: Any, backbone: dict[str, Any]) -> dict[str, Any]:
         backbone["weights"] = None
         return backbone
     if backbone.get("weights") == BENCH_PRETRAIN:
+        # lazy: OmegaConf; `bench pretrain` imports this module at start
         from omegaconf import OmegaConf
 
         asked = OmegaConf.merge(cfg, {"backbone": {k: v for k, v in backbone.items() if k in ("name", "kwargs")}})

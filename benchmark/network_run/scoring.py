@@ -14,7 +14,7 @@ from benchmark.core.run_layout import RunFolder
 from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import RunKey, Tracker
 from benchmark.evaluation.entries import entry_table, long_rows, pose_floor_rows, video_truth
-from benchmark.evaluation.metrics import pixel_error
+from benchmark.evaluation.metrics import pca_reprojection_error, pixel_error, reprojection_error_2d
 
 __all__ = ["train_and_score", "reprojection_error", "warn_below_floor", "video_entries"]
 
@@ -25,6 +25,7 @@ def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, *, key: 
     Returns:
         The training summary (`benchmark.network_run.train.train_one`).
     """
+    # lazy: the loaders and the training code bring OmegaConf; the ablations import this without
     from benchmark.loaders.splits import split_datasets
     from benchmark.network_run.shared import labels_in_original, load_run_predictions, mean_pose_of, split_for_run
     from benchmark.network_run.train import train_one
@@ -100,8 +101,6 @@ def train_and_score(spec, train_cfg, tracker: Tracker, experiment: str, *, key: 
 def reprojection_error(ds, pred: np.ndarray) -> np.ndarray | None:
     """Cross-view consistency of predictions ``(N, V, K, 2)``: triangulate and reproject when calibrated
     (one rig for the dataset), else reproject through a per-keypoint PCA of the dataset's latent dimension."""
-    from benchmark.evaluation.metrics import pca_reprojection_error, reprojection_error_2d
-
     if ds.calibrated:
         try:
             rig = ds.rig.subset(ds.view_names)
@@ -130,6 +129,7 @@ def video_entries(spec, ds, summary, mean) -> tuple[pd.DataFrame, np.ndarray, np
     """Score video predictions against the renderer's ground truth (synthetic datasets only): the entries, the
     stacked predictions and truth ``(T, V, K, 2)`` over the sessions, and the `MeanPose` ``mean`` on the same
     frames (in the boxes the top-down run cut each frame at when cropped)."""
+    # lazy: the loaders and the detector code bring OmegaConf; the ablations import this without
     from benchmark.network_run.shared import load_run_predictions
     from benchmark.network_run.topdown import read_video_boxes
 

@@ -12,8 +12,13 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from benchmark.core.config import to_plain
+from benchmark.core.keyed_folder import folder_lock
 from benchmark.core.run_layout import network_run_dir
+from benchmark.loaders import load_dataset
+from benchmark.loaders.paths import resolve_path
 from benchmark.loaders.predictions import load_ensemble, run_prediction_files
+from benchmark.loaders.splits import split_for_dataset
+from methods.contracts import crop_to_full
 
 __all__ = [
     "synthetic_seed",
@@ -80,6 +85,7 @@ BOX_ONLY_DETECTOR_KEYS = ("side", "side_quantile", "side_scale", "center", "rig"
 def run_folder_key(cfg: Any) -> str:
     """The config part of a network run's folder name: `benchmark.core.tracking.run_key` of the composed config
     (the seed list and the box-only detector settings left out), 10 hex digits."""
+    # lazy: benchmark.core.tracking brings pandas, only for a run folder's key
     from benchmark.core.tracking import run_key
 
     plain = dict(to_plain(cfg))
@@ -116,7 +122,8 @@ def without_pretrain_for_non_vit(backbone: dict[str, Any]) -> dict[str, Any]:
     as it is (a copy)."""
     backbone = dict(backbone)
     if str(backbone.get("weights")) == "bench-pretrain":
-        from methods.networks.backbones import registered_as_vit  # timm: only where the answer depends on it
+        # lazy: methods.networks brings torch and Lightning, only where the answer depends on it
+        from methods.networks.backbones import registered_as_vit
 
         if not registered_as_vit(str(backbone["name"])):
             backbone.update(pretrained=False, weights=None)
@@ -148,8 +155,7 @@ def synthetic_seed(dataset_cfg: Any) -> int:
 def load_or_make_dataset(dataset_cfg: Any):
     """Load the dataset; a synthetic one is generated first when it is not on disk, and refused when the one
     on disk was generated from another config or seed (`benchmark.synthetic.record.check_synthetic_dataset`)."""
-    from benchmark.loaders import load_dataset
-    from benchmark.loaders.paths import resolve_path
+    # lazy: the synthetic generator brings OpenCV and scipy, only for synthetic datasets
     from benchmark.synthetic.record import check_synthetic_dataset
 
     if dataset_cfg.get("kind") != "synthetic":
@@ -159,6 +165,7 @@ def load_or_make_dataset(dataset_cfg: Any):
         root = Path(str(dataset_cfg.root)).expanduser().absolute()
         with dataset_lock(root):  # one generator at a time; what a killed one left is removed first
             if not root.exists():  # (another process may have made it while we waited)
+                # lazy: the synthetic generator brings OpenCV and scipy, only when a dataset is generated
                 from benchmark.synthetic import make_dataset
 
                 print(f"[bench train] dataset {dataset_cfg.name!r} not generated yet: generating it under {root}")
@@ -171,7 +178,6 @@ def load_or_make_dataset(dataset_cfg: Any):
 def dataset_lock(root: Path) -> Iterator[None]:
     """Hold ``<parent>/.<name>.lock`` while a synthetic dataset is generated (or found), and remove the
     orphan ``.<name>.tmp-*`` folders a killed generation left behind (`benchmark.core.keyed_folder.folder_lock`)."""
-    from benchmark.core.keyed_folder import folder_lock
 
     def said(orphan: Path) -> None:
         print(f"[bench train] removed {orphan}, left by an interrupted dataset generation", flush=True)
@@ -183,8 +189,6 @@ def dataset_lock(root: Path) -> Iterator[None]:
 def split_for_run(ds, cfg: Any, seed: int, n_train: Any):
     """The seeded split of a run. ``n_train`` larger than the split holds is an error (`DatasetError`, naming
     both counts), never a silent clip: ask for ``n_train=all`` to take every training frame."""
-    from benchmark.loaders.splits import split_for_dataset
-
     return split_for_dataset(ds, cfg.dataset, seed, n_train)
 
 
@@ -197,8 +201,6 @@ def rigs_of(ds) -> list | None:
 
 def labels_in_original(ds) -> np.ndarray:
     """Labels ``(N, V, K, 2)`` in the frame predictions are written in (full frame for crops)."""
-    from methods.contracts import crop_to_full
-
     if ds.bboxes is None:
         return ds.labels
     return crop_to_full(ds.labels, ds.bboxes[:, :, None, :], ds.image_hw[:, :, None, :])
@@ -232,6 +234,7 @@ class MeanPose(NamedTuple):
 
 def mean_pose_of(train) -> MeanPose:
     """The :class:`MeanPose` of a training split (NaN labels left out)."""
+    # lazy: benchmark.evaluation brings pandas and scipy, only for the mean pose
     from benchmark.evaluation.entries import mean_pose
 
     if train.bboxes is None:

@@ -4,11 +4,17 @@ ablations, `train_registered` for `bench train`), so both find each other's runs
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from benchmark.core.code_digest import target_module
+from benchmark.core.config import CONF_DIR, registered
+from benchmark.core.file_digest import files_digest
+from benchmark.core.keyed_folder import folder_lock
 from benchmark.core.tracking import RunKey, Tally, Tracker, claim_run, keyed_run
+from benchmark.network_run.pretrain import check_run_backbone
 from benchmark.network_run.scoring import train_and_score
 
 __all__ = ["RunSpec", "NETWORK_CODE", "method_modules", "network_run_key", "execute_run", "train_registered"]
@@ -36,10 +42,8 @@ NETWORK_CODE = ("benchmark.network_run.train", "benchmark.network_run.scoring")
 
 def method_modules() -> dict[str, str]:
     """``{method name: module of its factory}`` over the registered methods (``conf/method``)."""
+    # lazy: OmegaConf; the ablation modules import this one without it
     from omegaconf import OmegaConf
-
-    from benchmark.core.code_digest import target_module
-    from benchmark.core.config import CONF_DIR, registered
 
     return {n: target_module(OmegaConf.load(CONF_DIR / "method" / f"{n}.yaml")._target_) for n in registered("method")}
 
@@ -53,9 +57,9 @@ def network_run_key(train_cfg, ds=None) -> tuple[RunKey, dict]:
     cropped datasets only (``ds.bboxes`` set: their videos go through the detector). The code part covers
     :data:`NETWORK_CODE` and the method's own module.
     """
+    # lazy: OmegaConf, also through the digest and the loaders: only for a run key
     from omegaconf import OmegaConf
 
-    from benchmark.core.code_digest import target_module
     from benchmark.loaders.digest import dataset_digest
     from benchmark.network_run.shared import load_or_make_dataset
 
@@ -76,10 +80,6 @@ def network_run_key(train_cfg, ds=None) -> tuple[RunKey, dict]:
 def _pseudo_digest(root) -> str:
     """The digest a pseudo-label folder records (`benchmark.loaders.pseudo_labels`), else that of its label and box
     files (`benchmark.core.file_digest.files_digest`)."""
-    import json
-
-    from benchmark.core.file_digest import files_digest
-
     record = Path(root) / "pseudo_labels.json"
     if record.exists():
         digest = json.loads(record.read_text()).get("digest")
@@ -100,7 +100,7 @@ def execute_run(
     Returns:
         The ``config_hash`` of the run whose results stand for this one.
     """
-    from benchmark.network_run.pretrain import check_run_backbone
+    # lazy: the loaders bring OmegaConf; the ablation modules import this one without it
     from benchmark.network_run.shared import load_or_make_dataset
 
     check_run_backbone(train_cfg)  # an in-domain backbone is refused before the run is claimed
@@ -120,6 +120,7 @@ def train_registered(train_cfg, tracker: Tracker, experiment: str = "train") -> 
     Returns:
         The training summary (`benchmark.network_run.train.train_one`).
     """
+    # lazy: the loaders bring OmegaConf; the ablation modules import this one without it
     from benchmark.network_run.shared import load_or_make_dataset
 
     seed = int(train_cfg.seed)
@@ -132,6 +133,7 @@ def train_registered(train_cfg, tracker: Tracker, experiment: str = "train") -> 
 
 def _checked_key(train_cfg, seed: int, ds) -> tuple[RunKey, dict]:
     """`network_run_key`, after refusing a training size the seed's split cannot hold (before any run starts)."""
+    # lazy: the loaders bring OmegaConf; the ablation modules import this one without it
     from benchmark.network_run.shared import split_for_run
 
     split_for_run(ds, train_cfg, seed, train_cfg.n_train)
@@ -139,7 +141,7 @@ def _checked_key(train_cfg, seed: int, ds) -> tuple[RunKey, dict]:
 
 
 def _train_in_folder(spec: RunSpec, train_cfg, tracker: Tracker, experiment: str, *, key: RunKey, resolved, ds) -> dict:
-    from benchmark.core.keyed_folder import folder_lock
+    # lazy: the loaders bring OmegaConf; the ablation modules import this one without it
     from benchmark.network_run.shared import run_dir_for
 
     # runs of different keys share a run folder only when they differ in code or in box-only detector settings

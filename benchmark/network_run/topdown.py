@@ -26,19 +26,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from omegaconf import OmegaConf
 
+from benchmark.core.code_digest import target_module
 from benchmark.core.config import to_plain
 from benchmark.core.keyed_folder import build_once
 from benchmark.core.run_layout import BEST_CKPT, RunFolder, detector_dir
-from benchmark.core.schema import train_options
+from benchmark.core.schema import DetectorSection, train_options
 from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import keyed_run
 from benchmark.evaluation.entries import video_truth_path
 from benchmark.loaders.boxes import read_bboxes, write_bboxes
+from benchmark.loaders.digest import dataset_digest
+from benchmark.loaders.errors import DatasetError, DatasetFileNotFoundError, file_error
+from benchmark.loaders.lightning_pose import load_lightning_pose
+from benchmark.loaders.paths import resolve_path
 from benchmark.loaders.predictions import write_predictions
+from benchmark.loaders.splits import split_for_dataset
 from benchmark.network_run.pretrain import resolve_backbone
 from benchmark.network_run.shared import BOX_ONLY_DETECTOR_KEYS, model_backbone, resolve_image_size
 from methods.errors import BenchUserError
+from methods.geometry import RigArrays
 
 __all__ = [
     "DetectorSettingError",
@@ -70,8 +78,6 @@ class DetectorSettingError(BenchUserError, ValueError):
 def detector_settings(cfg: Any) -> dict[str, Any]:
     """The ``detector:`` block of a train config over the schema's defaults
     (`benchmark.core.schema.DetectorSection`)."""
-    from benchmark.core.schema import DetectorSection
-
     return {**dataclasses.asdict(DetectorSection()), **dict(to_plain(cfg.get("detector")) or {})}
 
 
@@ -96,8 +102,6 @@ def box_rig(rig, views: Sequence[str], settings: dict[str, Any]) -> tuple[Any, f
     `predict_videos_topdown`'s ``rig`` and ``rig_max_offset``): ``rig`` (a `CameraRig`: a video session's or a
     labeled row's) in ``views`` when ``detector.rig`` is not ``off`` and there is a rig, else ``(None, None)``;
     ``max_offset`` None for ``all``."""
-    from methods.geometry import RigArrays
-
     mode = str(settings.get("rig", "off"))
     if mode == "off" or rig is None:
         return None, None
@@ -138,8 +142,6 @@ def box_min_sizes(ds, dataset_cfg: Any, settings: dict[str, Any]) -> np.ndarray:
         )
     sides = np.asarray(ds.bboxes, float)[:, :, 2]
     if ds.test is None:  # no _new test file: the test rows are inside ds; keep their boxes out
-        from benchmark.loaders.splits import split_for_dataset
-
         pool = split_for_dataset(ds, None, 0, ALL)
         sides = sides[[ds.index_of(f) for f in (*pool.train, *pool.val)]]
     q, scale = float(settings.get("side_quantile", 0.5)), float(settings.get("side_scale", 1.0))
@@ -156,10 +158,6 @@ def load_detector_frames(ds, dataset_cfg: Any, progress: bool = True):
         DatasetFileNotFoundError: a real dataset without ``detector_data``, or a ``detector_data`` folder that
             does not hold the layout.
     """
-    from benchmark.loaders.errors import DatasetFileNotFoundError, file_error
-    from benchmark.loaders.lightning_pose import load_lightning_pose
-    from benchmark.loaders.paths import resolve_path
-
     dataset_cfg = dict(to_plain(dataset_cfg))
     need = (
         "a Lightning Pose layout of FULL frames with full-frame labels: CollectedData_<view>.csv for the views "
@@ -171,6 +169,7 @@ def load_detector_frames(ds, dataset_cfg: Any, progress: bool = True):
         if not root.is_dir() or not any(root.glob("CollectedData_*.csv")):
             raise file_error(root, f"detector_data of dataset {ds.name!r} must hold {need}", DatasetFileNotFoundError)
     elif dataset_cfg.get("kind") == "synthetic":
+        # lazy: the full-frame renderer brings OpenCV, only for a synthetic dataset
         from benchmark.synthetic.full_frames import ensure_full_frames
 
         root = ensure_full_frames(dataset_cfg, ds.root, progress=progress)
@@ -194,8 +193,8 @@ def load_detector_frames(ds, dataset_cfg: Any, progress: bool = True):
 def _method(name: str, train: Any):
     """The detector's method config, its interpolations (e.g. ``${train.loss_3d_log_weight}``) read from the
     run's ``train:`` section."""
+    # lazy: Hydra, only to instantiate the detector's method
     from hydra.utils import instantiate
-    from omegaconf import OmegaConf
 
     path = _CONF / "method" / f"{name}.yaml"
     if not path.is_file():
@@ -217,6 +216,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
     Returns:
         The detector's ``best.ckpt``.
     """
+    # lazy: methods.networks (torch, Lightning), only when a detector trains
     from methods.networks import train_network
 
     settings = detector_settings(cfg)
@@ -287,9 +287,6 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
 def _detector_rows(ds, cfg: Any, settings: dict[str, Any], frames) -> tuple[list[str], list[str]]:
     """The detector's training and validation frame ids: the seeded split's (all training frames) that the
     detector frames hold."""
-    from benchmark.loaders.errors import DatasetError
-    from benchmark.loaders.splits import split_for_dataset
-
     split = split_for_dataset(ds, cfg.dataset, int(settings["seed"]), ALL)
     have = set(frames.frame_ids)
     train_ids, val_ids = [f for f in split.train if f in have], [f for f in split.val if f in have]
@@ -305,11 +302,6 @@ def _detector_key(cfg: Any, ds, settings: dict[str, Any], options: dict[str, Any
     """The detector's cache key: its dataset (and content digest), settings (box-only ones left out), training
     options, backbone, pretraining and method, and as code the training code and the detector method's module
     (a code change retrains it)."""
-    from omegaconf import OmegaConf
-
-    from benchmark.core.code_digest import target_module
-    from benchmark.loaders.digest import dataset_digest
-
     hashed_settings = {k: v for k, v in settings.items() if k not in BOX_ONLY_DETECTOR_KEYS}
     return keyed_run(
         {
@@ -329,6 +321,7 @@ def _detector_key(cfg: Any, ds, settings: dict[str, Any], options: dict[str, Any
 
 
 def _val_error(checkpoint: Path, frames, val_ids: Sequence[str]) -> float | None:
+    # lazy: methods.networks (torch, Lightning), only when a detector is scored
     from methods.networks import load_module, predict_samples
 
     if not val_ids:
@@ -387,6 +380,7 @@ def predict_dataset_videos(
         ``topdown_seconds`` and,
         where the renderer's ground truth exists, ``video_box_coverage`` (:func:`box_coverage` over all videos).
     """
+    # lazy: methods.networks (torch, Lightning), only when videos are predicted
     from methods.networks import load_module, predict_videos, predict_videos_topdown
 
     info: dict[str, Any] = {"video_frames": 0}

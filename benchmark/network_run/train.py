@@ -29,8 +29,10 @@ from benchmark.core.run_layout import RunFolder
 from benchmark.core.schema import train_options
 from benchmark.evaluation.entries import floor_summary
 from benchmark.evaluation.learning import plateau_step, validation_curve
+from benchmark.loaders import concat_datasets
 from benchmark.loaders.digest import dataset_digest
 from benchmark.loaders.predictions import write_predictions
+from benchmark.loaders.splits import split_datasets
 from benchmark.network_run.pretrain import backbone_init, check_in_domain, resolve_backbone
 from benchmark.network_run.shared import (
     image_index,
@@ -43,14 +45,14 @@ from benchmark.network_run.shared import (
     run_dir_for,
     split_for_run,
 )
+from benchmark.network_run.topdown import check_detector_settings, detector_settings, predict_dataset_videos
 
 __all__ = ["train_one"]
 
 
 def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     """Train, predict and summarize one seed; returns the summary (also written as summary.json)."""
-    from benchmark.loaders.splits import split_datasets
-    from benchmark.network_run.topdown import predict_dataset_videos
+    # lazy: methods.networks (torch, Lightning), only when a run trains
     from methods.networks import load_module, train_network
 
     train_cfg = dict(to_plain(cfg.train))
@@ -124,9 +126,9 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
 def _method_and_dataset(cfg: Any):
     """The run's method and dataset, after refusing what cannot train: a method that needs a calibration on an
     uncalibrated dataset, and (cropped datasets with videos) detector settings first used at the videos."""
+    # lazy: Hydra and methods.networks (torch, Lightning), only when a run starts
     from hydra.utils import instantiate
 
-    from benchmark.network_run.topdown import check_detector_settings, detector_settings
     from methods.networks import CalibrationRequired
 
     method = instantiate(cfg.method, _convert_="all")
@@ -147,6 +149,7 @@ def _predict_labeled(module, parts: dict[str, Any], mean, folder: RunFolder, bat
     Returns:
         ``{part: mean pixel error}`` and ``{part: the error beside the mean pose}`` (`floor_summary`).
     """
+    # lazy: methods.networks (torch, Lightning), only when the labeled frames are predicted
     from methods.networks import predict_samples
 
     errors: dict[str, float] = {}
@@ -175,7 +178,7 @@ def _with_pseudo_labels(train, ds, cfg: Any):
     root = (cfg.get("pseudo_labels") or {}).get("root")
     if not root:
         return train
-    from benchmark.loaders import concat_datasets
+    # lazy: the pseudo-label reader brings OpenCV, only with pseudo_labels.root
     from benchmark.loaders.pseudo_labels import load_pseudo_labeled
 
     extra = load_pseudo_labeled(root, ds)

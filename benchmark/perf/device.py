@@ -20,6 +20,8 @@ from typing import Any
 
 import torch
 
+from benchmark.perf.networks import prediction_fps, profile_settings, synthetic_samples, train_step_time
+
 __all__ = ["PEAK_BF16", "SIZES", "device_rows", "step_flops"]
 
 # dense bf16 tensor-core peaks (FLOP/s), from the vendor's data sheets
@@ -44,6 +46,7 @@ SIZES = {
 
 def step_flops(backbone: dict, views: int, hw: tuple[int, int], batch: int, device: str) -> float:
     """FLOPs of one forward + backward of the bare backbone on ``batch`` images of all views side by side."""
+    # lazy: timm; torch.utils.flop_counter loads triton: only for the FLOP count
     import timm
     from torch.utils.flop_counter import FlopCounterMode
 
@@ -66,8 +69,6 @@ def _peak(device: str) -> float | None:
 
 def device_rows(device: str, batch: int = 8, steps: int = 10, warmup: int = 3) -> list[dict[str, Any]]:
     """Rows ``{work, size, seconds_per_step, fps, flops, mfu, note}`` for MVT++ training on `device`."""
-    from benchmark.perf.networks import prediction_fps, profile_settings, synthetic_samples, train_step_time
-
     if device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("bench perf device=cuda: no CUDA device is visible (device=cpu times the tiny sizes)")
     _, train = profile_settings("paper" if device == "cuda" else "smoke")

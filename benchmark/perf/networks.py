@@ -35,6 +35,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from benchmark.core.config import compose
+from benchmark.core.schema import train_options
+
 __all__ = ["SIZES", "benchmark_networks", "format_table", "main"]
 
 PAPER_BACKBONE = {"name": "vit_small_patch16_224.dino", "pretrained": False, "kwargs": {}}
@@ -49,11 +52,11 @@ def profile_settings(name: str) -> tuple[dict, dict]:
     """``(backbone, train)`` settings of a profile config (``benchmark/conf/profile/<name>.yaml``), the backbone
     at random init: a step costs the same whatever the weights, and timing must not build or fetch any
     (profile=cpu's ``weights: bench-pretrain`` names a file `bench train` makes on first use)."""
+    # lazy: OmegaConf, only for a profile's settings
     from omegaconf import OmegaConf
 
-    from benchmark.core.config import compose
-
     cfg = compose("train", [f"profile={name}"])
+    # lazy: the dataset loaders bring jaxtyping, only for a profile's settings
     from benchmark.network_run.shared import model_backbone
 
     backbone = {**model_backbone(cfg.backbone), "pretrained": False, "weights": None}
@@ -64,6 +67,7 @@ def profile_settings(name: str) -> tuple[dict, dict]:
 
 def synthetic_samples(n: int, views: int, hw: tuple[int, int], keypoints: int, seed: int = 0):
     """Random images with labels projected from a ring rig of ``views`` cameras around the origin."""
+    # lazy: OpenCV, and the geometry brings jaxtyping: only to make the samples
     import cv2
 
     from methods.contracts import MultiViewSample
@@ -114,6 +118,7 @@ def _bare(
 ) -> float:
     """Seconds of one bare backbone step (forward, backward, Adam): the minimum over ``steps`` after ``warmup``; the
     ``views`` images side by side as one (``joint``, the MVT's token count) or as separate images (the SVT's)."""
+    # lazy: timm (on top of torch), only for the bare-backbone rows
     import timm
 
     h, w = hw
@@ -139,6 +144,7 @@ class _StepTimer:
     """Lightning callback: wall time between consecutive training-batch starts (includes data loading)."""
 
     def __init__(self) -> None:
+        # lazy: Lightning and torchvision (with torch), only when a training step is timed
         import lightning as L
 
         class Timer(L.Callback):
@@ -174,11 +180,10 @@ def train_step_time(
 ) -> tuple[float, Any]:
     """``(seconds per step, trained module)``: full Lightning training steps of ``method_name`` on ``samples``
     (the minimum over ``steps`` after ``warmup``), with the profile's loader unless ``workers`` is given."""
+    # lazy: Lightning and torchvision (with torch), Hydra and methods.networks, only when a step is timed
     import lightning as L
     from hydra.utils import instantiate
 
-    from benchmark.core.config import compose
-    from benchmark.core.schema import train_options
     from methods.networks.data import PoseDataset
     from methods.networks.model import NetworkSpec
     from methods.networks.module import PoseModule, Schedule
@@ -226,6 +231,7 @@ def train_step_time(
 
 
 def prediction_fps(module, samples, batch: int) -> float:
+    # lazy: methods.networks brings Lightning, only when predictions are timed
     from methods.networks.predict import predict_samples
 
     predict_samples(module, samples[:batch], batch_size=batch)  # warm-up
@@ -255,6 +261,7 @@ def benchmark_networks(
     the profile's loader (`methods.networks.training.train_loader`: on CPU its workers augment);
     ``main_process_loading`` names the methods also timed with the loading and augmentation in the training
     process (``workers=0``), as a row of its own (left out where the profile's loader has no workers)."""
+    # lazy: methods.networks brings Lightning, only when the networks are timed
     from methods.networks.training import resolve_workers
 
     if threads:

@@ -3,15 +3,18 @@ verb's page), each a function of the config returning table rows (`BENCHMARKS`).
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 __all__ = ["BENCHMARKS", "timed"]
 
@@ -48,6 +51,7 @@ def _row(work, size, compile_s, run_s, target, *, s=None, nll=None, note=""):
 
 
 def _load_mirror(cfg: DictConfig):
+    # lazy: the prediction loaders bring jaxtyping, only for the mirror-mouse rows
     from benchmark.loaders.predictions import discover_files, load_ensemble
 
     folder = Path(cfg.sample_data) / MIRROR
@@ -58,6 +62,7 @@ def _load_mirror(cfg: DictConfig):
 def linear_mirror_mouse(cfg: DictConfig) -> list[dict]:
     """Linear mvEKS, automatic s and inflation, on the real 5-member mirror-mouse ensemble; the NLL
     at the chosen s is compared with the best of a dense grid in log s (spacing 0.01)."""
+    # lazy: methods.postprocess (JAX, optax), only for these rows; `bench perf --help` imports this module
     import jax
     import jax.numpy as jnp
 
@@ -95,8 +100,6 @@ def linear_mirror_mouse(cfg: DictConfig) -> list[dict]:
 def smooth_command(cfg: DictConfig) -> list[dict]:
     """`bench smooth` on the mirror-mouse ensemble as a whole command (new process each time):
     cold (no compilation cache) and warm (compiled smoothers cached on disk by the previous run)."""
-    import tempfile
-
     folder = Path(cfg.sample_data) / MIRROR
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -138,6 +141,7 @@ def smooth_command(cfg: DictConfig) -> list[dict]:
 def nonlinear_synthetic(cfg: DictConfig) -> list[dict]:
     """Nonlinear mvEKS with automatic s and inflation: synth-fly rig, 6 cameras x 30 keypoints x 3 members
     x 1000 frames (per-member noise and confident outliers around the simulated truth)."""
+    # lazy: methods.postprocess (JAX, optax), only for this benchmark's rows
     import methods.postprocess as pp
 
     truth, preds = _synthetic_ensemble(cfg, "synth-fly", int(cfg.nonlinear_frames), n_members=3, image_size=(256, 256))
@@ -163,6 +167,7 @@ def linear_long(cfg: DictConfig) -> list[dict]:
     """Linear mvEKS (automatic s, inflation) on long 2-view sessions (synth-mouse, 7 keypoints), at several
     lengths to show the growth with frames; the last row fits s on all frames instead of the first
     ``s_fit_frames``."""
+    # lazy: methods.postprocess (JAX, optax), only for this benchmark's rows
     import methods.postprocess as pp
 
     lengths = [int(n) for n in cfg.long_frames]
@@ -189,6 +194,7 @@ def _long_row(T: int, res, compile_s: float, run_s: float, *, target: float | No
 
 def pairwise_triangulation(cfg: DictConfig) -> list[dict]:
     """Anipose-style pairwise DLT + median over pairs of 30,000 points seen by 6 cameras (numpy)."""
+    # lazy: the geometry brings jaxtyping, only for this benchmark's rows
     from methods.geometry import RigArrays, triangulate_pairwise
 
     truth, preds = _synthetic_ensemble(cfg, "synth-fly", 1000, n_members=1, image_size=(256, 256))
@@ -223,8 +229,7 @@ def opencv_pairwise(uv: np.ndarray, cams) -> np.ndarray:
     `cv2.undistortPoints`), `cv2.triangulatePoints` (SVD per point) for every camera pair, median over pairs.
     A same-run reference for the suite's time on a host whose speed is not known. The same answer where every view
     is finite (the perf data); a NaN view is not left out here, as the suite leaves it out."""
-    import itertools
-
+    # lazy: OpenCV, and the geometry brings jaxtyping: only for the OpenCV reference row
     import cv2
 
     from methods.geometry import rodrigues, undistort_points
@@ -239,8 +244,7 @@ def opencv_pairwise(uv: np.ndarray, cams) -> np.ndarray:
 
 
 def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: int, image_size):
-    from omegaconf import OmegaConf
-
+    # lazy: the simulator brings OpenCV and scipy, only for the synthetic ensembles
     from benchmark.synthetic.simulate import simulate
 
     conf = OmegaConf.load(Path(__file__).resolve().parents[1] / "conf" / "dataset" / f"{preset}.yaml")
@@ -257,6 +261,7 @@ def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: 
 
 def networks(cfg: DictConfig) -> list[dict]:
     """Training seconds per step and inference fps of SVT, MVT and MVT++ next to the bare timm backbone."""
+    # lazy: the network benchmarks bring torch, only for their rows
     from benchmark.perf.networks import benchmark_networks
 
     rows = benchmark_networks(sizes=list(cfg.network_sizes), threads=cfg.get("network_threads"))
@@ -277,9 +282,11 @@ def networks(cfg: DictConfig) -> list[dict]:
 def device_throughput(cfg: DictConfig) -> list[dict]:
     """MVT++ training at the paper sizes with bf16 autocast on ``device=cuda`` (a tiny size on ``device=cpu``):
     step time, model-FLOPs utilisation and prediction fps (`benchmark.perf.device`)."""
+    # lazy: the device benchmark brings torch, only for its rows
     from benchmark.perf.device import device_rows
 
     if cfg.get("network_threads") and cfg.device == "cpu":
+        # lazy: torch, only to set its threads for the CPU rows
         import torch
 
         torch.set_num_threads(int(cfg.network_threads))
@@ -294,8 +301,7 @@ def anipose_fit(cfg: DictConfig) -> list[dict]:
     cameras (its 3D labels projected, 3 px noise, one camera's extrinsics perturbed), beside aniposelib's own
     ``triangulate_optim`` on the same points (its venv: `scripts/peer-anipose.sh setup`; never built here, so
     nothing is downloaded; without it the row says so). Note: the median 3D gap between the two."""
-    import dataclasses
-
+    # lazy: the readers, the peer driver and methods.postprocess (JAX, optax), only for the Anipose rows
     from benchmark.convert import read_session
     from benchmark.peer_anipose import peer_available, run_peer_anipose
     from methods.geometry import CameraRig
@@ -356,8 +362,7 @@ def package_speedup(cfg: DictConfig) -> list[dict]:
     12 keypoints, 3 members, 500 frames). Targets: >= 5x the package (warm and cold compile cache), and
     <= 10 s for the nonlinear command. Without the package's venv (`scripts/peer-eks.sh setup`; never built
     here, so nothing is downloaded) the rows say so and give this suite's times only."""
-    import tempfile
-
+    # lazy: benchmark.compare_eks brings pandas, only for the package rows
     from benchmark.compare_eks import compare, write_case
 
     def one(table, key):  # the row of (implementation, smoother), None where it did not run

@@ -26,8 +26,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import NamedTuple
 
+import cv2
 import numpy as np
+from omegaconf import OmegaConf
+from scipy.ndimage import gaussian_filter1d
 
+from benchmark.synthetic.simulate import simulate
 from methods.geometry import Camera, CameraRig
 
 __all__ = [
@@ -65,8 +69,6 @@ class Ensemble(NamedTuple):
 
 def look_at_rvec(center: np.ndarray, target: np.ndarray = np.zeros(3)) -> tuple[np.ndarray, np.ndarray]:
     """Rodrigues vector and translation of a camera at ``center`` looking at ``target`` (y down)."""
-    import cv2
-
     forward = target - center
     forward = forward / np.linalg.norm(forward)
     right = np.cross(forward, np.array([0.0, 0.0, 1.0]))
@@ -79,10 +81,6 @@ def look_at_rvec(center: np.ndarray, target: np.ndarray = np.zeros(3)) -> tuple[
 
 def simulated_truth(preset: str, seed: int, n_frames: int, image_size: tuple[int, int] | None = None) -> Truth:
     """Ground truth of one simulated session of a ``synth-*`` dataset config (optionally resized)."""
-    from omegaconf import OmegaConf
-
-    from benchmark.synthetic.simulate import simulate
-
     cfg = OmegaConf.load(REPO_ROOT / "benchmark" / "conf" / "dataset" / f"{preset}.yaml")
     if image_size is not None:
         cfg.image_size = list(image_size)
@@ -115,8 +113,6 @@ def smooth_trajectories(
     rng: np.random.Generator, n_frames: int, n_keypoints: int, extent: float, timescale: float = 40.0
 ) -> np.ndarray:
     """``(T, K, 3)`` smooth random paths within about ``extent`` of the origin (Gaussian-filtered noise)."""
-    from scipy.ndimage import gaussian_filter1d
-
     raw = rng.normal(size=(n_frames + 8 * int(timescale), n_keypoints, 3))
     path = gaussian_filter1d(raw, timescale, axis=0)[4 * int(timescale) : 4 * int(timescale) + n_frames]
     return extent * path / path.std()

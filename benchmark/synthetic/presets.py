@@ -17,6 +17,8 @@ from types import ModuleType
 from typing import Any, List, Optional
 
 import numpy as np
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from benchmark.loaders.dataset_config import DatasetConfigError, DatasetSection, dataset_section
 from benchmark.loaders.errors import DatasetError
@@ -104,9 +106,6 @@ SyntheticSection = _section_schema()
 def _checked_section(name: str, synth: Mapping) -> dict[str, Any]:
     """``synth`` checked against `SyntheticSection`, as a plain dict of the keys it sets (unset ones left out, so
     `SynthConfig`'s defaults apply)."""
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
-
     try:
         merged = OmegaConf.merge(OmegaConf.structured(SyntheticSection), OmegaConf.create(dict(synth)))
     except OmegaConfBaseException as err:

@@ -15,6 +15,7 @@ import numpy as np
 from jaxtyping import Float, Int
 
 from methods.distill.selection import Selection, pca_latent, random_frames, select_frames
+from methods.geometry import RigArrays, triangulate_pairwise
 
 __all__ = ["PseudoLabels", "video_poses", "pseudo_labels", "geometric_consistency"]
 
@@ -45,8 +46,6 @@ def video_poses(result, rig=None, n_latent: int = 3) -> Float[np.ndarray, "time 
     if rig is not None:
         if result.points3d is not None:
             return np.asarray(result.points3d, float)
-        from methods.geometry import RigArrays, triangulate_pairwise
-
         return triangulate_pairwise(np.swapaxes(np.asarray(result.mean, float), 1, 2), RigArrays.from_rig(rig))
     if result.latent is not None:
         return np.asarray(result.latent, float)
@@ -102,6 +101,7 @@ def geometric_consistency(
 
     The "distilled + triangulation" step: Anipose-style triangulation of a one-member ensemble.
     """
+    # lazy: methods.postprocess (JAX, optax), only for the distilled + triangulation step
     from methods.postprocess import pairwise_triangulation
 
     return pairwise_triangulation(np.asarray(xy, float)[None], None, rig).mean

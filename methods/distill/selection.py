@@ -130,6 +130,7 @@ def kmeans_representatives(
         ``(rows, clusters)``: the picked row of each non-empty cluster (into ``features``) and its
         cluster label. With ``n_clusters >= n`` every row is picked.
     """
+    # lazy: scikit-learn, only for k-means selection
     from sklearn.cluster import KMeans
 
     features = np.asarray(features, float)

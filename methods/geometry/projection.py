@@ -119,6 +119,7 @@ def iterate(body, state: tuple, steps: int, converged=None) -> tuple:
     if steps <= 0:
         return state
     if array_api_compat.is_jax_array(state[0]):
+        # lazy: reached only with JAX arrays; numpy and torch callers never load JAX
         import jax
 
         return jax.lax.fori_loop(0, steps, lambda _, s: body(s), state)
@@ -263,6 +264,7 @@ def _undistort_plane(xd: Array, yd: Array, dist: Array, fixed_point_iterations: 
         # At the solution x* of distort(x) = x_d that step returns x* and its derivative in x_d is J(x*)^-1,
         # exactly d x* / d x_d, so autograd records one step instead of every iteration (the 3D loss's
         # undistortion was ~36 ms of an 87 ms loss forward + backward at the CPU size; issue 13)
+        # lazy: torch, only for torch tensors; `bench smooth` loads this module and never torch
         import torch
 
         with torch.no_grad():

@@ -98,6 +98,7 @@ def photometric(images: Float[torch.Tensor, "N C H W"]) -> Float[torch.Tensor, "
     kornia's functional ops are applied to the drawn subset directly (its augmentation containers cost
     more than the ops at these image sizes).
     """
+    # lazy: kornia (on top of torch), only for the photometric augmentations
     from kornia.enhance import equalize
     from kornia.filters import motion_blur
 
@@ -162,6 +163,7 @@ def _elastic(
     ``out(q) = in(q + d(q))``, so a keypoint at ``x`` moves to ``x - d(x)`` (first order in d). Returns the
     images, the keypoints and the field ``d`` ``(n, 2, h, w)`` (None when no image drew one).
     """
+    # lazy: kornia (on top of torch), only for elastic warps
     from kornia.filters import gaussian_blur2d
 
     n, _, h, w = images.shape
@@ -212,6 +214,7 @@ def geometric_with_warp(
     """Per-image rotation, crop-and-pad and elastic warp; keypoints follow, and NaN when they leave. The
     :class:`Warp` maps the network's points on the warped images back (the 3D loss of per-view-augmented
     multi-view models: a view's warp changes its camera, so its points are triangulated where they were)."""
+    # lazy: kornia (on top of torch), only for warped views
     from kornia.geometry.transform import warp_affine
 
     n, _, h, w = images.shape
@@ -264,6 +267,7 @@ class LoaderAugment:
         self.photometric = bool(photometric)
 
     def __call__(self, items: list[dict]) -> dict:
+        # kept here: this module's syntax tree is hashed into the shipped pretrained backbone's key
         from torch.utils.data import default_collate
 
         batch = default_collate(items)

@@ -122,10 +122,12 @@ def hub_reachable(timeout: float = 2.0) -> bool:
 
 def _cached_on_disk(name: str) -> bool:
     """Whether the hub weights of ``name`` are already in the local Hugging Face cache."""
+    # lazy: timm (on top of torch), only where a backbone is built or looked up
     import timm
 
     try:
         hub_id = timm.models.get_pretrained_cfg(name).hf_hub_id
+        # lazy: huggingface_hub, only to look in its cache (in the try: no hub client, not cached)
         from huggingface_hub import try_to_load_from_cache
     except Exception:  # noqa: BLE001 - no pretrained cfg or no hub client: not cached
         return False
@@ -159,6 +161,7 @@ def _offline_error(name: str) -> BackboneWeightsError:
 
 
 def _create(name: str, pretrained: bool, overlay: dict | None, kwargs: dict) -> nn.Module:
+    # lazy: timm (on top of torch), only where a backbone is built
     import timm
 
     try:
@@ -173,6 +176,7 @@ def _create(name: str, pretrained: bool, overlay: dict | None, kwargs: dict) -> 
 
 
 def _is_vit(model: nn.Module) -> bool:
+    # lazy: timm (on top of torch), only where a backbone is built
     from timm.models.vision_transformer import VisionTransformer
 
     return isinstance(model, VisionTransformer)
@@ -180,9 +184,11 @@ def _is_vit(model: nn.Module) -> bool:
 
 def _create_timm(spec: BackboneSpec, image_size: tuple[int, int]) -> nn.Module:
     """``timm.create_model`` with the weights policy of the module docstring."""
+    # lazy: timm (on top of torch), only where a backbone is built
     import timm
 
     if not timm.is_model(spec.name.split(".")[0]):
+        # kept here: this module's syntax tree is hashed into the shipped pretrained backbone's key
         import difflib
 
         close = difflib.get_close_matches(spec.name.split(".")[0], timm.list_models(), n=3)
@@ -220,8 +226,10 @@ def save_vit_weights(
 ) -> None:
     """Write a ViT's timm state dict as safetensors with its position embedding's token ``grid`` (rows, columns)
     recorded, so :class:`Backbone` resamples it from that grid to any input's (timm alone assumes a square one)."""
+    # kept here: this module's syntax tree is hashed into the shipped pretrained backbone's key
     from safetensors.torch import save
 
+    # kept here: this module's syntax tree is hashed into the shipped pretrained backbone's key
     from methods.fsutil import atomic_write_bytes
 
     tensors = {k: v.detach().contiguous() for k, v in state_dict.items()}
@@ -233,6 +241,7 @@ def _recorded_grid(path: Path) -> tuple[int, int] | None:
     """The token grid a safetensors file records (:func:`save_vit_weights`); None for any other file."""
     if path.suffix != ".safetensors":
         return None
+    # kept here: this module's syntax tree is hashed into the shipped pretrained backbone's key
     from safetensors import safe_open
 
     with safe_open(str(path), framework="pt") as f:
@@ -251,6 +260,7 @@ def _refuse_unrecorded_non_square(path: Path) -> None:
     class token is a square, and no grid is recorded (timm would stop deep in its resampling)."""
     if path.suffix != ".safetensors":
         return
+    # kept here: this module's syntax tree is hashed into the shipped pretrained backbone's key
     from safetensors import safe_open
 
     with safe_open(str(path), framework="pt") as f:
@@ -268,6 +278,7 @@ def _refuse_unrecorded_non_square(path: Path) -> None:
 def _create_from_gridded_file(name: str, path: Path, grid: tuple[int, int], kwargs: dict) -> nn.Module:
     """A random-init timm ViT at the asked size, then the file's weights, its position embedding resampled from
     the recorded ``grid`` to the model's own (bicubic, as timm resamples hub weights)."""
+    # lazy: timm (on top of torch), only for a gridded weights file
     from safetensors.torch import load_file
     from timm.layers import resample_abs_pos_embed
 
@@ -297,6 +308,7 @@ def _create_from_gridded_file(name: str, path: Path, grid: tuple[int, int], kwar
 
 
 def _entry_module(name: str) -> str:
+    # lazy: timm (on top of torch), only where a backbone is looked up
     import timm
 
     return timm.models.model_entrypoint(name.split(".")[0]).__module__

@@ -152,6 +152,7 @@ class _MAEDecoder(nn.Module):
 
     def __init__(self, embed_dim: int, dim: int, patch: int) -> None:
         super().__init__()
+        # lazy: timm (on top of torch), only for the MAE decoder
         from timm.models.vision_transformer import Block
 
         self.embed = nn.Linear(embed_dim, dim)

@@ -20,6 +20,8 @@ from typing import Any, NamedTuple
 
 import lightning as L
 import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.loggers import CSVLogger
 
 from methods.contracts import MultiViewSample
 from methods.errors import BenchUserError
@@ -272,9 +274,6 @@ def _trainer(options: TrainOptions, out_dir: Path, *, has_val: bool, on_step) ->
     """The Lightning trainer: ``options.iterations`` steps, validation every ``val_every`` (when there are
     validation samples) with the best ``val/loss`` kept as ``best.ckpt`` beside ``last.ckpt``, curves in
     ``metrics.csv``, deterministic on CPU, and ``on_step`` told of progress (`StepReport`)."""
-    from lightning.pytorch.callbacks import ModelCheckpoint
-    from lightning.pytorch.loggers import CSVLogger
-
     checkpoint = ModelCheckpoint(
         dirpath=out_dir,
         filename="best",

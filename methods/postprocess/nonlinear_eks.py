@@ -101,6 +101,7 @@ def _dynamax():
     every compiled function mid-run (and so recompile them all). The previous value is restored;
     it does not matter for these float64 computations."""
     previous = jax.config.jax_default_matmul_precision
+    # lazy: dynamax and TFP are the tests' reference only; `bench smooth` never loads them
     import dynamax.nonlinear_gaussian_ssm as nlgssm
 
     jax.config.update("jax_default_matmul_precision", previous)
