@@ -1,5 +1,6 @@
 """How readable the house is, in numbers: modules, code lines, the longest functions, functions with many
-positional arguments, imports inside functions, and import cycles between folders.
+positional arguments, imports inside functions (and those without a comment saying why), and import cycles
+between folders.
 
     python scripts/house_metrics.py [root] [--top 10]
 
@@ -88,6 +89,22 @@ def strongly_connected(edges: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
+def commented(lines: list[str], node: ast.stmt) -> bool:
+    """Whether an import inside a function says why it is there: a comment on its line, or one right above the
+    run of import lines it belongs to."""
+    if "#" in lines[node.lineno - 1]:
+        return True
+    i = node.lineno - 2
+    while i >= 0:
+        line = lines[i].strip()
+        if line.startswith("#"):
+            return True
+        if not (line.startswith(("from ", "import ", ")")) or line.endswith(",") or line == ""):
+            return False
+        i -= 1
+    return False
+
+
 def measure(root: Path) -> dict:
     """The house's numbers (see the module docstring)."""
     mods = modules(root)
@@ -95,6 +112,7 @@ def measure(root: Path) -> dict:
     lengths: list[tuple[int, str]] = []
     positional: list[tuple[int, str]] = []
     inside = 0
+    uncommented: list[str] = []
     total_imports = 0
     folder_edges: dict[str, set[str]] = defaultdict(set)
     for name, path in mods.items():
@@ -114,6 +132,12 @@ def measure(root: Path) -> dict:
             if isinstance(inner, (ast.Import, ast.ImportFrom))
         }  # by identity: an import in a nested function counts once
         inside += len(in_functions)
+        lines = text.splitlines()
+        uncommented += [
+            f"{path.relative_to(root)}:{node.lineno}"
+            for node in ast.walk(tree)
+            if id(node) in in_functions and not commented(lines, node)
+        ]
         for node in ast.walk(tree):
             if isinstance(node, (ast.Import, ast.ImportFrom)):
                 total_imports += 1
@@ -131,6 +155,7 @@ def measure(root: Path) -> dict:
         "positional": positional,
         "imports": total_imports,
         "imports_inside_functions": inside,
+        "uncommented_inside": sorted(uncommented),
         "folder_cycles": strongly_connected(folder_edges),
     }
 
@@ -150,6 +175,9 @@ def main() -> None:
     for n, f in [p for p in m["positional"] if p[0] > 6][: args.top]:
         print(f"  {n:4d} {f}")
     print(f"imports: {m['imports']}, inside functions: {m['imports_inside_functions']}")
+    print(f"imports inside functions without a comment saying why: {len(m['uncommented_inside'])}")
+    for where in m["uncommented_inside"][: args.top]:
+        print(f"  {where}")
     print(f"folder cycles: {len(m['folder_cycles'])}")
     for comp in m["folder_cycles"]:
         print("  " + " <-> ".join(comp))

@@ -1,5 +1,7 @@
 """The layers of docs/design.md §2 hold: no import cycle between folders, and the contestants (`methods/`) never
-import the harness (`benchmark/`). Counted by scripts/house_metrics.py, imports inside functions included."""
+import the harness (`benchmark/`). Counted by scripts/house_metrics.py, imports inside functions included; each
+import left inside a function says why in a comment, and no function runs over 80 lines or takes more than 6
+positional arguments."""
 
 from __future__ import annotations
 
@@ -44,3 +46,23 @@ def test_the_contestants_never_import_the_harness():
             names += [node.module or ""] if isinstance(node, ast.ImportFrom) else []
             found += [f"{path.relative_to(ROOT)}: {n}" for n in names if n.split(".")[0] == "benchmark"]
     assert found == []
+
+
+def test_every_import_inside_a_function_says_why():
+    assert _house_metrics().measure(ROOT)["uncommented_inside"] == []
+
+
+def test_the_comment_check_finds_a_bare_import_inside_a_function(tmp_path):
+    (tmp_path / "benchmark").mkdir()
+    (tmp_path / "benchmark" / "__init__.py").write_text("")
+    (tmp_path / "benchmark" / "m.py").write_text(
+        "def a():\n    # lazy: torch, only here\n    import torch\n\n    import os\n\n\n"
+        "def b():\n    x = 1\n    import json\n"
+    )
+    assert _house_metrics().measure(tmp_path)["uncommented_inside"] == ["benchmark/m.py:10"]
+
+
+def test_no_function_over_80_lines_or_with_more_than_6_positional_arguments():
+    metrics = _house_metrics().measure(ROOT)
+    assert [f for n, f in metrics["longest"] if n > 80] == []
+    assert [f for n, f in metrics["positional"] if n > 6] == []
