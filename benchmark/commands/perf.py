@@ -15,7 +15,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from benchmark.perf.suite import BENCHMARKS
+from benchmark.perf.suite import BENCHMARKS, PerfOptions, PerfSettingError
 
 
 def _fmt_s(value) -> str:
@@ -39,16 +39,17 @@ def _table(rows: list[dict]) -> str:
 
 def main(cfg: DictConfig) -> None:
     """Entry point of `bench perf`: run the configured benchmarks, print the table, write the CSV."""
+    options = PerfOptions.from_config(cfg)  # a setting of the wrong kind: one line, before anything runs
+    unknown = [b for b in cfg.benchmarks if b not in BENCHMARKS]
+    if unknown:
+        raise PerfSettingError(f"benchmarks: unknown {unknown}; available: {list(BENCHMARKS)}")
     # here, first: it turns on JAX's float64 before anything is traced; JAX is not loaded at import
     import methods.postprocess  # noqa: F401  (float64 before anything is traced)
 
-    unknown = [b for b in cfg.benchmarks if b not in BENCHMARKS]
-    if unknown:
-        raise SystemExit(f"unknown benchmarks {unknown}; available: {list(BENCHMARKS)}")
     rows: list[dict] = []
     for name in cfg.benchmarks:
         print(f"[perf] {name} ...", flush=True)
-        rows.extend(BENCHMARKS[name](cfg))
+        rows.extend(BENCHMARKS[name](options))
     print(_table(rows))
     out = Path(cfg.results_dir) / "perf" / "perf.csv"
     out.parent.mkdir(parents=True, exist_ok=True)

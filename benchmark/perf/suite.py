@@ -16,9 +16,67 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-__all__ = ["BENCHMARKS", "timed"]
+from methods.errors import BenchUserError
+
+__all__ = ["BENCHMARKS", "PerfOptions", "timed"]
 
 MIRROR = "ensembles/mirror-mouse-separate"
+
+
+@dataclasses.dataclass(frozen=True)
+class PerfOptions:
+    """`bench perf`'s settings, read once from the composed config by the verb. Their defaults live in one
+    place, ``benchmark/conf/perf.yaml``."""
+
+    sample_data: Path
+    repeats: int
+    nonlinear_frames: int
+    long_frames: tuple[int, ...]
+    long_full_fit: bool
+    seed: int
+    extreme_frames: int
+    network_sizes: tuple[str, ...]
+    network_threads: int | None
+    device: str
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> PerfOptions:
+        """The options of a composed ``perf`` config; a value of the wrong kind is one line naming its key."""
+        values: dict = {}
+        for f in dataclasses.fields(cls):
+            value = cfg.get(f.name)
+            read, kind = _READERS[f.type]
+            try:
+                values[f.name] = read(value)
+            except (TypeError, ValueError):
+                raise PerfSettingError(f"{f.name}={value!r}: expected {kind}") from None
+        return cls(**values)
+
+
+class PerfSettingError(BenchUserError, ValueError):
+    """A `bench perf` setting of the wrong kind (the message names the key)."""
+
+
+def _flag(value) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(value)
+    return value
+
+
+def _items(kind: type) -> Callable[[object], tuple]:
+    return lambda value: tuple(kind(v) for v in ([value] if isinstance(value, (int, str)) else value))
+
+
+# a field's annotation -> (how a config value is read, what the error says was expected)
+_READERS: dict[str, tuple[Callable[[object], object], str]] = {
+    "Path": (lambda value: Path(str(value)), "a path"),
+    "int": (int, "int"),
+    "str": (str, "str"),
+    "bool": (_flag, "bool"),
+    "int | None": (lambda value: None if value is None else int(value), "an int or null"),
+    "tuple[int, ...]": (_items(int), "a list of int"),
+    "tuple[str, ...]": (_items(str), "a list of str"),
+}
 
 
 def timed(fn: Callable[[], object], repeats: int) -> tuple[object, float, float]:
@@ -50,16 +108,16 @@ def _row(work, size, compile_s, run_s, target, *, s=None, nll=None, note=""):
     }
 
 
-def _load_mirror(cfg: DictConfig):
+def _load_mirror(opts: PerfOptions):
     # lazy: the prediction loaders bring jaxtyping, only for the mirror-mouse rows
     from benchmark.loaders.predictions import discover_files, load_ensemble
 
-    folder = Path(cfg.sample_data) / MIRROR
+    folder = opts.sample_data / MIRROR
     preds, likes, _, _ = load_ensemble(discover_files(folder, ["top", "bot"]), ["top", "bot"])
     return folder, preds, likes
 
 
-def linear_mirror_mouse(cfg: DictConfig) -> list[dict]:
+def linear_mirror_mouse(opts: PerfOptions) -> list[dict]:
     """Linear mvEKS, automatic s and inflation, on the real 5-member mirror-mouse ensemble; the NLL
     at the chosen s is compared with the best of a dense grid in log s (spacing 0.01)."""
     # lazy: methods.postprocess (JAX, optax), only for these rows; `bench perf --help` imports this module
@@ -70,8 +128,8 @@ def linear_mirror_mouse(cfg: DictConfig) -> list[dict]:
     from methods.postprocess.kalman import kalman_nll
     from methods.postprocess.linear_eks import observations, padded_length, prepare_linear
 
-    _, preds, likes = _load_mirror(cfg)
-    res, compile_s, run_s = timed(lambda: pp.eks_linear(preds, likes, inflate=True), cfg.repeats)
+    _, preds, likes = _load_mirror(opts)
+    res, compile_s, run_s = timed(lambda: pp.eks_linear(preds, likes, inflate=True), opts.repeats)
     params, s0, x, r, _ = prepare_linear(pp.ensemble_stats(preds, likes), inflate=True)
     obs = observations(x, r, padded_length(x.shape[1]))
     grid = np.log(s0)[:, None] + np.linspace(-4.0, 4.0, 801)[None]
@@ -97,10 +155,10 @@ def linear_mirror_mouse(cfg: DictConfig) -> list[dict]:
     ]
 
 
-def smooth_command(cfg: DictConfig) -> list[dict]:
+def smooth_command(opts: PerfOptions) -> list[dict]:
     """`bench smooth` on the mirror-mouse ensemble as a whole command (new process each time):
     cold (no compilation cache) and warm (compiled smoothers cached on disk by the previous run)."""
-    folder = Path(cfg.sample_data) / MIRROR
+    folder = opts.sample_data / MIRROR
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         cache = Path(tmp) / "jax-cache"
@@ -138,14 +196,14 @@ def smooth_command(cfg: DictConfig) -> list[dict]:
     return rows
 
 
-def nonlinear_synthetic(cfg: DictConfig) -> list[dict]:
+def nonlinear_synthetic(opts: PerfOptions) -> list[dict]:
     """Nonlinear mvEKS with automatic s and inflation: synth-fly rig, 6 cameras x 30 keypoints x 3 members
     x 1000 frames (per-member noise and confident outliers around the simulated truth)."""
     # lazy: methods.postprocess (JAX, optax), only for this benchmark's rows
     import methods.postprocess as pp
 
-    truth, preds = _synthetic_ensemble(cfg, "synth-fly", int(cfg.nonlinear_frames), n_members=3, image_size=(256, 256))
-    res, compile_s, run_s = timed(lambda: pp.eks_nonlinear(preds, None, truth.rig, inflate=True), cfg.repeats)
+    truth, preds = _synthetic_ensemble(opts, "synth-fly", opts.nonlinear_frames, n_members=3, image_size=(256, 256))
+    res, compile_s, run_s = timed(lambda: pp.eks_nonlinear(preds, None, truth.rig, inflate=True), opts.repeats)
     M, T, V, K, _ = preds.shape
     err = np.nanmean(np.linalg.norm(res.mean - truth.uv, axis=-1))
     med = np.nanmean(np.linalg.norm(res.ens_median - truth.uv, axis=-1))
@@ -163,22 +221,22 @@ def nonlinear_synthetic(cfg: DictConfig) -> list[dict]:
     ]
 
 
-def linear_long(cfg: DictConfig) -> list[dict]:
+def linear_long(opts: PerfOptions) -> list[dict]:
     """Linear mvEKS (automatic s, inflation) on long 2-view sessions (synth-mouse, 7 keypoints), at several
     lengths to show the growth with frames; the last row fits s on all frames instead of the first
     ``s_fit_frames``."""
     # lazy: methods.postprocess (JAX, optax), only for this benchmark's rows
     import methods.postprocess as pp
 
-    lengths = [int(n) for n in cfg.long_frames]
-    truth, preds = _synthetic_ensemble(cfg, "synth-mouse", max(lengths), n_members=5, image_size=(128, 256))
+    lengths = list(opts.long_frames)
+    truth, preds = _synthetic_ensemble(opts, "synth-mouse", max(lengths), n_members=5, image_size=(128, 256))
     rows = []
     for T in lengths:
         p = preds[:, :T]
-        res, compile_s, run_s = timed(lambda p=p: pp.eks_linear(p, None, inflate=True), cfg.repeats)
+        res, compile_s, run_s = timed(lambda p=p: pp.eks_linear(p, None, inflate=True), opts.repeats)
         note = f"{run_s / T * 1e6:.0f} us/frame; s fitted on the first {min(T, 10000)} frames"
         rows.append(_long_row(T, res, compile_s, run_s, target=10.0 if T == 30000 else None, note=note))
-    if cfg.long_full_fit:
+    if opts.long_full_fit:
         res, compile_s, run_s = timed(lambda: pp.eks_linear(preds, None, inflate=True, s_fit_frames=None), 1)
         note = "s fitted on all frames (s_fit_frames=null)"
         rows.append(_long_row(max(lengths), res, compile_s, run_s, target=None, note=note))
@@ -192,16 +250,16 @@ def _long_row(T: int, res, compile_s: float, run_s: float, *, target: float | No
     return _row(work, size, compile_s, run_s, target, s=res.s, nll=res.nll, note=note)
 
 
-def pairwise_triangulation(cfg: DictConfig) -> list[dict]:
+def pairwise_triangulation(opts: PerfOptions) -> list[dict]:
     """Anipose-style pairwise DLT + median over pairs of 30,000 points seen by 6 cameras (numpy)."""
     # lazy: the geometry brings jaxtyping, only for this benchmark's rows
     from methods.geometry import RigArrays, triangulate_pairwise
 
-    truth, preds = _synthetic_ensemble(cfg, "synth-fly", 1000, n_members=1, image_size=(256, 256))
+    truth, preds = _synthetic_ensemble(opts, "synth-fly", 1000, n_members=1, image_size=(256, 256))
     uv = np.swapaxes(preds[0], 1, 2).reshape(-1, 6, 2)  # (T*K, V, 2) = 30,000 points
     cams = RigArrays.from_rig(truth.rig)
-    ours, compile_s, run_s = timed(lambda: triangulate_pairwise(uv, cams), cfg.repeats)
-    reference, _, ref_s = timed(lambda: opencv_pairwise(uv, cams), max(1, min(int(cfg.repeats), 3)))
+    ours, compile_s, run_s = timed(lambda: triangulate_pairwise(uv, cams), opts.repeats)
+    reference, _, ref_s = timed(lambda: opencv_pairwise(uv, cams), max(1, min(opts.repeats, 3)))
     gap = np.abs(reference - ours).max(-1)
     size = f"{uv.shape[0]} points x 6 cams"
     return [
@@ -243,14 +301,14 @@ def opencv_pairwise(uv: np.ndarray, cams) -> np.ndarray:
     return np.nanmedian(np.stack(points), axis=0)
 
 
-def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: int, image_size):
+def _synthetic_ensemble(opts: PerfOptions, preset: str, n_frames: int, n_members: int, image_size):
     # lazy: the simulator brings OpenCV and scipy, only for the synthetic ensembles
     from benchmark.synthetic.simulate import simulate
 
     conf = OmegaConf.load(Path(__file__).resolve().parents[1] / "conf" / "dataset" / f"{preset}.yaml")
     conf.image_size = list(image_size)
-    truth = simulate(conf, int(cfg.seed), n_frames)
-    rng = np.random.default_rng(int(cfg.seed))
+    truth = simulate(conf, opts.seed, n_frames)
+    rng = np.random.default_rng(opts.seed)
     T, V, K, _ = truth.uv.shape
     sigma = np.exp(rng.normal(0.0, 0.4, size=(T, V, K, 1)))
     preds = truth.uv[None] + rng.normal(size=(1, T, V, K, 2)) * sigma + rng.normal(size=(n_members, T, V, K, 2)) * sigma
@@ -259,12 +317,12 @@ def _synthetic_ensemble(cfg: DictConfig, preset: str, n_frames: int, n_members: 
     return truth, preds
 
 
-def networks(cfg: DictConfig) -> list[dict]:
+def networks(opts: PerfOptions) -> list[dict]:
     """Training seconds per step and inference fps of SVT, MVT and MVT++ next to the bare timm backbone."""
     # lazy: the network benchmarks bring torch, only for their rows
     from benchmark.perf.networks import benchmark_networks
 
-    rows = benchmark_networks(sizes=list(cfg.network_sizes), threads=cfg.get("network_threads"))
+    rows = benchmark_networks(sizes=list(opts.network_sizes), threads=opts.network_threads)
     return [
         _row(
             f"train step: {r['work']}",
@@ -279,24 +337,24 @@ def networks(cfg: DictConfig) -> list[dict]:
     ]
 
 
-def device_throughput(cfg: DictConfig) -> list[dict]:
+def device_throughput(opts: PerfOptions) -> list[dict]:
     """MVT++ training at the paper sizes with bf16 autocast on ``device=cuda`` (a tiny size on ``device=cpu``):
     step time, model-FLOPs utilisation and prediction fps (`benchmark.perf.device`)."""
     # lazy: the device benchmark brings torch, only for its rows
     from benchmark.perf.device import device_rows
 
-    if cfg.get("network_threads") and cfg.device == "cpu":
+    if opts.network_threads and opts.device == "cpu":
         # lazy: torch, only to set its threads for the CPU rows
         import torch
 
-        torch.set_num_threads(int(cfg.network_threads))
+        torch.set_num_threads(opts.network_threads)
     return [
-        _row(f"{r['work']} ({cfg.device})", r["size"], None, r["seconds_per_step"], None, note=r["note"])
-        for r in device_rows(str(cfg.device))
+        _row(f"{r['work']} ({opts.device})", r["size"], None, r["seconds_per_step"], None, note=r["note"])
+        for r in device_rows(opts.device)
     ]
 
 
-def anipose_fit(cfg: DictConfig) -> list[dict]:
+def anipose_fit(opts: PerfOptions) -> list[dict]:
     """Anipose's triangulation (`methods.postprocess.anipose`) of the DANNCE rig's 81 frames x 22 keypoints x 6
     cameras (its 3D labels projected, 3 px noise, one camera's extrinsics perturbed), beside aniposelib's own
     ``triangulate_optim`` on the same points (its venv: `scripts/peer-anipose.sh setup`; never built here, so
@@ -307,14 +365,14 @@ def anipose_fit(cfg: DictConfig) -> list[dict]:
     from methods.geometry import CameraRig
     from methods.postprocess.anipose import fit_anipose
 
-    session = read_session(Path(cfg.sample_data) / "dannce-markerless_mouse_1" / "label3d_dannce.mat")
+    session = read_session(Path(opts.sample_data) / "dannce-markerless_mouse_1" / "label3d_dannce.mat")
     rig, truth = session.rig, session.points3d
-    rng = np.random.default_rng(int(cfg.seed))
+    rng = np.random.default_rng(opts.seed)
     uv = rig.project(truth) + rng.normal(scale=3.0, size=(*truth.shape[:2], len(rig), 2))
     moved = dataclasses.replace(rig[2], rvec=rig[2].rvec + [0.02, -0.01, 0.015], tvec=rig[2].tvec + [3.0, -2.0, 1.0])
     rig = CameraRig(tuple(moved if i == 2 else c for i, c in enumerate(rig)))
     limbs = [[0, 1], [1, 2], [3, 4]]
-    (ours, _), compile_s, run_s = timed(lambda: fit_anipose(uv, rig, limbs), cfg.repeats)
+    (ours, _), compile_s, run_s = timed(lambda: fit_anipose(uv, rig, limbs), opts.repeats)
     size = f"{uv.shape[0]}f x {uv.shape[1]}kp x {uv.shape[2]} cams"
     truth_gap = np.nanmedian(np.linalg.norm(ours - truth, axis=-1))
     rows = [
@@ -355,7 +413,7 @@ def anipose_fit(cfg: DictConfig) -> list[dict]:
     return rows
 
 
-def package_speedup(cfg: DictConfig) -> list[dict]:
+def package_speedup(opts: PerfOptions) -> list[dict]:
     """This suite's `bench smooth` beside the EKS package's command on the same files, both whole commands
     (`benchmark.compare_eks.compare`, default s rule, with inflation): the linear mvEKS on the mirror-mouse
     ensemble and the nonlinear mvEKS on the telephoto case (`case=extreme`: 3 cameras at f = 1e5 px,
@@ -370,10 +428,10 @@ def package_speedup(cfg: DictConfig) -> list[dict]:
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="perf-compare-") as tmp:
-        inputs, views, calibration, _ = write_case("extreme", Path(tmp) / "extreme", int(cfg.extreme_frames))
+        inputs, views, calibration, _ = write_case("extreme", Path(tmp) / "extreme", opts.extreme_frames)
         cases = [
-            ("eks_linear", "mirror-mouse (5m x 501f x 2v x 4kp)", Path(cfg.sample_data) / MIRROR, ["top", "bot"], None),
-            ("eks_nonlinear", f"extreme (3m x {cfg.extreme_frames}f x 3v x 12kp)", inputs, views, calibration),
+            ("eks_linear", "mirror-mouse (5m x 501f x 2v x 4kp)", opts.sample_data / MIRROR, ["top", "bot"], None),
+            ("eks_nonlinear", f"extreme (3m x {opts.extreme_frames}f x 3v x 12kp)", inputs, views, calibration),
         ]
         for smoother, size, input_dir, views, calibration in cases:
             out = Path(tmp) / f"out-{smoother}"
@@ -400,7 +458,7 @@ def package_speedup(cfg: DictConfig) -> list[dict]:
     return rows
 
 
-BENCHMARKS: dict[str, Callable[[DictConfig], list[dict]]] = {
+BENCHMARKS: dict[str, Callable[[PerfOptions], list[dict]]] = {
     "linear_mirror_mouse": linear_mirror_mouse,
     "smooth_command": smooth_command,
     "nonlinear_synthetic": nonlinear_synthetic,

@@ -123,6 +123,22 @@ def test_other_verbs_one_line(capsys):
     assert one_line_error(["frob"], capsys).startswith("unknown verb 'frob'")
 
 
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["repeats=abc"], "repeats='abc': expected int"),
+        (["long_full_fit=3"], "long_full_fit=3: expected bool"),
+        (["long_frames=[a]"], "long_frames=['a']: expected a list of int"),
+        (["network_threads=x"], "network_threads='x': expected an int or null"),
+        (["benchmarks=[linear_mirror_mous]"], "benchmarks: unknown ['linear_mirror_mous']; available: ["),
+    ],
+)
+def test_perf_settings_of_the_wrong_kind_are_one_line_before_anything_runs(tmp_path, capsys, args, message):
+    line = one_line_error(["perf", f"results_dir={tmp_path}", *args], capsys)
+    assert line.startswith(message)
+    assert not (tmp_path / "perf").exists()
+
+
 def test_compare_eks_bad_rule_or_case_is_one_line_before_anything_is_written(tmp_path, capsys):
     out = tmp_path / "out"
     line = one_line_error(["compare-eks", f"out_dir={out}", "case=tune", "rules=[nope]"], capsys)

@@ -56,7 +56,7 @@ def test_perf_package_rows_time_both_commands_and_say_when_the_package_is_missin
     from benchmark.core.config import compose
 
     monkeypatch.setattr(compare, "PEER_SCRIPT", tmp_path / "missing-peer-eks.sh")
-    rows = perf.package_speedup(compose("perf", ["extreme_frames=60"]))
+    rows = perf.package_speedup(perf.PerfOptions.from_config(compose("perf", ["extreme_frames=60"])))
     assert [r["work"].split()[2] for r in rows] == ["eks_linear", "eks_nonlinear"]
     assert all(r["run_s"] > 0 and "EKS package not available" in r["note"] for r in rows)
     assert rows[0]["target_s"] is None and rows[1]["target_s"] == 10.0
