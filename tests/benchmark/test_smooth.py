@@ -193,6 +193,7 @@ def test_view_tokens_are_matched_whole(tmp_path):
 
 def test_perf_prints_its_table(tmp_path, capsys):
     import benchmark.commands.perf as perf
+    from benchmark.perf.suite import PerfSettingError
 
     cfg = compose("perf", ["benchmarks=[pairwise_triangulation]", "repeats=1", f"results_dir={tmp_path}"])
     perf.main(cfg)
@@ -200,7 +201,7 @@ def test_perf_prints_its_table(tmp_path, capsys):
     assert "pairwise triangulation" in text and "compile s" in text and "target s" in text
     assert (tmp_path / "perf" / "perf.csv").read_text().startswith("work,size,compile_s,run_s,target_s")
     assert "reference: cv2.triangulatePoints" in text and "OpenCV on the same points" in text
-    with pytest.raises(SystemExit, match="unknown benchmarks"):
+    with pytest.raises(PerfSettingError, match=r"benchmarks: unknown \['nope'\]"):
         perf.main(compose("perf", ["benchmarks=[nope]"]))
 
 
