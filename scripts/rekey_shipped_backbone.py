@@ -29,6 +29,7 @@ from benchmark.network_run.pretrain import (  # noqa: E402
     PROVENANCE_FILE,
     SHIPPED_DIR,
     WEIGHTS_FILE,
+    PretrainRequest,
     pretrained_dir,
     read_provenance,
     request_digests,
@@ -41,9 +42,9 @@ def main() -> int:
     parser.add_argument("overrides", nargs="*", default=["profile=cpu", "dataset=synth-fly"])
     parser.add_argument("--verified", required=True, help="how the weights were shown to be unchanged")
     args = parser.parse_args()
-    cfg = compose("train", list(args.overrides))
-    request = request_of(cfg)
-    target = SHIPPED_DIR / pretrained_dir(cfg, request).name
+    req = PretrainRequest.from_config(compose("train", list(args.overrides)))
+    request = request_of(req)
+    target = SHIPPED_DIR / pretrained_dir(req, request).name
     if (target / WEIGHTS_FILE).is_file():
         print(f"{target}: already shipped under the key this code asks for")
         return 0

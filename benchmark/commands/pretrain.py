@@ -17,13 +17,14 @@ from typing import Any
 from benchmark.network_run.pretrain import (
     BENCH_PRETRAIN,
     PROVENANCE_FILE,
+    PretrainRequest,
     ensure_pretrained,
 )
 
 
 def main(cfg: Any) -> Path:
     """Entry point of `bench pretrain` (composed from ``benchmark/conf/train.yaml``)."""
-    weights = ensure_pretrained(cfg)
+    weights = ensure_pretrained(PretrainRequest.from_config(cfg))
     provenance = json.loads((weights.parent / PROVENANCE_FILE).read_text())
     print(
         f"[bench pretrain] {weights} ({provenance['objective']}, {provenance['train']['n_parameters']} parameters, "

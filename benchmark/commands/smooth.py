@@ -39,6 +39,7 @@ writes none (it would sit beside outputs it does not belong to); other files in 
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import tempfile
@@ -46,7 +47,7 @@ import time
 import uuid
 import warnings
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
@@ -76,9 +77,63 @@ from methods.errors import BenchUserError
 from methods.geometry import read_calibration
 
 
-def _load_rig(cfg: DictConfig, views: list[str]):
-    path = Path(cfg.calibration)
-    rig = read_calibration(path, allow_degenerate=bool(cfg.get("allow_degenerate_rig", False)))
+@dataclasses.dataclass(frozen=True)
+class SmoothRequest:
+    """What one `bench smooth` is asked to do, read and checked once from the composed config
+    (``benchmark/conf/smooth.yaml``, typed by `benchmark.core.schema.SmoothRoot`)."""
+
+    input_dir: Path
+    out_dir: Path
+    views: list[str]
+    postprocess: Any  # the post-processor's config group entry: ``_target_`` and that function's settings
+    calibration: Path | None
+    allow_degenerate_rig: bool
+    max_abs_px: float  # the coordinate bound without a calibration (`_bounds`)
+    on_outlier: str
+    allow_duplicate_frames: bool
+    individual: str | None  # SLEAP / DeepLabCut members: the track to smooth
+    slp_out: bool
+    heldout_dir: Path | None
+    heldout_labels: Path | None
+    jax_cache_dir: str | None
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> SmoothRequest:
+        """The request, after checking the settings that need no file: the required keys, distinct views, the
+        coordinate bound, the outlier rule and the held-out pair."""
+        views = _views(cfg)
+        limit = float(cfg.max_abs_px)
+        if not np.isfinite(limit) or limit <= 0:
+            raise SmoothInputError(f"max_abs_px={cfg.max_abs_px}: must be a positive number of pixels")
+        if cfg.on_outlier not in OUTLIER_RULES:
+            raise SmoothInputError(f"on_outlier={cfg.on_outlier}: must be one of {list(OUTLIER_RULES)}")
+        if (cfg.get("heldout_dir") is None) != (cfg.get("heldout_labels") is None):
+            raise SmoothInputError("heldout_dir and heldout_labels go together: give both or neither")
+
+        def path(key: str) -> Path | None:
+            return None if cfg.get(key) is None else Path(cfg[key])
+
+        return cls(
+            input_dir=Path(cfg.input_dir),
+            out_dir=Path(cfg.out_dir),
+            views=views,
+            postprocess=cfg.postprocess,
+            calibration=path("calibration") if cfg.get("calibration") else None,
+            allow_degenerate_rig=bool(cfg.get("allow_degenerate_rig", False)),
+            max_abs_px=limit,
+            on_outlier=str(cfg.on_outlier),
+            allow_duplicate_frames=bool(cfg.get("allow_duplicate_frames", False)),
+            individual=None if cfg.get("individual") is None else str(cfg.individual),
+            slp_out=bool(cfg.get("slp_out")),
+            heldout_dir=path("heldout_dir"),
+            heldout_labels=path("heldout_labels"),
+            jax_cache_dir=cfg.get("jax_cache_dir"),
+        )
+
+
+def _load_rig(request: SmoothRequest):
+    path, views = request.calibration, request.views
+    rig = read_calibration(path, allow_degenerate=request.allow_degenerate_rig)
     matched = [v for v in views if v in rig.names]
     if not matched:
         raise SmoothInputError(f"{path}: calibration cameras {rig.names} match none of the views {views}")
@@ -88,14 +143,10 @@ def _load_rig(cfg: DictConfig, views: list[str]):
     return rig.subset(views)
 
 
-def _bounds(cfg: DictConfig, rig, views: list[str]) -> np.ndarray:
+def _bounds(request: SmoothRequest, rig) -> np.ndarray:
     """Per view, the largest |coordinate| a prediction may have: 10 x the camera's longer image side where a
     calibration gives it, else ``max_abs_px``."""
-    limit = float(cfg.max_abs_px)
-    if not np.isfinite(limit) or limit <= 0:
-        raise SmoothInputError(f"max_abs_px={cfg.max_abs_px}: must be a positive number of pixels")
-    if cfg.on_outlier not in OUTLIER_RULES:
-        raise SmoothInputError(f"on_outlier={cfg.on_outlier}: must be one of {list(OUTLIER_RULES)}")
+    limit, views = request.max_abs_px, request.views
     if rig is None:
         return np.full(len(views), limit)
     return np.array([min(limit, BOUND_PER_SIDE * max(rig[v].size)) for v in views], dtype=float)
@@ -253,10 +304,10 @@ def _views(cfg: DictConfig) -> list[str]:
     return views
 
 
-def _read_ensemble(cfg: DictConfig, views: list[str], individual: str | None, rig) -> _Ensemble:
+def _read_ensemble(request: SmoothRequest, rig) -> _Ensemble:
     """Read the members of ``input_dir`` (SLEAP / DeepLabCut files converted to the suite's CSVs first) and screen
     their outliers. An error in a converted file names the user's file, not the temporary copy."""
-    input_dir = Path(cfg.input_dir)
+    input_dir, views, individual = request.input_dir, request.views, request.individual
     with tempfile.TemporaryDirectory(prefix="bench-smooth-members-") as tmp:
         sources = {}  # written CSV -> the user's SLEAP / DeepLabCut file it came from
         if holds_foreign_predictions(input_dir):
@@ -264,10 +315,10 @@ def _read_ensemble(cfg: DictConfig, views: list[str], individual: str | None, ri
         try:
             members = discover_files(Path(tmp) if sources else input_dir, views)
             preds, likelihood, index, keypoints = load_ensemble(
-                members, views, allow_duplicate_frames=bool(cfg.get("allow_duplicate_frames", False))
+                members, views, allow_duplicate_frames=request.allow_duplicate_frames
             )
             outliers = screen_outliers(
-                preds, members, views, keypoints, index, bounds=_bounds(cfg, rig, views), rule=cfg.on_outlier
+                preds, members, views, keypoints, index, bounds=_bounds(request, rig), rule=request.on_outlier
             )
         except BenchUserError as err:
             if not sources:
@@ -281,24 +332,23 @@ def _read_ensemble(cfg: DictConfig, views: list[str], individual: str | None, ri
     return _Ensemble(preds, likelihood, index, keypoints, outliers, first, bool(sources))
 
 
-def _check_settings(cfg: DictConfig, ens: _Ensemble, views: list[str], rig, name: str) -> None:
+def _check_settings(request: SmoothRequest, ens: _Ensemble, rig, name: str) -> None:
     """Refuse settings the loaded ensemble cannot serve, before any output is made."""
+    views = request.views
     if ens.preds.shape[1] == 0:
         raise SmoothInputError(f"{ens.first[views[0]]}: no frames (a header without data rows); nothing to smooth")
-    check_postprocessor(cfg.postprocess, len(views), len(ens.keypoints))
-    if cfg.get("slp_out") and not (ens.foreign and all(p.suffix.lower() == ".slp" for p in ens.first.values())):
+    check_postprocessor(request.postprocess, len(views), len(ens.keypoints))
+    if request.slp_out and not (ens.foreign and all(p.suffix.lower() == ".slp" for p in ens.first.values())):
         raise SmoothInputError("slp_out=true: the members must be SLEAP .slp files (it writes their videos back)")
-    if needs_calibration(cfg.postprocess) and rig is None:
+    if needs_calibration(request.postprocess) and rig is None:
         raise SmoothInputError(f"postprocess {name!r} needs calibration=<toml>")
-    if (cfg.get("heldout_dir") is None) != (cfg.get("heldout_labels") is None):
-        raise SmoothInputError("heldout_dir and heldout_labels go together: give both or neither")
 
 
-def _smooth(cfg: DictConfig, ens: _Ensemble, rig, scale) -> tuple:
+def _smooth(request: SmoothRequest, ens: _Ensemble, rig, scale) -> tuple:
     """``(result, never, failed)``: the post-processor's result, variances scaled by the held-out factor ``scale``
     (None: unscaled), with NaN where no member predicted (``never``) and where the smoother gave no finite value
     (``failed``)."""
-    result = run_postprocessor(cfg.postprocess, ens.preds, ens.likelihood, rig)
+    result = run_postprocessor(request.postprocess, ens.preds, ens.likelihood, rig)
     if scale is not None:
         # lazy: methods.postprocess (JAX, optax), loaded with the post-processor when smoothing, not at import
         from methods.postprocess.calibration import scale_variance
@@ -320,27 +370,24 @@ def _mean_likelihood(preds: np.ndarray, likelihood: np.ndarray) -> np.ndarray:
 def main(cfg: DictConfig) -> None:
     """Entry point of `bench smooth` (see the module docstring)."""
     start = time.perf_counter()
-    enable_compilation_cache(cfg.get("jax_cache_dir"))
-    views = _views(cfg)
-    name = postprocessor_name(cfg.postprocess)
-    input_dir, out_dir = Path(cfg.input_dir), Path(cfg.out_dir)
-    rig = _load_rig(cfg, views) if cfg.get("calibration") else None
-    individual = None if cfg.get("individual") is None else str(cfg.individual)
-    ens = _read_ensemble(cfg, views, individual, rig)
+    request = SmoothRequest.from_config(cfg)
+    enable_compilation_cache(request.jax_cache_dir)
+    views, input_dir, out_dir = request.views, request.input_dir, request.out_dir
+    name = postprocessor_name(request.postprocess)
+    rig = _load_rig(request) if request.calibration is not None else None
+    ens = _read_ensemble(request, rig)
     keypoints = ens.keypoints
-    _check_settings(cfg, ens, views, rig, name)
+    _check_settings(request, ens, rig, name)
     scale = None
-    if cfg.get("heldout_dir") is not None:
-        scale, n_heldout = heldout_variance_scale(
-            Path(cfg.heldout_dir), Path(cfg.heldout_labels), views, list(keypoints)
-        )
+    if request.heldout_dir is not None:
+        scale, n_heldout = heldout_variance_scale(request.heldout_dir, request.heldout_labels, views, list(keypoints))
     _check_out_dir(out_dir, input_dir, [f"{v}.csv" for v in views] + [OUTPUT_3D, OUTPUT_SLP])
     staging = _Staging(out_dir)
     try:
-        result, never, failed = _smooth(cfg, ens, rig, scale)
+        result, never, failed = _smooth(request, ens, rig, scale)
         mean_like = _mean_likelihood(ens.preds, ens.likelihood)
         written = write_outputs(staging.path, result, mean_like, ens.index, keypoints, views, scorer=name)
-        if cfg.get("slp_out"):
+        if request.slp_out:
             score = np.nan_to_num(mean_like, nan=0.0)
             written.append(
                 write_smoothed_slp(
@@ -350,7 +397,7 @@ def main(cfg: DictConfig) -> None:
                     ens.index,
                     result.mean,
                     score,
-                    track_name=individual,
+                    track_name=request.individual,
                 )
             )
         written = staging.commit(written)

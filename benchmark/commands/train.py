@@ -21,7 +21,8 @@ from benchmark.core.config import to_plain
 from benchmark.core.progress import CommandProgress
 from benchmark.core.schema import train_options
 from benchmark.core.tracking import Tracker
-from benchmark.network_run.pretrain import check_run_backbone
+from benchmark.network_run.pretrain import PretrainRequest, check_run_backbone
+from benchmark.network_run.shared import run_backbone
 from benchmark.network_run.spec import train_registered
 from methods.networks import CalibrationRequired
 
@@ -48,7 +49,8 @@ def main(cfg: Any) -> list[dict[str, Any]]:
             f"method {method.name!r} needs camera calibration (3D augmentation / 3D loss) but dataset "
             f"{cfg.dataset.name!r} is uncalibrated; pick svt, mvt, mvt_patchmask, mvt_viewmask or resnet50"
         )
-    check_run_backbone(cfg)  # an in-domain backbone is refused before anything is made
+    # an in-domain backbone is refused before anything is made
+    check_run_backbone(PretrainRequest.from_config(cfg), run_backbone(cfg))
     tracker = Tracker(cfg.results_dir)
     summaries = []
     progress = CommandProgress("[bench train]", len(seeds))

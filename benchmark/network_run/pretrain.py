@@ -31,6 +31,7 @@ with ``backbone.weights=bench-pretrain`` (profile=cpu's default) builds it on fi
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import time
@@ -47,6 +48,7 @@ from methods.errors import BenchUserError
 
 __all__ = [
     "BENCH_PRETRAIN",
+    "PretrainRequest",
     "PretrainConfigError",
     "pretrain_key",
     "pretrained_dir",
@@ -75,20 +77,57 @@ class PretrainConfigError(BenchUserError, ValueError):
     """A ``pretrain:`` section or backbone that cannot be pretrained here (the message names the key)."""
 
 
+@dataclasses.dataclass(frozen=True)
+class PretrainRequest:
+    """The parts of a run's composed config a pretrained backbone depends on, read once (`from_config`) as plain
+    values: every function below takes this, not the config."""
+
+    backbone: dict[str, Any]  # the backbone group (name, kwargs, pretrained, weights, allow_in_domain)
+    pretrain: dict[str, Any]  # the ``pretrain:`` section
+    dataset: dict[str, Any]  # the run's dataset (its animal is the one left out)
+    train: dict[str, Any]  # the ``train:`` section (the heads' settings, the input size)
+    data_root: str
+    results_dir: str
+    profile_name: str | None
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> PretrainRequest:
+        """The request of a composed ``train`` config (`bench pretrain`, `bench train`, a network run's config)."""
+        return cls(
+            backbone=dict(to_plain(cfg.backbone)),
+            pretrain=dict(to_plain(cfg.pretrain)),
+            dataset=dict(to_plain(cfg.dataset)),
+            train=dict(to_plain(cfg.train)),
+            data_root=str(cfg.data_root),
+            results_dir=str(cfg.results_dir),
+            profile_name=str(cfg.profile_name) if cfg.get("profile_name") else None,
+        )
+
+    def with_backbone(self, backbone: dict[str, Any]) -> PretrainRequest:
+        """The same request for another backbone model: its ``name``, and its ``kwargs`` over the request's."""
+        merged = {**self.backbone, "name": backbone["name"]}
+        kwargs = backbone.get("kwargs")
+        if isinstance(kwargs, dict) and isinstance(merged.get("kwargs"), dict):
+            merged["kwargs"] = {**merged["kwargs"], **kwargs}
+        elif "kwargs" in backbone:
+            merged["kwargs"] = kwargs
+        return dataclasses.replace(self, backbone=merged)
+
+
 def _code() -> str:
     return code_digest(_CODE_ROOTS)
 
 
-def corpus_config(cfg: Any, name: str, seed: int) -> dict[str, Any]:
+def corpus_config(req: PretrainRequest, name: str, seed: int) -> dict[str, Any]:
     """The dataset config of one corpus: dataset ``name`` under the run's profile, with ``pretrain.n_frames``
     labeled instants over enough sessions, no test split, no videos, rendered at dataset seed ``seed``."""
-    overrides = [f"dataset={name}", f"data_root={cfg.data_root}", f"results_dir={cfg.results_dir}"]
-    if cfg.get("profile_name"):
-        overrides.append(f"profile={cfg.profile_name}")
+    overrides = [f"dataset={name}", f"data_root={req.data_root}", f"results_dir={req.results_dir}"]
+    if req.profile_name:
+        overrides.append(f"profile={req.profile_name}")
     dataset = dict(to_plain(compose("train", overrides).dataset))
     if dataset.get("kind") != "synthetic":
         raise PretrainConfigError(f"pretrain.datasets: {name!r} is not a synthetic dataset; the corpus is rendered")
-    n = int(cfg.pretrain.n_frames)
+    n = int(req.pretrain["n_frames"])
     synth = dict(dataset["synthetic"])
     sessions = max(2, min(24, n // 50))
     frames = max(int(synth.get("session_frames", 1000)), 2 * -(-n // sessions))
@@ -113,102 +152,101 @@ def target_animal(dataset: Any) -> str | None:
     return str(dataset["animal"]) if dataset.get("animal") else None
 
 
-def corpus_datasets(cfg: Any) -> list[str]:
+def corpus_datasets(req: PretrainRequest) -> list[str]:
     """The corpus datasets of a run's ``pretrain:`` section: ``pretrain.datasets``, less those of the run's own
     animal under ``pretrain.leave_out_target``.
 
     Raises:
         PretrainConfigError: leaving the target out leaves no corpus.
     """
-    names = [str(n) for n in cfg.pretrain.datasets]
-    if not cfg.pretrain.get("leave_out_target"):
+    names = [str(n) for n in req.pretrain["datasets"]]
+    if not req.pretrain.get("leave_out_target"):
         return names
-    target = target_animal(cfg.dataset)
-    kept = [n for n in names if target is None or _corpus_animal(cfg, n) != target]
+    target = target_animal(req.dataset)
+    kept = [n for n in names if target is None or _corpus_animal(req, n) != target]
     if not kept:
         raise PretrainConfigError(
-            f"pretrain.datasets: {names} are all of {target!r}, the animal of dataset {cfg.dataset.name!r}, so "
+            f"pretrain.datasets: {names} are all of {target!r}, the animal of dataset {req.dataset['name']!r}, so "
             f"leaving the target out (pretrain.leave_out_target=true) leaves no corpus"
         )
     return kept
 
 
-def _corpus_animal(cfg: Any, name: str) -> str | None:
+def _corpus_animal(req: PretrainRequest, name: str) -> str | None:
     """The animal of corpus dataset ``name`` (its config under the run's profile)."""
-    return target_animal(corpus_config(cfg, name, int(cfg.pretrain.seeds[0])))
+    return target_animal(corpus_config(req, name, int(req.pretrain["seeds"][0])))
 
 
-def _allows_in_domain(cfg: Any) -> bool:
+def _allows_in_domain(req: PretrainRequest) -> bool:
     """``backbone.allow_in_domain`` of a run's config (the in_domain arm)."""
-    return bool((cfg.get("backbone") or {}).get("allow_in_domain", False))
+    return bool(req.backbone.get("allow_in_domain", False))
 
 
 HEAD_SETTINGS = ("heatmap_stride", "heatmap_sigma", "heatmap_logit_scale")  # train.* the supervised heads use
 
 
-def _head_settings(cfg: Any) -> dict[str, Any]:
+def _head_settings(req: PretrainRequest) -> dict[str, Any]:
     """The ``train:`` settings the supervised pretraining heads share with the pose networks."""
-    train = to_plain(cfg.train)
-    return {k: train[k] for k in HEAD_SETTINGS}
+    return {k: req.train[k] for k in HEAD_SETTINGS}
 
 
-def request_of(cfg: Any) -> dict[str, Any]:
+def request_of(req: PretrainRequest) -> dict[str, Any]:
     """Everything the pretrained file depends on."""
-    backbone = dict(to_plain(cfg.backbone))
-    section = {k: v for k, v in dict(to_plain(cfg.pretrain)).items() if k not in ("cache_dir", "ship")}
-    section["datasets"] = corpus_datasets(cfg)
+    backbone = req.backbone
+    section = {k: v for k, v in req.pretrain.items() if k not in ("cache_dir", "ship")}
+    section["datasets"] = corpus_datasets(req)
     section.pop("leave_out_target", None)  # what it leaves is in ``datasets``: one corpus, one key
     corpora = []
     for name in section["datasets"]:
         for seed in section["seeds"]:
-            corpus = corpus_config(cfg, str(name), int(seed))
+            corpus = corpus_config(req, str(name), int(seed))
             corpora.append({k: v for k, v in corpus.items() if k != "root"})
     return {
         "backbone": {"name": backbone["name"], "kwargs": backbone.get("kwargs") or {}},
         "pretrain": section,
         "corpora": corpora,
-        "image_sizes": [list(_input_size(cfg, c)) for c in corpora],
-        "heads": _head_settings(cfg),
+        "image_sizes": [list(_input_size(req, c)) for c in corpora],
+        "heads": _head_settings(req),
         "code": _code(),
     }
 
 
-def _input_size(cfg: Any, dataset: dict[str, Any]) -> tuple[int, int]:
+def _input_size(req: PretrainRequest, dataset: dict[str, Any]) -> tuple[int, int]:
     # lazy: the loaders bring OmegaConf and jaxtyping; `bench pretrain` imports this at start
     from benchmark.network_run.shared import resolve_image_size
 
     hw = tuple(dataset["image_size"])
-    return resolve_image_size(dict(to_plain(cfg.train)), hw, hw)
+    return resolve_image_size(dict(req.train), hw, hw)
 
 
-def pretrain_key(cfg: Any) -> str:
-    """The cache key of the pretrained backbone a config asks for (16 hex digits)."""
-    return config_hash(request_of(cfg))
+def pretrain_key(req: PretrainRequest) -> str:
+    """The cache key of the pretrained backbone a request asks for (16 hex digits)."""
+    return config_hash(request_of(req))
 
 
-def pretrained_dir(cfg: Any, request: dict[str, Any] | None = None) -> Path:
-    """``<cache_dir>/<backbone>-<objective>-<key>`` (``request``: the config's `request_of`, when already made)."""
-    name = str(cfg.backbone.name).replace("/", "_")
-    key = config_hash(request) if request is not None else pretrain_key(cfg)
-    return Path(str(cfg.pretrain.cache_dir)) / f"{name}-{cfg.pretrain.objective}-{key}"
+def pretrained_dir(req: PretrainRequest, request: dict[str, Any] | None = None) -> Path:
+    """``<cache_dir>/<backbone>-<objective>-<key>`` (``request``: the `request_of`, when already made)."""
+    name = str(req.backbone["name"]).replace("/", "_")
+    key = config_hash(request) if request is not None else pretrain_key(req)
+    return Path(str(req.pretrain["cache_dir"])) / f"{name}-{req.pretrain['objective']}-{key}"
 
 
-def _check(cfg: Any) -> None:
+def _check(req: PretrainRequest) -> None:
     # lazy: methods.networks (torch, Lightning); `bench pretrain` imports this at start
     from methods.networks.backbones import registered_as_vit
 
-    section = cfg.pretrain
-    if str(section.objective) not in ("supervised", "mae"):
-        raise PretrainConfigError(f"pretrain.objective: {section.objective!r} is not one of supervised, mae")
-    if not section.datasets or not section.seeds:
+    section = req.pretrain
+    if str(section["objective"]) not in ("supervised", "mae"):
+        raise PretrainConfigError(f"pretrain.objective: {section['objective']!r} is not one of supervised, mae")
+    if not section["datasets"] or not section["seeds"]:
         raise PretrainConfigError("pretrain.datasets and pretrain.seeds must each name at least one")
-    if int(section.n_frames) < 1 or int(section.iterations) < 1 or int(section.batch_size) < 1:
+    if int(section["n_frames"]) < 1 or int(section["iterations"]) < 1 or int(section["batch_size"]) < 1:
         raise PretrainConfigError("pretrain.n_frames, pretrain.iterations and pretrain.batch_size must be >= 1")
-    if not registered_as_vit(str(cfg.backbone.name)):
+    if not registered_as_vit(str(req.backbone["name"])):
         raise PretrainConfigError(
-            f"backbone.name: {cfg.backbone.name!r} is not a timm VisionTransformer; bench pretrain makes ViTs"
+            f"backbone.name: {req.backbone['name']!r} is not a timm VisionTransformer; bench pretrain makes ViTs"
         )
-    for seed in section.seeds:
+    for seed in section["seeds"]:
         if int(seed) < 100:
             raise PretrainConfigError(
                 f"pretrain.seeds: {seed} is a benchmark dataset seed (0-99 are kept for benchmark data); "
@@ -216,12 +254,12 @@ def _check(cfg: Any) -> None:
             )
 
 
-def _options(cfg: Any):
+def _options(req: PretrainRequest):
     """The `PretrainOptions` of the ``pretrain:`` section; a value they refuse is a `PretrainConfigError`."""
     # lazy: methods.networks (torch, Lightning), only when a backbone is pretrained
     from methods.networks.pretrain import PretrainOptions
 
-    section = dict(to_plain(cfg.pretrain))
+    section = req.pretrain
     try:
         return PretrainOptions(
             objective=section["objective"],
@@ -229,7 +267,7 @@ def _options(cfg: Any):
             batch_size=int(section["batch_size"]),
             lr=float(section["lr"]),
             weight_decay=float(section["weight_decay"]),
-            **_head_settings(cfg),
+            **_head_settings(req),
             mask_ratio=float(section["mask_ratio"]),
             multiview_fraction=float(section["multiview_fraction"]),
             log_every=max(1, int(section["iterations"]) // 20),
@@ -238,7 +276,7 @@ def _options(cfg: Any):
         raise PretrainConfigError(str(err)) from None
 
 
-def _corpus(cfg: Any, name: str, seed: int, progress: bool):
+def _corpus(req: PretrainRequest, name: str, seed: int, progress: bool):
     """Render (or reuse) one corpus dataset and return it as a `methods.networks.pretrain.Corpus`."""
     # lazy: OpenCV, the generator and methods.networks (torch, Lightning), only to render a corpus
     import cv2
@@ -250,9 +288,9 @@ def _corpus(cfg: Any, name: str, seed: int, progress: bool):
     from methods.networks.data import resize_matrix
     from methods.networks.pretrain import Corpus
 
-    dataset = corpus_config(cfg, name, seed)
+    dataset = corpus_config(req, name, seed)
     key = config_hash({k: v for k, v in dataset.items() if k != "root"})
-    root = Path(str(cfg.pretrain.cache_dir)) / "corpora" / f"{name}-seed{seed}-{key}"
+    root = Path(str(req.pretrain["cache_dir"])) / "corpora" / f"{name}-seed{seed}-{key}"
     dataset["root"] = str(root)
     with dataset_lock(root):
         try:
@@ -260,7 +298,7 @@ def _corpus(cfg: Any, name: str, seed: int, progress: bool):
         except DatasetMismatchError:
             make_dataset(dataset, root, seed=seed, progress=progress)
     ds = load_dataset(dataset)
-    size = _input_size(cfg, dataset)
+    size = _input_size(req, dataset)
     images, keypoints = [], []
     for sample in ds:
         for v in range(len(sample.view_names)):
@@ -273,8 +311,8 @@ def _corpus(cfg: Any, name: str, seed: int, progress: bool):
     return Corpus(f"{name}@seed{seed}", images, keypoints, views=len(ds.view_names))
 
 
-def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
-    """The pretrained weights file a config asks for, built first when the cache lacks it (cached by key:
+def ensure_pretrained(req: PretrainRequest, progress: bool = True) -> Path:
+    """The pretrained weights file a request asks for, built first when the cache lacks it (cached by key:
     `benchmark.core.keyed_folder.build_once`).
 
     Raises:
@@ -283,25 +321,27 @@ def ensure_pretrained(cfg: Any, progress: bool = True) -> Path:
     # lazy: benchmark.synthetic brings OpenCV and scipy, only when a backbone is pretrained
     from benchmark.synthetic.presets import SynthConfigError
 
-    _check(cfg)
-    options = _options(cfg)
+    _check(req)
+    options = _options(req)
     try:
-        request = request_of(cfg)  # composes every corpus's config: made once here
+        request = request_of(req)  # composes every corpus's config: made once here
     except SynthConfigError as err:
         raise PretrainConfigError(f"pretrain.datasets: {err}") from None
-    out = pretrained_dir(cfg, request)
+    out = pretrained_dir(req, request)
     weights = out / WEIGHTS_FILE
     if weights.is_file():
-        return _shipped_if_asked(cfg, weights, request)
+        return _shipped_if_asked(req, weights, request)
     shipped = SHIPPED_DIR / out.name / WEIGHTS_FILE
     if shipped.is_file():  # the package's own copy (the default backbones): nothing to pretrain
-        return _shipped_if_asked(cfg, shipped, request)
+        return _shipped_if_asked(req, shipped, request)
     _say_why_not_shipped(out.name, request)
-    build_once(out, WEIGHTS_FILE, lambda tmp: _pretrain_into(tmp, cfg, request, options, out=out, progress=progress))
-    return _shipped_if_asked(cfg, weights, request)
+    build_once(out, WEIGHTS_FILE, lambda tmp: _pretrain_into(tmp, req, request, options, out=out, progress=progress))
+    return _shipped_if_asked(req, weights, request)
 
 
-def _pretrain_into(tmp: Path, cfg: Any, request: dict[str, Any], options, *, out: Path, progress: bool) -> None:
+def _pretrain_into(
+    tmp: Path, req: PretrainRequest, request: dict[str, Any], options, *, out: Path, progress: bool
+) -> None:
     """Render the corpus, pretrain the backbone and write its weights and `provenance.json` into ``tmp`` (the
     folder that becomes ``out``)."""
     # lazy: the loaders and methods.networks (torch, Lightning), only when a backbone is pretrained
@@ -315,13 +355,12 @@ def _pretrain_into(tmp: Path, cfg: Any, request: dict[str, Any], options, *, out
     print(
         f"[bench pretrain] {name}: rendering the corpus ({section['datasets']} at seeds {section['seeds']})", flush=True
     )
-    corpora = [_corpus(cfg, n, int(s), progress) for n in section["datasets"] for s in section["seeds"]]
+    corpora = [_corpus(req, n, int(s), progress) for n in section["datasets"] for s in section["seeds"]]
     render_seconds = time.perf_counter() - started
     for c in corpora:
         print(f"[bench pretrain]   {c.name}: {len(c.images)} images of {c.images.shape[1]}x{c.images.shape[2]}")
-    train = dict(to_plain(cfg.train))
-    spec = BackboneSpec.from_config({**model_backbone(cfg.backbone), "pretrained": False, "weights": None})
-    show = bool(progress and train.get("progress", True))
+    spec = BackboneSpec.from_config({**model_backbone(req.backbone), "pretrained": False, "weights": None})
+    show = bool(progress and req.train.get("progress", True))
 
     def report(step: int, corpus: str, loss: float) -> None:
         if show:
@@ -342,7 +381,7 @@ def _pretrain_into(tmp: Path, cfg: Any, request: dict[str, Any], options, *, out
             }
             for c in corpora
         ],
-        "corpus": _corpus_record(cfg, request, corpora, options.objective),
+        "corpus": _corpus_record(req, request, corpora, options.objective),
         "request_digests": request_digests(request),
         "code": request["code"],
         "render_seconds": round(render_seconds, 1),
@@ -393,10 +432,10 @@ def _say_why_not_shipped(name: str, request: dict[str, Any]) -> None:
         return
 
 
-def _shipped_if_asked(cfg: Any, weights: Path, request: dict[str, Any]) -> Path:
+def _shipped_if_asked(req: PretrainRequest, weights: Path, request: dict[str, Any]) -> Path:
     """With ``pretrain.ship=true``, copy the backbone's folder into the package (:data:`SHIPPED_DIR`), replacing
     any shipped folder of the same backbone, objective and corpus datasets; returns ``weights`` either way."""
-    if not cfg.pretrain.get("ship") or weights.parent.parent == SHIPPED_DIR:
+    if not req.pretrain.get("ship") or weights.parent.parent == SHIPPED_DIR:
         return weights
     for folder in _shipped_alike(weights.parent.name, request["pretrain"]["datasets"]):
         shutil.rmtree(folder)
@@ -407,7 +446,7 @@ def _shipped_if_asked(cfg: Any, weights: Path, request: dict[str, Any]) -> Path:
     return weights
 
 
-def _corpus_record(cfg: Any, request: dict, corpora: list, objective: str) -> dict[str, Any]:
+def _corpus_record(req: PretrainRequest, request: dict, corpora: list, objective: str) -> dict[str, Any]:
     """What a backbone saw, for ``provenance.json``: presets, seeds, whether labels were used and how many."""
     supervised = objective == "supervised"
     presets = sorted({str(c["synthetic"]["preset"]) for c in request["corpora"]})
@@ -421,7 +460,7 @@ def _corpus_record(cfg: Any, request: dict, corpora: list, objective: str) -> di
         "labeled_instants": instants if supervised else 0,
         "labeled_views": sum(len(c.images) for c in corpora) if supervised else 0,
         "images": sum(len(c.images) for c in corpora),
-        "left_out": target_animal(cfg.dataset) if cfg.pretrain.get("leave_out_target") else None,
+        "left_out": target_animal(req.dataset) if req.pretrain.get("leave_out_target") else None,
         "multiview": False,  # every image is encoded on its own (multiview_fraction 0), as the paper's backbones
     }
 
@@ -462,46 +501,43 @@ def check_in_domain(dataset: Any, weights: str | Path | None, allow: bool) -> bo
     if not allow:
         raise PretrainConfigError(
             f"backbone.weights: {weights} was pretrained on labels of {target!r}, the animal of dataset "
-            f"{dataset.name!r} (its provenance.json); the paper's backbones never saw the animal's labels. Use "
+            f"{dataset['name']!r} (its provenance.json); the paper's backbones never saw the animal's labels. Use "
             f"pretrain.leave_out_target=true, another corpus, or backbone.allow_in_domain=true for the in_domain arm"
         )
     return True
 
 
-def check_run_backbone(cfg: Any) -> None:
+def check_run_backbone(req: PretrainRequest, backbone: dict[str, Any]) -> None:
     """Refuse, before any data is made or any pretraining runs, a run whose backbone would be in domain
     (`check_in_domain`) without ``backbone.allow_in_domain``: for `bench pretrain`'s file from what its
-    corpus will hold, for any other weights file from the ``provenance.json`` beside it.
+    corpus will hold, for any other weights file from the ``provenance.json`` beside it. ``backbone``: the
+    run's backbone before its weights are resolved (`benchmark.network_run.shared.run_backbone`).
 
     Raises:
         PretrainConfigError: naming the animal and the way out.
     """
-    # lazy: the loaders bring OmegaConf and jaxtyping; `bench pretrain` imports this at start
-    from benchmark.network_run.shared import run_backbone
-
-    backbone = run_backbone(cfg)
-    allow = _allows_in_domain(cfg)
+    allow = _allows_in_domain(req)
     if allow or not backbone.get("pretrained", True) or not backbone.get("weights"):
         return
     if backbone["weights"] != BENCH_PRETRAIN:
-        check_in_domain(cfg.dataset, backbone["weights"], allow)
+        check_in_domain(req.dataset, backbone["weights"], allow)
         return
-    target = target_animal(cfg.dataset)
-    if target is None or str(cfg.pretrain.objective) != "supervised":
+    target = target_animal(req.dataset)
+    if target is None or str(req.pretrain["objective"]) != "supervised":
         return
-    held = [n for n in corpus_datasets(cfg) if _corpus_animal(cfg, n) == target]
+    held = [n for n in corpus_datasets(req) if _corpus_animal(req, n) == target]
     if held:
         raise PretrainConfigError(
             f"pretrain.datasets: the backbone's corpus {held} holds labels of {target!r}, the animal of dataset "
-            f"{cfg.dataset.name!r}; the paper's backbones never saw the animal's labels. Use "
+            f"{req.dataset['name']!r}; the paper's backbones never saw the animal's labels. Use "
             f"pretrain.leave_out_target=true, another corpus, or backbone.allow_in_domain=true for the in_domain arm"
         )
 
 
-def resolve_backbone(cfg: Any, backbone: dict[str, Any]) -> dict[str, Any]:
+def resolve_backbone(req: PretrainRequest, backbone: dict[str, Any]) -> dict[str, Any]:
     """The backbone config a run builds: ``weights=bench-pretrain`` becomes this suite's pretrained file (made
     on first use) for a ViT, random init for any other model (e.g. the resnet50 method's own backbone);
-    ``pretrained=false`` drops any weights (the random-init arm). ``cfg.backbone.allow_in_domain`` is the
+    ``pretrained=false`` drops any weights (the random-init arm). ``backbone.allow_in_domain`` is the
     harness's (`check_in_domain`); the returned config has no such key.
 
     Raises:
@@ -511,17 +547,13 @@ def resolve_backbone(cfg: Any, backbone: dict[str, Any]) -> dict[str, Any]:
     from benchmark.network_run.shared import model_backbone, without_pretrain_for_non_vit
 
     backbone = model_backbone(without_pretrain_for_non_vit(backbone))
-    allow = _allows_in_domain(cfg)
+    allow = _allows_in_domain(req)
     if not backbone.get("pretrained", True):
         backbone["weights"] = None
         return backbone
     if backbone.get("weights") == BENCH_PRETRAIN:
-        # lazy: OmegaConf; `bench pretrain` imports this module at start
-        from omegaconf import OmegaConf
-
-        asked = OmegaConf.merge(cfg, {"backbone": {k: v for k, v in backbone.items() if k in ("name", "kwargs")}})
-        backbone = {**backbone, "weights": str(ensure_pretrained(asked))}
-    check_in_domain(cfg.dataset, backbone.get("weights"), allow)
+        backbone = {**backbone, "weights": str(ensure_pretrained(req.with_backbone(backbone)))}
+    check_in_domain(req.dataset, backbone.get("weights"), allow)
     return backbone
 
 

@@ -14,7 +14,7 @@ from benchmark.core.config import CONF_DIR, registered
 from benchmark.core.file_digest import files_digest
 from benchmark.core.keyed_folder import folder_lock
 from benchmark.core.tracking import RunKey, Tally, Tracker, claim_run, keyed_run
-from benchmark.network_run.pretrain import check_run_backbone
+from benchmark.network_run.pretrain import PretrainRequest, check_run_backbone
 from benchmark.network_run.scoring import train_and_score
 
 __all__ = ["RunSpec", "NETWORK_CODE", "method_modules", "network_run_key", "execute_run", "train_registered"]
@@ -101,9 +101,10 @@ def execute_run(
         The ``config_hash`` of the run whose results stand for this one.
     """
     # lazy: the loaders bring OmegaConf; the ablation modules import this one without it
-    from benchmark.network_run.shared import load_or_make_dataset
+    from benchmark.network_run.shared import load_or_make_dataset, run_backbone
 
-    check_run_backbone(train_cfg)  # an in-domain backbone is refused before the run is claimed
+    # an in-domain backbone is refused before the run is claimed
+    check_run_backbone(PretrainRequest.from_config(train_cfg), run_backbone(train_cfg))
     ds = ds if ds is not None else load_or_make_dataset(train_cfg.dataset)  # callers pass it when they have it
     key, resolved = _checked_key(train_cfg, spec.seed, ds)
     with claim_run(tracker, None, key, reuse, tally) as found:

@@ -43,7 +43,7 @@ from benchmark.loaders.lightning_pose import load_lightning_pose
 from benchmark.loaders.paths import resolve_path
 from benchmark.loaders.predictions import write_predictions
 from benchmark.loaders.splits import split_for_dataset
-from benchmark.network_run.pretrain import resolve_backbone
+from benchmark.network_run.pretrain import PretrainRequest, resolve_backbone
 from benchmark.network_run.shared import BOX_ONLY_DETECTOR_KEYS, model_backbone, resolve_image_size
 from methods.errors import BenchUserError
 from methods.geometry import RigArrays
@@ -245,7 +245,7 @@ def train_or_reuse_detector(cfg: Any, ds, progress: bool = True) -> Path:
             )
         result = train_network(
             method,
-            resolve_backbone(cfg, backbone),
+            resolve_backbone(PretrainRequest.from_config(cfg), backbone),
             options,
             frames.select(train_ids),
             frames.select(val_ids),

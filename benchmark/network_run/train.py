@@ -33,7 +33,7 @@ from benchmark.loaders import concat_datasets
 from benchmark.loaders.digest import dataset_digest
 from benchmark.loaders.predictions import write_predictions
 from benchmark.loaders.splits import split_datasets
-from benchmark.network_run.pretrain import backbone_init, check_in_domain, resolve_backbone
+from benchmark.network_run.pretrain import PretrainRequest, backbone_init, check_in_domain, resolve_backbone
 from benchmark.network_run.shared import (
     image_index,
     labels_in_original,
@@ -69,7 +69,8 @@ def train_one(cfg: Any, seed: int) -> dict[str, Any]:
     folder.root.mkdir(parents=True, exist_ok=True)
     folder.config.write_text(json.dumps(to_plain(cfg), indent=2, default=str))
     started = time.perf_counter()
-    backbone = resolve_backbone(cfg, backbone)  # stops here on an in-domain backbone unless it is allowed
+    # stops here on an in-domain backbone unless it is allowed
+    backbone = resolve_backbone(PretrainRequest.from_config(cfg), backbone)
     in_domain = check_in_domain(cfg.dataset, backbone.get("weights"), allow=True)
     result = train_network(
         method,

@@ -12,8 +12,8 @@ from safetensors.torch import load_file
 
 from benchmark.commands.cli import main
 from benchmark.core.config import compose
-from benchmark.network_run.pretrain import BENCH_PRETRAIN, pretrained_dir, resolve_backbone
-from benchmark.network_run.shared import backbone_tag
+from benchmark.network_run.pretrain import BENCH_PRETRAIN, PretrainRequest, pretrained_dir, resolve_backbone
+from benchmark.network_run.shared import backbone_tag, run_backbone
 
 SMOKE = ["profile=smoke", "pretrain.datasets=[synth-fly,synth-mouse]"]
 
@@ -22,10 +22,14 @@ def _cfg(tmp_path, *extra):
     return compose("train", [*SMOKE, f"results_dir={tmp_path}", *extra])
 
 
+def _req(tmp_path, *extra) -> PretrainRequest:
+    return PretrainRequest.from_config(_cfg(tmp_path, *extra))
+
+
 def test_built_once_then_reused_and_keyed_by_what_made_it(tmp_path, capsys):
     main(["pretrain", *SMOKE, f"results_dir={tmp_path}"])
     out = capsys.readouterr().out
-    weights = pretrained_dir(_cfg(tmp_path)) / "backbone.safetensors"
+    weights = pretrained_dir(_req(tmp_path)) / "backbone.safetensors"
     assert weights.is_file() and "steps in" in out
     provenance = json.loads((weights.parent / "provenance.json").read_text())
     assert [c["name"] for c in provenance["corpora"]] == ["synth-fly@seed1000", "synth-mouse@seed1000"]
@@ -34,14 +38,14 @@ def test_built_once_then_reused_and_keyed_by_what_made_it(tmp_path, capsys):
     stamp = weights.stat().st_mtime_ns
     main(["pretrain", *SMOKE, f"results_dir={tmp_path}"])
     assert "steps in" not in capsys.readouterr().out and weights.stat().st_mtime_ns == stamp  # reused
-    assert pretrained_dir(_cfg(tmp_path, "pretrain.iterations=5")) != weights.parent
-    assert pretrained_dir(_cfg(tmp_path, "pretrain.seeds=[1001]")) != weights.parent
-    assert pretrained_dir(_cfg(tmp_path, "pretrain.objective=mae")) != weights.parent
-    assert pretrained_dir(_cfg(tmp_path, "pretrain.cache_dir=/elsewhere")).name == weights.parent.name
+    assert pretrained_dir(_req(tmp_path, "pretrain.iterations=5")) != weights.parent
+    assert pretrained_dir(_req(tmp_path, "pretrain.seeds=[1001]")) != weights.parent
+    assert pretrained_dir(_req(tmp_path, "pretrain.objective=mae")) != weights.parent
+    assert pretrained_dir(_req(tmp_path, "pretrain.cache_dir=/elsewhere")).name == weights.parent.name
 
     # a run asking for it loads exactly this file (a synth-chickadee run: the corpus holds no chickadee)
     cfg = _cfg(tmp_path, "backbone.pretrained=true", f"backbone.weights={BENCH_PRETRAIN}", "dataset=synth-chickadee")
-    resolved = resolve_backbone(cfg, dict(cfg.backbone))
+    resolved = resolve_backbone(PretrainRequest.from_config(cfg), dict(cfg.backbone))
     assert resolved["weights"] == str(weights)
     from methods.networks.backbones import build_backbone
 
@@ -50,8 +54,11 @@ def test_built_once_then_reused_and_keyed_by_what_made_it(tmp_path, capsys):
         torch.testing.assert_close(state[key], value)
     assert backbone_tag(cfg) == "-pretrain-supervised"
     # the random-init arm and non-ViT models never load it
-    assert resolve_backbone(cfg, {**dict(cfg.backbone), "pretrained": False})["weights"] is None
-    resnet = resolve_backbone(cfg, {**dict(cfg.backbone), "name": "resnet50"})
+    assert (
+        resolve_backbone(PretrainRequest.from_config(cfg), {**dict(cfg.backbone), "pretrained": False})["weights"]
+        is None
+    )
+    resnet = resolve_backbone(PretrainRequest.from_config(cfg), {**dict(cfg.backbone), "name": "resnet50"})
     assert resnet["weights"] is None and resnet["pretrained"] is False
     assert backbone_tag(_cfg(tmp_path, "backbone.pretrained=false")) == "-random"
 
@@ -96,10 +103,10 @@ def test_leave_target_out_drops_the_runs_own_animal_and_provenance_says_what_was
     instants and views; MAE's says no labels."""
     from benchmark.network_run.pretrain import corpus_datasets
 
-    lto = _cfg(tmp_path, "pretrain.leave_out_target=true")
+    lto = _req(tmp_path, "pretrain.leave_out_target=true")
     assert corpus_datasets(lto) == ["synth-mouse"]
-    assert pretrained_dir(lto) == pretrained_dir(_cfg(tmp_path, "pretrain.datasets=[synth-mouse]"))
-    assert corpus_datasets(_cfg(tmp_path, "pretrain.leave_out_target=true", "dataset=synth-chickadee")) == [
+    assert pretrained_dir(lto) == pretrained_dir(_req(tmp_path, "pretrain.datasets=[synth-mouse]"))
+    assert corpus_datasets(_req(tmp_path, "pretrain.leave_out_target=true", "dataset=synth-chickadee")) == [
         "synth-fly",
         "synth-mouse",
     ]
@@ -109,7 +116,7 @@ def test_leave_target_out_drops_the_runs_own_animal_and_provenance_says_what_was
     assert corpus["labels_used"] is True and corpus["labeled_presets"] == ["mouse"]
     assert (corpus["labeled_instants"], corpus["labeled_views"]) == (8, 16)  # 8 instants x 2 views
     main(["pretrain", *SMOKE, f"results_dir={tmp_path}", "pretrain.objective=mae"])
-    mae = json.loads((pretrained_dir(_cfg(tmp_path, "pretrain.objective=mae")) / "provenance.json").read_text())
+    mae = json.loads((pretrained_dir(_req(tmp_path, "pretrain.objective=mae")) / "provenance.json").read_text())
     assert mae["corpus"]["presets"] == ["fly", "mouse"] and mae["corpus"]["labels_used"] is False
     assert (mae["corpus"]["labeled_presets"], mae["corpus"]["labeled_instants"]) == ([], 0)
     with pytest.raises(SystemExit) as exit_info:  # every corpus dataset is the target's animal
@@ -139,14 +146,14 @@ def test_an_in_domain_backbone_stops_bench_train_unless_allowed_and_then_marks_e
     table = pd.read_csv(results / "tables" / "mvt" / "metrics.csv")
     assert len(table) and table["in_domain"].all()
     common.append("method=svt")
-    weights = pretrained_dir(compose("train", common)) / "backbone.safetensors"
+    weights = pretrained_dir(PretrainRequest.from_config(compose("train", common))) / "backbone.safetensors"
     assert check_in_domain(compose("train", common).dataset, weights, allow=True) is True
     with pytest.raises(Exception, match="labels of 'mouse'"):
         check_in_domain(compose("train", common).dataset, weights, allow=False)
     mae = compose("train", [*common, "pretrain.objective=mae"])
     from benchmark.network_run.pretrain import check_run_backbone
 
-    check_run_backbone(mae)  # no labels: not in domain, nothing raised
+    check_run_backbone(PretrainRequest.from_config(mae), run_backbone(mae))  # no labels: not in domain, nothing raised
     # every file the suite wrote has one mode (0644 less the umask), the weights too: a lab's colleagues can read
     # them from a shared results folder (safetensors alone writes 0600; issue 36)
     umask = os.umask(0)
@@ -166,7 +173,7 @@ def test_a_shipped_backbone_is_used_as_it_is_and_a_stale_one_is_rebuilt_saying_w
     shipped = tmp_path / "package"
     monkeypatch.setattr(pretrain_module, "SHIPPED_DIR", shipped)
     main(["pretrain", *SMOKE, f"results_dir={tmp_path / 'a'}", "pretrain.ship=true"])
-    name = pretrained_dir(_cfg(tmp_path / "a")).name
+    name = pretrained_dir(_req(tmp_path / "a")).name
     assert (shipped / name / "backbone.safetensors").is_file() and (shipped / name / "provenance.json").is_file()
     assert "shipped:" in capsys.readouterr().out
 
@@ -174,11 +181,11 @@ def test_a_shipped_backbone_is_used_as_it_is_and_a_stale_one_is_rebuilt_saying_w
         raise AssertionError("pretrained although the package ships this backbone")
 
     monkeypatch.setattr("methods.networks.pretrain.pretrain_backbone", refuse)
-    fresh = _cfg(tmp_path / "b")  # an empty results folder: only the package has it
+    fresh = _req(tmp_path / "b")  # an empty results folder: only the package has it
     assert pretrain_module.ensure_pretrained(fresh) == shipped / name / "backbone.safetensors"
     monkeypatch.undo()
     monkeypatch.setattr(pretrain_module, "SHIPPED_DIR", shipped)
-    stale = _cfg(tmp_path / "b", "pretrain.iterations=5")
+    stale = _req(tmp_path / "b", "pretrain.iterations=5")
     weights = pretrain_module.ensure_pretrained(stale)
     out = capsys.readouterr().out
     assert f"the shipped backbone {name} was made by another request (it differs in: pretrain)" in out

@@ -11,7 +11,14 @@ import torch
 from safetensors.torch import load_file
 
 from benchmark.core.config import compose
-from benchmark.network_run.pretrain import SHIPPED_DIR, WEIGHTS_FILE, corpus_datasets, pretrained_dir, target_animal
+from benchmark.network_run.pretrain import (
+    SHIPPED_DIR,
+    WEIGHTS_FILE,
+    PretrainRequest,
+    corpus_datasets,
+    pretrained_dir,
+    target_animal,
+)
 from benchmark.network_run.shared import resolve_image_size, run_backbone
 from methods.networks.backbones import build_backbone
 
@@ -27,7 +34,7 @@ def _default_for(cfg) -> object | None:
     for folder in _shipped():
         provenance = json.loads((folder / "provenance.json").read_text())
         if (
-            provenance["corpus"]["datasets"] == corpus_datasets(cfg)
+            provenance["corpus"]["datasets"] == corpus_datasets(PretrainRequest.from_config(cfg))
             and provenance["objective"] == cfg.pretrain.objective
             and provenance["backbone"]["kwargs"] == dict(cfg.backbone.kwargs)
             and provenance["pretrain"]["seeds"] == list(cfg.pretrain.seeds)
@@ -44,7 +51,9 @@ def test_the_main_jobs_preset_has_a_shipped_default():
     # a key the code no longer asks for is allowed (the suite then rebuilds once, saying which part differs, until
     # `bench pretrain pretrain.ship=true` refreshes it); the folder is named by the key it was made under
     provenance = json.loads((folder / "provenance.json").read_text())
-    assert folder.name == f"{pretrained_dir(cfg).name.rsplit('-', 1)[0]}-{provenance['key']}"
+    assert (
+        folder.name == f"{pretrained_dir(PretrainRequest.from_config(cfg)).name.rsplit('-', 1)[0]}-{provenance['key']}"
+    )
 
 
 @pytest.mark.parametrize("preset", PRESETS)
