@@ -95,10 +95,8 @@ class DetectorSection:
     margin: Optional[float] = None  # null: the dataset's crop rule, else 0.2
     min_size: Optional[float] = None  # null: the dataset's crop rule, else 12 px
     # keypoints: the crops' rule alone; labeled: the side per view is also >= side_scale x the side_quantile
-    # of that view's labeled crop sides. side_scale chosen on validation (synth-chickadee, cpu, seed 0: the
-    # 20 validation rows' full frames, neither network trained on them, detector -> box -> crop network):
-    # 1.0 gives SVT 1.09 / MVT 1.36 px, 2.0 (the default until 2026-12-24) 3.86 / 2.42, keypoints alone
-    # (0) 1.27 / 1.76, 0.9 and 1.1 within 0.06 px of 1.0
+    # of that view's labeled crop sides. side_scale is chosen on validation: the validation rows' full frames,
+    # scored through detector -> box -> crop network (`bench boxes`)
     side: str = "labeled"
     side_quantile: float = 0.5
     side_scale: float = 1.0
@@ -152,8 +150,7 @@ class PretrainSection:
     weight_decay: float = 0.05
     mask_ratio: float = 0.75
     # supervised: share of the steps on a multi-view corpus that encode an instant's views jointly, as the MVT
-    # does. 0 (single images, like the paper's ImageNet pretraining): at 0.5, MVT on v2 synth-fly at 600 steps
-    # went 6.21 -> 5.94 px and SVT 4.05 -> 4.28 px (seed 0), no clear gain (issue 12).
+    # does. 0: single images, as the paper's ImageNet backbones were pretrained
     multiview_fraction: float = 0.0
     seed: int = 0
     cache_dir: str = "${results_dir}/pretrained"

@@ -210,8 +210,8 @@ class MeanPose(NamedTuple):
     """The trivial baseline every network result is read beside: the training labels' per-view, per-keypoint
     mean pose, predicted for every frame. On a cropped dataset (labeled crops with their boxes) the network
     is given each frame's box, so the baseline is given it too: the mean position as a fraction of the box,
-    placed in each frame's own box. A full-frame mean there would be beaten by the box alone (synth-chickadee:
-    44.8 px against SVT's 0.40 px, a 0.009x "ratio" that said nothing about the pose)."""
+    placed in each frame's own box. A full-frame mean there would be beaten by the box alone, and the ratio to it
+    would say nothing about the pose."""
 
     mean: np.ndarray  # (V, K, 2): full-frame pixels, or (x / W, y / H) in the crop when in_box
     in_box: bool

@@ -13,9 +13,7 @@
    exactly, see `Augment3DSpec`). A label whose keypoint could not be triangulated (seen in fewer
    than two views) always moves with ``A_v``. Unlabeled entries stay NaN; the caller NaNs labels
    that leave the frame and takes ``X'`` as the 3D loss's ground truth where two views still see the
-   keypoint. (The triangulation of the final affine labels instead lowers the 3D loss of exact labels
-   from 4.1e-3 to 1.1e-3 on v2 synth-fly at profile=cpu, but MVT + 3D loss, seed 0, then tested at
-   4.69 px instead of 3.83: not taken.)
+   keypoint.
 
 The affine is fitted between reprojections of the triangulated points rather than the raw labels, so
 it exists in every view that sees at least two triangulated keypoints, labeled there or not.
