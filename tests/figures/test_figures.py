@@ -176,6 +176,38 @@ def test_data_scaling_lines_are_the_mean_over_seeds_per_n_train(plot):
         assert [t.get_text() for t in ax.get_legend().get_texts()] == order
 
 
+def test_data_scaling_shows_the_mean_pose_floor_and_the_ratio_and_puts_all_past_the_largest_count(plot):
+    """With the mean pose and the ratio in the tables: a dashed floor line (the mean over methods and seeds per
+    size), a second panel of error / mean pose with the 0.5 line, and n_train=all one log step past 200."""
+    order = ["svt", "mvt"]
+    sizes = (50, 200, "all")
+    metrics = pd.concat(
+        [
+            _metrics(order, n_trains=sizes),
+            _metrics(order, n_trains=sizes, metric="mean_pose_error").assign(value=lambda t: 10.0 + t["value"]),
+            _metrics(order, n_trains=sizes, metric="pose_ratio").assign(value=lambda t: t["value"] / 20.0),
+        ]
+    )
+    fig = plot("data_scaling", metrics=metrics)
+    for dataset in DATASETS:
+        (left,) = [ax for ax in fig.axes if ax.get_title() == dataset]
+        (right,) = [ax for ax in fig.axes if ax.get_title() == f"{dataset}: error / mean pose"]
+        rows = metrics[(metrics["dataset"] == dataset) & (metrics["view"] == "all") & (metrics["keypoint"] == "all")]
+        position = {50: 50.0, 200: 200.0, "all": 400.0}
+        floor = rows[rows["metric"] == "mean_pose_error"].groupby("n_train", sort=False)["value"].mean()
+        (dashed,) = [line for line in left.lines if line.get_label() == "mean pose (training labels)"]
+        np.testing.assert_allclose(dashed.get_xdata(), [position[s] for s in sizes])
+        np.testing.assert_allclose(dashed.get_ydata(), [floor[s] for s in sizes])
+        ratio = rows[rows["metric"] == "pose_ratio"]
+        for method, line in zip(order, right.lines):
+            stats = ratio[ratio["method"] == method].groupby("n_train", sort=False)["value"].mean()
+            np.testing.assert_allclose(line.get_xdata(), [position[s] for s in sizes])
+            np.testing.assert_allclose(line.get_ydata(), [stats[s] for s in sizes])
+        assert any(np.allclose(line.get_ydata(), 0.5) for line in right.lines[len(order) :])  # the 2x line
+        assert [t.get_text() for t in left.get_xticklabels()] == ["50", "200", "all"]
+        assert [t.get_text() for t in left.get_legend().get_texts()] == [*order, "mean pose (training labels)"]
+
+
 def test_eks_curves_pool_the_members_and_bars_are_the_coverage(plot):
     curves = _curves(["member0", "member1", "median", "eks_linear"], seeds=(0,))
     metrics = pd.concat(
