@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from benchmark.ablations.request import AblationRequest
 from benchmark.core.config import compose, to_plain
 from methods.fsutil import atomic_save_npz, atomic_write_text
 
@@ -36,7 +37,7 @@ def augmentation_examples(samples, image_size, rig, spec, n: int = 2, seed: int 
     return images, keypoints
 
 
-def write_examples(cfg, tables_dir: Path, n: int = 2, seed: int = 0) -> list[Path]:
+def write_examples(req: AblationRequest, tables_dir: Path, n: int = 2, seed: int = 0) -> list[Path]:
     """Write the examples of the ablation's dataset under ``tables_dir`` (nothing on uncalibrated data)."""
     # lazy: Hydra, the loaders and methods.networks (Lightning, OpenCV), only to write examples
     from hydra.utils import instantiate
@@ -44,14 +45,14 @@ def write_examples(cfg, tables_dir: Path, n: int = 2, seed: int = 0) -> list[Pat
     from benchmark.network_run.shared import load_or_make_dataset, resolve_image_size
     from methods.networks.method import Augment3DSpec
 
-    ds = load_or_make_dataset(cfg.dataset)
+    ds = load_or_make_dataset(req.dataset)
     if not ds.calibrated or not len(ds):
         return []
-    train_cfg = compose("train", ["method=mvt_3d", f"dataset={cfg.dataset.name}", *_profile(cfg)])
+    train_cfg = compose("train", ["method=mvt_3d", f"dataset={req.dataset.name}", *_profile(req)])
     method = instantiate(train_cfg.method, _convert_="all")
     spec = method.augment_3d if isinstance(method.augment_3d, Augment3DSpec) else Augment3DSpec()
     samples = [ds[0]]
-    size = resolve_image_size(dict(to_plain(train_cfg.train)), cfg.dataset.get("image_size"), ds[0].image_hw[0])
+    size = resolve_image_size(dict(to_plain(train_cfg.train)), req.dataset.get("image_size"), ds[0].image_hw[0])
     rig = ds.rig_for(0).subset(ds.view_names)
     images, keypoints = augmentation_examples(samples, size, rig, spec, n, seed)
     e, v, k = np.meshgrid(np.arange(len(images)), np.arange(images.shape[1]), np.arange(keypoints.shape[2]),
@@ -73,5 +74,5 @@ def write_examples(cfg, tables_dir: Path, n: int = 2, seed: int = 0) -> list[Pat
     return [npz, csv]
 
 
-def _profile(cfg) -> list[str]:
-    return [f"profile={cfg.profile_name}"] if cfg.get("profile_name") else []
+def _profile(req: AblationRequest) -> list[str]:
+    return [f"profile={req.profile_name}"] if req.profile_name else []

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from benchmark.ablations.request import AblationRequest
 from benchmark.core.code_digest import code_digest
 from benchmark.core.config import compose
 from benchmark.core.sentinels import ALL
@@ -186,17 +187,17 @@ def log_csv(log, frame: pd.DataFrame, name: str) -> None:
         log.files([path])
 
 
-def ablation_datasets(cfg, overrides: list[str]) -> list:
+def ablation_datasets(req: AblationRequest, overrides: list[str]) -> list:
     """Dataset configs the ablation covers: its own `datasets` list, unless the user named `dataset=`.
 
     Each is composed through ``run.yaml`` with the user's other overrides, so the profile's settings
     (e.g. the smoke profile's tiny synthetic sizes and data root) apply to every dataset alike.
     """
     named = any(o.split("=", 1)[0].lstrip("+") == "dataset" for o in overrides)
-    if named or not cfg.ablation.get("datasets"):
-        return [cfg.dataset]
+    if named or not req.settings.get("datasets"):
+        return [req.dataset]
     rest = [o for o in overrides if not o.split("=", 1)[0].lstrip("+").startswith("dataset")]
-    profile = cfg.get("profile_name")
+    profile = req.profile_name
     if profile and not any(o.startswith("profile=") for o in rest):
         rest.append(f"profile={profile}")
-    return [compose("run", [*rest, f"dataset={name}"]).dataset for name in cfg.ablation.datasets]
+    return [compose("run", [*rest, f"dataset={name}"]).dataset for name in req.settings.datasets]

@@ -35,13 +35,14 @@ import pandas as pd
 from benchmark.ablations.common import log_csv, paired_claims, write_run_tables
 from benchmark.ablations.eks import postprocess_config
 from benchmark.ablations.ensemble import ensure_ensemble, member_predictions
+from benchmark.ablations.request import AblationRequest
 from benchmark.core.code_digest import target_module
 from benchmark.core.config import compose
 from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, config_hash, keyed_run, write_table_atomic
 from benchmark.evaluation.entries import entry_table, long_rows, pose_floor_rows, video_truth
 from benchmark.evaluation.metrics import pixel_error
 from benchmark.loaders.splits import split_datasets, split_for_dataset
-from benchmark.network_run.shared import labels_in_original, mean_pose_of, split_for_run
+from benchmark.network_run.shared import labels_in_original, mean_pose_of
 from benchmark.network_run.spec import RunSpec, execute_run
 from benchmark.smooth import run_postprocessor
 from methods.distill import default_n_keep, frame_uncertainty, geometric_consistency, pseudo_labels
@@ -236,13 +237,14 @@ class _Trainer:
         )
 
 
-def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
+def run(req: AblationRequest, tracker: Tracker) -> dict:
     """Smooth the ensemble's videos, train the distilled models and the baselines, and score them all in one
     tracked run keyed by everything it compares (module docstring)."""
-    spec = cfg.ablation
-    reuse = cfg.get("reuse", "code")
+    overrides = list(req.overrides)
+    spec = req.settings
+    reuse = req.reuse
     tally = Tally()
-    ensemble = ensure_ensemble(cfg, overrides, tracker, tally)
+    ensemble = ensure_ensemble(req, overrides, tracker, tally)
     ds = ensemble.dataset
     rigs = {s: ds.rigs[s].subset(ds.view_names) for s in ensemble.sessions} if ds.calibrated else {}
     pseudo_sessions, eval_sessions = _video_roles(spec, sorted(ensemble.sessions), ds)
@@ -260,11 +262,11 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     )
 
     # the distilled model's seeds: `ablation.distilled_seeds`, else the run's (which also pick the members)
-    given = spec.get("distilled_seeds") or cfg.get("seeds") or (cfg.get("run") or {}).get("seeds") or [0]
+    given = spec.get("distilled_seeds") or req.seeds or req.profile_run.get("seeds") or [0]
     seeds = [int(s) for s in given]
-    n_train = cfg.get("n_train") or (cfg.get("run") or {}).get("n_train", 200)
+    n_train = req.default_n_train
     trainer = _Trainer(tracker, spec.name, tuple(overrides), n_train, reuse, tally, ds)
-    pseudo_root = Path(cfg.results_dir) / "distill" / ds.name
+    pseudo_root = req.results_dir / "distill" / ds.name
     picks, networks = _train_distilled(
         trainer, spec, results, rigs, method=ensemble.method, members=ensemble.keys, seeds=seeds, root=pseudo_root
     )
@@ -295,11 +297,11 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             "dataset": ds.name,
             "members": len(ensemble.keys),
             "n_train": n_train,
-            "profile": cfg.get("profile_name"),
+            "profile": req.profile_name,
             "postprocessor": eks_entry["postprocess"],
             "n_per_video": int(spec.n_per_video),
         }
-        floors = functools.cache(lambda seed: _mean_pose(cfg, ds, seed, n_train))
+        floors = functools.cache(lambda seed: _mean_pose(req, ds, seed, n_train))
         with tracker.run(spec.name, f"distillation-{ds.name}", score_key, params) as log:
             scoring = _scoring(tracker, ds, ensemble, eval_sessions, rigs=rigs, floors=floors, n_train=n_train)
             arms = _Arms(ensemble.keys, networks, picks, results, results_eval, int(spec.n_per_video))
@@ -371,10 +373,10 @@ def _errors(label: str, ds, seed, n_train, frames, *, xy, truth) -> pd.DataFrame
     )
 
 
-def _mean_pose(cfg, ds, seed: int, n_train):
+def _mean_pose(req: AblationRequest, ds, seed: int, n_train):
     """The `MeanPose` floor of the training split of ``seed`` (the split the member of that seed, and the
     distilled models at it, were trained on)."""
-    return mean_pose_of(split_datasets(ds, split_for_run(ds, cfg, seed, n_train))[0])
+    return mean_pose_of(split_datasets(ds, split_for_dataset(ds, req.dataset, seed, n_train))[0])
 
 
 @dataclass
@@ -626,14 +628,14 @@ def _frames_table(ds, results, picks) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True)
 
 
-def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
+def write_tables(req: AblationRequest, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     """The runs' tables (`write_run_tables`) and ``claims.csv``: the ``ablation.claims`` pairs as paired
     differences by seed on the held-out video and the test frames. EKS, one output of the whole ensemble, is
     paired with every seed of the method it is compared with."""
     tables_dir = Path(tables_dir)
     if not write_run_tables(tracker, keys, tables_dir, TABLES):
         return
-    pairs = [(str(m), str(b)) for m, b in cfg.ablation.get("claims") or ()]
+    pairs = [(str(m), str(b)) for m, b in req.settings.get("claims") or ()]
     metrics = pd.read_csv(tables_dir / "metrics.csv")
     claims = paired_claims(metrics, pairs, ("video_pixel_error", "pixel_error"), shared=("EKS",))
     if len(claims):

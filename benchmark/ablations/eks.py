@@ -16,6 +16,7 @@ from omegaconf import OmegaConf
 from benchmark.ablations.common import log_csv, write_panel_tables, write_run_tables
 from benchmark.ablations.ensemble import ensure_ensemble, scale_key
 from benchmark.ablations.panels import PANEL_METHOD, panel_tables
+from benchmark.ablations.request import AblationRequest
 from benchmark.core.code_digest import target_module
 from benchmark.core.config import compose
 from benchmark.core.sentinels import ALL
@@ -42,9 +43,10 @@ def postprocess_config(entry: dict, dataset_cfg):
     return pp
 
 
-def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
+def run(req: AblationRequest, tracker: Tracker) -> dict:
+    overrides = list(req.overrides)
     tally = Tally()
-    ensemble = ensure_ensemble(cfg, overrides, tracker, tally)
+    ensemble = ensure_ensemble(req, overrides, tracker, tally)
     ds = ensemble.dataset
     if not any(video_truth(ds.root, s, 1) is not None for s in ensemble.sessions):
         print(
@@ -57,7 +59,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     scale, why = ensemble.variance_scale(tracker)
     print(f"[bench run] variance calibration: {why}", flush=True)
     entries = [{"label": f"member {i}", "member": i} for i in range(len(ensemble.keys))]
-    entries += OmegaConf.to_container(cfg.ablation.postprocessors, resolve=True)
+    entries += OmegaConf.to_container(req.settings.postprocessors, resolve=True)
     keys = []
     for i, entry in enumerate(entries, 1):
         pp = None if "member" in entry else postprocess_config(entry, ds.meta)
@@ -70,7 +72,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
         if pp is not None:
             config["variance_scale"] = scale_key(scale)
         key = keyed_run(config, (*EKS_CODE, *code))
-        with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+        with claim_run(tracker, req.name, key, req.reuse, tally) as found:
             keys.append(found or key.full)
             if found is not None:
                 continue
@@ -80,16 +82,16 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                 "dataset": ds.name,
                 "seed": 0,
                 "n_train": "ensemble",
-                "profile": cfg.get("profile_name"),
+                "profile": req.profile_name,
                 "members": len(ensemble.keys),
             }
-            with tracker.run(cfg.ablation.name, f"{entry['label']}-{ds.name}", key, params) as log:
-                _score(entry, ensemble, rig, cfg, log, scale)
-    keys.append(_panels(ensemble, cfg, tracker, tally))
+            with tracker.run(req.name, f"{entry['label']}-{ds.name}", key, params) as log:
+                _score(entry, ensemble, rig, req, log, scale)
+    keys.append(_panels(ensemble, req, tracker, tally))
     return {"runs": keys, **tally.as_dict()}
 
 
-def _panels(ensemble, cfg, tracker: Tracker, tally: Tally) -> str:
+def _panels(ensemble, req: AblationRequest, tracker: Tracker, tally: Tally) -> str:
     """The run that logs the qualitative panels' tables (`benchmark.ablations.panels`) for the first video
     session with ground truth; returns its config hash."""
     ds = ensemble.dataset
@@ -97,7 +99,7 @@ def _panels(ensemble, cfg, tracker: Tracker, tally: Tally) -> str:
     session = next(s for s in ensemble.sessions if video_truth(ds.root, s, 1) is not None)
     config = {"members": ensemble.keys, "label": PANEL_METHOD, "postprocess": pp, "session": session}
     key = keyed_run(config, (*EKS_CODE, "benchmark.ablations.panels", target_module(pp._target_)))
-    with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+    with claim_run(tracker, req.name, key, req.reuse, tally) as found:
         if found is not None:
             return found
         print(f"[bench run] panel tables: {session} (median, mvEKS with and without inflation)", flush=True)
@@ -119,13 +121,13 @@ def _panels(ensemble, cfg, tracker: Tracker, tally: Tally) -> str:
             videos={v: str(p) for v, p in ds.videos.get(session, {}).items()},
         )
         params = {"method": PANEL_METHOD, "dataset": ds.name, "seed": 0, "n_train": "ensemble", "session": session}
-        with tracker.run(cfg.ablation.name, f"{PANEL_METHOD}-{ds.name}", key, params) as log:
+        with tracker.run(req.name, f"{PANEL_METHOD}-{ds.name}", key, params) as log:
             for name, table in tables.items():
                 log_csv(log, table, f"{name}.csv")
     return key.full
 
 
-def _score(entry, ensemble, rig, cfg, log, scale=None) -> None:
+def _score(entry, ensemble, rig, req: AblationRequest, log, scale=None) -> None:
     """Score one entry on every video session with truth; with ``scale`` (the held-out variance calibration,
     `benchmark.ablations.ensemble.heldout_variance_scale`) also the ``calibrated_`` coverage of its intervals."""
     # lazy: methods.postprocess (JAX, optax), only when variances are scaled
@@ -203,7 +205,7 @@ def _score(entry, ensemble, rig, cfg, log, scale=None) -> None:
     log_csv(log, pd.DataFrame(curves), "curves.csv")
 
 
-def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
+def write_tables(req: AblationRequest, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     """``metrics.csv`` and ``curves.csv`` of the post-processor runs (the ensemble members are network runs of
     their own ablations) and the panel tables of the panel runs."""
     write_run_tables(tracker, write_panel_tables(tracker, keys, tables_dir), tables_dir, ("curves.csv",))

@@ -14,6 +14,7 @@ import numpy as np
 
 from benchmark.ablations.common import member_predictions
 from benchmark.ablations.networks import plan_runs
+from benchmark.ablations.request import AblationRequest
 from benchmark.core.config import compose
 from benchmark.core.run_layout import RunFolder
 from benchmark.core.tracking import Tally, Tracker
@@ -54,7 +55,9 @@ class Ensemble:
         return self._scale
 
 
-def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker, tally: Tally | None = None) -> Ensemble:
+def ensure_ensemble(
+    req: AblationRequest, overrides: list[str], tracker: Tracker, tally: Tally | None = None
+) -> Ensemble:
     """Train or reuse the ablation's ensemble and load its video predictions.
 
     ``ablation.ensemble``: ``method`` (calibrated datasets), ``uncalibrated_method``, ``members``.
@@ -62,19 +65,17 @@ def ensure_ensemble(cfg, overrides: list[str], tracker: Tracker, tally: Tally | 
     the member runs went (trained, reused, stale).
     """
     tally = tally if tally is not None else Tally()
-    spec = cfg.ablation.ensemble
-    calibrated = bool(cfg.dataset.get("calibrated"))
+    spec = req.settings.ensemble
+    calibrated = bool(req.dataset.get("calibrated"))
     method = spec.method if calibrated else spec.uncalibrated_method
-    seeds = list(cfg.get("seeds") or range(int(spec.members)))
-    n_train = cfg.get("n_train") or (cfg.get("run") or {}).get("n_train", 200)
-    ds = load_or_make_dataset(cfg.dataset)
+    seeds = list(req.seeds or range(int(spec.members)))
+    n_train = req.default_n_train
+    ds = load_or_make_dataset(req.dataset)
     keys, train_ids, test_ids = [], [], set()
     for i, run in enumerate(plan_runs([method], seeds, [n_train], overrides), 1):
         print(f"[bench run] ensemble member {i}/{len(seeds)}: {method} seed {run.seed}", flush=True)
         train_cfg = compose("train", list(run.overrides))
-        keys.append(
-            execute_run(run, train_cfg, tracker, cfg.ablation.name, reuse=cfg.get("reuse", "code"), tally=tally, ds=ds)
-        )
+        keys.append(execute_run(run, train_cfg, tracker, req.name, reuse=req.reuse, tally=tally, ds=ds))
         split = split_for_run(ds, train_cfg, run.seed, train_cfg.n_train)
         train_ids.append(list(split.train))
         test_ids = set(split.test) if ds.test is None else set()  # a `_new` test set is not in ds's frames

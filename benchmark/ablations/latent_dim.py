@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.ablations.common import ablation_datasets, log_csv, write_run_tables
+from benchmark.ablations.request import AblationRequest
 from benchmark.core.sentinels import ALL
 from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run
 from benchmark.loaders.digest import dataset_digest
@@ -46,8 +47,9 @@ def _dataset_labels(ds) -> tuple[np.ndarray, list[str]]:
     return labels_in_original(ds), list(ds.keypoint_names)
 
 
-def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
-    datasets = ablation_datasets(cfg, overrides)
+def run(req: AblationRequest, tracker: Tracker) -> dict:
+    overrides = list(req.overrides)
+    datasets = ablation_datasets(req, overrides)
     tally = Tally()
     keys = []
     for i, dataset_cfg in enumerate(datasets, 1):
@@ -57,13 +59,13 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
             {"ablation": "latent_dim", "dataset": dataset_cfg, "dataset_digest": dataset_digest(ds)},
             ("benchmark.ablations.latent_dim",),
         )
-        with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+        with claim_run(tracker, req.name, key, req.reuse, tally) as found:
             keys.append(found or key.full)
             if found is not None:
                 continue
             print(f"[bench run] {i}/{len(datasets)} PCA of {name}'s labeled poses", flush=True)
-            params = {"method": "pca", "dataset": name, "seed": 0, "n_train": ALL, "profile": cfg.get("profile_name")}
-            with tracker.run(cfg.ablation.name, f"pca-{name}", key, params) as log:
+            params = {"method": "pca", "dataset": name, "seed": 0, "n_train": ALL, "profile": req.profile_name}
+            with tracker.run(req.name, f"pca-{name}", key, params) as log:
                 labels, keypoints = _dataset_labels(ds)
                 explained = variance_explained(labels)
                 rows = [
@@ -96,5 +98,5 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
     return {"runs": keys, **tally.as_dict()}
 
 
-def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
+def write_tables(req: AblationRequest, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     write_run_tables(tracker, keys, tables_dir, ("variance.csv",))

@@ -24,6 +24,7 @@ from benchmark.ablations.common import (
     runs_for,
     write_long_table,
 )
+from benchmark.ablations.request import AblationRequest
 from benchmark.ablations.scaling import size_claims
 from benchmark.ablations.view_traces import write_view_traces
 from benchmark.core.config import compose, to_plain
@@ -69,12 +70,12 @@ def _needs_calibration(train_cfg) -> bool:
     return bool(instantiate(train_cfg.method, _convert_="all").needs_calibration)
 
 
-def _seeds_and_sizes(cfg) -> tuple[list[int], list[Any]]:
-    profile_run = cfg.get("run") or {}
-    seeds = cfg.get("seeds") or profile_run.get("seeds") or [0]
-    n_train = cfg.get("n_train")
+def _seeds_and_sizes(req: AblationRequest) -> tuple[list[int], list[Any]]:
+    profile_run = req.profile_run
+    seeds = req.seeds or profile_run.get("seeds") or [0]
+    n_train = req.n_train
     if n_train is None:
-        sizes = cfg.ablation.get("n_train") or [profile_run.get("n_train", 200)]
+        sizes = req.settings.get("n_train") or [profile_run.get("n_train", 200)]
     elif isinstance(n_train, (str, int)):
         sizes = [n_train]
     else:
@@ -82,16 +83,16 @@ def _seeds_and_sizes(cfg) -> tuple[list[int], list[Any]]:
     return [int(s) for s in seeds], list(sizes)
 
 
-def _method_entries(cfg, overrides: list[str]) -> tuple[list[Any], list[str]]:
+def _method_entries(req: AblationRequest, overrides: list[str]) -> tuple[list[Any], list[str]]:
     """The ablation's method entries (``methods_by_profile.<profile>`` when the ablation lists the run's
     profile there, else ``methods``); `backbones` also adds the user's ``backbone=`` as one more entry."""
     # lazy: OmegaConf; the ensemble ablation imports this module without it
     from omegaconf import OmegaConf
 
-    by_profile = cfg.ablation.get("methods_by_profile") or {}
-    chosen = by_profile.get(cfg.get("profile_name")) if cfg.get("profile_name") else None
-    entries = OmegaConf.to_container(chosen if chosen is not None else cfg.ablation.methods, resolve=True)
-    if not cfg.ablation.get("user_backbone_is_entry"):
+    by_profile = req.settings.get("methods_by_profile") or {}
+    chosen = by_profile.get(req.profile_name) if req.profile_name else None
+    entries = OmegaConf.to_container(chosen if chosen is not None else req.settings.methods, resolve=True)
+    if not req.settings.get("user_backbone_is_entry"):
         return entries, overrides
 
     def key(o: str) -> str:
@@ -103,7 +104,7 @@ def _method_entries(cfg, overrides: list[str]) -> tuple[list[Any], list[str]]:
     if user:  # `backbone=<name>` (+ `backbone.weights=<file>` ...) is one more entry, not a change to all
         entries.append(
             {
-                "name": cfg.ablation.get("user_backbone_method", "svt"),
+                "name": req.settings.get("user_backbone_method", "svt"),
                 "label": named[-1] if named else "user backbone",
                 "overrides": user,
             }
@@ -111,17 +112,18 @@ def _method_entries(cfg, overrides: list[str]) -> tuple[list[Any], list[str]]:
     return entries, rest
 
 
-def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
+def run(req: AblationRequest, tracker: Tracker) -> dict[str, Any]:
     """Train or reuse every run of a network ablation, printing progress."""
-    seeds, sizes = _seeds_and_sizes(cfg)
-    entries, common = _method_entries(cfg, overrides)
+    overrides = list(req.overrides)
+    seeds, sizes = _seeds_and_sizes(req)
+    entries, common = _method_entries(req, overrides)
     plan = plan_runs(entries, seeds, sizes, common)
     progress = CommandProgress("[bench run]", len(plan))
     tally = Tally()
     keys, skipped, too_big = [], set(), set()
     labels: dict[str, str] = {}  # config hash -> the label this ablation gives the run
     datasets: dict[str, Any] = {}  # loaded once per dataset config, not once per run
-    planned_sizes = cfg.get("n_train") is None  # the sizes come from the ablation (or profile), not the user
+    planned_sizes = req.n_train is None  # the sizes come from the ablation (or profile), not the user
     started = time.perf_counter()
     for i, spec in enumerate(plan, 1):
         train_cfg = compose("train", list(spec.overrides))
@@ -150,11 +152,7 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict[str, Any]:
             flush=True,
         )
         with progress.run(i, f"{spec.name} seed {spec.seed} n_train {spec.n_train}"):
-            keys.append(
-                execute_run(
-                    spec, train_cfg, tracker, cfg.ablation.name, reuse=cfg.get("reuse", "code"), tally=tally, ds=ds
-                )
-            )
+            keys.append(execute_run(spec, train_cfg, tracker, req.name, reuse=req.reuse, tally=tally, ds=ds))
         labels[keys[-1]] = spec.name  # a run reused from another ablation or `bench train` gets this one's name
     return {"runs": keys, "labels": labels, "skipped": sorted(skipped), **tally.as_dict()}
 
@@ -176,23 +174,25 @@ def _split_holds(train_cfg, spec: RunSpec, ds) -> bool:
     return True
 
 
-def claims_table(cfg, metrics: pd.DataFrame) -> pd.DataFrame:
+def claims_table(req: AblationRequest, metrics: pd.DataFrame) -> pd.DataFrame:
     """The paired test-error differences by seed of the ablation's ``claims`` (``[method, baseline]`` pairs
     of the tables' method names; default: every method against the first), with 95% t intervals
     (`benchmark.ablations.common.paired_claims`); with ``size_claims: true``, also each method's consecutive
     training-set sizes (`benchmark.ablations.scaling`)."""
-    claims = cfg.ablation.get("claims")
+    claims = req.settings.get("claims")
     if claims is None:
         rows = metrics[(metrics["metric"] == "pixel_error") & (metrics["view"] == ALL)]
         names = list(dict.fromkeys(rows["method"]))
         claims = [(m, names[0]) for m in names[1:]]
     table = paired_claims(metrics, [(str(m), str(b)) for m, b in claims])
-    if cfg.ablation.get("size_claims"):  # data_scaling: each method at one n_train against the next smaller
+    if req.settings.get("size_claims"):  # data_scaling: each method at one n_train against the next smaller
         table = pd.concat([table, size_claims(metrics)], ignore_index=True)
     return table
 
 
-def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str], labels: dict | None = None) -> None:
+def write_tables(
+    req: AblationRequest, tracker: Tracker, tables_dir: Path, keys: list[str], labels: dict | None = None
+) -> None:
     """Rebuild the ablation's tables from the finished runs of this invocation (`keys`; ``labels``: config
     hash -> the name this ablation gives the run, for runs another ablation or `bench train` made).
 
@@ -203,7 +203,7 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str], label
     runs = runs_for(tracker, keys)
     if not runs:
         return
-    claims = claims_table(cfg, write_long_table(tracker, runs, tables_dir / "metrics.csv", labels))
+    claims = claims_table(req, write_long_table(tracker, runs, tables_dir / "metrics.csv", labels))
     if len(claims):
         write_table_atomic(claims, tables_dir / "claims.csv")
     else:
@@ -234,10 +234,10 @@ def write_tables(cfg, tracker: Tracker, tables_dir: Path, keys: list[str], label
     ]
     if training:
         write_table_atomic(pd.concat(training, ignore_index=True), tables_dir / "training.csv")
-    if cfg.ablation.name == "mvt":  # Fig. 2a-b: SVT and MVT++ on a video, beside the tables
-        write_view_traces(cfg, tracker, runs, tables_dir)
-    if cfg.ablation.name == "aug3d":  # the Appendix's example 3D augmentations, beside the tables
+    if req.name == "mvt":  # Fig. 2a-b: SVT and MVT++ on a video, beside the tables
+        write_view_traces(req, tracker, runs, tables_dir)
+    if req.name == "aug3d":  # the Appendix's example 3D augmentations, beside the tables
         # lazy: the 3D augmentation examples bring torch, only for ablation=aug3d
         from benchmark.ablations.aug_examples import write_examples
 
-        write_examples(cfg, tables_dir)
+        write_examples(req, tables_dir)

@@ -24,6 +24,7 @@ import pandas as pd
 from omegaconf import OmegaConf
 
 from benchmark.ablations.common import load_csv_artifact, log_csv, write_panel_tables, write_run_tables
+from benchmark.ablations.request import AblationRequest
 from benchmark.core.file_digest import files_digest
 from benchmark.core.tracking import LONG_COLUMNS, Tally, Tracker, claim_run, keyed_run, write_table_atomic
 
@@ -126,13 +127,13 @@ def s_study(truth, ens, smoothers, rules, offsets=np.arange(-7.0, 2.01, 0.5), va
     return curve, picks
 
 
-def _synthetic_runs(cfg, source, tracker, tally, keys):
+def _synthetic_runs(req: AblationRequest, source, tracker, tally, keys):
     """One tracked run per synthetic case (`s_study`); profile=smoke: the first case, short, linear."""
     # lazy: the synthetic cases bring OpenCV, and methods.postprocess (JAX, optax): only for synthetic sources
     from benchmark.synthetic.ensembles import network_like_case
     from methods.postprocess.s_rules import DEFAULT_S_RULE, S_RULES
 
-    smoke = cfg.get("profile_name") == "smoke"
+    smoke = req.profile_name == "smoke"
     cases = list(source["cases"])[:1] if smoke else list(source["cases"])
     n_frames = 150 if smoke else int(source.get("n_frames", 600))
     smoothers = list(source.get("smoothers", SMOOTHERS))[:1] if smoke else list(source.get("smoothers", SMOOTHERS))
@@ -148,7 +149,7 @@ def _synthetic_runs(cfg, source, tracker, tally, keys):
             smoothers=smoothers,
             rules=rules,
         )
-        _study_run(cfg, tracker, tally, keys, study)
+        _study_run(req, tracker, tally, keys, study)
 
 
 @dataclass(frozen=True)
@@ -168,20 +169,20 @@ class _Study:
     variance_scale: np.ndarray | None = None
 
 
-def _study_run(cfg, tracker, tally, keys, study: _Study) -> None:
+def _study_run(req: AblationRequest, tracker, tally, keys, study: _Study) -> None:
     """Run ``study`` and append its run key to ``keys``, or only append the key of the finished run it matches."""
     key = keyed_run(
         study.material | {"smoothers": study.smoothers, "rules": study.rules},
         ("benchmark.ablations.smoothing", "benchmark.synthetic.ensembles", "methods.postprocess"),
     )
-    with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+    with claim_run(tracker, req.name, key, req.reuse, tally) as found:
         keys.append(found or key.full)
         if found is not None:
             return
         truth, ens = study.make()
         print(f"[bench run] s study on {study.label} ({truth.uv.shape[0]} frames)", flush=True)
-        params = study.params | {"profile": cfg.get("profile_name")}
-        with tracker.run(cfg.ablation.name, study.run_name, key, params) as log:
+        params = study.params | {"profile": req.profile_name}
+        with tracker.run(req.name, study.run_name, key, params) as log:
             curve, picks = s_study(truth, ens, study.smoothers, study.rules, variance_scale=study.variance_scale)
             _log_study(log, study.source, study.params["dataset"], curve, picks)
 
@@ -212,7 +213,7 @@ def _log_study(log, source: str, dataset: str, curve: pd.DataFrame, picks: pd.Da
     log_csv(log, picks, "s_rules.csv")
 
 
-def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
+def _trained_study(req: AblationRequest, overrides, tracker, tally, keys) -> None:
     """The s study on the trained ensemble's first video session with ground truth (synthetic data):
     linear, and nonlinear where the dataset is calibrated; skipped with a notice on real data."""
     # lazy: the ensemble code brings OpenCV, and methods.postprocess (JAX, optax): only for a trained source
@@ -221,7 +222,7 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
     from benchmark.synthetic.ensembles import Ensemble, Truth
     from methods.postprocess.s_rules import DEFAULT_S_RULE, S_RULES
 
-    ens = ensure_ensemble(cfg, overrides, tracker, tally)
+    ens = ensure_ensemble(req, overrides, tracker, tally)
     ds = ens.dataset
     session = next((s for s in sorted(ens.sessions) if video_truth(ds.root, s, 1) is not None), None)
     if session is None:
@@ -229,7 +230,7 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
         return
     smoothers = ["eks_linear"] + (["eks_nonlinear"] if ds.calibrated else [])
     rules = list(dict.fromkeys([*S_RULES, DEFAULT_S_RULE]))
-    if cfg.get("profile_name") == "smoke":
+    if req.profile_name == "smoke":
         smoothers, rules = smoothers[:1], [DEFAULT_S_RULE]
     name = f"trained {ds.name} {ens.method} ({session})"
     scale, why = ens.variance_scale(tracker)
@@ -262,20 +263,20 @@ def _trained_study(cfg, overrides, tracker, tally, keys) -> None:
         rules=rules,
         variance_scale=scale,
     )
-    _study_run(cfg, tracker, tally, keys, study)
+    _study_run(req, tracker, tally, keys, study)
 
 
-def _sources(cfg, overrides, tracker, tally):
+def _sources(req: AblationRequest, overrides, tracker, tally):
     """(name, preds, likelihood, keypoints, latent_dim, key-material) for each source."""
     # lazy: the ensemble and prediction loaders bring scipy and jaxtyping, only when sources are read
     from benchmark.ablations.ensemble import ensure_ensemble
     from benchmark.loaders.predictions import discover_files, load_ensemble
 
-    for source in OmegaConf.to_container(cfg.ablation.sources, resolve=True):
+    for source in OmegaConf.to_container(req.settings.sources, resolve=True):
         if source["kind"] == "synthetic":
             continue  # `_synthetic_runs`
         if source["kind"] == "trained":
-            ens = ensure_ensemble(cfg, overrides, tracker, tally)
+            ens = ensure_ensemble(req, overrides, tracker, tally)
             session = sorted(ens.sessions)[0]
             preds, lik = ens.sessions[session]
             yield (
@@ -309,15 +310,16 @@ def _sources(cfg, overrides, tracker, tally):
             )
 
 
-def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
+def run(req: AblationRequest, tracker: Tracker) -> dict:
+    overrides = list(req.overrides)
     tally = Tally()
     keys = []
-    for name, preds, lik, keypoints, n_latent, material, fps in _sources(cfg, overrides, tracker, tally):
+    for name, preds, lik, keypoints, n_latent, material, fps in _sources(req, overrides, tracker, tally):
         key = keyed_run(
             {"ablation": "smoothing", "source": name, "material": material, "n_latent": n_latent},
             ("benchmark.ablations.smoothing", "methods.postprocess.linear_eks"),
         )
-        with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+        with claim_run(tracker, req.name, key, req.reuse, tally) as found:
             keys.append(found or key.full)
             if found is not None:
                 continue
@@ -329,9 +331,9 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                 "dataset": name,
                 "seed": 0,
                 "n_train": "ensemble",
-                "profile": cfg.get("profile_name"),
+                "profile": req.profile_name,
             }
-            with tracker.run(cfg.ablation.name, f"smoothing-{name}", key, params) as log:
+            with tracker.run(req.name, f"smoothing-{name}", key, params) as log:
                 s, nll, rows = nll_curve(preds, lik, n_latent)
                 grid = pd.DataFrame(rows).assign(source=name)
                 grid["keypoint"] = np.asarray(keypoints)[grid["keypoint"]]
@@ -357,17 +359,17 @@ def run(cfg, overrides: list[str], tracker: Tracker) -> dict:
                 log.table(long[LONG_COLUMNS])
                 log_csv(log, grid, "nll_grid.csv")
                 log_csv(log, chosen, "chosen_s.csv")
-    for source in OmegaConf.to_container(cfg.ablation.sources, resolve=True):
+    for source in OmegaConf.to_container(req.settings.sources, resolve=True):
         if source["kind"] == "synthetic":
-            _synthetic_runs(cfg, source, tracker, tally, keys)
+            _synthetic_runs(req, source, tracker, tally, keys)
         elif source["kind"] == "trained" and source.get("s_study", True):
-            _trained_study(cfg, overrides, tracker, tally, keys)
+            _trained_study(req, overrides, tracker, tally, keys)
         elif source["kind"] == "files" and source.get("panel_keypoint") and Path(source["dir"]).is_dir():
-            keys.append(_panel_run(cfg, source, tracker, tally))
+            keys.append(_panel_run(req, source, tracker, tally))
     return {"runs": keys, **tally.as_dict()}
 
 
-def _panel_run(cfg, source: dict, tracker: Tracker, tally: Tally) -> str:
+def _panel_run(req: AblationRequest, source: dict, tracker: Tracker, tally: Tally) -> str:
     """The qualitative panels' tables (`benchmark.ablations.panels`) of a real ensemble: traces of
     ``panel_keypoint`` (the paper's paw1LH on the mirror-mouse data) and the distance-based example rules."""
     # lazy: the panels and prediction loaders bring scipy and jaxtyping, only for a panel run
@@ -383,7 +385,7 @@ def _panel_run(cfg, source: dict, tracker: Tracker, tally: Tally) -> str:
         {"ablation": "smoothing", "source": source["name"], "panel": material, "postprocess": pp},
         ("benchmark.ablations.smoothing", "benchmark.ablations.panels", "methods.postprocess.linear_eks"),
     )
-    with claim_run(tracker, cfg.ablation.name, key, cfg.get("reuse", "code"), tally) as found:
+    with claim_run(tracker, req.name, key, req.reuse, tally) as found:
         if found is not None:
             return found
         print(f"[bench run] panel tables: {source['name']}, {source['panel_keypoint']}", flush=True)
@@ -400,13 +402,13 @@ def _panel_run(cfg, source: dict, tracker: Tracker, tally: Tally) -> str:
             threshold=float(pp.threshold),
         )
         params = {"method": PANEL_METHOD, "dataset": source["name"], "seed": 0, "n_train": "ensemble"}
-        with tracker.run(cfg.ablation.name, f"{PANEL_METHOD}-{source['name']}", key, params) as log:
+        with tracker.run(req.name, f"{PANEL_METHOD}-{source['name']}", key, params) as log:
             for name, table in tables.items():
                 log_csv(log, table, f"{name}.csv")
     return key.full
 
 
-def write_tables(cfg, tracker: Tracker, tables_dir, keys: list[str]) -> None:
+def write_tables(req: AblationRequest, tracker: Tracker, tables_dir, keys: list[str]) -> None:
     """metrics.csv, and each artifact stacked over the runs that logged it (the NLL-only sources log
     ``nll_grid``/``chosen_s``, the synthetic cases ``s_curve``/``s_rules``)."""
     runs = write_run_tables(tracker, write_panel_tables(tracker, keys, tables_dir), tables_dir)

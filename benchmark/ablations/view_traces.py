@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.ablations.common import member_predictions
+from benchmark.ablations.request import AblationRequest
 from benchmark.core.tracking import write_table_atomic
 
 __all__ = ["SINGLE", "MULTI", "pick_runs", "view_trace_tables", "write_view_traces"]
@@ -164,14 +165,14 @@ def _frame_table(ds, models: dict, truth, columns: dict, *, worst: np.ndarray) -
     return pd.DataFrame(rows)
 
 
-def write_view_traces(cfg, tracker, runs, tables_dir: Path) -> list[Path]:
+def write_view_traces(req: AblationRequest, tracker, runs, tables_dir: Path) -> list[Path]:
     """Write the tables for the ablation's dataset (nothing without SVT and a multi-view run, or their video
     predictions)."""
     # lazy: benchmark.evaluation and the loaders bring scipy and jaxtyping, only for the traces
     from benchmark.evaluation.entries import video_truth, video_visibility
     from benchmark.network_run.shared import load_or_make_dataset
 
-    ds = load_or_make_dataset(cfg.dataset)
+    ds = load_or_make_dataset(req.dataset)
     chosen = pick_runs([r for r in runs if r.data.params.get("dataset") == ds.name])
     if not chosen:
         return []

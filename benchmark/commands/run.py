@@ -18,6 +18,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from benchmark.ablations.request import AblationRequest
 from benchmark.commands.checks import check_composed
 from benchmark.core.config import CONF_DIR, register_resolvers
 from benchmark.smooth import enable_compilation_cache
@@ -58,10 +59,11 @@ def main(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict[str, 
         f"MLflow: {tracker.tracking_uri}",
         flush=True,
     )
-    result = runner.run(cfg, overrides, tracker)
+    request = AblationRequest.from_config(cfg, overrides)  # what the runner reads; it never sees the config
+    result = runner.run(request, tracker)
     tables_dir = Path(cfg.results_dir) / "tables" / ablation.name
     labels = {"labels": result["labels"]} if "labels" in result else {}  # network runs: this ablation's names
-    runner.write_tables(cfg, tracker, tables_dir, result["runs"], **labels)
+    runner.write_tables(request, tracker, tables_dir, result["runs"], **labels)
     figures = render_ablation(ablation.name, Path(cfg.results_dir))
     minutes = (time.perf_counter() - started) / 60
     print(
