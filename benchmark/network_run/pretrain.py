@@ -105,11 +105,11 @@ class PretrainRequest:
 
     def with_backbone(self, backbone: dict[str, Any]) -> PretrainRequest:
         """The same request for another backbone model: its ``name``, and its ``kwargs`` over the request's."""
-        merged = {**self.backbone, "name": backbone["name"]}
-        kwargs = backbone.get("kwargs")
-        if isinstance(kwargs, dict) and isinstance(merged.get("kwargs"), dict):
-            merged["kwargs"] = {**merged["kwargs"], **kwargs}
-        elif "kwargs" in backbone:
+        merged = {**self.backbone, "name": str(backbone["name"])}
+        if "kwargs" in backbone:
+            kwargs = to_plain(backbone["kwargs"])  # a config node too: the key is made of plain values
+            if isinstance(kwargs, dict) and isinstance(merged.get("kwargs"), dict):
+                kwargs = {**merged["kwargs"], **kwargs}
             merged["kwargs"] = kwargs
         return dataclasses.replace(self, backbone=merged)
 
