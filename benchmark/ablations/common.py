@@ -187,16 +187,16 @@ def log_csv(log, frame: pd.DataFrame, name: str) -> None:
         log.files([path])
 
 
-def ablation_datasets(req: AblationRequest, overrides: list[str]) -> list:
+def ablation_datasets(req: AblationRequest) -> list:
     """Dataset configs the ablation covers: its own `datasets` list, unless the user named `dataset=`.
 
     Each is composed through ``run.yaml`` with the user's other overrides, so the profile's settings
     (e.g. the smoke profile's tiny synthetic sizes and data root) apply to every dataset alike.
     """
-    named = any(o.split("=", 1)[0].lstrip("+") == "dataset" for o in overrides)
+    named = any(o.split("=", 1)[0].lstrip("+") == "dataset" for o in req.overrides)
     if named or not req.settings.get("datasets"):
         return [req.dataset]
-    rest = [o for o in overrides if not o.split("=", 1)[0].lstrip("+").startswith("dataset")]
+    rest = [o for o in req.overrides if not o.split("=", 1)[0].lstrip("+").startswith("dataset")]
     profile = req.profile_name
     if profile and not any(o.startswith("profile=") for o in rest):
         rest.append(f"profile={profile}")

@@ -240,11 +240,10 @@ class _Trainer:
 def run(req: AblationRequest, tracker: Tracker) -> dict:
     """Smooth the ensemble's videos, train the distilled models and the baselines, and score them all in one
     tracked run keyed by everything it compares (module docstring)."""
-    overrides = list(req.overrides)
     spec = req.settings
     reuse = req.reuse
     tally = Tally()
-    ensemble = ensure_ensemble(req, overrides, tracker, tally)
+    ensemble = ensure_ensemble(req, tracker, tally)
     ds = ensemble.dataset
     rigs = {s: ds.rigs[s].subset(ds.view_names) for s in ensemble.sessions} if ds.calibrated else {}
     pseudo_sessions, eval_sessions = _video_roles(spec, sorted(ensemble.sessions), ds)
@@ -262,10 +261,10 @@ def run(req: AblationRequest, tracker: Tracker) -> dict:
     )
 
     # the distilled model's seeds: `ablation.distilled_seeds`, else the run's (which also pick the members)
-    given = spec.get("distilled_seeds") or req.seeds or req.profile_run.get("seeds") or [0]
+    given = spec.get("distilled_seeds") or req.default_seeds
     seeds = [int(s) for s in given]
     n_train = req.default_n_train
-    trainer = _Trainer(tracker, spec.name, tuple(overrides), n_train, reuse, tally, ds)
+    trainer = _Trainer(tracker, spec.name, req.overrides, n_train, reuse, tally, ds)
     pseudo_root = req.results_dir / "distill" / ds.name
     picks, networks = _train_distilled(
         trainer, spec, results, rigs, method=ensemble.method, members=ensemble.keys, seeds=seeds, root=pseudo_root

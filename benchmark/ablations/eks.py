@@ -44,9 +44,8 @@ def postprocess_config(entry: dict, dataset_cfg):
 
 
 def run(req: AblationRequest, tracker: Tracker) -> dict:
-    overrides = list(req.overrides)
     tally = Tally()
-    ensemble = ensure_ensemble(req, overrides, tracker, tally)
+    ensemble = ensure_ensemble(req, tracker, tally)
     ds = ensemble.dataset
     if not any(video_truth(ds.root, s, 1) is not None for s in ensemble.sessions):
         print(

@@ -55,9 +55,7 @@ class Ensemble:
         return self._scale
 
 
-def ensure_ensemble(
-    req: AblationRequest, overrides: list[str], tracker: Tracker, tally: Tally | None = None
-) -> Ensemble:
+def ensure_ensemble(req: AblationRequest, tracker: Tracker, tally: Tally | None = None) -> Ensemble:
     """Train or reuse the ablation's ensemble and load its video predictions.
 
     ``ablation.ensemble``: ``method`` (calibrated datasets), ``uncalibrated_method``, ``members``.
@@ -72,7 +70,7 @@ def ensure_ensemble(
     n_train = req.default_n_train
     ds = load_or_make_dataset(req.dataset)
     keys, train_ids, test_ids = [], [], set()
-    for i, run in enumerate(plan_runs([method], seeds, [n_train], overrides), 1):
+    for i, run in enumerate(plan_runs([method], seeds, [n_train], req.overrides), 1):
         print(f"[bench run] ensemble member {i}/{len(seeds)}: {method} seed {run.seed}", flush=True)
         train_cfg = compose("train", list(run.overrides))
         keys.append(execute_run(run, train_cfg, tracker, req.name, reuse=req.reuse, tally=tally, ds=ds))

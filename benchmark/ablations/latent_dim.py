@@ -48,8 +48,7 @@ def _dataset_labels(ds) -> tuple[np.ndarray, list[str]]:
 
 
 def run(req: AblationRequest, tracker: Tracker) -> dict:
-    overrides = list(req.overrides)
-    datasets = ablation_datasets(req, overrides)
+    datasets = ablation_datasets(req)
     tally = Tally()
     keys = []
     for i, dataset_cfg in enumerate(datasets, 1):

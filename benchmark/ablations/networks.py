@@ -72,7 +72,7 @@ def _needs_calibration(train_cfg) -> bool:
 
 def _seeds_and_sizes(req: AblationRequest) -> tuple[list[int], list[Any]]:
     profile_run = req.profile_run
-    seeds = req.seeds or profile_run.get("seeds") or [0]
+    seeds = req.default_seeds
     n_train = req.n_train
     if n_train is None:
         sizes = req.settings.get("n_train") or [profile_run.get("n_train", 200)]
@@ -83,7 +83,7 @@ def _seeds_and_sizes(req: AblationRequest) -> tuple[list[int], list[Any]]:
     return [int(s) for s in seeds], list(sizes)
 
 
-def _method_entries(req: AblationRequest, overrides: list[str]) -> tuple[list[Any], list[str]]:
+def _method_entries(req: AblationRequest) -> tuple[list[Any], list[str]]:
     """The ablation's method entries (``methods_by_profile.<profile>`` when the ablation lists the run's
     profile there, else ``methods``); `backbones` also adds the user's ``backbone=`` as one more entry."""
     # lazy: OmegaConf; the ensemble ablation imports this module without it
@@ -93,13 +93,13 @@ def _method_entries(req: AblationRequest, overrides: list[str]) -> tuple[list[An
     chosen = by_profile.get(req.profile_name) if req.profile_name else None
     entries = OmegaConf.to_container(chosen if chosen is not None else req.settings.methods, resolve=True)
     if not req.settings.get("user_backbone_is_entry"):
-        return entries, overrides
+        return entries, list(req.overrides)
 
     def key(o: str) -> str:
         return o.split("=", 1)[0].lstrip("+")
 
-    user = [o for o in overrides if key(o) == "backbone" or key(o).startswith("backbone.")]
-    rest = [o for o in overrides if o not in user]
+    user = [o for o in req.overrides if key(o) == "backbone" or key(o).startswith("backbone.")]
+    rest = [o for o in req.overrides if o not in user]
     named = [o.split("=", 1)[1] for o in user if key(o) in ("backbone", "backbone.name")]
     if user:  # `backbone=<name>` (+ `backbone.weights=<file>` ...) is one more entry, not a change to all
         entries.append(
@@ -114,9 +114,8 @@ def _method_entries(req: AblationRequest, overrides: list[str]) -> tuple[list[An
 
 def run(req: AblationRequest, tracker: Tracker) -> dict[str, Any]:
     """Train or reuse every run of a network ablation, printing progress."""
-    overrides = list(req.overrides)
     seeds, sizes = _seeds_and_sizes(req)
-    entries, common = _method_entries(req, overrides)
+    entries, common = _method_entries(req)
     plan = plan_runs(entries, seeds, sizes, common)
     progress = CommandProgress("[bench run]", len(plan))
     tally = Tally()

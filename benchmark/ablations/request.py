@@ -51,6 +51,11 @@ class AblationRequest:
         )
 
     @property
+    def default_seeds(self) -> list[int]:
+        """``seeds=`` when given, else the profile's (seed 0 without one)."""
+        return [int(s) for s in (self.seeds or self.profile_run.get("seeds") or [0])]
+
+    @property
     def default_n_train(self) -> Any:
         """``n_train=`` when given, else the profile's (200 without one)."""
         return self.n_train or self.profile_run.get("n_train", 200)

@@ -213,7 +213,7 @@ def _log_study(log, source: str, dataset: str, curve: pd.DataFrame, picks: pd.Da
     log_csv(log, picks, "s_rules.csv")
 
 
-def _trained_study(req: AblationRequest, overrides, tracker, tally, keys) -> None:
+def _trained_study(req: AblationRequest, tracker, tally, keys) -> None:
     """The s study on the trained ensemble's first video session with ground truth (synthetic data):
     linear, and nonlinear where the dataset is calibrated; skipped with a notice on real data."""
     # lazy: the ensemble code brings OpenCV, and methods.postprocess (JAX, optax): only for a trained source
@@ -222,7 +222,7 @@ def _trained_study(req: AblationRequest, overrides, tracker, tally, keys) -> Non
     from benchmark.synthetic.ensembles import Ensemble, Truth
     from methods.postprocess.s_rules import DEFAULT_S_RULE, S_RULES
 
-    ens = ensure_ensemble(req, overrides, tracker, tally)
+    ens = ensure_ensemble(req, tracker, tally)
     ds = ens.dataset
     session = next((s for s in sorted(ens.sessions) if video_truth(ds.root, s, 1) is not None), None)
     if session is None:
@@ -266,7 +266,7 @@ def _trained_study(req: AblationRequest, overrides, tracker, tally, keys) -> Non
     _study_run(req, tracker, tally, keys, study)
 
 
-def _sources(req: AblationRequest, overrides, tracker, tally):
+def _sources(req: AblationRequest, tracker, tally):
     """(name, preds, likelihood, keypoints, latent_dim, key-material) for each source."""
     # lazy: the ensemble and prediction loaders bring scipy and jaxtyping, only when sources are read
     from benchmark.ablations.ensemble import ensure_ensemble
@@ -276,7 +276,7 @@ def _sources(req: AblationRequest, overrides, tracker, tally):
         if source["kind"] == "synthetic":
             continue  # `_synthetic_runs`
         if source["kind"] == "trained":
-            ens = ensure_ensemble(req, overrides, tracker, tally)
+            ens = ensure_ensemble(req, tracker, tally)
             session = sorted(ens.sessions)[0]
             preds, lik = ens.sessions[session]
             yield (
@@ -311,10 +311,9 @@ def _sources(req: AblationRequest, overrides, tracker, tally):
 
 
 def run(req: AblationRequest, tracker: Tracker) -> dict:
-    overrides = list(req.overrides)
     tally = Tally()
     keys = []
-    for name, preds, lik, keypoints, n_latent, material, fps in _sources(req, overrides, tracker, tally):
+    for name, preds, lik, keypoints, n_latent, material, fps in _sources(req, tracker, tally):
         key = keyed_run(
             {"ablation": "smoothing", "source": name, "material": material, "n_latent": n_latent},
             ("benchmark.ablations.smoothing", "methods.postprocess.linear_eks"),
@@ -363,7 +362,7 @@ def run(req: AblationRequest, tracker: Tracker) -> dict:
         if source["kind"] == "synthetic":
             _synthetic_runs(req, source, tracker, tally, keys)
         elif source["kind"] == "trained" and source.get("s_study", True):
-            _trained_study(req, overrides, tracker, tally, keys)
+            _trained_study(req, tracker, tally, keys)
         elif source["kind"] == "files" and source.get("panel_keypoint") and Path(source["dir"]).is_dir():
             keys.append(_panel_run(req, source, tracker, tally))
     return {"runs": keys, **tally.as_dict()}
