@@ -49,10 +49,12 @@ class Augment3DSpec:
     """3D augmentation: scale by U(scale) about the median, translate by U(-t, t) x extent per axis.
 
     ``labels``: ``affine`` (default) moves each label with its view's image warp, so heatmap targets
-    match the warped pixels exactly, and the 3D ground truth is the triangulation of those labels;
-    ``reprojected`` uses the reprojections of the augmented 3D pose (exactly consistent in 3D, but a
+    match the warped pixels exactly; ``reprojected`` uses the reprojections of the augmented 3D pose
+    (exactly consistent in 3D, but a
     similarity warp cannot follow perspective exactly: on synth-fly at 64x64 they sit a median 0.2 px,
-    95th percentile 0.8 px, worst 2.6 px away from where the warped image shows the keypoint).
+    95th percentile 0.8 px, worst 2.6 px away from where the warped image shows the keypoint). Under
+    either rule the 3D loss's ground truth is the augmented 3D pose itself (`augment_3d`), where two
+    views still see the keypoint.
     """
 
     scale: tuple[float, float] = (0.8, 1.2)
