@@ -254,7 +254,7 @@ def test_latent_dim_lines_are_the_mean_over_keypoints(plot):
 
 
 def test_loss3d_weight_points_sit_at_the_parsed_log_weight(plot):
-    methods = ["mvt_3d_w-1.0", "mvt_3d_w0.3", "log w = 1.5", "no 3D loss (MVT)"]
+    methods = ["mvt_3d_w-1.0", "mvt_3d_w0.3", "log w = 1.5", "paper's 3D loss, e^0.3", "no 3D loss (MVT)"]
     weights = {"mvt_3d_w-1.0": -1.0, "mvt_3d_w0.3": 0.3, "log w = 1.5": 1.5}
     metrics = _metrics(methods)
     training = pd.DataFrame(
@@ -289,8 +289,9 @@ def test_loss3d_weight_points_sit_at_the_parsed_log_weight(plot):
         np.testing.assert_allclose(val_line.get_xdata(), vstats.index.to_numpy())
         np.testing.assert_allclose(val_line.get_ydata(), vstats.to_numpy())
         # the method without a weight is a horizontal reference at its mean test error
-        reference = lines[f"no 3D loss (MVT) test ({dataset})"]
-        np.testing.assert_allclose(reference.get_ydata(), overall[overall["method"] == methods[-1]]["value"].mean())
+        for method in methods[-2:]:  # the paper's loss ends in no weight of the sweep: a reference too
+            reference = lines[f"{method} test ({dataset})"]
+            np.testing.assert_allclose(reference.get_ydata(), overall[overall["method"] == method]["value"].mean())
     np.testing.assert_allclose(lines["paper default (0.3)"].get_xdata(), 0.3)
     curves = _lines(curves_ax)
     for (dataset, method), part in training.dropna(subset=["val/pixel_error"]).groupby(["dataset", "method"]):
