@@ -127,6 +127,7 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
                 + f" | {flag} |"
             )
         lines.append("")
+    lines += _validation_lines(read_table(tables_dir, "training.csv"), metrics)
     lines += _claims_lines(read_table(tables_dir, "claims.csv"))
     path = Path(out_dir) / f"{name}_summary.md"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -135,6 +136,59 @@ def write_summary(name: str, tables_dir: Path, out_dir: Path) -> Path | None:
 
 
 CLAIM_METRICS = {"pixel_error": "test frames", "video_pixel_error": "video"}  # what claims.csv's metric scores
+VAL_ERROR, VAL_LOSS = "val/pixel_error", "val/loss"  # training.csv's columns (Lightning's logged names)
+
+
+def validation_errors(training: pd.DataFrame | None, metrics: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Each run's validation pixel error at its best checkpoint: the validated step of lowest ``val/loss`` (the
+    checkpoint rule of `methods.networks.training`), or the last validated step where no loss was logged.
+
+    Args:
+        training: ``training.csv`` (columns ``method, dataset, seed``, ``n_train`` when written by today's
+            code, and the logged curves).
+        metrics: ``metrics.csv``, for the ``n_train`` of tables written before ``training.csv`` had it: a
+            (method, dataset) trained at one n_train gets it; one trained at several is left out.
+
+    Returns:
+        Columns method, dataset, n_train, seed, value (empty when no validation error was logged).
+    """
+    columns = ["method", "dataset", "n_train", "seed", "value"]
+    if training is None or VAL_ERROR not in training.columns:
+        return pd.DataFrame(columns=columns)
+    rows = training.dropna(subset=[VAL_ERROR]).sort_values("step", kind="stable")
+    if "n_train" not in rows.columns or rows["n_train"].isna().all():
+        sizes = (
+            metrics.groupby(["method", "dataset"])["n_train"].unique()
+            if metrics is not None
+            else pd.Series(dtype=object)
+        )
+        one = {key: values[0] for key, values in sizes.items() if len(values) == 1}
+        rows = rows.assign(n_train=[one.get((m, d)) for m, d in zip(rows["method"], rows["dataset"])])
+        rows = rows.dropna(subset=["n_train"])
+    run = ["method", "dataset", "n_train", "seed"]
+    if VAL_LOSS in rows.columns and rows[VAL_LOSS].notna().any():
+        best = rows.loc[rows.dropna(subset=[VAL_LOSS]).groupby(run, sort=False)[VAL_LOSS].idxmin()]
+    else:
+        best = rows.groupby(run, sort=False).tail(1)
+    return best.rename(columns={VAL_ERROR: "value"})[columns].reset_index(drop=True)
+
+
+def _validation_lines(training: pd.DataFrame | None, metrics: pd.DataFrame | None) -> list[str]:
+    """The validation errors (`validation_errors`) as a table: what a recipe is chosen on."""
+    errors = validation_errors(training, metrics)
+    if not len(errors):
+        return []
+    lines = [
+        "Validation pixel error (px) at each run's best checkpoint (its lowest validation loss), mean ± s.d. over "
+        "seeds: recipes and settings are chosen on these; the test tables above are the report.",
+        "",
+        "| method | dataset | n_train | seeds | validation |",
+        "|---|---|---|---|---|",
+    ]
+    for (method, dataset, n_train), part in errors.groupby(["method", "dataset", "n_train"], sort=False):
+        size = int(n_train) if float(n_train).is_integer() else n_train  # read back as float beside a NaN
+        lines.append(f"| {method} | {dataset} | {size} | {len(part)} | {_pm(part['value'].to_numpy())} |")
+    return lines + [""]
 
 
 def _claims_lines(claims: pd.DataFrame | None) -> list[str]:

@@ -196,13 +196,15 @@ def write_tables(
     hash -> the name this ablation gives the run, for runs another ablation or `bench train` made).
 
     Writes ``metrics.csv`` (long format), ``claims.csv`` (`claims_table`), ``entries.csv`` (per test entry,
-    with the e.s.d. pooled over every model and seed of the same dataset and n_train) and ``curves.csv``
-    (error versus e.s.d.).
+    with the e.s.d. pooled over every model and seed of the same dataset and n_train), ``curves.csv``
+    (error versus e.s.d.) and ``training.csv`` (each run's logged curves, with its method, seed, dataset and
+    n_train).
     """
     runs = runs_for(tracker, keys)
     if not runs:
         return
-    claims = claims_table(req, write_long_table(tracker, runs, tables_dir / "metrics.csv", labels))
+    metrics = write_long_table(tracker, runs, tables_dir / "metrics.csv", labels)
+    claims = claims_table(req, metrics)
     if len(claims):
         write_table_atomic(claims, tables_dir / "claims.csv")
     else:
@@ -226,8 +228,14 @@ def write_tables(
                 curves.append({"dataset": dataset, "n_train": n_train, "seed": seed, **row})
     write_table_atomic(pd.DataFrame(curves), tables_dir / "curves.csv")
     training = [load_csv_artifact(tracker, run, "metrics.csv", required=False) for run in runs]
+    n_trains = metrics.groupby("config_hash")["n_train"].first()  # the labeled frames each run trained on
     training = [
-        t.assign(method=run_label(r, labels), seed=int(r.data.params["seed"]), dataset=r.data.params["dataset"])
+        t.assign(
+            method=run_label(r, labels),
+            seed=int(r.data.params["seed"]),
+            dataset=r.data.params["dataset"],
+            n_train=n_trains.get(r.data.tags.get("config_hash")),
+        )
         for t, r in zip(training, runs)
         if t is not None
     ]

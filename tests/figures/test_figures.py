@@ -419,3 +419,42 @@ def test_bench_figures_names_a_missing_or_damaged_table_in_one_line(tmp_path, ca
     assert f"{tables / 'curves.csv'}: not a readable CSV table" in error()
     (tables / "curves.csv").write_text("method,dataset\nsvt,synth-fly\n")
     assert "has no column" in error()
+
+
+def _training(methods, n_trains=(100,), with_n_train=True) -> pd.DataFrame:
+    """Validation curves whose lowest validation loss falls at step 200 of 300 (not the last step), with
+    pixel errors that differ per method, n_train and seed; train-loss rows without validation between."""
+    rows = []
+    for m, method in enumerate(methods):
+        for n, n_train in enumerate(n_trains):
+            for seed in SEEDS:
+                for step, loss in ((100, 0.3), (200, 0.1), (300, 0.2)):
+                    rows.append(
+                        {"step": step, "val/loss": loss, "val/pixel_error": 2.0 + m + n + 0.5 * seed + step / 100}
+                        | {"method": method, "dataset": "synth-fly", "seed": seed, "n_train": n_train}
+                    )
+                    rows.append({"step": step + 1, "train/loss": 0.5, "method": method, "seed": seed} | {
+                        "dataset": "synth-fly", "n_train": n_train
+                    })  # fmt: skip
+    training = pd.DataFrame(rows)
+    return training if with_n_train else training.drop(columns="n_train")
+
+
+def test_summary_gives_each_runs_validation_error_at_its_best_checkpoint(tmp_path):
+    from figures.common import validation_errors, write_summary
+
+    training = _training(["svt", "mvt"], n_trains=(50, 200))
+    best = validation_errors(training)
+    assert len(best) == 8 and set(best["value"]) == {4.0, 4.5, 5.0, 5.5, 6.0, 6.5}  # step 200's, not the last's
+    mvt_50 = best[(best["method"] == "mvt") & (best["n_train"] == 50)]["value"].to_numpy()
+    np.testing.assert_allclose(sorted(mvt_50), [5.0, 5.5])
+    tables = _write(tmp_path, metrics=_metrics(["svt", "mvt"], n_trains=(50, 200)), training=training)
+    text = write_summary("data_scaling", tables, tmp_path / "out").read_text()
+    assert (
+        "| mvt | synth-fly | 50 | 2 | 5.25 ± 0.35 |" in text and "| svt | synth-fly | 200 | 2 | 5.25 ± 0.35 |" in text
+    )
+    # a table written before training.csv had n_train: attributed where the method ran at one size only
+    old = _training(["svt", "mvt"], with_n_train=False)
+    np.testing.assert_array_equal(validation_errors(old, _metrics(["svt", "mvt"]))["n_train"], [100] * 4)
+    assert not len(validation_errors(old, _metrics(["svt", "mvt"], n_trains=(50, 200))))  # which size: unknown
+    assert not len(validation_errors(None)) and not len(validation_errors(old.drop(columns="val/pixel_error")))
