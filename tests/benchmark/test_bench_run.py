@@ -22,6 +22,7 @@ ABLATIONS = registered("ablation")
 DEFAULT_RUN = {"mvt", "eks", "distillation", "smoothing"}
 CASES = [name if name in DEFAULT_RUN else pytest.param(name, marks=pytest.mark.slow) for name in ABLATIONS]
 EXTRA = {"data_scaling": ("n_train=[4,8]",), "distillation": ("ablation.n_per_video=3", "ablation.curve=[2]")}
+AUG3D_ARMS = len(compose("run", ["ablation=aug3d"]).ablation.methods)  # the cheap ablation the tests below rerun
 
 
 @pytest.fixture(scope="module")
@@ -177,8 +178,8 @@ def test_interrupted_run_is_redone_not_counted(tmp_path, monkeypatch):
     assert _finished(tmp_path, "aug3d") == 1
     monkeypatch.setattr(train, "train_one", real)
     result = _run("aug3d", tmp_path)
-    assert (result["trained"], result["reused"]) == (1, 1)
-    assert _finished(tmp_path, "aug3d") == 2
+    assert (result["trained"], result["reused"]) == (AUG3D_ARMS - 1, 1)
+    assert _finished(tmp_path, "aug3d") == AUG3D_ARMS
     table = pd.read_csv(tmp_path / "tables" / "aug3d" / "metrics.csv")
     assert not table.duplicated(["method", "seed", "view", "keypoint", "metric"]).any()
     triangulated = table[table["metric"] == "reprojection_error"]["value"]  # calibrated: triangulate, reproject
@@ -190,7 +191,7 @@ def test_changed_settings_replace_rows_instead_of_adding_seeds(results_dir):
     _run("aug3d", results_dir, "train.lr=0.002")  # a different config: new runs, the table shows only those
     table = pd.read_csv(results_dir / "tables" / "aug3d" / "metrics.csv")
     overall = table[(table["view"] == "all") & (table["keypoint"] == "all") & (table["metric"] == "pixel_error")]
-    assert len(overall) == 2 and overall["config_hash"].nunique() == 2
+    assert len(overall) == AUG3D_ARMS and overall["config_hash"].nunique() == AUG3D_ARMS
 
 
 def test_bench_figures_rerenders_from_tables_only(results_dir):
