@@ -141,7 +141,8 @@ VAL_ERROR, VAL_LOSS = "val/pixel_error", "val/loss"  # training.csv's columns (L
 
 def validation_errors(training: pd.DataFrame | None, metrics: pd.DataFrame | None = None) -> pd.DataFrame:
     """Each run's validation pixel error at its best checkpoint: the validated step of lowest ``val/loss`` (the
-    checkpoint rule of `methods.networks.training`), or the last validated step where no loss was logged.
+    checkpoint rule of `methods.networks.training`), or, in a table that logged no validation loss, the last
+    validated step.
 
     Args:
         training: ``training.csv`` (columns ``method, dataset, seed``, ``n_train`` when written by today's

@@ -17,9 +17,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.ticker import ScalarFormatter
 
-from figures.common import mean_curves, overall_errors, read_table, save
-
-VAL = "val/pixel_error"
+from figures.common import VAL_ERROR, mean_curves, overall_errors, read_table, save
 
 
 def log_weight(label: str) -> float | None:
@@ -30,11 +28,11 @@ def log_weight(label: str) -> float | None:
 
 def final_validation(training: pd.DataFrame | None) -> pd.DataFrame:
     """Each run's validation error at its last validated step: columns dataset, method, seed, value."""
-    if training is None or VAL not in training.columns:
+    if training is None or VAL_ERROR not in training.columns:
         return pd.DataFrame(columns=["dataset", "method", "seed", "value"])
-    rows = training.dropna(subset=[VAL]).sort_values("step")
+    rows = training.dropna(subset=[VAL_ERROR]).sort_values("step")
     last = rows.groupby(["dataset", "method", "seed"], sort=False).tail(1)
-    return last.rename(columns={VAL: "value"})[["dataset", "method", "seed", "value"]]
+    return last.rename(columns={VAL_ERROR: "value"})[["dataset", "method", "seed", "value"]]
 
 
 def plot(tables_dir: Path) -> Figure:
@@ -49,10 +47,10 @@ def plot(tables_dir: Path) -> Figure:
     validation["log_weight"] = [log_weight(m) for m in validation["method"]]
     fig, (curves_ax, ax) = plt.subplots(1, 2, figsize=(11, 4))
 
-    if training is not None and VAL in training.columns:
+    if training is not None and VAL_ERROR in training.columns:
         swept = sorted({w for w in map(log_weight, training["method"].unique()) if w is not None})
         colours = dict(zip(swept, plt.cm.viridis(np.linspace(0, 0.9, max(len(swept), 1)))))
-        for _, method, label, curve in mean_curves(training, VAL):
+        for _, method, label, curve in mean_curves(training, VAL_ERROR):
             w = log_weight(method)
             style = {"color": colours[w]} if w is not None else {"color": "k", "ls": "--"}
             curves_ax.plot(curve.index, curve.to_numpy(), label=label, **style)

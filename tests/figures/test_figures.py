@@ -428,14 +428,11 @@ def _training(methods, n_trains=(100,), with_n_train=True) -> pd.DataFrame:
     for m, method in enumerate(methods):
         for n, n_train in enumerate(n_trains):
             for seed in SEEDS:
+                run = {"method": method, "dataset": "synth-fly", "seed": seed, "n_train": n_train}
                 for step, loss in ((100, 0.3), (200, 0.1), (300, 0.2)):
-                    rows.append(
-                        {"step": step, "val/loss": loss, "val/pixel_error": 2.0 + m + n + 0.5 * seed + step / 100}
-                        | {"method": method, "dataset": "synth-fly", "seed": seed, "n_train": n_train}
-                    )
-                    rows.append({"step": step + 1, "train/loss": 0.5, "method": method, "seed": seed} | {
-                        "dataset": "synth-fly", "n_train": n_train
-                    })  # fmt: skip
+                    error = 2.0 + m + n + 0.5 * seed + step / 100
+                    rows.append({"step": step, "val/loss": loss, "val/pixel_error": error, **run})
+                    rows.append({"step": step + 1, "train/loss": 0.5, **run})
     training = pd.DataFrame(rows)
     return training if with_n_train else training.drop(columns="n_train")
 
